@@ -1,0 +1,258 @@
+//! Kinematics primitives of one joint: its frame, its screw, the pose of the
+//! link it carries (ALGORITHM.md §1), and the pose error of closed-loop IK (§6).
+
+use crate::error::Error;
+use crate::screw::Screw;
+use nalgebra::{IsometryMatrix3, Matrix3, Rotation3, Translation3, Vector3, Vector6};
+
+/// A rigid pose (rotation matrix + translation, metres). A link pose maps the
+/// link frame into the world (root link) frame.
+pub type Pose = IsometryMatrix3<f64>;
+
+/// The kinds of 1-DoF joints a PCU can drive.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum JointKind {
+    /// Rotation about the axis within position limits (rad).
+    Revolute,
+    /// Rotation about the axis without position limits (rad).
+    Continuous,
+    /// Translation along the axis (m).
+    Prismatic,
+}
+
+impl JointKind {
+    /// True for revolute and continuous joints.
+    pub fn is_rotary(self) -> bool {
+        !matches!(self, JointKind::Prismatic)
+    }
+}
+
+/// A joint's limits, in its own units (rad or m, rad/s or m/s). ±∞ where none.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limits {
+    /// Lowest position.
+    pub lower: f64,
+    /// Highest position.
+    pub upper: f64,
+    /// Highest speed, `|q̇| ≤ velocity`.
+    pub velocity: f64,
+}
+
+impl Limits {
+    /// No limits at all.
+    pub const NONE: Limits = Limits {
+        lower: f64::NEG_INFINITY,
+        upper: f64::INFINITY,
+        velocity: f64::INFINITY,
+    };
+}
+
+/// How the axis sits in the joint frame: along a coordinate axis (the common
+/// case, composed with four products) or anywhere.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum AxisShape {
+    /// Coordinate axis `index`, pointing `sign` (±1).
+    Coordinate { index: usize, sign: f64 },
+    General,
+}
+
+/// The geometry of one joint, local to it: kind, unit axis in the joint frame,
+/// and the joint frame in its parent link's frame (URDF `<origin>`, with any
+/// fixed joints before it folded in).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointModel {
+    kind: JointKind,
+    axis: Vector3<f64>,
+    origin: Pose,
+    shape: AxisShape,
+}
+
+impl JointModel {
+    /// A joint of `kind` moving along or about `axis` (joint frame, normalized
+    /// here), whose frame sits at `origin` in the parent link frame.
+    pub fn new(kind: JointKind, axis: Vector3<f64>, origin: Pose) -> Result<JointModel, Error> {
+        if !axis.iter().all(|x| x.is_finite()) {
+            return Err(Error::NonFinite { what: "axis" });
+        }
+        let m = origin.rotation.matrix();
+        if !m.iter().chain(origin.translation.vector.iter()).all(|x| x.is_finite()) {
+            return Err(Error::NonFinite { what: "origin" });
+        }
+        let n = axis.norm();
+        if n == 0.0 || !n.is_finite() {
+            return Err(Error::ZeroAxis);
+        }
+        let axis = axis / n;
+        let shape = (0..3)
+            .find(|&i| axis[i].abs() == 1.0)
+            .map_or(AxisShape::General, |index| AxisShape::Coordinate {
+                index,
+                sign: axis[index],
+            });
+        Ok(JointModel { kind, axis, origin, shape })
+    }
+
+    /// The joint's kind.
+    pub fn kind(&self) -> JointKind {
+        self.kind
+    }
+
+    /// The unit axis, in the joint frame.
+    pub fn axis(&self) -> &Vector3<f64> {
+        &self.axis
+    }
+
+    /// The joint frame in the parent link frame.
+    pub fn origin(&self) -> &Pose {
+        &self.origin
+    }
+
+    /// The joint frame in the world, from the parent link's world pose.
+    #[inline]
+    pub fn joint_frame(&self, parent: &Pose) -> Pose {
+        parent * self.origin
+    }
+
+    /// The joint's spatial screw from its world frame (ALGORITHM.md §1):
+    /// revolute `[k; p × k]`, prismatic `[0; k]`, with `k` the world axis and
+    /// `p` the joint frame's origin. It does not depend on the joint's own `q`.
+    #[inline]
+    pub fn screw(&self, frame: &Pose) -> Screw {
+        let k = self.world_axis(frame);
+        if self.kind.is_rotary() {
+            Screw::revolute(&k, &frame.translation.vector)
+        } else {
+            Screw::prismatic(&k)
+        }
+    }
+
+    #[inline]
+    fn world_axis(&self, frame: &Pose) -> Vector3<f64> {
+        let r = frame.rotation.matrix();
+        match self.shape {
+            AxisShape::Coordinate { index, sign } => r.column(index) * sign,
+            AxisShape::General => r * self.axis,
+        }
+    }
+
+    /// The pose of the link the joint carries: `frame ∘ motion(q)`, with `q` in
+    /// rad (rotary) or m (prismatic).
+    #[inline]
+    pub fn link_pose(&self, frame: &Pose, q: f64) -> Pose {
+        let r = frame.rotation.matrix();
+        if !self.kind.is_rotary() {
+            let t = frame.translation.vector + self.world_axis(frame) * q;
+            return Pose::from_parts(Translation3::from(t), frame.rotation);
+        }
+        let rot = match self.shape {
+            AxisShape::Coordinate { index, sign } => {
+                let (s, c) = libm::sincos(sign * q);
+                let (a, b) = ((index + 1) % 3, (index + 2) % 3);
+                let (ca, cb) = (r.column(a).into_owned(), r.column(b).into_owned());
+                let mut out = *r;
+                out.set_column(a, &(ca * c + cb * s));
+                out.set_column(b, &(cb * c - ca * s));
+                out
+            }
+            AxisShape::General => {
+                // R Rot(a, q) = c R + s [k]× R + (1 − c) k aᵀ, with k = R a.
+                let (s, c) = libm::sincos(q);
+                let k = r * self.axis;
+                let mut out = Matrix3::zeros();
+                for i in 0..3 {
+                    let col = r.column(i);
+                    let v = col * c + k.cross(&col) * s + k * ((1.0 - c) * self.axis[i]);
+                    out.set_column(i, &v);
+                }
+                out
+            }
+        };
+        Pose::from_parts(frame.translation, Rotation3::from_matrix_unchecked(rot))
+    }
+}
+
+/// The pose error of closed-loop IK (ALGORITHM.md §6), angular-first, world
+/// axes: `[rotation vector of R_d Rᵀ (rad); p_d − p (m)]`.
+pub fn pose_error(current: &Pose, desired: &Pose) -> Vector6<f64> {
+    let rot = desired.rotation * current.rotation.inverse();
+    let w = rot.scaled_axis();
+    let v = desired.translation.vector - current.translation.vector;
+    Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Isometry3, UnitQuaternion};
+
+    fn reference_link_pose(m: &JointModel, parent: &Pose, q: f64) -> Isometry3<f64> {
+        let parent = Isometry3::from_parts(
+            parent.translation,
+            UnitQuaternion::from_rotation_matrix(&parent.rotation),
+        );
+        let origin = Isometry3::from_parts(
+            m.origin.translation,
+            UnitQuaternion::from_rotation_matrix(&m.origin.rotation),
+        );
+        let axis = nalgebra::Unit::new_normalize(m.axis);
+        let motion = if m.kind.is_rotary() {
+            Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&axis, q))
+        } else {
+            Isometry3::translation(axis.x * q, axis.y * q, axis.z * q)
+        };
+        parent * origin * motion
+    }
+
+    #[test]
+    fn link_pose_matches_quaternion_composition_for_every_axis_shape() {
+        let parent = Pose::from_parts(
+            Translation3::new(0.1, -0.2, 0.3),
+            Rotation3::from_euler_angles(0.3, -0.7, 1.1),
+        );
+        let origin = Pose::from_parts(
+            Translation3::new(0.0, 0.5, -0.1),
+            Rotation3::from_euler_angles(-0.2, 0.4, 0.9),
+        );
+        let axes = [
+            Vector3::x(),
+            -Vector3::y(),
+            Vector3::z(),
+            Vector3::new(0.3, -0.4, 1.2),
+        ];
+        for kind in [JointKind::Revolute, JointKind::Prismatic] {
+            for axis in axes {
+                let m = JointModel::new(kind, axis, origin).unwrap();
+                let frame = m.joint_frame(&parent);
+                let got = m.link_pose(&frame, 0.77);
+                let want = reference_link_pose(&m, &parent, 0.77);
+                let dr = (got.rotation.matrix() - want.rotation.to_rotation_matrix().matrix()).norm();
+                let dt = (got.translation.vector - want.translation.vector).norm();
+                assert!(dr < 1e-14 && dt < 1e-14, "{kind:?} {axis:?}: {dr} {dt}");
+            }
+        }
+    }
+
+    #[test]
+    fn zero_and_non_finite_axes_are_refused() {
+        assert_eq!(
+            JointModel::new(JointKind::Revolute, Vector3::zeros(), Pose::identity()),
+            Err(Error::ZeroAxis)
+        );
+        assert_eq!(
+            JointModel::new(JointKind::Revolute, Vector3::new(f64::NAN, 0.0, 1.0), Pose::identity()),
+            Err(Error::NonFinite { what: "axis" })
+        );
+    }
+
+    #[test]
+    fn pose_error_is_the_rotation_vector_and_position_difference() {
+        let current = Pose::from_parts(Translation3::new(1.0, 2.0, 3.0), Rotation3::identity());
+        let desired = Pose::from_parts(
+            Translation3::new(1.5, 2.0, 2.0),
+            Rotation3::from_axis_angle(&Vector3::z_axis(), 0.25),
+        );
+        let e = pose_error(&current, &desired);
+        assert!((e - Vector6::new(0.0, 0.0, 0.25, 0.5, 0.0, -1.0)).norm() < 1e-15);
+    }
+}

@@ -1,0 +1,38 @@
+//! # dpik-core: the PCU algorithms of distributed DP kinematic inversion
+//!
+//! Every joint of a modular robot, with the link it carries, is a 1-DoF
+//! "atomic manipulator" with its own processing and communication unit (PCU).
+//! This crate holds what one PCU computes, and nothing else: the PCUs
+//! ([`JointPcu`], [`YNode`], [`Root`]), the constant-size value function they
+//! pass up ([`Quadratic`]), the tasks they own ([`Task`]), the joint screws
+//! ([`Screw`]) and the two messages ([`Up`], [`Down`]). No PCU can see the
+//! structure: each constructor takes local parameters only.
+//!
+//! Conventions (ALGORITHM.md §1): the world frame is the root link's frame;
+//! twists are **angular-first** `[ω; v]` (rad/s, m/s); a spatial twist is
+//! referred to the world origin. Poses are `IsometryMatrix3<f64>` in metres.
+//!
+//! `#![no_std]`: the per-tick path allocates nothing. Building a PCU stores its
+//! tasks in an `alloc::vec::Vec`, once, at construction.
+#![no_std]
+#![warn(missing_docs)]
+
+extern crate alloc;
+#[cfg(feature = "std")]
+extern crate std;
+
+mod error;
+pub mod kinematics;
+pub mod message;
+pub mod pcu;
+mod quadratic;
+mod screw;
+mod task;
+
+pub use error::Error;
+pub use kinematics::{pose_error, JointKind, JointModel, Limits, Pose};
+pub use message::{Down, FaultKind, PcuId, Status, Up};
+pub use pcu::{JointPcu, Root, YNode};
+pub use quadratic::{Policy, Quadratic, Sym6, RANK_TOLERANCE};
+pub use screw::{twist_at, Screw, Twist};
+pub use task::{Gains, Reference, Selection, Task, TaskKind};

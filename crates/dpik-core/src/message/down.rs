@@ -1,0 +1,73 @@
+//! Parent → child: the parent link's pose and twist.
+
+use super::{all_finite, Status};
+use crate::kinematics::Pose;
+use crate::screw::Twist;
+use nalgebra::{Matrix3, Rotation3, Translation3, Vector3};
+
+/// The **down** message (ALGORITHM.md §5): tick number, status, the tick's
+/// period, the sender's link world pose (for the next tick) and its spatial
+/// twist `V` this tick (angular-first, world-aligned, rad/s and m/s).
+/// 176 bytes, always.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct Down {
+    /// The tick this message belongs to (the pose-only pass before tick 1 is tick 0).
+    pub tick: u64,
+    /// Flags and fault.
+    pub status: Status,
+    /// Integration period of the tick (s); 0 for a velocity-only tick.
+    pub dt: f64,
+    /// Rotation of the link frame in the world, column-major 3×3.
+    pub rotation: [f64; 9],
+    /// Origin of the link frame in the world (m).
+    pub translation: [f64; 3],
+    /// The link's spatial twist `[ω; v_o]`.
+    pub twist: [f64; 6],
+}
+
+impl Down {
+    /// Bytes on the wire.
+    pub const SIZE: usize = core::mem::size_of::<Down>();
+
+    /// A message for `tick`.
+    #[inline]
+    pub fn new(tick: u64, status: Status, dt: f64, pose: &Pose, twist: &Twist) -> Down {
+        let mut rotation = [0.0; 9];
+        rotation.copy_from_slice(pose.rotation.matrix().as_slice());
+        Down {
+            tick,
+            status,
+            dt,
+            rotation,
+            translation: pose.translation.vector.into(),
+            twist: (*twist).into(),
+        }
+    }
+
+    /// The pose-only message of the pass that precedes the first tick.
+    pub fn pose_only(tick: u64, pose: &Pose) -> Down {
+        let status = Status { flags: Status::POSE_ONLY, ..Status::OK };
+        Down::new(tick, status, 0.0, pose, &Twist::zeros())
+    }
+
+    /// The link pose carried.
+    #[inline]
+    pub fn pose(&self) -> Pose {
+        Pose::from_parts(
+            Translation3::from(Vector3::from(self.translation)),
+            Rotation3::from_matrix_unchecked(Matrix3::from_column_slice(&self.rotation)),
+        )
+    }
+
+    /// The twist carried.
+    #[inline]
+    pub fn twist(&self) -> Twist {
+        Twist::from(self.twist)
+    }
+
+    /// True if every number is finite.
+    pub fn is_finite(&self) -> bool {
+        self.dt.is_finite() && all_finite(&self.rotation) && all_finite(&self.translation) && all_finite(&self.twist)
+    }
+}

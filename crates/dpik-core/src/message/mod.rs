@@ -1,0 +1,138 @@
+//! The two messages of a tick (ALGORITHM.md §5), one file per direction.
+//! Plain `#[repr(C)]` data of one fixed size for any structure: no pointers,
+//! fit for zero-copy shared memory.
+
+mod down;
+mod up;
+
+pub use down::Down;
+pub use up::Up;
+
+/// A PCU's address on the network, given by whoever wires the structure
+/// (a bus address on a real modular robot).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[repr(transparent)]
+pub struct PcuId(pub u32);
+
+/// What went wrong, as carried in a message's [`Status`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+#[non_exhaustive]
+pub enum FaultKind {
+    /// No fault.
+    None = 0,
+    /// A received message held NaN or ±∞.
+    NonFinite = 1,
+    /// A received message carried another tick number than expected.
+    TickMismatch = 2,
+    /// Asked to compute before the first pose pass reached the PCU.
+    NoPose = 3,
+    /// A neighbour's message did not come within the deadline (runtime).
+    Timeout = 4,
+    /// A PCU's thread panicked (runtime).
+    Panicked = 5,
+    /// A code this build does not know.
+    Unknown = u32::MAX,
+}
+
+impl FaultKind {
+    /// The kind of a wire code.
+    pub fn from_code(code: u32) -> FaultKind {
+        match code {
+            0 => FaultKind::None,
+            1 => FaultKind::NonFinite,
+            2 => FaultKind::TickMismatch,
+            3 => FaultKind::NoPose,
+            4 => FaultKind::Timeout,
+            5 => FaultKind::Panicked,
+            _ => FaultKind::Unknown,
+        }
+    }
+}
+
+impl core::fmt::Display for FaultKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            FaultKind::None => "no fault",
+            FaultKind::NonFinite => "non-finite numbers in a received message",
+            FaultKind::TickMismatch => "a message of the wrong tick",
+            FaultKind::NoPose => "no pose received yet",
+            FaultKind::Timeout => "a neighbour's message did not come in time",
+            FaultKind::Panicked => "the PCU's thread panicked",
+            FaultKind::Unknown => "an unknown fault",
+        })
+    }
+}
+
+/// Status flags carried by both messages: a fault travels with the messages,
+/// naming the first PCU that raised it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C)]
+pub struct Status {
+    /// Bit flags ([`Status::POSE_ONLY`]).
+    pub flags: u32,
+    /// A [`FaultKind`] code, 0 for none.
+    pub fault: u32,
+    /// The PCU that raised the fault.
+    pub pcu: u32,
+    /// Zero; keeps the layout 8-byte aligned.
+    pub reserved: u32,
+}
+
+impl Status {
+    /// A down message that carries only the pose (the pass before the first tick).
+    pub const POSE_ONLY: u32 = 1;
+    /// Nothing to report.
+    pub const OK: Status = Status { flags: 0, fault: 0, pcu: 0, reserved: 0 };
+
+    /// A fault raised by `pcu`.
+    pub fn fault(kind: FaultKind, pcu: PcuId) -> Status {
+        Status { flags: 0, fault: kind as u32, pcu: pcu.0, reserved: 0 }
+    }
+
+    /// True if some PCU raised a fault.
+    pub fn is_fault(&self) -> bool {
+        self.fault != 0
+    }
+
+    /// The fault carried, if any, with the PCU that raised it.
+    pub fn fault_kind(&self) -> Option<(FaultKind, PcuId)> {
+        self.is_fault()
+            .then(|| (FaultKind::from_code(self.fault), PcuId(self.pcu)))
+    }
+
+    /// True on a pose-only down message.
+    pub fn is_pose_only(&self) -> bool {
+        self.flags & Status::POSE_ONLY != 0
+    }
+}
+
+pub(crate) fn all_finite(xs: &[f64]) -> bool {
+    xs.iter().all(|x| x.is_finite())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::mem::{align_of, size_of};
+
+    // Message sizes are constants of the code, not of the structure (ALGORITHM.md §7).
+    const _: () = assert!(size_of::<Up>() == Up::SIZE && Up::SIZE == 256);
+    const _: () = assert!(size_of::<Down>() == Down::SIZE && Down::SIZE == 176);
+    const _: () = assert!(align_of::<Up>() == 8 && align_of::<Down>() == 8);
+
+    #[test]
+    fn message_sizes_are_fixed() {
+        assert_eq!(size_of::<Up>(), 256);
+        assert_eq!(size_of::<Down>(), 176);
+        assert_eq!(size_of::<Status>(), 16);
+    }
+
+    #[test]
+    fn fault_codes_round_trip() {
+        for k in [FaultKind::None, FaultKind::NonFinite, FaultKind::TickMismatch, FaultKind::NoPose, FaultKind::Timeout, FaultKind::Panicked] {
+            assert_eq!(FaultKind::from_code(k as u32), k);
+        }
+        assert_eq!(FaultKind::from_code(77), FaultKind::Unknown);
+    }
+}

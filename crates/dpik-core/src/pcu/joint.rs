@@ -1,0 +1,202 @@
+//! The joint PCU: one joint and the link it carries.
+
+use super::{accept_down, gather, task_mut};
+use crate::error::Error;
+use crate::kinematics::{JointModel, Limits, Pose};
+use crate::message::{Down, FaultKind, PcuId, Status, Up};
+use crate::quadratic::Policy;
+use crate::screw::{Screw, Twist};
+use crate::task::Task;
+use alloc::vec::Vec;
+
+/// A joint PCU (ALGORITHM.md §5): one joint plus the link it carries, one
+/// upstream port, at most one downstream port. It knows its own geometry,
+/// limits, damping μ, position and the tasks on its link, and nothing else.
+#[derive(Clone, Debug)]
+pub struct JointPcu {
+    id: PcuId,
+    model: JointModel,
+    limits: Limits,
+    damping: f64,
+    q: f64,
+    qdot: f64,
+    tasks: Vec<Task>,
+    tick: u64,
+    posed: bool,
+    /// The joint frame in the world: parent pose ∘ origin.
+    frame: Pose,
+    /// The carried link's world pose.
+    pose: Pose,
+    screw: Screw,
+    policy: Policy,
+    /// The link's spatial twist of the last tick.
+    twist: Twist,
+}
+
+impl JointPcu {
+    /// A joint PCU from its local parameters: address, geometry, limits,
+    /// damping `μ ≥ 0`, position `q` (rad or m) and the tasks on its link.
+    pub fn new(
+        id: PcuId,
+        model: JointModel,
+        limits: Limits,
+        damping: f64,
+        q: f64,
+        tasks: Vec<Task>,
+    ) -> Result<JointPcu, Error> {
+        let mut pcu = JointPcu {
+            id,
+            model,
+            limits,
+            damping: 0.0,
+            q: 0.0,
+            qdot: 0.0,
+            tasks,
+            tick: 0,
+            posed: false,
+            frame: Pose::identity(),
+            pose: Pose::identity(),
+            screw: Screw::ZERO,
+            policy: Policy::STILL,
+            twist: Twist::zeros(),
+        };
+        pcu.set_damping(damping)?;
+        pcu.set_position(q)?;
+        Ok(pcu)
+    }
+
+    /// **Up** pass (ALGORITHM.md §3): the link's tasks at the last received
+    /// pose plus the child's quadratic, then the elimination of this joint.
+    /// Keeps the policy, returns the message for the parent.
+    #[inline]
+    pub fn up(&mut self, child: Option<&Up>) -> Up {
+        let tick = self.tick + 1;
+        let (acc, mut status) = gather(self.id, tick, &mut self.tasks, &self.pose, child);
+        if !self.posed && !status.is_fault() {
+            status = Status::fault(FaultKind::NoPose, self.id);
+        }
+        if status.is_fault() {
+            self.policy = Policy::STILL;
+            return Up::fault(tick, status);
+        }
+        let (out, policy) = acc.eliminate(&self.screw, self.damping);
+        self.policy = policy;
+        Up::new(tick, status, &out)
+    }
+
+    /// **Down** pass (ALGORITHM.md §4–5): `q̇ = k0 − kᵀ V_parent`,
+    /// `V = V_parent + s q̇`; advances `q` by `q̇ dt`, then computes the link's
+    /// new pose from the parent's new pose for the next tick. On a fault the
+    /// joint commands `q̇ = 0` and passes the fault on. A pose-only message
+    /// only updates the pose.
+    #[inline]
+    pub fn down(&mut self, parent: &Down) -> Down {
+        if parent.status.is_pose_only() {
+            self.tick = parent.tick;
+            if parent.is_finite() {
+                self.set_frame(&parent.pose());
+                return Down::pose_only(self.tick, &self.pose);
+            }
+            self.posed = false;
+            return Down::new(self.tick, Status::fault(FaultKind::NonFinite, self.id), 0.0, &self.pose, &Twist::zeros());
+        }
+        let tick = self.tick + 1;
+        let status = accept_down(self.id, tick, parent);
+        self.tick = tick;
+        if status.is_fault() {
+            self.qdot = 0.0;
+            self.twist = Twist::zeros();
+            return Down::new(tick, status, 0.0, &self.pose, &self.twist);
+        }
+        let v = parent.twist();
+        self.qdot = self.policy.apply(&v);
+        self.twist = v + self.screw.twist() * self.qdot;
+        self.q += self.qdot * parent.dt;
+        self.set_frame(&parent.pose());
+        Down::new(tick, status, parent.dt, &self.pose, &self.twist)
+    }
+
+    fn set_frame(&mut self, parent: &Pose) {
+        self.frame = self.model.joint_frame(parent);
+        self.pose = self.model.link_pose(&self.frame, self.q);
+        self.screw = self.model.screw(&self.frame);
+        self.posed = true;
+    }
+
+    /// The PCU's address.
+    pub fn id(&self) -> PcuId {
+        self.id
+    }
+
+    /// The joint's geometry.
+    pub fn model(&self) -> &JointModel {
+        &self.model
+    }
+
+    /// The joint's limits.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// Position (rad or m).
+    pub fn q(&self) -> f64 {
+        self.q
+    }
+
+    /// Velocity of the last tick (rad/s or m/s).
+    pub fn qdot(&self) -> f64 {
+        self.qdot
+    }
+
+    /// The damping μ.
+    pub fn damping(&self) -> f64 {
+        self.damping
+    }
+
+    /// The carried link's world pose (valid after a pose has come down).
+    pub fn pose(&self) -> &Pose {
+        &self.pose
+    }
+
+    /// The joint's screw at the current pose.
+    pub fn screw(&self) -> &Screw {
+        &self.screw
+    }
+
+    /// The link's spatial twist of the last tick.
+    pub fn twist(&self) -> &Twist {
+        &self.twist
+    }
+
+    /// The tasks on the link.
+    pub fn tasks(&self) -> &[Task] {
+        &self.tasks
+    }
+
+    /// One task on the link, to change its reference.
+    pub fn task_mut(&mut self, index: usize) -> Result<&mut Task, Error> {
+        task_mut(&mut self.tasks, index)
+    }
+
+    /// Sets the position (an encoder reading); the pose follows with the next
+    /// down message.
+    pub fn set_position(&mut self, q: f64) -> Result<(), Error> {
+        if !q.is_finite() {
+            return Err(Error::NonFinite { what: "position" });
+        }
+        self.q = q;
+        Ok(())
+    }
+
+    /// Sets the damping μ ≥ 0.
+    pub fn set_damping(&mut self, mu: f64) -> Result<(), Error> {
+        if !mu.is_finite() {
+            return Err(Error::NonFinite { what: "damping" });
+        }
+        if mu < 0.0 {
+            return Err(Error::NegativeDamping { value: mu });
+        }
+        self.damping = mu;
+        Ok(())
+    }
+}

@@ -1,0 +1,85 @@
+//! The root: the fixed base.
+
+use super::{gather, task_mut};
+use crate::error::Error;
+use crate::kinematics::Pose;
+use crate::message::{Down, PcuId, Status, Up};
+use crate::screw::Twist;
+use crate::task::Task;
+use alloc::vec::Vec;
+
+/// The root PCU (ALGORITHM.md §5): the fixed base link, `V = 0`, its pose the
+/// world frame. It closes the up pass — its `γ` is the optimal cost of the
+/// tick — and opens the down pass. With several child joints it is a Y node.
+#[derive(Clone, Debug)]
+pub struct Root {
+    id: PcuId,
+    tasks: Vec<Task>,
+    tick: u64,
+    gamma: f64,
+    status: Status,
+}
+
+impl Root {
+    /// The root from its local parameters: address and tasks on the base link.
+    pub fn new(id: PcuId, tasks: Vec<Task>) -> Root {
+        Root { id, tasks, tick: 0, gamma: 0.0, status: Status::OK }
+    }
+
+    /// The pose-only down message that precedes the first tick (or follows new
+    /// joint positions).
+    pub fn pose_pass(&self) -> Down {
+        Down::pose_only(self.tick, &Pose::identity())
+    }
+
+    /// **Up** pass, closing: the children's quadratics and the base's tasks,
+    /// summed in the order given. Returns the optimal cost of the tick, `γ` at
+    /// `V = 0` (ALGORITHM.md §3), or the fault that came up.
+    #[inline]
+    pub fn up<'a>(&mut self, children: impl IntoIterator<Item = &'a Up>) -> Status {
+        let (acc, status) = gather(self.id, self.tick + 1, &mut self.tasks, &Pose::identity(), children);
+        self.gamma = if status.is_fault() { f64::NAN } else { acc.gamma };
+        self.status = status;
+        status
+    }
+
+    /// **Down** pass, opening: `V = 0` and the world pose to every child, with
+    /// the tick's period `dt` (s; 0 for a velocity-only tick). A fault from the
+    /// up pass travels down, and every joint commands zero velocity.
+    #[inline]
+    pub fn down(&mut self, dt: f64) -> Down {
+        self.tick += 1;
+        Down::new(self.tick, self.status, dt, &Pose::identity(), &Twist::zeros())
+    }
+
+    /// Raises a fault in the root's name (for example, the runtime saw a
+    /// neighbour time out): the next down pass stops every joint.
+    pub fn raise(&mut self, status: Status) {
+        self.status = status;
+    }
+
+    /// The optimal cost of the last up pass: residual task error plus damping.
+    pub fn gamma(&self) -> f64 {
+        self.gamma
+    }
+
+    /// The last completed tick.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// The PCU's address.
+    pub fn id(&self) -> PcuId {
+        self.id
+    }
+
+    /// The tasks on the base link.
+    pub fn tasks(&self) -> &[Task] {
+        &self.tasks
+    }
+
+    /// One task on the base link.
+    pub fn task_mut(&mut self, index: usize) -> Result<&mut Task, Error> {
+        task_mut(&mut self.tasks, index)
+    }
+}

@@ -1,0 +1,86 @@
+//! The Y node: a link with two or more child joints.
+
+use super::{accept_down, gather, task_mut};
+use crate::error::Error;
+use crate::kinematics::Pose;
+use crate::message::{Down, PcuId, Up};
+use crate::screw::Twist;
+use crate::task::Task;
+use alloc::vec::Vec;
+
+/// A Y node (ALGORITHM.md §5): a link with k ≥ 2 child joints, one upstream
+/// port, k downstream ports. It sums its children's quadratics and its tasks'
+/// (§3) and forwards the same down message to every child (§4).
+#[derive(Clone, Debug)]
+pub struct YNode {
+    id: PcuId,
+    tasks: Vec<Task>,
+    tick: u64,
+    pose: Pose,
+    twist: Twist,
+}
+
+impl YNode {
+    /// A Y node from its local parameters: address and the tasks on its link.
+    pub fn new(id: PcuId, tasks: Vec<Task>) -> YNode {
+        YNode { id, tasks, tick: 0, pose: Pose::identity(), twist: Twist::zeros() }
+    }
+
+    /// **Up** pass: `P = Σ P_k, r = Σ r_k, γ = Σ γ_k` over the children, in the
+    /// order given, and the link's tasks (ALGORITHM.md §3).
+    #[inline]
+    pub fn up<'a>(&mut self, children: impl IntoIterator<Item = &'a Up>) -> Up {
+        let tick = self.tick + 1;
+        let (acc, status) = gather(self.id, tick, &mut self.tasks, &self.pose, children);
+        if status.is_fault() {
+            return Up::fault(tick, status);
+        }
+        Up::new(tick, status, &acc)
+    }
+
+    /// **Down** pass: keeps the link's pose and twist and returns the message
+    /// to forward to every child, unchanged unless it raises a fault.
+    #[inline]
+    pub fn down(&mut self, parent: &Down) -> Down {
+        if parent.status.is_pose_only() {
+            self.tick = parent.tick;
+            self.pose = parent.pose();
+            return *parent;
+        }
+        self.tick += 1;
+        let status = accept_down(self.id, self.tick, parent);
+        if status.is_fault() {
+            self.twist = Twist::zeros();
+            return Down::new(self.tick, status, 0.0, &self.pose, &self.twist);
+        }
+        self.twist = parent.twist();
+        self.pose = parent.pose();
+        *parent
+    }
+
+    /// The PCU's address.
+    pub fn id(&self) -> PcuId {
+        self.id
+    }
+
+    /// The link's world pose.
+    pub fn pose(&self) -> &Pose {
+        &self.pose
+    }
+
+    /// The link's spatial twist of the last tick.
+    pub fn twist(&self) -> &Twist {
+        &self.twist
+    }
+
+    /// The tasks on the link.
+    pub fn tasks(&self) -> &[Task] {
+        &self.tasks
+    }
+
+    /// One task on the link, to change its reference.
+    pub fn task_mut(&mut self, index: usize) -> Result<&mut Task, Error> {
+        task_mut(&mut self.tasks, index)
+    }
+
+}

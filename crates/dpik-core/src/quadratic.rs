@@ -1,0 +1,254 @@
+//! The value function each PCU passes up (ALGORITHM.md §3) and the policy it
+//! keeps for the way down (§4).
+
+use crate::screw::{Screw, Twist};
+use nalgebra::{Matrix6, Vector6};
+
+/// A symmetric 6×6 matrix stored as its 21-number upper triangle, row by row:
+/// `(0,0) (0,1) … (0,5) (1,1) … (5,5)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(transparent)]
+pub struct Sym6(pub [f64; 21]);
+
+/// Start of each row of the packed upper triangle.
+const ROW: [usize; 6] = [0, 6, 11, 15, 18, 20];
+
+impl Sym6 {
+    /// The zero matrix.
+    pub const ZERO: Sym6 = Sym6([0.0; 21]);
+
+    /// Entry `(i, j)`, either triangle.
+    #[inline]
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        let (a, b) = if i <= j { (i, j) } else { (j, i) };
+        self.0[ROW[a] + b - a]
+    }
+
+    /// `P x`.
+    #[inline]
+    pub fn mul_vec(&self, x: &Vector6<f64>) -> Vector6<f64> {
+        let a = &self.0;
+        let mut y = [0.0; 6];
+        let mut k = 0;
+        for i in 0..6 {
+            y[i] += a[k] * x[i];
+            k += 1;
+            for j in i + 1..6 {
+                y[i] += a[k] * x[j];
+                y[j] += a[k] * x[i];
+                k += 1;
+            }
+        }
+        Vector6::from(y)
+    }
+
+    /// `P += c x xᵀ`.
+    #[inline]
+    pub fn add_outer(&mut self, c: f64, x: &Vector6<f64>) {
+        let mut k = 0;
+        for i in 0..6 {
+            let ci = c * x[i];
+            for j in i..6 {
+                self.0[k] += ci * x[j];
+                k += 1;
+            }
+        }
+    }
+
+    /// The trace.
+    #[inline]
+    pub fn trace(&self) -> f64 {
+        ROW.iter().map(|&k| self.0[k]).sum()
+    }
+
+    /// The full matrix.
+    pub fn to_matrix(&self) -> Matrix6<f64> {
+        Matrix6::from_fn(|i, j| self.get(i, j))
+    }
+
+    /// The upper triangle of `m` (its lower triangle is not read).
+    pub fn from_matrix(m: &Matrix6<f64>) -> Sym6 {
+        let mut s = Sym6::ZERO;
+        let mut k = 0;
+        for i in 0..6 {
+            for j in i..6 {
+                s.0[k] = m[(i, j)];
+                k += 1;
+            }
+        }
+        s
+    }
+}
+
+/// Below this fraction of `‖s‖² · scale`, an undamped joint's `sᵀ P s` is taken
+/// as zero: the joint cannot move the downstream cost (ALGORITHM.md §3, the
+/// `den = 0` case). `scale` is the sum of the traces of the task quadratics
+/// downstream, so the test stays relative to the tasks' own size after the
+/// elimination has cancelled most of `P`. Used only where `μ = 0`.
+pub const RANK_TOLERANCE: f64 = 1e-12;
+
+/// The cost of everything downstream of a body as a function of that body's
+/// spatial twist `V` (angular-first, world-aligned):
+/// `C(V) = Vᵀ P V − 2 rᵀ V + γ` (ALGORITHM.md §3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Quadratic {
+    /// `P`, symmetric PSD.
+    pub p: Sym6,
+    /// `r`.
+    pub r: Vector6<f64>,
+    /// `γ`: at the root (`V = 0`), the optimal cost of the tick.
+    pub gamma: f64,
+    /// Size of the task terms folded in (sum of their `trace P_t`), for rank
+    /// decisions relative to the tasks; not part of `C`.
+    pub scale: f64,
+}
+
+/// What a joint keeps from its elimination: `q̇ = k0 − kᵀ V_parent` (ALGORITHM.md §4).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Policy {
+    /// Feedback on the parent's twist, `k_i = P s / den`.
+    pub k: Vector6<f64>,
+    /// Feed-forward, `k0_i = sᵀ r / den`.
+    pub k0: f64,
+}
+
+impl Policy {
+    /// A joint that does not move: `k = 0, k0 = 0`.
+    pub const STILL: Policy = Policy {
+        k: Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        k0: 0.0,
+    };
+
+    /// `q̇_i = k0_i − k_iᵀ V_parent` (ALGORITHM.md §4); rad/s or m/s.
+    #[inline]
+    pub fn apply(&self, v_parent: &Twist) -> f64 {
+        self.k0 - self.k.dot(v_parent)
+    }
+}
+
+impl Default for Quadratic {
+    fn default() -> Self {
+        Quadratic::ZERO
+    }
+}
+
+impl Quadratic {
+    /// No cost at all.
+    pub const ZERO: Quadratic = Quadratic {
+        p: Sym6::ZERO,
+        r: Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        gamma: 0.0,
+        scale: 0.0,
+    };
+
+    /// `C(V)`.
+    pub fn cost(&self, v: &Twist) -> f64 {
+        v.dot(&self.p.mul_vec(v)) - 2.0 * self.r.dot(v) + self.gamma
+    }
+
+    /// Adds one task row: `b` is a row of `B = H X(p)`, `w` its weight, `theta`
+    /// its desired value. `P += w b bᵀ, r += w θ b, γ += w θ²` (ALGORITHM.md §3,
+    /// a task's contribution with diagonal `W`, summed row by row).
+    #[inline]
+    pub fn add_row(&mut self, b: &Vector6<f64>, w: f64, theta: f64) {
+        self.p.add_outer(w, b);
+        self.r += (w * theta) * b;
+        self.gamma += w * theta * theta;
+        self.scale += w * b.norm_squared();
+    }
+
+    /// The Y-node combine: `P = Σ P_k, r = Σ r_k, γ = Σ γ_k` (ALGORITHM.md §3).
+    #[inline]
+    pub fn add(&mut self, other: &Quadratic) {
+        for (a, b) in self.p.0.iter_mut().zip(other.p.0.iter()) {
+            *a += *b;
+        }
+        self.r += other.r;
+        self.gamma += other.gamma;
+        self.scale += other.scale;
+    }
+
+    /// Joint elimination (ALGORITHM.md §3): minimizes over `q̇` the cost
+    /// `C(V + s q̇) + μ q̇²`, returning the cost left as a function of `V` and
+    /// the policy that attains it.
+    ///
+    /// `Ps = P s; den = μ + sᵀPs; σ = sᵀ r`, keeps `k = Ps/den, k0 = σ/den`,
+    /// sends `P − Ps Psᵀ/den, r − Ps σ/den, γ − σ²/den`. Where `μ = 0` and
+    /// `sᵀPs` is negligible against the tasks ([`RANK_TOLERANCE`]), the joint
+    /// cannot move the cost: it keeps [`Policy::STILL`] and passes `self` on.
+    #[inline]
+    pub fn eliminate(&self, s: &Screw, mu: f64) -> (Quadratic, Policy) {
+        let s = s.twist();
+        let ps = self.p.mul_vec(s);
+        let sps = s.dot(&ps);
+        if mu == 0.0 && sps <= RANK_TOLERANCE * s.norm_squared() * self.scale {
+            return (*self, Policy::STILL);
+        }
+        let den = mu + sps;
+        let sigma = s.dot(&self.r);
+        let inv = 1.0 / den;
+        let k = ps * inv;
+        let k0 = sigma * inv;
+        let mut out = *self;
+        out.p.add_outer(-inv, &ps);
+        out.r -= ps * k0;
+        out.gamma -= sigma * k0;
+        (out, Policy { k, k0 })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn spd() -> Quadratic {
+        let mut q = Quadratic::ZERO;
+        let rows = [
+            Vector6::new(1.0, 0.2, -0.3, 0.5, 0.0, 1.0),
+            Vector6::new(0.0, 1.0, 0.4, -0.2, 0.7, 0.1),
+            Vector6::new(0.3, -0.1, 1.0, 0.0, 0.2, -0.6),
+        ];
+        for (i, b) in rows.iter().enumerate() {
+            q.add_row(b, 1.0 + i as f64, 0.5 - i as f64);
+        }
+        q
+    }
+
+    #[test]
+    fn packed_product_matches_full_matrix() {
+        let q = spd();
+        let x = Vector6::new(0.3, -1.0, 2.0, 0.1, 0.0, -0.4);
+        let full = q.p.to_matrix() * x;
+        assert!((q.p.mul_vec(&x) - full).norm() < 1e-14);
+        assert_eq!(Sym6::from_matrix(&q.p.to_matrix()), q.p);
+        assert!((q.p.trace() - q.p.to_matrix().trace()).abs() < 1e-14);
+    }
+
+    #[test]
+    fn elimination_attains_the_minimum_over_qdot() {
+        // For any parent twist V, C'(V) = min over q̇ of C(V + s q̇) + μ q̇², and the
+        // policy's q̇ attains it.
+        let q = spd();
+        let s = Screw::revolute(&Vector3::new(0.0, 0.0, 1.0), &Vector3::new(0.2, -0.1, 0.0));
+        let mu = 0.01;
+        let (after, pol) = q.eliminate(&s, mu);
+        let v = Vector6::new(0.1, 0.2, -0.3, 0.4, -0.5, 0.6);
+        let qd = pol.apply(&v);
+        let at = |x: f64| q.cost(&(v + s.twist() * x)) + mu * x * x;
+        assert!((after.cost(&v) - at(qd)).abs() < 1e-12);
+        // The minimum: both neighbours cost more.
+        assert!(at(qd + 1e-4) > at(qd) && at(qd - 1e-4) > at(qd));
+    }
+
+    #[test]
+    fn undamped_joint_that_cannot_move_the_cost_passes_it_on() {
+        // Only angular rows: a prismatic joint does not change the cost.
+        let mut q = Quadratic::ZERO;
+        q.add_row(&Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1.0, 2.0);
+        let s = Screw::prismatic(&Vector3::new(1.0, 0.0, 0.0));
+        let (after, pol) = q.eliminate(&s, 0.0);
+        assert_eq!(after, q);
+        assert_eq!(pol, Policy::STILL);
+    }
+}

@@ -1,0 +1,360 @@
+//! Operational-space tasks: a selection `H` of a tool point's twist, its weight
+//! and its desired value (ALGORITHM.md §2), the task's quadratic (§3) and the
+//! closed-loop IK reference (§6).
+
+use crate::error::Error;
+use crate::kinematics::{pose_error, Pose};
+use crate::quadratic::Quadratic;
+use crate::screw::{twist_at, Twist};
+use nalgebra::{Vector3, Vector6};
+
+/// The usual selections.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum TaskKind {
+    /// All of `[ω; v]`: `H = I₆`, 6 rows.
+    Pose,
+    /// Linear velocity of the tool point: `H = [0 I₃]`, 3 rows.
+    Position,
+    /// Angular velocity: `H = [I₃ 0]`, 3 rows.
+    Orientation,
+}
+
+/// A selection `H` (m×6, 1 ≤ m ≤ 6) applied to the tool point's twist
+/// `[ω; v_p]` (angular-first, world axes). Any linear map; rank-deficient allowed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Selection {
+    rows: [Vector6<f64>; 6],
+    m: usize,
+}
+
+impl Selection {
+    /// `H` from its rows (each `[h_ω; h_v]`, world axes).
+    pub fn new(rows: &[[f64; 6]]) -> Result<Selection, Error> {
+        let m = rows.len();
+        if m == 0 || m > 6 {
+            return Err(Error::SelectionRows { rows: m });
+        }
+        if !rows.iter().flatten().all(|x| x.is_finite()) {
+            return Err(Error::NonFinite { what: "selection" });
+        }
+        let mut out = [Vector6::zeros(); 6];
+        for (o, r) in out.iter_mut().zip(rows) {
+            *o = Vector6::from(*r);
+        }
+        Ok(Selection { rows: out, m })
+    }
+
+    /// The selection of a [`TaskKind`].
+    pub fn of(kind: TaskKind) -> Selection {
+        let (first, m) = match kind {
+            TaskKind::Pose => (0, 6),
+            TaskKind::Position => (3, 3),
+            TaskKind::Orientation => (0, 3),
+        };
+        let mut rows = [Vector6::zeros(); 6];
+        for (i, row) in rows.iter_mut().take(m).enumerate() {
+            row[first + i] = 1.0;
+        }
+        Selection { rows, m }
+    }
+
+    /// Number of rows `m`.
+    pub fn rows(&self) -> usize {
+        self.m
+    }
+
+    /// Row `i` of `H`.
+    pub fn row(&self, i: usize) -> &Vector6<f64> {
+        &self.rows[i]
+    }
+
+    /// `H x` for a 6-vector (entries past `m` are zero).
+    pub fn apply(&self, x: &Vector6<f64>) -> Vector6<f64> {
+        let mut out = Vector6::zeros();
+        for i in 0..self.m {
+            out[i] = self.rows[i].dot(x);
+        }
+        out
+    }
+}
+
+/// Closed-loop IK gains `K` (1/s): orientation rows and position rows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Gains {
+    /// Gain on the orientation error (1/s).
+    pub orientation: f64,
+    /// Gain on the position error (1/s).
+    pub position: f64,
+}
+
+impl Gains {
+    /// The same gain on orientation and position.
+    pub fn uniform(k: f64) -> Result<Gains, Error> {
+        Gains::new(k, k)
+    }
+
+    /// Checked gains.
+    pub fn new(orientation: f64, position: f64) -> Result<Gains, Error> {
+        for g in [orientation, position] {
+            if !g.is_finite() {
+                return Err(Error::NonFinite { what: "gain" });
+            }
+            if g < 0.0 {
+                return Err(Error::NegativeGain { value: g });
+            }
+        }
+        Ok(Gains { orientation, position })
+    }
+}
+
+/// Where a task's desired value `θ̄` comes from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Reference {
+    /// `θ̄` given directly (m entries used; rad/s and m/s, world axes).
+    Velocity(Vector6<f64>),
+    /// Closed-loop IK toward a desired tool pose (world frame), with a
+    /// feed-forward tool twist `ẋ_d = [ω_d; v_d]` at the tool point:
+    /// `θ̄ = H (ẋ_d + K e)` (ALGORITHM.md §6).
+    Pose {
+        /// Desired pose of the tool frame.
+        target: Pose,
+        /// Feed-forward `[ω_d; v_d]` (rad/s, m/s), zero to reach.
+        feedforward: Twist,
+        /// The gains `K`.
+        gains: Gains,
+    },
+}
+
+/// One task on a body (ALGORITHM.md §2): selection `H`, per-row weights
+/// (diagonal `W ⪰ 0`), a tool frame in the body's frame, and its reference.
+/// The PCU that owns the body owns the task.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Task {
+    selection: Selection,
+    weights: [f64; 6],
+    tool: Pose,
+    reference: Reference,
+    /// From the last up pass: the tool point (world, m) and `θ̄`.
+    point: Vector3<f64>,
+    theta: Vector6<f64>,
+}
+
+impl Task {
+    /// A task of selection `H` on the tool frame `tool` (in the body frame),
+    /// weight 1 on every row, reference `θ̄ = 0`.
+    pub fn new(selection: Selection, tool: Pose) -> Result<Task, Error> {
+        let m = tool.rotation.matrix();
+        if !m.iter().chain(tool.translation.vector.iter()).all(|x| x.is_finite()) {
+            return Err(Error::NonFinite { what: "tool" });
+        }
+        Ok(Task {
+            selection,
+            weights: [1.0; 6],
+            tool,
+            reference: Reference::Velocity(Vector6::zeros()),
+            point: Vector3::zeros(),
+            theta: Vector6::zeros(),
+        })
+    }
+
+    /// A task of a usual kind at the body's own frame.
+    pub fn of(kind: TaskKind) -> Task {
+        Task {
+            selection: Selection::of(kind),
+            weights: [1.0; 6],
+            tool: Pose::identity(),
+            reference: Reference::Velocity(Vector6::zeros()),
+            point: Vector3::zeros(),
+            theta: Vector6::zeros(),
+        }
+    }
+
+    /// The same weight on every row.
+    pub fn with_weight(self, w: f64) -> Result<Task, Error> {
+        self.with_weights(&[w; 6][..self.selection.m])
+    }
+
+    /// One weight per row of `H` (diagonal `W`).
+    pub fn with_weights(mut self, w: &[f64]) -> Result<Task, Error> {
+        let m = self.selection.m;
+        if w.len() != m {
+            return Err(Error::WeightRows { expected: m, got: w.len() });
+        }
+        for (row, &value) in w.iter().enumerate() {
+            if !value.is_finite() {
+                return Err(Error::NonFinite { what: "weight" });
+            }
+            if value < 0.0 {
+                return Err(Error::NegativeWeight { row, value });
+            }
+        }
+        self.weights = [0.0; 6];
+        self.weights[..m].copy_from_slice(w);
+        Ok(self)
+    }
+
+    /// Replaces the tool frame (in the body frame).
+    pub fn with_tool(self, tool: Pose) -> Result<Task, Error> {
+        let mut t = Task::new(self.selection, tool)?;
+        t.weights = self.weights;
+        t.reference = self.reference;
+        Ok(t)
+    }
+
+    /// Rows `m` of `H`.
+    pub fn rows(&self) -> usize {
+        self.selection.m
+    }
+
+    /// The selection `H`.
+    pub fn selection(&self) -> &Selection {
+        &self.selection
+    }
+
+    /// The per-row weights (entries past `m` are zero).
+    pub fn weights(&self) -> &[f64] {
+        &self.weights[..self.selection.m]
+    }
+
+    /// The tool frame in the body frame.
+    pub fn tool(&self) -> &Pose {
+        &self.tool
+    }
+
+    /// The reference.
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+
+    /// Sets `θ̄` directly (m entries; rad/s and m/s, world axes).
+    pub fn set_velocity(&mut self, theta: &[f64]) -> Result<(), Error> {
+        let m = self.selection.m;
+        if theta.len() != m {
+            return Err(Error::TargetRows { expected: m, got: theta.len() });
+        }
+        if !theta.iter().all(|x| x.is_finite()) {
+            return Err(Error::NonFinite { what: "target" });
+        }
+        let mut v = Vector6::zeros();
+        v.as_mut_slice()[..m].copy_from_slice(theta);
+        self.reference = Reference::Velocity(v);
+        Ok(())
+    }
+
+    /// Sets a reference (checked for finite numbers).
+    pub fn set_reference(&mut self, reference: Reference) -> Result<(), Error> {
+        let finite = match &reference {
+            Reference::Velocity(v) => v.iter().all(|x| x.is_finite()),
+            Reference::Pose { target, feedforward, gains } => {
+                Gains::new(gains.orientation, gains.position)?;
+                target.rotation.matrix().iter().all(|x| x.is_finite())
+                    && target.translation.vector.iter().all(|x| x.is_finite())
+                    && feedforward.iter().all(|x| x.is_finite())
+            }
+        };
+        if !finite {
+            return Err(Error::NonFinite { what: "target" });
+        }
+        self.reference = reference;
+        Ok(())
+    }
+
+    /// The tool frame's world pose, from the body's world pose.
+    #[inline]
+    pub fn tool_pose(&self, body: &Pose) -> Pose {
+        body * self.tool
+    }
+
+    /// `θ̄` for the current tool pose (ALGORITHM.md §6): the given velocity, or
+    /// `H (ẋ_d + K e)` with `e` the [`pose_error`] toward the target.
+    pub fn desired(&self, tool_pose: &Pose) -> Vector6<f64> {
+        match &self.reference {
+            Reference::Velocity(v) => *v,
+            Reference::Pose { target, feedforward, gains } => {
+                let e = pose_error(tool_pose, target);
+                let mut x = *feedforward;
+                for i in 0..3 {
+                    x[i] += gains.orientation * e[i];
+                    x[i + 3] += gains.position * e[i + 3];
+                }
+                self.selection.apply(&x)
+            }
+        }
+    }
+
+    /// The task's quadratic at the body's current pose (ALGORITHM.md §3):
+    /// `B = H X(p)`, `P = Bᵀ W B`, `r = Bᵀ W θ̄`, `γ = θ̄ᵀ W θ̄`. Row `h = [h_ω; h_v]`
+    /// of `H` gives row `[h_ω + p × h_v; h_v]` of `B`. Adds into `acc`.
+    #[inline]
+    pub fn add_quadratic(&mut self, body: &Pose, acc: &mut Quadratic) {
+        let tool_pose = self.tool_pose(body);
+        self.point = tool_pose.translation.vector;
+        self.theta = self.desired(&tool_pose);
+        for i in 0..self.selection.m {
+            let h = &self.selection.rows[i];
+            let hv = Vector3::new(h[3], h[4], h[5]);
+            let top = self.point.cross(&hv);
+            let b = Vector6::new(h[0] + top.x, h[1] + top.y, h[2] + top.z, h[3], h[4], h[5]);
+            acc.add_row(&b, self.weights[i], self.theta[i]);
+        }
+    }
+
+    /// `θ̄` of the last up pass.
+    pub fn last_desired(&self) -> &[f64] {
+        &self.theta.as_slice()[..self.selection.m]
+    }
+
+    /// The task's weighted residual `‖θ̄ − H X(p) V‖²_W` for the body's spatial
+    /// twist `V` this tick (θ̄ and `p` from the last up pass).
+    pub fn residual(&self, v: &Twist) -> f64 {
+        let at = self.selection.apply(&twist_at(&self.point, v));
+        (0..self.selection.m)
+            .map(|i| {
+                let d = self.theta[i] - at[i];
+                self.weights[i] * d * d
+            })
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Rotation3, Translation3};
+
+    #[test]
+    fn quadratic_of_a_task_is_its_weighted_error() {
+        let sel = Selection::new(&[[0.2, 0.0, 1.0, 0.5, -1.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]]).unwrap();
+        let tool = Pose::from_parts(Translation3::new(0.1, 0.2, 0.3), Rotation3::identity());
+        let mut t = Task::new(sel, tool).unwrap().with_weights(&[2.0, 0.5]).unwrap();
+        t.set_velocity(&[0.3, -0.7]).unwrap();
+        let body = Pose::from_parts(Translation3::new(1.0, -1.0, 0.5), Rotation3::from_euler_angles(0.1, 0.2, 0.3));
+        let mut q = Quadratic::ZERO;
+        t.add_quadratic(&body, &mut q);
+        let v = Vector6::new(0.4, -0.1, 0.2, 1.0, 0.5, -0.3);
+        assert!((q.cost(&v) - t.residual(&v)).abs() < 1e-13);
+    }
+
+    #[test]
+    fn bad_tasks_are_refused() {
+        assert_eq!(Selection::new(&[]), Err(Error::SelectionRows { rows: 0 }));
+        assert_eq!(Selection::new(&[[0.0; 6]; 7]), Err(Error::SelectionRows { rows: 7 }));
+        let t = Task::of(TaskKind::Position);
+        assert_eq!(t.with_weight(-1.0), Err(Error::NegativeWeight { row: 0, value: -1.0 }));
+        assert_eq!(t.with_weights(&[1.0]), Err(Error::WeightRows { expected: 3, got: 1 }));
+        let mut t = t;
+        assert_eq!(t.set_velocity(&[0.0; 6]), Err(Error::TargetRows { expected: 3, got: 6 }));
+        assert_eq!(t.set_velocity(&[f64::NAN, 0.0, 0.0]), Err(Error::NonFinite { what: "target" }));
+    }
+
+    #[test]
+    fn pose_reference_gives_gain_times_error_plus_feedforward() {
+        let mut t = Task::of(TaskKind::Pose);
+        let target = Pose::from_parts(Translation3::new(0.0, 0.0, 1.0), Rotation3::identity());
+        let ff = Vector6::new(0.0, 0.0, 0.1, 0.2, 0.0, 0.0);
+        t.set_reference(Reference::Pose { target, feedforward: ff, gains: Gains::new(2.0, 10.0).unwrap() }).unwrap();
+        let theta = t.desired(&Pose::identity());
+        assert!((theta - Vector6::new(0.0, 0.0, 0.1, 0.2, 0.0, 10.0)).norm() < 1e-15);
+    }
+}
