@@ -1,1 +1,46 @@
+//! # dpik — distributed, dynamic-programming kinematic inversion for modular robots
+//!
+//! Every joint of a chain or tree has its own processing unit (PCU) that talks
+//! only to its neighbours, with constant-size messages; each control tick is
+//! still the exact optimum of the centralized weighted damped least squares
+//! `min Σ_t ‖θ̄_t − H_t X(p_t) V_b(t)‖²_{W_t} + Σ_i μ_i q̇_i²`.
+//!
+//! Conventions: world frame = the root link's frame; twists are
+//! **angular-first** `[ω; v]` (rad/s, m/s); spatial twists are referred to the
+//! world origin; poses are [`Pose`] (rotation matrix + translation, m).
+//!
+//! ```
+//! use dpik::prelude::*;
+//!
+//! let robot = Structure::default_robot();
+//! let tasks = [
+//!     TaskSpec::new("left_hand", Task::of(TaskKind::Pose)),
+//!     TaskSpec::new("right_hand", Task::of(TaskKind::Position)),
+//! ];
+//! let mut exec = Sequential::new(&robot, &tasks, &Damping::Uniform(1e-3))?;
+//! exec.set_velocity_target(0, &[0.0, 0.0, 0.1, 0.05, 0.0, 0.0])?; // [ω; v]
+//! exec.set_velocity_target(1, &[0.0, -0.05, 0.0])?;
+//! let report = exec.tick(0.0)?; // one velocity tick, no integration
+//! assert!(report.gamma.is_finite());
+//! let qdot = exec.velocities();
+//! assert_eq!(qdot.len(), robot.dof());
+//! # Ok::<(), dpik::Error>(())
+//! ```
 
+pub use dpik_core as core;
+pub use dpik_runtime as runtime;
+
+pub use dpik_core::{
+    pose_error, Down, FaultKind, Gains, JointKind, JointModel, JointPcu, Limits, PcuId, Policy, Pose, Quadratic,
+    Reference, Root, Screw, Selection, Status, Task, TaskKind, Twist, Up, YNode,
+};
+pub use dpik_runtime::{
+    oracle, Damping, Error, Network, PcuKind, PcuNode, Result, Sequential, Structure, TaskSpec, TickReport, Traffic,
+    DEFAULT_ROBOT_URDF,
+};
+pub use nalgebra;
+
+/// The handful of names a user of dpik touches.
+pub mod prelude {
+    pub use crate::{Damping, Gains, Pose, Reference, Selection, Sequential, Structure, Task, TaskKind, TaskSpec, Twist};
+}

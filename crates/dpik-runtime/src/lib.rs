@@ -1,1 +1,25 @@
+//! # dpik-runtime: dpik on std
+//!
+//! The structure model and URDF import ([`Structure`]), the PCU network
+//! ([`Network`]), the sequential executor that runs one distributed tick
+//! in-process with the very PCU code of `dpik-core` ([`Sequential`]), and the
+//! centralized reference solver it is held to ([`oracle`]).
+//!
+//! Twists are **angular-first** `[ω; v]` everywhere (rad/s, m/s), world axes
+//! = the root link's frame.
+#![warn(missing_docs)]
 
+mod error;
+pub mod oracle;
+mod sequential;
+pub mod structure;
+mod tasks;
+
+pub use error::{Error, Result};
+pub use sequential::{Damping, Sequential, TickReport, Traffic};
+pub use structure::{Network, PcuKind, PcuNode, Structure};
+pub use tasks::TaskSpec;
+
+/// The URDF of the built-in default robot: a modular Y-shaped structure (a
+/// 3-joint trunk, a Y node, two 6-joint arms, a hand on each).
+pub const DEFAULT_ROBOT_URDF: &str = include_str!("../robots/dpik_y.urdf");

@@ -1,0 +1,261 @@
+//! The centralized reference solver (ALGORITHM.md §2, §7): what every
+//! distributed tick is held to, from the whole stacked Jacobian.
+//!
+//! [`solve`] is the oracle of the tests: the structure's own forward kinematics
+//! and geometric Jacobian (a code path independent of the PCUs'), and the
+//! weighted damped least squares
+//! `min ‖W^½(θ̄ − H J q̇)‖² + Σ μ_i q̇_i²` solved by a Householder QR of the
+//! augmented system `[W^½ H J; diag √μ] q̇ ≈ [W^½ θ̄; 0]` (no normal equations,
+//! so no squared condition number), or by an SVD where some `μ_i = 0`.
+//!
+//! [`Centralized`] is the fastest centralized route we can write from the
+//! same state, for the benchmark: forward kinematics, stacked Jacobian and a
+//! Cholesky factorization of the smaller normal system.
+
+use crate::error::{Error, Result};
+use crate::structure::Structure;
+use crate::tasks::TaskSpec;
+use dpik_core::{JointModel, Pose, Screw, Task};
+use nalgebra::{DMatrix, DVector, Vector3, Vector6};
+
+/// The optimum of one tick.
+#[derive(Clone, Debug)]
+pub struct Solution {
+    /// `q̇*` in the order of `q` (rad/s or m/s).
+    pub qdot: DVector<f64>,
+    /// The optimal cost: weighted task residual plus damping.
+    pub cost: f64,
+    /// The stacked, weighted task Jacobian `W^½ H J` (rows × dof).
+    pub jacobian: DMatrix<f64>,
+}
+
+/// The stacked system of the tasks at `q`: rows `W^½ H_t J_t` and `W^½ θ̄_t`.
+fn stack(s: &Structure, q: &[f64], tasks: &[TaskSpec]) -> Result<(DMatrix<f64>, DVector<f64>)> {
+    let rows: usize = tasks.iter().map(|t| t.task.rows()).sum();
+    let mut a = DMatrix::zeros(rows, s.dof());
+    let mut b = DVector::zeros(rows);
+    let mut at = 0;
+    for spec in tasks {
+        let task = &spec.task;
+        let tool_pose = s.link_pose(q, &spec.link)? * task.tool();
+        let jac = s.jacobian(q, &spec.link, task.tool())?;
+        let theta = task.desired(&tool_pose);
+        for i in 0..task.rows() {
+            let w = task.weights()[i].sqrt();
+            let h = task.selection().row(i);
+            let row = h.transpose() * &jac;
+            a.row_mut(at).copy_from(&(row * w));
+            b[at] = w * theta[i];
+            at += 1;
+        }
+    }
+    Ok((a, b))
+}
+
+/// The centralized optimum of one tick at configuration `q`, with each
+/// task's `θ̄` from its reference at `q`, and damping `mu` (one per joint).
+pub fn solve(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> Result<Solution> {
+    if mu.len() != s.dof() {
+        return Err(Error::Dimension { what: "damping", expected: s.dof(), got: mu.len() });
+    }
+    let (jw, bw) = stack(s, q, tasks)?;
+    let (m, n) = jw.shape();
+    let mut a = DMatrix::zeros(m + n, n);
+    a.view_mut((0, 0), (m, n)).copy_from(&jw);
+    for (j, &mu) in mu.iter().enumerate() {
+        a[(m + j, j)] = mu.sqrt();
+    }
+    let mut b = DVector::zeros(m + n);
+    b.rows_mut(0, m).copy_from(&bw);
+    let qdot = if n == 0 {
+        DVector::zeros(0)
+    } else if mu.iter().all(|&x| x > 0.0) {
+        let qr = a.clone().qr();
+        let qtb = qr.q().transpose() * &b;
+        qr.r().solve_upper_triangular(&qtb).expect("R has the positive diagonal of √μ") // ok: μ > 0
+    } else {
+        let svd = a.clone().svd(true, true);
+        let tol = svd.singular_values.max() * 1e-12;
+        svd.solve(&b, tol).expect("U and V were computed") // ok: asked for both
+    };
+    let cost = (&a * &qdot - &b).norm_squared();
+    Ok(Solution { qdot, cost, jacobian: jw })
+}
+
+/// The best centralized route from the same state, for comparison: forward
+/// kinematics by the same [`JointModel`] code the PCUs use, the stacked
+/// Jacobian (columns `B_t s_j` for the joints on each task's path), and
+/// weighted DLS through a Cholesky factorization of the smaller normal system:
+/// `(J M⁻¹ Jᵀ + W⁻¹) y = θ̄, q̇ = M⁻¹ Jᵀ y` when there are fewer task rows than
+/// joints (and every μ, w > 0), else `(Jᵀ W J + M) q̇ = Jᵀ W θ̄`. All buffers
+/// are allocated once.
+pub struct Centralized {
+    models: Vec<JointModel>,
+    parent_body: Vec<usize>,
+    mu: Vec<f64>,
+    tasks: Vec<(usize, Task)>,
+    paths: Vec<Vec<usize>>,
+    poses: Vec<Pose>,
+    screws: Vec<Screw>,
+    /// Jᵀ, dof × rows: row j holds joint j's column of J, contiguous per task row.
+    jt: DMatrix<f64>,
+    scaled: DMatrix<f64>,
+    weights: Vec<f64>,
+    theta: DVector<f64>,
+    normal: DMatrix<f64>,
+    rhs: DVector<f64>,
+    qdot: DVector<f64>,
+    small: bool,
+}
+
+impl Centralized {
+    /// Prepares the route for a structure, its tasks and damping.
+    pub fn new(s: &Structure, tasks: &[TaskSpec], mu: &[f64]) -> Result<Centralized> {
+        if mu.len() != s.dof() {
+            return Err(Error::Dimension { what: "damping", expected: s.dof(), got: mu.len() });
+        }
+        let placed: Vec<(usize, Task)> = tasks.iter().enumerate().map(|(i, t)| t.on_body(i, s)).collect::<Result<_>>()?;
+        let rows: usize = placed.iter().map(|(_, t)| t.rows()).sum();
+        let weights: Vec<f64> = placed.iter().flat_map(|(_, t)| t.weights().to_vec()).collect();
+        let n = s.dof();
+        let small = rows <= n && mu.iter().all(|&x| x > 0.0) && weights.iter().all(|&w| w > 0.0);
+        let k = if small { rows } else { n };
+        Ok(Centralized {
+            models: s.joints().iter().map(|j| j.model).collect(),
+            parent_body: s.joints().iter().map(|j| j.parent_body).collect(),
+            mu: mu.to_vec(),
+            paths: placed.iter().map(|(b, _)| s.path_to_root(*b)).collect(),
+            tasks: placed,
+            poses: vec![Pose::identity(); n + 1],
+            screws: vec![Screw::ZERO; n],
+            jt: DMatrix::zeros(n, rows),
+            scaled: DMatrix::zeros(n, rows),
+            weights,
+            theta: DVector::zeros(rows),
+            normal: DMatrix::zeros(k, k),
+            rhs: DVector::zeros(k),
+            qdot: DVector::zeros(n),
+            small,
+        })
+    }
+
+    /// Sets task `index`'s desired velocity `θ̄`.
+    pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
+        let count = self.tasks.len();
+        let (_, task) = self.tasks.get_mut(index).ok_or(Error::NoSuchTask { index, count })?;
+        task.set_velocity(theta).map_err(|source| Error::Task { index, link: String::new(), source })
+    }
+
+    /// One centralized step at `q`: returns `q̇*`, or `None` if the normal
+    /// matrix is not positive definite.
+    pub fn step(&mut self, q: &[f64]) -> Option<&[f64]> {
+        let n = self.models.len();
+        for j in 0..n {
+            let frame = self.models[j].joint_frame(&self.poses[self.parent_body[j]]);
+            self.screws[j] = self.models[j].screw(&frame);
+            self.poses[j + 1] = self.models[j].link_pose(&frame, q[j]);
+        }
+        let mut at = 0;
+        for ((body, task), path) in self.tasks.iter().zip(&self.paths) {
+            let tool = task.tool_pose(&self.poses[*body]);
+            let p = tool.translation.vector;
+            let theta = task.desired(&tool);
+            for i in 0..task.rows() {
+                let h = task.selection().row(i);
+                let hv = Vector3::new(h[3], h[4], h[5]);
+                let top = p.cross(&hv);
+                let b = Vector6::new(h[0] + top.x, h[1] + top.y, h[2] + top.z, h[3], h[4], h[5]);
+                for &j in path {
+                    self.jt[(j, at)] = b.dot(self.screws[j].twist());
+                }
+                self.theta[at] = theta[i];
+                at += 1;
+            }
+        }
+        if self.small {
+            // N = J M⁻¹ Jᵀ + W⁻¹; y = N⁻¹ θ̄; q̇ = M⁻¹ Jᵀ y.
+            for c in 0..at {
+                for j in 0..n {
+                    self.scaled[(j, c)] = self.jt[(j, c)] / self.mu[j];
+                }
+            }
+            for a in 0..at {
+                for c in a..at {
+                    let v = self.scaled.column(a).dot(&self.jt.column(c));
+                    self.normal[(a, c)] = v;
+                    self.normal[(c, a)] = v;
+                }
+                self.normal[(a, a)] += 1.0 / self.weights[a];
+            }
+            self.rhs.copy_from(&self.theta);
+            if !cholesky_solve(&mut self.normal, &mut self.rhs) {
+                return None;
+            }
+            self.qdot.gemv(1.0, &self.scaled, &self.rhs, 0.0);
+        } else {
+            // (Jᵀ W J + M) q̇ = Jᵀ W θ̄.
+            for c in 0..at {
+                for j in 0..n {
+                    self.scaled[(j, c)] = self.jt[(j, c)] * self.weights[c];
+                }
+            }
+            for j in 0..n {
+                for l in j..n {
+                    let mut v = 0.0;
+                    for c in 0..at {
+                        v += self.scaled[(j, c)] * self.jt[(l, c)];
+                    }
+                    self.normal[(j, l)] = v;
+                    self.normal[(l, j)] = v;
+                }
+                self.normal[(j, j)] += self.mu[j];
+            }
+            self.rhs.gemv(1.0, &self.scaled, &self.theta, 0.0);
+            if !cholesky_solve(&mut self.normal, &mut self.rhs) {
+                return None;
+            }
+            self.qdot.copy_from(&self.rhs);
+        }
+        Some(self.qdot.as_slice())
+    }
+}
+
+/// Solves `A x = b` in place for symmetric positive definite `A` (its lower
+/// triangle becomes the Cholesky factor, `b` becomes `x`). False if `A` is
+/// not positive definite.
+fn cholesky_solve(a: &mut DMatrix<f64>, b: &mut DVector<f64>) -> bool {
+    let n = a.nrows();
+    for j in 0..n {
+        let mut d = a[(j, j)];
+        for k in 0..j {
+            d -= a[(j, k)] * a[(j, k)];
+        }
+        if d <= 0.0 || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        a[(j, j)] = d;
+        for i in j + 1..n {
+            let mut v = a[(i, j)];
+            for k in 0..j {
+                v -= a[(i, k)] * a[(j, k)];
+            }
+            a[(i, j)] = v / d;
+        }
+    }
+    for i in 0..n {
+        let mut v = b[i];
+        for k in 0..i {
+            v -= a[(i, k)] * b[k];
+        }
+        b[i] = v / a[(i, i)];
+    }
+    for i in (0..n).rev() {
+        let mut v = b[i];
+        for k in i + 1..n {
+            v -= a[(k, i)] * b[k];
+        }
+        b[i] = v / a[(i, i)];
+    }
+    true
+}

@@ -1,0 +1,279 @@
+//! The sequential executor: the PCU network run in-process, one tick = the up
+//! pass then the down pass of ALGORITHM.md §5, with the same PCU code and the
+//! same messages a distributed runtime carries.
+
+use crate::error::{Error, Result};
+use crate::structure::{Network, PcuKind, Structure};
+use crate::tasks::TaskSpec;
+use dpik_core::{pose_error, Down, JointPcu, Pose, Reference, Root, Status, Task, Twist, Up, YNode};
+
+/// Per-joint damping μ (ALGORITHM.md §2).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Damping {
+    /// The same μ ≥ 0 on every joint.
+    Uniform(f64),
+    /// One μ ≥ 0 per joint, in the order of `q`.
+    PerJoint(Vec<f64>),
+}
+
+impl Damping {
+    /// μ of every joint, checked for length.
+    pub fn resolve(&self, dof: usize) -> Result<Vec<f64>> {
+        match self {
+            Damping::Uniform(mu) => Ok(vec![*mu; dof]),
+            Damping::PerJoint(v) if v.len() == dof => Ok(v.clone()),
+            Damping::PerJoint(v) => Err(Error::Dimension { what: "damping", expected: dof, got: v.len() }),
+        }
+    }
+}
+
+enum Pcu {
+    Root(Root),
+    Joint(JointPcu),
+    Y(YNode),
+}
+
+/// What one PCU sent in a tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Traffic {
+    /// Up messages sent (1 for every PCU but the root).
+    pub up_messages: u32,
+    /// Down messages sent (one per downstream port).
+    pub down_messages: u32,
+    /// Bytes sent.
+    pub bytes: u32,
+}
+
+/// What a tick did.
+#[derive(Clone, Debug, Default)]
+pub struct TickReport {
+    /// The tick number (1 for the first).
+    pub tick: u64,
+    /// The root's `γ`: the optimal cost of the tick, residual task error plus
+    /// damping (ALGORITHM.md §3).
+    pub gamma: f64,
+    /// Per task, `‖θ̄ − H X(p) V‖²_W` with the twist the joints produced.
+    pub task_residuals: Vec<f64>,
+    /// Per PCU (network order), the messages and bytes it sent.
+    pub traffic: Vec<Traffic>,
+}
+
+/// The PCU network of a structure, run in-process.
+pub struct Sequential {
+    network: Network,
+    pcus: Vec<Pcu>,
+    up: Vec<Up>,
+    down: Vec<Down>,
+    joint_node: Vec<usize>,
+    /// Per task: owning PCU and slot in it.
+    task_slot: Vec<(usize, usize)>,
+    task_links: Vec<String>,
+    report: TickReport,
+}
+
+impl Sequential {
+    /// Builds every PCU from its local parameters, wires the ports, places
+    /// each task on the PCU that owns its body, and runs the pose-only pass
+    /// from the neutral configuration.
+    pub fn new(structure: &Structure, tasks: &[TaskSpec], damping: &Damping) -> Result<Sequential> {
+        let network = structure.network();
+        let mu = damping.resolve(structure.dof())?;
+        let mut per_node: Vec<Vec<Task>> = vec![Vec::new(); network.nodes.len()];
+        let mut task_slot = Vec::with_capacity(tasks.len());
+        for (i, spec) in tasks.iter().enumerate() {
+            let (body, task) = spec.on_body(i, structure)?;
+            let node = network.owner[body];
+            task_slot.push((node, per_node[node].len()));
+            per_node[node].push(task);
+        }
+        let q0 = structure.neutral();
+        let mut joint_node = vec![0; structure.dof()];
+        let mut pcus = Vec::with_capacity(network.nodes.len());
+        for (node, mine) in network.nodes.iter().zip(per_node) {
+            pcus.push(match node.kind {
+                PcuKind::Root => Pcu::Root(Root::new(node.id, mine)),
+                PcuKind::YNode { .. } => Pcu::Y(YNode::new(node.id, mine)),
+                PcuKind::Joint { joint } => {
+                    joint_node[joint] = node.id.0 as usize;
+                    let j = &structure.joints()[joint];
+                    let pcu = JointPcu::new(node.id, j.model, j.limits, mu[joint], q0[joint], mine)
+                        .map_err(|source| Error::Joint { joint: j.name.clone(), source })?;
+                    Pcu::Joint(pcu)
+                }
+            });
+        }
+        let n = network.nodes.len();
+        let mut exec = Sequential {
+            network,
+            pcus,
+            up: vec![Up::fault(0, Status::OK); n],
+            down: vec![Down::pose_only(0, &Pose::identity()); n],
+            joint_node,
+            task_slot,
+            task_links: tasks.iter().map(|t| t.link.clone()).collect(),
+            report: TickReport { task_residuals: vec![0.0; tasks.len()], traffic: vec![Traffic::default(); n], ..Default::default() },
+        };
+        exec.pose_pass();
+        Ok(exec)
+    }
+
+    /// The PCU network.
+    pub fn network(&self) -> &Network {
+        &self.network
+    }
+
+    /// Degrees of freedom.
+    pub fn dof(&self) -> usize {
+        self.joint_node.len()
+    }
+
+    /// Sets every joint's position (rad or m, the order of `q`) and sends the
+    /// new poses down (the pose-only pass).
+    pub fn set_positions(&mut self, q: &[f64]) -> Result<()> {
+        if q.len() != self.dof() {
+            return Err(Error::Dimension { what: "joint positions", expected: self.dof(), got: q.len() });
+        }
+        for (j, &x) in q.iter().enumerate() {
+            if let Pcu::Joint(p) = &mut self.pcus[self.joint_node[j]] {
+                p.set_position(x).map_err(|source| Error::Joint { joint: self.network.nodes[self.joint_node[j]].name.clone(), source })?;
+            }
+        }
+        self.pose_pass();
+        Ok(())
+    }
+
+    /// Every joint's position.
+    pub fn positions(&self) -> Vec<f64> {
+        self.joints().map(JointPcu::q).collect()
+    }
+
+    /// Every joint's velocity of the last tick.
+    pub fn velocities(&self) -> Vec<f64> {
+        self.joints().map(JointPcu::qdot).collect()
+    }
+
+    fn joints(&self) -> impl Iterator<Item = &JointPcu> + '_ {
+        self.joint_node.iter().map(|&n| match &self.pcus[n] {
+            Pcu::Joint(p) => p,
+            _ => unreachable!("joint_node points at joint PCUs"), // ok: built so
+        })
+    }
+
+    fn task_mut(&mut self, index: usize) -> Result<&mut Task> {
+        let count = self.task_slot.len();
+        let &(node, slot) = self.task_slot.get(index).ok_or(Error::NoSuchTask { index, count })?;
+        let r = match &mut self.pcus[node] {
+            Pcu::Root(p) => p.task_mut(slot),
+            Pcu::Joint(p) => p.task_mut(slot),
+            Pcu::Y(p) => p.task_mut(slot),
+        };
+        Ok(r.expect("task slots are built with the PCUs")) // ok: built so
+    }
+
+    fn task_and_owner(&self, index: usize) -> Result<(&Task, Pose, Twist)> {
+        let count = self.task_slot.len();
+        let &(node, slot) = self.task_slot.get(index).ok_or(Error::NoSuchTask { index, count })?;
+        Ok(match &self.pcus[node] {
+            Pcu::Root(p) => (&p.tasks()[slot], Pose::identity(), Twist::zeros()),
+            Pcu::Joint(p) => (&p.tasks()[slot], *p.pose(), *p.twist()),
+            Pcu::Y(p) => (&p.tasks()[slot], *p.pose(), *p.twist()),
+        })
+    }
+
+    /// Sets task `index`'s desired value `θ̄` (its rows; rad/s and m/s,
+    /// angular-first, world axes).
+    pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
+        let link = self.task_links.get(index).cloned().unwrap_or_default();
+        self.task_mut(index)?.set_velocity(theta).map_err(|source| Error::Task { index, link, source })
+    }
+
+    /// Sets task `index`'s reference (a velocity, or a pose to reach or track).
+    pub fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
+        let link = self.task_links.get(index).cloned().unwrap_or_default();
+        self.task_mut(index)?.set_reference(reference).map_err(|source| Error::Task { index, link, source })
+    }
+
+    /// The world pose of task `index`'s tool frame now.
+    pub fn tool_pose(&self, index: usize) -> Result<Pose> {
+        let (task, body, _) = self.task_and_owner(index)?;
+        Ok(task.tool_pose(&body))
+    }
+
+    /// For a pose reference: (orientation error in rad, position error in m)
+    /// of task `index` now; `None` for a velocity reference.
+    pub fn pose_error(&self, index: usize) -> Result<Option<(f64, f64)>> {
+        let (task, body, _) = self.task_and_owner(index)?;
+        Ok(match task.reference() {
+            Reference::Velocity(_) => None,
+            Reference::Pose { target, .. } => {
+                let e = pose_error(&task.tool_pose(&body), target);
+                Some((e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm()))
+            }
+        })
+    }
+
+    /// The pose-only down pass (before the first tick, after new positions).
+    fn pose_pass(&mut self) {
+        for i in 0..self.pcus.len() {
+            let (head, tail) = self.down.split_at_mut(i);
+            let parent = self.network.nodes[i].parent.map(|p| &head[p]);
+            tail[0] = match (&mut self.pcus[i], parent) {
+                (Pcu::Root(r), _) => r.pose_pass(),
+                (Pcu::Joint(p), Some(m)) => p.down(m),
+                (Pcu::Y(y), Some(m)) => y.down(m),
+                _ => unreachable!("every PCU but the root has a parent"), // ok: built so
+            };
+        }
+    }
+
+    /// One tick: the up pass (tips → root), then the down pass (root → tips)
+    /// that applies every policy and advances `q` by `q̇ dt` (dt in s; 0 for a
+    /// velocity-only tick). On a fault every joint commands zero velocity and
+    /// the error names the PCU that raised it.
+    pub fn tick(&mut self, dt: f64) -> Result<&TickReport> {
+        let nodes = &self.network.nodes;
+        let mut root_status = Status::OK;
+        for i in (0..self.pcus.len()).rev() {
+            let (head, tail) = self.up.split_at_mut(i + 1);
+            let kids = nodes[i].children.iter().map(|&c| &tail[c - i - 1]);
+            match &mut self.pcus[i] {
+                Pcu::Joint(p) => head[i] = p.up(nodes[i].children.first().map(|&c| &tail[c - i - 1])),
+                Pcu::Y(y) => head[i] = y.up(kids),
+                Pcu::Root(r) => root_status = r.up(kids),
+            }
+        }
+        for i in 0..self.pcus.len() {
+            let (head, tail) = self.down.split_at_mut(i);
+            let parent = nodes[i].parent.map(|p| &head[p]);
+            tail[0] = match (&mut self.pcus[i], parent) {
+                (Pcu::Root(r), _) => r.down(dt),
+                (Pcu::Joint(p), Some(m)) => p.down(m),
+                (Pcu::Y(y), Some(m)) => y.down(m),
+                _ => unreachable!("every PCU but the root has a parent"), // ok: built so
+            };
+            let sent_up = u32::from(nodes[i].parent.is_some());
+            let sent_down = nodes[i].children.len() as u32;
+            self.report.traffic[i] = Traffic {
+                up_messages: sent_up,
+                down_messages: sent_down,
+                bytes: sent_up * Up::SIZE as u32 + sent_down * Down::SIZE as u32,
+            };
+        }
+        let Pcu::Root(root) = &self.pcus[0] else { unreachable!("PCU 0 is the root") }; // ok: built so
+        self.report.tick = root.tick();
+        self.report.gamma = root.gamma();
+        if let Some((kind, pcu)) = root_status.fault_kind() {
+            return Err(Error::Fault { tick: root.tick(), pcu: nodes[pcu.0 as usize].name.clone(), kind });
+        }
+        for t in 0..self.task_slot.len() {
+            let (task, _, twist) = self.task_and_owner(t)?;
+            self.report.task_residuals[t] = task.residual(&twist);
+        }
+        Ok(&self.report)
+    }
+
+    /// The report of the last tick.
+    pub fn report(&self) -> &TickReport {
+        &self.report
+    }
+}

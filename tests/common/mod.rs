@@ -1,0 +1,105 @@
+//! Shared helpers of the integration tests: random structures, the oracle
+//! comparison, and the robots of `example-robot-data`.
+#![allow(dead_code)]
+
+use dpik::prelude::*;
+use dpik::oracle;
+use std::path::PathBuf;
+
+/// `‖a − b‖ / max(‖b‖, floor)`.
+pub fn rel(a: &[f64], b: &[f64], floor: f64) -> f64 {
+    let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+    let n: f64 = b.iter().map(|y| y * y).sum::<f64>().sqrt();
+    d / n.max(floor)
+}
+
+/// One velocity tick by the DP and by the oracle at `q`: (relative q̇ error,
+/// relative cost error, DP γ, oracle cost).
+pub fn compare(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> (f64, f64, f64, f64) {
+    let mut exec = Sequential::new(s, tasks, &Damping::PerJoint(mu.to_vec())).expect("executor builds");
+    exec.set_positions(q).expect("positions");
+    let gamma = exec.tick(0.0).expect("tick").gamma;
+    let dp = exec.velocities();
+    let sol = oracle::solve(s, q, tasks, mu).expect("oracle");
+    let e_q = rel(&dp, sol.qdot.as_slice(), 1e-300);
+    let e_c = (gamma - sol.cost).abs() / sol.cost.abs().max(1e-300);
+    (e_q, e_c, gamma, sol.cost)
+}
+
+/// Where `scripts/test` put the robots of `example-robot-data`.
+pub fn robots_dir() -> PathBuf {
+    if let Ok(d) = std::env::var("DPIK_ROBOTS") {
+        return PathBuf::from(d);
+    }
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    root.join(".test-data/robots")
+}
+
+/// A URDF of `example-robot-data` by its path under `robots/`. Panics with a
+/// clear message if the test data is missing: the test command installs it.
+pub fn robot(rel_path: &str) -> Structure {
+    let path = robots_dir().join(rel_path);
+    assert!(path.exists(), "missing {}: run scripts/test, which installs example-robot-data", path.display());
+    Structure::from_urdf_file(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A URDF chain of `n` joints with random axes and offsets, from `seed`.
+pub fn chain_urdf(n: usize, seed: u64) -> String {
+    let mut rng = Lcg(seed);
+    let mut s = String::from("<robot name=\"chain\"><link name=\"l0\"/>");
+    for i in 0..n {
+        s += &format!("<link name=\"l{}\"/>", i + 1);
+        s += &joint_xml(&mut rng, &format!("j{i}"), &format!("l{i}"), &format!("l{}", i + 1), i % 7 == 6);
+    }
+    s + "</robot>"
+}
+
+fn joint_xml(rng: &mut Lcg, name: &str, parent: &str, child: &str, prismatic: bool) -> String {
+    let kind = if prismatic { "prismatic" } else if rng.next() < 0.5 { "revolute" } else { "continuous" };
+    let axis = [rng.sym(), rng.sym(), rng.sym()];
+    let xyz = [rng.sym() * 0.3, rng.sym() * 0.3, rng.next() * 0.3];
+    let rpy = [rng.sym(), rng.sym(), rng.sym()];
+    format!(
+        "<joint name=\"{name}\" type=\"{kind}\"><parent link=\"{parent}\"/><child link=\"{child}\"/>\
+         <origin xyz=\"{} {} {}\" rpy=\"{} {} {}\"/><axis xyz=\"{} {} {}\"/>\
+         <limit lower=\"-3\" upper=\"3\" velocity=\"2\" effort=\"1\"/></joint>",
+        xyz[0], xyz[1], xyz[2], rpy[0], rpy[1], rpy[2], axis[0], axis[1], axis[2] + 0.1
+    )
+}
+
+/// A random tree of `n` joints (each joint's parent a random earlier link),
+/// with a fixed joint here and there; returns the URDF and its link names.
+pub fn tree_urdf(n: usize, seed: u64) -> (String, Vec<String>) {
+    let mut rng = Lcg(seed);
+    let mut links = vec!["l0".to_string()];
+    let mut s = String::from("<robot name=\"tree\"><link name=\"l0\"/>");
+    for i in 0..n {
+        let parent = links[(rng.next() * links.len() as f64) as usize % links.len()].clone();
+        let child = format!("l{}", i + 1);
+        s += &format!("<link name=\"{child}\"/>");
+        if rng.next() < 0.1 {
+            s += &format!(
+                "<joint name=\"f{i}\" type=\"fixed\"><parent link=\"{parent}\"/><child link=\"{child}\"/>\
+                 <origin xyz=\"0.1 0 0.05\" rpy=\"0.2 0 0\"/></joint>"
+            );
+        } else {
+            let prismatic = rng.next() < 0.1;
+            s += &joint_xml(&mut rng, &format!("j{i}"), &parent, &child, prismatic);
+        }
+        links.push(child);
+    }
+    (s + "</robot>", links)
+}
+
+/// A small deterministic generator for the fixtures (tests draw their own
+/// randomness through proptest).
+pub struct Lcg(pub u64);
+impl Lcg {
+    pub fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn sym(&mut self) -> f64 {
+        2.0 * self.next() - 1.0
+    }
+}
