@@ -21,7 +21,9 @@ pub fn compare(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> (f64
     let gamma = exec.tick(0.0).expect("tick").gamma;
     let dp = exec.velocities();
     let sol = oracle::solve(s, q, tasks, mu).expect("oracle");
-    let e_q = rel(&dp, sol.qdot.as_slice(), 1e-300);
+    // Relative, against at least 1e-3 rad/s: where the optimum is to stay still
+    // (a task no joint can move), agreement to 1e-12 rad/s absolute.
+    let e_q = rel(&dp, sol.qdot.as_slice(), 1e-3);
     let e_c = (gamma - sol.cost).abs() / sol.cost.abs().max(1e-300);
     (e_q, e_c, gamma, sol.cost)
 }

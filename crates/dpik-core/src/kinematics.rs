@@ -156,13 +156,16 @@ impl JointModel {
                 out
             }
             AxisShape::General => {
-                // R Rot(a, q) = c R + s [k]× R + (1 − c) k aᵀ, with k = R a.
+                // R Rot(a, q) = c R + s R[a]× + (1 − c) (R a) aᵀ, every term linear
+                // in R so that rounding in R does not compound along a chain.
                 let (s, c) = libm::sincos(q);
-                let k = r * self.axis;
+                let a = &self.axis;
+                let (c0, c1, c2) = (r.column(0), r.column(1), r.column(2));
+                let k = r * a;
+                let cross = [c1 * a.z - c2 * a.y, c2 * a.x - c0 * a.z, c0 * a.y - c1 * a.x];
                 let mut out = Matrix3::zeros();
-                for i in 0..3 {
-                    let col = r.column(i);
-                    let v = col * c + k.cross(&col) * s + k * ((1.0 - c) * self.axis[i]);
+                for (i, rx) in cross.iter().enumerate() {
+                    let v = r.column(i) * c + rx * s + k * ((1.0 - c) * a[i]);
                     out.set_column(i, &v);
                 }
                 out

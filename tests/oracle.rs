@@ -1,0 +1,200 @@
+//! The distributed tick equals the centralized closed form (ALGORITHM.md §7):
+//! property tests on random chains and trees with random tasks.
+
+mod common;
+use common::*;
+use dpik::nalgebra::{Rotation3, Translation3};
+use dpik::prelude::*;
+use proptest::prelude::*;
+
+/// Random tasks on random links: pose, position, orientation, or a random
+/// selection of 1–6 rows (sometimes with a repeated row: rank-deficient H),
+/// random tool offsets, per-row weights and targets.
+
+fn random_tasks(links: &[String], count: usize, rng: &mut Lcg) -> Vec<TaskSpec> {
+    (0..count)
+        .map(|_| {
+            let link = links[(rng.next() * links.len() as f64) as usize % links.len()].clone();
+            let selection = match (rng.next() * 4.0) as usize {
+                0 => Selection::of(TaskKind::Pose),
+                1 => Selection::of(TaskKind::Position),
+                2 => Selection::of(TaskKind::Orientation),
+                _ => {
+                    let m = 1 + (rng.next() * 6.0) as usize % 6;
+                    let mut rows: Vec<[f64; 6]> = (0..m).map(|_| std::array::from_fn(|_| rng.sym())).collect();
+                    if m >= 2 && rng.next() < 0.5 {
+                        rows[m - 1] = rows[0].map(|x| 2.0 * x);
+                    }
+                    Selection::new(&rows).unwrap()
+                }
+            };
+            let tool = Pose::from_parts(
+                Translation3::new(rng.sym() * 0.2, rng.sym() * 0.2, rng.sym() * 0.2),
+                Rotation3::from_euler_angles(rng.sym(), rng.sym(), rng.sym()),
+            );
+            let m = selection.rows();
+            let weights: Vec<f64> = (0..m).map(|_| 0.1 + 3.0 * rng.next()).collect();
+            let mut task = Task::new(selection, tool).unwrap().with_weights(&weights).unwrap();
+            let theta: Vec<f64> = (0..m).map(|_| rng.sym()).collect();
+            task.set_velocity(&theta).unwrap();
+            TaskSpec::new(link, task)
+        })
+        .collect()
+}
+
+fn random_q(s: &Structure, rng: &mut Lcg) -> Vec<f64> {
+    (0..s.dof()).map(|_| 2.5 * rng.sym()).collect()
+}
+
+/// μ_i log-uniform in [1e-6, 1].
+fn random_mu(n: usize, rng: &mut Lcg) -> Vec<f64> {
+    (0..n).map(|_| 10f64.powf(-6.0 * rng.next())).collect()
+}
+
+/// The cost of not moving at all, ‖W^½ θ̄‖²: the scale of every cost.
+fn still_cost(tasks: &[TaskSpec]) -> f64 {
+    tasks
+        .iter()
+        .map(|t| {
+            let theta = t.task.desired(&Pose::identity());
+            t.task.weights().iter().zip(theta.iter()).map(|(w, x)| w * x * x).sum::<f64>()
+        })
+        .sum()
+}
+
+fn check_damped(s: &Structure, links: &[String], tasks: usize, rng: &mut Lcg) -> Result<(), TestCaseError> {
+    let tasks = random_tasks(links, tasks, rng);
+    let q = random_q(s, rng);
+    let mu = random_mu(s.dof(), rng);
+    let (e_q, e_c, gamma, cost) = compare(s, &q, &tasks, &mu);
+    // 1e-9 relative, or the floor that the problem's own conditioning puts
+    // under any double-precision solver where that is higher: with a
+    // rank-deficient H and μ_min = 1e-6 the normal matrix's condition number
+    // κ = σ_max²/μ_min reaches 1e10, and backward-stable solvers agree to κ·ε.
+    let kappa = normal_condition(s, &q, &tasks, &mu);
+    let tol = 1e-9f64.max(10.0 * kappa * f64::EPSILON);
+    prop_assert!(e_q < tol, "q̇ differs from the oracle by {e_q:e} relative, tolerance {tol:e} (κ = {kappa:e}, {} joints)", s.dof());
+    // γ is formed by subtraction from θ̄ᵀWθ̄ (ALGORITHM.md §3): 1e-9 relative,
+    // plus the rounding of that starting value where the optimum is tiny.
+    let tol_c = 1e-9 * cost + 1e-12 * still_cost(&tasks);
+    prop_assert!((gamma - cost).abs() <= tol_c, "γ = {gamma} but the oracle's cost is {cost} ({e_c:e} relative, tolerance {tol_c:e})");
+    Ok(())
+}
+
+/// Condition number of the damped normal matrix `JᵀWJ + diag μ`.
+fn normal_condition(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> f64 {
+    let sol = dpik::oracle::solve(s, q, tasks, mu).unwrap();
+    let j = &sol.jacobian;
+    let mut n = j.transpose() * j;
+    for (i, m) in mu.iter().enumerate() {
+        n[(i, i)] += m;
+    }
+    let ev = n.symmetric_eigenvalues();
+    ev.max() / ev.min()
+}
+
+/// With μ = 0 the minimizer is not unique, the minimum is: the root γ equals
+/// the least-squares optimum. Where the tasks are reachable that optimum is 0,
+/// so the tolerance is relative to the cost and to the cost of not moving
+/// (measured worst over 300 seeds: 4e-9 of it). Undamped chains deeper than
+/// about 100 joints are not held here: the fixed tip-to-root elimination order
+/// meets pivots too small to trust (measured: up to 1e-3 at 164 joints); see
+/// the README's "Numerics".
+fn check_undamped(s: &Structure, links: &[String], tasks: usize, rng: &mut Lcg) -> Result<(), TestCaseError> {
+    let tasks = random_tasks(links, tasks, rng);
+    let q = random_q(s, rng);
+    let mu = vec![0.0; s.dof()];
+    let (_, _, gamma, cost) = compare(s, &q, &tasks, &mu);
+    let tol = 1e-9 * cost + 1e-7 * still_cost(&tasks);
+    prop_assert!((gamma - cost).abs() <= tol, "μ = 0: γ = {gamma:e}, oracle {cost:e}, tol {tol:e}");
+    Ok(())
+}
+
+fn chain(n: usize, seed: u64) -> (Structure, Vec<String>) {
+    let s = Structure::from_urdf_str(&chain_urdf(n, seed)).unwrap();
+    let links = s.link_names().iter().map(|l| l.to_string()).collect();
+    (s, links)
+}
+
+fn tree(n: usize, seed: u64) -> (Structure, Vec<String>) {
+    let (xml, links) = tree_urdf(n, seed);
+    (Structure::from_urdf_str(&xml).unwrap(), links)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_chains_equal_the_oracle(n in 1usize..=200, tasks in 1usize..=4, seed in any::<u64>()) {
+        let (s, links) = chain(n, seed);
+        let mut rng = Lcg(seed ^ 0x9e37);
+        check_damped(&s, &links, tasks, &mut rng)?;
+    }
+
+    #[test]
+    fn random_trees_equal_the_oracle(n in 2usize..=300, tasks in 1usize..=10, seed in any::<u64>()) {
+        let (s, links) = tree(n, seed);
+        let mut rng = Lcg(seed ^ 0x51ed);
+        check_damped(&s, &links, tasks, &mut rng)?;
+    }
+
+    #[test]
+    fn undamped_chains_reach_the_least_squares_cost(n in 1usize..=100, tasks in 1usize..=4, seed in any::<u64>()) {
+        let (s, links) = chain(n, seed);
+        let mut rng = Lcg(seed ^ 0x7f4a);
+        check_undamped(&s, &links, tasks, &mut rng)?;
+    }
+
+    #[test]
+    fn undamped_trees_reach_the_least_squares_cost(n in 2usize..=300, tasks in 1usize..=10, seed in any::<u64>()) {
+        let (s, links) = tree(n, seed);
+        let mut rng = Lcg(seed ^ 0x2b99);
+        check_undamped(&s, &links, tasks, &mut rng)?;
+    }
+}
+
+#[test]
+fn tasks_behind_fixed_joints_and_on_the_root_are_placed_on_their_body() {
+    // The built-in robot's hands sit behind fixed joints; a task on the base
+    // (V = 0) only adds its constant cost.
+    let s = Structure::default_robot();
+    let mut rng = Lcg(7);
+    let mut tasks = random_tasks(&["left_hand".into(), "right_hand".into()], 2, &mut rng);
+    tasks.extend(random_tasks(&["base_link".into()], 1, &mut rng));
+    let q = random_q(&s, &mut rng);
+    let (e_q, e_c, _, _) = compare(&s, &q, &tasks, &vec![1e-4; s.dof()]);
+    assert!(e_q < 1e-9 && e_c < 1e-9, "{e_q:e} {e_c:e}");
+}
+
+#[test]
+fn pose_references_give_the_same_targets_to_dp_and_oracle() {
+    let s = Structure::default_robot();
+    let target = Pose::from_parts(Translation3::new(0.3, 0.4, 0.8), Rotation3::from_euler_angles(0.2, -0.3, 0.5));
+    let mut task = Task::of(TaskKind::Pose);
+    task.set_reference(Reference::Pose { target, feedforward: Twist::new(0.0, 0.0, 0.1, 0.0, 0.05, 0.0), gains: Gains::new(3.0, 5.0).unwrap() }).unwrap();
+    let tasks = [TaskSpec::new("left_hand", task)];
+    let q = vec![0.2; s.dof()];
+    let (e_q, e_c, _, _) = compare(&s, &q, &tasks, &vec![1e-3; s.dof()]);
+    assert!(e_q < 1e-9 && e_c < 1e-9, "{e_q:e} {e_c:e}");
+}
+
+#[test]
+fn the_report_counts_constant_size_messages_per_pcu() {
+    let (s, links) = tree(60, 3);
+    let mut rng = Lcg(3);
+    let tasks = random_tasks(&links, 6, &mut rng);
+    let mut exec = Sequential::new(&s, &tasks, &Damping::Uniform(1e-3)).unwrap();
+    let report = exec.tick(0.0).unwrap().clone();
+    let net = exec.network();
+    assert_eq!(report.traffic.len(), net.nodes.len());
+    for (node, t) in net.nodes.iter().zip(&report.traffic) {
+        assert_eq!(t.up_messages as usize, usize::from(node.parent.is_some()));
+        assert_eq!(t.down_messages as usize, node.children.len());
+        assert_eq!(t.bytes as usize, t.up_messages as usize * 256 + t.down_messages as usize * 176);
+    }
+    // The per-task residuals add up to γ less the damping term.
+    let qdot = exec.velocities();
+    let damping: f64 = qdot.iter().map(|x| 1e-3 * x * x).sum();
+    let residual: f64 = report.task_residuals.iter().sum();
+    assert!((residual + damping - report.gamma).abs() <= 1e-9 * report.gamma.max(1e-12));
+}
