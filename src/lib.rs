@@ -35,7 +35,7 @@ pub use dpik_core::{
     Reference, Root, Screw, Selection, Status, Task, TaskKind, Twist, Up, YNode,
 };
 pub use dpik_runtime::{
-    oracle, Damping, Error, Network, PcuKind, PcuNode, Result, Sequential, Structure, TaskSpec, TickReport, Traffic,
+    oracle, Damping, Error, Reached, Network, PcuKind, PcuNode, Result, Sequential, Structure, TaskSpec, TickReport, Traffic,
     DEFAULT_ROBOT_URDF,
 };
 pub use nalgebra;

@@ -16,7 +16,7 @@ pub mod structure;
 mod tasks;
 
 pub use error::{Error, Result};
-pub use sequential::{Damping, Sequential, TickReport, Traffic};
+pub use sequential::{Damping, Reached, Sequential, TickReport, Traffic};
 pub use structure::{Network, PcuKind, PcuNode, Structure};
 pub use tasks::TaskSpec;
 

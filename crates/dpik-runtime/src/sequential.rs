@@ -58,6 +58,19 @@ pub struct TickReport {
     pub traffic: Vec<Traffic>,
 }
 
+/// How a [`Sequential::reach`] ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reached {
+    /// Ticks run.
+    pub ticks: u64,
+    /// Largest position error left (m).
+    pub position_error: f64,
+    /// Largest orientation error left (rad).
+    pub orientation_error: f64,
+    /// True if both are within tolerance.
+    pub converged: bool,
+}
+
 /// The PCU network of a structure, run in-process.
 pub struct Sequential {
     network: Network,
@@ -270,6 +283,40 @@ impl Sequential {
             self.report.task_residuals[t] = task.residual(&twist);
         }
         Ok(&self.report)
+    }
+
+    /// Closed-loop IK (ALGORITHM.md §6) until every pose task is within
+    /// `tol_position` (m) and `tol_orientation` (rad) of its target, or
+    /// `max_ticks` ticks of period `dt` (s) have run. `progress` is called
+    /// after every tick with the tick number and the largest errors.
+    pub fn reach(
+        &mut self,
+        dt: f64,
+        max_ticks: u64,
+        tol_position: f64,
+        tol_orientation: f64,
+        mut progress: impl FnMut(u64, f64, f64),
+    ) -> Result<Reached> {
+        let mut worst = self.worst_pose_error()?;
+        let mut ticks = 0;
+        while ticks < max_ticks && (worst.1 > tol_position || worst.0 > tol_orientation) {
+            self.tick(dt)?;
+            ticks += 1;
+            worst = self.worst_pose_error()?;
+            progress(ticks, worst.1, worst.0);
+        }
+        Ok(Reached { ticks, position_error: worst.1, orientation_error: worst.0, converged: worst.1 <= tol_position && worst.0 <= tol_orientation })
+    }
+
+    /// The largest (orientation, position) error over the pose tasks.
+    fn worst_pose_error(&self) -> Result<(f64, f64)> {
+        let mut worst = (0.0f64, 0.0f64);
+        for t in 0..self.task_slot.len() {
+            if let Some((r, p)) = self.pose_error(t)? {
+                worst = (worst.0.max(r), worst.1.max(p));
+            }
+        }
+        Ok(worst)
     }
 
     /// The report of the last tick.
