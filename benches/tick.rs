@@ -1,1 +1,125 @@
-fn main(){}
+//! One tick, side by side in one run: the sequential DP tick (forward
+//! kinematics + up pass + down pass) and the best centralized route from the
+//! same state (forward kinematics + stacked Jacobian + Cholesky of the smaller
+//! normal system). `scripts/bench` runs this and prints the README table.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use dpik::oracle::Centralized;
+use dpik::prelude::*;
+use std::hint::black_box;
+use std::time::Duration;
+
+fn robots_dir() -> std::path::PathBuf {
+    std::env::var("DPIK_ROBOTS")
+        .map(Into::into)
+        .unwrap_or_else(|_| panic!("set DPIK_ROBOTS (scripts/bench does)"))
+}
+
+fn chain(n: usize) -> Structure {
+    let mut s = String::from("<robot name=\"chain\"><link name=\"l0\"/>");
+    for i in 0..n {
+        let axis = ["0 0 1", "0 1 0", "1 0 0"][i % 3];
+        s += &format!(
+            "<link name=\"l{}\"/><joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{i}\"/><child link=\"l{}\"/>\
+             <origin xyz=\"0 0 0.1\" rpy=\"0.1 0 0.2\"/><axis xyz=\"{axis}\"/><limit lower=\"-3\" upper=\"3\" velocity=\"2\" effort=\"1\"/></joint>",
+            i + 1,
+            i + 1
+        );
+    }
+    Structure::from_urdf_str(&(s + "</robot>")).expect("chain loads")
+}
+
+fn cases() -> Vec<(String, Structure, Vec<TaskSpec>)> {
+    let dir = robots_dir();
+    let load = |p: &str| Structure::from_urdf_file(dir.join(p)).unwrap_or_else(|e| panic!("{e}"));
+    let pose = |links: &[&str]| {
+        links
+            .iter()
+            .map(|l| TaskSpec::new(*l, Task::of(TaskKind::Pose)))
+            .collect::<Vec<_>>()
+    };
+    let position = |links: &[&str]| {
+        links
+            .iter()
+            .map(|l| TaskSpec::new(*l, Task::of(TaskKind::Position)))
+            .collect::<Vec<_>>()
+    };
+    let mut out = vec![
+        (
+            "panda".to_string(),
+            load("panda_description/urdf/panda.urdf"),
+            pose(&["panda_hand_tcp"]),
+        ),
+        (
+            "ur5".into(),
+            load("ur_description/urdf/ur5_robot.urdf"),
+            pose(&["tool0"]),
+        ),
+        (
+            "talos_4ee".into(),
+            load("talos_data/robots/talos_reduced.urdf"),
+            pose(&[
+                "gripper_left_base_link",
+                "gripper_right_base_link",
+                "left_sole_link",
+                "right_sole_link",
+            ]),
+        ),
+        (
+            "allegro_4tips".into(),
+            load("allegro_hand_description/urdf/allegro_right_hand.urdf"),
+            position(&[
+                "link_3.0_tip",
+                "link_7.0_tip",
+                "link_11.0_tip",
+                "link_15.0_tip",
+            ]),
+        ),
+    ];
+    for n in [7usize, 100, 1000, 100_000] {
+        let s = chain(n);
+        let tip = format!("l{n}");
+        out.push((format!("chain_{n}"), s, pose(&[tip.as_str()])));
+    }
+    out
+}
+
+fn tick(c: &mut Criterion) {
+    for (name, s, mut tasks) in cases() {
+        for (i, t) in tasks.iter_mut().enumerate() {
+            let theta: Vec<f64> = (0..t.task.rows())
+                .map(|r| 0.1 * (r as f64 + 1.0) * if i % 2 == 0 { 1.0 } else { -1.0 })
+                .collect();
+            t.task.set_velocity(&theta).expect("θ̄");
+        }
+        let q: Vec<f64> = s
+            .neutral()
+            .iter()
+            .enumerate()
+            .map(|(i, x)| x + 0.1 * ((i % 5) as f64 - 2.0))
+            .collect();
+        let mu = vec![1e-4; s.dof()];
+        let mut exec =
+            Sequential::new(&s, &tasks, &Damping::PerJoint(mu.clone())).expect("executor");
+        exec.set_positions(&q).expect("q");
+        let mut central = Centralized::new(&s, &tasks, &mu).expect("centralized");
+        let mut g = c.benchmark_group(format!("tick/{name}"));
+        if s.dof() >= 1000 {
+            g.sample_size(20);
+        }
+        g.warm_up_time(Duration::from_millis(500))
+            .measurement_time(Duration::from_secs(2));
+        // dt = 0: the down pass still recomputes every pose (the FK of the next
+        // tick) but q stays, so every iteration solves the same tick.
+        g.bench_function(BenchmarkId::new("dp_sequential", s.dof()), |b| {
+            b.iter(|| black_box(exec.tick(0.0).expect("tick").gamma))
+        });
+        g.bench_function(BenchmarkId::new("centralized_cholesky", s.dof()), |b| {
+            b.iter(|| black_box(central.step(black_box(&q)).expect("positive definite")[0]))
+        });
+        g.finish();
+    }
+}
+
+criterion_group!(benches, tick);
+criterion_main!(benches);

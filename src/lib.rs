@@ -31,16 +31,19 @@ pub use dpik_core as core;
 pub use dpik_runtime as runtime;
 
 pub use dpik_core::{
-    pose_error, Down, FaultKind, Gains, JointKind, JointModel, JointPcu, Limits, PcuId, Policy, Pose, Quadratic,
-    Reference, Root, Screw, Selection, Status, Task, TaskKind, Twist, Up, YNode,
+    pose_error, Down, FaultKind, Gains, JointKind, JointModel, JointPcu, Limits, PcuId, Policy,
+    Pose, Quadratic, Reference, Root, Screw, Selection, Status, Task, TaskKind, Twist, Up, YNode,
 };
 pub use dpik_runtime::{
-    oracle, Damping, Error, Reached, Network, PcuKind, PcuNode, Result, Sequential, Structure, TaskSpec, TickReport, Traffic,
-    DEFAULT_ROBOT_URDF,
+    oracle, Damping, Error, Network, PcuKind, PcuNode, Reached, Result, Sequential, Structure,
+    TaskSpec, TickReport, Traffic, DEFAULT_ROBOT_URDF,
 };
 pub use nalgebra;
 
 /// The handful of names a user of dpik touches.
 pub mod prelude {
-    pub use crate::{Damping, Gains, Pose, Reference, Selection, Sequential, Structure, Task, TaskKind, TaskSpec, Twist};
+    pub use crate::{
+        Damping, Gains, Pose, Reference, Selection, Sequential, Structure, Task, TaskKind,
+        TaskSpec, Twist,
+    };
 }

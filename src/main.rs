@@ -18,7 +18,12 @@ EXAMPLES:
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let result = match args.iter().map(String::as_str).collect::<Vec<_>>().as_slice() {
+    let result = match args
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>()
+        .as_slice()
+    {
         [] | ["demo"] => demo(),
         ["inspect", file] => inspect(file),
         ["--help"] | ["-h"] | ["help"] => {
@@ -43,8 +48,19 @@ fn inspect(file: &str) -> dpik::Result<()> {
     let s = Structure::from_urdf_file(file)?;
     let net = s.network();
     let (joints, ys, _) = net.counts();
-    println!("{}: {} joints, {} joint PCUs, {} Y nodes, depth {}", s.name(), s.dof(), joints, ys, net.depth());
-    println!("messages: up {} bytes, down {} bytes, for any structure", dpik::Up::SIZE, dpik::Down::SIZE);
+    println!(
+        "{}: {} joints, {} joint PCUs, {} Y nodes, depth {}",
+        s.name(),
+        s.dof(),
+        joints,
+        ys,
+        net.depth()
+    );
+    println!(
+        "messages: up {} bytes, down {} bytes, for any structure",
+        dpik::Up::SIZE,
+        dpik::Down::SIZE
+    );
     let mut depth = vec![0usize; net.nodes.len()];
     for (i, n) in net.nodes.iter().enumerate() {
         if let Some(p) = n.parent {
@@ -58,7 +74,10 @@ fn inspect(file: &str) -> dpik::Result<()> {
         println!("{}{} ({kind})", "  ".repeat(depth[i]), n.name);
     }
     if !s.mimic_joints().is_empty() {
-        println!("mimic joints, driven as independent joints: {}", s.mimic_joints().join(", "));
+        println!(
+            "mimic joints, driven as independent joints: {}",
+            s.mimic_joints().join(", ")
+        );
     }
     Ok(())
 }
@@ -67,17 +86,38 @@ fn demo() -> dpik::Result<()> {
     let robot = Structure::default_robot();
     let hands = ["left_hand", "right_hand"];
     // Targets the robot can reach: the hands' poses at another configuration.
-    let goal: Vec<f64> = (0..robot.dof()).map(|i| 0.5 * ((i as f64) * 0.7).sin()).collect();
-    let start: Vec<f64> = (0..robot.dof()).map(|i| if i % 4 == 3 { 0.6 } else { 0.1 }).collect();
-    let tasks: Vec<TaskSpec> = hands.iter().map(|h| TaskSpec::new(*h, Task::of(TaskKind::Pose))).collect();
+    let goal: Vec<f64> = (0..robot.dof())
+        .map(|i| 0.5 * ((i as f64) * 0.7).sin())
+        .collect();
+    let start: Vec<f64> = (0..robot.dof())
+        .map(|i| if i % 4 == 3 { 0.6 } else { 0.1 })
+        .collect();
+    let tasks: Vec<TaskSpec> = hands
+        .iter()
+        .map(|h| TaskSpec::new(*h, Task::of(TaskKind::Pose)))
+        .collect();
     let mut exec = Sequential::new(&robot, &tasks, &Damping::Uniform(1e-4))?;
     exec.set_positions(&start)?;
-    let gains = Gains::uniform(100.0).map_err(|source| dpik::Error::Task { index: 0, link: hands[0].into(), source })?;
+    let gains = Gains::uniform(100.0).map_err(|source| dpik::Error::Task {
+        index: 0,
+        link: hands[0].into(),
+        source,
+    })?;
     for (i, h) in hands.iter().enumerate() {
         let target = robot.link_pose(&goal, h)?;
         let p = target.translation.vector;
-        println!("target {h}: position [{:.3}, {:.3}, {:.3}] m", p.x, p.y, p.z);
-        exec.set_reference(i, Reference::Pose { target, feedforward: Twist::zeros(), gains })?;
+        println!(
+            "target {h}: position [{:.3}, {:.3}, {:.3}] m",
+            p.x, p.y, p.z
+        );
+        exec.set_reference(
+            i,
+            Reference::Pose {
+                target,
+                feedforward: Twist::zeros(),
+                gains,
+            },
+        )?;
     }
     let net = exec.network();
     println!(
@@ -105,7 +145,11 @@ fn demo() -> dpik::Result<()> {
     }
     println!(
         "{} after {} ticks ({:.3} s of robot time, {:.1} ms of wall time, {:.2} µs per tick)",
-        if reached.converged { "reached" } else { "NOT reached" },
+        if reached.converged {
+            "reached"
+        } else {
+            "NOT reached"
+        },
         reached.ticks,
         reached.ticks as f64 * dt,
         wall.as_secs_f64() * 1e3,

@@ -10,7 +10,6 @@ use proptest::prelude::*;
 /// Random tasks on random links: pose, position, orientation, or a random
 /// selection of 1–6 rows (sometimes with a repeated row: rank-deficient H),
 /// random tool offsets, per-row weights and targets.
-
 fn random_tasks(links: &[String], count: usize, rng: &mut Lcg) -> Vec<TaskSpec> {
     (0..count)
         .map(|_| {
@@ -21,7 +20,8 @@ fn random_tasks(links: &[String], count: usize, rng: &mut Lcg) -> Vec<TaskSpec> 
                 2 => Selection::of(TaskKind::Orientation),
                 _ => {
                     let m = 1 + (rng.next() * 6.0) as usize % 6;
-                    let mut rows: Vec<[f64; 6]> = (0..m).map(|_| std::array::from_fn(|_| rng.sym())).collect();
+                    let mut rows: Vec<[f64; 6]> =
+                        (0..m).map(|_| std::array::from_fn(|_| rng.sym())).collect();
                     if m >= 2 && rng.next() < 0.5 {
                         rows[m - 1] = rows[0].map(|x| 2.0 * x);
                     }
@@ -34,7 +34,10 @@ fn random_tasks(links: &[String], count: usize, rng: &mut Lcg) -> Vec<TaskSpec> 
             );
             let m = selection.rows();
             let weights: Vec<f64> = (0..m).map(|_| 0.1 + 3.0 * rng.next()).collect();
-            let mut task = Task::new(selection, tool).unwrap().with_weights(&weights).unwrap();
+            let mut task = Task::new(selection, tool)
+                .unwrap()
+                .with_weights(&weights)
+                .unwrap();
             let theta: Vec<f64> = (0..m).map(|_| rng.sym()).collect();
             task.set_velocity(&theta).unwrap();
             TaskSpec::new(link, task)
@@ -57,12 +60,22 @@ fn still_cost(tasks: &[TaskSpec]) -> f64 {
         .iter()
         .map(|t| {
             let theta = t.task.desired(&Pose::identity());
-            t.task.weights().iter().zip(theta.iter()).map(|(w, x)| w * x * x).sum::<f64>()
+            t.task
+                .weights()
+                .iter()
+                .zip(theta.iter())
+                .map(|(w, x)| w * x * x)
+                .sum::<f64>()
         })
         .sum()
 }
 
-fn check_damped(s: &Structure, links: &[String], tasks: usize, rng: &mut Lcg) -> Result<(), TestCaseError> {
+fn check_damped(
+    s: &Structure,
+    links: &[String],
+    tasks: usize,
+    rng: &mut Lcg,
+) -> Result<(), TestCaseError> {
     let tasks = random_tasks(links, tasks, rng);
     let q = random_q(s, rng);
     let mu = random_mu(s.dof(), rng);
@@ -77,7 +90,10 @@ fn check_damped(s: &Structure, links: &[String], tasks: usize, rng: &mut Lcg) ->
     // γ is formed by subtraction from θ̄ᵀWθ̄ (ALGORITHM.md §3): 1e-9 relative,
     // plus the rounding of that starting value where the optimum is tiny.
     let tol_c = 1e-9 * cost + 1e-12 * still_cost(&tasks);
-    prop_assert!((gamma - cost).abs() <= tol_c, "γ = {gamma} but the oracle's cost is {cost} ({e_c:e} relative, tolerance {tol_c:e})");
+    prop_assert!(
+        (gamma - cost).abs() <= tol_c,
+        "γ = {gamma} but the oracle's cost is {cost} ({e_c:e} relative, tolerance {tol_c:e})"
+    );
     Ok(())
 }
 
@@ -100,13 +116,21 @@ fn normal_condition(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) ->
 /// about 100 joints are not held here: the fixed tip-to-root elimination order
 /// meets pivots too small to trust (measured: up to 1e-3 at 164 joints); see
 /// the README's "Numerics".
-fn check_undamped(s: &Structure, links: &[String], tasks: usize, rng: &mut Lcg) -> Result<(), TestCaseError> {
+fn check_undamped(
+    s: &Structure,
+    links: &[String],
+    tasks: usize,
+    rng: &mut Lcg,
+) -> Result<(), TestCaseError> {
     let tasks = random_tasks(links, tasks, rng);
     let q = random_q(s, rng);
     let mu = vec![0.0; s.dof()];
     let (_, _, gamma, cost) = compare(s, &q, &tasks, &mu);
     let tol = 1e-9 * cost + 1e-7 * still_cost(&tasks);
-    prop_assert!((gamma - cost).abs() <= tol, "μ = 0: γ = {gamma:e}, oracle {cost:e}, tol {tol:e}");
+    prop_assert!(
+        (gamma - cost).abs() <= tol,
+        "μ = 0: γ = {gamma:e}, oracle {cost:e}, tol {tol:e}"
+    );
     Ok(())
 }
 
@@ -169,9 +193,17 @@ fn tasks_behind_fixed_joints_and_on_the_root_are_placed_on_their_body() {
 #[test]
 fn pose_references_give_the_same_targets_to_dp_and_oracle() {
     let s = Structure::default_robot();
-    let target = Pose::from_parts(Translation3::new(0.3, 0.4, 0.8), Rotation3::from_euler_angles(0.2, -0.3, 0.5));
+    let target = Pose::from_parts(
+        Translation3::new(0.3, 0.4, 0.8),
+        Rotation3::from_euler_angles(0.2, -0.3, 0.5),
+    );
     let mut task = Task::of(TaskKind::Pose);
-    task.set_reference(Reference::Pose { target, feedforward: Twist::new(0.0, 0.0, 0.1, 0.0, 0.05, 0.0), gains: Gains::new(3.0, 5.0).unwrap() }).unwrap();
+    task.set_reference(Reference::Pose {
+        target,
+        feedforward: Twist::new(0.0, 0.0, 0.1, 0.0, 0.05, 0.0),
+        gains: Gains::new(3.0, 5.0).unwrap(),
+    })
+    .unwrap();
     let tasks = [TaskSpec::new("left_hand", task)];
     let q = vec![0.2; s.dof()];
     let (e_q, e_c, _, _) = compare(&s, &q, &tasks, &vec![1e-3; s.dof()]);
@@ -190,7 +222,10 @@ fn the_report_counts_constant_size_messages_per_pcu() {
     for (node, t) in net.nodes.iter().zip(&report.traffic) {
         assert_eq!(t.up_messages as usize, usize::from(node.parent.is_some()));
         assert_eq!(t.down_messages as usize, node.children.len());
-        assert_eq!(t.bytes as usize, t.up_messages as usize * 256 + t.down_messages as usize * 176);
+        assert_eq!(
+            t.bytes as usize,
+            t.up_messages as usize * 256 + t.down_messages as usize * 176
+        );
     }
     // The per-task residuals add up to γ less the damping term.
     let qdot = exec.velocities();

@@ -27,20 +27,33 @@ fn check(path: &str, tasks: &[(&str, TaskKind)], dof: usize) {
                 lo + (hi - lo) * rng.next()
             })
             .collect();
-        let mu: Vec<f64> = (0..s.dof()).map(|_| 10f64.powf(-1.0 - 4.0 * rng.next())).collect();
+        let mu: Vec<f64> = (0..s.dof())
+            .map(|_| 10f64.powf(-1.0 - 4.0 * rng.next()))
+            .collect();
         let (e_q, e_c, gamma, cost) = compare(&s, &q, &specs, &mu);
-        assert!(e_q < 1e-9 && e_c < 1e-9, "{path} trial {trial}: q̇ {e_q:e}, γ {gamma} vs {cost} ({e_c:e})");
+        assert!(
+            e_q < 1e-9 && e_c < 1e-9,
+            "{path} trial {trial}: q̇ {e_q:e}, γ {gamma} vs {cost} ({e_c:e})"
+        );
     }
 }
 
 #[test]
 fn panda() {
-    check("panda_description/urdf/panda.urdf", &[("panda_hand_tcp", TaskKind::Pose)], 9);
+    check(
+        "panda_description/urdf/panda.urdf",
+        &[("panda_hand_tcp", TaskKind::Pose)],
+        9,
+    );
 }
 
 #[test]
 fn ur5() {
-    check("ur_description/urdf/ur5_robot.urdf", &[("tool0", TaskKind::Pose)], 6);
+    check(
+        "ur_description/urdf/ur5_robot.urdf",
+        &[("tool0", TaskKind::Pose)],
+        6,
+    );
 }
 
 #[test]
@@ -58,8 +71,18 @@ fn talos_both_hands_and_both_feet() {
 
 #[test]
 fn allegro_four_fingertips() {
-    let tips = ["link_3.0_tip", "link_7.0_tip", "link_11.0_tip", "link_15.0_tip"].map(|l| (l, TaskKind::Position));
-    check("allegro_hand_description/urdf/allegro_right_hand.urdf", &tips, 16);
+    let tips = [
+        "link_3.0_tip",
+        "link_7.0_tip",
+        "link_11.0_tip",
+        "link_15.0_tip",
+    ]
+    .map(|l| (l, TaskKind::Position));
+    check(
+        "allegro_hand_description/urdf/allegro_right_hand.urdf",
+        &tips,
+        16,
+    );
 }
 
 #[test]

@@ -11,7 +11,9 @@ fn robot(body: &str) -> String {
 }
 
 fn joint(name: &str, kind: &str, parent: &str, child: &str, extra: &str) -> String {
-    format!(r#"<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>{extra}</joint>"#)
+    format!(
+        r#"<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>{extra}</joint>"#
+    )
 }
 
 fn load(xml: &str) -> Result<Structure, Error> {
@@ -28,27 +30,50 @@ fn a_missing_file_names_the_file() {
 #[test]
 fn malformed_xml_gives_line_and_column() {
     let e = load("<robot name=\"t\">\n<link name=\"a\">\n</robot>").unwrap_err();
-    let Error::Xml { line, .. } = &e else { panic!("{e:?}") };
+    let Error::Xml { line, .. } = &e else {
+        panic!("{e:?}")
+    };
     assert_eq!(*line, 3, "{e}");
 }
 
 #[test]
 fn not_a_robot_is_refused() {
     let e = load("<model/>").unwrap_err();
-    assert!(matches!(e, Error::Urdf { .. }) && e.to_string().contains("<model>"), "{e}");
+    assert!(
+        matches!(e, Error::Urdf { .. }) && e.to_string().contains("<model>"),
+        "{e}"
+    );
 }
 
 #[test]
 fn unknown_link_references_name_joint_and_link() {
-    let e = load(&robot(&format!("{LINKS}{}", joint("j1", "revolute", "a", "zz", "")))).unwrap_err();
-    let Error::UnknownLink { joint, link, role, .. } = &e else { panic!("{e:?}") };
-    assert_eq!((joint.as_str(), link.as_str(), *role), ("j1", "zz", "child"));
+    let e = load(&robot(&format!(
+        "{LINKS}{}",
+        joint("j1", "revolute", "a", "zz", "")
+    )))
+    .unwrap_err();
+    let Error::UnknownLink {
+        joint, link, role, ..
+    } = &e
+    else {
+        panic!("{e:?}")
+    };
+    assert_eq!(
+        (joint.as_str(), link.as_str(), *role),
+        ("j1", "zz", "child")
+    );
 }
 
 #[test]
 fn several_roots_are_listed() {
-    let e = load(&robot(&format!("{LINKS}{}", joint("j1", "revolute", "a", "b", "")))).unwrap_err();
-    let Error::SeveralRoots { roots, .. } = &e else { panic!("{e:?}") };
+    let e = load(&robot(&format!(
+        "{LINKS}{}",
+        joint("j1", "revolute", "a", "b", "")
+    )))
+    .unwrap_err();
+    let Error::SeveralRoots { roots, .. } = &e else {
+        panic!("{e:?}")
+    };
     assert_eq!(roots, &["a".to_string(), "c".to_string()]);
 }
 
@@ -63,24 +88,48 @@ fn cycles_are_refused() {
     ));
     assert!(matches!(load(&xml).unwrap_err(), Error::Cycle { .. }));
     // A pure cycle: no root at all.
-    let xml = robot(&format!(r#"<link name="a"/><link name="b"/>{}{}"#, joint("j1", "revolute", "a", "b", ""), joint("j2", "revolute", "b", "a", "")));
+    let xml = robot(&format!(
+        r#"<link name="a"/><link name="b"/>{}{}"#,
+        joint("j1", "revolute", "a", "b", ""),
+        joint("j2", "revolute", "b", "a", "")
+    ));
     assert!(matches!(load(&xml).unwrap_err(), Error::Cycle { .. }));
 }
 
 #[test]
 fn floating_and_planar_joints_are_refused_by_name() {
     for kind in ["floating", "planar"] {
-        let e = load(&robot(&format!("{LINKS}{}{}", joint("free", kind, "a", "b", ""), joint("j2", "fixed", "b", "c", "")))).unwrap_err();
-        let Error::UnsupportedJoint { joint, kind: k, .. } = &e else { panic!("{e:?}") };
+        let e = load(&robot(&format!(
+            "{LINKS}{}{}",
+            joint("free", kind, "a", "b", ""),
+            joint("j2", "fixed", "b", "c", "")
+        )))
+        .unwrap_err();
+        let Error::UnsupportedJoint { joint, kind: k, .. } = &e else {
+            panic!("{e:?}")
+        };
         assert_eq!((joint.as_str(), k.as_str()), ("free", kind));
     }
 }
 
 #[test]
 fn zero_axes_are_refused_and_others_normalized() {
-    let e = load(&robot(&format!("{LINKS}{}{}", joint("j1", "revolute", "a", "b", r#"<axis xyz="0 0 0"/>"#), joint("j2", "fixed", "b", "c", "")))).unwrap_err();
-    assert!(matches!(&e, Error::ZeroAxis { joint, .. } if joint == "j1"), "{e:?}");
-    let s = load(&robot(&format!("{LINKS}{}{}", joint("j1", "revolute", "a", "b", r#"<axis xyz="0 0 2"/>"#), joint("j2", "fixed", "b", "c", "")))).unwrap();
+    let e = load(&robot(&format!(
+        "{LINKS}{}{}",
+        joint("j1", "revolute", "a", "b", r#"<axis xyz="0 0 0"/>"#),
+        joint("j2", "fixed", "b", "c", "")
+    )))
+    .unwrap_err();
+    assert!(
+        matches!(&e, Error::ZeroAxis { joint, .. } if joint == "j1"),
+        "{e:?}"
+    );
+    let s = load(&robot(&format!(
+        "{LINKS}{}{}",
+        joint("j1", "revolute", "a", "b", r#"<axis xyz="0 0 2"/>"#),
+        joint("j2", "fixed", "b", "c", "")
+    )))
+    .unwrap();
     assert_eq!(*s.joints()[0].model.axis(), dpik::nalgebra::Vector3::z());
 }
 
@@ -90,22 +139,59 @@ fn non_finite_numbers_name_the_joint_and_field() {
         (r#"<origin xyz="0 nan 0"/>"#, "origin xyz"),
         (r#"<origin rpy="0 0 inf"/>"#, "origin rpy"),
         (r#"<axis xyz="0 NaN 1"/>"#, "axis"),
-        (r#"<limit lower="nan" upper="1" velocity="1" effort="1"/>"#, "limit lower"),
+        (
+            r#"<limit lower="nan" upper="1" velocity="1" effort="1"/>"#,
+            "limit lower",
+        ),
     ];
     for (extra, want) in cases {
-        let e = load(&robot(&format!("{LINKS}{}{}", joint("j1", "revolute", "a", "b", extra), joint("j2", "fixed", "b", "c", "")))).unwrap_err();
-        let Error::NonFinite { joint, field, .. } = &e else { panic!("{extra}: {e:?}") };
+        let e = load(&robot(&format!(
+            "{LINKS}{}{}",
+            joint("j1", "revolute", "a", "b", extra),
+            joint("j2", "fixed", "b", "c", "")
+        )))
+        .unwrap_err();
+        let Error::NonFinite { joint, field, .. } = &e else {
+            panic!("{extra}: {e:?}")
+        };
         assert_eq!((joint.as_str(), *field), ("j1", want), "{e}");
     }
 }
 
 #[test]
 fn duplicate_names_give_both_lines() {
-    let e = load("<robot name=\"t\">\n<link name=\"a\"/>\n<link name=\"a\"/>\n</robot>").unwrap_err();
-    let Error::DuplicateName { element, name, first, line, .. } = &e else { panic!("{e:?}") };
-    assert_eq!((*element, name.as_str(), *first, *line), ("link", "a", 2, 3));
-    let e = load(&robot(&format!("{LINKS}{}{}", joint("j", "revolute", "a", "b", ""), joint("j", "revolute", "b", "c", "")))).unwrap_err();
-    assert!(matches!(&e, Error::DuplicateName { element: "joint", .. }), "{e:?}");
+    let e =
+        load("<robot name=\"t\">\n<link name=\"a\"/>\n<link name=\"a\"/>\n</robot>").unwrap_err();
+    let Error::DuplicateName {
+        element,
+        name,
+        first,
+        line,
+        ..
+    } = &e
+    else {
+        panic!("{e:?}")
+    };
+    assert_eq!(
+        (*element, name.as_str(), *first, *line),
+        ("link", "a", 2, 3)
+    );
+    let e = load(&robot(&format!(
+        "{LINKS}{}{}",
+        joint("j", "revolute", "a", "b", ""),
+        joint("j", "revolute", "b", "c", "")
+    )))
+    .unwrap_err();
+    assert!(
+        matches!(
+            &e,
+            Error::DuplicateName {
+                element: "joint",
+                ..
+            }
+        ),
+        "{e:?}"
+    );
 }
 
 #[test]
@@ -120,7 +206,10 @@ fn visual_and_material_details_do_not_stop_a_robot() {
       <gazebo reference="a"><material>Gazebo/Grey</material></gazebo>
       <transmission name="tr"><type>x</type></transmission>
     </robot>"#;
-    assert!(urdf_rs::read_from_string(xml).is_err(), "urdf-rs now accepts it: this test no longer tests the workaround");
+    assert!(
+        urdf_rs::read_from_string(xml).is_err(),
+        "urdf-rs now accepts it: this test no longer tests the workaround"
+    );
     let s = load(xml).unwrap();
     assert_eq!(s.joint_names(), ["j"]);
 }
@@ -129,8 +218,20 @@ fn visual_and_material_details_do_not_stop_a_robot() {
 fn mimic_joints_load_as_independent_joints_and_are_listed() {
     let xml = robot(&format!(
         "{LINKS}{}{}",
-        joint("j1", "revolute", "a", "b", r#"<axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/>"#),
-        joint("j2", "revolute", "b", "c", r#"<axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/><mimic joint="j1" multiplier="2" offset="0.1"/>"#)
+        joint(
+            "j1",
+            "revolute",
+            "a",
+            "b",
+            r#"<axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/>"#
+        ),
+        joint(
+            "j2",
+            "revolute",
+            "b",
+            "c",
+            r#"<axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/><mimic joint="j1" multiplier="2" offset="0.1"/>"#
+        )
     ));
     let s = load(&xml).unwrap();
     assert_eq!(s.dof(), 2);
@@ -150,25 +251,56 @@ fn fixed_joints_fold_and_tasks_attach_to_links_behind_them() {
     let (joints, ys, _) = net.counts();
     assert_eq!((joints, ys), (15, 1));
     let e = s.link("nope").unwrap_err();
-    assert!(e.to_string().contains("left_hand"), "the error lists the links: {e}");
+    assert!(
+        e.to_string().contains("left_hand"),
+        "the error lists the links: {e}"
+    );
 }
 
 #[test]
 fn bad_tasks_and_dimensions_are_typed_errors() {
     let s = Structure::default_robot();
-    let e = Sequential::new(&s, &[TaskSpec::new("nope", Task::of(TaskKind::Pose))], &Damping::Uniform(1e-3)).err().unwrap();
+    let e = Sequential::new(
+        &s,
+        &[TaskSpec::new("nope", Task::of(TaskKind::Pose))],
+        &Damping::Uniform(1e-3),
+    )
+    .err()
+    .unwrap();
     assert!(matches!(e, Error::NoSuchLink { .. }));
-    let e = Sequential::new(&s, &[], &Damping::PerJoint(vec![1.0; 3])).err().unwrap();
-    assert!(matches!(e, Error::Dimension { what: "damping", expected: 15, got: 3 }));
-    let e = Sequential::new(&s, &[], &Damping::Uniform(-1.0)).err().unwrap();
+    let e = Sequential::new(&s, &[], &Damping::PerJoint(vec![1.0; 3]))
+        .err()
+        .unwrap();
+    assert!(matches!(
+        e,
+        Error::Dimension {
+            what: "damping",
+            expected: 15,
+            got: 3
+        }
+    ));
+    let e = Sequential::new(&s, &[], &Damping::Uniform(-1.0))
+        .err()
+        .unwrap();
     assert!(e.to_string().contains("damping"), "{e}");
-    let mut exec = Sequential::new(&s, &[TaskSpec::new("left_hand", Task::of(TaskKind::Position))], &Damping::Uniform(1e-3)).unwrap();
-    assert!(matches!(exec.set_positions(&[0.0; 4]), Err(Error::Dimension { .. })));
+    let mut exec = Sequential::new(
+        &s,
+        &[TaskSpec::new("left_hand", Task::of(TaskKind::Position))],
+        &Damping::Uniform(1e-3),
+    )
+    .unwrap();
+    assert!(matches!(
+        exec.set_positions(&[0.0; 4]),
+        Err(Error::Dimension { .. })
+    ));
     let mut q = vec![0.0; 15];
     q[4] = f64::NAN;
     let e = exec.set_positions(&q).unwrap_err();
     assert!(e.to_string().contains("left_shoulder_roll"), "{e}");
     let e = exec.set_velocity_target(0, &[1.0]).unwrap_err();
     assert!(e.to_string().contains("left_hand"), "{e}");
-    assert!(matches!(exec.set_velocity_target(3, &[1.0]), Err(Error::NoSuchTask { index: 3, count: 1 })));
+    assert!(matches!(
+        exec.set_velocity_target(3, &[1.0]),
+        Err(Error::NoSuchTask { index: 3, count: 1 })
+    ));
 }

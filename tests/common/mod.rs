@@ -2,13 +2,18 @@
 //! comparison, and the robots of `example-robot-data`.
 #![allow(dead_code)]
 
-use dpik::prelude::*;
 use dpik::oracle;
+use dpik::prelude::*;
 use std::path::PathBuf;
 
 /// `‖a − b‖ / max(‖b‖, floor)`.
 pub fn rel(a: &[f64], b: &[f64], floor: f64) -> f64 {
-    let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+    let d: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt();
     let n: f64 = b.iter().map(|y| y * y).sum::<f64>().sqrt();
     d / n.max(floor)
 }
@@ -16,7 +21,8 @@ pub fn rel(a: &[f64], b: &[f64], floor: f64) -> f64 {
 /// One velocity tick by the DP and by the oracle at `q`: (relative q̇ error,
 /// relative cost error, DP γ, oracle cost).
 pub fn compare(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> (f64, f64, f64, f64) {
-    let mut exec = Sequential::new(s, tasks, &Damping::PerJoint(mu.to_vec())).expect("executor builds");
+    let mut exec =
+        Sequential::new(s, tasks, &Damping::PerJoint(mu.to_vec())).expect("executor builds");
     exec.set_positions(q).expect("positions");
     let gamma = exec.tick(0.0).expect("tick").gamma;
     let dp = exec.velocities();
@@ -41,7 +47,11 @@ pub fn robots_dir() -> PathBuf {
 /// clear message if the test data is missing: the test command installs it.
 pub fn robot(rel_path: &str) -> Structure {
     let path = robots_dir().join(rel_path);
-    assert!(path.exists(), "missing {}: run scripts/test, which installs example-robot-data", path.display());
+    assert!(
+        path.exists(),
+        "missing {}: run scripts/test, which installs example-robot-data",
+        path.display()
+    );
     Structure::from_urdf_file(&path).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -51,13 +61,25 @@ pub fn chain_urdf(n: usize, seed: u64) -> String {
     let mut s = String::from("<robot name=\"chain\"><link name=\"l0\"/>");
     for i in 0..n {
         s += &format!("<link name=\"l{}\"/>", i + 1);
-        s += &joint_xml(&mut rng, &format!("j{i}"), &format!("l{i}"), &format!("l{}", i + 1), i % 7 == 6);
+        s += &joint_xml(
+            &mut rng,
+            &format!("j{i}"),
+            &format!("l{i}"),
+            &format!("l{}", i + 1),
+            i % 7 == 6,
+        );
     }
     s + "</robot>"
 }
 
 fn joint_xml(rng: &mut Lcg, name: &str, parent: &str, child: &str, prismatic: bool) -> String {
-    let kind = if prismatic { "prismatic" } else if rng.next() < 0.5 { "revolute" } else { "continuous" };
+    let kind = if prismatic {
+        "prismatic"
+    } else if rng.next() < 0.5 {
+        "revolute"
+    } else {
+        "continuous"
+    };
     let axis = [rng.sym(), rng.sym(), rng.sym()];
     let xyz = [rng.sym() * 0.3, rng.sym() * 0.3, rng.next() * 0.3];
     let rpy = [rng.sym(), rng.sym(), rng.sym()];
@@ -98,7 +120,10 @@ pub fn tree_urdf(n: usize, seed: u64) -> (String, Vec<String>) {
 pub struct Lcg(pub u64);
 impl Lcg {
     pub fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
     pub fn sym(&mut self) -> f64 {

@@ -53,7 +53,10 @@ impl Limits {
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum AxisShape {
     /// Coordinate axis `index`, pointing `sign` (±1).
-    Coordinate { index: usize, sign: f64 },
+    Coordinate {
+        index: usize,
+        sign: f64,
+    },
     General,
 }
 
@@ -76,7 +79,11 @@ impl JointModel {
             return Err(Error::NonFinite { what: "axis" });
         }
         let m = origin.rotation.matrix();
-        if !m.iter().chain(origin.translation.vector.iter()).all(|x| x.is_finite()) {
+        if !m
+            .iter()
+            .chain(origin.translation.vector.iter())
+            .all(|x| x.is_finite())
+        {
             return Err(Error::NonFinite { what: "origin" });
         }
         let n = axis.norm();
@@ -90,7 +97,12 @@ impl JointModel {
                 index,
                 sign: axis[index],
             });
-        Ok(JointModel { kind, axis, origin, shape })
+        Ok(JointModel {
+            kind,
+            axis,
+            origin,
+            shape,
+        })
     }
 
     /// The joint's kind.
@@ -162,7 +174,11 @@ impl JointModel {
                 let a = &self.axis;
                 let (c0, c1, c2) = (r.column(0), r.column(1), r.column(2));
                 let k = r * a;
-                let cross = [c1 * a.z - c2 * a.y, c2 * a.x - c0 * a.z, c0 * a.y - c1 * a.x];
+                let cross = [
+                    c1 * a.z - c2 * a.y,
+                    c2 * a.x - c0 * a.z,
+                    c0 * a.y - c1 * a.x,
+                ];
                 let mut out = Matrix3::zeros();
                 for (i, rx) in cross.iter().enumerate() {
                     let v = r.column(i) * c + rx * s + k * ((1.0 - c) * a[i]);
@@ -200,7 +216,10 @@ mod tests {
         );
         let axis = nalgebra::Unit::new_normalize(m.axis);
         let motion = if m.kind.is_rotary() {
-            Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&axis, q))
+            Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&axis, q),
+            )
         } else {
             Isometry3::translation(axis.x * q, axis.y * q, axis.z * q)
         };
@@ -229,7 +248,8 @@ mod tests {
                 let frame = m.joint_frame(&parent);
                 let got = m.link_pose(&frame, 0.77);
                 let want = reference_link_pose(&m, &parent, 0.77);
-                let dr = (got.rotation.matrix() - want.rotation.to_rotation_matrix().matrix()).norm();
+                let dr =
+                    (got.rotation.matrix() - want.rotation.to_rotation_matrix().matrix()).norm();
                 let dt = (got.translation.vector - want.translation.vector).norm();
                 assert!(dr < 1e-14 && dt < 1e-14, "{kind:?} {axis:?}: {dr} {dt}");
             }
@@ -243,7 +263,11 @@ mod tests {
             Err(Error::ZeroAxis)
         );
         assert_eq!(
-            JointModel::new(JointKind::Revolute, Vector3::new(f64::NAN, 0.0, 1.0), Pose::identity()),
+            JointModel::new(
+                JointKind::Revolute,
+                Vector3::new(f64::NAN, 0.0, 1.0),
+                Pose::identity()
+            ),
             Err(Error::NonFinite { what: "axis" })
         );
     }

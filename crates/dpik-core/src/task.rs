@@ -104,7 +104,10 @@ impl Gains {
                 return Err(Error::NegativeGain { value: g });
             }
         }
-        Ok(Gains { orientation, position })
+        Ok(Gains {
+            orientation,
+            position,
+        })
     }
 }
 
@@ -145,7 +148,11 @@ impl Task {
     /// weight 1 on every row, reference `θ̄ = 0`.
     pub fn new(selection: Selection, tool: Pose) -> Result<Task, Error> {
         let m = tool.rotation.matrix();
-        if !m.iter().chain(tool.translation.vector.iter()).all(|x| x.is_finite()) {
+        if !m
+            .iter()
+            .chain(tool.translation.vector.iter())
+            .all(|x| x.is_finite())
+        {
             return Err(Error::NonFinite { what: "tool" });
         }
         Ok(Task {
@@ -179,7 +186,10 @@ impl Task {
     pub fn with_weights(mut self, w: &[f64]) -> Result<Task, Error> {
         let m = self.selection.m;
         if w.len() != m {
-            return Err(Error::WeightRows { expected: m, got: w.len() });
+            return Err(Error::WeightRows {
+                expected: m,
+                got: w.len(),
+            });
         }
         for (row, &value) in w.iter().enumerate() {
             if !value.is_finite() {
@@ -231,7 +241,10 @@ impl Task {
     pub fn set_velocity(&mut self, theta: &[f64]) -> Result<(), Error> {
         let m = self.selection.m;
         if theta.len() != m {
-            return Err(Error::TargetRows { expected: m, got: theta.len() });
+            return Err(Error::TargetRows {
+                expected: m,
+                got: theta.len(),
+            });
         }
         if !theta.iter().all(|x| x.is_finite()) {
             return Err(Error::NonFinite { what: "target" });
@@ -246,7 +259,11 @@ impl Task {
     pub fn set_reference(&mut self, reference: Reference) -> Result<(), Error> {
         let finite = match &reference {
             Reference::Velocity(v) => v.iter().all(|x| x.is_finite()),
-            Reference::Pose { target, feedforward, gains } => {
+            Reference::Pose {
+                target,
+                feedforward,
+                gains,
+            } => {
                 Gains::new(gains.orientation, gains.position)?;
                 target.rotation.matrix().iter().all(|x| x.is_finite())
                     && target.translation.vector.iter().all(|x| x.is_finite())
@@ -271,7 +288,11 @@ impl Task {
     pub fn desired(&self, tool_pose: &Pose) -> Vector6<f64> {
         match &self.reference {
             Reference::Velocity(v) => *v,
-            Reference::Pose { target, feedforward, gains } => {
+            Reference::Pose {
+                target,
+                feedforward,
+                gains,
+            } => {
                 let e = pose_error(tool_pose, target);
                 let mut x = *feedforward;
                 for i in 0..3 {
@@ -325,11 +346,21 @@ mod tests {
 
     #[test]
     fn quadratic_of_a_task_is_its_weighted_error() {
-        let sel = Selection::new(&[[0.2, 0.0, 1.0, 0.5, -1.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]]).unwrap();
+        let sel = Selection::new(&[
+            [0.2, 0.0, 1.0, 0.5, -1.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+        ])
+        .unwrap();
         let tool = Pose::from_parts(Translation3::new(0.1, 0.2, 0.3), Rotation3::identity());
-        let mut t = Task::new(sel, tool).unwrap().with_weights(&[2.0, 0.5]).unwrap();
+        let mut t = Task::new(sel, tool)
+            .unwrap()
+            .with_weights(&[2.0, 0.5])
+            .unwrap();
         t.set_velocity(&[0.3, -0.7]).unwrap();
-        let body = Pose::from_parts(Translation3::new(1.0, -1.0, 0.5), Rotation3::from_euler_angles(0.1, 0.2, 0.3));
+        let body = Pose::from_parts(
+            Translation3::new(1.0, -1.0, 0.5),
+            Rotation3::from_euler_angles(0.1, 0.2, 0.3),
+        );
         let mut q = Quadratic::ZERO;
         t.add_quadratic(&body, &mut q);
         let v = Vector6::new(0.4, -0.1, 0.2, 1.0, 0.5, -0.3);
@@ -339,13 +370,37 @@ mod tests {
     #[test]
     fn bad_tasks_are_refused() {
         assert_eq!(Selection::new(&[]), Err(Error::SelectionRows { rows: 0 }));
-        assert_eq!(Selection::new(&[[0.0; 6]; 7]), Err(Error::SelectionRows { rows: 7 }));
+        assert_eq!(
+            Selection::new(&[[0.0; 6]; 7]),
+            Err(Error::SelectionRows { rows: 7 })
+        );
         let t = Task::of(TaskKind::Position);
-        assert_eq!(t.with_weight(-1.0), Err(Error::NegativeWeight { row: 0, value: -1.0 }));
-        assert_eq!(t.with_weights(&[1.0]), Err(Error::WeightRows { expected: 3, got: 1 }));
+        assert_eq!(
+            t.with_weight(-1.0),
+            Err(Error::NegativeWeight {
+                row: 0,
+                value: -1.0
+            })
+        );
+        assert_eq!(
+            t.with_weights(&[1.0]),
+            Err(Error::WeightRows {
+                expected: 3,
+                got: 1
+            })
+        );
         let mut t = t;
-        assert_eq!(t.set_velocity(&[0.0; 6]), Err(Error::TargetRows { expected: 3, got: 6 }));
-        assert_eq!(t.set_velocity(&[f64::NAN, 0.0, 0.0]), Err(Error::NonFinite { what: "target" }));
+        assert_eq!(
+            t.set_velocity(&[0.0; 6]),
+            Err(Error::TargetRows {
+                expected: 3,
+                got: 6
+            })
+        );
+        assert_eq!(
+            t.set_velocity(&[f64::NAN, 0.0, 0.0]),
+            Err(Error::NonFinite { what: "target" })
+        );
     }
 
     #[test]
@@ -353,7 +408,12 @@ mod tests {
         let mut t = Task::of(TaskKind::Pose);
         let target = Pose::from_parts(Translation3::new(0.0, 0.0, 1.0), Rotation3::identity());
         let ff = Vector6::new(0.0, 0.0, 0.1, 0.2, 0.0, 0.0);
-        t.set_reference(Reference::Pose { target, feedforward: ff, gains: Gains::new(2.0, 10.0).unwrap() }).unwrap();
+        t.set_reference(Reference::Pose {
+            target,
+            feedforward: ff,
+            gains: Gains::new(2.0, 10.0).unwrap(),
+        })
+        .unwrap();
         let theta = t.desired(&Pose::identity());
         assert!((theta - Vector6::new(0.0, 0.0, 0.1, 0.2, 0.0, 10.0)).norm() < 1e-15);
     }

@@ -16,7 +16,7 @@ pub enum Error {
     /// The file is not well-formed XML.
     #[error("{file}:{line}:{column}: malformed XML: {message}")]
     Xml {
-        /// The file (or "<string>").
+        /// The file (or `<string>`).
         file: String,
         /// Line of the error.
         line: u32,
@@ -168,7 +168,9 @@ pub enum Error {
         got: usize,
     },
     /// A PCU raised a fault during a tick; every joint commanded zero velocity.
-    #[error("tick {tick}: PCU '{pcu}' raised a fault: {kind}; every joint commanded zero velocity")]
+    #[error(
+        "tick {tick}: PCU '{pcu}' raised a fault: {kind}; every joint commanded zero velocity"
+    )]
     Fault {
         /// The tick.
         tick: u64,

@@ -56,7 +56,11 @@ fn stack(s: &Structure, q: &[f64], tasks: &[TaskSpec]) -> Result<(DMatrix<f64>, 
 /// task's `θ̄` from its reference at `q`, and damping `mu` (one per joint).
 pub fn solve(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> Result<Solution> {
     if mu.len() != s.dof() {
-        return Err(Error::Dimension { what: "damping", expected: s.dof(), got: mu.len() });
+        return Err(Error::Dimension {
+            what: "damping",
+            expected: s.dof(),
+            got: mu.len(),
+        });
     }
     let (jw, bw) = stack(s, q, tasks)?;
     let (m, n) = jw.shape();
@@ -72,14 +76,20 @@ pub fn solve(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> Result
     } else if mu.iter().all(|&x| x > 0.0) {
         let qr = a.clone().qr();
         let qtb = qr.q().transpose() * &b;
-        qr.r().solve_upper_triangular(&qtb).expect("R has the positive diagonal of √μ") // ok: μ > 0
+        qr.r()
+            .solve_upper_triangular(&qtb)
+            .expect("R has the positive diagonal of √μ") // ok: μ > 0
     } else {
         let svd = a.clone().svd(true, true);
         let tol = svd.singular_values.max() * 1e-12;
         svd.solve(&b, tol).expect("U and V were computed") // ok: asked for both
     };
     let cost = (&a * &qdot - &b).norm_squared();
-    Ok(Solution { qdot, cost, jacobian: jw })
+    Ok(Solution {
+        qdot,
+        cost,
+        jacobian: jw,
+    })
 }
 
 /// The best centralized route from the same state, for comparison: forward
@@ -112,11 +122,22 @@ impl Centralized {
     /// Prepares the route for a structure, its tasks and damping.
     pub fn new(s: &Structure, tasks: &[TaskSpec], mu: &[f64]) -> Result<Centralized> {
         if mu.len() != s.dof() {
-            return Err(Error::Dimension { what: "damping", expected: s.dof(), got: mu.len() });
+            return Err(Error::Dimension {
+                what: "damping",
+                expected: s.dof(),
+                got: mu.len(),
+            });
         }
-        let placed: Vec<(usize, Task)> = tasks.iter().enumerate().map(|(i, t)| t.on_body(i, s)).collect::<Result<_>>()?;
+        let placed: Vec<(usize, Task)> = tasks
+            .iter()
+            .enumerate()
+            .map(|(i, t)| t.on_body(i, s))
+            .collect::<Result<_>>()?;
         let rows: usize = placed.iter().map(|(_, t)| t.rows()).sum();
-        let weights: Vec<f64> = placed.iter().flat_map(|(_, t)| t.weights().to_vec()).collect();
+        let weights: Vec<f64> = placed
+            .iter()
+            .flat_map(|(_, t)| t.weights().to_vec())
+            .collect();
         let n = s.dof();
         let small = rows <= n && mu.iter().all(|&x| x > 0.0) && weights.iter().all(|&w| w > 0.0);
         let k = if small { rows } else { n };
@@ -142,12 +163,20 @@ impl Centralized {
     /// Sets task `index`'s desired velocity `θ̄`.
     pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
         let count = self.tasks.len();
-        let (_, task) = self.tasks.get_mut(index).ok_or(Error::NoSuchTask { index, count })?;
-        task.set_velocity(theta).map_err(|source| Error::Task { index, link: String::new(), source })
+        let (_, task) = self
+            .tasks
+            .get_mut(index)
+            .ok_or(Error::NoSuchTask { index, count })?;
+        task.set_velocity(theta).map_err(|source| Error::Task {
+            index,
+            link: String::new(),
+            source,
+        })
     }
 
     /// One centralized step at `q`: returns `q̇*`, or `None` if the normal
     /// matrix is not positive definite.
+    #[allow(clippy::needless_range_loop)] // joint j indexes five parallel arrays
     pub fn step(&mut self, q: &[f64]) -> Option<&[f64]> {
         let n = self.models.len();
         for j in 0..n {

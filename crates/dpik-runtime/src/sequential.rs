@@ -5,7 +5,9 @@
 use crate::error::{Error, Result};
 use crate::structure::{Network, PcuKind, Structure};
 use crate::tasks::TaskSpec;
-use dpik_core::{pose_error, Down, JointPcu, Pose, Reference, Root, Status, Task, Twist, Up, YNode};
+use dpik_core::{
+    pose_error, Down, JointPcu, Pose, Reference, Root, Status, Task, Twist, Up, YNode,
+};
 
 /// Per-joint damping μ (ALGORITHM.md §2).
 #[derive(Clone, Debug, PartialEq)]
@@ -22,11 +24,18 @@ impl Damping {
         match self {
             Damping::Uniform(mu) => Ok(vec![*mu; dof]),
             Damping::PerJoint(v) if v.len() == dof => Ok(v.clone()),
-            Damping::PerJoint(v) => Err(Error::Dimension { what: "damping", expected: dof, got: v.len() }),
+            Damping::PerJoint(v) => Err(Error::Dimension {
+                what: "damping",
+                expected: dof,
+                got: v.len(),
+            }),
         }
     }
 }
 
+// Joint PCUs are nearly all of them: boxing the large variant would only add
+// an indirection to the hot loop.
+#[allow(clippy::large_enum_variant)]
 enum Pcu {
     Root(Root),
     Joint(JointPcu),
@@ -110,7 +119,10 @@ impl Sequential {
                     joint_node[joint] = node.id.0 as usize;
                     let j = &structure.joints()[joint];
                     let pcu = JointPcu::new(node.id, j.model, j.limits, mu[joint], q0[joint], mine)
-                        .map_err(|source| Error::Joint { joint: j.name.clone(), source })?;
+                        .map_err(|source| Error::Joint {
+                            joint: j.name.clone(),
+                            source,
+                        })?;
                     Pcu::Joint(pcu)
                 }
             });
@@ -124,7 +136,11 @@ impl Sequential {
             joint_node,
             task_slot,
             task_links: tasks.iter().map(|t| t.link.clone()).collect(),
-            report: TickReport { task_residuals: vec![0.0; tasks.len()], traffic: vec![Traffic::default(); n], ..Default::default() },
+            report: TickReport {
+                task_residuals: vec![0.0; tasks.len()],
+                traffic: vec![Traffic::default(); n],
+                ..Default::default()
+            },
         };
         exec.pose_pass();
         Ok(exec)
@@ -144,11 +160,18 @@ impl Sequential {
     /// new poses down (the pose-only pass).
     pub fn set_positions(&mut self, q: &[f64]) -> Result<()> {
         if q.len() != self.dof() {
-            return Err(Error::Dimension { what: "joint positions", expected: self.dof(), got: q.len() });
+            return Err(Error::Dimension {
+                what: "joint positions",
+                expected: self.dof(),
+                got: q.len(),
+            });
         }
         for (j, &x) in q.iter().enumerate() {
             if let Pcu::Joint(p) = &mut self.pcus[self.joint_node[j]] {
-                p.set_position(x).map_err(|source| Error::Joint { joint: self.network.nodes[self.joint_node[j]].name.clone(), source })?;
+                p.set_position(x).map_err(|source| Error::Joint {
+                    joint: self.network.nodes[self.joint_node[j]].name.clone(),
+                    source,
+                })?;
             }
         }
         self.pose_pass();
@@ -174,7 +197,10 @@ impl Sequential {
 
     fn task_mut(&mut self, index: usize) -> Result<&mut Task> {
         let count = self.task_slot.len();
-        let &(node, slot) = self.task_slot.get(index).ok_or(Error::NoSuchTask { index, count })?;
+        let &(node, slot) = self
+            .task_slot
+            .get(index)
+            .ok_or(Error::NoSuchTask { index, count })?;
         let r = match &mut self.pcus[node] {
             Pcu::Root(p) => p.task_mut(slot),
             Pcu::Joint(p) => p.task_mut(slot),
@@ -185,7 +211,10 @@ impl Sequential {
 
     fn task_and_owner(&self, index: usize) -> Result<(&Task, Pose, Twist)> {
         let count = self.task_slot.len();
-        let &(node, slot) = self.task_slot.get(index).ok_or(Error::NoSuchTask { index, count })?;
+        let &(node, slot) = self
+            .task_slot
+            .get(index)
+            .ok_or(Error::NoSuchTask { index, count })?;
         Ok(match &self.pcus[node] {
             Pcu::Root(p) => (&p.tasks()[slot], Pose::identity(), Twist::zeros()),
             Pcu::Joint(p) => (&p.tasks()[slot], *p.pose(), *p.twist()),
@@ -197,13 +226,25 @@ impl Sequential {
     /// angular-first, world axes).
     pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
         let link = self.task_links.get(index).cloned().unwrap_or_default();
-        self.task_mut(index)?.set_velocity(theta).map_err(|source| Error::Task { index, link, source })
+        self.task_mut(index)?
+            .set_velocity(theta)
+            .map_err(|source| Error::Task {
+                index,
+                link,
+                source,
+            })
     }
 
     /// Sets task `index`'s reference (a velocity, or a pose to reach or track).
     pub fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
         let link = self.task_links.get(index).cloned().unwrap_or_default();
-        self.task_mut(index)?.set_reference(reference).map_err(|source| Error::Task { index, link, source })
+        self.task_mut(index)?
+            .set_reference(reference)
+            .map_err(|source| Error::Task {
+                index,
+                link,
+                source,
+            })
     }
 
     /// The world pose of task `index`'s tool frame now.
@@ -243,6 +284,8 @@ impl Sequential {
     /// that applies every policy and advances `q` by `q̇ dt` (dt in s; 0 for a
     /// velocity-only tick). On a fault every joint commands zero velocity and
     /// the error names the PCU that raised it.
+    // Indices, not iterators: each PCU reads its neighbours' messages by index.
+    #[allow(clippy::needless_range_loop)]
     pub fn tick(&mut self, dt: f64) -> Result<&TickReport> {
         let nodes = &self.network.nodes;
         let mut root_status = Status::OK;
@@ -250,7 +293,9 @@ impl Sequential {
             let (head, tail) = self.up.split_at_mut(i + 1);
             let kids = nodes[i].children.iter().map(|&c| &tail[c - i - 1]);
             match &mut self.pcus[i] {
-                Pcu::Joint(p) => head[i] = p.up(nodes[i].children.first().map(|&c| &tail[c - i - 1])),
+                Pcu::Joint(p) => {
+                    head[i] = p.up(nodes[i].children.first().map(|&c| &tail[c - i - 1]))
+                }
                 Pcu::Y(y) => head[i] = y.up(kids),
                 Pcu::Root(r) => root_status = r.up(kids),
             }
@@ -272,11 +317,17 @@ impl Sequential {
                 bytes: sent_up * Up::SIZE as u32 + sent_down * Down::SIZE as u32,
             };
         }
-        let Pcu::Root(root) = &self.pcus[0] else { unreachable!("PCU 0 is the root") }; // ok: built so
+        let Pcu::Root(root) = &self.pcus[0] else {
+            unreachable!("PCU 0 is the root")
+        }; // ok: built so
         self.report.tick = root.tick();
         self.report.gamma = root.gamma();
         if let Some((kind, pcu)) = root_status.fault_kind() {
-            return Err(Error::Fault { tick: root.tick(), pcu: nodes[pcu.0 as usize].name.clone(), kind });
+            return Err(Error::Fault {
+                tick: root.tick(),
+                pcu: nodes[pcu.0 as usize].name.clone(),
+                kind,
+            });
         }
         for t in 0..self.task_slot.len() {
             let (task, _, twist) = self.task_and_owner(t)?;
@@ -305,7 +356,12 @@ impl Sequential {
             worst = self.worst_pose_error()?;
             progress(ticks, worst.1, worst.0);
         }
-        Ok(Reached { ticks, position_error: worst.1, orientation_error: worst.0, converged: worst.1 <= tol_position && worst.0 <= tol_orientation })
+        Ok(Reached {
+            ticks,
+            position_error: worst.1,
+            orientation_error: worst.0,
+            converged: worst.1 <= tol_position && worst.0 <= tol_orientation,
+        })
     }
 
     /// The largest (orientation, position) error over the pose tasks.

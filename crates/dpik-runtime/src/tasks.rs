@@ -17,7 +17,10 @@ pub struct TaskSpec {
 impl TaskSpec {
     /// A task on `link`.
     pub fn new(link: impl Into<String>, task: Task) -> TaskSpec {
-        TaskSpec { link: link.into(), task }
+        TaskSpec {
+            link: link.into(),
+            task,
+        }
     }
 
     /// The body the task sits on, and the task with its tool moved into that
@@ -25,7 +28,11 @@ impl TaskSpec {
     pub(crate) fn on_body(&self, index: usize, s: &Structure) -> Result<(usize, Task)> {
         let link = s.link(&self.link)?;
         let tool: Pose = link.offset * self.task.tool();
-        let task = self.task.with_tool(tool).map_err(|source| Error::Task { index, link: self.link.clone(), source })?;
+        let task = self.task.with_tool(tool).map_err(|source| Error::Task {
+            index,
+            link: self.link.clone(),
+            source,
+        })?;
         Ok((link.body, task))
     }
 }

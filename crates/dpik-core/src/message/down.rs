@@ -47,7 +47,10 @@ impl Down {
 
     /// The pose-only message of the pass that precedes the first tick.
     pub fn pose_only(tick: u64, pose: &Pose) -> Down {
-        let status = Status { flags: Status::POSE_ONLY, ..Status::OK };
+        let status = Status {
+            flags: Status::POSE_ONLY,
+            ..Status::OK
+        };
         Down::new(tick, status, 0.0, pose, &Twist::zeros())
     }
 
@@ -68,6 +71,9 @@ impl Down {
 
     /// True if every number is finite.
     pub fn is_finite(&self) -> bool {
-        self.dt.is_finite() && all_finite(&self.rotation) && all_finite(&self.translation) && all_finite(&self.twist)
+        self.dt.is_finite()
+            && all_finite(&self.rotation)
+            && all_finite(&self.translation)
+            && all_finite(&self.twist)
     }
 }

@@ -83,11 +83,21 @@ impl Status {
     /// A down message that carries only the pose (the pass before the first tick).
     pub const POSE_ONLY: u32 = 1;
     /// Nothing to report.
-    pub const OK: Status = Status { flags: 0, fault: 0, pcu: 0, reserved: 0 };
+    pub const OK: Status = Status {
+        flags: 0,
+        fault: 0,
+        pcu: 0,
+        reserved: 0,
+    };
 
     /// A fault raised by `pcu`.
     pub fn fault(kind: FaultKind, pcu: PcuId) -> Status {
-        Status { flags: 0, fault: kind as u32, pcu: pcu.0, reserved: 0 }
+        Status {
+            flags: 0,
+            fault: kind as u32,
+            pcu: pcu.0,
+            reserved: 0,
+        }
     }
 
     /// True if some PCU raised a fault.
@@ -130,7 +140,14 @@ mod tests {
 
     #[test]
     fn fault_codes_round_trip() {
-        for k in [FaultKind::None, FaultKind::NonFinite, FaultKind::TickMismatch, FaultKind::NoPose, FaultKind::Timeout, FaultKind::Panicked] {
+        for k in [
+            FaultKind::None,
+            FaultKind::NonFinite,
+            FaultKind::TickMismatch,
+            FaultKind::NoPose,
+            FaultKind::Timeout,
+            FaultKind::Panicked,
+        ] {
             assert_eq!(FaultKind::from_code(k as u32), k);
         }
         assert_eq!(FaultKind::from_code(77), FaultKind::Unknown);

@@ -60,6 +60,9 @@ impl Up {
 
     /// True if every number is finite.
     pub fn is_finite(&self) -> bool {
-        all_finite(&self.p) && all_finite(&self.r) && self.gamma.is_finite() && self.scale.is_finite()
+        all_finite(&self.p)
+            && all_finite(&self.r)
+            && self.gamma.is_finite()
+            && self.scale.is_finite()
     }
 }

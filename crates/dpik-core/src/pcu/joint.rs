@@ -98,7 +98,13 @@ impl JointPcu {
                 return Down::pose_only(self.tick, &self.pose);
             }
             self.posed = false;
-            return Down::new(self.tick, Status::fault(FaultKind::NonFinite, self.id), 0.0, &self.pose, &Twist::zeros());
+            return Down::new(
+                self.tick,
+                Status::fault(FaultKind::NonFinite, self.id),
+                0.0,
+                &self.pose,
+                &Twist::zeros(),
+            );
         }
         let tick = self.tick + 1;
         let status = accept_down(self.id, tick, parent);

@@ -67,5 +67,7 @@ fn accept_down(id: PcuId, tick: u64, msg: &Down) -> Status {
 
 fn task_mut(tasks: &mut [Task], index: usize) -> Result<&mut Task, Error> {
     let count = tasks.len();
-    tasks.get_mut(index).ok_or(Error::NoSuchTask { index, count })
+    tasks
+        .get_mut(index)
+        .ok_or(Error::NoSuchTask { index, count })
 }

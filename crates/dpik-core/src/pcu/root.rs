@@ -23,7 +23,13 @@ pub struct Root {
 impl Root {
     /// The root from its local parameters: address and tasks on the base link.
     pub fn new(id: PcuId, tasks: Vec<Task>) -> Root {
-        Root { id, tasks, tick: 0, gamma: 0.0, status: Status::OK }
+        Root {
+            id,
+            tasks,
+            tick: 0,
+            gamma: 0.0,
+            status: Status::OK,
+        }
     }
 
     /// The pose-only down message that precedes the first tick (or follows new
@@ -37,8 +43,18 @@ impl Root {
     /// `V = 0` (ALGORITHM.md §3), or the fault that came up.
     #[inline]
     pub fn up<'a>(&mut self, children: impl IntoIterator<Item = &'a Up>) -> Status {
-        let (acc, status) = gather(self.id, self.tick + 1, &mut self.tasks, &Pose::identity(), children);
-        self.gamma = if status.is_fault() { f64::NAN } else { acc.gamma };
+        let (acc, status) = gather(
+            self.id,
+            self.tick + 1,
+            &mut self.tasks,
+            &Pose::identity(),
+            children,
+        );
+        self.gamma = if status.is_fault() {
+            f64::NAN
+        } else {
+            acc.gamma
+        };
         self.status = status;
         status
     }
@@ -49,7 +65,13 @@ impl Root {
     #[inline]
     pub fn down(&mut self, dt: f64) -> Down {
         self.tick += 1;
-        Down::new(self.tick, self.status, dt, &Pose::identity(), &Twist::zeros())
+        Down::new(
+            self.tick,
+            self.status,
+            dt,
+            &Pose::identity(),
+            &Twist::zeros(),
+        )
     }
 
     /// Raises a fault in the root's name (for example, the runtime saw a

@@ -23,7 +23,13 @@ pub struct YNode {
 impl YNode {
     /// A Y node from its local parameters: address and the tasks on its link.
     pub fn new(id: PcuId, tasks: Vec<Task>) -> YNode {
-        YNode { id, tasks, tick: 0, pose: Pose::identity(), twist: Twist::zeros() }
+        YNode {
+            id,
+            tasks,
+            tick: 0,
+            pose: Pose::identity(),
+            twist: Twist::zeros(),
+        }
     }
 
     /// **Up** pass: `P = Σ P_k, r = Σ r_k, γ = Σ γ_k` over the children, in the
@@ -82,5 +88,4 @@ impl YNode {
     pub fn task_mut(&mut self, index: usize) -> Result<&mut Task, Error> {
         task_mut(&mut self.tasks, index)
     }
-
 }

@@ -81,15 +81,27 @@ impl Structure {
     /// The built-in default robot: a modular Y-shaped structure (a trunk, a Y
     /// node, two 6-joint arms), embedded in the crate.
     pub fn default_robot() -> Structure {
-        urdf::parse(crate::DEFAULT_ROBOT_URDF, "dpik_y.urdf").expect("the built-in robot loads") // ok: tested
+        urdf::parse(crate::DEFAULT_ROBOT_URDF, "dpik_y.urdf").expect("the built-in robot loads")
+        // ok: tested
     }
 
-    pub(crate) fn new(name: String, root: usize, links: Vec<Link>, joints: Vec<Joint>) -> Structure {
+    pub(crate) fn new(
+        name: String,
+        root: usize,
+        links: Vec<Link>,
+        joints: Vec<Joint>,
+    ) -> Structure {
         let mut children = vec![Vec::new(); joints.len() + 1];
         for (j, joint) in joints.iter().enumerate() {
             children[joint.parent_body].push(j);
         }
-        Structure { name, root, links, joints, children }
+        Structure {
+            name,
+            root,
+            links,
+            joints,
+            children,
+        }
     }
 
     /// The robot's name.
@@ -134,23 +146,33 @@ impl Structure {
 
     /// The joints with a mimic relation in the URDF, driven here as independent joints.
     pub fn mimic_joints(&self) -> Vec<&str> {
-        self.joints.iter().filter(|j| j.mimic.is_some()).map(|j| j.name.as_str()).collect()
+        self.joints
+            .iter()
+            .filter(|j| j.mimic.is_some())
+            .map(|j| j.name.as_str())
+            .collect()
     }
 
     /// A link by name, or an error listing the links there are.
     pub fn link(&self, name: &str) -> Result<&Link> {
-        self.links.iter().find(|l| l.name == name).ok_or_else(|| Error::NoSuchLink {
-            link: name.to_string(),
-            known: self.link_names().join(", "),
-        })
+        self.links
+            .iter()
+            .find(|l| l.name == name)
+            .ok_or_else(|| Error::NoSuchLink {
+                link: name.to_string(),
+                known: self.link_names().join(", "),
+            })
     }
 
     /// Index of a joint by name.
     pub fn joint_index(&self, name: &str) -> Result<usize> {
-        self.joints.iter().position(|j| j.name == name).ok_or_else(|| Error::NoSuchJoint {
-            joint: name.to_string(),
-            known: self.joint_names().join(", "),
-        })
+        self.joints
+            .iter()
+            .position(|j| j.name == name)
+            .ok_or_else(|| Error::NoSuchJoint {
+                joint: name.to_string(),
+                known: self.joint_names().join(", "),
+            })
     }
 
     /// A configuration inside the limits: 0 where 0 is allowed, else the middle
@@ -171,7 +193,11 @@ impl Structure {
 
     pub(crate) fn check_positions(&self, q: &[f64]) -> Result<()> {
         if q.len() != self.dof() {
-            return Err(Error::Dimension { what: "joint positions", expected: self.dof(), got: q.len() });
+            return Err(Error::Dimension {
+                what: "joint positions",
+                expected: self.dof(),
+                got: q.len(),
+            });
         }
         if let Some(j) = q.iter().position(|x| !x.is_finite()) {
             return Err(Error::Joint {
@@ -189,11 +215,20 @@ impl Structure {
         for (j, joint) in self.joints.iter().enumerate() {
             let m = &joint.model;
             let o = m.origin();
-            let origin = Isometry3::from_parts(o.translation, UnitQuaternion::from_rotation_matrix(&o.rotation));
+            let origin = Isometry3::from_parts(
+                o.translation,
+                UnitQuaternion::from_rotation_matrix(&o.rotation),
+            );
             let axis = Unit::new_normalize(*m.axis());
             let motion = match m.kind() {
-                JointKind::Prismatic => Isometry3::from_parts(Translation3::from(axis.into_inner() * q[j]), UnitQuaternion::identity()),
-                _ => Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&axis, q[j])),
+                JointKind::Prismatic => Isometry3::from_parts(
+                    Translation3::from(axis.into_inner() * q[j]),
+                    UnitQuaternion::identity(),
+                ),
+                _ => Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_axis_angle(&axis, q[j]),
+                ),
             };
             poses[j + 1] = poses[joint.parent_body] * origin * motion;
         }
@@ -204,14 +239,20 @@ impl Structure {
     pub fn forward_kinematics(&self, q: &[f64]) -> Result<Vec<Pose>> {
         self.check_positions(q)?;
         let bodies = self.body_poses(q);
-        Ok(self.links.iter().map(|l| to_matrix_pose(&(bodies[l.body] * to_quat_pose(&l.offset)))).collect())
+        Ok(self
+            .links
+            .iter()
+            .map(|l| to_matrix_pose(&(bodies[l.body] * to_quat_pose(&l.offset))))
+            .collect())
     }
 
     /// The world pose of one link.
     pub fn link_pose(&self, q: &[f64], link: &str) -> Result<Pose> {
         let l = self.link(link)?;
         self.check_positions(q)?;
-        Ok(to_matrix_pose(&(self.body_poses(q)[l.body] * to_quat_pose(&l.offset))))
+        Ok(to_matrix_pose(
+            &(self.body_poses(q)[l.body] * to_quat_pose(&l.offset)),
+        ))
     }
 
     /// The movable joints between the root and `body`, tip first.
@@ -233,12 +274,18 @@ impl Structure {
         let l = self.link(link)?;
         self.check_positions(q)?;
         let bodies = self.body_poses(q);
-        let p = (bodies[l.body] * to_quat_pose(&l.offset) * to_quat_pose(tool)).translation.vector;
+        let p = (bodies[l.body] * to_quat_pose(&l.offset) * to_quat_pose(tool))
+            .translation
+            .vector;
         let mut jac = DMatrix::zeros(6, self.dof());
         for j in self.path_to_root(l.body) {
             let joint = &self.joints[j];
             let o = joint.model.origin();
-            let frame = bodies[joint.parent_body] * Isometry3::from_parts(o.translation, UnitQuaternion::from_rotation_matrix(&o.rotation));
+            let frame = bodies[joint.parent_body]
+                * Isometry3::from_parts(
+                    o.translation,
+                    UnitQuaternion::from_rotation_matrix(&o.rotation),
+                );
             let k: Vector3<f64> = frame.rotation * joint.model.axis();
             let (w, v) = match joint.model.kind() {
                 JointKind::Prismatic => (Vector3::zeros(), k),
@@ -257,7 +304,10 @@ impl Structure {
 }
 
 fn to_quat_pose(p: &Pose) -> Isometry3<f64> {
-    Isometry3::from_parts(p.translation, UnitQuaternion::from_rotation_matrix(&p.rotation))
+    Isometry3::from_parts(
+        p.translation,
+        UnitQuaternion::from_rotation_matrix(&p.rotation),
+    )
 }
 
 fn to_matrix_pose(p: &Isometry3<f64>) -> Pose {

@@ -49,23 +49,49 @@ pub struct Network {
 impl Network {
     pub(super) fn of(s: &Structure) -> Network {
         let link_of_body = |b: usize| -> String {
-            s.links().iter().find(|l| l.body == b).map_or_else(|| format!("body{b}"), |l| l.name.clone())
+            s.links()
+                .iter()
+                .find(|l| l.body == b)
+                .map_or_else(|| format!("body{b}"), |l| l.name.clone())
         };
-        let mut nodes = vec![PcuNode { id: PcuId(0), name: s.root_link().to_string(), kind: PcuKind::Root, parent: None, children: Vec::new() }];
+        let mut nodes = vec![PcuNode {
+            id: PcuId(0),
+            name: s.root_link().to_string(),
+            kind: PcuKind::Root,
+            parent: None,
+            children: Vec::new(),
+        }];
         let mut owner = vec![0; s.dof() + 1];
-        let mut stack: Vec<(usize, usize)> = s.child_joints(0).iter().rev().map(|&j| (j, 0)).collect();
+        let mut stack: Vec<(usize, usize)> =
+            s.child_joints(0).iter().rev().map(|&j| (j, 0)).collect();
         let add = |nodes: &mut Vec<PcuNode>, name: String, kind: PcuKind, parent: usize| {
             let i = nodes.len();
-            nodes.push(PcuNode { id: PcuId(i as u32), name, kind, parent: Some(parent), children: Vec::new() });
+            nodes.push(PcuNode {
+                id: PcuId(i as u32),
+                name,
+                kind,
+                parent: Some(parent),
+                children: Vec::new(),
+            });
             nodes[parent].children.push(i);
             i
         };
         while let Some((j, parent)) = stack.pop() {
-            let node = add(&mut nodes, s.joints()[j].name.clone(), PcuKind::Joint { joint: j }, parent);
+            let node = add(
+                &mut nodes,
+                s.joints()[j].name.clone(),
+                PcuKind::Joint { joint: j },
+                parent,
+            );
             let body = j + 1;
             let kids = s.child_joints(body);
             let holder = if kids.len() >= 2 {
-                add(&mut nodes, format!("Y:{}", link_of_body(body)), PcuKind::YNode { body }, node)
+                add(
+                    &mut nodes,
+                    format!("Y:{}", link_of_body(body)),
+                    PcuKind::YNode { body },
+                    node,
+                )
             } else {
                 node
             };
@@ -87,8 +113,16 @@ impl Network {
 
     /// How many PCUs of each kind: (joints, Y nodes, root).
     pub fn counts(&self) -> (usize, usize, usize) {
-        let joints = self.nodes.iter().filter(|n| matches!(n.kind, PcuKind::Joint { .. })).count();
-        let ys = self.nodes.iter().filter(|n| matches!(n.kind, PcuKind::YNode { .. })).count();
+        let joints = self
+            .nodes
+            .iter()
+            .filter(|n| matches!(n.kind, PcuKind::Joint { .. }))
+            .count();
+        let ys = self
+            .nodes
+            .iter()
+            .filter(|n| matches!(n.kind, PcuKind::YNode { .. }))
+            .count();
         (joints, ys, 1)
     }
 }

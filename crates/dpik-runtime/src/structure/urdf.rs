@@ -20,16 +20,28 @@ pub(super) fn parse(xml: &str, file: &str) -> Result<Structure> {
     let file_s = file.to_string();
     let doc = roxmltree::Document::parse(xml).map_err(|e| {
         let pos = e.pos();
-        Error::Xml { file: file_s.clone(), line: pos.row, column: pos.col, message: e.to_string() }
+        Error::Xml {
+            file: file_s.clone(),
+            line: pos.row,
+            column: pos.col,
+            message: e.to_string(),
+        }
     })?;
     let robot = doc.root_element();
     if robot.tag_name().name() != "robot" {
         return Err(Error::Urdf {
             file: file_s,
-            message: format!("the root element is <{}>, not <robot>", robot.tag_name().name()),
+            message: format!(
+                "the root element is <{}>, not <robot>",
+                robot.tag_name().name()
+            ),
         });
     }
-    let line_of = |n: &roxmltree::Node<'_, '_>| doc.text_pos_at(n.range().start).row;
+    // Line numbers by binary search in a line index built once (roxmltree's
+    // text_pos_at rescans from the start: quadratic over 100,000 joints).
+    let newlines: Vec<usize> = xml.match_indices('\n').map(|(i, _)| i).collect();
+    let line_of =
+        |n: &roxmltree::Node<'_, '_>| newlines.partition_point(|&i| i < n.range().start) as u32 + 1;
     let collect = |tag: &'static str| -> Result<Vec<Element<'_>>> {
         let mut seen: HashMap<String, u32> = HashMap::new();
         let mut out = Vec::new();
@@ -40,17 +52,30 @@ pub(super) fn parse(xml: &str, file: &str) -> Result<Structure> {
                 message: format!("line {line}: <{tag}> without a name"),
             })?;
             if let Some(&first) = seen.get(name) {
-                return Err(Error::DuplicateName { file: file.to_string(), element: tag, name: name.to_string(), first, line });
+                return Err(Error::DuplicateName {
+                    file: file.to_string(),
+                    element: tag,
+                    name: name.to_string(),
+                    first,
+                    line,
+                });
             }
             seen.insert(name.to_string(), line);
-            out.push(Element { name: name.to_string(), line, node });
+            out.push(Element {
+                name: name.to_string(),
+                line,
+                node,
+            });
         }
         Ok(out)
     };
     let links = collect("link")?;
     let joints = collect("joint")?;
     if links.is_empty() {
-        return Err(Error::Urdf { file: file.to_string(), message: "the robot has no <link>".into() });
+        return Err(Error::Urdf {
+            file: file.to_string(),
+            message: "the robot has no <link>".into(),
+        });
     }
 
     // The kinematic subset, for urdf-rs: links by name, joints verbatim.
@@ -69,17 +94,31 @@ pub(super) fn parse(xml: &str, file: &str) -> Result<Structure> {
         lean.push_str(&xml[j.node.range()]);
     }
     lean.push_str("</robot>");
-    let parsed = urdf_rs::read_from_string(&lean).map_err(|e| Error::Urdf { file: file.to_string(), message: e.to_string() })?;
+    let parsed = urdf_rs::read_from_string(&lean).map_err(|e| Error::Urdf {
+        file: file.to_string(),
+        message: e.to_string(),
+    })?;
 
     build(file, &links, &joints, &parsed)
 }
 
 fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('"', "&quot;").replace('<', "&lt;")
+    s.replace('&', "&amp;")
+        .replace('"', "&quot;")
+        .replace('<', "&lt;")
 }
 
-fn build(file: &str, links: &[Element<'_>], joints: &[Element<'_>], robot: &urdf_rs::Robot) -> Result<Structure> {
-    let link_index: HashMap<&str, usize> = links.iter().enumerate().map(|(i, l)| (l.name.as_str(), i)).collect();
+fn build(
+    file: &str,
+    links: &[Element<'_>],
+    joints: &[Element<'_>],
+    robot: &urdf_rs::Robot,
+) -> Result<Structure> {
+    let link_index: HashMap<&str, usize> = links
+        .iter()
+        .enumerate()
+        .map(|(i, l)| (l.name.as_str(), i))
+        .collect();
     // urdf-rs keeps the document order of the joints.
     let mut parent_of: Vec<Option<usize>> = vec![None; links.len()];
     let mut out_joints: Vec<Vec<usize>> = vec![Vec::new(); links.len()];
@@ -91,26 +130,42 @@ fn build(file: &str, links: &[Element<'_>], joints: &[Element<'_>], robot: &urdf
             link: link.to_string(),
             line: el.line,
         };
-        let p = *link_index.get(j.parent.link.as_str()).ok_or_else(|| unknown("parent", &j.parent.link))?;
-        let c = *link_index.get(j.child.link.as_str()).ok_or_else(|| unknown("child", &j.child.link))?;
+        let p = *link_index
+            .get(j.parent.link.as_str())
+            .ok_or_else(|| unknown("parent", &j.parent.link))?;
+        let c = *link_index
+            .get(j.child.link.as_str())
+            .ok_or_else(|| unknown("child", &j.child.link))?;
         if let Some(other) = parent_of[c] {
             return Err(Error::Cycle {
                 file: file.to_string(),
                 link: links[c].name.clone(),
-                detail: format!(": it is the child of both '{}' and '{}'", joints[other].name, el.name),
+                detail: format!(
+                    ": it is the child of both '{}' and '{}'",
+                    joints[other].name, el.name
+                ),
             });
         }
         parent_of[c] = Some(ji);
         out_joints[p].push(ji);
     }
-    let roots: Vec<usize> = (0..links.len()).filter(|&l| parent_of[l].is_none()).collect();
+    let roots: Vec<usize> = (0..links.len())
+        .filter(|&l| parent_of[l].is_none())
+        .collect();
     let root = match roots.as_slice() {
         [r] => *r,
         [] => {
-            return Err(Error::Cycle { file: file.to_string(), link: links[0].name.clone(), detail: ": no link is the root".into() })
+            return Err(Error::Cycle {
+                file: file.to_string(),
+                link: links[0].name.clone(),
+                detail: ": no link is the root".into(),
+            })
         }
         _ => {
-            return Err(Error::SeveralRoots { file: file.to_string(), roots: roots.iter().map(|&l| links[l].name.clone()).collect() })
+            return Err(Error::SeveralRoots {
+                file: file.to_string(),
+                roots: roots.iter().map(|&l| links[l].name.clone()).collect(),
+            })
         }
     };
 
@@ -120,7 +175,11 @@ fn build(file: &str, links: &[Element<'_>], joints: &[Element<'_>], robot: &urdf
     let mut placed: Vec<Option<(usize, Pose)>> = vec![None; links.len()];
     let mut movable: Vec<Joint> = Vec::new();
     placed[root] = Some((0, Pose::identity()));
-    let mut stack: Vec<(usize, usize, Pose)> = out_joints[root].iter().rev().map(|&ji| (ji, 0, Pose::identity())).collect();
+    let mut stack: Vec<(usize, usize, Pose)> = out_joints[root]
+        .iter()
+        .rev()
+        .map(|&ji| (ji, 0, Pose::identity()))
+        .collect();
     while let Some((ji, body, offset)) = stack.pop() {
         let (el, j) = (&joints[ji], &robot.joints[ji]);
         let origin = offset * joint_origin(file, el, j)?;
@@ -144,8 +203,15 @@ fn build(file: &str, links: &[Element<'_>], joints: &[Element<'_>], robot: &urdf
             Some(kind) => {
                 let axis = finite3(file, el, "axis", &j.axis.xyz)?;
                 let model = JointModel::new(kind, axis, origin).map_err(|e| match e {
-                    dpik_core::Error::ZeroAxis => Error::ZeroAxis { file: file.to_string(), joint: el.name.clone(), line: el.line },
-                    source => Error::Joint { joint: el.name.clone(), source },
+                    dpik_core::Error::ZeroAxis => Error::ZeroAxis {
+                        file: file.to_string(),
+                        joint: el.name.clone(),
+                        line: el.line,
+                    },
+                    source => Error::Joint {
+                        joint: el.name.clone(),
+                        source,
+                    },
                 })?;
                 let limits = limits(file, el, kind, &j.limit)?;
                 let mimic = j.mimic.as_ref().map(|m| Mimic {
@@ -153,7 +219,13 @@ fn build(file: &str, links: &[Element<'_>], joints: &[Element<'_>], robot: &urdf
                     multiplier: m.multiplier.unwrap_or(1.0),
                     offset: m.offset.unwrap_or(0.0),
                 });
-                movable.push(Joint { name: el.name.clone(), model, limits, parent_body: body, mimic });
+                movable.push(Joint {
+                    name: el.name.clone(),
+                    model,
+                    limits,
+                    parent_body: body,
+                    mimic,
+                });
                 (movable.len(), Pose::identity())
             }
         };
@@ -167,14 +239,29 @@ fn build(file: &str, links: &[Element<'_>], joints: &[Element<'_>], robot: &urdf
             link: el.name.clone(),
             detail: ": it cannot be reached from the root".into(),
         })?;
-        out_links.push(Link { name: el.name.clone(), body, offset });
+        out_links.push(Link {
+            name: el.name.clone(),
+            body,
+            offset,
+        });
     }
     Ok(Structure::new(robot.name.clone(), root, out_links, movable))
 }
 
-fn finite3(file: &str, el: &Element<'_>, field: &'static str, v: &[f64; 3]) -> Result<Vector3<f64>> {
+fn finite3(
+    file: &str,
+    el: &Element<'_>,
+    field: &'static str,
+    v: &[f64; 3],
+) -> Result<Vector3<f64>> {
     if let Some(&value) = v.iter().find(|x| !x.is_finite()) {
-        return Err(Error::NonFinite { file: file.to_string(), joint: el.name.clone(), field, value, line: el.line });
+        return Err(Error::NonFinite {
+            file: file.to_string(),
+            joint: el.name.clone(),
+            field,
+            value,
+            line: el.line,
+        });
     }
     Ok(Vector3::from(*v))
 }
@@ -182,18 +269,48 @@ fn finite3(file: &str, el: &Element<'_>, field: &'static str, v: &[f64; 3]) -> R
 fn joint_origin(file: &str, el: &Element<'_>, j: &urdf_rs::Joint) -> Result<Pose> {
     let xyz = finite3(file, el, "origin xyz", &j.origin.xyz)?;
     let rpy = finite3(file, el, "origin rpy", &j.origin.rpy)?;
-    Ok(Pose::from_parts(Translation3::from(xyz), Rotation3::from_euler_angles(rpy.x, rpy.y, rpy.z)))
+    Ok(Pose::from_parts(
+        Translation3::from(xyz),
+        Rotation3::from_euler_angles(rpy.x, rpy.y, rpy.z),
+    ))
 }
 
-fn limits(file: &str, el: &Element<'_>, kind: JointKind, l: &urdf_rs::JointLimit) -> Result<Limits> {
-    for (field, value) in [("limit lower", l.lower), ("limit upper", l.upper), ("limit velocity", l.velocity)] {
+fn limits(
+    file: &str,
+    el: &Element<'_>,
+    kind: JointKind,
+    l: &urdf_rs::JointLimit,
+) -> Result<Limits> {
+    for (field, value) in [
+        ("limit lower", l.lower),
+        ("limit upper", l.upper),
+        ("limit velocity", l.velocity),
+    ] {
         if value.is_nan() {
-            return Err(Error::NonFinite { file: file.to_string(), joint: el.name.clone(), field, value, line: el.line });
+            return Err(Error::NonFinite {
+                file: file.to_string(),
+                joint: el.name.clone(),
+                field,
+                value,
+                line: el.line,
+            });
         }
     }
-    let velocity = if l.velocity > 0.0 { l.velocity } else { f64::INFINITY };
+    let velocity = if l.velocity > 0.0 {
+        l.velocity
+    } else {
+        f64::INFINITY
+    };
     Ok(match kind {
-        JointKind::Continuous => Limits { lower: f64::NEG_INFINITY, upper: f64::INFINITY, velocity },
-        _ => Limits { lower: l.lower, upper: l.upper, velocity },
+        JointKind::Continuous => Limits {
+            lower: f64::NEG_INFINITY,
+            upper: f64::INFINITY,
+            velocity,
+        },
+        _ => Limits {
+            lower: l.lower,
+            upper: l.upper,
+            velocity,
+        },
     })
 }
