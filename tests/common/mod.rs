@@ -39,8 +39,18 @@ pub fn robots_dir() -> PathBuf {
     if let Ok(d) = std::env::var("DPIK_ROBOTS") {
         return PathBuf::from(d);
     }
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    root.join(".test-data/robots")
+    // The venv that scripts/test makes: .venv/lib/python3.*/site-packages/…
+    let lib = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/lib");
+    std::fs::read_dir(&lib)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|py| {
+            py.path()
+                .join("site-packages/cmeel.prefix/share/example-robot-data/robots")
+        })
+        .find(|p| p.exists())
+        .unwrap_or_else(|| lib.join("(run scripts/test to install example-robot-data)"))
 }
 
 /// A URDF of `example-robot-data` by its path under `robots/`. Panics with a

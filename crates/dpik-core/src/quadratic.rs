@@ -91,6 +91,7 @@ pub const RANK_TOLERANCE: f64 = 1e-12;
 /// spatial twist `V` (angular-first, world-aligned):
 /// `C(V) = Vᵀ P V − 2 rᵀ V + γ` (ALGORITHM.md §3).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
 pub struct Quadratic {
     /// `P`, symmetric PSD.
     pub p: Sym6,
@@ -168,32 +169,29 @@ impl Quadratic {
         self.scale += other.scale;
     }
 
-    /// Joint elimination (ALGORITHM.md §3): minimizes over `q̇` the cost
-    /// `C(V + s q̇) + μ q̇²`, returning the cost left as a function of `V` and
-    /// the policy that attains it.
+    /// Joint elimination (ALGORITHM.md §3), in place: minimizes over `q̇` the
+    /// cost `C(V + s q̇) + μ q̇²`, leaving in `self` the cost as a function of
+    /// `V` and returning the policy that attains it.
     ///
     /// `Ps = P s; den = μ + sᵀPs; σ = sᵀ r`, keeps `k = Ps/den, k0 = σ/den`,
-    /// sends `P − Ps Psᵀ/den, r − Ps σ/den, γ − σ²/den`. Where `μ = 0` and
+    /// leaves `P − Ps Psᵀ/den, r − Ps σ/den, γ − σ²/den`. Where `μ = 0` and
     /// `sᵀPs` is negligible against the tasks ([`RANK_TOLERANCE`]), the joint
-    /// cannot move the cost: it keeps [`Policy::STILL`] and passes `self` on.
+    /// cannot move the cost: it keeps [`Policy::STILL`] and leaves `self` as is.
     #[inline]
-    pub fn eliminate(&self, s: &Screw, mu: f64) -> (Quadratic, Policy) {
+    pub fn eliminate(&mut self, s: &Screw, mu: f64) -> Policy {
         let s = s.twist();
         let ps = self.p.mul_vec(s);
         let sps = s.dot(&ps);
         if mu == 0.0 && sps <= RANK_TOLERANCE * s.norm_squared() * self.scale {
-            return (*self, Policy::STILL);
+            return Policy::STILL;
         }
-        let den = mu + sps;
+        let inv = 1.0 / (mu + sps);
         let sigma = s.dot(&self.r);
-        let inv = 1.0 / den;
-        let k = ps * inv;
         let k0 = sigma * inv;
-        let mut out = *self;
-        out.p.add_outer(-inv, &ps);
-        out.r -= ps * k0;
-        out.gamma -= sigma * k0;
-        (out, Policy { k, k0 })
+        self.p.add_outer(-inv, &ps);
+        self.r -= ps * k0;
+        self.gamma -= sigma * k0;
+        Policy { k: ps * inv, k0 }
     }
 }
 
@@ -232,7 +230,8 @@ mod tests {
         let q = spd();
         let s = Screw::revolute(&Vector3::new(0.0, 0.0, 1.0), &Vector3::new(0.2, -0.1, 0.0));
         let mu = 0.01;
-        let (after, pol) = q.eliminate(&s, mu);
+        let mut after = q;
+        let pol = after.eliminate(&s, mu);
         let v = Vector6::new(0.1, 0.2, -0.3, 0.4, -0.5, 0.6);
         let qd = pol.apply(&v);
         let at = |x: f64| q.cost(&(v + s.twist() * x)) + mu * x * x;
@@ -247,7 +246,8 @@ mod tests {
         let mut q = Quadratic::ZERO;
         q.add_row(&Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0), 1.0, 2.0);
         let s = Screw::prismatic(&Vector3::new(1.0, 0.0, 0.0));
-        let (after, pol) = q.eliminate(&s, 0.0);
+        let mut after = q;
+        let pol = after.eliminate(&s, 0.0);
         assert_eq!(after, q);
         assert_eq!(pol, Policy::STILL);
     }

@@ -36,6 +36,8 @@ impl Damping {
 // Joint PCUs are nearly all of them: boxing the large variant would only add
 // an indirection to the hot loop.
 #[allow(clippy::large_enum_variant)]
+const NONE: u32 = u32::MAX;
+
 enum Pcu {
     Root(Root),
     Joint(JointPcu),
@@ -84,6 +86,16 @@ pub struct Reached {
 pub struct Sequential {
     network: Network,
     pcus: Vec<Pcu>,
+    /// Compact wiring for the hot loop: each PCU's upstream port (NONE for
+    /// the root), first downstream port (NONE for a tip) and port count.
+    parent: Vec<u32>,
+    first_child: Vec<u32>,
+    fanout: Vec<u32>,
+    /// Which buffer holds the message each PCU sends up, and down. A joint's
+    /// message lies where its child's (up) or its parent's (down) lay: the PCUs
+    /// transform messages in place, and only a fan-out copies.
+    up_slot: Vec<u32>,
+    down_slot: Vec<u32>,
     up: Vec<Up>,
     down: Vec<Down>,
     joint_node: Vec<usize>,
@@ -128,9 +140,45 @@ impl Sequential {
             });
         }
         let n = network.nodes.len();
+        let parent = network
+            .nodes
+            .iter()
+            .map(|n| n.parent.map_or(NONE, |p| p as u32))
+            .collect();
+        let first_child = network
+            .nodes
+            .iter()
+            .map(|n| n.children.first().map_or(NONE, |&c| c as u32))
+            .collect();
+        let fanout: Vec<u32> = network
+            .nodes
+            .iter()
+            .map(|n| n.children.len() as u32)
+            .collect();
+        let mut up_slot = vec![0u32; n];
+        for i in (0..n).rev() {
+            up_slot[i] = network.nodes[i]
+                .children
+                .first()
+                .map_or(i as u32, |&c| up_slot[c]);
+        }
+        let mut down_slot = vec![0u32; n];
+        for (i, node) in network.nodes.iter().enumerate().skip(1) {
+            let p = node.parent.unwrap_or(0);
+            down_slot[i] = if fanout[p] == 1 {
+                down_slot[p]
+            } else {
+                i as u32
+            };
+        }
         let mut exec = Sequential {
             network,
             pcus,
+            parent,
+            first_child,
+            fanout,
+            up_slot,
+            down_slot,
             up: vec![Up::fault(0, Status::OK); n],
             down: vec![Down::pose_only(0, &Pose::identity()); n],
             joint_node,
@@ -268,16 +316,43 @@ impl Sequential {
 
     /// The pose-only down pass (before the first tick, after new positions).
     fn pose_pass(&mut self) {
-        for i in 0..self.pcus.len() {
-            let (head, tail) = self.down.split_at_mut(i);
-            let parent = self.network.nodes[i].parent.map(|p| &head[p]);
-            tail[0] = match (&mut self.pcus[i], parent) {
-                (Pcu::Root(r), _) => r.pose_pass(),
-                (Pcu::Joint(p), Some(m)) => p.down(m),
-                (Pcu::Y(y), Some(m)) => y.down(m),
-                _ => unreachable!("every PCU but the root has a parent"), // ok: built so
+        let Pcu::Root(root) = &self.pcus[0] else {
+            unreachable!("PCU 0 is the root")
+        }; // ok: built so
+        let first = root.pose_pass();
+        self.down_pass(first);
+    }
+
+    /// Root → tips: `first` is the root's message; every other PCU
+    /// transforms its parent's message in place (a fan-out copies it first).
+    #[allow(clippy::needless_range_loop)] // i indexes five parallel arrays
+    fn down_pass(&mut self, first: Down) {
+        self.down[0] = first;
+        for i in 1..self.pcus.len() {
+            let slot = self.down_slot[i] as usize;
+            let parent = self.parent[i] as usize;
+            if slot == i {
+                self.down[i] = self.down[self.down_slot[parent] as usize];
+            }
+            let msg = &mut self.down[slot];
+            match &mut self.pcus[i] {
+                Pcu::Joint(p) => p.down(msg),
+                Pcu::Y(y) => y.down(msg),
+                Pcu::Root(_) => unreachable!("only PCU 0 is the root"), // ok: built so
+            }
+            let sent_up = 1;
+            let sent_down = self.fanout[i];
+            self.report.traffic[i] = Traffic {
+                up_messages: sent_up,
+                down_messages: sent_down,
+                bytes: sent_up * Up::SIZE as u32 + sent_down * Down::SIZE as u32,
             };
         }
+        self.report.traffic[0] = Traffic {
+            up_messages: 0,
+            down_messages: self.fanout[0],
+            bytes: self.fanout[0] * Down::SIZE as u32,
+        };
     }
 
     /// One tick: the up pass (tips → root), then the down pass (root → tips)
@@ -290,33 +365,32 @@ impl Sequential {
         let nodes = &self.network.nodes;
         let mut root_status = Status::OK;
         for i in (0..self.pcus.len()).rev() {
-            let (head, tail) = self.up.split_at_mut(i + 1);
-            let kids = nodes[i].children.iter().map(|&c| &tail[c - i - 1]);
+            let slot = self.up_slot[i] as usize;
             match &mut self.pcus[i] {
-                Pcu::Joint(p) => {
-                    head[i] = p.up(nodes[i].children.first().map(|&c| &tail[c - i - 1]))
+                Pcu::Joint(p) => p.up(&mut self.up[slot], self.first_child[i] != NONE),
+                Pcu::Y(y) => {
+                    let mut msg = self.up[slot];
+                    let up = &self.up;
+                    let slots = &self.up_slot;
+                    y.up(
+                        &mut msg,
+                        nodes[i].children[1..]
+                            .iter()
+                            .map(|&c| &up[slots[c] as usize]),
+                    );
+                    self.up[slot] = msg;
                 }
-                Pcu::Y(y) => head[i] = y.up(kids),
-                Pcu::Root(r) => root_status = r.up(kids),
+                Pcu::Root(r) => {
+                    let (up, slots) = (&self.up, &self.up_slot);
+                    root_status = r.up(nodes[i].children.iter().map(|&c| &up[slots[c] as usize]));
+                }
             }
         }
-        for i in 0..self.pcus.len() {
-            let (head, tail) = self.down.split_at_mut(i);
-            let parent = nodes[i].parent.map(|p| &head[p]);
-            tail[0] = match (&mut self.pcus[i], parent) {
-                (Pcu::Root(r), _) => r.down(dt),
-                (Pcu::Joint(p), Some(m)) => p.down(m),
-                (Pcu::Y(y), Some(m)) => y.down(m),
-                _ => unreachable!("every PCU but the root has a parent"), // ok: built so
-            };
-            let sent_up = u32::from(nodes[i].parent.is_some());
-            let sent_down = nodes[i].children.len() as u32;
-            self.report.traffic[i] = Traffic {
-                up_messages: sent_up,
-                down_messages: sent_down,
-                bytes: sent_up * Up::SIZE as u32 + sent_down * Down::SIZE as u32,
-            };
-        }
+        let Pcu::Root(root) = &mut self.pcus[0] else {
+            unreachable!("PCU 0 is the root")
+        }; // ok: built so
+        let first = root.down(dt);
+        self.down_pass(first);
         let Pcu::Root(root) = &self.pcus[0] else {
             unreachable!("PCU 0 is the root")
         }; // ok: built so
@@ -325,7 +399,7 @@ impl Sequential {
         if let Some((kind, pcu)) = root_status.fault_kind() {
             return Err(Error::Fault {
                 tick: root.tick(),
-                pcu: nodes[pcu.0 as usize].name.clone(),
+                pcu: self.network.nodes[pcu.0 as usize].name.clone(),
                 kind,
             });
         }

@@ -18,12 +18,12 @@ pub struct Down {
     pub status: Status,
     /// Integration period of the tick (s); 0 for a velocity-only tick.
     pub dt: f64,
-    /// Rotation of the link frame in the world, column-major 3×3.
-    pub rotation: [f64; 9],
+    /// Rotation of the link frame in the world (column-major 3×3).
+    pub rotation: Matrix3<f64>,
     /// Origin of the link frame in the world (m).
-    pub translation: [f64; 3],
+    pub translation: Vector3<f64>,
     /// The link's spatial twist `[ω; v_o]`.
-    pub twist: [f64; 6],
+    pub twist: Twist,
 }
 
 impl Down {
@@ -33,15 +33,13 @@ impl Down {
     /// A message for `tick`.
     #[inline]
     pub fn new(tick: u64, status: Status, dt: f64, pose: &Pose, twist: &Twist) -> Down {
-        let mut rotation = [0.0; 9];
-        rotation.copy_from_slice(pose.rotation.matrix().as_slice());
         Down {
             tick,
             status,
             dt,
-            rotation,
-            translation: pose.translation.vector.into(),
-            twist: (*twist).into(),
+            rotation: *pose.rotation.matrix(),
+            translation: pose.translation.vector,
+            twist: *twist,
         }
     }
 
@@ -58,22 +56,17 @@ impl Down {
     #[inline]
     pub fn pose(&self) -> Pose {
         Pose::from_parts(
-            Translation3::from(Vector3::from(self.translation)),
-            Rotation3::from_matrix_unchecked(Matrix3::from_column_slice(&self.rotation)),
+            Translation3::from(self.translation),
+            Rotation3::from_matrix_unchecked(self.rotation),
         )
     }
 
-    /// The twist carried.
-    #[inline]
-    pub fn twist(&self) -> Twist {
-        Twist::from(self.twist)
-    }
-
     /// True if every number is finite.
+    #[inline]
     pub fn is_finite(&self) -> bool {
         self.dt.is_finite()
-            && all_finite(&self.rotation)
-            && all_finite(&self.translation)
-            && all_finite(&self.twist)
+            && all_finite(self.rotation.as_slice())
+            && all_finite(self.translation.as_slice())
+            && all_finite(self.twist.as_slice())
     }
 }

@@ -117,8 +117,13 @@ impl Status {
     }
 }
 
+/// True if no entry is NaN or ±∞. A branch-free fold (no short circuit, no
+/// serial float adds), so that it vectorizes.
+#[inline]
 pub(crate) fn all_finite(xs: &[f64]) -> bool {
-    xs.iter().all(|x| x.is_finite())
+    xs.iter()
+        .fold(0u64, |bad, x| bad | u64::from(!x.is_finite()))
+        == 0
 }
 
 #[cfg(test)]

@@ -1,6 +1,6 @@
 //! The joint PCU: one joint and the link it carries.
 
-use super::{accept_down, gather, task_mut};
+use super::{accept_down, accept_up, gather, task_mut};
 use crate::error::Error;
 use crate::kinematics::{JointModel, Limits, Pose};
 use crate::message::{Down, FaultKind, PcuId, Status, Up};
@@ -23,8 +23,6 @@ pub struct JointPcu {
     tasks: Vec<Task>,
     tick: u64,
     posed: bool,
-    /// The joint frame in the world: parent pose ∘ origin.
-    frame: Pose,
     /// The carried link's world pose.
     pose: Pose,
     screw: Screw,
@@ -54,7 +52,6 @@ impl JointPcu {
             tasks,
             tick: 0,
             posed: false,
-            frame: Pose::identity(),
             pose: Pose::identity(),
             screw: Screw::ZERO,
             policy: Policy::STILL,
@@ -65,67 +62,90 @@ impl JointPcu {
         Ok(pcu)
     }
 
-    /// **Up** pass (ALGORITHM.md §3): the link's tasks at the last received
-    /// pose plus the child's quadratic, then the elimination of this joint.
-    /// Keeps the policy, returns the message for the parent.
+    /// **Up** pass (ALGORITHM.md §3), in place. On entry `msg` is the
+    /// message from the child port (`from_child`), or anything at a tip; on
+    /// exit it is the message for the parent: the child's quadratic plus the
+    /// link's tasks at the last received pose, with this joint eliminated.
+    /// Keeps the policy.
     #[inline]
-    pub fn up(&mut self, child: Option<&Up>) -> Up {
+    pub fn up(&mut self, msg: &mut Up, from_child: bool) {
         let tick = self.tick + 1;
-        let (acc, mut status) = gather(self.id, tick, &mut self.tasks, &self.pose, child);
+        let mut status = if from_child {
+            accept_up(self.id, tick, msg)
+        } else {
+            *msg = Up::fault(tick, Status::OK);
+            Status::OK
+        };
+        if !status.is_fault() {
+            status = gather(
+                self.id,
+                tick,
+                &mut self.tasks,
+                &self.pose,
+                [],
+                &mut msg.quadratic,
+            );
+        }
         if !self.posed && !status.is_fault() {
             status = Status::fault(FaultKind::NoPose, self.id);
         }
         if status.is_fault() {
             self.policy = Policy::STILL;
-            return Up::fault(tick, status);
+            *msg = Up::fault(tick, status);
+            return;
         }
-        let (out, policy) = acc.eliminate(&self.screw, self.damping);
-        self.policy = policy;
-        Up::new(tick, status, &out)
+        msg.tick = tick;
+        self.policy = msg.quadratic.eliminate(&self.screw, self.damping);
     }
 
-    /// **Down** pass (ALGORITHM.md §4–5): `q̇ = k0 − kᵀ V_parent`,
-    /// `V = V_parent + s q̇`; advances `q` by `q̇ dt`, then computes the link's
-    /// new pose from the parent's new pose for the next tick. On a fault the
-    /// joint commands `q̇ = 0` and passes the fault on. A pose-only message
-    /// only updates the pose.
+    /// **Down** pass (ALGORITHM.md §4–5), in place. On entry `msg` is the
+    /// parent's message; on exit it is this joint's, for its child:
+    /// `q̇ = k0 − kᵀ V_parent`, `V = V_parent + s q̇`; `q` advances by `q̇ dt`,
+    /// then the link's new pose follows from the parent's new pose, for the
+    /// next tick. On a fault the joint commands `q̇ = 0` and passes the fault
+    /// on. A pose-only message only updates the pose.
     #[inline]
-    pub fn down(&mut self, parent: &Down) -> Down {
-        if parent.status.is_pose_only() {
-            self.tick = parent.tick;
-            if parent.is_finite() {
-                self.set_frame(&parent.pose());
-                return Down::pose_only(self.tick, &self.pose);
+    pub fn down(&mut self, msg: &mut Down) {
+        if msg.status.is_pose_only() {
+            self.tick = msg.tick;
+            if msg.is_finite() {
+                self.set_frame(&msg.pose());
+                msg.rotation = *self.pose.rotation.matrix();
+                msg.translation = self.pose.translation.vector;
+            } else {
+                self.posed = false;
+                *msg = Down::new(
+                    self.tick,
+                    Status::fault(FaultKind::NonFinite, self.id),
+                    0.0,
+                    &self.pose,
+                    &Twist::zeros(),
+                );
             }
-            self.posed = false;
-            return Down::new(
-                self.tick,
-                Status::fault(FaultKind::NonFinite, self.id),
-                0.0,
-                &self.pose,
-                &Twist::zeros(),
-            );
+            return;
         }
         let tick = self.tick + 1;
-        let status = accept_down(self.id, tick, parent);
+        let status = accept_down(self.id, tick, msg);
         self.tick = tick;
         if status.is_fault() {
             self.qdot = 0.0;
             self.twist = Twist::zeros();
-            return Down::new(tick, status, 0.0, &self.pose, &self.twist);
+            *msg = Down::new(tick, status, 0.0, &self.pose, &self.twist);
+            return;
         }
-        let v = parent.twist();
-        self.qdot = self.policy.apply(&v);
-        self.twist = v + self.screw.twist() * self.qdot;
-        self.q += self.qdot * parent.dt;
-        self.set_frame(&parent.pose());
-        Down::new(tick, status, parent.dt, &self.pose, &self.twist)
+        self.qdot = self.policy.apply(&msg.twist);
+        self.twist = msg.twist + self.screw.twist() * self.qdot;
+        self.q += self.qdot * msg.dt;
+        self.set_frame(&msg.pose());
+        msg.rotation = *self.pose.rotation.matrix();
+        msg.translation = self.pose.translation.vector;
+        msg.twist = self.twist;
     }
 
     fn set_frame(&mut self, parent: &Pose) {
-        self.frame = self.model.joint_frame(parent);
-        self.pose = self.model.link_pose(&self.frame, self.q);
-        self.screw = self.model.screw(&self.frame);
+        let frame = self.model.joint_frame(parent);
+        self.pose = self.model.link_pose(&frame, self.q);
+        self.screw = self.model.screw(&frame);
         self.posed = true;
     }
 

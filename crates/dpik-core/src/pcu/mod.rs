@@ -2,6 +2,13 @@
 //! its local parameters only, with two pure step functions: `up` (tips → root)
 //! and `down` (root → tips). Whoever moves the messages (the sequential
 //! executor, an actor runtime) calls exactly these.
+//!
+//! The step functions transform a message where it lies: a joint turns the
+//! message its child sent into the one it sends (eliminating its own
+//! variable from the quadratic, ALGORITHM.md §3), and the message its parent
+//! sent into the one its child receives (§4). Nothing is copied on a chain;
+//! a transport copies only where it must (into a shared-memory sample, or
+//! at a Y node's fan-out).
 
 mod joint;
 mod root;
@@ -17,42 +24,50 @@ use crate::quadratic::Quadratic;
 use crate::task::Task;
 use crate::Error;
 
-/// The Y-node combine at one body (ALGORITHM.md §3): the sum of the children's
-/// quadratics, in the order given, and of the body's own tasks at `pose`. The
-/// first fault among the children travels on; a child's message of the wrong
-/// tick or with non-finite numbers raises one, in `id`'s name.
+/// Checks a message received from a child port for `tick`: the fault it
+/// carries, or one `id` raises for a wrong tick or non-finite numbers.
+#[inline]
+fn accept_up(id: PcuId, tick: u64, msg: &Up) -> Status {
+    if msg.status.is_fault() {
+        msg.status
+    } else if msg.tick != tick {
+        Status::fault(FaultKind::TickMismatch, id)
+    } else if !msg.is_finite() {
+        Status::fault(FaultKind::NonFinite, id)
+    } else {
+        Status::OK
+    }
+}
+
+/// The Y-node combine at one body (ALGORITHM.md §3), in place: `acc` holds
+/// the first child's message (checked by the caller); adds the other
+/// children's quadratics in the order given, then the body's own tasks at
+/// `pose`. Returns the first fault among them.
+#[inline]
 fn gather<'a>(
     id: PcuId,
     tick: u64,
     tasks: &mut [Task],
     pose: &Pose,
-    children: impl IntoIterator<Item = &'a Up>,
-) -> (Quadratic, Status) {
-    let mut acc = Quadratic::ZERO;
-    let mut status = Status::OK;
-    for c in children {
+    others: impl IntoIterator<Item = &'a Up>,
+    acc: &mut Quadratic,
+) -> Status {
+    for c in others {
+        let status = accept_up(id, tick, c);
         if status.is_fault() {
-            continue;
+            return status;
         }
-        status = if c.status.is_fault() {
-            c.status
-        } else if c.tick != tick {
-            Status::fault(FaultKind::TickMismatch, id)
-        } else if !c.is_finite() {
-            Status::fault(FaultKind::NonFinite, id)
-        } else {
-            acc.add(&c.quadratic());
-            Status::OK
-        };
+        acc.add(&c.quadratic);
     }
     for t in tasks.iter_mut() {
-        t.add_quadratic(pose, &mut acc);
+        t.add_quadratic(pose, acc);
     }
-    (acc, status)
+    Status::OK
 }
 
 /// Checks a received down message of a velocity tick: the fault it carries,
 /// or one `id` raises for a wrong tick or non-finite numbers.
+#[inline]
 fn accept_down(id: PcuId, tick: u64, msg: &Down) -> Status {
     if msg.status.is_fault() {
         msg.status

@@ -4,6 +4,7 @@ use super::{gather, task_mut};
 use crate::error::Error;
 use crate::kinematics::Pose;
 use crate::message::{Down, PcuId, Status, Up};
+use crate::quadratic::Quadratic;
 use crate::screw::Twist;
 use crate::task::Task;
 use alloc::vec::Vec;
@@ -43,12 +44,14 @@ impl Root {
     /// `V = 0` (ALGORITHM.md §3), or the fault that came up.
     #[inline]
     pub fn up<'a>(&mut self, children: impl IntoIterator<Item = &'a Up>) -> Status {
-        let (acc, status) = gather(
+        let mut acc = Quadratic::ZERO;
+        let status = gather(
             self.id,
             self.tick + 1,
             &mut self.tasks,
             &Pose::identity(),
             children,
+            &mut acc,
         );
         self.gamma = if status.is_fault() {
             f64::NAN

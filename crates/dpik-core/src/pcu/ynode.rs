@@ -1,6 +1,6 @@
 //! The Y node: a link with two or more child joints.
 
-use super::{accept_down, gather, task_mut};
+use super::{accept_down, accept_up, gather, task_mut};
 use crate::error::Error;
 use crate::kinematics::Pose;
 use crate::message::{Down, PcuId, Up};
@@ -32,36 +32,48 @@ impl YNode {
         }
     }
 
-    /// **Up** pass: `P = Σ P_k, r = Σ r_k, γ = Σ γ_k` over the children, in the
-    /// order given, and the link's tasks (ALGORITHM.md §3).
+    /// **Up** pass, in place: on entry `msg` is the first child's message;
+    /// the other children's quadratics, in the order given, and the link's
+    /// tasks are added to it: `P = Σ P_k, r = Σ r_k, γ = Σ γ_k`
+    /// (ALGORITHM.md §3). On exit it is the message for the parent.
     #[inline]
-    pub fn up<'a>(&mut self, children: impl IntoIterator<Item = &'a Up>) -> Up {
+    pub fn up<'a>(&mut self, msg: &mut Up, others: impl IntoIterator<Item = &'a Up>) {
         let tick = self.tick + 1;
-        let (acc, status) = gather(self.id, tick, &mut self.tasks, &self.pose, children);
-        if status.is_fault() {
-            return Up::fault(tick, status);
+        let mut status = accept_up(self.id, tick, msg);
+        if !status.is_fault() {
+            status = gather(
+                self.id,
+                tick,
+                &mut self.tasks,
+                &self.pose,
+                others,
+                &mut msg.quadratic,
+            );
         }
-        Up::new(tick, status, &acc)
+        if status.is_fault() {
+            *msg = Up::fault(tick, status);
+        }
     }
 
-    /// **Down** pass: keeps the link's pose and twist and returns the message
-    /// to forward to every child, unchanged unless it raises a fault.
+    /// **Down** pass: keeps the link's pose and twist; `msg`, the parent's
+    /// message, is then forwarded to every child, unchanged unless the Y node
+    /// raises a fault.
     #[inline]
-    pub fn down(&mut self, parent: &Down) -> Down {
-        if parent.status.is_pose_only() {
-            self.tick = parent.tick;
-            self.pose = parent.pose();
-            return *parent;
+    pub fn down(&mut self, msg: &mut Down) {
+        if msg.status.is_pose_only() {
+            self.tick = msg.tick;
+            self.pose = msg.pose();
+            return;
         }
         self.tick += 1;
-        let status = accept_down(self.id, self.tick, parent);
+        let status = accept_down(self.id, self.tick, msg);
         if status.is_fault() {
             self.twist = Twist::zeros();
-            return Down::new(self.tick, status, 0.0, &self.pose, &self.twist);
+            *msg = Down::new(self.tick, status, 0.0, &self.pose, &self.twist);
+            return;
         }
-        self.twist = parent.twist();
-        self.pose = parent.pose();
-        *parent
+        self.twist = msg.twist;
+        self.pose = msg.pose();
     }
 
     /// The PCU's address.
