@@ -33,11 +33,11 @@ impl Damping {
     }
 }
 
+const NONE: u32 = u32::MAX;
+
 // Joint PCUs are nearly all of them: boxing the large variant would only add
 // an indirection to the hot loop.
 #[allow(clippy::large_enum_variant)]
-const NONE: u32 = u32::MAX;
-
 enum Pcu {
     Root(Root),
     Joint(JointPcu),
