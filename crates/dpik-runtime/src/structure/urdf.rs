@@ -78,28 +78,29 @@ pub(super) fn parse(xml: &str, file: &str) -> Result<Structure> {
         });
     }
 
-    // The kinematic subset, for urdf-rs: links by name, joints verbatim.
-    let mut lean = String::with_capacity(xml.len() / 4);
-    lean.push_str("<robot name=\"");
-    lean.push_str(&escape(robot.attribute("name").unwrap_or("robot")));
-    lean.push('"');
-    if let Some(v) = robot.attribute("version") {
-        lean.push_str(&format!(" version=\"{}\"", escape(v)));
+    // The kinematic subset, for urdf-rs: the joints verbatim, a chunk at a
+    // time (urdf-rs builds whole-document trees: 100,000 joints at once would
+    // take a gigabyte). Links are checked here, by name.
+    let head = match robot.attribute("version") {
+        Some(v) => format!("<robot name=\"r\" version=\"{}\">", escape(v)),
+        None => "<robot name=\"r\">".to_string(),
+    };
+    let mut parsed: Vec<urdf_rs::Joint> = Vec::with_capacity(joints.len());
+    for chunk in joints.chunks(512) {
+        let mut lean = head.clone();
+        for j in chunk {
+            lean.push_str(&xml[j.node.range()]);
+        }
+        lean.push_str("</robot>");
+        let part = urdf_rs::read_from_string(&lean).map_err(|e| Error::Urdf {
+            file: file.to_string(),
+            message: e.to_string(),
+        })?;
+        parsed.extend(part.joints);
     }
-    lean.push('>');
-    for l in &links {
-        lean.push_str(&format!("<link name=\"{}\"/>", escape(&l.name)));
-    }
-    for j in &joints {
-        lean.push_str(&xml[j.node.range()]);
-    }
-    lean.push_str("</robot>");
-    let parsed = urdf_rs::read_from_string(&lean).map_err(|e| Error::Urdf {
-        file: file.to_string(),
-        message: e.to_string(),
-    })?;
+    let name = robot.attribute("name").unwrap_or("robot").to_string();
 
-    build(file, &links, &joints, &parsed)
+    build(file, &name, &links, &joints, &parsed)
 }
 
 fn escape(s: &str) -> String {
@@ -110,9 +111,10 @@ fn escape(s: &str) -> String {
 
 fn build(
     file: &str,
+    name: &str,
     links: &[Element<'_>],
     joints: &[Element<'_>],
-    robot: &urdf_rs::Robot,
+    parsed: &[urdf_rs::Joint],
 ) -> Result<Structure> {
     let link_index: HashMap<&str, usize> = links
         .iter()
@@ -122,7 +124,7 @@ fn build(
     // urdf-rs keeps the document order of the joints.
     let mut parent_of: Vec<Option<usize>> = vec![None; links.len()];
     let mut out_joints: Vec<Vec<usize>> = vec![Vec::new(); links.len()];
-    for (ji, (el, j)) in joints.iter().zip(&robot.joints).enumerate() {
+    for (ji, (el, j)) in joints.iter().zip(parsed).enumerate() {
         let unknown = |role, link: &str| Error::UnknownLink {
             file: file.to_string(),
             joint: el.name.clone(),
@@ -181,7 +183,7 @@ fn build(
         .map(|&ji| (ji, 0, Pose::identity()))
         .collect();
     while let Some((ji, body, offset)) = stack.pop() {
-        let (el, j) = (&joints[ji], &robot.joints[ji]);
+        let (el, j) = (&joints[ji], &parsed[ji]);
         let origin = offset * joint_origin(file, el, j)?;
         let c = link_index[j.child.link.as_str()];
         let kind = match j.joint_type {
@@ -245,7 +247,7 @@ fn build(
             offset,
         });
     }
-    Ok(Structure::new(robot.name.clone(), root, out_links, movable))
+    Ok(Structure::new(name.to_string(), root, out_links, movable))
 }
 
 fn finite3(
