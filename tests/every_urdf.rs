@@ -1,0 +1,74 @@
+//! Every URDF that example-robot-data ships loads: the usual robotics tools
+//! load them all, so dpik must too.
+
+mod common;
+use dpik::prelude::*;
+
+fn urdfs(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            urdfs(&p, out);
+        } else if p.extension().is_some_and(|x| x == "urdf") {
+            out.push(p);
+        }
+    }
+}
+
+#[test]
+fn every_shipped_urdf_loads_and_its_dp_equals_the_oracle() {
+    let dir = common::robots_dir();
+    let mut files = Vec::new();
+    urdfs(&dir, &mut files);
+    assert!(
+        files.len() > 30,
+        "found only {} URDFs under {}",
+        files.len(),
+        dir.display()
+    );
+    let mut failures = Vec::new();
+    let mut loaded = 0;
+    for f in &files {
+        // A file with no <link> at all (ur3.urdf is an empty xacro stub) is
+        // refused by urdfdom too; it must be refused with that reason.
+        let empty = !std::fs::read_to_string(f).unwrap().contains("<link");
+        match (Structure::from_urdf_file(f), empty) {
+            (Ok(s), false) => {
+                let net = s.network();
+                assert_eq!(net.counts().0, s.dof(), "{}", f.display());
+                loaded += 1;
+                // A pose task on every leaf link; the DP equals the oracle.
+                let leaves: Vec<TaskSpec> = s
+                    .links()
+                    .iter()
+                    .filter(|l| l.body > 0 && s.child_joints(l.body).is_empty())
+                    .map(|l| {
+                        let mut t = Task::of(TaskKind::Pose);
+                        t.set_velocity(&[0.1, -0.2, 0.3, 0.05, 0.1, -0.1]).unwrap();
+                        TaskSpec::new(l.name.as_str(), t)
+                    })
+                    .collect();
+                let mut rng = common::Lcg(s.dof() as u64);
+                let q: Vec<f64> = s.neutral().iter().map(|x| x + 0.3 * rng.sym()).collect();
+                let (e_q, e_c, _, _) = common::compare(&s, &q, &leaves, &vec![1e-3; s.dof()]);
+                if !(e_q < 1e-9 && e_c < 1e-9) {
+                    failures.push(format!(
+                        "{}: DP differs from the oracle: q̇ {e_q:e}, cost {e_c:e}",
+                        f.display()
+                    ));
+                }
+            }
+            (Err(e), true) if e.to_string().contains("no <link>") => {}
+            (Ok(_), true) => failures.push(format!("{}: loads, but has no link", f.display())),
+            (Err(e), _) => failures.push(format!("{e}")),
+        }
+    }
+    assert!(loaded > 60, "only {loaded} loaded");
+    assert!(
+        failures.is_empty(),
+        "{} of {} URDFs fail:\n{}",
+        failures.len(),
+        files.len(),
+        failures.join("\n")
+    );
+}
