@@ -35,15 +35,15 @@ pub use dpik_core::{
     Pose, Quadratic, Reference, Root, Screw, Selection, Status, Task, TaskKind, Twist, Up, YNode,
 };
 pub use dpik_runtime::{
-    oracle, Damping, Error, Network, PcuKind, PcuNode, Reached, Result, Sequential, Structure,
-    TaskSpec, TickReport, Traffic, DEFAULT_ROBOT_URDF,
+    oracle, transport, Damping, Error, Network, Options, PcuKind, PcuNode, Reached, Result, Runtime,
+    Sequential, Stats, Structure, TaskSpec, TickReport, Traffic, TransportKind, DEFAULT_ROBOT_URDF,
 };
 pub use nalgebra;
 
 /// The handful of names a user of dpik touches.
 pub mod prelude {
     pub use crate::{
-        Damping, Gains, Pose, Reference, Selection, Sequential, Structure, Task, TaskKind,
-        TaskSpec, Twist,
+        Damping, Gains, Options, Pose, Reference, Runtime, Selection, Sequential, Structure, Task,
+        TaskKind, TaskSpec, TransportKind, Twist,
     };
 }

@@ -3,7 +3,7 @@
 
 use crate::error::Error;
 use crate::screw::Screw;
-use nalgebra::{IsometryMatrix3, Matrix3, Rotation3, Translation3, Vector3, Vector6};
+use nalgebra::{IsometryMatrix3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};
 
 /// A rigid pose (rotation matrix + translation, metres). A link pose maps the
 /// link frame into the world (root link) frame.
@@ -193,11 +193,22 @@ impl JointModel {
 
 /// The pose error of closed-loop IK (ALGORITHM.md §6), angular-first, world
 /// axes: `[rotation vector of R_d Rᵀ (rad); p_d − p (m)]`.
+///
+/// The rotation vector is taken through the unit quaternion, `θ = 2 atan2(|v|, w)`:
+/// exact near the identity, where `acos` of a trace rounded past 1 gives NaN
+/// and loses half the digits.
 pub fn pose_error(current: &Pose, desired: &Pose) -> Vector6<f64> {
     let rot = desired.rotation * current.rotation.inverse();
-    let w = rot.scaled_axis();
-    let v = desired.translation.vector - current.translation.vector;
-    Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z)
+    let q = UnitQuaternion::from_rotation_matrix(&rot);
+    let (mut w, mut v) = (q.w, q.imag());
+    if w < 0.0 {
+        w = -w;
+        v = -v;
+    }
+    let n = v.norm();
+    let omega = if n > 0.0 { v * (2.0 * libm::atan2(n, w) / n) } else { Vector3::zeros() };
+    let p = desired.translation.vector - current.translation.vector;
+    Vector6::new(omega.x, omega.y, omega.z, p.x, p.y, p.z)
 }
 
 #[cfg(test)]
@@ -281,5 +292,26 @@ mod tests {
         );
         let e = pose_error(&current, &desired);
         assert!((e - Vector6::new(0.0, 0.0, 0.25, 0.5, 0.0, -1.0)).norm() < 1e-15);
+    }
+
+    #[test]
+    fn pose_error_is_finite_and_exact_near_the_identity_and_at_pi() {
+        // Rotations a rounding away from the identity: the trace rounds past 3.
+        for angle in [0.0, 1e-300, 1e-12, 1e-9, 3.0, core::f64::consts::PI] {
+            let axis = nalgebra::Unit::new_normalize(Vector3::new(0.3, -0.5, 0.8));
+            let r = Rotation3::from_axis_angle(&axis, angle);
+            let current = Pose::from_parts(Translation3::identity(), Rotation3::identity());
+            let desired = Pose::from_parts(Translation3::identity(), r);
+            let e = pose_error(&current, &desired);
+            let want = axis.into_inner() * angle;
+            assert!(e.iter().all(|x| x.is_finite()), "{angle}: {e:?}");
+            assert!((e.fixed_rows::<3>(0) - want).norm() <= 1e-15 * angle.max(1.0), "{angle}: {e:?}");
+        }
+        // A rotation that is the identity but for rounding.
+        let r = Rotation3::from_euler_angles(0.1, 0.2, 0.3);
+        let current = Pose::from_parts(Translation3::identity(), r);
+        let almost = Rotation3::from_matrix_unchecked(r.matrix() * (1.0 + 1e-16));
+        let e = pose_error(&current, &Pose::from_parts(Translation3::identity(), almost));
+        assert!(e.iter().all(|x| x.is_finite()) && e.norm() < 1e-14, "{e:?}");
     }
 }

@@ -179,6 +179,18 @@ pub enum Error {
         /// What happened.
         kind: FaultKind,
     },
+    /// The transport failed (shared memory, a channel, a thread).
+    #[error("transport: {0}")]
+    Transport(String),
+    /// The runtime was closed.
+    #[error("the runtime is closed")]
+    Closed,
+    /// A PCU refused a command (a value it cannot take).
+    #[error("PCU '{pcu}' refused the command")]
+    Refused {
+        /// The PCU.
+        pcu: String,
+    },
 }
 
 /// `Result` with [`Error`].

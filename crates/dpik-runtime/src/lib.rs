@@ -3,7 +3,9 @@
 //! The structure model and URDF import ([`Structure`]), the PCU network
 //! ([`Network`]), the sequential executor that runs one distributed tick
 //! in-process with the very PCU code of `dpik-core` ([`Sequential`]), and the
-//! centralized reference solver it is held to ([`oracle`]).
+//! centralized reference solver it is held to ([`oracle`]), and the actor
+//! runtime ([`Runtime`]): one thread per PCU, messages over iceoryx2 shared
+//! memory or in-process channels ([`transport`]).
 //!
 //! Twists are **angular-first** `[ω; v]` everywhere (rad/s, m/s), world axes
 //! = the root link's frame.
@@ -11,11 +13,14 @@
 
 mod error;
 pub mod oracle;
+pub mod runtime;
 mod sequential;
 pub mod structure;
 mod tasks;
+pub mod transport;
 
 pub use error::{Error, Result};
+pub use runtime::{Injection, Options, Runtime, Stats, TransportKind};
 pub use sequential::{Damping, Reached, Sequential, TickReport, Traffic};
 pub use structure::{Network, PcuKind, PcuNode, Structure};
 pub use tasks::TaskSpec;

@@ -38,7 +38,7 @@ const NONE: u32 = u32::MAX;
 // Joint PCUs are nearly all of them: boxing the large variant would only add
 // an indirection to the hot loop.
 #[allow(clippy::large_enum_variant)]
-enum Pcu {
+pub(crate) enum Unit {
     Root(Root),
     Joint(JointPcu),
     Y(YNode),
@@ -85,7 +85,7 @@ pub struct Reached {
 /// The PCU network of a structure, run in-process.
 pub struct Sequential {
     network: Network,
-    pcus: Vec<Pcu>,
+    pcus: Vec<Unit>,
     /// Compact wiring for the hot loop: each PCU's upstream port (NONE for
     /// the root), first downstream port (NONE for a tip) and port count.
     parent: Vec<u32>,
@@ -111,33 +111,20 @@ impl Sequential {
     /// from the neutral configuration.
     pub fn new(structure: &Structure, tasks: &[TaskSpec], damping: &Damping) -> Result<Sequential> {
         let network = structure.network();
-        let mu = damping.resolve(structure.dof())?;
-        let mut per_node: Vec<Vec<Task>> = vec![Vec::new(); network.nodes.len()];
+        let pcus = build_units(structure, tasks, damping, &network)?;
         let mut task_slot = Vec::with_capacity(tasks.len());
+        let mut count = vec![0usize; network.nodes.len()];
         for (i, spec) in tasks.iter().enumerate() {
-            let (body, task) = spec.on_body(i, structure)?;
+            let (body, _) = spec.on_body(i, structure)?;
             let node = network.owner[body];
-            task_slot.push((node, per_node[node].len()));
-            per_node[node].push(task);
+            task_slot.push((node, count[node]));
+            count[node] += 1;
         }
-        let q0 = structure.neutral();
         let mut joint_node = vec![0; structure.dof()];
-        let mut pcus = Vec::with_capacity(network.nodes.len());
-        for (node, mine) in network.nodes.iter().zip(per_node) {
-            pcus.push(match node.kind {
-                PcuKind::Root => Pcu::Root(Root::new(node.id, mine)),
-                PcuKind::YNode { .. } => Pcu::Y(YNode::new(node.id, mine)),
-                PcuKind::Joint { joint } => {
-                    joint_node[joint] = node.id.0 as usize;
-                    let j = &structure.joints()[joint];
-                    let pcu = JointPcu::new(node.id, j.model, j.limits, mu[joint], q0[joint], mine)
-                        .map_err(|source| Error::Joint {
-                            joint: j.name.clone(),
-                            source,
-                        })?;
-                    Pcu::Joint(pcu)
-                }
-            });
+        for (i, node) in network.nodes.iter().enumerate() {
+            if let PcuKind::Joint { joint } = node.kind {
+                joint_node[joint] = i;
+            }
         }
         let n = network.nodes.len();
         let parent = network
@@ -215,7 +202,7 @@ impl Sequential {
             });
         }
         for (j, &x) in q.iter().enumerate() {
-            if let Pcu::Joint(p) = &mut self.pcus[self.joint_node[j]] {
+            if let Unit::Joint(p) = &mut self.pcus[self.joint_node[j]] {
                 p.set_position(x).map_err(|source| Error::Joint {
                     joint: self.network.nodes[self.joint_node[j]].name.clone(),
                     source,
@@ -238,7 +225,7 @@ impl Sequential {
 
     fn joints(&self) -> impl Iterator<Item = &JointPcu> + '_ {
         self.joint_node.iter().map(|&n| match &self.pcus[n] {
-            Pcu::Joint(p) => p,
+            Unit::Joint(p) => p,
             _ => unreachable!("joint_node points at joint PCUs"), // ok: built so
         })
     }
@@ -250,9 +237,9 @@ impl Sequential {
             .get(index)
             .ok_or(Error::NoSuchTask { index, count })?;
         let r = match &mut self.pcus[node] {
-            Pcu::Root(p) => p.task_mut(slot),
-            Pcu::Joint(p) => p.task_mut(slot),
-            Pcu::Y(p) => p.task_mut(slot),
+            Unit::Root(p) => p.task_mut(slot),
+            Unit::Joint(p) => p.task_mut(slot),
+            Unit::Y(p) => p.task_mut(slot),
         };
         Ok(r.expect("task slots are built with the PCUs")) // ok: built so
     }
@@ -264,9 +251,9 @@ impl Sequential {
             .get(index)
             .ok_or(Error::NoSuchTask { index, count })?;
         Ok(match &self.pcus[node] {
-            Pcu::Root(p) => (&p.tasks()[slot], Pose::identity(), Twist::zeros()),
-            Pcu::Joint(p) => (&p.tasks()[slot], *p.pose(), *p.twist()),
-            Pcu::Y(p) => (&p.tasks()[slot], *p.pose(), *p.twist()),
+            Unit::Root(p) => (&p.tasks()[slot], Pose::identity(), Twist::zeros()),
+            Unit::Joint(p) => (&p.tasks()[slot], *p.pose(), *p.twist()),
+            Unit::Y(p) => (&p.tasks()[slot], *p.pose(), *p.twist()),
         })
     }
 
@@ -316,7 +303,7 @@ impl Sequential {
 
     /// The pose-only down pass (before the first tick, after new positions).
     fn pose_pass(&mut self) {
-        let Pcu::Root(root) = &self.pcus[0] else {
+        let Unit::Root(root) = &self.pcus[0] else {
             unreachable!("PCU 0 is the root")
         }; // ok: built so
         let first = root.pose_pass();
@@ -336,9 +323,9 @@ impl Sequential {
             }
             let msg = &mut self.down[slot];
             match &mut self.pcus[i] {
-                Pcu::Joint(p) => p.down(msg),
-                Pcu::Y(y) => y.down(msg),
-                Pcu::Root(_) => unreachable!("only PCU 0 is the root"), // ok: built so
+                Unit::Joint(p) => p.down(msg),
+                Unit::Y(y) => y.down(msg),
+                Unit::Root(_) => unreachable!("only PCU 0 is the root"), // ok: built so
             }
             let sent_up = 1;
             let sent_down = self.fanout[i];
@@ -367,8 +354,8 @@ impl Sequential {
         for i in (0..self.pcus.len()).rev() {
             let slot = self.up_slot[i] as usize;
             match &mut self.pcus[i] {
-                Pcu::Joint(p) => p.up(&mut self.up[slot], self.first_child[i] != NONE),
-                Pcu::Y(y) => {
+                Unit::Joint(p) => p.up(&mut self.up[slot], self.first_child[i] != NONE),
+                Unit::Y(y) => {
                     let mut msg = self.up[slot];
                     let up = &self.up;
                     let slots = &self.up_slot;
@@ -380,18 +367,18 @@ impl Sequential {
                     );
                     self.up[slot] = msg;
                 }
-                Pcu::Root(r) => {
+                Unit::Root(r) => {
                     let (up, slots) = (&self.up, &self.up_slot);
                     root_status = r.up(nodes[i].children.iter().map(|&c| &up[slots[c] as usize]));
                 }
             }
         }
-        let Pcu::Root(root) = &mut self.pcus[0] else {
+        let Unit::Root(root) = &mut self.pcus[0] else {
             unreachable!("PCU 0 is the root")
         }; // ok: built so
         let first = root.down(dt);
         self.down_pass(first);
-        let Pcu::Root(root) = &self.pcus[0] else {
+        let Unit::Root(root) = &self.pcus[0] else {
             unreachable!("PCU 0 is the root")
         }; // ok: built so
         self.report.tick = root.tick();
@@ -453,4 +440,34 @@ impl Sequential {
     pub fn report(&self) -> &TickReport {
         &self.report
     }
+}
+
+/// Builds every PCU of `network` from its local parameters, with each task on
+/// the PCU that owns its body (in the order given), from the neutral
+/// configuration. The sequential executor and the actor runtime share it.
+pub(crate) fn build_units(structure: &Structure, tasks: &[TaskSpec], damping: &Damping, network: &Network) -> Result<Vec<Unit>> {
+    let mu = damping.resolve(structure.dof())?;
+    let mut per_node: Vec<Vec<Task>> = vec![Vec::new(); network.nodes.len()];
+    for (i, spec) in tasks.iter().enumerate() {
+        let (body, task) = spec.on_body(i, structure)?;
+        per_node[network.owner[body]].push(task);
+    }
+    let q0 = structure.neutral();
+    network
+        .nodes
+        .iter()
+        .zip(per_node)
+        .map(|(node, mine)| {
+            Ok(match node.kind {
+                PcuKind::Root => Unit::Root(Root::new(node.id, mine)),
+                PcuKind::YNode { .. } => Unit::Y(YNode::new(node.id, mine)),
+                PcuKind::Joint { joint } => {
+                    let j = &structure.joints()[joint];
+                    let pcu = JointPcu::new(node.id, j.model, j.limits, mu[joint], q0[joint], mine)
+                        .map_err(|source| Error::Joint { joint: j.name.clone(), source })?;
+                    Unit::Joint(pcu)
+                }
+            })
+        })
+        .collect()
 }

@@ -29,6 +29,17 @@ pub struct JointPcu {
     policy: Policy,
     /// The link's spatial twist of the last tick.
     twist: Twist,
+    lock: Lock,
+}
+
+/// A joint's lock state (a brake, a fault of its drive, an operator's order).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Lock {
+    Free,
+    /// Locked since the last tick: this tick's up pass already counted on the
+    /// joint, so only the down pass holds it still.
+    Locking,
+    Locked,
 }
 
 impl JointPcu {
@@ -56,6 +67,7 @@ impl JointPcu {
             screw: Screw::ZERO,
             policy: Policy::STILL,
             twist: Twist::zeros(),
+            lock: Lock::Free,
         };
         pcu.set_damping(damping)?;
         pcu.set_position(q)?;
@@ -95,7 +107,16 @@ impl JointPcu {
             return;
         }
         msg.tick = tick;
-        self.policy = msg.quadratic.eliminate(&self.screw, self.damping);
+        let held = self.lock == Lock::Locked;
+        if self.lock == Lock::Locking {
+            self.lock = Lock::Locked;
+        }
+        self.policy = if held {
+            // As if μ = ∞: the cost passes up unchanged, upstream joints take over.
+            Policy::STILL
+        } else {
+            msg.quadratic.eliminate(&self.screw, self.damping)
+        };
     }
 
     /// **Down** pass (ALGORITHM.md §4–5), in place. On entry `msg` is the
@@ -133,7 +154,9 @@ impl JointPcu {
             *msg = Down::new(tick, status, 0.0, &self.pose, &self.twist);
             return;
         }
-        self.qdot = self.policy.apply(&msg.twist);
+        // A locked joint commands q̇ = 0 at once; its children see the twist
+        // it really produces and compensate in this tick (ALGORITHM.md §4).
+        self.qdot = if self.lock == Lock::Free { self.policy.apply(&msg.twist) } else { 0.0 };
         self.twist = msg.twist + self.screw.twist() * self.qdot;
         self.q += self.qdot * msg.dt;
         self.set_frame(&msg.pose());
@@ -147,6 +170,11 @@ impl JointPcu {
         self.pose = self.model.link_pose(&frame, self.q);
         self.screw = self.model.screw(&frame);
         self.posed = true;
+    }
+
+    /// The last tick whose down pass reached the PCU.
+    pub fn tick(&self) -> u64 {
+        self.tick
     }
 
     /// The PCU's address.
@@ -212,6 +240,29 @@ impl JointPcu {
         }
         self.q = q;
         Ok(())
+    }
+
+    /// Locks or frees the joint. Locked, it commands `q̇ = 0` from the next down
+    /// pass on (its downstream joints compensate in that same tick), and from
+    /// the tick after it passes its up message through unchanged (as if
+    /// `μ = ∞`), so that upstream joints take over.
+    pub fn set_locked(&mut self, locked: bool) {
+        self.lock = match (locked, self.lock) {
+            (false, _) => Lock::Free,
+            (true, Lock::Free) => Lock::Locking,
+            (true, held) => held,
+        };
+    }
+
+    /// Commands zero velocity now (between ticks): a stop.
+    pub fn halt(&mut self) {
+        self.qdot = 0.0;
+        self.twist = Twist::zeros();
+    }
+
+    /// True if the joint is locked.
+    pub fn is_locked(&self) -> bool {
+        self.lock != Lock::Free
     }
 
     /// Sets the damping μ ≥ 0.

@@ -76,6 +76,11 @@ impl YNode {
         self.pose = msg.pose();
     }
 
+    /// The last tick whose down pass reached the PCU.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
     /// The PCU's address.
     pub fn id(&self) -> PcuId {
         self.id

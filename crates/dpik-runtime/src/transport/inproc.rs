@@ -1,0 +1,124 @@
+//! Plain in-process channels: one inbox per PCU, one for the handle.
+
+use super::{ControlPorts, Inbound, PcuPorts, TResult, Transport, TransportError, Wiring};
+use crate::runtime::control::{Command, Report};
+use dpik_core::{Down, Up};
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Duration;
+
+/// In-process channels (`std::sync::mpsc`).
+pub struct InProcess {
+    inboxes: Vec<Sender<Inbound>>,
+    pending: Mutex<Vec<Option<Receiver<Inbound>>>>,
+    reports: Arc<Reports>,
+}
+
+/// The handle's inbox: a queue that wakes the handle only when asked to.
+#[derive(Default)]
+pub struct Reports {
+    queue: Mutex<Vec<Report>>,
+    ready: Condvar,
+}
+
+impl InProcess {
+    /// Channels for a network of `pcus` PCUs.
+    pub fn new(pcus: usize) -> InProcess {
+        let (inboxes, rx): (Vec<_>, Vec<_>) = (0..pcus).map(|_| channel()).unzip();
+        InProcess { inboxes, pending: Mutex::new(rx.into_iter().map(Some).collect()), reports: Arc::default() }
+    }
+}
+
+/// A PCU's end of the channels.
+pub struct InProcessPcu {
+    inbox: Receiver<Inbound>,
+    parent: Option<(Sender<Inbound>, usize)>,
+    children: Vec<Sender<Inbound>>,
+    reports: Arc<Reports>,
+}
+
+/// The handle's end.
+pub struct InProcessControl {
+    inboxes: Vec<Sender<Inbound>>,
+    reports: Arc<Reports>,
+}
+
+fn gone<T>(_: T) -> TransportError {
+    TransportError("the receiving end of an in-process channel is gone".into())
+}
+
+impl Transport for InProcess {
+    type Pcu = InProcessPcu;
+    type Control = InProcessControl;
+
+    fn pcu_ports(&self, w: &Wiring) -> TResult<InProcessPcu> {
+        let inbox = self.pending.lock().map_err(gone)?[w.pcu]
+            .take()
+            .ok_or_else(|| TransportError(format!("ports of PCU {} made twice", w.pcu)))?;
+        Ok(InProcessPcu {
+            inbox,
+            parent: w.parent.map(|p| (self.inboxes[p].clone(), w.port_in_parent)),
+            children: w.children.iter().map(|&c| self.inboxes[c].clone()).collect(),
+            reports: self.reports.clone(),
+        })
+    }
+
+    fn control_ports(&self, _pcus: usize) -> TResult<InProcessControl> {
+        Ok(InProcessControl { inboxes: self.inboxes.clone(), reports: self.reports.clone() })
+    }
+
+    fn cleanup(&self) -> TResult<()> {
+        Ok(())
+    }
+}
+
+impl PcuPorts for InProcessPcu {
+    fn send_up(&mut self, msg: &Up) -> TResult<()> {
+        if let Some((p, port)) = &self.parent {
+            p.send(Inbound::Up { port: *port, msg: *msg }).map_err(gone)?;
+        }
+        Ok(())
+    }
+
+    fn send_down(&mut self, msg: &Down) -> TResult<()> {
+        for c in &self.children {
+            c.send(Inbound::Down(*msg)).map_err(gone)?;
+        }
+        Ok(())
+    }
+
+    fn report(&mut self, report: &Report, wake: bool) -> TResult<()> {
+        self.reports.queue.lock().map_err(gone)?.push(*report);
+        if wake {
+            self.reports.ready.notify_one();
+        }
+        Ok(())
+    }
+
+    fn wait(&mut self, timeout: Duration, into: &mut Vec<Inbound>) -> TResult<()> {
+        match self.inbox.recv_timeout(timeout) {
+            Ok(m) => into.push(m),
+            Err(RecvTimeoutError::Timeout) => return Ok(()),
+            Err(RecvTimeoutError::Disconnected) => return Err(gone(())),
+        }
+        into.extend(self.inbox.try_iter());
+        // Commands first, as over any transport.
+        into.sort_by_key(|m| !matches!(m, Inbound::Command(_)));
+        Ok(())
+    }
+}
+
+impl ControlPorts for InProcessControl {
+    fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
+        self.inboxes[pcu].send(Inbound::Command(*cmd)).map_err(gone)
+    }
+
+    fn wait(&mut self, timeout: Duration, into: &mut Vec<Report>) -> TResult<()> {
+        let mut q = self.reports.queue.lock().map_err(gone)?;
+        if q.is_empty() {
+            q = self.reports.ready.wait_timeout(q, timeout).map_err(gone)?.0;
+        }
+        into.append(&mut q);
+        Ok(())
+    }
+}

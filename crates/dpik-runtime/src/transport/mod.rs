@@ -1,0 +1,94 @@
+//! The transport boundary: how the PCU actors' messages move. The actor code
+//! does not know which transport it runs on.
+//!
+//! - [`iceoryx2`](self::iceoryx2): inter-process shared-memory services (the default).
+//! - [`inproc`]: plain in-process channels, the baseline that shows what
+//!   shared memory costs.
+
+pub mod iceoryx2;
+pub mod inproc;
+
+use crate::runtime::control::{Command, Report};
+use dpik_core::{Down, Up};
+use std::time::Duration;
+
+/// A PCU's ports, as the structure builder wired them.
+#[derive(Clone, Debug)]
+pub struct Wiring {
+    /// The PCU's index in the network.
+    pub pcu: usize,
+    /// Its upstream neighbour.
+    pub parent: Option<usize>,
+    /// Its downstream neighbours, in port order.
+    pub children: Vec<usize>,
+    /// Which of the parent's ports this PCU is.
+    pub port_in_parent: usize,
+}
+
+/// What reaches a PCU.
+#[derive(Clone, Copy, Debug)]
+pub enum Inbound {
+    /// From downstream port `port`.
+    Up {
+        /// The port.
+        port: usize,
+        /// The message.
+        msg: Up,
+    },
+    /// From the upstream port.
+    Down(Down),
+    /// From the handle.
+    Command(Command),
+}
+
+/// A transport failure, with what it was doing.
+#[derive(Debug, Clone)]
+pub struct TransportError(pub String);
+
+impl std::fmt::Display for TransportError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// Shorthand.
+pub type TResult<T> = std::result::Result<T, TransportError>;
+
+/// A transport: makes the ports of each PCU (inside the PCU's own thread,
+/// since shared-memory ports may not move between threads) and of the handle.
+pub trait Transport: Send + Sync + 'static {
+    /// One PCU's ports.
+    type Pcu: PcuPorts;
+    /// The handle's ports.
+    type Control: ControlPorts;
+    /// Creates the ports of the PCU of `wiring`. Called in that PCU's thread.
+    fn pcu_ports(&self, wiring: &Wiring) -> TResult<Self::Pcu>;
+    /// Creates the handle's ports to every PCU. Called in the handle's thread.
+    fn control_ports(&self, pcus: usize) -> TResult<Self::Control>;
+    /// Removes every resource this transport left (files, shared memory),
+    /// once all ports are dropped.
+    fn cleanup(&self) -> TResult<()>;
+}
+
+/// What a PCU actor does with its ports.
+pub trait PcuPorts {
+    /// To the parent.
+    fn send_up(&mut self, msg: &Up) -> TResult<()>;
+    /// To every child.
+    fn send_down(&mut self, msg: &Down) -> TResult<()>;
+    /// To the handle; `wake` also wakes it (the handle needs waking only by
+    /// the last reports of a tick: the tips', since every PCU reports before
+    /// it passes the down message on).
+    fn report(&mut self, report: &Report, wake: bool) -> TResult<()>;
+    /// Blocks until something arrives or `timeout` passes; appends what
+    /// arrived, commands first.
+    fn wait(&mut self, timeout: Duration, into: &mut Vec<Inbound>) -> TResult<()>;
+}
+
+/// What the handle does with its ports.
+pub trait ControlPorts {
+    /// To PCU `pcu`.
+    fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()>;
+    /// Blocks until reports arrive or `timeout` passes; appends them.
+    fn wait(&mut self, timeout: Duration, into: &mut Vec<Report>) -> TResult<()>;
+}
