@@ -35,8 +35,9 @@ pub use dpik_core::{
     Pose, Quadratic, Reference, Root, Screw, Selection, Status, Task, TaskKind, Twist, Up, YNode,
 };
 pub use dpik_runtime::{
-    oracle, transport, Damping, Error, Network, Options, PcuKind, PcuNode, Reached, Result, Runtime,
-    Sequential, Stats, Structure, TaskSpec, TickReport, Traffic, TransportKind, DEFAULT_ROBOT_URDF,
+    oracle, transport, Damping, Error, Network, Options, PcuKind, PcuNode, Reached, Result,
+    Runtime, Sequential, Stats, Structure, TaskSpec, TickReport, Traffic, TransportKind,
+    DEFAULT_ROBOT_URDF,
 };
 pub use nalgebra;
 

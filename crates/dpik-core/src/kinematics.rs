@@ -3,7 +3,9 @@
 
 use crate::error::Error;
 use crate::screw::Screw;
-use nalgebra::{IsometryMatrix3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    IsometryMatrix3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 
 /// A rigid pose (rotation matrix + translation, metres). A link pose maps the
 /// link frame into the world (root link) frame.
@@ -206,7 +208,11 @@ pub fn pose_error(current: &Pose, desired: &Pose) -> Vector6<f64> {
         v = -v;
     }
     let n = v.norm();
-    let omega = if n > 0.0 { v * (2.0 * libm::atan2(n, w) / n) } else { Vector3::zeros() };
+    let omega = if n > 0.0 {
+        v * (2.0 * libm::atan2(n, w) / n)
+    } else {
+        Vector3::zeros()
+    };
     let p = desired.translation.vector - current.translation.vector;
     Vector6::new(omega.x, omega.y, omega.z, p.x, p.y, p.z)
 }
@@ -305,13 +311,19 @@ mod tests {
             let e = pose_error(&current, &desired);
             let want = axis.into_inner() * angle;
             assert!(e.iter().all(|x| x.is_finite()), "{angle}: {e:?}");
-            assert!((e.fixed_rows::<3>(0) - want).norm() <= 1e-15 * angle.max(1.0), "{angle}: {e:?}");
+            assert!(
+                (e.fixed_rows::<3>(0) - want).norm() <= 1e-15 * angle.max(1.0),
+                "{angle}: {e:?}"
+            );
         }
         // A rotation that is the identity but for rounding.
         let r = Rotation3::from_euler_angles(0.1, 0.2, 0.3);
         let current = Pose::from_parts(Translation3::identity(), r);
         let almost = Rotation3::from_matrix_unchecked(r.matrix() * (1.0 + 1e-16));
-        let e = pose_error(&current, &Pose::from_parts(Translation3::identity(), almost));
+        let e = pose_error(
+            &current,
+            &Pose::from_parts(Translation3::identity(), almost),
+        );
         assert!(e.iter().all(|x| x.is_finite()) && e.norm() < 1e-14, "{e:?}");
     }
 }

@@ -445,7 +445,12 @@ impl Sequential {
 /// Builds every PCU of `network` from its local parameters, with each task on
 /// the PCU that owns its body (in the order given), from the neutral
 /// configuration. The sequential executor and the actor runtime share it.
-pub(crate) fn build_units(structure: &Structure, tasks: &[TaskSpec], damping: &Damping, network: &Network) -> Result<Vec<Unit>> {
+pub(crate) fn build_units(
+    structure: &Structure,
+    tasks: &[TaskSpec],
+    damping: &Damping,
+    network: &Network,
+) -> Result<Vec<Unit>> {
     let mu = damping.resolve(structure.dof())?;
     let mut per_node: Vec<Vec<Task>> = vec![Vec::new(); network.nodes.len()];
     for (i, spec) in tasks.iter().enumerate() {
@@ -464,7 +469,10 @@ pub(crate) fn build_units(structure: &Structure, tasks: &[TaskSpec], damping: &D
                 PcuKind::Joint { joint } => {
                     let j = &structure.joints()[joint];
                     let pcu = JointPcu::new(node.id, j.model, j.limits, mu[joint], q0[joint], mine)
-                        .map_err(|source| Error::Joint { joint: j.name.clone(), source })?;
+                        .map_err(|source| Error::Joint {
+                            joint: j.name.clone(),
+                            source,
+                        })?;
                     Unit::Joint(pcu)
                 }
             })

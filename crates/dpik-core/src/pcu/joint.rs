@@ -156,7 +156,11 @@ impl JointPcu {
         }
         // A locked joint commands q̇ = 0 at once; its children see the twist
         // it really produces and compensate in this tick (ALGORITHM.md §4).
-        self.qdot = if self.lock == Lock::Free { self.policy.apply(&msg.twist) } else { 0.0 };
+        self.qdot = if self.lock == Lock::Free {
+            self.policy.apply(&msg.twist)
+        } else {
+            0.0
+        };
         self.twist = msg.twist + self.screw.twist() * self.qdot;
         self.q += self.qdot * msg.dt;
         self.set_frame(&msg.pose());

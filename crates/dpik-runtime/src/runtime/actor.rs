@@ -2,8 +2,8 @@
 //! and only moves messages; the math is the PCU's.
 
 use super::control::{Command, CommandKind, Report, ReportKind};
-use crate::transport::{Inbound, PcuPorts, TResult, Wiring};
 use crate::sequential::Unit;
+use crate::transport::{Inbound, PcuPorts, TResult, Wiring};
 use dpik_core::{pose_error, Down, FaultKind, PcuId, Reference, Status, Task, Up};
 use std::time::{Duration, Instant};
 
@@ -43,7 +43,18 @@ pub(crate) struct Actor<P: PcuPorts> {
 impl<P: PcuPorts> Actor<P> {
     pub fn new(unit: Unit, wiring: Wiring, ports: P, deadline: Duration) -> Actor<P> {
         let n = wiring.children.len();
-        Actor { unit, wiring, ports, deadline, ups: vec![None; n], dt: None, since: None, sent: [0, 0], injected: None, up_sent: false }
+        Actor {
+            unit,
+            wiring,
+            ports,
+            deadline,
+            ups: vec![None; n],
+            dt: None,
+            since: None,
+            sent: [0, 0],
+            injected: None,
+            up_sent: false,
+        }
     }
 
     fn id(&self) -> PcuId {
@@ -61,7 +72,10 @@ impl<P: PcuPorts> Actor<P> {
             };
             self.ports.wait(timeout, &mut inbox)?;
             if self.injected == Some(Injection::Silence) {
-                if inbox.iter().any(|m| matches!(m, Inbound::Command(c) if c.is(CommandKind::Shutdown))) {
+                if inbox
+                    .iter()
+                    .any(|m| matches!(m, Inbound::Command(c) if c.is(CommandKind::Shutdown)))
+                {
                     return Ok(());
                 }
                 continue;
@@ -118,13 +132,16 @@ impl<P: PcuPorts> Actor<P> {
             if let Unit::Root(r) = &self.unit {
                 let msg = r.pose_pass();
                 let tip = self.wiring.children.is_empty();
-                self.ports.report(&Report::new(me, ReportKind::Pose, msg.tick), tip)?;
+                self.ports
+                    .report(&Report::new(me, ReportKind::Pose, msg.tick), tip)?;
                 return self.ports.send_down(&msg);
             }
             return self.ports.report(&refused(ack), true);
         }
         let ok = match (&mut self.unit, c.kind) {
-            (Unit::Joint(j), k) if k == CommandKind::SetPosition as u32 => j.set_position(c.values[0]).is_ok(),
+            (Unit::Joint(j), k) if k == CommandKind::SetPosition as u32 => {
+                j.set_position(c.values[0]).is_ok()
+            }
             (Unit::Joint(j), k) if k == CommandKind::SetLocked as u32 => {
                 j.set_locked(c.values[0] != 0.0);
                 true
@@ -135,7 +152,9 @@ impl<P: PcuPorts> Actor<P> {
             }
             (_, k) if k == CommandKind::Halt as u32 => true,
             (unit, _) => match c.to_reference() {
-                Some(r) => task_mut(unit, c.slot as usize).is_some_and(|t| t.set_reference(r).is_ok()),
+                Some(r) => {
+                    task_mut(unit, c.slot as usize).is_some_and(|t| t.set_reference(r).is_ok())
+                }
                 None => false,
             },
         };
@@ -143,7 +162,8 @@ impl<P: PcuPorts> Actor<P> {
             ack.q = j.q();
             ack.qdot = j.qdot();
         }
-        self.ports.report(&if ok { ack } else { refused(ack) }, true)
+        self.ports
+            .report(&if ok { ack } else { refused(ack) }, true)
     }
 
     fn on_up(&mut self, port: usize, msg: Up) -> TResult<()> {
@@ -164,7 +184,11 @@ impl<P: PcuPorts> Actor<P> {
         if needs_begin && self.dt.is_none() {
             return Ok(());
         }
-        let ups: Vec<Up> = self.ups.iter_mut().map(|u| u.take().expect("checked above")).collect(); // ok: all Some
+        let ups: Vec<Up> = self
+            .ups
+            .iter_mut()
+            .map(|u| u.take().expect("checked above"))
+            .collect(); // ok: all Some
         let mut out = ups.first().copied().unwrap_or(Up::fault(0, Status::OK));
         match &mut self.unit {
             Unit::Joint(j) => j.up(&mut out, !ups.is_empty()),
@@ -173,13 +197,22 @@ impl<P: PcuPorts> Actor<P> {
                 let status = r.up(ups.iter());
                 let msg = r.down(self.dt.unwrap_or(0.0));
                 self.sent[1] += self.wiring.children.len() as u32;
-                let mut rep = Report::new(self.wiring.pcu as u32, if status.is_fault() { ReportKind::Fault } else { ReportKind::Tick }, msg.tick);
+                let mut rep = Report::new(
+                    self.wiring.pcu as u32,
+                    if status.is_fault() {
+                        ReportKind::Fault
+                    } else {
+                        ReportKind::Tick
+                    },
+                    msg.tick,
+                );
                 rep.status = status;
                 rep.gamma = r.gamma();
                 rep.sent = self.sent;
                 self.finish();
                 // Report first: the tips' reports then come last, and wake the handle.
-                self.ports.report(&rep, self.wiring.children.is_empty() || status.is_fault())?;
+                self.ports
+                    .report(&rep, self.wiring.children.is_empty() || status.is_fault())?;
                 return self.ports.send_down(&msg);
             }
         }
@@ -206,11 +239,16 @@ impl<P: PcuPorts> Actor<P> {
         let me = self.wiring.pcu as u32;
         let tip = self.wiring.children.is_empty();
         if pose_only {
-            self.ports.report(&Report::new(me, ReportKind::Pose, msg.tick), tip)?;
+            self.ports
+                .report(&Report::new(me, ReportKind::Pose, msg.tick), tip)?;
             return self.ports.send_down(&msg);
         }
         self.sent[1] += self.wiring.children.len() as u32;
-        let kind = if msg.status.is_fault() { ReportKind::Fault } else { ReportKind::Tick };
+        let kind = if msg.status.is_fault() {
+            ReportKind::Fault
+        } else {
+            ReportKind::Tick
+        };
         let mut rep = Report::new(me, kind, msg.tick);
         rep.status = msg.status;
         rep.sent = self.sent;
@@ -259,7 +297,13 @@ impl<P: PcuPorts> Actor<P> {
         if !self.up_sent && self.wiring.parent.is_some() {
             self.ports.send_up(&Up::fault(tick, status))?;
         }
-        let mut down = Down::new(tick, status, 0.0, &dpik_core::Pose::identity(), &dpik_core::Twist::zeros());
+        let mut down = Down::new(
+            tick,
+            status,
+            0.0,
+            &dpik_core::Pose::identity(),
+            &dpik_core::Twist::zeros(),
+        );
         if let Unit::Joint(j) = &mut self.unit {
             j.halt();
             down = Down::new(tick, status, 0.0, j.pose(), &dpik_core::Twist::zeros());

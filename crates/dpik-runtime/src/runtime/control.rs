@@ -46,7 +46,12 @@ pub struct Command {
 impl Command {
     /// A command with no arguments.
     pub fn new(kind: CommandKind) -> Command {
-        Command { kind: kind as u32, slot: 0, tick: 0, values: [0.0; 26] }
+        Command {
+            kind: kind as u32,
+            slot: 0,
+            tick: 0,
+            values: [0.0; 26],
+        }
     }
 
     /// A command with one argument.
@@ -64,7 +69,11 @@ impl Command {
                 c.values[..6].copy_from_slice(v.as_slice());
                 c
             }
-            Reference::Pose { target, feedforward, gains } => {
+            Reference::Pose {
+                target,
+                feedforward,
+                gains,
+            } => {
                 let mut c = Command::new(CommandKind::SetPose);
                 c.values[..9].copy_from_slice(target.rotation.matrix().as_slice());
                 c.values[9..12].copy_from_slice(target.translation.vector.as_slice());
@@ -92,7 +101,14 @@ impl Command {
             Rotation3::from_matrix_unchecked(Matrix3::from_column_slice(&v[..9])),
         );
         let feedforward = Twist::from_column_slice(&v[12..18]);
-        Some(Reference::Pose { target, feedforward, gains: Gains { orientation: v[18], position: v[19] } })
+        Some(Reference::Pose {
+            target,
+            feedforward,
+            gains: Gains {
+                orientation: v[18],
+                position: v[19],
+            },
+        })
     }
 
     /// True for commands of `kind`.

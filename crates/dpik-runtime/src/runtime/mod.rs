@@ -12,13 +12,13 @@ pub mod control;
 pub use actor::Injection;
 
 use crate::error::{Error, Result};
+use crate::sequential::Unit;
 use crate::sequential::{Damping, Reached};
 use crate::structure::{Network, PcuKind, Structure};
 use crate::tasks::TaskSpec;
 use crate::transport::iceoryx2::Iceoryx2;
 use crate::transport::inproc::InProcess;
 use crate::transport::{ControlPorts, Transport, TransportError, Wiring};
-use crate::sequential::Unit;
 use actor::Actor;
 use control::{Command, CommandKind, Report, ReportKind};
 use dpik_core::{Down, FaultKind, Reference, Task, Up};
@@ -42,7 +42,9 @@ impl std::str::FromStr for TransportKind {
         match s {
             "iceoryx2" => Ok(TransportKind::Iceoryx2),
             "inproc" => Ok(TransportKind::InProcess),
-            other => Err(format!("unknown transport '{other}': use iceoryx2 or inproc")),
+            other => Err(format!(
+                "unknown transport '{other}': use iceoryx2 or inproc"
+            )),
         }
     }
 }
@@ -63,7 +65,11 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Options {
-        Options { transport: TransportKind::Iceoryx2, deadline: Duration::from_millis(500), cpus: None }
+        Options {
+            transport: TransportKind::Iceoryx2,
+            deadline: Duration::from_millis(500),
+            cpus: None,
+        }
     }
 }
 
@@ -127,7 +133,12 @@ impl Runtime {
     /// Starts one actor per PCU of `structure`, with `tasks` on the PCUs that
     /// own their bodies, and runs the pose-only pass from the neutral
     /// configuration.
-    pub fn new(structure: &Structure, tasks: &[TaskSpec], damping: &Damping, options: Options) -> Result<Runtime> {
+    pub fn new(
+        structure: &Structure,
+        tasks: &[TaskSpec],
+        damping: &Damping,
+        options: Options,
+    ) -> Result<Runtime> {
         let network = structure.network();
         let n = network.nodes.len();
         let wirings: Vec<Wiring> = network
@@ -138,7 +149,13 @@ impl Runtime {
                 pcu: i,
                 parent: node.parent,
                 children: node.children.clone(),
-                port_in_parent: node.parent.map_or(0, |p| network.nodes[p].children.iter().position(|&c| c == i).unwrap_or(0)),
+                port_in_parent: node.parent.map_or(0, |p| {
+                    network.nodes[p]
+                        .children
+                        .iter()
+                        .position(|&c| c == i)
+                        .unwrap_or(0)
+                }),
             })
             .collect();
         let units: Vec<Unit> = crate::sequential::build_units(structure, tasks, damping, &network)?;
@@ -161,14 +178,26 @@ impl Runtime {
                 let t = Arc::new(Iceoryx2::new(&wirings).map_err(transport_error)?);
                 spawn(t, &network, wirings, units, &options)?
             }
-            TransportKind::InProcess => spawn(Arc::new(InProcess::new(n)), &network, wirings, units, &options)?,
+            TransportKind::InProcess => spawn(
+                Arc::new(InProcess::new(n)),
+                &network,
+                wirings,
+                units,
+                &options,
+            )?,
         };
-        let tips = (0..n).filter(|&i| network.nodes[i].children.is_empty()).collect();
+        let tips = (0..n)
+            .filter(|&i| network.nodes[i].children.is_empty())
+            .collect();
         let mut rt = Runtime {
             control,
             cleanup,
             threads,
-            joint_names: structure.joint_names().iter().map(|s| s.to_string()).collect(),
+            joint_names: structure
+                .joint_names()
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
             joint_node,
             task_slot,
             task_links: tasks.iter().map(|t| t.link.clone()).collect(),
@@ -225,14 +254,23 @@ impl Runtime {
             return Err(Error::Closed);
         }
         if let Some((tick, pcu, kind)) = &self.fault {
-            return Err(Error::Fault { tick: *tick, pcu: pcu.clone(), kind: *kind });
+            return Err(Error::Fault {
+                tick: *tick,
+                pcu: pcu.clone(),
+                kind: *kind,
+            });
         }
         Ok(())
     }
 
     /// Waits for `expected` reports accepted by `want`, until `timeout`.
     /// Returns the PCUs that did not report.
-    fn collect(&mut self, expected: usize, timeout: Duration, want: impl Fn(&Report) -> bool) -> Result<Vec<Report>> {
+    fn collect(
+        &mut self,
+        expected: usize,
+        timeout: Duration,
+        want: impl Fn(&Report) -> bool,
+    ) -> Result<Vec<Report>> {
         let until = Instant::now() + timeout;
         let mut got: Vec<Report> = Vec::with_capacity(expected);
         while got.len() < expected {
@@ -250,7 +288,10 @@ impl Runtime {
     }
 
     fn name(&self, pcu: usize) -> String {
-        self.network.nodes.get(pcu).map_or_else(|| format!("#{pcu}"), |n| n.name.clone())
+        self.network
+            .nodes
+            .get(pcu)
+            .map_or_else(|| format!("#{pcu}"), |n| n.name.clone())
     }
 
     /// Sends one command per joint and waits for every acknowledgement.
@@ -259,22 +300,36 @@ impl Runtime {
         for (pcu, c) in &cmds {
             self.command(*pcu, c)?;
         }
-        let got = self.collect(expected, 2 * self.deadline, |r| r.is(ReportKind::Ack) || r.is(ReportKind::Refused))?;
+        let got = self.collect(expected, 2 * self.deadline, |r| {
+            r.is(ReportKind::Ack) || r.is(ReportKind::Refused)
+        })?;
         if let Some(r) = got.iter().find(|r| r.is(ReportKind::Refused)) {
-            return Err(Error::Refused { pcu: self.name(r.pcu as usize) });
+            return Err(Error::Refused {
+                pcu: self.name(r.pcu as usize),
+            });
         }
         if got.len() < expected {
             let answered: Vec<usize> = got.iter().map(|r| r.pcu as usize).collect();
-            let silent = cmds.iter().map(|(p, _)| *p).find(|p| !answered.contains(p)).unwrap_or(0);
+            let silent = cmds
+                .iter()
+                .map(|(p, _)| *p)
+                .find(|p| !answered.contains(p))
+                .unwrap_or(0);
             return self.fail(self.tick, silent, FaultKind::Timeout);
         }
         Ok(())
     }
 
     fn fail<T>(&mut self, tick: u64, pcu: usize, kind: FaultKind) -> Result<T> {
+        // Every joint commanded zero velocity (ALGORITHM.md §5, faults).
+        self.qdot.iter_mut().for_each(|v| *v = 0.0);
         let name = self.name(pcu);
         self.fault = Some((tick, name.clone(), kind));
-        Err(Error::Fault { tick, pcu: name, kind })
+        Err(Error::Fault {
+            tick,
+            pcu: name,
+            kind,
+        })
     }
 
     fn pose_pass(&mut self) -> Result<()> {
@@ -282,7 +337,9 @@ impl Runtime {
         let n = self.network.nodes.len();
         let got = self.collect(n, 2 * self.deadline, |r| r.is(ReportKind::Pose))?;
         if got.len() < n {
-            let silent = (0..n).find(|i| !got.iter().any(|r| r.pcu as usize == *i)).unwrap_or(0);
+            let silent = (0..n)
+                .find(|i| !got.iter().any(|r| r.pcu as usize == *i))
+                .unwrap_or(0);
             return self.fail(self.tick, silent, FaultKind::Timeout);
         }
         Ok(())
@@ -292,12 +349,28 @@ impl Runtime {
     pub fn set_positions(&mut self, q: &[f64]) -> Result<()> {
         self.check_usable()?;
         if q.len() != self.dof() {
-            return Err(Error::Dimension { what: "joint positions", expected: self.dof(), got: q.len() });
+            return Err(Error::Dimension {
+                what: "joint positions",
+                expected: self.dof(),
+                got: q.len(),
+            });
         }
         if let Some(j) = q.iter().position(|x| !x.is_finite()) {
-            return Err(Error::Joint { joint: self.joint_names[j].clone(), source: dpik_core::Error::NonFinite { what: "position" } });
+            return Err(Error::Joint {
+                joint: self.joint_names[j].clone(),
+                source: dpik_core::Error::NonFinite { what: "position" },
+            });
         }
-        let cmds = q.iter().enumerate().map(|(j, &x)| (self.joint_node[j], Command::with(CommandKind::SetPosition, x))).collect();
+        let cmds = q
+            .iter()
+            .enumerate()
+            .map(|(j, &x)| {
+                (
+                    self.joint_node[j],
+                    Command::with(CommandKind::SetPosition, x),
+                )
+            })
+            .collect();
         self.command_and_ack(cmds)?;
         self.q.copy_from_slice(q);
         self.pose_pass()
@@ -307,10 +380,19 @@ impl Runtime {
     pub fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
         self.check_usable()?;
         let count = self.task_slot.len();
-        let &(node, slot) = self.task_slot.get(index).ok_or(Error::NoSuchTask { index, count })?;
+        let &(node, slot) = self
+            .task_slot
+            .get(index)
+            .ok_or(Error::NoSuchTask { index, count })?;
         // Checked here, so that a bad value names the task.
         let mut probe = Task::of(dpik_core::TaskKind::Pose);
-        probe.set_reference(reference).map_err(|source| Error::Task { index, link: self.task_links[index].clone(), source })?;
+        probe
+            .set_reference(reference)
+            .map_err(|source| Error::Task {
+                index,
+                link: self.task_links[index].clone(),
+                source,
+            })?;
         self.command_and_ack(vec![(node, Command::reference(slot, &reference))])
     }
 
@@ -321,8 +403,19 @@ impl Runtime {
             return Err(Error::NoSuchTask { index, count });
         }
         if theta.len() > 6 || theta.iter().any(|x| !x.is_finite()) {
-            let source = if theta.len() > 6 { dpik_core::Error::TargetRows { expected: 6, got: theta.len() } } else { dpik_core::Error::NonFinite { what: "target" } };
-            return Err(Error::Task { index, link: self.task_links[index].clone(), source });
+            let source = if theta.len() > 6 {
+                dpik_core::Error::TargetRows {
+                    expected: 6,
+                    got: theta.len(),
+                }
+            } else {
+                dpik_core::Error::NonFinite { what: "target" }
+            };
+            return Err(Error::Task {
+                index,
+                link: self.task_links[index].clone(),
+                source,
+            });
         }
         let mut v = dpik_core::Twist::zeros();
         v.as_mut_slice()[..theta.len()].copy_from_slice(theta);
@@ -335,7 +428,11 @@ impl Runtime {
     pub fn tick(&mut self, dt: f64) -> Result<()> {
         self.check_usable()?;
         if !dt.is_finite() || dt < 0.0 {
-            return Err(Error::Dimension { what: "tick period (finite, >= 0)", expected: 0, got: 0 });
+            return Err(Error::Dimension {
+                what: "tick period (finite, >= 0)",
+                expected: 0,
+                got: 0,
+            });
         }
         self.tick += 1;
         let tick = self.tick;
@@ -350,15 +447,12 @@ impl Runtime {
             }
         }
         let n = self.network.nodes.len();
-        let got = self.collect(n, 2 * self.deadline, |r| r.tick == tick && (r.is(ReportKind::Tick) || r.is(ReportKind::Fault)))?;
+        let got = self.collect(n, 2 * self.deadline, |r| {
+            r.tick == tick && (r.is(ReportKind::Tick) || r.is(ReportKind::Fault))
+        })?;
         self.latencies.push(started.elapsed().as_secs_f64() * 1e6);
-        if let Some(r) = got.iter().find(|r| r.status.is_fault()) {
-            let (kind, pcu) = r.status.fault_kind().unwrap_or((FaultKind::Unknown, dpik_core::PcuId(r.pcu)));
-            return self.fail(tick, pcu.0 as usize, kind);
-        }
-        if got.len() < n {
-            let silent = (0..n).find(|i| !got.iter().any(|r| r.pcu as usize == *i)).unwrap_or(0);
-            return self.fail(tick, silent, FaultKind::Timeout);
+        if let Some((pcu, kind)) = blame(&got, n) {
+            return self.fail(tick, pcu, kind);
         }
         for r in &got {
             let i = r.pcu as usize;
@@ -380,7 +474,11 @@ impl Runtime {
     /// one tick without integration: returns q̇.
     pub fn step_velocity(&mut self, targets: &[&[f64]]) -> Result<Vec<f64>> {
         if targets.len() != self.task_slot.len() {
-            return Err(Error::Dimension { what: "targets (one per task)", expected: self.task_slot.len(), got: targets.len() });
+            return Err(Error::Dimension {
+                what: "targets (one per task)",
+                expected: self.task_slot.len(),
+                got: targets.len(),
+            });
         }
         for (i, t) in targets.iter().enumerate() {
             self.set_velocity_target(i, t)?;
@@ -400,12 +498,21 @@ impl Runtime {
     /// The largest (orientation, position) pose error over the pose tasks,
     /// as the PCUs reported after the last tick.
     pub fn pose_error(&self) -> (f64, f64) {
-        self.errors.iter().fold((0.0, 0.0), |a, e| (a.0.max(e.0), a.1.max(e.1)))
+        self.errors
+            .iter()
+            .fold((0.0, 0.0), |a, e| (a.0.max(e.0), a.1.max(e.1)))
     }
 
     /// Closed-loop ticks of period `dt` until every pose task is within
     /// `tol_position` (m) and `tol_orientation` (rad), or `max_ticks`.
-    pub fn reach(&mut self, dt: f64, max_ticks: u64, tol_position: f64, tol_orientation: f64, mut progress: impl FnMut(u64, f64, f64)) -> Result<Reached> {
+    pub fn reach(
+        &mut self,
+        dt: f64,
+        max_ticks: u64,
+        tol_position: f64,
+        tol_orientation: f64,
+        mut progress: impl FnMut(u64, f64, f64),
+    ) -> Result<Reached> {
         let mut ticks = 0;
         let mut e = (f64::INFINITY, f64::INFINITY);
         while ticks < max_ticks && (e.1 > tol_position || e.0 > tol_orientation) {
@@ -414,14 +521,29 @@ impl Runtime {
             e = self.pose_error();
             progress(ticks, e.1, e.0);
         }
-        Ok(Reached { ticks, position_error: e.1, orientation_error: e.0, converged: e.1 <= tol_position && e.0 <= tol_orientation })
+        Ok(Reached {
+            ticks,
+            position_error: e.1,
+            orientation_error: e.0,
+            converged: e.1 <= tol_position && e.0 <= tol_orientation,
+        })
     }
 
     /// Locks or frees a joint by name (see [`JointPcu::set_locked`]).
     pub fn set_locked(&mut self, joint: &str, locked: bool) -> Result<()> {
         self.check_usable()?;
-        let j = self.joint_names.iter().position(|n| n == joint).ok_or_else(|| Error::NoSuchJoint { joint: joint.to_string(), known: self.joint_names.join(", ") })?;
-        self.command_and_ack(vec![(self.joint_node[j], Command::with(CommandKind::SetLocked, if locked { 1.0 } else { 0.0 }))])
+        let j = self
+            .joint_names
+            .iter()
+            .position(|n| n == joint)
+            .ok_or_else(|| Error::NoSuchJoint {
+                joint: joint.to_string(),
+                known: self.joint_names.join(", "),
+            })?;
+        self.command_and_ack(vec![(
+            self.joint_node[j],
+            Command::with(CommandKind::SetLocked, if locked { 1.0 } else { 0.0 }),
+        )])
     }
 
     /// Every joint commands zero velocity.
@@ -429,7 +551,11 @@ impl Runtime {
         if self.closed {
             return Err(Error::Closed);
         }
-        let cmds = self.joint_node.iter().map(|&n| (n, Command::new(CommandKind::Halt))).collect();
+        let cmds = self
+            .joint_node
+            .iter()
+            .map(|&n| (n, Command::new(CommandKind::Halt)))
+            .collect();
         self.command_and_ack(cmds)?;
         self.qdot.iter_mut().for_each(|x| *x = 0.0);
         Ok(())
@@ -439,9 +565,19 @@ impl Runtime {
     pub fn stats(&self) -> Stats {
         let mut l = self.latencies.clone();
         l.sort_by(f64::total_cmp);
-        let pct = |p: f64| if l.is_empty() { 0.0 } else { l[((l.len() - 1) as f64 * p).round() as usize] };
+        let pct = |p: f64| {
+            if l.is_empty() {
+                0.0
+            } else {
+                l[((l.len() - 1) as f64 * p).round() as usize]
+            }
+        };
         let messages: u64 = self.per_pcu.iter().map(|&(u, d)| u64::from(u + d)).sum();
-        let bytes: u64 = self.per_pcu.iter().map(|&(u, d)| u64::from(u) * Up::SIZE as u64 + u64::from(d) * Down::SIZE as u64).sum();
+        let bytes: u64 = self
+            .per_pcu
+            .iter()
+            .map(|&(u, d)| u64::from(u) * Up::SIZE as u64 + u64::from(d) * Down::SIZE as u64)
+            .sum();
         Stats {
             ticks: self.latencies.len() as u64,
             latency_p50_us: pct(0.5),
@@ -458,7 +594,15 @@ impl Runtime {
     /// Test hook: injects a fault into one PCU's actor.
     #[doc(hidden)]
     pub fn inject(&mut self, pcu: &str, what: Injection) -> Result<()> {
-        let i = self.network.nodes.iter().position(|n| n.name == pcu).ok_or_else(|| Error::NoSuchJoint { joint: pcu.to_string(), known: String::new() })?;
+        let i = self
+            .network
+            .nodes
+            .iter()
+            .position(|n| n.name == pcu)
+            .ok_or_else(|| Error::NoSuchJoint {
+                joint: pcu.to_string(),
+                known: String::new(),
+            })?;
         let mut c = Command::new(CommandKind::Halt);
         c.kind = actor::INJECT;
         c.slot = what as u32;
@@ -477,7 +621,9 @@ impl Runtime {
         }
         self.closed = true;
         for i in 0..self.network.nodes.len() {
-            let _ = self.control.command(i, &Command::new(CommandKind::Shutdown));
+            let _ = self
+                .control
+                .command(i, &Command::new(CommandKind::Shutdown));
         }
         let mut panicked = Vec::new();
         for (name, t) in self.threads.drain(..) {
@@ -489,7 +635,9 @@ impl Runtime {
         self.control = Box::new(Closed);
         (self.cleanup)().map_err(transport_error)?;
         if !panicked.is_empty() {
-            return Err(Error::Transport(format!("threads of PCUs {panicked:?} ended in a panic")));
+            return Err(Error::Transport(format!(
+                "threads of PCUs {panicked:?} ended in a panic"
+            )));
         }
         Ok(())
     }
@@ -511,9 +659,19 @@ impl ControlPorts for Closed {
     }
 }
 
-type Spawned = (Box<dyn ControlPorts>, Cleanup, Vec<(String, JoinHandle<()>)>);
+type Spawned = (
+    Box<dyn ControlPorts>,
+    Cleanup,
+    Vec<(String, JoinHandle<()>)>,
+);
 
-fn spawn<T: Transport>(t: Arc<T>, network: &Network, wirings: Vec<Wiring>, units: Vec<Unit>, options: &Options) -> Result<Spawned> {
+fn spawn<T: Transport>(
+    t: Arc<T>,
+    network: &Network,
+    wirings: Vec<Wiring>,
+    units: Vec<Unit>,
+    options: &Options,
+) -> Result<Spawned> {
     let n = wirings.len();
     let barrier = Arc::new(Barrier::new(n + 1));
     let (err_tx, err_rx) = std::sync::mpsc::channel::<String>();
@@ -522,7 +680,11 @@ fn spawn<T: Transport>(t: Arc<T>, network: &Network, wirings: Vec<Wiring>, units
         let (t, barrier, err_tx) = (t.clone(), barrier.clone(), err_tx.clone());
         let name = network.nodes[w.pcu].name.clone();
         let deadline = options.deadline;
-        let cpu = options.cpus.as_ref().filter(|c| !c.is_empty()).map(|c| c[w.pcu % c.len()]);
+        let cpu = options
+            .cpus
+            .as_ref()
+            .filter(|c| !c.is_empty())
+            .map(|c| c[w.pcu % c.len()]);
         let handle = std::thread::Builder::new()
             .name(format!("pcu-{}", w.pcu))
             .stack_size(1 << 20)
@@ -543,7 +705,9 @@ fn spawn<T: Transport>(t: Arc<T>, network: &Network, wirings: Vec<Wiring>, units
                     let _ = actor.fail(status);
                 }
             })
-            .map_err(|e| Error::Transport(format!("cannot start the thread of PCU '{name}': {e}")))?;
+            .map_err(|e| {
+                Error::Transport(format!("cannot start the thread of PCU '{name}': {e}"))
+            })?;
         threads.push((name, handle));
     }
     let control = t.control_ports(n);
@@ -571,6 +735,30 @@ fn spawn<T: Transport>(t: Arc<T>, network: &Network, wirings: Vec<Wiring>, units
     Ok((Box::new(control), cleanup, threads))
 }
 
+/// The cause of a failed tick, from the reports that came: a fault a PCU
+/// raised itself (panic, non-finite or mistimed message) first; else a PCU
+/// that a neighbour named as silent and that did not report; else any PCU that
+/// did not report (timeouts cascade, so the first one to arrive is not the
+/// cause). None if the tick is complete and clean.
+fn blame(got: &[Report], n: usize) -> Option<(usize, FaultKind)> {
+    let reported = |i: usize| got.iter().any(|r| r.pcu as usize == i);
+    let faults: Vec<(FaultKind, usize)> = got
+        .iter()
+        .filter_map(|r| r.status.fault_kind())
+        .map(|(k, p)| (k, p.0 as usize))
+        .collect();
+    if let Some(&(k, p)) = faults.iter().find(|(k, _)| *k != FaultKind::Timeout) {
+        return Some((p, k));
+    }
+    if let Some(&(k, p)) = faults.iter().find(|(_, p)| !reported(*p)) {
+        return Some((p, k));
+    }
+    if let Some(p) = (0..n).find(|&i| !reported(i)) {
+        return Some((p, FaultKind::Timeout));
+    }
+    faults.first().map(|&(k, p)| (p, k))
+}
+
 fn pin_to(cpu: usize) {
     // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes within it.
     unsafe {
@@ -579,4 +767,3 @@ fn pin_to(cpu: usize) {
         libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
     }
 }
-

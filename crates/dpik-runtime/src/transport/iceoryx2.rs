@@ -64,16 +64,33 @@ impl Iceoryx2 {
     /// runtime. Cleans first what dead processes left.
     pub fn new(wirings: &[Wiring]) -> TResult<Iceoryx2> {
         static COUNT: AtomicU64 = AtomicU64::new(0);
+        static LOG: std::sync::Once = std::sync::Once::new();
+        // iceoryx2 warns while it cleans what a killed process left; errors
+        // stay visible (IOX2_LOG_LEVEL overrides).
+        LOG.call_once(|| set_log_level_from_env_or(LogLevel::Error));
         sweep_dead();
         raise_fd_limit();
-        let tag = format!("{}-{}", std::process::id(), COUNT.fetch_add(1, Ordering::Relaxed));
+        let tag = format!(
+            "{}-{}",
+            std::process::id(),
+            COUNT.fetch_add(1, Ordering::Relaxed)
+        );
         let root = base_dir().join(&tag);
-        std::fs::create_dir_all(&root).map_err(|e| TransportError(format!("cannot create {}: {e}", root.display())))?;
-        Ok(Iceoryx2 { config: config_for(&tag, &root)?, tag, root, wirings: wirings.to_vec() })
+        std::fs::create_dir_all(&root)
+            .map_err(|e| TransportError(format!("cannot create {}: {e}", root.display())))?;
+        Ok(Iceoryx2 {
+            config: config_for(&tag, &root)?,
+            tag,
+            root,
+            wirings: wirings.to_vec(),
+        })
     }
 
     fn node(&self) -> TResult<Node<ipc::Service>> {
-        NodeBuilder::new().config(&self.config).create::<ipc::Service>().map_err(|e| err("create node")(&e))
+        NodeBuilder::new()
+            .config(&self.config)
+            .create::<ipc::Service>()
+            .map_err(|e| err("create node")(&e))
     }
 
     fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
@@ -82,7 +99,8 @@ impl Iceoryx2 {
         publishers: usize,
         subscribers: usize,
         buffer: usize,
-    ) -> TResult<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>> {
+    ) -> TResult<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>>
+    {
         let name: ServiceName = name.try_into().map_err(|e| err("service name")(&e))?;
         node.service_builder(&name)
             .publish_subscribe::<T>()
@@ -95,7 +113,11 @@ impl Iceoryx2 {
             .map_err(|e| err(&format!("service {name}"))(&e))
     }
 
-    fn event(node: &Node<ipc::Service>, name: &str, notifiers: usize) -> TResult<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>> {
+    fn event(
+        node: &Node<ipc::Service>,
+        name: &str,
+        notifiers: usize,
+    ) -> TResult<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>> {
         let name: ServiceName = name.try_into().map_err(|e| err("service name")(&e))?;
         node.service_builder(&name)
             .event()
@@ -113,10 +135,12 @@ impl Iceoryx2 {
 
 fn config_for(tag: &str, root: &std::path::Path) -> TResult<Config> {
     let mut c = Config::default();
-    c.global.prefix = FileName::new(format!("dpik_{}_", tag.replace('-', "_")).as_bytes()).map_err(|e| err("prefix")(&e))?;
+    c.global.prefix = FileName::new(format!("dpik_{}_", tag.replace('-', "_")).as_bytes())
+        .map_err(|e| err("prefix")(&e))?;
     let mut root_s = root.display().to_string();
     root_s.push('/');
-    c.global.set_root_path(&Path::new(root_s.as_bytes()).map_err(|e| err("root path")(&e))?);
+    c.global
+        .set_root_path(&Path::new(root_s.as_bytes()).map_err(|e| err("root path")(&e))?);
     // Dead nodes are cleaned once, at start (sweep_dead), not at every node.
     c.global.node.cleanup_dead_nodes_on_creation = false;
     c.global.node.cleanup_dead_nodes_on_destruction = false;
@@ -127,7 +151,10 @@ fn config_for(tag: &str, root: &std::path::Path) -> TResult<Config> {
 fn raise_fd_limit() {
     // SAFETY: getrlimit/setrlimit with a valid, initialized struct.
     unsafe {
-        let mut lim = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+        let mut lim = libc::rlimit {
+            rlim_cur: 0,
+            rlim_max: 0,
+        };
         if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
             lim.rlim_cur = lim.rlim_max;
             libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
@@ -142,10 +169,14 @@ fn process_alive(pid: u32) -> bool {
 /// Removes the files of runtimes whose process is gone: iceoryx2's own
 /// dead-node cleanup first, then whatever is left under their prefix.
 fn sweep_dead() {
-    let Ok(dirs) = std::fs::read_dir(base_dir()) else { return };
+    let Ok(dirs) = std::fs::read_dir(base_dir()) else {
+        return;
+    };
     for d in dirs.flatten() {
         let name = d.file_name().to_string_lossy().to_string();
-        let Some(pid) = name.split('-').next().and_then(|p| p.parse::<u32>().ok()) else { continue };
+        let Some(pid) = name.split('-').next().and_then(|p| p.parse::<u32>().ok()) else {
+            continue;
+        };
         if pid == std::process::id() || process_alive(pid) {
             continue;
         }
@@ -178,11 +209,24 @@ pub fn resources_of_this_process() -> Vec<PathBuf> {
     let pid = std::process::id();
     let mut out = Vec::new();
     if let Ok(dirs) = std::fs::read_dir(base_dir()) {
-        out.extend(dirs.flatten().filter(|d| d.file_name().to_string_lossy().starts_with(&format!("{pid}-"))).map(|d| d.path()));
+        out.extend(
+            dirs.flatten()
+                .filter(|d| {
+                    d.file_name()
+                        .to_string_lossy()
+                        .starts_with(&format!("{pid}-"))
+                })
+                .map(|d| d.path()),
+        );
     }
     if let Ok(entries) = std::fs::read_dir(SHM) {
         let prefix = format!("dpik_{pid}_");
-        out.extend(entries.flatten().filter(|e| e.file_name().to_string_lossy().starts_with(&prefix)).map(|e| e.path()));
+        out.extend(
+            entries
+                .flatten()
+                .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+                .map(|e| e.path()),
+        );
     }
     out
 }
@@ -219,49 +263,106 @@ impl Transport for Iceoryx2 {
         let n = self.wirings.len();
         let i = w.pcu;
         let wake = |j: usize| -> TResult<Notifier<ipc::Service>> {
-            let ev = Self::event(&node, &format!("w/{j}"), self.wake_notifiers(&self.wirings[j]))?;
-            ev.notifier_builder().create().map_err(|e| err("notifier")(&e))
+            let ev = Self::event(
+                &node,
+                &format!("w/{j}"),
+                self.wake_notifiers(&self.wirings[j]),
+            )?;
+            ev.notifier_builder()
+                .create()
+                .map_err(|e| err("notifier")(&e))
         };
         let up = match w.parent {
             Some(p) => {
                 let s = Self::pubsub::<Wire<Up>>(&node, &format!("u/{i}"), 1, 1, DATA_BUFFER)?;
-                Some((s.publisher_builder().create().map_err(|e| err("publisher")(&e))?, wake(p)?))
+                Some((
+                    s.publisher_builder()
+                        .create()
+                        .map_err(|e| err("publisher")(&e))?,
+                    wake(p)?,
+                ))
             }
             None => None,
         };
         let down = if w.children.is_empty() {
             None
         } else {
-            let s = Self::pubsub::<Wire<Down>>(&node, &format!("d/{i}"), 1, w.children.len(), DATA_BUFFER)?;
-            let notifiers = w.children.iter().map(|&c| wake(c)).collect::<TResult<Vec<_>>>()?;
-            Some((s.publisher_builder().create().map_err(|e| err("publisher")(&e))?, notifiers))
+            let s = Self::pubsub::<Wire<Down>>(
+                &node,
+                &format!("d/{i}"),
+                1,
+                w.children.len(),
+                DATA_BUFFER,
+            )?;
+            let notifiers = w
+                .children
+                .iter()
+                .map(|&c| wake(c))
+                .collect::<TResult<Vec<_>>>()?;
+            Some((
+                s.publisher_builder()
+                    .create()
+                    .map_err(|e| err("publisher")(&e))?,
+                notifiers,
+            ))
         };
         let from_children = w
             .children
             .iter()
             .map(|&c| {
                 let s = Self::pubsub::<Wire<Up>>(&node, &format!("u/{c}"), 1, 1, DATA_BUFFER)?;
-                s.subscriber_builder().create().map_err(|e| err("subscriber")(&e))
+                s.subscriber_builder()
+                    .create()
+                    .map_err(|e| err("subscriber")(&e))
             })
             .collect::<TResult<Vec<_>>>()?;
         let from_parent = match w.parent {
             Some(p) => {
-                let s = Self::pubsub::<Wire<Down>>(&node, &format!("d/{p}"), 1, self.wirings[p].children.len(), DATA_BUFFER)?;
-                Some(s.subscriber_builder().create().map_err(|e| err("subscriber")(&e))?)
+                let s = Self::pubsub::<Wire<Down>>(
+                    &node,
+                    &format!("d/{p}"),
+                    1,
+                    self.wirings[p].children.len(),
+                    DATA_BUFFER,
+                )?;
+                Some(
+                    s.subscriber_builder()
+                        .create()
+                        .map_err(|e| err("subscriber")(&e))?,
+                )
             }
             None => None,
         };
         let cmd = Self::pubsub::<Command>(&node, &format!("c/{i}"), 1, 1, COMMAND_BUFFER)?;
-        let commands = cmd.subscriber_builder().create().map_err(|e| err("subscriber")(&e))?;
+        let commands = cmd
+            .subscriber_builder()
+            .create()
+            .map_err(|e| err("subscriber")(&e))?;
         let rep = Self::pubsub::<Report>(&node, "r", n, 1, 4 * n + 16)?;
         let ctl = Self::event(&node, "w/ctl", n)?;
         let reports = (
-            rep.publisher_builder().create().map_err(|e| err("publisher")(&e))?,
-            ctl.notifier_builder().create().map_err(|e| err("notifier")(&e))?,
+            rep.publisher_builder()
+                .create()
+                .map_err(|e| err("publisher")(&e))?,
+            ctl.notifier_builder()
+                .create()
+                .map_err(|e| err("notifier")(&e))?,
         );
         let mine = Self::event(&node, &format!("w/{i}"), self.wake_notifiers(w))?;
-        let listener = mine.listener_builder().create().map_err(|e| err("listener")(&e))?;
-        Ok(Iceoryx2Pcu { _node: node, up, down, from_children, from_parent, commands, reports, listener })
+        let listener = mine
+            .listener_builder()
+            .create()
+            .map_err(|e| err("listener")(&e))?;
+        Ok(Iceoryx2Pcu {
+            _node: node,
+            up,
+            down,
+            from_children,
+            from_parent,
+            commands,
+            reports,
+            listener,
+        })
     }
 
     fn control_ports(&self, pcus: usize) -> TResult<Iceoryx2Control> {
@@ -269,17 +370,36 @@ impl Transport for Iceoryx2 {
         let mut commands = Vec::with_capacity(pcus);
         for i in 0..pcus {
             let s = Self::pubsub::<Command>(&node, &format!("c/{i}"), 1, 1, COMMAND_BUFFER)?;
-            let ev = Self::event(&node, &format!("w/{i}"), self.wake_notifiers(&self.wirings[i]))?;
+            let ev = Self::event(
+                &node,
+                &format!("w/{i}"),
+                self.wake_notifiers(&self.wirings[i]),
+            )?;
             commands.push((
-                s.publisher_builder().create().map_err(|e| err("publisher")(&e))?,
-                ev.notifier_builder().create().map_err(|e| err("notifier")(&e))?,
+                s.publisher_builder()
+                    .create()
+                    .map_err(|e| err("publisher")(&e))?,
+                ev.notifier_builder()
+                    .create()
+                    .map_err(|e| err("notifier")(&e))?,
             ));
         }
         let rep = Self::pubsub::<Report>(&node, "r", pcus, 1, 4 * pcus + 16)?;
-        let reports = rep.subscriber_builder().create().map_err(|e| err("subscriber")(&e))?;
+        let reports = rep
+            .subscriber_builder()
+            .create()
+            .map_err(|e| err("subscriber")(&e))?;
         let ctl = Self::event(&node, "w/ctl", pcus)?;
-        let listener = ctl.listener_builder().create().map_err(|e| err("listener")(&e))?;
-        Ok(Iceoryx2Control { _node: node, commands, reports, listener })
+        let listener = ctl
+            .listener_builder()
+            .create()
+            .map_err(|e| err("listener")(&e))?;
+        Ok(Iceoryx2Control {
+            _node: node,
+            commands,
+            reports,
+            listener,
+        })
     }
 
     fn cleanup(&self) -> TResult<()> {
@@ -308,7 +428,10 @@ impl PcuPorts for Iceoryx2Pcu {
     }
 
     fn report(&mut self, report: &Report, wake: bool) -> TResult<()> {
-        self.reports.0.send_copy(*report).map_err(|e| err("send report")(&e))?;
+        self.reports
+            .0
+            .send_copy(*report)
+            .map_err(|e| err("send report")(&e))?;
         if wake {
             self.reports.1.notify().map_err(|e| err("notify")(&e))?;
         }
@@ -316,7 +439,9 @@ impl PcuPorts for Iceoryx2Pcu {
     }
 
     fn wait(&mut self, timeout: Duration, into: &mut Vec<Inbound>) -> TResult<()> {
-        self.listener.timed_wait(|_| {}, timeout).map_err(|e| err("wait")(&e))?;
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map_err(|e| err("wait")(&e))?;
         while let Some(s) = self.commands.receive().map_err(|e| err("receive")(&e))? {
             into.push(Inbound::Command(*s));
         }
@@ -343,7 +468,9 @@ impl ControlPorts for Iceoryx2Control {
     }
 
     fn wait(&mut self, timeout: Duration, into: &mut Vec<Report>) -> TResult<()> {
-        self.listener.timed_wait(|_| {}, timeout).map_err(|e| err("wait")(&e))?;
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map_err(|e| err("wait")(&e))?;
         while let Some(s) = self.reports.receive().map_err(|e| err("receive")(&e))? {
             into.push(*s);
         }

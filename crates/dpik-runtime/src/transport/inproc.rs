@@ -25,7 +25,11 @@ impl InProcess {
     /// Channels for a network of `pcus` PCUs.
     pub fn new(pcus: usize) -> InProcess {
         let (inboxes, rx): (Vec<_>, Vec<_>) = (0..pcus).map(|_| channel()).unzip();
-        InProcess { inboxes, pending: Mutex::new(rx.into_iter().map(Some).collect()), reports: Arc::default() }
+        InProcess {
+            inboxes,
+            pending: Mutex::new(rx.into_iter().map(Some).collect()),
+            reports: Arc::default(),
+        }
     }
 }
 
@@ -57,14 +61,23 @@ impl Transport for InProcess {
             .ok_or_else(|| TransportError(format!("ports of PCU {} made twice", w.pcu)))?;
         Ok(InProcessPcu {
             inbox,
-            parent: w.parent.map(|p| (self.inboxes[p].clone(), w.port_in_parent)),
-            children: w.children.iter().map(|&c| self.inboxes[c].clone()).collect(),
+            parent: w
+                .parent
+                .map(|p| (self.inboxes[p].clone(), w.port_in_parent)),
+            children: w
+                .children
+                .iter()
+                .map(|&c| self.inboxes[c].clone())
+                .collect(),
             reports: self.reports.clone(),
         })
     }
 
     fn control_ports(&self, _pcus: usize) -> TResult<InProcessControl> {
-        Ok(InProcessControl { inboxes: self.inboxes.clone(), reports: self.reports.clone() })
+        Ok(InProcessControl {
+            inboxes: self.inboxes.clone(),
+            reports: self.reports.clone(),
+        })
     }
 
     fn cleanup(&self) -> TResult<()> {
@@ -75,7 +88,11 @@ impl Transport for InProcess {
 impl PcuPorts for InProcessPcu {
     fn send_up(&mut self, msg: &Up) -> TResult<()> {
         if let Some((p, port)) = &self.parent {
-            p.send(Inbound::Up { port: *port, msg: *msg }).map_err(gone)?;
+            p.send(Inbound::Up {
+                port: *port,
+                msg: *msg,
+            })
+            .map_err(gone)?;
         }
         Ok(())
     }

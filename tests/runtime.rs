@@ -1,0 +1,452 @@
+//! The actor runtime: the sequential executor's results bit for bit, on both
+//! transports; faults that never hang; clean start and close.
+
+mod common;
+use common::*;
+use dpik::prelude::*;
+use dpik::runtime::Injection;
+use dpik::{Error, FaultKind};
+use std::time::{Duration, Instant};
+
+const BOTH: [TransportKind; 2] = [TransportKind::InProcess, TransportKind::Iceoryx2];
+
+fn options(transport: TransportKind) -> Options {
+    Options {
+        transport,
+        ..Options::default()
+    }
+}
+
+/// Pose tasks toward the tasks' poses at another configuration, so that the
+/// closed loop moves every joint for many ticks.
+fn pose_tasks(s: &Structure, links: &[&str], seed: u64) -> (Vec<TaskSpec>, Vec<Reference>) {
+    let mut rng = Lcg(seed);
+    let goal: Vec<f64> = s.neutral().iter().map(|x| x + 0.4 * rng.sym()).collect();
+    let tasks: Vec<TaskSpec> = links
+        .iter()
+        .map(|l| TaskSpec::new(*l, Task::of(TaskKind::Pose)))
+        .collect();
+    let refs = links
+        .iter()
+        .map(|l| Reference::Pose {
+            target: s.link_pose(&goal, l).unwrap(),
+            feedforward: Twist::zeros(),
+            gains: Gains::uniform(20.0).unwrap(),
+        })
+        .collect();
+    (tasks, refs)
+}
+
+/// `ticks` closed-loop ticks on the runtime and on the sequential executor, in
+/// lockstep: q̇, q and γ equal to the bit, every tick.
+fn lockstep(
+    s: &Structure,
+    tasks: &[TaskSpec],
+    refs: &[Reference],
+    ticks: u64,
+    transport: TransportKind,
+) {
+    let damping = Damping::Uniform(1e-3);
+    let mut seq = Sequential::new(s, tasks, &damping).unwrap();
+    let mut rt = Runtime::new(s, tasks, &damping, options(transport)).unwrap();
+    let mut rng = Lcg(s.dof() as u64);
+    let q0: Vec<f64> = s.neutral().iter().map(|x| x + 0.2 * rng.sym()).collect();
+    seq.set_positions(&q0).unwrap();
+    rt.set_positions(&q0).unwrap();
+    for (i, r) in refs.iter().enumerate() {
+        seq.set_reference(i, *r).unwrap();
+        rt.set_reference(i, *r).unwrap();
+    }
+    let mut moved = 0.0f64;
+    for k in 0..ticks {
+        let gamma = seq.tick(1e-3).unwrap().gamma;
+        rt.tick(1e-3).unwrap();
+        let (a, b) = (seq.velocities(), rt.velocities());
+        let same = a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+        assert!(
+            same,
+            "{transport:?}, {} joints, tick {k}: q̇ differs",
+            s.dof()
+        );
+        assert_eq!(
+            gamma.to_bits(),
+            rt.gamma().to_bits(),
+            "{transport:?} tick {k}: γ"
+        );
+        moved = moved.max(a.iter().fold(0.0, |m: f64, x| m.max(x.abs())));
+    }
+    let q: Vec<u64> = seq.positions().iter().map(|x| x.to_bits()).collect();
+    assert_eq!(
+        q,
+        rt.positions()
+            .iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>()
+    );
+    assert!(moved > 1e-3, "the test moved nothing");
+    let stats = rt.stats();
+    assert_eq!(stats.ticks, ticks);
+    // Constant-size traffic: one up per PCU but the root, one down per port.
+    let net = rt.network();
+    for (node, &(up, down)) in net.nodes.iter().zip(&stats.messages_per_pcu) {
+        assert_eq!(
+            (up as usize, down as usize),
+            (usize::from(node.parent.is_some()), node.children.len())
+        );
+    }
+    rt.close().unwrap();
+}
+
+#[test]
+fn chains_of_7_and_100_joints_match_the_sequential_executor_bit_for_bit() {
+    for n in [7usize, 100] {
+        let s = Structure::from_urdf_str(&chain_urdf(n, 3)).unwrap();
+        let tip = format!("l{n}");
+        let (tasks, refs) = pose_tasks(&s, &[tip.as_str()], 1);
+        for t in BOTH {
+            lockstep(&s, &tasks, &refs, 1000, t);
+        }
+    }
+}
+
+#[test]
+fn a_random_tree_of_60_pcus_with_6_tasks_matches_bit_for_bit() {
+    let (s, links) = (0..100u64)
+        .flat_map(|seed| (30..60).map(move |n| (n, seed)))
+        .map(|(n, seed)| {
+            let (xml, links) = tree_urdf(n, seed);
+            (Structure::from_urdf_str(&xml).unwrap(), links)
+        })
+        .find(|(s, _)| s.network().nodes.len() == 60)
+        .expect("a tree of 60 PCUs");
+    let picks: Vec<&str> = links
+        .iter()
+        .skip(3)
+        .step_by(links.len() / 6)
+        .take(6)
+        .map(String::as_str)
+        .collect();
+    let (tasks, refs) = pose_tasks(&s, &picks, 2);
+    for t in BOTH {
+        lockstep(&s, &tasks, &refs, 1000, t);
+    }
+}
+
+#[test]
+fn panda_talos_and_allegro_match_bit_for_bit() {
+    let cases: [(&str, &[&str]); 3] = [
+        ("panda_description/urdf/panda.urdf", &["panda_hand_tcp"]),
+        (
+            "talos_data/robots/talos_reduced.urdf",
+            &[
+                "gripper_left_base_link",
+                "gripper_right_base_link",
+                "left_sole_link",
+                "right_sole_link",
+            ],
+        ),
+        (
+            "allegro_hand_description/urdf/allegro_right_hand.urdf",
+            &[
+                "link_3.0_tip",
+                "link_7.0_tip",
+                "link_11.0_tip",
+                "link_15.0_tip",
+            ],
+        ),
+    ];
+    for (path, links) in cases {
+        let s = robot(path);
+        let (tasks, refs) = pose_tasks(&s, links, 5);
+        for t in BOTH {
+            lockstep(&s, &tasks, &refs, 1000, t);
+        }
+    }
+}
+
+fn faulty(transport: TransportKind, deadline: Duration) -> (Structure, Runtime) {
+    let s = Structure::default_robot();
+    let (tasks, refs) = pose_tasks(&s, &["left_hand", "right_hand"], 9);
+    let mut rt = Runtime::new(
+        &s,
+        &tasks,
+        &Damping::Uniform(1e-3),
+        Options {
+            transport,
+            deadline,
+            cpus: None,
+        },
+    )
+    .unwrap();
+    for (i, r) in refs.iter().enumerate() {
+        rt.set_reference(i, *r).unwrap();
+    }
+    rt.run(5, 1e-3).unwrap();
+    (s, rt)
+}
+
+fn expect_fault(rt: &mut Runtime, pcu: &str, kinds: &[FaultKind], deadline: Duration) {
+    let t0 = Instant::now();
+    let e = rt.tick(1e-3).unwrap_err();
+    let took = t0.elapsed();
+    match &e {
+        Error::Fault {
+            pcu: p, kind: k, ..
+        } => assert!(
+            p == pcu && kinds.contains(k),
+            "expected {kinds:?} of '{pcu}': {e}"
+        ),
+        other => panic!("expected a fault of '{pcu}', got {other}"),
+    }
+    assert!(
+        took < 2 * deadline + Duration::from_millis(300),
+        "the fault took {took:?}"
+    );
+    // Every joint commanded zero velocity, and the runtime stays faulted.
+    assert!(rt.velocities().iter().all(|&v| v == 0.0));
+    assert!(matches!(rt.tick(1e-3), Err(Error::Fault { .. })));
+}
+
+#[test]
+fn a_silent_neighbour_times_out_within_the_deadline_and_is_named() {
+    for t in BOTH {
+        let deadline = Duration::from_millis(300);
+        let (_, mut rt) = faulty(t, deadline);
+        rt.inject("left_elbow", Injection::Silence).unwrap();
+        expect_fault(&mut rt, "left_elbow", &[FaultKind::Timeout], deadline);
+        rt.close().unwrap();
+    }
+}
+
+#[test]
+fn a_panicking_pcu_is_detected_and_the_runtime_closes_cleanly() {
+    for t in BOTH {
+        let deadline = Duration::from_millis(300);
+        let (_, mut rt) = faulty(t, deadline);
+        rt.inject("right_shoulder_roll", Injection::Panic).unwrap();
+        // A panicking thread reports its panic; one whose panic hook is slow
+        // (symbolizing a backtrace under load) falls silent first and is
+        // named by its neighbours' timeouts: the same PCU either way.
+        expect_fault(
+            &mut rt,
+            "right_shoulder_roll",
+            &[FaultKind::Panicked, FaultKind::Timeout],
+            deadline,
+        );
+        // The panicked thread is reported by close, which still cleans up.
+        assert!(matches!(rt.close(), Ok(()) | Err(Error::Transport(_))));
+    }
+}
+
+#[test]
+fn a_non_finite_message_is_rejected_by_its_receiver() {
+    for t in BOTH {
+        let deadline = Duration::from_millis(300);
+        let (_, mut rt) = faulty(t, deadline);
+        let q = rt.positions().to_vec();
+        rt.inject("left_wrist_pitch", Injection::NonFinite).unwrap();
+        // left_wrist_pitch's parent, left_wrist_yaw, receives the NaN and faults.
+        expect_fault(&mut rt, "left_wrist_yaw", &[FaultKind::NonFinite], deadline);
+        assert_eq!(rt.positions(), &q[..], "nothing moved");
+        rt.close().unwrap();
+    }
+}
+
+#[test]
+fn a_locked_joint_holds_and_the_task_still_converges() {
+    for t in BOTH {
+        let s = Structure::default_robot();
+        let mut task = Task::of(TaskKind::Position);
+        let goal: Vec<f64> = (0..s.dof())
+            .map(|i| 0.3 * ((i as f64) * 0.9).cos())
+            .collect();
+        let target = s.link_pose(&goal, "left_hand").unwrap();
+        task.set_reference(Reference::Pose {
+            target,
+            feedforward: Twist::zeros(),
+            gains: Gains::uniform(20.0).unwrap(),
+        })
+        .unwrap();
+        let tasks = [TaskSpec::new("left_hand", task)];
+        let mut rt = Runtime::new(&s, &tasks, &Damping::Uniform(1e-4), options(t)).unwrap();
+        rt.run(3, 1e-3).unwrap();
+        rt.set_locked("left_elbow", true).unwrap();
+        let elbow = s.joint_index("left_elbow").unwrap();
+        let held = rt.positions()[elbow];
+        let r = rt.reach(1e-3, 5000, 1e-6, 10.0, |_, _, _| {}).unwrap();
+        assert!(r.converged, "{t:?}: {r:?}");
+        assert_eq!(rt.positions()[elbow], held, "the locked joint moved");
+        // The position task is met, checked independently.
+        let at = s.link_pose(rt.positions(), "left_hand").unwrap();
+        assert!((at.translation.vector - target.translation.vector).norm() < 1e-6);
+        rt.close().unwrap();
+    }
+}
+
+fn threads() -> usize {
+    std::fs::read_dir("/proc/self/task")
+        .map(|d| d.count())
+        .unwrap_or(0)
+}
+
+#[test]
+fn twenty_runtimes_in_a_loop_leave_no_threads_and_no_resources() {
+    let s = Structure::default_robot();
+    let tasks = [TaskSpec::new("left_hand", Task::of(TaskKind::Pose))];
+    let before = threads();
+    for _ in 0..20 {
+        let mut rt = Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), Options::default()).unwrap();
+        rt.tick(0.0).unwrap();
+        rt.close().unwrap();
+    }
+    // Other tests of this binary run in parallel threads; the runtime's 17
+    // PCU threads each would show.
+    assert!(
+        threads() <= before + 2,
+        "threads: {before} before, {} after",
+        threads()
+    );
+    let left: Vec<_> = dpik::transport::iceoryx2::resources_of_this_process()
+        .into_iter()
+        .filter(|p| !p.to_string_lossy().contains("keep"))
+        .collect();
+    assert!(
+        left.is_empty() || std::env::var("RUST_TEST_THREADS").is_err(),
+        "left behind: {left:?}"
+    );
+}
+
+#[test]
+fn two_runtimes_at_once_do_not_see_each_other() {
+    let s = Structure::default_robot();
+    let (tasks, refs) = pose_tasks(&s, &["left_hand"], 4);
+    let mut a = Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), Options::default()).unwrap();
+    let mut b = Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), Options::default()).unwrap();
+    a.set_reference(0, refs[0]).unwrap();
+    a.run(10, 1e-3).unwrap();
+    b.tick(1e-3).unwrap();
+    assert!(
+        b.velocities().iter().all(|&v| v == 0.0),
+        "b has no target and must not move"
+    );
+    assert!(a.velocities().iter().any(|&v| v != 0.0));
+    a.close().unwrap();
+    b.close().unwrap();
+}
+
+#[test]
+fn bad_calls_are_typed_errors() {
+    let s = Structure::default_robot();
+    let tasks = [TaskSpec::new("left_hand", Task::of(TaskKind::Position))];
+    let mut rt = Runtime::new(
+        &s,
+        &tasks,
+        &Damping::Uniform(1e-3),
+        options(TransportKind::InProcess),
+    )
+    .unwrap();
+    assert!(matches!(
+        rt.set_positions(&[0.0; 3]),
+        Err(Error::Dimension { .. })
+    ));
+    assert!(matches!(
+        rt.set_velocity_target(2, &[0.0; 3]),
+        Err(Error::NoSuchTask { index: 2, count: 1 })
+    ));
+    assert!(matches!(
+        rt.set_velocity_target(0, &[f64::NAN; 3]),
+        Err(Error::Task { .. })
+    ));
+    assert!(matches!(
+        rt.set_locked("nope", true),
+        Err(Error::NoSuchJoint { .. })
+    ));
+    assert!(matches!(
+        rt.step_velocity(&[]),
+        Err(Error::Dimension { .. })
+    ));
+    rt.stop().unwrap();
+    assert!(rt.velocities().iter().all(|&v| v == 0.0));
+    rt.close().unwrap();
+}
+
+/// A runtime's process is killed with SIGKILL; the next runtime's start
+/// cleans what it left (iceoryx2's dead-node cleanup, then the files) and works.
+#[test]
+fn after_a_sigkill_the_next_start_cleans_up_and_works() {
+    if let Ok(ready) = std::env::var("DPIK_VICTIM") {
+        let s = Structure::default_robot();
+        let rt = Runtime::new(&s, &[], &Damping::Uniform(1e-3), Options::default()).unwrap();
+        std::fs::write(ready, "ready").unwrap();
+        std::thread::sleep(Duration::from_secs(60));
+        drop(rt);
+        return;
+    }
+    let flag = std::env::temp_dir().join(format!("dpik-victim-{}", std::process::id()));
+    let _ = std::fs::remove_file(&flag);
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "after_a_sigkill_the_next_start_cleans_up_and_works",
+            "--exact",
+            "--test-threads=1",
+        ])
+        .env("DPIK_VICTIM", &flag)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let t0 = Instant::now();
+    while !flag.exists() && t0.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(flag.exists(), "the victim did not start");
+    let _ = std::fs::remove_file(&flag);
+    let theirs = |pid: u32| {
+        let dir = std::env::temp_dir().join("dpik-iceoryx2");
+        let mut n = std::fs::read_dir(&dir)
+            .map(|d| {
+                d.flatten()
+                    .filter(|e| {
+                        e.file_name()
+                            .to_string_lossy()
+                            .starts_with(&format!("{pid}-"))
+                    })
+                    .count()
+            })
+            .unwrap_or(0);
+        n += std::fs::read_dir("/dev/shm")
+            .map(|d| {
+                d.flatten()
+                    .filter(|e| {
+                        e.file_name()
+                            .to_string_lossy()
+                            .starts_with(&format!("dpik_{pid}_"))
+                    })
+                    .count()
+            })
+            .unwrap_or(0);
+        n
+    };
+    // SAFETY: kill with a pid this test spawned.
+    unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    child.wait().unwrap();
+    assert!(
+        theirs(pid) > 0,
+        "the killed process left nothing to clean: the test tests nothing"
+    );
+    let s = Structure::default_robot();
+    let mut rt = Runtime::new(
+        &s,
+        &[TaskSpec::new("left_hand", Task::of(TaskKind::Pose))],
+        &Damping::Uniform(1e-3),
+        Options::default(),
+    )
+    .unwrap();
+    assert_eq!(
+        theirs(pid),
+        0,
+        "the dead process's resources are still there"
+    );
+    rt.tick(0.0).unwrap();
+    rt.close().unwrap();
+}
