@@ -257,6 +257,20 @@ impl Sequential {
         })
     }
 
+    /// Locks or frees joint `joint` (index in `q`); see [`JointPcu::set_locked`].
+    pub fn set_locked(&mut self, joint: usize, locked: bool) -> Result<()> {
+        let count = self.joint_node.len();
+        let node = *self.joint_node.get(joint).ok_or(Error::Dimension {
+            what: "joint index",
+            expected: count,
+            got: joint,
+        })?;
+        if let Unit::Joint(p) = &mut self.pcus[node] {
+            p.set_locked(locked);
+        }
+        Ok(())
+    }
+
     /// Sets task `index`'s desired value `θ̄` (its rows; rad/s and m/s,
     /// angular-first, world axes).
     pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {

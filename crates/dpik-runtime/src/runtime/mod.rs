@@ -43,7 +43,7 @@ impl std::str::FromStr for TransportKind {
             "iceoryx2" => Ok(TransportKind::Iceoryx2),
             "inproc" => Ok(TransportKind::InProcess),
             other => Err(format!(
-                "unknown transport '{other}': use iceoryx2 or inproc"
+                "unknown transport '{other}': use iceoryx2, inproc (or sequential for the demo)"
             )),
         }
     }
@@ -529,7 +529,7 @@ impl Runtime {
         })
     }
 
-    /// Locks or frees a joint by name (see [`JointPcu::set_locked`]).
+    /// Locks or frees a joint by name (see [`dpik_core::JointPcu::set_locked`]).
     pub fn set_locked(&mut self, joint: &str, locked: bool) -> Result<()> {
         self.check_usable()?;
         let j = self

@@ -38,6 +38,7 @@ unsafe impl ZeroCopySend for Report {}
 
 type Pub<T> = Publisher<ipc::Service, T, ()>;
 type Sub<T> = Subscriber<ipc::Service, T, ()>;
+type Wake = Notifier<ipc::Service>;
 
 /// Where every runtime keeps its iceoryx2 files: one folder per runtime,
 /// named `<pid>-<n>`.
@@ -234,8 +235,8 @@ pub fn resources_of_this_process() -> Vec<PathBuf> {
 /// One PCU's iceoryx2 ports.
 pub struct Iceoryx2Pcu {
     _node: Node<ipc::Service>,
-    up: Option<(Pub<Wire<Up>>, Notifier<ipc::Service>)>,
-    down: Option<(Pub<Wire<Down>>, Vec<Notifier<ipc::Service>>)>,
+    up: Option<(Pub<Wire<Up>>, Wake)>,
+    down: Option<(Pub<Wire<Down>>, Vec<Wake>)>,
     from_children: Vec<Sub<Wire<Up>>>,
     from_parent: Option<Sub<Wire<Down>>>,
     commands: Sub<Command>,

@@ -1,7 +1,7 @@
 //! The transport boundary: how the PCU actors' messages move. The actor code
 //! does not know which transport it runs on.
 //!
-//! - [`iceoryx2`](self::iceoryx2): inter-process shared-memory services (the default).
+//! - [`iceoryx2`]: inter-process shared-memory services (the default).
 //! - [`inproc`]: plain in-process channels, the baseline that shows what
 //!   shared memory costs.
 
