@@ -122,6 +122,7 @@ impl Iceoryx2 {
         let name: ServiceName = name.try_into().map_err(|e| err("service name")(&e))?;
         node.service_builder(&name)
             .event()
+            .event_id_max_value(notifiers)
             .max_notifiers(notifiers)
             .max_listeners(1)
             .max_nodes(notifiers + 2)
@@ -132,6 +133,17 @@ impl Iceoryx2 {
     fn wake_notifiers(&self, w: &Wiring) -> usize {
         w.children.len() + 2
     }
+}
+
+/// The event id that tells a PCU which port was fed: 0 for the handle's
+/// commands, `1 + port` for a child's up message, `1 + children` for the
+/// parent's down message. A woken PCU then reads only those ports.
+const FROM_HANDLE: EventId = EventId::new(0);
+fn from_child(port: usize) -> EventId {
+    EventId::new(1 + port)
+}
+fn from_parent(children: usize) -> EventId {
+    EventId::new(1 + children)
 }
 
 fn config_for(tag: &str, root: &std::path::Path) -> TResult<Config> {
@@ -235,13 +247,15 @@ pub fn resources_of_this_process() -> Vec<PathBuf> {
 /// One PCU's iceoryx2 ports.
 pub struct Iceoryx2Pcu {
     _node: Node<ipc::Service>,
-    up: Option<(Pub<Wire<Up>>, Wake)>,
-    down: Option<(Pub<Wire<Down>>, Vec<Wake>)>,
+    up: Option<(Pub<Wire<Up>>, Wake, EventId)>,
+    down: Option<(Pub<Wire<Down>>, Vec<(Wake, EventId)>)>,
     from_children: Vec<Sub<Wire<Up>>>,
     from_parent: Option<Sub<Wire<Down>>>,
     commands: Sub<Command>,
     reports: (Pub<Report>, Notifier<ipc::Service>),
     listener: Listener<ipc::Service>,
+    /// Which ports the last wake-up named: commands, each child, the parent.
+    fed: Vec<bool>,
 }
 
 /// The handle's iceoryx2 ports.
@@ -281,6 +295,7 @@ impl Transport for Iceoryx2 {
                         .create()
                         .map_err(|e| err("publisher")(&e))?,
                     wake(p)?,
+                    from_child(w.port_in_parent),
                 ))
             }
             None => None,
@@ -298,7 +313,7 @@ impl Transport for Iceoryx2 {
             let notifiers = w
                 .children
                 .iter()
-                .map(|&c| wake(c))
+                .map(|&c| Ok((wake(c)?, from_parent(self.wirings[c].children.len()))))
                 .collect::<TResult<Vec<_>>>()?;
             Some((
                 s.publisher_builder()
@@ -363,6 +378,7 @@ impl Transport for Iceoryx2 {
             commands,
             reports,
             listener,
+            fed: vec![false; w.children.len() + 2],
         })
     }
 
@@ -411,9 +427,10 @@ impl Transport for Iceoryx2 {
 
 impl PcuPorts for Iceoryx2Pcu {
     fn send_up(&mut self, msg: &Up) -> TResult<()> {
-        if let Some((p, n)) = &self.up {
+        if let Some((p, n, id)) = &self.up {
             p.send_copy(Wire(*msg)).map_err(|e| err("send up")(&e))?;
-            n.notify().map_err(|e| err("notify")(&e))?;
+            n.notify_with_custom_event_id(*id)
+                .map_err(|e| err("notify")(&e))?;
         }
         Ok(())
     }
@@ -421,8 +438,9 @@ impl PcuPorts for Iceoryx2Pcu {
     fn send_down(&mut self, msg: &Down) -> TResult<()> {
         if let Some((p, ns)) = &self.down {
             p.send_copy(Wire(*msg)).map_err(|e| err("send down")(&e))?;
-            for n in ns {
-                n.notify().map_err(|e| err("notify")(&e))?;
+            for (n, id) in ns {
+                n.notify_with_custom_event_id(*id)
+                    .map_err(|e| err("notify")(&e))?;
             }
         }
         Ok(())
@@ -440,20 +458,35 @@ impl PcuPorts for Iceoryx2Pcu {
     }
 
     fn wait(&mut self, timeout: Duration, into: &mut Vec<Inbound>) -> TResult<()> {
+        let fed = &mut self.fed;
+        let mark = |e: iceoryx2::port::EventActivation| {
+            if let Some(f) = fed.get_mut(e.id.as_value()) {
+                *f = true;
+            }
+        };
         self.listener
-            .timed_wait(|_| {}, timeout)
+            .timed_wait(mark, timeout)
             .map_err(|e| err("wait")(&e))?;
-        while let Some(s) = self.commands.receive().map_err(|e| err("receive")(&e))? {
-            into.push(Inbound::Command(*s));
-        }
-        for (port, sub) in self.from_children.iter().enumerate() {
-            while let Some(s) = sub.receive().map_err(|e| err("receive")(&e))? {
-                into.push(Inbound::Up { port, msg: s.0 });
+        // Data is sent before its notification: a port that was not named
+        // holds nothing that an earlier wake-up did not read.
+        if std::mem::take(&mut self.fed[0]) {
+            while let Some(s) = self.commands.receive().map_err(|e| err("receive")(&e))? {
+                into.push(Inbound::Command(*s));
             }
         }
+        for (port, sub) in self.from_children.iter().enumerate() {
+            if std::mem::take(&mut self.fed[1 + port]) {
+                while let Some(s) = sub.receive().map_err(|e| err("receive")(&e))? {
+                    into.push(Inbound::Up { port, msg: s.0 });
+                }
+            }
+        }
+        let last = self.fed.len() - 1;
         if let Some(sub) = &self.from_parent {
-            while let Some(s) = sub.receive().map_err(|e| err("receive")(&e))? {
-                into.push(Inbound::Down(s.0));
+            if std::mem::take(&mut self.fed[last]) {
+                while let Some(s) = sub.receive().map_err(|e| err("receive")(&e))? {
+                    into.push(Inbound::Down(s.0));
+                }
             }
         }
         Ok(())
@@ -464,7 +497,8 @@ impl ControlPorts for Iceoryx2Control {
     fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
         let (p, n) = &self.commands[pcu];
         p.send_copy(*cmd).map_err(|e| err("send command")(&e))?;
-        n.notify().map_err(|e| err("notify")(&e))?;
+        n.notify_with_custom_event_id(FROM_HANDLE)
+            .map_err(|e| err("notify")(&e))?;
         Ok(())
     }
 
