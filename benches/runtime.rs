@@ -211,9 +211,9 @@ fn runtime(c: &mut Criterion) {
             })
             .collect();
         let mut g = c.benchmark_group(format!("runtime/{name}"));
-        g.sample_size(30)
-            .warm_up_time(Duration::from_millis(500))
-            .measurement_time(Duration::from_secs(2));
+        g.sample_size(20)
+            .warm_up_time(Duration::from_millis(300))
+            .measurement_time(Duration::from_millis(1500));
         let damping = Damping::Uniform(1e-4);
         let mut seq = Sequential::new(&s, &tasks, &damping).expect("sequential");
         g.bench_function(BenchmarkId::new("sequential", net.depth()), |b| {

@@ -39,6 +39,8 @@ unsafe impl ZeroCopySend for Report {}
 type Pub<T> = Publisher<ipc::Service, T, ()>;
 type Sub<T> = Subscriber<ipc::Service, T, ()>;
 type Wake = Notifier<ipc::Service>;
+/// A notifier and the event id it sends with.
+type Doorbell = (Wake, EventId);
 
 /// Where every runtime keeps its iceoryx2 files: one folder per runtime,
 /// named `<pid>-<n>`.
@@ -248,7 +250,7 @@ pub fn resources_of_this_process() -> Vec<PathBuf> {
 pub struct Iceoryx2Pcu {
     _node: Node<ipc::Service>,
     up: Option<(Pub<Wire<Up>>, Wake, EventId)>,
-    down: Option<(Pub<Wire<Down>>, Vec<(Wake, EventId)>)>,
+    down: Option<(Pub<Wire<Down>>, Vec<Doorbell>)>,
     from_children: Vec<Sub<Wire<Up>>>,
     from_parent: Option<Sub<Wire<Down>>>,
     commands: Sub<Command>,
