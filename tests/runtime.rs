@@ -450,3 +450,14 @@ fn after_a_sigkill_the_next_start_cleans_up_and_works() {
     rt.tick(0.0).unwrap();
     rt.close().unwrap();
 }
+
+#[test]
+fn a_deep_chain_starts_every_time_though_its_threads_race_to_create_services() {
+    // 129 threads open or create their neighbours' services at once.
+    let s = Structure::from_urdf_str(&chain_urdf(128, 8)).unwrap();
+    for _ in 0..5 {
+        let mut rt = Runtime::new(&s, &[], &Damping::Uniform(1e-3), Options::default()).unwrap();
+        rt.tick(0.0).unwrap();
+        rt.close().unwrap();
+    }
+}

@@ -179,6 +179,14 @@ pub enum Error {
         /// What happened.
         kind: FaultKind,
     },
+    /// A number out of its range.
+    #[error("{what}: got {value}")]
+    Value {
+        /// What it is and what it must be.
+        what: &'static str,
+        /// The value given.
+        value: f64,
+    },
     /// The transport failed (shared memory, a channel, a thread).
     #[error("transport: {0}")]
     Transport(String),

@@ -38,6 +38,8 @@ pub(crate) struct Actor<P: PcuPorts> {
     injected: Option<Injection>,
     /// Sent this tick, so that a fault is passed on only where not yet.
     up_sent: bool,
+    /// The children's messages of the tick, in port order.
+    taken: Vec<Up>,
 }
 
 impl<P: PcuPorts> Actor<P> {
@@ -54,6 +56,7 @@ impl<P: PcuPorts> Actor<P> {
             sent: [0, 0],
             injected: None,
             up_sent: false,
+            taken: Vec::with_capacity(n),
         }
     }
 
@@ -184,11 +187,11 @@ impl<P: PcuPorts> Actor<P> {
         if needs_begin && self.dt.is_none() {
             return Ok(());
         }
-        let ups: Vec<Up> = self
-            .ups
-            .iter_mut()
-            .map(|u| u.take().expect("checked above"))
-            .collect(); // ok: all Some
+        // Into a buffer kept across ticks: no allocation per tick.
+        self.taken.clear();
+        self.taken
+            .extend(self.ups.iter_mut().filter_map(Option::take));
+        let ups = &self.taken;
         let mut out = ups.first().copied().unwrap_or(Up::fault(0, Status::OK));
         match &mut self.unit {
             Unit::Joint(j) => j.up(&mut out, !ups.is_empty()),

@@ -110,6 +110,7 @@ pub struct Runtime {
     joint_names: Vec<String>,
     task_slot: Vec<(usize, usize)>,
     task_links: Vec<String>,
+    task_rows: Vec<usize>,
     tips: Vec<usize>,
     deadline: Duration,
     q: Vec<f64>,
@@ -201,6 +202,7 @@ impl Runtime {
             joint_node,
             task_slot,
             task_links: tasks.iter().map(|t| t.link.clone()).collect(),
+            task_rows: tasks.iter().map(|t| t.task.rows()).collect(),
             tips,
             deadline: options.deadline,
             q: structure.neutral(),
@@ -402,23 +404,23 @@ impl Runtime {
         if index >= count {
             return Err(Error::NoSuchTask { index, count });
         }
-        if theta.len() > 6 || theta.iter().any(|x| !x.is_finite()) {
-            let source = if theta.len() > 6 {
-                dpik_core::Error::TargetRows {
-                    expected: 6,
-                    got: theta.len(),
-                }
-            } else {
-                dpik_core::Error::NonFinite { what: "target" }
-            };
-            return Err(Error::Task {
-                index,
-                link: self.task_links[index].clone(),
-                source,
-            });
+        let rows = self.task_rows[index];
+        let refused = |source| Error::Task {
+            index,
+            link: self.task_links[index].clone(),
+            source,
+        };
+        if theta.len() != rows {
+            return Err(refused(dpik_core::Error::TargetRows {
+                expected: rows,
+                got: theta.len(),
+            }));
+        }
+        if theta.iter().any(|x| !x.is_finite()) {
+            return Err(refused(dpik_core::Error::NonFinite { what: "target" }));
         }
         let mut v = dpik_core::Twist::zeros();
-        v.as_mut_slice()[..theta.len()].copy_from_slice(theta);
+        v.as_mut_slice()[..rows].copy_from_slice(theta);
         self.set_reference(index, Reference::Velocity(v))
     }
 
@@ -428,10 +430,9 @@ impl Runtime {
     pub fn tick(&mut self, dt: f64) -> Result<()> {
         self.check_usable()?;
         if !dt.is_finite() || dt < 0.0 {
-            return Err(Error::Dimension {
-                what: "tick period (finite, >= 0)",
-                expected: 0,
-                got: 0,
+            return Err(Error::Value {
+                what: "tick period dt (s), finite and >= 0",
+                value: dt,
             });
         }
         self.tick += 1;

@@ -105,15 +105,16 @@ impl Iceoryx2 {
     ) -> TResult<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>>
     {
         let name: ServiceName = name.try_into().map_err(|e| err("service name")(&e))?;
-        node.service_builder(&name)
-            .publish_subscribe::<T>()
-            .max_publishers(publishers)
-            .max_subscribers(subscribers.max(1))
-            .max_nodes(publishers + subscribers + 1)
-            .subscriber_max_buffer_size(buffer)
-            .history_size(0)
-            .open_or_create()
-            .map_err(|e| err(&format!("service {name}"))(&e))
+        retry(&name, || {
+            node.service_builder(&name)
+                .publish_subscribe::<T>()
+                .max_publishers(publishers)
+                .max_subscribers(subscribers.max(1))
+                .max_nodes(publishers + subscribers + 1)
+                .subscriber_max_buffer_size(buffer)
+                .history_size(0)
+                .open_or_create()
+        })
     }
 
     fn event(
@@ -122,19 +123,40 @@ impl Iceoryx2 {
         notifiers: usize,
     ) -> TResult<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>> {
         let name: ServiceName = name.try_into().map_err(|e| err("service name")(&e))?;
-        node.service_builder(&name)
-            .event()
-            .event_id_max_value(notifiers)
-            .max_notifiers(notifiers)
-            .max_listeners(1)
-            .max_nodes(notifiers + 2)
-            .open_or_create()
-            .map_err(|e| err(&format!("event {name}"))(&e))
+        retry(&name, || {
+            node.service_builder(&name)
+                .event()
+                .event_id_max_value(notifiers)
+                .max_notifiers(notifiers)
+                .max_listeners(1)
+                .max_nodes(notifiers + 2)
+                .open_or_create()
+        })
     }
 
     fn wake_notifiers(&self, w: &Wiring) -> usize {
         w.children.len() + 2
     }
+}
+
+/// `open_or_create` of one service from many threads at once can lose the race
+/// against its creator (`DoesNotExist` while the creator is still writing it):
+/// try again for a while before giving up.
+fn retry<T, E: std::fmt::Debug>(
+    name: &ServiceName,
+    mut f: impl FnMut() -> Result<T, E>,
+) -> TResult<T> {
+    let mut last = None;
+    for attempt in 0..200u32 {
+        match f() {
+            Ok(v) => return Ok(v),
+            Err(e) => last = Some(e),
+        }
+        std::thread::sleep(Duration::from_micros(200 + 50 * u64::from(attempt)));
+    }
+    Err(TransportError(format!(
+        "iceoryx2: service {name}: {last:?}"
+    )))
 }
 
 /// The event id that tells a PCU which port was fed: 0 for the handle's
