@@ -4,6 +4,9 @@
 //! hops, over the same transport. `scripts/bench` prints the README table.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+mod common;
+
+use common::{chain, pose, robot};
 use dpik::prelude::*;
 use dpik::runtime::runtime::control::{Command, CommandKind, Report, ReportKind};
 use dpik::transport::{
@@ -13,31 +16,8 @@ use dpik::{Down, Status, Up};
 use std::sync::{Arc, Barrier};
 use std::time::Duration;
 
-fn chain(n: usize) -> Structure {
-    let mut s = String::from("<robot name=\"chain\"><link name=\"l0\"/>");
-    for i in 0..n {
-        let axis = ["0 0 1", "0 1 0", "1 0 0"][i % 3];
-        s += &format!(
-            "<link name=\"l{}\"/><joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{i}\"/><child link=\"l{}\"/>\
-             <origin xyz=\"0 0 0.1\" rpy=\"0.1 0 0.2\"/><axis xyz=\"{axis}\"/><limit lower=\"-3\" upper=\"3\" velocity=\"2\" effort=\"1\"/></joint>",
-            i + 1,
-            i + 1
-        );
-    }
-    Structure::from_urdf_str(&(s + "</robot>")).expect("chain")
-}
-
 fn cases() -> Vec<(String, Structure, Vec<TaskSpec>)> {
-    let dir: std::path::PathBuf = std::env::var("DPIK_ROBOTS")
-        .expect("set DPIK_ROBOTS (scripts/bench does)")
-        .into();
-    let load = |p: &str| Structure::from_urdf_file(dir.join(p)).unwrap_or_else(|e| panic!("{e}"));
-    let pose = |links: &[&str]| {
-        links
-            .iter()
-            .map(|l| TaskSpec::new(*l, Task::of(TaskKind::Pose)))
-            .collect::<Vec<_>>()
-    };
+    let load = robot;
     let mut out: Vec<(String, Structure, Vec<TaskSpec>)> = [2usize, 8, 32, 128]
         .into_iter()
         .map(|n| {
@@ -193,23 +173,7 @@ fn pin(cpu: usize) {
 fn runtime(c: &mut Criterion) {
     for (name, s, tasks) in cases() {
         let net = s.network();
-        let wirings: Vec<Wiring> = net
-            .nodes
-            .iter()
-            .enumerate()
-            .map(|(i, n)| Wiring {
-                pcu: i,
-                parent: n.parent,
-                children: n.children.clone(),
-                port_in_parent: n.parent.map_or(0, |p| {
-                    net.nodes[p]
-                        .children
-                        .iter()
-                        .position(|&x| x == i)
-                        .unwrap_or(0)
-                }),
-            })
-            .collect();
+        let wirings = Wiring::of(&net);
         let mut g = c.benchmark_group(format!("runtime/{name}"));
         g.sample_size(20)
             .warm_up_time(Duration::from_millis(300))

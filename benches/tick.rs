@@ -5,39 +5,15 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dpik::oracle::Centralized;
+mod common;
+
+use common::{chain, pose, robot};
 use dpik::prelude::*;
 use std::hint::black_box;
 use std::time::Duration;
 
-fn robots_dir() -> std::path::PathBuf {
-    std::env::var("DPIK_ROBOTS")
-        .map(Into::into)
-        .unwrap_or_else(|_| panic!("set DPIK_ROBOTS (scripts/bench does)"))
-}
-
-fn chain(n: usize) -> Structure {
-    let mut s = String::from("<robot name=\"chain\"><link name=\"l0\"/>");
-    for i in 0..n {
-        let axis = ["0 0 1", "0 1 0", "1 0 0"][i % 3];
-        s += &format!(
-            "<link name=\"l{}\"/><joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{i}\"/><child link=\"l{}\"/>\
-             <origin xyz=\"0 0 0.1\" rpy=\"0.1 0 0.2\"/><axis xyz=\"{axis}\"/><limit lower=\"-3\" upper=\"3\" velocity=\"2\" effort=\"1\"/></joint>",
-            i + 1,
-            i + 1
-        );
-    }
-    Structure::from_urdf_str(&(s + "</robot>")).expect("chain loads")
-}
-
 fn cases() -> Vec<(String, Structure, Vec<TaskSpec>)> {
-    let dir = robots_dir();
-    let load = |p: &str| Structure::from_urdf_file(dir.join(p)).unwrap_or_else(|e| panic!("{e}"));
-    let pose = |links: &[&str]| {
-        links
-            .iter()
-            .map(|l| TaskSpec::new(*l, Task::of(TaskKind::Pose)))
-            .collect::<Vec<_>>()
-    };
+    let load = robot;
     let position = |links: &[&str]| {
         links
             .iter()

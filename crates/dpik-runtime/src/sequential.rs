@@ -112,20 +112,8 @@ impl Sequential {
     pub fn new(structure: &Structure, tasks: &[TaskSpec], damping: &Damping) -> Result<Sequential> {
         let network = structure.network();
         let pcus = build_units(structure, tasks, damping, &network)?;
-        let mut task_slot = Vec::with_capacity(tasks.len());
-        let mut count = vec![0usize; network.nodes.len()];
-        for (i, spec) in tasks.iter().enumerate() {
-            let (body, _) = spec.on_body(i, structure)?;
-            let node = network.owner[body];
-            task_slot.push((node, count[node]));
-            count[node] += 1;
-        }
-        let mut joint_node = vec![0; structure.dof()];
-        for (i, node) in network.nodes.iter().enumerate() {
-            if let PcuKind::Joint { joint } = node.kind {
-                joint_node[joint] = i;
-            }
-        }
+        let task_slot = network.task_slots(structure, tasks)?;
+        let joint_node = network.joint_nodes(structure.dof());
         let n = network.nodes.len();
         let parent = network
             .nodes

@@ -1,6 +1,6 @@
 //! The joint PCU: one joint and the link it carries.
 
-use super::{accept_down, accept_up, gather, task_mut};
+use super::{accept, gather, task_mut};
 use crate::error::Error;
 use crate::kinematics::{JointModel, Limits, Pose};
 use crate::message::{Down, FaultKind, PcuId, Status, Up};
@@ -83,7 +83,7 @@ impl JointPcu {
     pub fn up(&mut self, msg: &mut Up, from_child: bool) {
         let tick = self.tick + 1;
         let mut status = if from_child {
-            accept_up(self.id, tick, msg)
+            accept(self.id, tick, msg)
         } else {
             *msg = Up::fault(tick, Status::OK);
             Status::OK
@@ -146,7 +146,7 @@ impl JointPcu {
             return;
         }
         let tick = self.tick + 1;
-        let status = accept_down(self.id, tick, msg);
+        let status = accept(self.id, tick, msg);
         self.tick = tick;
         if status.is_fault() {
             self.qdot = 0.0;

@@ -24,13 +24,44 @@ use crate::quadratic::Quadratic;
 use crate::task::Task;
 use crate::Error;
 
-/// Checks a message received from a child port for `tick`: the fault it
-/// carries, or one `id` raises for a wrong tick or non-finite numbers.
+/// What a receiver checks of any message: its status, tick and numbers.
+trait Received {
+    fn status(&self) -> Status;
+    fn tick(&self) -> u64;
+    fn is_finite(&self) -> bool;
+}
+
+impl Received for Up {
+    fn status(&self) -> Status {
+        self.status
+    }
+    fn tick(&self) -> u64 {
+        self.tick
+    }
+    fn is_finite(&self) -> bool {
+        Up::is_finite(self)
+    }
+}
+
+impl Received for Down {
+    fn status(&self) -> Status {
+        self.status
+    }
+    fn tick(&self) -> u64 {
+        self.tick
+    }
+    fn is_finite(&self) -> bool {
+        Down::is_finite(self)
+    }
+}
+
+/// Checks a received message for `tick`: the fault it carries, or one `id`
+/// raises for a wrong tick or non-finite numbers.
 #[inline]
-fn accept_up(id: PcuId, tick: u64, msg: &Up) -> Status {
-    if msg.status.is_fault() {
-        msg.status
-    } else if msg.tick != tick {
+fn accept(id: PcuId, tick: u64, msg: &impl Received) -> Status {
+    if msg.status().is_fault() {
+        msg.status()
+    } else if msg.tick() != tick {
         Status::fault(FaultKind::TickMismatch, id)
     } else if !msg.is_finite() {
         Status::fault(FaultKind::NonFinite, id)
@@ -53,7 +84,7 @@ fn gather<'a>(
     acc: &mut Quadratic,
 ) -> Status {
     for c in others {
-        let status = accept_up(id, tick, c);
+        let status = accept(id, tick, c);
         if status.is_fault() {
             return status;
         }
@@ -63,21 +94,6 @@ fn gather<'a>(
         t.add_quadratic(pose, acc);
     }
     Status::OK
-}
-
-/// Checks a received down message of a velocity tick: the fault it carries,
-/// or one `id` raises for a wrong tick or non-finite numbers.
-#[inline]
-fn accept_down(id: PcuId, tick: u64, msg: &Down) -> Status {
-    if msg.status.is_fault() {
-        msg.status
-    } else if msg.tick != tick {
-        Status::fault(FaultKind::TickMismatch, id)
-    } else if !msg.is_finite() {
-        Status::fault(FaultKind::NonFinite, id)
-    } else {
-        Status::OK
-    }
 }
 
 fn task_mut(tasks: &mut [Task], index: usize) -> Result<&mut Task, Error> {

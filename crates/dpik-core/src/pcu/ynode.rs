@@ -1,6 +1,6 @@
 //! The Y node: a link with two or more child joints.
 
-use super::{accept_down, accept_up, gather, task_mut};
+use super::{accept, gather, task_mut};
 use crate::error::Error;
 use crate::kinematics::Pose;
 use crate::message::{Down, PcuId, Up};
@@ -39,7 +39,7 @@ impl YNode {
     #[inline]
     pub fn up<'a>(&mut self, msg: &mut Up, others: impl IntoIterator<Item = &'a Up>) {
         let tick = self.tick + 1;
-        let mut status = accept_up(self.id, tick, msg);
+        let mut status = accept(self.id, tick, msg);
         if !status.is_fault() {
             status = gather(
                 self.id,
@@ -66,7 +66,7 @@ impl YNode {
             return;
         }
         self.tick += 1;
-        let status = accept_down(self.id, self.tick, msg);
+        let status = accept(self.id, self.tick, msg);
         if status.is_fault() {
             self.twist = Twist::zeros();
             *msg = Down::new(self.tick, status, 0.0, &self.pose, &self.twist);

@@ -142,38 +142,10 @@ impl Runtime {
     ) -> Result<Runtime> {
         let network = structure.network();
         let n = network.nodes.len();
-        let wirings: Vec<Wiring> = network
-            .nodes
-            .iter()
-            .enumerate()
-            .map(|(i, node)| Wiring {
-                pcu: i,
-                parent: node.parent,
-                children: node.children.clone(),
-                port_in_parent: node.parent.map_or(0, |p| {
-                    network.nodes[p]
-                        .children
-                        .iter()
-                        .position(|&c| c == i)
-                        .unwrap_or(0)
-                }),
-            })
-            .collect();
+        let wirings = Wiring::of(&network);
         let units: Vec<Unit> = crate::sequential::build_units(structure, tasks, damping, &network)?;
-        let mut task_slot = Vec::new();
-        let mut per_node = vec![0usize; n];
-        for (i, spec) in tasks.iter().enumerate() {
-            let (body, _) = spec.on_body(i, structure)?;
-            let node = network.owner[body];
-            task_slot.push((node, per_node[node]));
-            per_node[node] += 1;
-        }
-        let mut joint_node = vec![0; structure.dof()];
-        for (i, node) in network.nodes.iter().enumerate() {
-            if let PcuKind::Joint { joint } = node.kind {
-                joint_node[joint] = i;
-            }
-        }
+        let task_slot = network.task_slots(structure, tasks)?;
+        let joint_node = network.joint_nodes(structure.dof());
         let (control, cleanup, threads) = match options.transport {
             TransportKind::Iceoryx2 => {
                 let t = Arc::new(Iceoryx2::new(&wirings).map_err(transport_error)?);
@@ -350,19 +322,7 @@ impl Runtime {
     /// Sets every joint's position (the order of `q`) and sends the poses down.
     pub fn set_positions(&mut self, q: &[f64]) -> Result<()> {
         self.check_usable()?;
-        if q.len() != self.dof() {
-            return Err(Error::Dimension {
-                what: "joint positions",
-                expected: self.dof(),
-                got: q.len(),
-            });
-        }
-        if let Some(j) = q.iter().position(|x| !x.is_finite()) {
-            return Err(Error::Joint {
-                joint: self.joint_names[j].clone(),
-                source: dpik_core::Error::NonFinite { what: "position" },
-            });
-        }
+        crate::structure::check_positions(self.dof(), |j| self.joint_names[j].clone(), q)?;
         let cmds = q
             .iter()
             .enumerate()

@@ -192,20 +192,7 @@ impl Structure {
     }
 
     pub(crate) fn check_positions(&self, q: &[f64]) -> Result<()> {
-        if q.len() != self.dof() {
-            return Err(Error::Dimension {
-                what: "joint positions",
-                expected: self.dof(),
-                got: q.len(),
-            });
-        }
-        if let Some(j) = q.iter().position(|x| !x.is_finite()) {
-            return Err(Error::Joint {
-                joint: self.joints[j].name.clone(),
-                source: dpik_core::Error::NonFinite { what: "position" },
-            });
-        }
-        Ok(())
+        check_positions(self.dof(), |j| self.joints[j].name.clone(), q)
     }
 
     /// World poses of every body (0 = root), by quaternion composition of the
@@ -301,6 +288,25 @@ impl Structure {
     pub fn network(&self) -> Network {
         Network::of(self)
     }
+}
+
+/// Joint positions of a structure of `dof` joints (named by `name`): the
+/// right count, all finite; the error names the joint.
+pub(crate) fn check_positions(dof: usize, name: impl Fn(usize) -> String, q: &[f64]) -> Result<()> {
+    if q.len() != dof {
+        return Err(Error::Dimension {
+            what: "joint positions",
+            expected: dof,
+            got: q.len(),
+        });
+    }
+    if let Some(j) = q.iter().position(|x| !x.is_finite()) {
+        return Err(Error::Joint {
+            joint: name(j),
+            source: dpik_core::Error::NonFinite { what: "position" },
+        });
+    }
+    Ok(())
 }
 
 fn to_quat_pose(p: &Pose) -> Isometry3<f64> {

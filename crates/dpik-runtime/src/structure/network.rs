@@ -101,6 +101,37 @@ impl Network {
         Network { nodes, owner }
     }
 
+    /// For each task (in the order given), the PCU that owns its body and the
+    /// task's slot among that PCU's tasks.
+    pub(crate) fn task_slots(
+        &self,
+        structure: &Structure,
+        tasks: &[crate::TaskSpec],
+    ) -> crate::Result<Vec<(usize, usize)>> {
+        let mut count = vec![0usize; self.nodes.len()];
+        tasks
+            .iter()
+            .enumerate()
+            .map(|(i, spec)| {
+                let (body, _) = spec.on_body(i, structure)?;
+                let node = self.owner[body];
+                count[node] += 1;
+                Ok((node, count[node] - 1))
+            })
+            .collect()
+    }
+
+    /// For each joint (the order of `q`), its PCU.
+    pub(crate) fn joint_nodes(&self, dof: usize) -> Vec<usize> {
+        let mut out = vec![0; dof];
+        for (i, node) in self.nodes.iter().enumerate() {
+            if let PcuKind::Joint { joint } = node.kind {
+                out[joint] = i;
+            }
+        }
+        out
+    }
+
     /// Joint PCUs on the longest root-to-tip path: a tick takes `2 × depth` hops.
     pub fn depth(&self) -> usize {
         let mut d = vec![0usize; self.nodes.len()];

@@ -16,6 +16,19 @@ struct Element<'a> {
     node: roxmltree::Node<'a, 'a>,
 }
 
+impl Element<'_> {
+    /// `field` of this joint holds `value`, which must be finite.
+    fn non_finite(&self, file: &str, field: &'static str, value: f64) -> Error {
+        Error::NonFinite {
+            file: file.to_string(),
+            joint: self.name.clone(),
+            field,
+            value,
+            line: self.line,
+        }
+    }
+}
+
 pub(super) fn parse(xml: &str, file: &str) -> Result<Structure> {
     let file_s = file.to_string();
     let doc = roxmltree::Document::parse(xml).map_err(|e| {
@@ -257,13 +270,7 @@ fn finite3(
     v: &[f64; 3],
 ) -> Result<Vector3<f64>> {
     if let Some(&value) = v.iter().find(|x| !x.is_finite()) {
-        return Err(Error::NonFinite {
-            file: file.to_string(),
-            joint: el.name.clone(),
-            field,
-            value,
-            line: el.line,
-        });
+        return Err(el.non_finite(file, field, value));
     }
     Ok(Vector3::from(*v))
 }
@@ -289,13 +296,7 @@ fn limits(
         ("limit velocity", l.velocity),
     ] {
         if value.is_nan() {
-            return Err(Error::NonFinite {
-                file: file.to_string(),
-                joint: el.name.clone(),
-                field,
-                value,
-                line: el.line,
-            });
+            return Err(el.non_finite(file, field, value));
         }
     }
     let velocity = if l.velocity > 0.0 {

@@ -25,6 +25,25 @@ pub struct Wiring {
     pub port_in_parent: usize,
 }
 
+impl Wiring {
+    /// The ports of every PCU of `network`, in network order.
+    pub fn of(network: &crate::Network) -> Vec<Wiring> {
+        let nodes = &network.nodes;
+        nodes
+            .iter()
+            .enumerate()
+            .map(|(i, node)| Wiring {
+                pcu: i,
+                parent: node.parent,
+                children: node.children.clone(),
+                port_in_parent: node.parent.map_or(0, |p| {
+                    nodes[p].children.iter().position(|&c| c == i).unwrap_or(0)
+                }),
+            })
+            .collect()
+    }
+}
+
 /// What reaches a PCU.
 #[derive(Clone, Copy, Debug)]
 pub enum Inbound {
