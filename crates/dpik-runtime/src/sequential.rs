@@ -411,20 +411,18 @@ impl Sequential {
         tol_orientation: f64,
         mut progress: impl FnMut(u64, f64, f64),
     ) -> Result<Reached> {
-        let mut worst = self.worst_pose_error()?;
-        let mut ticks = 0;
-        while ticks < max_ticks && (worst.1 > tol_position || worst.0 > tol_orientation) {
-            self.tick(dt)?;
-            ticks += 1;
-            worst = self.worst_pose_error()?;
-            progress(ticks, worst.1, worst.0);
-        }
-        Ok(Reached {
-            ticks,
-            position_error: worst.1,
-            orientation_error: worst.0,
-            converged: worst.1 <= tol_position && worst.0 <= tol_orientation,
-        })
+        let start = self.worst_pose_error()?;
+        closed_loop(
+            start,
+            max_ticks,
+            tol_position,
+            tol_orientation,
+            &mut progress,
+            || {
+                self.tick(dt)?;
+                self.worst_pose_error()
+            },
+        )
     }
 
     /// The largest (orientation, position) error over the pose tasks.
@@ -442,6 +440,32 @@ impl Sequential {
     pub fn report(&self) -> &TickReport {
         &self.report
     }
+}
+
+/// The closed loop of `reach`, whatever runs the ticks: `step` runs one tick
+/// and returns the largest (orientation, position) error after it; `start` is
+/// the error before the first.
+pub(crate) fn closed_loop(
+    start: (f64, f64),
+    max_ticks: u64,
+    tol_position: f64,
+    tol_orientation: f64,
+    progress: &mut impl FnMut(u64, f64, f64),
+    mut step: impl FnMut() -> Result<(f64, f64)>,
+) -> Result<Reached> {
+    let mut e = start;
+    let mut ticks = 0;
+    while ticks < max_ticks && (e.1 > tol_position || e.0 > tol_orientation) {
+        e = step()?;
+        ticks += 1;
+        progress(ticks, e.1, e.0);
+    }
+    Ok(Reached {
+        ticks,
+        position_error: e.1,
+        orientation_error: e.0,
+        converged: e.1 <= tol_position && e.0 <= tol_orientation,
+    })
 }
 
 /// Builds every PCU of `network` from its local parameters, with each task on

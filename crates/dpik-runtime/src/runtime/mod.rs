@@ -474,20 +474,19 @@ impl Runtime {
         tol_orientation: f64,
         mut progress: impl FnMut(u64, f64, f64),
     ) -> Result<Reached> {
-        let mut ticks = 0;
-        let mut e = (f64::INFINITY, f64::INFINITY);
-        while ticks < max_ticks && (e.1 > tol_position || e.0 > tol_orientation) {
-            self.tick(dt)?;
-            ticks += 1;
-            e = self.pose_error();
-            progress(ticks, e.1, e.0);
-        }
-        Ok(Reached {
-            ticks,
-            position_error: e.1,
-            orientation_error: e.0,
-            converged: e.1 <= tol_position && e.0 <= tol_orientation,
-        })
+        // The errors are known only from a tick's reports: at least one tick.
+        let start = (f64::INFINITY, f64::INFINITY);
+        crate::sequential::closed_loop(
+            start,
+            max_ticks,
+            tol_position,
+            tol_orientation,
+            &mut progress,
+            || {
+                self.tick(dt)?;
+                Ok(self.pose_error())
+            },
+        )
     }
 
     /// Locks or frees a joint by name (see [`dpik_core::JointPcu::set_locked`]).
