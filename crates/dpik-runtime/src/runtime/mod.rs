@@ -237,8 +237,8 @@ impl Runtime {
         Ok(())
     }
 
-    /// Waits for `expected` reports accepted by `want`, until `timeout`.
-    /// Returns the PCUs that did not report.
+    /// Waits until `expected` reports accepted by `want` came, or `timeout`
+    /// passed; returns those that came.
     fn collect(
         &mut self,
         expected: usize,
@@ -268,7 +268,8 @@ impl Runtime {
             .map_or_else(|| format!("#{pcu}"), |n| n.name.clone())
     }
 
-    /// Sends one command per joint and waits for every acknowledgement.
+    /// Sends the commands and waits for each PCU's acknowledgement; a refusal
+    /// or a silence is an error naming the PCU.
     fn command_and_ack(&mut self, cmds: Vec<(usize, Command)>) -> Result<()> {
         let expected = cmds.len();
         for (pcu, c) in &cmds {
