@@ -179,6 +179,11 @@ impl Quadratic {
     /// cannot move the cost: it keeps [`Policy::STILL`] and leaves `self` as is.
     #[inline]
     pub fn eliminate(&mut self, s: &Screw, mu: f64) -> Policy {
+        // No task downstream (scale 0: every row had w ‖b‖² = 0, so P = 0 and
+        // r = 0): the elimination would change nothing and give k = 0, k0 = 0.
+        if self.scale == 0.0 {
+            return Policy::STILL;
+        }
         let s = s.twist();
         let ps = self.p.mul_vec(s);
         let sps = s.dot(&ps);
@@ -238,6 +243,22 @@ mod tests {
         assert!((after.cost(&v) - at(qd)).abs() < 1e-12);
         // The minimum: both neighbours cost more.
         assert!(at(qd + 1e-4) > at(qd) && at(qd - 1e-4) > at(qd));
+    }
+
+    #[test]
+    fn a_joint_with_no_task_downstream_skips_exactly_what_elimination_would_do() {
+        let mut q = Quadratic::ZERO;
+        q.gamma = 0.7; // a task row with b = 0 adds only to γ
+        let s = Screw::revolute(&Vector3::new(0.0, 0.0, 1.0), &Vector3::new(0.2, -0.1, 0.0));
+        let mut skipped = q;
+        assert_eq!(skipped.eliminate(&s, 1e-3), Policy::STILL);
+        assert_eq!(skipped, q);
+        // The general formulas give the same numbers.
+        q.scale = f64::MIN_POSITIVE;
+        let mut full = q;
+        let pol = full.eliminate(&s, 1e-3);
+        assert_eq!((pol.k, pol.k0), (Policy::STILL.k, Policy::STILL.k0));
+        assert_eq!((full.p, full.r, full.gamma), (q.p, q.r, q.gamma));
     }
 
     #[test]
