@@ -321,6 +321,19 @@ impl Task {
         }
     }
 
+    /// For a pose reference, the (orientation, position) error norms (rad, m)
+    /// of the tool now, from the body's world pose; `None` for a velocity
+    /// reference.
+    pub fn pose_error_norms(&self, body: &Pose) -> Option<(f64, f64)> {
+        match &self.reference {
+            Reference::Velocity(_) => None,
+            Reference::Pose { target, .. } => {
+                let e = pose_error(&self.tool_pose(body), target);
+                Some((e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm()))
+            }
+        }
+    }
+
     /// `θ̄` of the last up pass.
     pub fn last_desired(&self) -> &[f64] {
         &self.theta.as_slice()[..self.selection.m]

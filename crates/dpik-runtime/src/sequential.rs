@@ -5,9 +5,7 @@
 use crate::error::{Error, Result};
 use crate::structure::{Network, PcuKind, Structure};
 use crate::tasks::TaskSpec;
-use dpik_core::{
-    pose_error, Down, JointPcu, Pose, Reference, Root, Status, Task, Twist, Up, YNode,
-};
+use dpik_core::{Down, JointPcu, Pose, Reference, Root, Status, Task, Twist, Up, YNode};
 
 /// Per-joint damping μ (ALGORITHM.md §2).
 #[derive(Clone, Debug, PartialEq)]
@@ -294,13 +292,7 @@ impl Sequential {
     /// of task `index` now; `None` for a velocity reference.
     pub fn pose_error(&self, index: usize) -> Result<Option<(f64, f64)>> {
         let (task, body, _) = self.task_and_owner(index)?;
-        Ok(match task.reference() {
-            Reference::Velocity(_) => None,
-            Reference::Pose { target, .. } => {
-                let e = pose_error(&task.tool_pose(&body), target);
-                Some((e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm()))
-            }
-        })
+        Ok(task.pose_error_norms(&body))
     }
 
     /// The pose-only down pass (before the first tick, after new positions).

@@ -4,7 +4,7 @@
 use super::control::{Command, CommandKind, Report, ReportKind};
 use crate::sequential::Unit;
 use crate::transport::{Inbound, PcuPorts, TResult, Wiring};
-use dpik_core::{pose_error, Down, FaultKind, PcuId, Reference, Status, Task, Up};
+use dpik_core::{Down, FaultKind, PcuId, Status, Task, Up};
 use std::time::{Duration, Instant};
 
 /// Faults a test can inject into one actor (fault-injection hooks).
@@ -264,12 +264,9 @@ impl<P: PcuPorts> Actor<P> {
             Unit::Y(y) => (y.tasks(), *y.pose()),
             Unit::Root(_) => (&[], dpik_core::Pose::identity()),
         };
-        for t in tasks {
-            if let Reference::Pose { target, .. } = t.reference() {
-                let e = pose_error(&t.tool_pose(&pose), target);
-                rep.orientation_error = rep.orientation_error.max(e.fixed_rows::<3>(0).norm());
-                rep.position_error = rep.position_error.max(e.fixed_rows::<3>(3).norm());
-            }
+        for (rot, pos) in tasks.iter().filter_map(|t| t.pose_error_norms(&pose)) {
+            rep.orientation_error = rep.orientation_error.max(rot);
+            rep.position_error = rep.position_error.max(pos);
         }
         self.finish();
         // Report first, then pass on: the tips' reports come last and wake the handle.
