@@ -295,7 +295,13 @@ fn twenty_runtimes_in_a_loop_leave_no_threads_and_no_resources() {
     let tasks = [TaskSpec::new("left_hand", Task::of(TaskKind::Pose))];
     let before = threads();
     for _ in 0..20 {
-        let mut rt = Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), Options::default()).unwrap();
+        let mut rt = Runtime::new(
+            &s,
+            &tasks,
+            &Damping::Uniform(1e-3),
+            options(TransportKind::Iceoryx2),
+        )
+        .unwrap();
         rt.tick(0.0).unwrap();
         rt.close().unwrap();
     }
@@ -320,8 +326,20 @@ fn twenty_runtimes_in_a_loop_leave_no_threads_and_no_resources() {
 fn two_runtimes_at_once_do_not_see_each_other() {
     let s = Structure::default_robot();
     let (tasks, refs) = pose_tasks(&s, &["left_hand"], 4);
-    let mut a = Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), Options::default()).unwrap();
-    let mut b = Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), Options::default()).unwrap();
+    let mut a = Runtime::new(
+        &s,
+        &tasks,
+        &Damping::Uniform(1e-3),
+        options(TransportKind::Iceoryx2),
+    )
+    .unwrap();
+    let mut b = Runtime::new(
+        &s,
+        &tasks,
+        &Damping::Uniform(1e-3),
+        options(TransportKind::Iceoryx2),
+    )
+    .unwrap();
     a.set_reference(0, refs[0]).unwrap();
     a.run(10, 1e-3).unwrap();
     b.tick(1e-3).unwrap();
@@ -376,7 +394,13 @@ fn bad_calls_are_typed_errors() {
 fn after_a_sigkill_the_next_start_cleans_up_and_works() {
     if let Ok(ready) = std::env::var("DPIK_VICTIM") {
         let s = Structure::default_robot();
-        let rt = Runtime::new(&s, &[], &Damping::Uniform(1e-3), Options::default()).unwrap();
+        let rt = Runtime::new(
+            &s,
+            &[],
+            &Damping::Uniform(1e-3),
+            options(TransportKind::Iceoryx2),
+        )
+        .unwrap();
         std::fs::write(ready, "ready").unwrap();
         std::thread::sleep(Duration::from_secs(60));
         drop(rt);
@@ -439,7 +463,7 @@ fn after_a_sigkill_the_next_start_cleans_up_and_works() {
         &s,
         &[TaskSpec::new("left_hand", Task::of(TaskKind::Pose))],
         &Damping::Uniform(1e-3),
-        Options::default(),
+        options(TransportKind::Iceoryx2),
     )
     .unwrap();
     assert_eq!(
@@ -456,7 +480,13 @@ fn a_deep_chain_starts_every_time_though_its_threads_race_to_create_services() {
     // 129 threads open or create their neighbours' services at once.
     let s = Structure::from_urdf_str(&chain_urdf(128, 8)).unwrap();
     for _ in 0..5 {
-        let mut rt = Runtime::new(&s, &[], &Damping::Uniform(1e-3), Options::default()).unwrap();
+        let mut rt = Runtime::new(
+            &s,
+            &[],
+            &Damping::Uniform(1e-3),
+            options(TransportKind::Iceoryx2),
+        )
+        .unwrap();
         rt.tick(0.0).unwrap();
         rt.close().unwrap();
     }

@@ -311,13 +311,10 @@ impl Runtime {
         self.command(0, &Command::new(CommandKind::PosePass))?;
         let n = self.network.nodes.len();
         let got = self.collect(n, 2 * self.deadline, |r| r.is(ReportKind::Pose))?;
-        if got.len() < n {
-            let silent = (0..n)
-                .find(|i| !got.iter().any(|r| r.pcu as usize == *i))
-                .unwrap_or(0);
-            return self.fail(self.tick, silent, FaultKind::Timeout);
+        match blame(&got, n) {
+            Some((pcu, kind)) => self.fail(self.tick, pcu, kind),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     /// Sets every joint's position (the order of `q`) and sends the poses down.
