@@ -10,10 +10,24 @@ use std::time::{Duration, Instant};
 
 const BOTH: [TransportKind; 2] = [TransportKind::InProcess, TransportKind::Iceoryx2];
 
+/// One runtime test at a time: each starts up to a few hundred threads, and a
+/// fault test on 2 cores cannot tell a dead neighbour from one starved by
+/// another test's runtime.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SERIAL
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// Tests that expect no fault run many runtimes at once on 2 cores: a
+/// generous deadline, so that load is not taken for a dead neighbour. (The
+/// fault tests set their own, short one.)
 fn options(transport: TransportKind) -> Options {
     Options {
         transport,
-        ..Options::default()
+        deadline: Duration::from_secs(5),
+        cpus: None,
     }
 }
 
@@ -99,6 +113,7 @@ fn lockstep(
 
 #[test]
 fn chains_of_7_and_100_joints_match_the_sequential_executor_bit_for_bit() {
+    let _serial = serial();
     for n in [7usize, 100] {
         let s = Structure::from_urdf_str(&chain_urdf(n, 3)).unwrap();
         let tip = format!("l{n}");
@@ -111,6 +126,7 @@ fn chains_of_7_and_100_joints_match_the_sequential_executor_bit_for_bit() {
 
 #[test]
 fn a_random_tree_of_60_pcus_with_6_tasks_matches_bit_for_bit() {
+    let _serial = serial();
     let (s, links) = (0..100u64)
         .flat_map(|seed| (30..60).map(move |n| (n, seed)))
         .map(|(n, seed)| {
@@ -134,6 +150,7 @@ fn a_random_tree_of_60_pcus_with_6_tasks_matches_bit_for_bit() {
 
 #[test]
 fn panda_talos_and_allegro_match_bit_for_bit() {
+    let _serial = serial();
     let cases: [(&str, &[&str]); 3] = [
         ("panda_description/urdf/panda.urdf", &["panda_hand_tcp"]),
         (
@@ -209,8 +226,9 @@ fn expect_fault(rt: &mut Runtime, pcu: &str, kinds: &[FaultKind], deadline: Dura
 
 #[test]
 fn a_silent_neighbour_times_out_within_the_deadline_and_is_named() {
+    let _serial = serial();
     for t in BOTH {
-        let deadline = Duration::from_millis(300);
+        let deadline = Duration::from_secs(1);
         let (_, mut rt) = faulty(t, deadline);
         rt.inject("left_elbow", Injection::Silence).unwrap();
         expect_fault(&mut rt, "left_elbow", &[FaultKind::Timeout], deadline);
@@ -220,8 +238,15 @@ fn a_silent_neighbour_times_out_within_the_deadline_and_is_named() {
 
 #[test]
 fn a_panicking_pcu_is_detected_and_the_runtime_closes_cleanly() {
+    let _serial = serial();
     for t in BOTH {
-        let deadline = Duration::from_millis(300);
+        let deadline = Duration::from_secs(1);
+        // The default hook symbolizes a backtrace when RUST_BACKTRACE is set:
+        // on 2 loaded cores that stalls every thread for over a second, and
+        // healthy PCUs then miss deadlines too. A message-only hook keeps the
+        // injected panic as cheap as it would be on a robot.
+        static QUIET: std::sync::Once = std::sync::Once::new();
+        QUIET.call_once(|| std::panic::set_hook(Box::new(|info| eprintln!("{info}"))));
         let (_, mut rt) = faulty(t, deadline);
         rt.inject("right_shoulder_roll", Injection::Panic).unwrap();
         // A panicking thread reports its panic; one whose panic hook is slow
@@ -240,8 +265,9 @@ fn a_panicking_pcu_is_detected_and_the_runtime_closes_cleanly() {
 
 #[test]
 fn a_non_finite_message_is_rejected_by_its_receiver() {
+    let _serial = serial();
     for t in BOTH {
-        let deadline = Duration::from_millis(300);
+        let deadline = Duration::from_secs(1);
         let (_, mut rt) = faulty(t, deadline);
         let q = rt.positions().to_vec();
         rt.inject("left_wrist_pitch", Injection::NonFinite).unwrap();
@@ -254,6 +280,7 @@ fn a_non_finite_message_is_rejected_by_its_receiver() {
 
 #[test]
 fn a_locked_joint_holds_and_the_task_still_converges() {
+    let _serial = serial();
     for t in BOTH {
         let s = Structure::default_robot();
         let mut task = Task::of(TaskKind::Position);
@@ -291,6 +318,7 @@ fn threads() -> usize {
 
 #[test]
 fn twenty_runtimes_in_a_loop_leave_no_threads_and_no_resources() {
+    let _serial = serial();
     let s = Structure::default_robot();
     let tasks = [TaskSpec::new("left_hand", Task::of(TaskKind::Pose))];
     let before = threads();
@@ -324,6 +352,7 @@ fn twenty_runtimes_in_a_loop_leave_no_threads_and_no_resources() {
 
 #[test]
 fn two_runtimes_at_once_do_not_see_each_other() {
+    let _serial = serial();
     let s = Structure::default_robot();
     let (tasks, refs) = pose_tasks(&s, &["left_hand"], 4);
     let mut a = Runtime::new(
@@ -354,6 +383,7 @@ fn two_runtimes_at_once_do_not_see_each_other() {
 
 #[test]
 fn bad_calls_are_typed_errors() {
+    let _serial = serial();
     let s = Structure::default_robot();
     let tasks = [TaskSpec::new("left_hand", Task::of(TaskKind::Position))];
     let mut rt = Runtime::new(
@@ -392,6 +422,7 @@ fn bad_calls_are_typed_errors() {
 /// cleans what it left (iceoryx2's dead-node cleanup, then the files) and works.
 #[test]
 fn after_a_sigkill_the_next_start_cleans_up_and_works() {
+    let _serial = serial();
     if let Ok(ready) = std::env::var("DPIK_VICTIM") {
         let s = Structure::default_robot();
         let rt = Runtime::new(
@@ -477,6 +508,7 @@ fn after_a_sigkill_the_next_start_cleans_up_and_works() {
 
 #[test]
 fn a_deep_chain_starts_every_time_though_its_threads_race_to_create_services() {
+    let _serial = serial();
     // 129 threads open or create their neighbours' services at once.
     let s = Structure::from_urdf_str(&chain_urdf(128, 8)).unwrap();
     for _ in 0..5 {
