@@ -25,6 +25,9 @@ pub struct JointPcu {
     posed: bool,
     /// The carried link's world pose.
     pose: Pose,
+    /// The parent pose and the position `pose` was computed from: a PCU
+    /// recomputes its frame only when one of them changed.
+    posed_from: (Pose, f64),
     screw: Screw,
     policy: Policy,
     /// The link's spatial twist of the last tick.
@@ -64,6 +67,7 @@ impl JointPcu {
             tick: 0,
             posed: false,
             pose: Pose::identity(),
+            posed_from: (Pose::identity(), 0.0),
             screw: Screw::ZERO,
             policy: Policy::STILL,
             twist: Twist::zeros(),
@@ -169,7 +173,15 @@ impl JointPcu {
         msg.twist = self.twist;
     }
 
+    /// The joint frame, link pose and screw from the parent's pose and `q`
+    /// (ALGORITHM.md §1), unless they are those of the last computation
+    /// (a velocity-only tick, a pose pass at unchanged positions): the result
+    /// is the same either way, only the work differs.
     fn set_frame(&mut self, parent: &Pose) {
+        if self.posed && self.posed_from.1 == self.q && self.posed_from.0 == *parent {
+            return;
+        }
+        self.posed_from = (*parent, self.q);
         let frame = self.model.joint_frame(parent);
         self.pose = self.model.link_pose(&frame, self.q);
         self.screw = self.model.screw(&frame);

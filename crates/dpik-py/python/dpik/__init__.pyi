@@ -1,0 +1,261 @@
+"""dpik: distributed, dynamic-programming kinematic inversion for modular robots.
+
+Conventions: world frame = the robot's root link frame; joint vectors follow
+``Robot.joint_names``; poses are 4×4 homogeneous transforms (m); twists and task
+rows are angular-first ``[ω; v]`` (rad/s, m/s), world axes.
+"""
+
+import os
+from types import TracebackType
+from typing import Literal, Optional, Sequence, Tuple, TypedDict, Union, overload
+
+import numpy as np
+import numpy.typing as npt
+
+from . import errors as errors
+from .errors import (
+    ClosedError as ClosedError,
+    DpikError as DpikError,
+    FaultError as FaultError,
+    InvalidInputError as InvalidInputError,
+    TransportError as TransportError,
+    UnknownNameError as UnknownNameError,
+    UrdfError as UrdfError,
+)
+
+__version__: str
+DEFAULT_DAMPING: float
+"""The damping μ used when none is given (1e-6)."""
+UP_MESSAGE_BYTES: int
+"""Size of the up message a PCU sends its parent (bytes)."""
+DOWN_MESSAGE_BYTES: int
+"""Size of the down message a PCU sends each child (bytes)."""
+
+Vector = npt.NDArray[np.float64]
+Matrix = npt.NDArray[np.float64]
+ArrayLike = npt.ArrayLike
+
+class Pcu(TypedDict):
+    index: int
+    name: str
+    kind: Literal["root", "joint", "ynode"]
+    joint: Optional[str]
+    parent: Optional[int]
+    children: list[int]
+
+class Robot:
+    """A robot: its movable joints (revolute, continuous, prismatic) in
+    depth-first order — the order of ``q`` and ``q̇`` — and every URDF link.
+    Fixed joints are folded into the links' frames."""
+
+    @staticmethod
+    def from_urdf(path: Union[str, os.PathLike[str]]) -> Robot:
+        """Loads a URDF file. Raises ``UrdfError`` naming the file, line,
+        joint or link at fault."""
+    @staticmethod
+    def from_urdf_string(xml: str) -> Robot:
+        """Loads a URDF document from a string."""
+    @staticmethod
+    def default() -> Robot:
+        """The built-in Y-shaped robot (links "left_hand", "right_hand")."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def dof(self) -> int:
+        """Degrees of freedom: the length of ``q``."""
+    @property
+    def joint_names(self) -> list[str]:
+        """The movable joints, in the order of ``q`` and ``q̇``."""
+    @property
+    def link_names(self) -> list[str]: ...
+    @property
+    def root_link(self) -> str:
+        """The root link: the world frame."""
+    @property
+    def lower_limits(self) -> Vector:
+        """(dof,) lower position limits (rad or m), -inf where none."""
+    @property
+    def upper_limits(self) -> Vector:
+        """(dof,) upper position limits (rad or m), inf where none."""
+    @property
+    def velocity_limits(self) -> Vector:
+        """(dof,) velocity limits (rad/s or m/s), inf where none."""
+    @property
+    def mimic_joints(self) -> list[str]:
+        """Joints the URDF declares as mimic; dpik drives them independently."""
+    def neutral(self) -> Vector:
+        """(dof,) a configuration inside the limits (0 where allowed)."""
+    def forward_kinematics(self, q: ArrayLike, link: str) -> Matrix:
+        """(4, 4) pose of ``link`` at ``q`` in the root frame (m)."""
+    def jacobian(self, q: ArrayLike, link: str, tool: Optional[ArrayLike] = None) -> Matrix:
+        """(6, dof) geometric Jacobian, rows ``[ω; v]`` (angular first), world
+        axes, of the point at the origin of ``link ∘ tool``."""
+    def pcus(self) -> list[Pcu]:
+        """The PCU network, parents before children."""
+
+class Task:
+    """An operational-space task on a link: the rows ``H`` of the tool
+    point's twist ``[ω; v]`` to follow, their weights, the tool frame."""
+
+    def __init__(
+        self,
+        link: str,
+        kind: Literal["pose", "position", "orientation"] = "pose",
+        selection: Optional[ArrayLike] = None,
+        tool: Optional[ArrayLike] = None,
+        weight: Union[float, ArrayLike, None] = None,
+    ) -> None:
+        """``kind``: "pose" (6 rows ``[ω; v]``), "position" (3 rows ``v``),
+        "orientation" (3 rows ``ω``). ``selection``: an (m, 6) ``H``,
+        1 ≤ m ≤ 6, overrides ``kind``. ``tool``: 4×4 in the link frame.
+        ``weight``: one float or (m,) floats ≥ 0 (default 1)."""
+    @property
+    def link(self) -> str: ...
+    @property
+    def kind(self) -> str:
+        """"pose", "position", "orientation", or "selection"."""
+    @property
+    def rows(self) -> int:
+        """m, the length of this task's target."""
+    @property
+    def selection(self) -> Matrix:
+        """(m, 6) ``H``."""
+    @property
+    def tool(self) -> Matrix:
+        """(4, 4) tool frame in the link frame."""
+    @property
+    def weight(self) -> Vector:
+        """(m,) per-row weights."""
+
+@overload
+def solve_velocity(
+    robot: Robot,
+    q: ArrayLike,
+    tasks: Sequence[Task],
+    targets: Sequence[ArrayLike],
+    damping: Union[float, ArrayLike, None] = None,
+    return_cost: Literal[False] = False,
+) -> Vector: ...
+@overload
+def solve_velocity(
+    robot: Robot,
+    q: ArrayLike,
+    tasks: Sequence[Task],
+    targets: Sequence[ArrayLike],
+    damping: Union[float, ArrayLike, None] = None,
+    *,
+    return_cost: Literal[True],
+) -> Tuple[Vector, float]: ...
+def solve_velocity(
+    robot: Robot,
+    q: ArrayLike,
+    tasks: Sequence[Task],
+    targets: Sequence[ArrayLike],
+    damping: Union[float, ArrayLike, None] = None,
+    return_cost: bool = False,
+) -> Union[Vector, Tuple[Vector, float]]:
+    """One DP tick by the sequential executor: ``q̇`` (dof,) minimizing
+    ``Σ‖θ̄_t − H_t J_t q̇‖²_W + Σ μ_i q̇_i²``; with ``return_cost=True`` also
+    that minimum. ``targets``: per task its ``θ̄`` (task.rows,), rad/s and
+    m/s. ``damping``: μ ≥ 0, one float or (dof,); default 1e-6."""
+
+@overload
+def solve_velocity_reference(
+    robot: Robot,
+    q: ArrayLike,
+    tasks: Sequence[Task],
+    targets: Sequence[ArrayLike],
+    damping: Union[float, ArrayLike, None] = None,
+    return_cost: Literal[False] = False,
+) -> Vector: ...
+@overload
+def solve_velocity_reference(
+    robot: Robot,
+    q: ArrayLike,
+    tasks: Sequence[Task],
+    targets: Sequence[ArrayLike],
+    damping: Union[float, ArrayLike, None] = None,
+    *,
+    return_cost: Literal[True],
+) -> Tuple[Vector, float]: ...
+def solve_velocity_reference(
+    robot: Robot,
+    q: ArrayLike,
+    tasks: Sequence[Task],
+    targets: Sequence[ArrayLike],
+    damping: Union[float, ArrayLike, None] = None,
+    return_cost: bool = False,
+) -> Union[Vector, Tuple[Vector, float]]:
+    """The same optimum by the centralized reference solver (QR; SVD where
+    some μ = 0)."""
+
+class Reached(TypedDict):
+    ticks: int
+    position_error: float
+    orientation_error: float
+    converged: bool
+
+class Stats(TypedDict):
+    ticks: int
+    latency_p50_us: float
+    latency_p99_us: float
+    latency_max_us: float
+    messages_per_tick: int
+    bytes_per_tick: int
+    up_bytes: int
+    down_bytes: int
+
+class Runtime:
+    """A running network of PCU actors (one thread per PCU), messages over
+    iceoryx2 shared memory or in-process channels. A context manager; use it
+    from the thread that made it."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        tasks: Sequence[Task],
+        damping: Union[float, ArrayLike, None] = None,
+        transport: Literal["iceoryx2", "inproc"] = "iceoryx2",
+        cpus: Optional[Sequence[int]] = None,
+        deadline: float = 0.5,
+    ) -> None: ...
+    @property
+    def dof(self) -> int: ...
+    @property
+    def closed(self) -> bool: ...
+    @property
+    def positions(self) -> Vector:
+        """(dof,) joint positions after the last tick."""
+    @property
+    def velocities(self) -> Vector:
+        """(dof,) joint velocities of the last tick."""
+    @property
+    def cost(self) -> float:
+        """The root's optimal cost of the last tick."""
+    def set_positions(self, q: ArrayLike) -> None: ...
+    def step_velocity(self, targets: Sequence[ArrayLike]) -> Vector:
+        """One distributed tick, no integration: ``q̇`` (dof,), equal to
+        ``solve_velocity`` at the same positions, bit for bit."""
+    def reach(
+        self,
+        poses: Sequence[Optional[ArrayLike]],
+        dt: float = 0.001,
+        gain: float = 50.0,
+        max_ticks: int = 10000,
+        tol: float = 1e-4,
+        tol_orientation: Optional[float] = None,
+    ) -> Reached:
+        """Closed-loop IK toward one 4×4 tool pose per task (None: hold still)."""
+    def stop(self) -> None:
+        """Every joint commands zero velocity."""
+    def set_locked(self, joint: str, locked: bool) -> None: ...
+    def stats(self) -> Stats: ...
+    def close(self) -> None:
+        """Joins every PCU thread and removes every shared-memory resource."""
+    def __enter__(self) -> Runtime: ...
+    def __exit__(
+        self,
+        exc_type: Optional[type[BaseException]],
+        exc: Optional[BaseException],
+        tb: Optional[TracebackType],
+    ) -> bool: ...

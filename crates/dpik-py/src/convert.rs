@@ -1,0 +1,202 @@
+//! numpy in and out, and Rust errors as Python exceptions.
+//!
+//! Every array argument is read as float64 (anything `numpy.asarray` turns
+//! into one is accepted); a wrong shape raises `dpik.InvalidInputError` (a
+//! `ValueError`) naming the argument and the shape it must have.
+
+use dpik_core::Pose;
+use dpik_runtime::Error;
+use nalgebra::{Matrix3, Rotation3, Translation3, Vector3};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::PyType;
+
+/// The Python class (in `dpik.errors`) a Rust error becomes.
+fn class_of(e: &Error) -> &'static str {
+    match e {
+        Error::Io { .. }
+        | Error::Xml { .. }
+        | Error::Urdf { .. }
+        | Error::UnknownLink { .. }
+        | Error::SeveralRoots { .. }
+        | Error::Cycle { .. }
+        | Error::UnsupportedJoint { .. }
+        | Error::ZeroAxis { .. }
+        | Error::NonFinite { .. }
+        | Error::DuplicateName { .. } => "UrdfError",
+        Error::NoSuchLink { .. } | Error::NoSuchJoint { .. } | Error::NoSuchTask { .. } => {
+            "UnknownNameError"
+        }
+        Error::Fault { .. } => "FaultError",
+        Error::Transport(_) | Error::Refused { .. } => "TransportError",
+        Error::Closed => "ClosedError",
+        _ => "InvalidInputError",
+    }
+}
+
+/// One of the exception classes of `dpik.errors`.
+pub fn exception<'py>(py: Python<'py>, name: &'static str) -> PyResult<Bound<'py, PyType>> {
+    static CLASSES: [PyOnceLock<Py<PyType>>; 7] = [const { PyOnceLock::new() }; 7];
+    const NAMES: [&str; 7] = [
+        "DpikError",
+        "UrdfError",
+        "UnknownNameError",
+        "InvalidInputError",
+        "FaultError",
+        "TransportError",
+        "ClosedError",
+    ];
+    let i = NAMES.iter().position(|n| *n == name).unwrap_or(0);
+    Ok(CLASSES[i].import(py, "dpik.errors", NAMES[i])?.clone())
+}
+
+/// A `PyErr` of class `name` (of `dpik.errors`) with `message`.
+pub fn raise(name: &'static str, message: String) -> PyErr {
+    Python::attach(|py| match exception(py, name) {
+        Ok(class) => PyErr::from_type(class, message),
+        Err(e) => e,
+    })
+}
+
+/// A Rust error as its Python exception, with the Rust message.
+pub fn to_py(e: Error) -> PyErr {
+    raise(class_of(&e), e.to_string())
+}
+
+/// `InvalidInputError` (a `ValueError`) for argument `what`.
+pub fn invalid(what: &str, message: impl std::fmt::Display) -> PyErr {
+    raise("InvalidInputError", format!("{what}: {message}"))
+}
+
+/// The shape of an array, as numpy prints it.
+fn shape_text(shape: &[usize]) -> String {
+    match shape {
+        [n] => format!("({n},)"),
+        s => format!(
+            "({})",
+            s.iter().map(usize::to_string).collect::<Vec<_>>().join(", ")
+        ),
+    }
+}
+
+/// `obj` as a float64 numpy array (no copy if it already is one).
+fn as_f64_array<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<Bound<'py, PyAny>> {
+    static ASARRAY: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
+    let py = obj.py();
+    let asarray = ASARRAY.import(py, "numpy", "asarray")?;
+    let float64 = py.import("numpy")?.getattr("float64")?;
+    asarray
+        .call1((obj, float64))
+        .map_err(|e| invalid(what, format!("not an array of numbers: {e}")))
+}
+
+/// A vector argument: `len` float64 values (any length if `None`).
+pub fn vector(obj: &Bound<'_, PyAny>, what: &str, len: Option<usize>) -> PyResult<Vec<f64>> {
+    let expected = |got: &[usize]| {
+        let want = len.map_or_else(|| "(n,)".to_string(), |n| format!("({n},)"));
+        invalid(
+            what,
+            format!("expected shape {want}, got {}", shape_text(got)),
+        )
+    };
+    let read = |a: &Bound<'_, PyArray1<f64>>| -> PyResult<Vec<f64>> {
+        if len.is_some_and(|n| n != a.len()) {
+            return Err(expected(a.shape()));
+        }
+        // SAFETY: the array is copied at once, with the GIL held, and no Rust
+        // reference to its data exists: nothing can write it meanwhile. This
+        // skips rust-numpy's borrow bookkeeping, a third of the call's
+        // overhead for small arrays.
+        if let Ok(s) = unsafe { a.as_slice() } {
+            return Ok(s.to_vec());
+        }
+        Ok(a.readonly().as_array().iter().copied().collect())
+    };
+    if let Ok(a) = obj.cast::<PyArray1<f64>>() {
+        return read(a);
+    }
+    let any = as_f64_array(obj, what)?;
+    match any.cast::<PyArray1<f64>>() {
+        Ok(a) => read(a),
+        Err(_) => {
+            let shape: Vec<usize> = any.getattr("shape")?.extract()?;
+            Err(expected(&shape))
+        }
+    }
+}
+
+/// A matrix argument of `cols` columns and `rows` rows (any if `None`),
+/// row-major.
+pub fn matrix(
+    obj: &Bound<'_, PyAny>,
+    what: &str,
+    rows: Option<usize>,
+    cols: usize,
+) -> PyResult<(usize, Vec<f64>)> {
+    let any = as_f64_array(obj, what)?;
+    let want = format!(
+        "({}, {cols})",
+        rows.map_or_else(|| "m".to_string(), |r| r.to_string())
+    );
+    let Ok(a) = any.cast::<PyArray2<f64>>() else {
+        let shape: Vec<usize> = any.getattr("shape")?.extract()?;
+        return Err(invalid(
+            what,
+            format!("expected shape {want}, got {}", shape_text(&shape)),
+        ));
+    };
+    let r = a.readonly();
+    let shape = r.shape();
+    if shape[1] != cols || rows.is_some_and(|n| n != shape[0]) {
+        return Err(invalid(
+            what,
+            format!("expected shape {want}, got {}", shape_text(shape)),
+        ));
+    }
+    Ok((shape[0], r.as_array().iter().copied().collect()))
+}
+
+/// A 4×4 homogeneous transform argument: finite, last row `[0 0 0 1]`, a
+/// rotation block orthonormal to 1e-6 (then re-orthonormalized).
+pub fn pose(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Pose> {
+    let (_, m) = matrix(obj, what, Some(4), 4)?;
+    if let Some(x) = m.iter().find(|x| !x.is_finite()) {
+        return Err(invalid(what, format!("has a non-finite entry ({x})")));
+    }
+    if m[12..] != [0.0, 0.0, 0.0, 1.0] {
+        return Err(invalid(
+            what,
+            format!("last row must be [0, 0, 0, 1], got {:?}", &m[12..]),
+        ));
+    }
+    let r = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
+    let off = (r.transpose() * r - Matrix3::identity()).abs().max();
+    if off > 1e-6 || r.determinant() < 0.0 {
+        return Err(invalid(
+            what,
+            format!("the 3×3 block is not a rotation (‖RᵀR − I‖max = {off:.2e}, det = {:.3})", r.determinant()),
+        ));
+    }
+    let rotation = Rotation3::from_matrix_eps(&r, 1e-15, 100, Rotation3::identity());
+    Ok(Pose::from_parts(
+        Translation3::from(Vector3::new(m[3], m[7], m[11])),
+        rotation,
+    ))
+}
+
+/// A pose as a 4×4 numpy array.
+pub fn pose_array<'py>(py: Python<'py>, p: &Pose) -> Bound<'py, PyArray2<f64>> {
+    let h = p.to_homogeneous();
+    let a = PyArray2::<f64>::zeros(py, [4, 4], false);
+    {
+        let mut w = a.readwrite();
+        let mut v = w.as_array_mut();
+        for i in 0..4 {
+            for j in 0..4 {
+                v[[i, j]] = h[(i, j)];
+            }
+        }
+    }
+    a
+}

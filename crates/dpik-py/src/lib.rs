@@ -1,0 +1,34 @@
+//! # dpik-py: dpik from Python
+//!
+//! The native module `dpik._dpik`, re-exported by the `dpik` package
+//! (`crates/dpik-py/python/dpik`). numpy in and out: joint order is
+//! `robot.joint_names`, poses are 4×4 transforms (m), twists and task rows
+//! are angular-first `[ω; v]` (rad/s, m/s) in the root link's axes. Every
+//! Rust error becomes an exception of `dpik.errors` carrying the Rust
+//! message; the GIL is released while Rust computes.
+
+mod convert;
+mod robot;
+mod runtime;
+mod solve;
+mod task;
+
+use pyo3::prelude::*;
+
+/// The damping μ when none is given: small enough not to bias a
+/// well-conditioned solve, large enough to bound `q̇` at a singularity.
+pub(crate) const DEFAULT_DAMPING: f64 = 1e-6;
+
+#[pymodule]
+fn _dpik(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<robot::PyRobot>()?;
+    m.add_class::<task::PyTask>()?;
+    m.add_class::<runtime::PyRuntime>()?;
+    m.add_function(wrap_pyfunction!(solve::solve_velocity, m)?)?;
+    m.add_function(wrap_pyfunction!(solve::solve_velocity_reference, m)?)?;
+    m.add("DEFAULT_DAMPING", DEFAULT_DAMPING)?;
+    m.add("UP_MESSAGE_BYTES", dpik_core::Up::SIZE)?;
+    m.add("DOWN_MESSAGE_BYTES", dpik_core::Down::SIZE)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,338 @@
+//! `dpik.Runtime`: the actor runtime (one thread per PCU) from Python.
+//!
+//! The runtime's handle holds shared-memory ports that must stay in the thread
+//! that made them, so the Python object is `unsendable` (used from another
+//! thread it raises instead of touching the ports). Every call releases the
+//! GIL while the PCUs work; the PCU threads never call Python.
+
+use crate::convert::{invalid, pose, to_py, vector};
+use crate::robot::PyRobot;
+use crate::solve::{damping_of, target_list, task_list};
+use crate::task::PyTask;
+use dpik_core::{Gains, Reference, Twist};
+use dpik_runtime::{Error, Options, Reached, Runtime, TransportKind};
+use numpy::PyArray1;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::time::Duration;
+
+/// Moves a value into `Python::detach`, which runs its closure on the calling
+/// thread: what the handle's ports require (they never leave this thread).
+struct SameThread<T>(T);
+// SAFETY: `detach` runs the closure synchronously on the current thread, and
+// `PyRuntime` is `unsendable`, so the runtime is only ever used on the thread
+// that built it; nothing is sent anywhere.
+unsafe impl<T> Send for SameThread<T> {}
+
+impl<T> SameThread<T> {
+    /// The value (a method, so that a closure captures the whole wrapper).
+    fn take(self) -> T {
+        self.0
+    }
+}
+
+/// How many ticks `reach` runs between two checks for Ctrl-C.
+const CHUNK: u64 = 200;
+
+/// A running network of PCU actors for a robot and its tasks: one thread per
+/// joint PCU, per Y node and for the root, exchanging constant-size messages
+/// over iceoryx2 shared memory (`transport="iceoryx2"`, the default) or
+/// in-process channels (`"inproc"`). Every tick equals `solve_velocity`'s
+/// result exactly. Use it as a context manager, or call `close()`.
+///
+/// `cpus`: pin the PCU threads round-robin to these CPUs (None: the kernel
+/// places them). `deadline` (s): how long a PCU waits for a neighbour before
+/// it raises a timeout fault.
+#[pyclass(unsendable, module = "dpik", name = "Runtime")]
+pub struct PyRuntime {
+    inner: Option<Runtime>,
+    tasks: Vec<Py<PyTask>>,
+    dof: usize,
+}
+
+impl PyRuntime {
+    fn handle(&mut self) -> PyResult<&mut Runtime> {
+        self.inner.as_mut().ok_or_else(|| to_py(Error::Closed))
+    }
+
+    /// Runs `f` on the runtime with the GIL released.
+    fn run<T: Send>(
+        &mut self,
+        py: Python<'_>,
+        f: impl FnOnce(&mut Runtime) -> Result<T, Error>,
+    ) -> PyResult<T> {
+        let rt = SameThread(self.handle()?);
+        let f = SameThread(f);
+        py.detach(move || {
+            let rt = rt.take();
+            let f = f.take();
+            f(rt)
+        })
+        .map_err(to_py)
+    }
+}
+
+fn reached<'py>(py: Python<'py>, r: &Reached) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("ticks", r.ticks)?;
+    d.set_item("position_error", r.position_error)?;
+    d.set_item("orientation_error", r.orientation_error)?;
+    d.set_item("converged", r.converged)?;
+    Ok(d)
+}
+
+#[pymethods]
+impl PyRuntime {
+    #[new]
+    #[pyo3(signature = (robot, tasks, damping = None, transport = "iceoryx2", cpus = None, deadline = 0.5))]
+    fn new(
+        py: Python<'_>,
+        robot: &Bound<'_, PyRobot>,
+        tasks: &Bound<'_, PyAny>,
+        damping: Option<&Bound<'_, PyAny>>,
+        transport: &str,
+        cpus: Option<Vec<usize>>,
+        deadline: f64,
+    ) -> PyResult<PyRuntime> {
+        let r = robot.get();
+        let dof = r.structure.dof();
+        let tasks = task_list(tasks)?;
+        let damping = match damping {
+            Some(d) => damping_of(d, dof)?,
+            None => dpik_runtime::Damping::Uniform(crate::DEFAULT_DAMPING),
+        };
+        let transport: TransportKind = transport
+            .parse()
+            .map_err(|e: String| invalid("transport", e))?;
+        if !(deadline.is_finite() && deadline > 0.0) {
+            return Err(invalid(
+                "deadline",
+                format!("expected seconds > 0, got {deadline}"),
+            ));
+        }
+        if cpus.as_ref().is_some_and(|c| c.is_empty()) {
+            return Err(invalid("cpus", "expected at least one CPU, or None"));
+        }
+        let options = Options {
+            transport,
+            deadline: Duration::from_secs_f64(deadline),
+            cpus,
+        };
+        let specs: Vec<_> = tasks.iter().map(|t| t.get().spec.clone()).collect();
+        let structure = r.structure.clone();
+        // The runtime is built on this thread (its ports stay here); only the
+        // wait for the PCU threads to connect runs without the GIL.
+        let rt = SameThread((structure, specs, damping, options));
+        let rt = py
+            .detach(move || {
+                let (s, specs, damping, options) = rt.take();
+                Runtime::new(&s, &specs, &damping, options).map(SameThread)
+            })
+            .map_err(to_py)?;
+        Ok(PyRuntime {
+            inner: Some(rt.0),
+            tasks,
+            dof,
+        })
+    }
+
+    /// Degrees of freedom.
+    #[getter]
+    fn dof(&self) -> usize {
+        self.dof
+    }
+
+    /// True once `close()` ran (or the `with` block ended).
+    #[getter]
+    fn closed(&self) -> bool {
+        self.inner.is_none()
+    }
+
+    /// Sets every joint's position `(dof,)` and sends the poses down.
+    fn set_positions(&mut self, py: Python<'_>, q: &Bound<'_, PyAny>) -> PyResult<()> {
+        let q = vector(q, "q", Some(self.dof))?;
+        self.run(py, |rt| rt.set_positions(&q))
+    }
+
+    /// The joint positions after the last tick `(dof,)`.
+    #[getter]
+    fn positions<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        Ok(PyArray1::from_slice(py, self.handle()?.positions()))
+    }
+
+    /// The joint velocities of the last tick `(dof,)`.
+    #[getter]
+    fn velocities<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        Ok(PyArray1::from_slice(py, self.handle()?.velocities()))
+    }
+
+    /// The root's `γ` of the last tick: its optimal cost.
+    #[getter]
+    fn cost(&mut self) -> PyResult<f64> {
+        Ok(self.handle()?.gamma())
+    }
+
+    /// One distributed tick with these targets (one `(task.rows,)` array per
+    /// task), without integration: returns `q̇` `(dof,)`.
+    fn step_velocity<'py>(
+        &mut self,
+        py: Python<'py>,
+        targets: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let flat = target_list(targets, &self.tasks)?;
+        let rows: Vec<usize> = self.tasks.iter().map(|t| t.get().spec.task.rows()).collect();
+        let qdot = self.run(py, |rt| {
+            let mut at = 0;
+            let slices: Vec<&[f64]> = rows
+                .iter()
+                .map(|&m| {
+                    at += m;
+                    &flat[at - m..at]
+                })
+                .collect();
+            rt.step_velocity(&slices)
+        })?;
+        Ok(PyArray1::from_vec(py, qdot))
+    }
+
+    /// Closed-loop IK (ALGORITHM.md §6) toward `poses` (one 4×4 target of
+    /// the task's tool frame per task, root frame; `None` holds that task
+    /// still), ticks of period `dt` (s), gain `gain` (1/s) on orientation and
+    /// position, until every task is within `tol` (m) and `tol_orientation`
+    /// (rad, default `tol`) or `max_ticks` ran. Returns a dict: `ticks`,
+    /// `position_error` (m), `orientation_error` (rad), `converged`.
+    /// Ctrl-C stops the robot (every joint at zero velocity) and raises
+    /// `KeyboardInterrupt`.
+    #[pyo3(signature = (poses, dt = 0.001, gain = 50.0, max_ticks = 10_000, tol = 1e-4, tol_orientation = None))]
+    #[allow(clippy::too_many_arguments)]
+    fn reach<'py>(
+        &mut self,
+        py: Python<'py>,
+        poses: &Bound<'py, PyAny>,
+        dt: f64,
+        gain: f64,
+        max_ticks: u64,
+        tol: f64,
+        tol_orientation: Option<f64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let poses: Vec<Bound<'py, PyAny>> = poses
+            .try_iter()
+            .map_err(|_| invalid("poses", "expected a sequence of 4×4 arrays, one per task"))?
+            .collect::<PyResult<_>>()?;
+        if poses.len() != self.tasks.len() {
+            return Err(invalid(
+                "poses",
+                format!("expected one per task ({}), got {}", self.tasks.len(), poses.len()),
+            ));
+        }
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(invalid("dt", format!("expected seconds > 0, got {dt}")));
+        }
+        let tol_o = tol_orientation.unwrap_or(tol);
+        for (what, v) in [("tol", tol), ("tol_orientation", tol_o)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(invalid(what, format!("expected a finite value >= 0, got {v}")));
+            }
+        }
+        let gains = Gains::uniform(gain).map_err(|e| invalid("gain", e))?;
+        let mut refs = Vec::with_capacity(poses.len());
+        for (i, p) in poses.iter().enumerate() {
+            refs.push(if p.is_none() {
+                Reference::Velocity(Twist::zeros())
+            } else {
+                Reference::Pose {
+                    target: pose(p, &format!("poses[{i}]"))?,
+                    feedforward: Twist::zeros(),
+                    gains,
+                }
+            });
+        }
+        self.run(py, |rt| {
+            for (i, r) in refs.into_iter().enumerate() {
+                rt.set_reference(i, r)?;
+            }
+            Ok(())
+        })?;
+        let mut total = Reached {
+            ticks: 0,
+            position_error: f64::INFINITY,
+            orientation_error: f64::INFINITY,
+            converged: false,
+        };
+        while total.ticks < max_ticks && !total.converged {
+            let chunk = CHUNK.min(max_ticks - total.ticks);
+            let r = self.run(py, |rt| rt.reach(dt, chunk, tol, tol_o, |_, _, _| {}))?;
+            total = Reached {
+                ticks: total.ticks + r.ticks,
+                ..r
+            };
+            if let Err(e) = py.check_signals() {
+                let _ = self.run(py, Runtime::stop);
+                return Err(e);
+            }
+        }
+        reached(py, &total)
+    }
+
+    /// Every joint commands zero velocity.
+    fn stop(&mut self, py: Python<'_>) -> PyResult<()> {
+        self.run(py, Runtime::stop)
+    }
+
+    /// Locks (`True`) or frees a joint by name.
+    fn set_locked(&mut self, py: Python<'_>, joint: &str, locked: bool) -> PyResult<()> {
+        self.run(py, |rt| rt.set_locked(joint, locked))
+    }
+
+    /// Statistics of the run so far: `ticks`, tick latency `latency_p50_us`,
+    /// `latency_p99_us`, `latency_max_us` (µs), `messages_per_tick`,
+    /// `bytes_per_tick`, `up_bytes` and `down_bytes` (message sizes).
+    fn stats<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = self.handle()?.stats();
+        let d = PyDict::new(py);
+        d.set_item("ticks", s.ticks)?;
+        d.set_item("latency_p50_us", s.latency_p50_us)?;
+        d.set_item("latency_p99_us", s.latency_p99_us)?;
+        d.set_item("latency_max_us", s.latency_max_us)?;
+        d.set_item("messages_per_tick", s.messages_per_tick)?;
+        d.set_item("bytes_per_tick", s.bytes_per_tick)?;
+        d.set_item("up_bytes", s.up_bytes)?;
+        d.set_item("down_bytes", s.down_bytes)?;
+        Ok(d)
+    }
+
+    /// Stops every PCU thread, joins them and removes every shared-memory
+    /// resource. Closing twice is allowed; any other call after it raises
+    /// `ClosedError`.
+    fn close(&mut self, py: Python<'_>) -> PyResult<()> {
+        match self.inner.take() {
+            Some(rt) => {
+                let rt = SameThread(rt);
+                py.detach(move || {
+                    rt.take().close()
+                })
+                .map_err(to_py)
+            }
+            None => Ok(()),
+        }
+    }
+
+    fn __enter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    #[pyo3(signature = (*_args))]
+    fn __exit__(&mut self, py: Python<'_>, _args: &Bound<'_, pyo3::types::PyTuple>) -> PyResult<bool> {
+        self.close(py)?;
+        Ok(false)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Runtime(dof={}, tasks={}, {})",
+            self.dof,
+            self.tasks.len(),
+            if self.inner.is_some() { "running" } else { "closed" }
+        )
+    }
+}

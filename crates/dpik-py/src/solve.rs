@@ -1,0 +1,267 @@
+//! `dpik.solve_velocity` (one DP tick by the sequential executor) and
+//! `dpik.solve_velocity_reference` (the centralized oracle).
+//!
+//! Building a sequential executor costs far more than a tick, so a robot keeps
+//! the executors of the last few task sets it met, keyed by the tasks'
+//! identities and the damping: a control loop that calls `solve_velocity` with
+//! the same tasks pays one tick (and the argument conversion) per call.
+
+use crate::convert::{invalid, to_py, vector};
+use crate::robot::PyRobot;
+use crate::task::PyTask;
+use dpik_runtime::{oracle, Damping, Error, Sequential, TaskSpec};
+use numpy::PyArray1;
+use pyo3::prelude::*;
+use pyo3::types::{PyFloat, PyInt, PyTuple};
+use std::sync::PoisonError;
+
+/// How many task sets a robot keeps an executor for.
+const CACHED: usize = 4;
+
+/// One task set's executor.
+pub struct Solver {
+    ids: Vec<u64>,
+    mu: Vec<f64>,
+    exec: Sequential,
+}
+
+/// The executors of a robot, most recently used first.
+#[derive(Default)]
+pub struct Solvers {
+    cached: Vec<Solver>,
+}
+
+impl Solvers {
+    /// The executor for `ids` and `mu`, built by `build` if none is cached.
+    fn get(
+        &mut self,
+        ids: &[u64],
+        mu: &[f64],
+        build: impl FnOnce() -> Result<Sequential, Error>,
+    ) -> Result<&mut Solver, Error> {
+        match self
+            .cached
+            .iter()
+            .position(|s| s.ids == ids && s.mu == mu)
+        {
+            Some(i) => self.cached[..=i].rotate_right(1),
+            None => {
+                let exec = build()?;
+                self.cached.truncate(CACHED - 1);
+                self.cached.insert(
+                    0,
+                    Solver {
+                        ids: ids.to_vec(),
+                        mu: mu.to_vec(),
+                        exec,
+                    },
+                );
+            }
+        }
+        Ok(&mut self.cached[0])
+    }
+
+    /// Forgets the most recently used executor (after it failed mid-tick).
+    fn forget_first(&mut self) {
+        if !self.cached.is_empty() {
+            self.cached.remove(0);
+        }
+    }
+}
+
+/// The arguments of one velocity solve, read from Python.
+pub struct Problem {
+    pub q: Vec<f64>,
+    pub tasks: Vec<Py<PyTask>>,
+    /// Every task's target, concatenated in task order.
+    pub targets: Vec<f64>,
+    pub mu: Vec<f64>,
+}
+
+impl Problem {
+    /// Task `i`'s target within `targets`.
+    pub fn target(&self, i: usize) -> &[f64] {
+        let at: usize = self.tasks[..i].iter().map(|t| t.get().spec.task.rows()).sum();
+        &self.targets[at..at + self.tasks[i].get().spec.task.rows()]
+    }
+
+    pub fn specs(&self) -> Vec<TaskSpec> {
+        self.tasks.iter().map(|t| t.get().spec.clone()).collect()
+    }
+}
+
+/// `tasks`: a sequence of `dpik.Task`.
+pub fn task_list(tasks: &Bound<'_, PyAny>) -> PyResult<Vec<Py<PyTask>>> {
+    let mut out = Vec::new();
+    for (i, t) in tasks
+        .try_iter()
+        .map_err(|_| invalid("tasks", "expected a sequence of dpik.Task"))?
+        .enumerate()
+    {
+        let t = t?;
+        let task = t.cast::<PyTask>().map_err(|_| {
+            invalid(
+                &format!("tasks[{i}]"),
+                format!(
+                    "expected a dpik.Task, got {}",
+                    t.get_type().name().map_or("?".into(), |n| n.to_string())
+                ),
+            )
+        })?;
+        out.push(task.clone().unbind());
+    }
+    Ok(out)
+}
+
+/// `targets`: one vector of `task.rows` values per task, concatenated.
+pub fn target_list(targets: &Bound<'_, PyAny>, tasks: &[Py<PyTask>]) -> PyResult<Vec<f64>> {
+    let items: Vec<Bound<'_, PyAny>> = targets
+        .try_iter()
+        .map_err(|_| invalid("targets", "expected a sequence of arrays, one per task"))?
+        .collect::<PyResult<_>>()?;
+    if items.len() != tasks.len() {
+        return Err(invalid(
+            "targets",
+            format!("expected one array per task ({}), got {}", tasks.len(), items.len()),
+        ));
+    }
+    let mut flat = Vec::new();
+    for (i, (x, t)) in items.iter().zip(tasks).enumerate() {
+        let rows = t.get().spec.task.rows();
+        flat.extend(vector(x, &format!("targets[{i}]"), Some(rows))?);
+    }
+    Ok(flat)
+}
+
+/// `damping`: one μ ≥ 0 for every joint, or one per joint.
+pub fn damping_of(damping: &Bound<'_, PyAny>, dof: usize) -> PyResult<Damping> {
+    if damping.is_instance_of::<PyFloat>() || damping.is_instance_of::<PyInt>() {
+        return Ok(Damping::Uniform(damping.extract()?));
+    }
+    Ok(Damping::PerJoint(vector(damping, "damping", Some(dof))?))
+}
+
+impl Problem {
+    pub fn read(
+        robot: &PyRobot,
+        q: &Bound<'_, PyAny>,
+        tasks: &Bound<'_, PyAny>,
+        targets: &Bound<'_, PyAny>,
+        damping: &Bound<'_, PyAny>,
+    ) -> PyResult<Problem> {
+        let dof = robot.structure.dof();
+        let q = robot.positions(q)?;
+        let tasks = task_list(tasks)?;
+        let targets = target_list(targets, &tasks)?;
+        let mu = damping_of(damping, dof)?.resolve(dof).map_err(to_py)?;
+        Ok(Problem {
+            q,
+            tasks,
+            targets,
+            mu,
+        })
+    }
+}
+
+/// `q̇`, or `(q̇, cost)` if asked.
+fn answer<'py>(
+    py: Python<'py>,
+    qdot: Vec<f64>,
+    cost: f64,
+    return_cost: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let qdot = PyArray1::from_slice(py, &qdot).into_any();
+    if return_cost {
+        Ok(PyTuple::new(py, [qdot, PyFloat::new(py, cost).into_any()])?.into_any())
+    } else {
+        Ok(qdot)
+    }
+}
+
+/// One tick of the distributed DP kinematic inversion, run in-process by the
+/// sequential executor (the same PCU code and messages as the runtime).
+///
+/// `q`: joint positions `(dof,)` (rad or m, `robot.joint_names` order);
+/// `tasks`: a list of `dpik.Task`; `targets`: per task, its desired `θ̄`
+/// `(task.rows,)` (rad/s and m/s, world axes, `[ω; v]` rows of `H`);
+/// `damping`: μ ≥ 0, one float or `(dof,)`. Returns `q̇` `(dof,)`, and with
+/// `return_cost=True` also the optimal cost `Σ‖θ̄ − H J q̇‖²_W + Σ μ q̇²`.
+#[pyfunction]
+#[pyo3(signature = (robot, q, tasks, targets, damping = None, return_cost = false))]
+pub fn solve_velocity<'py>(
+    py: Python<'py>,
+    robot: &Bound<'py, PyRobot>,
+    q: &Bound<'py, PyAny>,
+    tasks: &Bound<'py, PyAny>,
+    targets: &Bound<'py, PyAny>,
+    damping: Option<&Bound<'py, PyAny>>,
+    return_cost: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let r = robot.get();
+    let default = PyFloat::new(py, crate::DEFAULT_DAMPING).into_any();
+    let p = Problem::read(r, q, tasks, targets, damping.unwrap_or(&default))?;
+    let ids: Vec<u64> = p.tasks.iter().map(|t| t.get().id).collect();
+    let (qdot, cost) = py
+        .detach(|| {
+            let mut cache = r.solvers.lock().unwrap_or_else(PoisonError::into_inner);
+            let solver = cache.get(&ids, &p.mu, || {
+                Sequential::new(&r.structure, &p.specs(), &Damping::PerJoint(p.mu.clone()))
+            })?;
+            let out = (|| {
+                let exec = &mut solver.exec;
+                exec.set_positions(&p.q)?;
+                for i in 0..p.tasks.len() {
+                    exec.set_velocity_target(i, p.target(i))?;
+                }
+                let gamma = exec.tick(0.0)?.gamma;
+                Ok((exec.velocities(), gamma))
+            })();
+            if out.is_err() {
+                cache.forget_first();
+            }
+            out
+        })
+        .map_err(to_py)?;
+    answer(py, qdot, cost, return_cost)
+}
+
+/// The same optimum by the centralized reference solver (stacked task
+/// Jacobians, weighted damped least squares by QR; SVD where some μ = 0):
+/// for users who want to compare. Arguments and results as `solve_velocity`.
+#[pyfunction]
+#[pyo3(signature = (robot, q, tasks, targets, damping = None, return_cost = false))]
+pub fn solve_velocity_reference<'py>(
+    py: Python<'py>,
+    robot: &Bound<'py, PyRobot>,
+    q: &Bound<'py, PyAny>,
+    tasks: &Bound<'py, PyAny>,
+    targets: &Bound<'py, PyAny>,
+    damping: Option<&Bound<'py, PyAny>>,
+    return_cost: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let r = robot.get();
+    let default = PyFloat::new(py, crate::DEFAULT_DAMPING).into_any();
+    let p = Problem::read(r, q, tasks, targets, damping.unwrap_or(&default))?;
+    let sol = py
+        .detach(|| {
+            let mut specs = p.specs();
+            for (i, s) in specs.iter_mut().enumerate() {
+                s.task
+                    .set_velocity(p.target(i))
+                    .map_err(|source| Error::Task {
+                        index: i,
+                        link: s.link.clone(),
+                        source,
+                    })?;
+            }
+            if let Some(mu) = p.mu.iter().find(|m| !(m.is_finite() && **m >= 0.0)) {
+                return Err(Error::Value {
+                    what: "damping μ, finite and >= 0",
+                    value: *mu,
+                });
+            }
+            oracle::solve(&r.structure, &p.q, &specs, &p.mu)
+        })
+        .map_err(to_py)?;
+    answer(py, sol.qdot.as_slice().to_vec(), sol.cost, return_cost)
+}
