@@ -75,7 +75,10 @@ fn shape_text(shape: &[usize]) -> String {
         [n] => format!("({n},)"),
         s => format!(
             "({})",
-            s.iter().map(usize::to_string).collect::<Vec<_>>().join(", ")
+            s.iter()
+                .map(usize::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
     }
 }
@@ -175,7 +178,10 @@ pub fn pose(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Pose> {
     if off > 1e-6 || r.determinant() < 0.0 {
         return Err(invalid(
             what,
-            format!("the 3×3 block is not a rotation (‖RᵀR − I‖max = {off:.2e}, det = {:.3})", r.determinant()),
+            format!(
+                "the 3×3 block is not a rotation (‖RᵀR − I‖max = {off:.2e}, det = {:.3})",
+                r.determinant()
+            ),
         ));
     }
     let rotation = Rotation3::from_matrix_eps(&r, 1e-15, 100, Rotation3::identity());

@@ -34,8 +34,17 @@ impl PyRobot {
         vector(q, "q", Some(self.structure.dof()))
     }
 
-    fn limits<'py>(&self, py: Python<'py>, f: impl Fn(&dpik_core::Limits) -> f64) -> Bound<'py, PyArray1<f64>> {
-        let v: Vec<f64> = self.structure.joints().iter().map(|j| f(&j.limits)).collect();
+    fn limits<'py>(
+        &self,
+        py: Python<'py>,
+        f: impl Fn(&dpik_core::Limits) -> f64,
+    ) -> Bound<'py, PyArray1<f64>> {
+        let v: Vec<f64> = self
+            .structure
+            .joints()
+            .iter()
+            .map(|j| f(&j.limits))
+            .collect();
         PyArray1::from_vec(py, v)
     }
 }
@@ -45,7 +54,9 @@ impl PyRobot {
     /// Loads a URDF file (`str` or `os.PathLike`).
     #[staticmethod]
     fn from_urdf(py: Python<'_>, path: PathBuf) -> PyResult<PyRobot> {
-        let s = py.detach(|| Structure::from_urdf_file(&path)).map_err(to_py)?;
+        let s = py
+            .detach(|| Structure::from_urdf_file(&path))
+            .map_err(to_py)?;
         Ok(PyRobot::of(s))
     }
 
@@ -53,7 +64,9 @@ impl PyRobot {
     #[staticmethod]
     fn from_urdf_string(py: Python<'_>, xml: &str) -> PyResult<PyRobot> {
         let xml = xml.to_string();
-        let s = py.detach(|| Structure::from_urdf_str(&xml)).map_err(to_py)?;
+        let s = py
+            .detach(|| Structure::from_urdf_str(&xml))
+            .map_err(to_py)?;
         Ok(PyRobot::of(s))
     }
 

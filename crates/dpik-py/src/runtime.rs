@@ -180,7 +180,11 @@ impl PyRuntime {
         targets: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let flat = target_list(targets, &self.tasks)?;
-        let rows: Vec<usize> = self.tasks.iter().map(|t| t.get().spec.task.rows()).collect();
+        let rows: Vec<usize> = self
+            .tasks
+            .iter()
+            .map(|t| t.get().spec.task.rows())
+            .collect();
         let qdot = self.run(py, |rt| {
             let mut at = 0;
             let slices: Vec<&[f64]> = rows
@@ -222,7 +226,11 @@ impl PyRuntime {
         if poses.len() != self.tasks.len() {
             return Err(invalid(
                 "poses",
-                format!("expected one per task ({}), got {}", self.tasks.len(), poses.len()),
+                format!(
+                    "expected one per task ({}), got {}",
+                    self.tasks.len(),
+                    poses.len()
+                ),
             ));
         }
         if !(dt.is_finite() && dt > 0.0) {
@@ -231,7 +239,10 @@ impl PyRuntime {
         let tol_o = tol_orientation.unwrap_or(tol);
         for (what, v) in [("tol", tol), ("tol_orientation", tol_o)] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(invalid(what, format!("expected a finite value >= 0, got {v}")));
+                return Err(invalid(
+                    what,
+                    format!("expected a finite value >= 0, got {v}"),
+                ));
             }
         }
         let gains = Gains::uniform(gain).map_err(|e| invalid("gain", e))?;
@@ -308,10 +319,7 @@ impl PyRuntime {
         match self.inner.take() {
             Some(rt) => {
                 let rt = SameThread(rt);
-                py.detach(move || {
-                    rt.take().close()
-                })
-                .map_err(to_py)
+                py.detach(move || rt.take().close()).map_err(to_py)
             }
             None => Ok(()),
         }
@@ -322,7 +330,11 @@ impl PyRuntime {
     }
 
     #[pyo3(signature = (*_args))]
-    fn __exit__(&mut self, py: Python<'_>, _args: &Bound<'_, pyo3::types::PyTuple>) -> PyResult<bool> {
+    fn __exit__(
+        &mut self,
+        py: Python<'_>,
+        _args: &Bound<'_, pyo3::types::PyTuple>,
+    ) -> PyResult<bool> {
         self.close(py)?;
         Ok(false)
     }
@@ -332,7 +344,11 @@ impl PyRuntime {
             "Runtime(dof={}, tasks={}, {})",
             self.dof,
             self.tasks.len(),
-            if self.inner.is_some() { "running" } else { "closed" }
+            if self.inner.is_some() {
+                "running"
+            } else {
+                "closed"
+            }
         )
     }
 }

@@ -39,11 +39,7 @@ impl Solvers {
         mu: &[f64],
         build: impl FnOnce() -> Result<Sequential, Error>,
     ) -> Result<&mut Solver, Error> {
-        match self
-            .cached
-            .iter()
-            .position(|s| s.ids == ids && s.mu == mu)
-        {
+        match self.cached.iter().position(|s| s.ids == ids && s.mu == mu) {
             Some(i) => self.cached[..=i].rotate_right(1),
             None => {
                 let exec = build()?;
@@ -81,7 +77,10 @@ pub struct Problem {
 impl Problem {
     /// Task `i`'s target within `targets`.
     pub fn target(&self, i: usize) -> &[f64] {
-        let at: usize = self.tasks[..i].iter().map(|t| t.get().spec.task.rows()).sum();
+        let at: usize = self.tasks[..i]
+            .iter()
+            .map(|t| t.get().spec.task.rows())
+            .sum();
         &self.targets[at..at + self.tasks[i].get().spec.task.rows()]
     }
 
@@ -122,7 +121,11 @@ pub fn target_list(targets: &Bound<'_, PyAny>, tasks: &[Py<PyTask>]) -> PyResult
     if items.len() != tasks.len() {
         return Err(invalid(
             "targets",
-            format!("expected one array per task ({}), got {}", tasks.len(), items.len()),
+            format!(
+                "expected one array per task ({}), got {}",
+                tasks.len(),
+                items.len()
+            ),
         ));
     }
     let mut flat = Vec::new();
