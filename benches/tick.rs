@@ -68,19 +68,16 @@ fn tick(c: &mut Criterion) {
                 .collect();
             t.task.set_velocity(&theta).expect("θ̄");
         }
-        // Two configurations in turn: every tick starts from new positions,
-        // as in a control loop, so neither route can reuse last tick's poses.
-        let configuration = |k: f64| -> Vec<f64> {
-            s.neutral()
-                .iter()
-                .enumerate()
-                .map(|(i, x)| x + 0.1 * ((i % 5) as f64 - 2.0) + k)
-                .collect()
-        };
-        let qs = [configuration(0.0), configuration(0.01)];
+        let q: Vec<f64> = s
+            .neutral()
+            .iter()
+            .enumerate()
+            .map(|(i, x)| x + 0.1 * ((i % 5) as f64 - 2.0))
+            .collect();
         let mu = vec![1e-4; s.dof()];
         let mut exec =
             Sequential::new(&s, &tasks, &Damping::PerJoint(mu.clone())).expect("executor");
+        exec.set_positions(&q).expect("q");
         let mut central = Centralized::new(&s, &tasks, &mu).expect("centralized");
         let mut g = c.benchmark_group(format!("tick/{name}"));
         if s.dof() >= 1000 {
@@ -88,22 +85,15 @@ fn tick(c: &mut Criterion) {
         }
         g.warm_up_time(Duration::from_millis(500))
             .measurement_time(Duration::from_secs(2));
-        // The DP: new positions (the pose-only pass: the forward kinematics),
-        // then one tick at dt = 0 (the up pass, and the down pass, which finds
-        // the poses unchanged and only applies the policies).
-        let mut k = 0;
+        // A closed-loop tick: q advances by q̇ dt, so the down pass recomputes
+        // every pose (the forward kinematics of the next tick; a PCU whose q
+        // and parent pose did not change would skip it). dt = 1e-9 s keeps the
+        // configuration where it is (it drifts by about 1e-3 over a run).
         g.bench_function(BenchmarkId::new("dp_sequential", s.dof()), |b| {
-            b.iter(|| {
-                k ^= 1;
-                exec.set_positions(black_box(&qs[k])).expect("q");
-                black_box(exec.tick(0.0).expect("tick").gamma)
-            })
+            b.iter(|| black_box(exec.tick(1e-9).expect("tick").gamma))
         });
         g.bench_function(BenchmarkId::new("centralized_cholesky", s.dof()), |b| {
-            b.iter(|| {
-                k ^= 1;
-                black_box(central.step(black_box(&qs[k])).expect("positive definite")[0])
-            })
+            b.iter(|| black_box(central.step(black_box(&q)).expect("positive definite")[0]))
         });
         g.finish();
     }
