@@ -50,6 +50,13 @@ pub enum Error {
         /// Entries given.
         got: usize,
     },
+    /// A trajectory the task cannot follow.
+    Trajectory {
+        /// What is wrong.
+        what: &'static str,
+        /// The value given.
+        value: f64,
+    },
     /// A task slot index past the PCU's tasks.
     NoSuchTask {
         /// Index asked for.
@@ -78,6 +85,7 @@ impl fmt::Display for Error {
             Error::WeightRows { expected, got } => {
                 write!(f, "weight has {got} entries, the task has {expected} rows")
             }
+            Error::Trajectory { what, value } => write!(f, "{what} (got {value})"),
             Error::NoSuchTask { index, count } => {
                 write!(f, "task slot {index} does not exist, the PCU owns {count}")
             }

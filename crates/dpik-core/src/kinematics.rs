@@ -48,6 +48,57 @@ impl Limits {
         upper: f64::INFINITY,
         velocity: f64::INFINITY,
     };
+
+    /// Within this fraction of the position range from a limit, the joint's
+    /// damping rises (see [`Limits::damping_near`]).
+    pub const MARGIN: f64 = 0.05;
+
+    /// The damping added at a limit itself (μ units: cost per (rad/s)²).
+    pub const LIMIT_DAMPING: f64 = 1.0;
+
+    /// The position range, if the joint has one: `lower < upper`. (A URDF
+    /// that leaves both at their default 0 gives none.)
+    pub fn range(&self) -> Option<(f64, f64)> {
+        (self.lower < self.upper).then_some((self.lower, self.upper))
+    }
+
+    /// The velocities a joint at `q` may command over a tick of `dt > 0` s
+    /// (ALGORITHM.md §4, a saturating joint): `|q̇| ≤ velocity` and
+    /// `lower ≤ q + q̇ dt ≤ upper`. A joint already outside its range may
+    /// only move back toward it, at up to its speed limit.
+    pub fn velocity_bounds(&self, q: f64, dt: f64) -> (f64, f64) {
+        let (mut lo, mut hi) = (-self.velocity, self.velocity);
+        if let Some((lower, upper)) = self.range() {
+            lo = lo.max((lower - q) / dt);
+            hi = hi.min((upper - q) / dt);
+            if lo > hi {
+                // Outside by more than a tick at full speed: back at full speed.
+                return if q < lower {
+                    (self.velocity, self.velocity)
+                } else {
+                    (-self.velocity, -self.velocity)
+                };
+            }
+        }
+        (lo, hi)
+    }
+
+    /// The damping a joint at `q` adds to its own μ near a position limit,
+    /// so that the joints upstream take over before it saturates:
+    /// `LIMIT_DAMPING · (1 − d/m)²` for a distance `d < m` to the nearest
+    /// limit, with the margin `m = MARGIN · (upper − lower)`; 0 elsewhere.
+    pub fn damping_near(&self, q: f64) -> f64 {
+        let Some((lower, upper)) = self.range() else {
+            return 0.0;
+        };
+        let m = Limits::MARGIN * (upper - lower);
+        let d = (q - lower).min(upper - q);
+        if d >= m || !m.is_finite() {
+            return 0.0;
+        }
+        let x = 1.0 - d.max(0.0) / m;
+        Limits::LIMIT_DAMPING * x * x
+    }
 }
 
 /// How the axis sits in the joint frame: along a coordinate axis (the common
@@ -193,6 +244,22 @@ impl JointModel {
     }
 }
 
+/// The rotation vector (axis × angle, rad, angle in [0, π]) of `q`, through
+/// `θ = 2 atan2(|v|, w)`: exact near the identity.
+pub fn rotation_vector(q: &UnitQuaternion<f64>) -> Vector3<f64> {
+    let (mut w, mut v) = (q.w, q.imag());
+    if w < 0.0 {
+        w = -w;
+        v = -v;
+    }
+    let n = v.norm();
+    if n > 0.0 {
+        v * (2.0 * libm::atan2(n, w) / n)
+    } else {
+        Vector3::zeros()
+    }
+}
+
 /// The pose error of closed-loop IK (ALGORITHM.md §6), angular-first, world
 /// axes: `[rotation vector of R_d Rᵀ (rad); p_d − p (m)]`.
 ///
@@ -201,18 +268,7 @@ impl JointModel {
 /// and loses half the digits.
 pub fn pose_error(current: &Pose, desired: &Pose) -> Vector6<f64> {
     let rot = desired.rotation * current.rotation.inverse();
-    let q = UnitQuaternion::from_rotation_matrix(&rot);
-    let (mut w, mut v) = (q.w, q.imag());
-    if w < 0.0 {
-        w = -w;
-        v = -v;
-    }
-    let n = v.norm();
-    let omega = if n > 0.0 {
-        v * (2.0 * libm::atan2(n, w) / n)
-    } else {
-        Vector3::zeros()
-    };
+    let omega = rotation_vector(&UnitQuaternion::from_rotation_matrix(&rot));
     let p = desired.translation.vector - current.translation.vector;
     Vector6::new(omega.x, omega.y, omega.z, p.x, p.y, p.z)
 }

@@ -28,6 +28,7 @@ pub mod pcu;
 mod quadratic;
 mod screw;
 mod task;
+pub mod trajectory;
 
 pub use error::Error;
 pub use kinematics::{pose_error, JointKind, JointModel, Limits, Pose};
@@ -36,3 +37,4 @@ pub use pcu::{JointPcu, Root, YNode};
 pub use quadratic::{Policy, Quadratic, Sym6, RANK_TOLERANCE};
 pub use screw::{twist_at, Screw, Twist};
 pub use task::{Gains, Reference, Selection, Task, TaskKind};
+pub use trajectory::{Trajectory, Waypoint, MAX_WAYPOINTS};

@@ -6,6 +6,7 @@ use crate::error::Error;
 use crate::kinematics::{pose_error, Pose};
 use crate::quadratic::Quadratic;
 use crate::screw::{twist_at, Twist};
+use crate::trajectory::Trajectory;
 use nalgebra::{Vector3, Vector6};
 
 /// The usual selections.
@@ -127,6 +128,34 @@ pub enum Reference {
         /// The gains `K`.
         gains: Gains,
     },
+    /// Closed-loop IK along a trajectory the task's PCU samples at its own
+    /// tick time (s since the reference was set): `x_d(t)`, `ẋ_d(t)`.
+    Track {
+        /// The path.
+        trajectory: Trajectory,
+        /// The gains `K`.
+        gains: Gains,
+    },
+}
+
+impl Reference {
+    /// The desired tool pose, feed-forward twist and gains at `t` s since the
+    /// reference was set; `None` for a velocity reference.
+    #[inline]
+    pub fn target_at(&self, t: f64) -> Option<(Pose, Twist, Gains)> {
+        match self {
+            Reference::Velocity(_) => None,
+            Reference::Pose {
+                target,
+                feedforward,
+                gains,
+            } => Some((*target, *feedforward, *gains)),
+            Reference::Track { trajectory, gains } => {
+                let (pose, twist) = trajectory.sample(t);
+                Some((pose, twist, *gains))
+            }
+        }
+    }
 }
 
 /// One task on a body (ALGORITHM.md §2): selection `H`, per-row weights
@@ -138,6 +167,9 @@ pub struct Task {
     weights: [f64; 6],
     tool: Pose,
     reference: Reference,
+    /// Time since the reference was set (s): the sum of the periods of the
+    /// ticks the owner PCU ran since.
+    elapsed: f64,
     /// From the last up pass: the tool point (world, m) and `θ̄`.
     point: Vector3<f64>,
     theta: Vector6<f64>,
@@ -160,6 +192,7 @@ impl Task {
             weights: [1.0; 6],
             tool,
             reference: Reference::Velocity(Vector6::zeros()),
+            elapsed: 0.0,
             point: Vector3::zeros(),
             theta: Vector6::zeros(),
         })
@@ -172,6 +205,7 @@ impl Task {
             weights: [1.0; 6],
             tool: Pose::identity(),
             reference: Reference::Velocity(Vector6::zeros()),
+            elapsed: 0.0,
             point: Vector3::zeros(),
             theta: Vector6::zeros(),
         }
@@ -269,12 +303,30 @@ impl Task {
                     && target.translation.vector.iter().all(|x| x.is_finite())
                     && feedforward.iter().all(|x| x.is_finite())
             }
+            Reference::Track { trajectory, gains } => {
+                Gains::new(gains.orientation, gains.position)?;
+                trajectory.check()?;
+                true
+            }
         };
         if !finite {
             return Err(Error::NonFinite { what: "target" });
         }
         self.reference = reference;
+        self.elapsed = 0.0;
         Ok(())
+    }
+
+    /// Time since the reference was set (s).
+    pub fn elapsed(&self) -> f64 {
+        self.elapsed
+    }
+
+    /// The owner PCU ran a tick of period `dt` (s): the trajectory's clock
+    /// advances.
+    #[inline]
+    pub fn advance(&mut self, dt: f64) {
+        self.elapsed += dt;
     }
 
     /// The tool frame's world pose, from the body's world pose.
@@ -286,15 +338,14 @@ impl Task {
     /// `θ̄` for the current tool pose (ALGORITHM.md §6): the given velocity, or
     /// `H (ẋ_d + K e)` with `e` the [`pose_error`] toward the target.
     pub fn desired(&self, tool_pose: &Pose) -> Vector6<f64> {
-        match &self.reference {
-            Reference::Velocity(v) => *v,
-            Reference::Pose {
-                target,
-                feedforward,
-                gains,
-            } => {
-                let e = pose_error(tool_pose, target);
-                let mut x = *feedforward;
+        match self.reference.target_at(self.elapsed) {
+            None => match &self.reference {
+                Reference::Velocity(v) => *v,
+                _ => unreachable!("only a velocity reference has no target"), // ok: target_at
+            },
+            Some((target, feedforward, gains)) => {
+                let e = pose_error(tool_pose, &target);
+                let mut x = feedforward;
                 for i in 0..3 {
                     x[i] += gains.orientation * e[i];
                     x[i + 3] += gains.position * e[i + 3];
@@ -321,17 +372,22 @@ impl Task {
         }
     }
 
-    /// For a pose reference, the (orientation, position) error norms (rad, m)
-    /// of the tool now, from the body's world pose; `None` for a velocity
-    /// reference.
+    /// For a pose or trajectory reference, the (orientation, position) error
+    /// norms (rad, m) of the tool now, from the body's world pose, each 0 if
+    /// the selection has no row on it; `None` for a velocity reference.
     pub fn pose_error_norms(&self, body: &Pose) -> Option<(f64, f64)> {
-        match &self.reference {
-            Reference::Velocity(_) => None,
-            Reference::Pose { target, .. } => {
-                let e = pose_error(&self.tool_pose(body), target);
-                Some((e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm()))
-            }
+        let (target, _, _) = self.reference.target_at(self.elapsed)?;
+        let e = pose_error(&self.tool_pose(body), &target);
+        // Only the parts the selection acts on: a position task has no
+        // orientation error to report, an orientation task no position error.
+        let (mut angular, mut linear) = (false, false);
+        for i in 0..self.selection.m {
+            let h = &self.selection.rows[i];
+            angular |= h.fixed_rows::<3>(0).iter().any(|x| *x != 0.0);
+            linear |= h.fixed_rows::<3>(3).iter().any(|x| *x != 0.0);
         }
+        let (r, p) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
+        Some((if angular { r } else { 0.0 }, if linear { p } else { 0.0 }))
     }
 
     /// `θ̄` of the last up pass.

@@ -12,6 +12,7 @@ mod robot;
 mod runtime;
 mod solve;
 mod task;
+mod trajectory;
 
 use pyo3::prelude::*;
 
@@ -24,6 +25,7 @@ fn _dpik(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<robot::PyRobot>()?;
     m.add_class::<task::PyTask>()?;
     m.add_class::<runtime::PyRuntime>()?;
+    m.add_class::<trajectory::PyTrajectory>()?;
     m.add_function(wrap_pyfunction!(solve::solve_velocity, m)?)?;
     m.add_function(wrap_pyfunction!(solve::solve_velocity_reference, m)?)?;
     m.add("DEFAULT_DAMPING", DEFAULT_DAMPING)?;

@@ -9,8 +9,9 @@ use crate::convert::{invalid, pose, to_py, vector};
 use crate::robot::PyRobot;
 use crate::solve::{damping_of, target_list, task_list};
 use crate::task::PyTask;
+use crate::trajectory::PyTrajectory;
 use dpik_core::{Gains, Reference, Twist};
-use dpik_runtime::{Error, Options, Reached, Runtime, TransportKind};
+use dpik_runtime::{motion, Error, Goal, Options, Runtime, TransportKind};
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -31,7 +32,7 @@ impl<T> SameThread<T> {
     }
 }
 
-/// How many ticks `reach` runs between two checks for Ctrl-C.
+/// How many ticks a closed loop runs between two checks for Ctrl-C.
 const CHUNK: u64 = 200;
 
 /// A running network of PCU actors for a robot and its tasks: one thread per
@@ -72,13 +73,65 @@ impl PyRuntime {
     }
 }
 
-fn reached<'py>(py: Python<'py>, r: &Reached) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("ticks", r.ticks)?;
-    d.set_item("position_error", r.position_error)?;
-    d.set_item("orientation_error", r.orientation_error)?;
-    d.set_item("converged", r.converged)?;
-    Ok(d)
+/// `dt`: a tick period, seconds > 0.
+fn check_period(dt: f64) -> PyResult<()> {
+    if dt.is_finite() && dt > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid("dt", format!("expected seconds > 0, got {dt}")))
+    }
+}
+
+/// A closed loop's callback: every `CHUNK` ticks, takes the GIL back to see
+/// whether Ctrl-C was pressed; if so keeps the `KeyboardInterrupt` and stops.
+fn interruptible(tick: u64, signal: &mut Option<PyErr>) -> bool {
+    if tick % CHUNK != 0 {
+        return true;
+    }
+    match Python::attach(|py| py.check_signals()) {
+        Ok(()) => true,
+        Err(e) => {
+            *signal = Some(e);
+            false
+        }
+    }
+}
+
+impl PyRuntime {
+    /// One item per task from a sequence argument.
+    fn per_task<'py>(
+        &self,
+        obj: &Bound<'py, PyAny>,
+        what: &str,
+    ) -> PyResult<Vec<Bound<'py, PyAny>>> {
+        let items: Vec<Bound<'py, PyAny>> = obj
+            .try_iter()
+            .map_err(|_| invalid(what, "expected a sequence, one item per task"))?
+            .collect::<PyResult<_>>()?;
+        if items.len() != self.tasks.len() {
+            return Err(invalid(
+                what,
+                format!(
+                    "expected one per task ({}), got {}",
+                    self.tasks.len(),
+                    items.len()
+                ),
+            ));
+        }
+        Ok(items)
+    }
+
+    /// After a closed loop: if Ctrl-C stopped it, every joint stops and the
+    /// `KeyboardInterrupt` is raised.
+    fn after_signal(&mut self, py: Python<'_>, signal: Option<PyErr>) -> PyResult<()> {
+        match signal {
+            Some(e) => {
+                let _ = self.run(py, Runtime::stop);
+                Err(e)
+            }
+            None => Ok(()),
+        }
+    }
 }
 
 #[pymethods]
@@ -219,23 +272,8 @@ impl PyRuntime {
         tol: f64,
         tol_orientation: Option<f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let poses: Vec<Bound<'py, PyAny>> = poses
-            .try_iter()
-            .map_err(|_| invalid("poses", "expected a sequence of 4×4 arrays, one per task"))?
-            .collect::<PyResult<_>>()?;
-        if poses.len() != self.tasks.len() {
-            return Err(invalid(
-                "poses",
-                format!(
-                    "expected one per task ({}), got {}",
-                    self.tasks.len(),
-                    poses.len()
-                ),
-            ));
-        }
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(invalid("dt", format!("expected seconds > 0, got {dt}")));
-        }
+        let poses = self.per_task(poses, "poses")?;
+        check_period(dt)?;
         let tol_o = tol_orientation.unwrap_or(tol);
         for (what, v) in [("tol", tol), ("tol_orientation", tol_o)] {
             if !(v.is_finite() && v >= 0.0) {
@@ -264,25 +302,112 @@ impl PyRuntime {
             }
             Ok(())
         })?;
-        let mut total = Reached {
-            ticks: 0,
-            position_error: f64::INFINITY,
-            orientation_error: f64::INFINITY,
-            converged: false,
-        };
-        while total.ticks < max_ticks && !total.converged {
-            let chunk = CHUNK.min(max_ticks - total.ticks);
-            let r = self.run(py, |rt| rt.reach(dt, chunk, tol, tol_o, |_, _, _| {}))?;
-            total = Reached {
-                ticks: total.ticks + r.ticks,
-                ..r
-            };
-            if let Err(e) = py.check_signals() {
-                let _ = self.run(py, Runtime::stop);
-                return Err(e);
-            }
+        let goal = Goal::new(tol, tol_o, max_ticks);
+        let mut signal = None;
+        let r = self.run(py, |rt| {
+            motion::reach(rt, dt, &goal, |s, _| interruptible(s.tick, &mut signal))
+        })?;
+        self.after_signal(py, signal)?;
+        let d = PyDict::new(py);
+        d.set_item("ticks", r.ticks)?;
+        d.set_item("position_error", r.position_error)?;
+        d.set_item("orientation_error", r.orientation_error)?;
+        d.set_item("converged", r.converged)?;
+        d.set_item("unreachable", r.unreachable)?;
+        d.set_item("clamps", r.clamps)?;
+        let tasks = r
+            .tasks
+            .iter()
+            .zip(&self.tasks)
+            .map(|(t, task)| {
+                let d = PyDict::new(py);
+                d.set_item("link", &task.get().spec.link)?;
+                d.set_item("position_error", t.position_error)?;
+                d.set_item("orientation_error", t.orientation_error)?;
+                d.set_item("reached", t.reached)?;
+                d.set_item("ticks", t.ticks)?;
+                Ok(d)
+            })
+            .collect::<PyResult<Vec<_>>>()?;
+        d.set_item("tasks", tasks)?;
+        Ok(d)
+    }
+
+    /// Tracks one trajectory per task (a `dpik.Trajectory`, a 4×4 pose to
+    /// hold, or None to keep the task at zero velocity) for `duration` s in
+    /// ticks of `dt` s with gain `gain` (1/s). The PCUs sample their
+    /// trajectories at their own tick time. Returns a dict: `ticks`,
+    /// `clamps`, and per task (`tasks`) the largest and RMS position error
+    /// (m) and the largest orientation error (rad) after `settle` s.
+    /// Ctrl-C stops the robot and raises `KeyboardInterrupt`.
+    #[pyo3(signature = (trajectories, duration, dt = 0.001, gain = 50.0, settle = 1.0))]
+    fn track<'py>(
+        &mut self,
+        py: Python<'py>,
+        trajectories: &Bound<'py, PyAny>,
+        duration: f64,
+        dt: f64,
+        gain: f64,
+        settle: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let items = self.per_task(trajectories, "trajectories")?;
+        check_period(dt)?;
+        if !(duration.is_finite() && duration >= 0.0) {
+            return Err(invalid(
+                "duration",
+                format!("expected seconds >= 0, got {duration}"),
+            ));
         }
-        reached(py, &total)
+        let gains = Gains::uniform(gain).map_err(|e| invalid("gain", e))?;
+        let mut refs = Vec::with_capacity(items.len());
+        for (i, x) in items.iter().enumerate() {
+            refs.push(if x.is_none() {
+                Reference::Velocity(Twist::zeros())
+            } else if let Ok(t) = x.cast::<PyTrajectory>() {
+                Reference::Track {
+                    trajectory: t.get().inner,
+                    gains,
+                }
+            } else {
+                Reference::Pose {
+                    target: pose(x, &format!("trajectories[{i}]"))?,
+                    feedforward: Twist::zeros(),
+                    gains,
+                }
+            });
+        }
+        self.run(py, |rt| {
+            for (i, r) in refs.into_iter().enumerate() {
+                rt.set_reference(i, r)?;
+            }
+            Ok(())
+        })?;
+        let ticks = (duration / dt).round() as u64;
+        let mut signal = None;
+        let r = self.run(py, |rt| {
+            motion::track(rt, dt, ticks, settle, |s, _| {
+                interruptible(s.tick, &mut signal)
+            })
+        })?;
+        self.after_signal(py, signal)?;
+        let d = PyDict::new(py);
+        d.set_item("ticks", r.ticks)?;
+        d.set_item("clamps", r.clamps)?;
+        let tasks = r
+            .tasks
+            .iter()
+            .zip(&self.tasks)
+            .map(|(t, task)| {
+                let d = PyDict::new(py);
+                d.set_item("link", &task.get().spec.link)?;
+                d.set_item("max_position_error", t.max_position)?;
+                d.set_item("rms_position_error", t.rms_position)?;
+                d.set_item("max_orientation_error", t.max_orientation)?;
+                Ok(d)
+            })
+            .collect::<PyResult<Vec<_>>>()?;
+        d.set_item("tasks", tasks)?;
+        Ok(d)
     }
 
     /// Every joint commands zero velocity.

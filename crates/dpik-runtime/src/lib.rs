@@ -12,6 +12,7 @@
 #![warn(missing_docs)]
 
 mod error;
+pub mod motion;
 pub mod oracle;
 pub mod runtime;
 mod sequential;
@@ -20,8 +21,9 @@ mod tasks;
 pub mod transport;
 
 pub use error::{Error, Result};
+pub use motion::{Drive, Goal, Reached, TaskOutcome, TickState, TrackError, Tracked};
 pub use runtime::{Injection, Options, Runtime, Stats, TransportKind};
-pub use sequential::{Damping, Reached, Sequential, TickReport, Traffic};
+pub use sequential::{Damping, Sequential, TickReport, Traffic};
 pub use structure::{Network, PcuKind, PcuNode, Structure};
 pub use tasks::TaskSpec;
 

@@ -3,6 +3,7 @@
 //! same messages a distributed runtime carries.
 
 use crate::error::{Error, Result};
+use crate::motion::{self, Drive, Goal, Reached, Tracked};
 use crate::structure::{Network, PcuKind, Structure};
 use crate::tasks::TaskSpec;
 use dpik_core::{Down, JointPcu, Pose, Reference, Root, Status, Task, Twist, Up, YNode};
@@ -65,19 +66,6 @@ pub struct TickReport {
     pub task_residuals: Vec<f64>,
     /// Per PCU (network order), the messages and bytes it sent.
     pub traffic: Vec<Traffic>,
-}
-
-/// How a [`Sequential::reach`] ended.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Reached {
-    /// Ticks run.
-    pub ticks: u64,
-    /// Largest position error left (m).
-    pub position_error: f64,
-    /// Largest orientation error left (rad).
-    pub orientation_error: f64,
-    /// True if both are within tolerance.
-    pub converged: bool,
 }
 
 /// The PCU network of a structure, run in-process.
@@ -392,9 +380,10 @@ impl Sequential {
     }
 
     /// Closed-loop IK (ALGORITHM.md §6) until every pose task is within
-    /// `tol_position` (m) and `tol_orientation` (rad) of its target, or
-    /// `max_ticks` ticks of period `dt` (s) have run. `progress` is called
-    /// after every tick with the tick number and the largest errors.
+    /// `tol_position` (m) and `tol_orientation` (rad) of its target, the
+    /// robot stalls short of them, or `max_ticks` ticks of period `dt` (s)
+    /// have run. `progress` is called after every tick with the tick number
+    /// and the largest (position, orientation) errors. See [`motion::reach`].
     pub fn reach(
         &mut self,
         dt: f64,
@@ -403,29 +392,18 @@ impl Sequential {
         tol_orientation: f64,
         mut progress: impl FnMut(u64, f64, f64),
     ) -> Result<Reached> {
-        let start = self.worst_pose_error()?;
-        closed_loop(
-            start,
-            max_ticks,
-            tol_position,
-            tol_orientation,
-            &mut progress,
-            || {
-                self.tick(dt)?;
-                self.worst_pose_error()
-            },
-        )
+        let goal = Goal::new(tol_position, tol_orientation, max_ticks);
+        motion::reach(self, dt, &goal, |s, _| {
+            let (r, p) = worst(s.errors);
+            progress(s.tick, p, r);
+            true
+        })
     }
 
-    /// The largest (orientation, position) error over the pose tasks.
-    fn worst_pose_error(&self) -> Result<(f64, f64)> {
-        let mut worst = (0.0f64, 0.0f64);
-        for t in 0..self.task_slot.len() {
-            if let Some((r, p)) = self.pose_error(t)? {
-                worst = (worst.0.max(r), worst.1.max(p));
-            }
-        }
-        Ok(worst)
+    /// `ticks` closed-loop ticks of period `dt` along the trajectories the
+    /// tasks hold; errors measured from `settle` s on. See [`motion::track`].
+    pub fn track(&mut self, dt: f64, ticks: u64, settle: f64) -> Result<Tracked> {
+        motion::track(self, dt, ticks, settle, |_, _| true)
     }
 
     /// The report of the last tick.
@@ -434,30 +412,46 @@ impl Sequential {
     }
 }
 
-/// The closed loop of `reach`, whatever runs the ticks: `step` runs one tick
-/// and returns the largest (orientation, position) error after it; `start` is
-/// the error before the first.
-pub(crate) fn closed_loop(
-    start: (f64, f64),
-    max_ticks: u64,
-    tol_position: f64,
-    tol_orientation: f64,
-    progress: &mut impl FnMut(u64, f64, f64),
-    mut step: impl FnMut() -> Result<(f64, f64)>,
-) -> Result<Reached> {
-    let mut e = start;
-    let mut ticks = 0;
-    while ticks < max_ticks && (e.1 > tol_position || e.0 > tol_orientation) {
-        e = step()?;
-        ticks += 1;
-        progress(ticks, e.1, e.0);
+/// The largest (orientation, position) error over the tasks that have one.
+pub(crate) fn worst(errors: &[Option<(f64, f64)>]) -> (f64, f64) {
+    errors
+        .iter()
+        .flatten()
+        .fold((0.0f64, 0.0f64), |a, e| (a.0.max(e.0), a.1.max(e.1)))
+}
+
+impl Drive for Sequential {
+    fn tick(&mut self, dt: f64) -> Result<()> {
+        Sequential::tick(self, dt).map(|_| ())
     }
-    Ok(Reached {
-        ticks,
-        position_error: e.1,
-        orientation_error: e.0,
-        converged: e.1 <= tol_position && e.0 <= tol_orientation,
-    })
+
+    fn task_errors(&self, out: &mut Vec<Option<(f64, f64)>>) -> Result<()> {
+        out.clear();
+        for t in 0..self.task_slot.len() {
+            out.push(self.pose_error(t)?);
+        }
+        Ok(())
+    }
+
+    fn positions(&self) -> Vec<f64> {
+        Sequential::positions(self)
+    }
+
+    fn velocities(&self) -> Vec<f64> {
+        Sequential::velocities(self)
+    }
+
+    fn gamma(&self) -> f64 {
+        self.report.gamma
+    }
+
+    fn clamped(&self) -> Vec<usize> {
+        self.joints()
+            .enumerate()
+            .filter(|(_, j)| j.clamped())
+            .map(|(i, _)| i)
+            .collect()
+    }
 }
 
 /// Builds every PCU of `network` from its local parameters, with each task on

@@ -1,6 +1,6 @@
 //! The joint PCU: one joint and the link it carries.
 
-use super::{accept, gather, task_mut};
+use super::{accept, advance, gather, task_mut};
 use crate::error::Error;
 use crate::kinematics::{JointModel, Limits, Pose};
 use crate::message::{Down, FaultKind, PcuId, Status, Up};
@@ -33,6 +33,11 @@ pub struct JointPcu {
     /// The link's spatial twist of the last tick.
     twist: Twist,
     lock: Lock,
+    /// The last tick moved the joint (dt > 0): limits are enforced.
+    moving: bool,
+    /// Ticks in which the joint clamped its q̇ to its limits.
+    clamps: u64,
+    clamped: bool,
 }
 
 /// A joint's lock state (a brake, a fault of its drive, an operator's order).
@@ -72,6 +77,9 @@ impl JointPcu {
             policy: Policy::STILL,
             twist: Twist::zeros(),
             lock: Lock::Free,
+            moving: false,
+            clamps: 0,
+            clamped: false,
         };
         pcu.set_damping(damping)?;
         pcu.set_position(q)?;
@@ -119,7 +127,8 @@ impl JointPcu {
             // As if μ = ∞: the cost passes up unchanged, upstream joints take over.
             Policy::STILL
         } else {
-            msg.quadratic.eliminate(&self.screw, self.damping)
+            msg.quadratic
+                .eliminate(&self.screw, self.effective_damping())
         };
     }
 
@@ -165,12 +174,49 @@ impl JointPcu {
         } else {
             0.0
         };
+        self.moving = msg.dt > 0.0;
+        self.clamped = false;
+        if self.moving {
+            self.saturate(msg.dt);
+        }
         self.twist = msg.twist + self.screw.twist() * self.qdot;
-        self.q += self.qdot * msg.dt;
+        advance(&mut self.tasks, msg.dt);
         self.set_frame(&msg.pose());
         msg.rotation = *self.pose.rotation.matrix();
         msg.translation = self.pose.translation.vector;
         msg.twist = self.twist;
+    }
+
+    /// A moving tick of `dt` s: clamps `q̇` into the joint's limits
+    /// ([`Limits::velocity_bounds`]), counting it, and advances `q`, never
+    /// past a limit (the product `q̇ dt` may round one ulp beyond). The
+    /// twist sent on is the one the clamped `q̇` really produces, so the
+    /// joints downstream compensate in this tick (ALGORITHM.md §4).
+    fn saturate(&mut self, dt: f64) {
+        let (lo, hi) = self.limits.velocity_bounds(self.q, dt);
+        if self.qdot < lo || self.qdot > hi {
+            self.qdot = self.qdot.clamp(lo, hi);
+            self.clamped = true;
+            self.clamps += 1;
+        }
+        let before = self.q;
+        self.q += self.qdot * dt;
+        if let Some((lower, upper)) = self.limits.range() {
+            if (lower..=upper).contains(&before) {
+                self.q = self.q.clamp(lower, upper);
+            }
+        }
+    }
+
+    /// μ in this tick's elimination: the joint's own, plus
+    /// [`Limits::damping_near`] a position limit while the robot moves (a
+    /// velocity-only tick, dt = 0, is the exact optimum with the joint's μ).
+    fn effective_damping(&self) -> f64 {
+        if self.moving {
+            self.damping + self.limits.damping_near(self.q)
+        } else {
+            self.damping
+        }
     }
 
     /// The joint frame, link pose and screw from the parent's pose and `q`
@@ -274,6 +320,16 @@ impl JointPcu {
     pub fn halt(&mut self) {
         self.qdot = 0.0;
         self.twist = Twist::zeros();
+    }
+
+    /// Ticks in which the joint clamped its q̇ to its limits, since built.
+    pub fn clamps(&self) -> u64 {
+        self.clamps
+    }
+
+    /// True if the last tick clamped q̇.
+    pub fn clamped(&self) -> bool {
+        self.clamped
     }
 
     /// True if the joint is locked.

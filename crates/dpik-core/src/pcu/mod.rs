@@ -96,6 +96,14 @@ fn gather<'a>(
     Status::OK
 }
 
+/// A tick of period `dt` (s) ran: the tasks' trajectory clocks advance.
+#[inline]
+fn advance(tasks: &mut [Task], dt: f64) {
+    for t in tasks {
+        t.advance(dt);
+    }
+}
+
 fn task_mut(tasks: &mut [Task], index: usize) -> Result<&mut Task, Error> {
     let count = tasks.len();
     tasks

@@ -68,6 +68,7 @@ impl Root {
     #[inline]
     pub fn down(&mut self, dt: f64) -> Down {
         self.tick += 1;
+        super::advance(&mut self.tasks, dt);
         Down::new(
             self.tick,
             self.status,

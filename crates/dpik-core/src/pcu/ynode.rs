@@ -1,6 +1,6 @@
 //! The Y node: a link with two or more child joints.
 
-use super::{accept, gather, task_mut};
+use super::{accept, advance, gather, task_mut};
 use crate::error::Error;
 use crate::kinematics::Pose;
 use crate::message::{Down, PcuId, Up};
@@ -74,6 +74,7 @@ impl YNode {
         }
         self.twist = msg.twist;
         self.pose = msg.pose();
+        advance(&mut self.tasks, msg.dt);
     }
 
     /// The last tick whose down pass reached the PCU.

@@ -1,7 +1,7 @@
 //! One PCU actor: a thread that owns one PCU of `dpik-core` and its ports,
 //! and only moves messages; the math is the PCU's.
 
-use super::control::{Command, CommandKind, Report, ReportKind};
+use super::control::{Assembler, Command, CommandKind, Report, ReportKind, REPORTED_TASKS};
 use crate::sequential::Unit;
 use crate::transport::{Inbound, PcuPorts, TResult, Wiring};
 use dpik_core::{Down, FaultKind, PcuId, Status, Task, Up};
@@ -40,6 +40,8 @@ pub(crate) struct Actor<P: PcuPorts> {
     up_sent: bool,
     /// The children's messages of the tick, in port order.
     taken: Vec<Up>,
+    /// Reference commands that come in several parts (trajectories).
+    references: Assembler,
 }
 
 impl<P: PcuPorts> Actor<P> {
@@ -56,6 +58,7 @@ impl<P: PcuPorts> Actor<P> {
             sent: [0, 0],
             injected: None,
             up_sent: false,
+            references: Assembler::default(),
             taken: Vec::with_capacity(n),
         }
     }
@@ -154,11 +157,13 @@ impl<P: PcuPorts> Actor<P> {
                 true
             }
             (_, k) if k == CommandKind::Halt as u32 => true,
-            (unit, _) => match c.to_reference() {
-                Some(r) => {
-                    task_mut(unit, c.slot as usize).is_some_and(|t| t.set_reference(r).is_ok())
+            (unit, _) => match self.references.feed(c) {
+                Some(Ok((slot, r))) => {
+                    task_mut(unit, slot).is_some_and(|t| t.set_reference(r).is_ok())
                 }
-                None => false,
+                Some(Err(())) => false,
+                // A part of a trajectory: taken, the rest is to come.
+                None => c.is(CommandKind::SetTrack) || c.is(CommandKind::AddWaypoints),
             },
         };
         if let Unit::Joint(j) = &self.unit {
@@ -259,14 +264,18 @@ impl<P: PcuPorts> Actor<P> {
             Unit::Joint(j) => {
                 rep.q = j.q();
                 rep.qdot = j.qdot();
+                rep.clamped = u32::from(j.clamped());
                 (j.tasks(), *j.pose())
             }
             Unit::Y(y) => (y.tasks(), *y.pose()),
             Unit::Root(_) => (&[], dpik_core::Pose::identity()),
         };
-        for (rot, pos) in tasks.iter().filter_map(|t| t.pose_error_norms(&pose)) {
-            rep.orientation_error = rep.orientation_error.max(rot);
-            rep.position_error = rep.position_error.max(pos);
+        for (i, t) in tasks.iter().enumerate() {
+            if let Some((rot, pos)) = t.pose_error_norms(&pose) {
+                let e = &mut rep.errors[i.min(REPORTED_TASKS - 1)];
+                // The last slot holds the largest of the rest (NaN.max(x) = x).
+                *e = [e[0].max(rot), e[1].max(pos)];
+            }
         }
         self.finish();
         // Report first, then pass on: the tips' reports come last and wake the handle.

@@ -12,15 +12,16 @@ pub mod control;
 pub use actor::Injection;
 
 use crate::error::{Error, Result};
+use crate::motion::{self, Drive, Goal, Reached, Tracked};
+use crate::sequential::Damping;
 use crate::sequential::Unit;
-use crate::sequential::{Damping, Reached};
 use crate::structure::{Network, PcuKind, Structure};
 use crate::tasks::TaskSpec;
 use crate::transport::iceoryx2::Iceoryx2;
 use crate::transport::inproc::InProcess;
 use crate::transport::{ControlPorts, Transport, TransportError, Wiring};
 use actor::Actor;
-use control::{Command, CommandKind, Report, ReportKind};
+use control::{Command, CommandKind, Report, ReportKind, REPORTED_TASKS};
 use dpik_core::{Down, FaultKind, Reference, Task, Up};
 use std::marker::PhantomData;
 use std::sync::{Arc, Barrier};
@@ -116,7 +117,10 @@ pub struct Runtime {
     q: Vec<f64>,
     qdot: Vec<f64>,
     gamma: f64,
-    errors: Vec<(f64, f64)>,
+    /// Per task, (orientation, position) error after the last tick.
+    task_errors: Vec<Option<(f64, f64)>>,
+    /// Joints that clamped in the last tick.
+    clamped: Vec<usize>,
     tick: u64,
     latencies: Vec<f64>,
     per_pcu: Vec<(u32, u32)>,
@@ -180,7 +184,8 @@ impl Runtime {
             q: structure.neutral(),
             qdot: vec![0.0; structure.dof()],
             gamma: 0.0,
-            errors: vec![(0.0, 0.0); n],
+            task_errors: vec![None; tasks.len()],
+            clamped: Vec::new(),
             tick: 0,
             latencies: Vec::new(),
             per_pcu: vec![(0, 0); n],
@@ -353,7 +358,11 @@ impl Runtime {
                 link: self.task_links[index].clone(),
                 source,
             })?;
-        self.command_and_ack(vec![(node, Command::reference(slot, &reference))])
+        let cmds = Command::reference(slot, &reference)
+            .into_iter()
+            .map(|c| (node, c))
+            .collect();
+        self.command_and_ack(cmds)
     }
 
     /// Task `index`'s desired velocity `θ̄` (its rows; angular-first, world axes).
@@ -413,19 +422,30 @@ impl Runtime {
         if let Some((pcu, kind)) = blame(&got, n) {
             return self.fail(tick, pcu, kind);
         }
+        self.clamped.clear();
         for r in &got {
             let i = r.pcu as usize;
             self.per_pcu[i] = (r.sent[0], r.sent[1]);
-            self.errors[i] = (r.orientation_error, r.position_error);
             match self.network.nodes[i].kind {
                 PcuKind::Joint { joint } => {
                     self.q[joint] = r.q;
                     self.qdot[joint] = r.qdot;
+                    if r.clamped != 0 {
+                        self.clamped.push(joint);
+                    }
                 }
                 PcuKind::Root => self.gamma = r.gamma,
                 PcuKind::YNode { .. } => {}
             }
         }
+        for (t, &(node, slot)) in self.task_slot.iter().enumerate() {
+            let e = got
+                .iter()
+                .find(|r| r.pcu as usize == node)
+                .map_or([f64::NAN; 2], |r| r.errors[slot.min(REPORTED_TASKS - 1)]);
+            self.task_errors[t] = (!e[0].is_nan()).then_some((e[0], e[1]));
+        }
+        self.clamped.sort_unstable();
         Ok(())
     }
 
@@ -457,13 +477,18 @@ impl Runtime {
     /// The largest (orientation, position) pose error over the pose tasks,
     /// as the PCUs reported after the last tick.
     pub fn pose_error(&self) -> (f64, f64) {
-        self.errors
-            .iter()
-            .fold((0.0, 0.0), |a, e| (a.0.max(e.0), a.1.max(e.1)))
+        crate::sequential::worst(&self.task_errors)
     }
 
-    /// Closed-loop ticks of period `dt` until every pose task is within
-    /// `tol_position` (m) and `tol_orientation` (rad), or `max_ticks`.
+    /// Per task, (orientation error in rad, position error in m) as its PCU
+    /// reported after the last tick; `None` for a velocity reference.
+    pub fn task_errors(&self) -> &[Option<(f64, f64)>] {
+        &self.task_errors
+    }
+
+    /// Closed-loop IK until every pose task is within `tol_position` (m) and
+    /// `tol_orientation` (rad), the robot stalls short of them, or
+    /// `max_ticks` ticks of period `dt` ran. See [`motion::reach`].
     pub fn reach(
         &mut self,
         dt: f64,
@@ -472,19 +497,18 @@ impl Runtime {
         tol_orientation: f64,
         mut progress: impl FnMut(u64, f64, f64),
     ) -> Result<Reached> {
-        // The errors are known only from a tick's reports: at least one tick.
-        let start = (f64::INFINITY, f64::INFINITY);
-        crate::sequential::closed_loop(
-            start,
-            max_ticks,
-            tol_position,
-            tol_orientation,
-            &mut progress,
-            || {
-                self.tick(dt)?;
-                Ok(self.pose_error())
-            },
-        )
+        let goal = Goal::new(tol_position, tol_orientation, max_ticks);
+        motion::reach(self, dt, &goal, |s, _| {
+            let (r, p) = crate::sequential::worst(s.errors);
+            progress(s.tick, p, r);
+            true
+        })
+    }
+
+    /// `ticks` closed-loop ticks of period `dt` along the trajectories the
+    /// tasks hold; errors measured from `settle` s on. See [`motion::track`].
+    pub fn track(&mut self, dt: f64, ticks: u64, settle: f64) -> Result<Tracked> {
+        motion::track(self, dt, ticks, settle, |_, _| true)
     }
 
     /// Locks or frees a joint by name (see [`dpik_core::JointPcu::set_locked`]).
@@ -598,6 +622,38 @@ impl Runtime {
             )));
         }
         Ok(())
+    }
+}
+
+impl Drive for Runtime {
+    fn tick(&mut self, dt: f64) -> Result<()> {
+        Runtime::tick(self, dt)
+    }
+
+    fn task_errors(&self, out: &mut Vec<Option<(f64, f64)>>) -> Result<()> {
+        out.clear();
+        out.extend_from_slice(&self.task_errors);
+        Ok(())
+    }
+
+    fn positions(&self) -> Vec<f64> {
+        self.q.clone()
+    }
+
+    fn velocities(&self) -> Vec<f64> {
+        self.qdot.clone()
+    }
+
+    fn gamma(&self) -> f64 {
+        self.gamma
+    }
+
+    fn clamped(&self) -> Vec<usize> {
+        self.clamped.clone()
+    }
+
+    fn latency_us(&self) -> Option<f64> {
+        self.latencies.last().copied()
     }
 }
 

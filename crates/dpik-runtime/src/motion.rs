@@ -1,0 +1,293 @@
+//! Operational-space control around the tick (ALGORITHM.md §6), the same for
+//! whatever runs the ticks: reach target poses, track trajectories, with
+//! convergence, tracking error and limit clamps reported per task.
+//!
+//! The references themselves (a pose, a trajectory) live in the PCUs that own
+//! the tasks; this loop only starts ticks of period `dt` and reads what the
+//! PCUs report after each.
+
+use crate::error::Result;
+use crate::sequential::worst;
+
+/// What runs closed-loop ticks: the [`Sequential`](crate::Sequential)
+/// executor or the actor [`Runtime`](crate::Runtime).
+pub trait Drive {
+    /// One tick of period `dt` (s).
+    fn tick(&mut self, dt: f64) -> Result<()>;
+    /// Per task, its (orientation error in rad, position error in m) after the
+    /// last tick; `None` for a velocity reference.
+    fn task_errors(&self, out: &mut Vec<Option<(f64, f64)>>) -> Result<()>;
+    /// Joint positions after the last tick (rad or m).
+    fn positions(&self) -> Vec<f64>;
+    /// Joint velocities of the last tick (rad/s or m/s).
+    fn velocities(&self) -> Vec<f64>;
+    /// The root's γ of the last tick.
+    fn gamma(&self) -> f64;
+    /// Joints (indices in `q`) that clamped their q̇ to their limits in the
+    /// last tick.
+    fn clamped(&self) -> Vec<usize>;
+    /// Latency of the last tick (µs), where the driver measures it.
+    fn latency_us(&self) -> Option<f64> {
+        None
+    }
+}
+
+/// When a reach has converged, or given up.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Goal {
+    /// Position tolerance (m).
+    pub tol_position: f64,
+    /// Orientation tolerance (rad).
+    pub tol_orientation: f64,
+    /// Most ticks.
+    pub max_ticks: u64,
+    /// A target is declared unreachable when, over this many ticks, the
+    /// largest error shrank by less than `STALL_RATIO` of itself and every
+    /// joint is nearly still: the robot rests at its least-squares best pose.
+    pub stall_ticks: u64,
+}
+
+impl Goal {
+    /// Relative progress below which a window of ticks counts as a stall.
+    pub const STALL_RATIO: f64 = 1e-3;
+
+    /// Joint speed below which a joint counts as still (rad/s or m/s).
+    pub const STILL: f64 = 1e-3;
+
+    /// How far the tasks are from the tolerances, in tolerances:
+    /// `Σ max(0, e_p/tol_p − 1) + max(0, e_r/tol_r − 1)`; 0 when all are met.
+    fn excess(&self, errors: &[Option<(f64, f64)>]) -> f64 {
+        let over = |e: f64, tol: f64| {
+            if e <= tol {
+                0.0
+            } else if tol > 0.0 {
+                e / tol - 1.0
+            } else {
+                e
+            }
+        };
+        errors
+            .iter()
+            .flatten()
+            .map(|(r, p)| over(*p, self.tol_position) + over(*r, self.tol_orientation))
+            .sum()
+    }
+
+    /// Tolerances (m, rad) and the most ticks; stalls judged over 200 ticks.
+    pub fn new(tol_position: f64, tol_orientation: f64, max_ticks: u64) -> Goal {
+        Goal {
+            tol_position,
+            tol_orientation,
+            max_ticks,
+            stall_ticks: 200,
+        }
+    }
+}
+
+/// One task at the end of a reach.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TaskOutcome {
+    /// Position error left (m; 0 for a velocity task).
+    pub position_error: f64,
+    /// Orientation error left (rad).
+    pub orientation_error: f64,
+    /// Within both tolerances at the end.
+    pub reached: bool,
+    /// The tick at which it last came within tolerance (None if it did not).
+    pub ticks: Option<u64>,
+}
+
+/// How a reach ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Reached {
+    /// Ticks run.
+    pub ticks: u64,
+    /// Largest position error left over the tasks (m).
+    pub position_error: f64,
+    /// Largest orientation error left (rad).
+    pub orientation_error: f64,
+    /// Every task within tolerance.
+    pub converged: bool,
+    /// Not converged, and the robot came to rest: the targets are out of
+    /// reach (of the workspace, or of the joint limits); it rests at the
+    /// least-squares best pose.
+    pub unreachable: bool,
+    /// Per task, in the order given.
+    pub tasks: Vec<TaskOutcome>,
+    /// Joint-ticks in which a joint clamped its q̇ to its limits.
+    pub clamps: u64,
+    /// The run was stopped by the caller (its callback returned false).
+    pub interrupted: bool,
+}
+
+/// One task's tracking error over a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TrackError {
+    /// Largest position error after the settling time (m).
+    pub max_position: f64,
+    /// Root mean square position error after the settling time (m).
+    pub rms_position: f64,
+    /// Largest orientation error after the settling time (rad).
+    pub max_orientation: f64,
+}
+
+/// How a tracking run went.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tracked {
+    /// Ticks run.
+    pub ticks: u64,
+    /// Per task (zeros for a velocity task).
+    pub tasks: Vec<TrackError>,
+    /// Joint-ticks in which a joint clamped its q̇ to its limits.
+    pub clamps: u64,
+    /// The run was stopped by the caller.
+    pub interrupted: bool,
+}
+
+/// What the loop tells its caller after every tick.
+#[derive(Clone, Debug)]
+pub struct TickState<'a> {
+    /// Ticks run so far (1 after the first).
+    pub tick: u64,
+    /// Time since the run began (s): `tick · dt`.
+    pub time: f64,
+    /// Per task, (orientation, position) error after the tick.
+    pub errors: &'a [Option<(f64, f64)>],
+    /// Joints that clamped in this tick.
+    pub clamped: &'a [usize],
+}
+
+/// Closed-loop ticks of period `dt` (s) until every task is within `goal`'s
+/// tolerances, the robot stalls short of them (unreachable), `goal.max_ticks`
+/// ran, or `on_tick` returns false (interrupted). The pose references must
+/// already be in the PCUs.
+pub fn reach(
+    drive: &mut impl Drive,
+    dt: f64,
+    goal: &Goal,
+    mut on_tick: impl FnMut(&TickState<'_>, &dyn Drive) -> bool,
+) -> Result<Reached> {
+    let mut errors = Vec::new();
+    drive.task_errors(&mut errors)?;
+    let within = |e: &Option<(f64, f64)>| {
+        e.is_none_or(|(r, p)| p <= goal.tol_position && r <= goal.tol_orientation)
+    };
+    let mut since: Vec<Option<u64>> = errors.iter().map(|e| within(e).then_some(0)).collect();
+    let (mut ticks, mut clamps, mut interrupted) = (0u64, 0u64, false);
+    let mut window_start = f64::INFINITY;
+    let mut unreachable = false;
+    // Before any tick the runtime knows no errors: tick at least once.
+    let mut first = true;
+    while ticks < goal.max_ticks && (first || !errors.iter().all(within)) {
+        first = false;
+        drive.tick(dt)?;
+        ticks += 1;
+        drive.task_errors(&mut errors)?;
+        let clamped = drive.clamped();
+        clamps += clamped.len() as u64;
+        for (s, e) in since.iter_mut().zip(&errors) {
+            *s = if within(e) { s.or(Some(ticks)) } else { None };
+        }
+        let state = TickState {
+            tick: ticks,
+            time: ticks as f64 * dt,
+            errors: &errors,
+            clamped: &clamped,
+        };
+        if !on_tick(&state, drive) {
+            interrupted = true;
+            break;
+        }
+        if ticks % goal.stall_ticks.max(1) == 0 {
+            let now = goal.excess(&errors);
+            let still = drive.velocities().iter().all(|v| v.abs() < Goal::STILL);
+            if now > 0.0 && still && now > window_start * (1.0 - Goal::STALL_RATIO) {
+                unreachable = true;
+                break;
+            }
+            window_start = now;
+        }
+    }
+    let (r, p) = worst(&errors);
+    let tasks: Vec<TaskOutcome> = errors
+        .iter()
+        .zip(&since)
+        .map(|(e, s)| {
+            let (orientation_error, position_error) = e.unwrap_or((0.0, 0.0));
+            TaskOutcome {
+                position_error,
+                orientation_error,
+                reached: within(e),
+                ticks: *s,
+            }
+        })
+        .collect();
+    let converged = tasks.iter().all(|t| t.reached);
+    Ok(Reached {
+        ticks,
+        position_error: p,
+        orientation_error: r,
+        converged,
+        unreachable: unreachable && !converged,
+        tasks,
+        clamps,
+        interrupted,
+    })
+}
+
+/// `ticks` closed-loop ticks of period `dt` (s) along the trajectories the
+/// PCUs hold, measuring each task's error from `settle` s on.
+pub fn track(
+    drive: &mut impl Drive,
+    dt: f64,
+    ticks: u64,
+    settle: f64,
+    mut on_tick: impl FnMut(&TickState<'_>, &dyn Drive) -> bool,
+) -> Result<Tracked> {
+    let mut errors = Vec::new();
+    drive.task_errors(&mut errors)?;
+    let mut stats = vec![TrackError::default(); errors.len()];
+    let mut squares = vec![0.0; errors.len()];
+    let (mut counted, mut clamps, mut done, mut interrupted) = (0u64, 0u64, 0u64, false);
+    while done < ticks {
+        drive.tick(dt)?;
+        done += 1;
+        drive.task_errors(&mut errors)?;
+        let clamped = drive.clamped();
+        clamps += clamped.len() as u64;
+        let time = done as f64 * dt;
+        if time > settle {
+            counted += 1;
+            for ((s, sq), e) in stats.iter_mut().zip(&mut squares).zip(&errors) {
+                if let Some((r, p)) = e {
+                    s.max_position = s.max_position.max(*p);
+                    s.max_orientation = s.max_orientation.max(*r);
+                    *sq += p * p;
+                }
+            }
+        }
+        let state = TickState {
+            tick: done,
+            time,
+            errors: &errors,
+            clamped: &clamped,
+        };
+        if !on_tick(&state, drive) {
+            interrupted = true;
+            break;
+        }
+    }
+    for (s, sq) in stats.iter_mut().zip(&squares) {
+        s.rms_position = if counted > 0 {
+            (sq / counted as f64).sqrt()
+        } else {
+            0.0
+        };
+    }
+    Ok(Tracked {
+        ticks: done,
+        tasks: stats,
+        clamps,
+        interrupted,
+    })
+}
