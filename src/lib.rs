@@ -32,10 +32,11 @@ pub use dpik_runtime as runtime;
 
 pub use dpik_core::{
     pose_error, Down, FaultKind, Gains, JointKind, JointModel, JointPcu, Limits, PcuId, Policy,
-    Pose, Quadratic, Reference, Root, Screw, Selection, Status, Task, TaskKind, Twist, Up, YNode,
+    Pose, Quadratic, Reference, Root, Screw, Selection, Status, Task, TaskKind, Trajectory, Twist,
+    Up, Waypoint, YNode,
 };
 pub use dpik_runtime::{
-    oracle, transport, Damping, Error, Network, Options, PcuKind, PcuNode, Reached, Result,
+    motion, oracle, transport, Damping, Error, Network, Options, PcuKind, PcuNode, Reached, Result,
     Runtime, Sequential, Stats, Structure, TaskSpec, TickReport, Traffic, TransportKind,
     DEFAULT_ROBOT_URDF,
 };
@@ -45,6 +46,6 @@ pub use nalgebra;
 pub mod prelude {
     pub use crate::{
         Damping, Gains, Options, Pose, Reference, Runtime, Selection, Sequential, Structure, Task,
-        TaskKind, TaskSpec, TransportKind, Twist,
+        TaskKind, TaskSpec, Trajectory, TransportKind, Twist, Waypoint,
     };
 }

@@ -80,22 +80,29 @@ impl Selection {
     }
 }
 
-/// Closed-loop IK gains `K` (1/s): orientation rows and position rows.
+/// Closed-loop IK gains `K` (1/s): orientation rows and position rows, and
+/// the largest speeds the feedback `K e` may ask for (rad/s, m/s; ∞ for no
+/// bound). Bounding the feedback keeps a far or unreachable target from
+/// asking for speeds no joint can give; the feed-forward is not bounded.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Gains {
     /// Gain on the orientation error (1/s).
     pub orientation: f64,
     /// Gain on the position error (1/s).
     pub position: f64,
+    /// Largest angular speed of the feedback (rad/s).
+    pub max_angular: f64,
+    /// Largest linear speed of the feedback (m/s).
+    pub max_linear: f64,
 }
 
 impl Gains {
-    /// The same gain on orientation and position.
+    /// The same gain on orientation and position, unbounded feedback.
     pub fn uniform(k: f64) -> Result<Gains, Error> {
         Gains::new(k, k)
     }
 
-    /// Checked gains.
+    /// Checked gains, unbounded feedback.
     pub fn new(orientation: f64, position: f64) -> Result<Gains, Error> {
         for g in [orientation, position] {
             if !g.is_finite() {
@@ -108,11 +115,62 @@ impl Gains {
         Ok(Gains {
             orientation,
             position,
+            max_angular: f64::INFINITY,
+            max_linear: f64::INFINITY,
         })
+    }
+
+    /// The same gains with the feedback bounded to `max_angular` rad/s and
+    /// `max_linear` m/s (each > 0; ∞ for no bound).
+    pub fn with_max_speeds(self, max_angular: f64, max_linear: f64) -> Result<Gains, Error> {
+        for v in [max_angular, max_linear] {
+            if v.is_nan() || v <= 0.0 {
+                return Err(Error::Trajectory {
+                    what: "a speed bound must be > 0",
+                    value: v,
+                });
+            }
+        }
+        Ok(Gains {
+            max_angular,
+            max_linear,
+            ..self
+        })
+    }
+
+    /// Checks gains built field by field.
+    fn check(&self) -> Result<(), Error> {
+        Gains::new(self.orientation, self.position)?
+            .with_max_speeds(self.max_angular, self.max_linear)?;
+        Ok(())
+    }
+
+    /// The feedback `K e` of a pose error `e = [e_ω; e_p]` (ALGORITHM.md §6),
+    /// each half scaled down to its speed bound.
+    pub fn feedback(&self, e: &Vector6<f64>) -> Vector6<f64> {
+        let bounded = |v: Vector3<f64>, max: f64| {
+            let n = v.norm();
+            if n > max {
+                v * (max / n)
+            } else {
+                v
+            }
+        };
+        let w = bounded(
+            Vector3::new(e[0], e[1], e[2]) * self.orientation,
+            self.max_angular,
+        );
+        let v = bounded(
+            Vector3::new(e[3], e[4], e[5]) * self.position,
+            self.max_linear,
+        );
+        Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z)
     }
 }
 
 /// Where a task's desired value `θ̄` comes from.
+// Fixed size, no heap: a PCU holds any reference as is.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Reference {
     /// `θ̄` given directly (m entries used; rad/s and m/s, world axes).
@@ -298,13 +356,13 @@ impl Task {
                 feedforward,
                 gains,
             } => {
-                Gains::new(gains.orientation, gains.position)?;
+                gains.check()?;
                 target.rotation.matrix().iter().all(|x| x.is_finite())
                     && target.translation.vector.iter().all(|x| x.is_finite())
                     && feedforward.iter().all(|x| x.is_finite())
             }
             Reference::Track { trajectory, gains } => {
-                Gains::new(gains.orientation, gains.position)?;
+                gains.check()?;
                 trajectory.check()?;
                 true
             }
@@ -345,12 +403,7 @@ impl Task {
             },
             Some((target, feedforward, gains)) => {
                 let e = pose_error(tool_pose, &target);
-                let mut x = feedforward;
-                for i in 0..3 {
-                    x[i] += gains.orientation * e[i];
-                    x[i + 3] += gains.position * e[i + 3];
-                }
-                self.selection.apply(&x)
+                self.selection.apply(&(feedforward + gains.feedback(&e)))
             }
         }
     }

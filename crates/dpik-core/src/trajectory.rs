@@ -59,6 +59,8 @@ impl Waypoint {
 }
 
 /// A path of the tool frame in time.
+// Fixed size, no heap: a PCU holds any trajectory as is.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Trajectory {
     /// A circle at constant speed and constant orientation:

@@ -31,6 +31,7 @@ fn class_of(e: &Error) -> &'static str {
         Error::Fault { .. } => "FaultError",
         Error::Transport(_) | Error::Refused { .. } => "TransportError",
         Error::Closed => "ClosedError",
+        Error::Log { .. } => "DpikError",
         _ => "InvalidInputError",
     }
 }

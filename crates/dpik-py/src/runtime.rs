@@ -73,6 +73,18 @@ impl PyRuntime {
     }
 }
 
+/// The gains of a closed loop: `gain` (1/s), the feedback bounded to
+/// `max_speed` m/s and `max_rate` rad/s (None: unbounded).
+fn gains(gain: f64, max_speed: Option<f64>, max_rate: Option<f64>) -> PyResult<Gains> {
+    Gains::uniform(gain)
+        .map_err(|e| invalid("gain", e))?
+        .with_max_speeds(
+            max_rate.unwrap_or(f64::INFINITY),
+            max_speed.unwrap_or(f64::INFINITY),
+        )
+        .map_err(|e| invalid("max_speed/max_rate", e))
+}
+
 /// `dt`: a tick period, seconds > 0.
 fn check_period(dt: f64) -> PyResult<()> {
     if dt.is_finite() && dt > 0.0 {
@@ -85,7 +97,7 @@ fn check_period(dt: f64) -> PyResult<()> {
 /// A closed loop's callback: every `CHUNK` ticks, takes the GIL back to see
 /// whether Ctrl-C was pressed; if so keeps the `KeyboardInterrupt` and stops.
 fn interruptible(tick: u64, signal: &mut Option<PyErr>) -> bool {
-    if tick % CHUNK != 0 {
+    if !tick.is_multiple_of(CHUNK) {
         return true;
     }
     match Python::attach(|py| py.check_signals()) {
@@ -256,11 +268,15 @@ impl PyRuntime {
     /// the task's tool frame per task, root frame; `None` holds that task
     /// still), ticks of period `dt` (s), gain `gain` (1/s) on orientation and
     /// position, until every task is within `tol` (m) and `tol_orientation`
-    /// (rad, default `tol`) or `max_ticks` ran. Returns a dict: `ticks`,
-    /// `position_error` (m), `orientation_error` (rad), `converged`.
+    /// (rad, default `tol`), the robot stalls short of them (`unreachable`),
+    /// or `max_ticks` ran; the feedback is bounded to `max_speed` m/s and
+    /// `max_rate` rad/s if given. Returns a dict: `ticks`, `position_error`
+    /// (m), `orientation_error` (rad), `converged`, `unreachable`, `clamps`
+    /// (joint-ticks clamped to the joints' limits) and per task (`tasks`) its
+    /// errors, `reached` and the tick it was reached at.
     /// Ctrl-C stops the robot (every joint at zero velocity) and raises
     /// `KeyboardInterrupt`.
-    #[pyo3(signature = (poses, dt = 0.001, gain = 50.0, max_ticks = 10_000, tol = 1e-4, tol_orientation = None))]
+    #[pyo3(signature = (poses, dt = 0.001, gain = 50.0, max_ticks = 10_000, tol = 1e-4, tol_orientation = None, max_speed = None, max_rate = None))]
     #[allow(clippy::too_many_arguments)]
     fn reach<'py>(
         &mut self,
@@ -271,6 +287,8 @@ impl PyRuntime {
         max_ticks: u64,
         tol: f64,
         tol_orientation: Option<f64>,
+        max_speed: Option<f64>,
+        max_rate: Option<f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let poses = self.per_task(poses, "poses")?;
         check_period(dt)?;
@@ -283,7 +301,7 @@ impl PyRuntime {
                 ));
             }
         }
-        let gains = Gains::uniform(gain).map_err(|e| invalid("gain", e))?;
+        let gains = gains(gain, max_speed, max_rate)?;
         let mut refs = Vec::with_capacity(poses.len());
         for (i, p) in poses.iter().enumerate() {
             refs.push(if p.is_none() {
@@ -340,7 +358,8 @@ impl PyRuntime {
     /// `clamps`, and per task (`tasks`) the largest and RMS position error
     /// (m) and the largest orientation error (rad) after `settle` s.
     /// Ctrl-C stops the robot and raises `KeyboardInterrupt`.
-    #[pyo3(signature = (trajectories, duration, dt = 0.001, gain = 50.0, settle = 1.0))]
+    #[pyo3(signature = (trajectories, duration, dt = 0.001, gain = 50.0, settle = 1.0, max_speed = None, max_rate = None))]
+    #[allow(clippy::too_many_arguments)] // Python keyword arguments
     fn track<'py>(
         &mut self,
         py: Python<'py>,
@@ -349,6 +368,8 @@ impl PyRuntime {
         dt: f64,
         gain: f64,
         settle: f64,
+        max_speed: Option<f64>,
+        max_rate: Option<f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let items = self.per_task(trajectories, "trajectories")?;
         check_period(dt)?;
@@ -358,7 +379,7 @@ impl PyRuntime {
                 format!("expected seconds >= 0, got {duration}"),
             ));
         }
-        let gains = Gains::uniform(gain).map_err(|e| invalid("gain", e))?;
+        let gains = gains(gain, max_speed, max_rate)?;
         let mut refs = Vec::with_capacity(items.len());
         for (i, x) in items.iter().enumerate() {
             refs.push(if x.is_none() {

@@ -190,6 +190,14 @@ pub enum Error {
     /// The transport failed (shared memory, a channel, a thread).
     #[error("transport: {0}")]
     Transport(String),
+    /// The MCAP log could not be written.
+    #[error("MCAP log '{}': {message}", path.display())]
+    Log {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
     /// The runtime was closed.
     #[error("the runtime is closed")]
     Closed,

@@ -12,6 +12,7 @@
 #![warn(missing_docs)]
 
 mod error;
+pub mod log;
 pub mod motion;
 pub mod oracle;
 pub mod runtime;
@@ -21,6 +22,7 @@ mod tasks;
 pub mod transport;
 
 pub use error::{Error, Result};
+pub use log::{McapLog, TaskLog, TickLog};
 pub use motion::{Drive, Goal, Reached, TaskOutcome, TickState, TrackError, Tracked};
 pub use runtime::{Injection, Options, Runtime, Stats, TransportKind};
 pub use sequential::{Damping, Sequential, TickReport, Traffic};

@@ -8,6 +8,7 @@
 
 use crate::error::Result;
 use crate::sequential::worst;
+use dpik_core::Reference;
 
 /// What runs closed-loop ticks: the [`Sequential`](crate::Sequential)
 /// executor or the actor [`Runtime`](crate::Runtime).
@@ -26,6 +27,10 @@ pub trait Drive {
     /// Joints (indices in `q`) that clamped their q̇ to their limits in the
     /// last tick.
     fn clamped(&self) -> Vec<usize>;
+    /// Gives task `index` its reference (a velocity, a pose, a trajectory).
+    fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()>;
+    /// Every joint commands zero velocity.
+    fn stop(&mut self) -> Result<()>;
     /// Latency of the last tick (µs), where the driver measures it.
     fn latency_us(&self) -> Option<f64> {
         None
@@ -41,18 +46,16 @@ pub struct Goal {
     pub tol_orientation: f64,
     /// Most ticks.
     pub max_ticks: u64,
-    /// A target is declared unreachable when, over this many ticks, the
-    /// largest error shrank by less than `STALL_RATIO` of itself and every
-    /// joint is nearly still: the robot rests at its least-squares best pose.
+    /// A target is declared unreachable when for this many ticks the tasks'
+    /// distance to their tolerances has not come below its best by more
+    /// than `STALL_RATIO` of it: the robot came to its best pose (the
+    /// least-squares best within the joints' limits) and gains no more.
     pub stall_ticks: u64,
 }
 
 impl Goal {
     /// Relative progress below which a window of ticks counts as a stall.
     pub const STALL_RATIO: f64 = 1e-3;
-
-    /// Joint speed below which a joint counts as still (rad/s or m/s).
-    pub const STILL: f64 = 1e-3;
 
     /// How far the tasks are from the tolerances, in tolerances:
     /// `Σ max(0, e_p/tol_p − 1) + max(0, e_r/tol_r − 1)`; 0 when all are met.
@@ -73,13 +76,13 @@ impl Goal {
             .sum()
     }
 
-    /// Tolerances (m, rad) and the most ticks; stalls judged over 200 ticks.
+    /// Tolerances (m, rad) and the most ticks; stalls judged over 1000 ticks.
     pub fn new(tol_position: f64, tol_orientation: f64, max_ticks: u64) -> Goal {
         Goal {
             tol_position,
             tol_orientation,
             max_ticks,
-            stall_ticks: 200,
+            stall_ticks: 1000,
         }
     }
 }
@@ -174,7 +177,9 @@ pub fn reach(
     };
     let mut since: Vec<Option<u64>> = errors.iter().map(|e| within(e).then_some(0)).collect();
     let (mut ticks, mut clamps, mut interrupted) = (0u64, 0u64, false);
-    let mut window_start = f64::INFINITY;
+    // The best distance to the tolerances so far, and the tick it last
+    // improved by more than STALL_RATIO.
+    let (mut best, mut improved) = (f64::INFINITY, 0u64);
     let mut unreachable = false;
     // Before any tick the runtime knows no errors: tick at least once.
     let mut first = true;
@@ -198,14 +203,13 @@ pub fn reach(
             interrupted = true;
             break;
         }
-        if ticks % goal.stall_ticks.max(1) == 0 {
-            let now = goal.excess(&errors);
-            let still = drive.velocities().iter().all(|v| v.abs() < Goal::STILL);
-            if now > 0.0 && still && now > window_start * (1.0 - Goal::STALL_RATIO) {
-                unreachable = true;
-                break;
-            }
-            window_start = now;
+        let now = goal.excess(&errors);
+        if now < best * (1.0 - Goal::STALL_RATIO) {
+            (best, improved) = (now, ticks);
+        }
+        if now > 0.0 && ticks - improved >= goal.stall_ticks {
+            unreachable = true;
+            break;
         }
     }
     let (r, p) = worst(&errors);

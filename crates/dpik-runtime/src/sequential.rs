@@ -245,6 +245,15 @@ impl Sequential {
         Ok(())
     }
 
+    /// Every joint commands zero velocity (between ticks).
+    pub fn stop(&mut self) {
+        for p in &mut self.pcus {
+            if let Unit::Joint(j) = p {
+                j.halt();
+            }
+        }
+    }
+
     /// Sets task `index`'s desired value `θ̄` (its rows; rad/s and m/s,
     /// angular-first, world axes).
     pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
@@ -443,6 +452,15 @@ impl Drive for Sequential {
 
     fn gamma(&self) -> f64 {
         self.report.gamma
+    }
+
+    fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
+        Sequential::set_reference(self, index, reference)
+    }
+
+    fn stop(&mut self) -> Result<()> {
+        Sequential::stop(self);
+        Ok(())
     }
 
     fn clamped(&self) -> Vec<usize> {

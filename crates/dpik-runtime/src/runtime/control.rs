@@ -14,7 +14,8 @@ pub enum CommandKind {
     /// Task `slot` of the PCU gets a velocity reference, `values[0..6]`.
     SetVelocity = 2,
     /// Task `slot` gets a pose reference: rotation (9, column-major),
-    /// translation (3), feed-forward (6), gains (orientation, position).
+    /// translation (3), feed-forward (6), gains (orientation, position),
+    /// speed bounds (angular, linear).
     SetPose = 3,
     /// `values[0]` ≠ 0 locks the joint, 0 frees it.
     SetLocked = 4,
@@ -31,7 +32,7 @@ pub enum CommandKind {
     /// 1 for waypoints; `values[1..3]` the gains (orientation, position). A
     /// circle: centre (3), axis (3), start direction (3), radius, frequency,
     /// orientation quaternion (4, `[x y z w]`). Waypoints: `values[3]` their
-    /// count; they follow in `AddWaypoints` commands, and the task takes the
+    /// count. Both: `values[18..20]` the speed bounds (angular, linear); they follow in `AddWaypoints` commands, and the task takes the
     /// trajectory when the last has come.
     SetTrack = 9,
     /// Waypoints `values[0]` onward for the pending `SetTrack` of task
@@ -92,12 +93,16 @@ impl Command {
                 c.values[12..18].copy_from_slice(feedforward.as_slice());
                 c.values[18] = gains.orientation;
                 c.values[19] = gains.position;
+                c.values[20] = gains.max_angular;
+                c.values[21] = gains.max_linear;
                 vec![c]
             }
             Reference::Track { trajectory, gains } => {
                 let mut c = Command::new(CommandKind::SetTrack);
                 c.values[1] = gains.orientation;
                 c.values[2] = gains.position;
+                c.values[18] = gains.max_angular;
+                c.values[19] = gains.max_linear;
                 match trajectory {
                     Trajectory::Circle {
                         center,
@@ -264,6 +269,8 @@ impl Assembler {
             let gains = Gains {
                 orientation: v[18],
                 position: v[19],
+                max_angular: v[20],
+                max_linear: v[21],
             };
             return Some(Ok((
                 slot,
@@ -277,6 +284,8 @@ impl Assembler {
         let gains = Gains {
             orientation: v[1],
             position: v[2],
+            max_angular: v[18],
+            max_linear: v[19],
         };
         if c.is(CommandKind::SetTrack) && v[0] == 0.0 {
             let Some(orientation) = quaternion(&v[14..18]) else {

@@ -652,6 +652,14 @@ impl Drive for Runtime {
         self.clamped.clone()
     }
 
+    fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
+        Runtime::set_reference(self, index, reference)
+    }
+
+    fn stop(&mut self) -> Result<()> {
+        Runtime::stop(self)
+    }
+
     fn latency_us(&self) -> Option<f64> {
         self.latencies.last().copied()
     }

@@ -90,7 +90,11 @@ impl Iceoryx2 {
     }
 
     fn node(&self) -> TResult<Node<ipc::Service>> {
+        // No signal handlers: Ctrl-C belongs to the program (the dpik CLI
+        // stops the robot and finishes its log; Python raises
+        // KeyboardInterrupt), not to the transport.
         NodeBuilder::new()
+            .signal_handling_mode(iceoryx2::prelude::SignalHandlingMode::Disabled)
             .config(&self.config)
             .create::<ipc::Service>()
             .map_err(|e| err("create node")(&e))

@@ -1,0 +1,473 @@
+//! One control session of the `dpik` program: reach the given targets, then
+//! track the given trajectories, on the sequential executor or the actor
+//! runtime, with a progress bar, an MCAP log, and Ctrl-C stopping the robot.
+
+use crate::args::{Exec, RunArgs, TrackArg};
+use dpik::motion::{self, Drive, Goal, TickState};
+use dpik::prelude::*;
+use dpik::runtime::{McapLog, TaskLog, TickLog};
+use dpik::Trajectory;
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
+use std::io::IsTerminal;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// How a session ended (an `Err` is a fault or a failure of the transport).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// Every target reached, every trajectory run.
+    Done,
+    /// A target was not reached (out of reach, or out of ticks).
+    NotReached,
+    /// Ctrl-C: the robot stopped, the log is complete.
+    Interrupted,
+}
+
+/// What to do: the robot, its tasks, per task a target to reach (or none)
+/// and a trajectory to track after (or none), where to start.
+pub struct Plan {
+    pub robot: Structure,
+    pub tasks: Vec<TaskSpec>,
+    pub targets: Vec<Option<Pose>>,
+    pub tracks: Vec<Option<TrackArg>>,
+    pub start: Vec<f64>,
+    pub args: RunArgs,
+}
+
+impl Plan {
+    /// The plan of `dpik run`: the tasks and trajectories of the arguments
+    /// (a `--track` on a link without a `--task` adds a pose task there).
+    pub fn from_args(robot: Structure, args: RunArgs) -> dpik::Result<Plan> {
+        let start = robot.neutral();
+        let mut tasks = Vec::new();
+        let mut targets = Vec::new();
+        for t in &args.tasks {
+            let kind = match t.kind.as_str() {
+                "position" => TaskKind::Position,
+                "orientation" => TaskKind::Orientation,
+                _ => TaskKind::Pose,
+            };
+            robot.link(&t.link)?;
+            let now = robot.link_pose(&start, &t.link)?;
+            let target = (t.position.is_some() || t.orientation.is_some()).then(|| {
+                let p = t.position.map_or(now.translation.vector, Vector3::from);
+                let r = t.orientation.map_or(now.rotation, |q| {
+                    UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2]))
+                        .to_rotation_matrix()
+                });
+                Pose::from_parts(Translation3::from(p), r)
+            });
+            tasks.push(TaskSpec::new(t.link.clone(), Task::of(kind)));
+            targets.push(target);
+        }
+        let mut tracks = vec![None; tasks.len()];
+        for tr in &args.tracks {
+            robot.link(tr.link())?;
+            match tasks.iter().position(|t| t.link == tr.link()) {
+                Some(i) => tracks[i] = Some(tr.clone()),
+                None => {
+                    tasks.push(TaskSpec::new(tr.link(), Task::of(TaskKind::Pose)));
+                    targets.push(None);
+                    tracks.push(Some(tr.clone()));
+                }
+            }
+        }
+        Ok(Plan {
+            robot,
+            tasks,
+            targets,
+            tracks,
+            start,
+            args,
+        })
+    }
+}
+
+/// Ctrl-C sets this; the loop stops the robot at the next tick.
+fn interrupt_flag() -> Arc<AtomicBool> {
+    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        let f = flag.clone();
+        // If a handler cannot be set, Ctrl-C keeps its default (ends the process).
+        let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
+        flag
+    })
+    .clone()
+}
+
+/// The tool pose of task `i` at `q`.
+fn tool_pose(plan: &Plan, q: &[f64], i: usize) -> dpik::Result<Pose> {
+    let t = &plan.tasks[i];
+    Ok(plan.robot.link_pose(q, &t.link)? * t.task.tool())
+}
+
+/// The trajectory of `track` from the tool pose `now`.
+fn trajectory(track: &TrackArg, now: &Pose) -> dpik::Result<Trajectory> {
+    let bad = |link: &str, source| dpik::Error::Task {
+        index: 0,
+        link: link.to_string(),
+        source,
+    };
+    match track {
+        TrackArg::Circle {
+            link,
+            radius,
+            frequency,
+            axis,
+        } => {
+            let n = Vector3::from(*axis);
+            // Start direction: world x in the circle's plane (y if x is the axis).
+            let pick = if n.normalize().x.abs() < 0.9 {
+                Vector3::x()
+            } else {
+                Vector3::y()
+            };
+            let u = (pick - n.normalize() * n.normalize().dot(&pick)).normalize();
+            let centre = now.translation.vector - u * *radius;
+            let orientation = UnitQuaternion::from_rotation_matrix(&now.rotation);
+            Trajectory::circle(centre, n, u, *radius, *frequency, orientation)
+                .map_err(|e| bad(link, e))
+        }
+        TrackArg::Line {
+            link,
+            position,
+            orientation,
+            seconds,
+        } => {
+            let q = orientation;
+            let to = Pose::from_parts(
+                Translation3::from(Vector3::from(*position)),
+                UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2]))
+                    .to_rotation_matrix(),
+            );
+            Trajectory::line(now, &to, *seconds).map_err(|e| bad(link, e))
+        }
+    }
+}
+
+/// What the loop keeps across ticks and phases.
+struct Ctx<'a> {
+    plan: &'a Plan,
+    log: Option<McapLog>,
+    log_error: Option<dpik::Error>,
+    bar: ProgressBar,
+    plain: bool,
+    flag: Arc<AtomicBool>,
+    /// Ticks and seconds of the phases before this one.
+    ticks: u64,
+    time: f64,
+    refs: Vec<Reference>,
+}
+
+impl Ctx<'_> {
+    /// After every tick: log it, show progress, see whether Ctrl-C came.
+    fn on_tick(&mut self, s: &TickState<'_>, d: &dyn Drive) -> bool {
+        let time = self.time + s.time;
+        let tick = self.ticks + s.tick;
+        if let Some(log) = &mut self.log {
+            let tasks: Vec<TaskLog<'_>> = self
+                .plan
+                .tasks
+                .iter()
+                .zip(&self.refs)
+                .zip(s.errors)
+                .map(|((t, r), e)| TaskLog {
+                    link: &t.link,
+                    target: r.target_at(s.time).map(|(p, _, _)| p),
+                    error: *e,
+                })
+                .collect();
+            let (q, qdot) = (d.positions(), d.velocities());
+            let entry = TickLog {
+                tick,
+                time,
+                q: &q,
+                qdot: &qdot,
+                gamma: d.gamma(),
+                latency_us: d.latency_us(),
+                tasks: &tasks,
+                clamped: s.clamped,
+            };
+            if let Err(e) = log.tick(&entry) {
+                self.log_error = Some(e);
+                return false;
+            }
+        }
+        if s.tick.is_multiple_of(20) {
+            let (r, p) = s
+                .errors
+                .iter()
+                .flatten()
+                .fold((0.0f64, 0.0f64), |a, e| (a.0.max(e.0), a.1.max(e.1)));
+            self.bar.set_position(s.tick);
+            self.bar
+                .set_message(format!("position error {p:.2e} m, orientation {r:.2e} rad"));
+            if self.plain && s.tick.is_multiple_of(1000) {
+                println!("  tick {tick:>6}  t = {time:7.3} s  position error {p:.3e} m  orientation error {r:.3e} rad");
+            }
+        }
+        !self.flag.load(Ordering::SeqCst)
+    }
+
+    fn bar(&mut self, len: u64, what: &str) {
+        self.bar.finish_and_clear();
+        self.bar = if self.plain || self.plan.args.quiet {
+            ProgressBar::hidden()
+        } else {
+            ProgressBar::new(len)
+        };
+        self.bar.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} ticks  {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        self.bar.set_prefix(what.to_string());
+    }
+
+    fn event(&mut self, kind: &str, message: &str) {
+        let (tick, time) = (self.ticks, self.time);
+        if let Some(log) = &mut self.log {
+            if let Err(e) = log.event(tick, time, kind, message) {
+                self.log_error.get_or_insert(e);
+            }
+        }
+    }
+
+    /// Finishes the log (also after a fault or Ctrl-C) and reports it.
+    fn close_log(&mut self) -> dpik::Result<()> {
+        self.bar.finish_and_clear();
+        if let Some(log) = self.log.take() {
+            let (path, n) = (log.path().display().to_string(), log.messages());
+            log.finish()?;
+            if !self.plan.args.quiet {
+                println!("log: {path} ({n} messages; open it in Foxglove)");
+            }
+        }
+        match self.log_error.take() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Runs the plan on the executor its arguments name.
+pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
+    let damping = Damping::Uniform(plan.args.damping);
+    match plan.args.exec {
+        Exec::Sequential => {
+            let mut exec = Sequential::new(&plan.robot, &plan.tasks, &damping)?;
+            exec.set_positions(&plan.start)?;
+            session(plan, &mut exec)
+        }
+        Exec::Iceoryx2 | Exec::InProcess => {
+            let transport = if plan.args.exec == Exec::Iceoryx2 {
+                TransportKind::Iceoryx2
+            } else {
+                TransportKind::InProcess
+            };
+            let mut rt = Runtime::new(
+                &plan.robot,
+                &plan.tasks,
+                &damping,
+                Options {
+                    transport,
+                    ..Options::default()
+                },
+            )?;
+            rt.set_positions(&plan.start)?;
+            let outcome = session(plan, &mut rt);
+            let stats = rt.stats();
+            rt.close()?;
+            if !plan.args.quiet && stats.ticks > 0 {
+                println!(
+                    "tick latency: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; per tick {} messages, {} bytes (up {} B, down {} B each)",
+                    stats.latency_p50_us, stats.latency_p99_us, stats.latency_max_us,
+                    stats.messages_per_tick, stats.bytes_per_tick, stats.up_bytes, stats.down_bytes
+                );
+            }
+            outcome
+        }
+    }
+}
+
+fn session<D: Drive>(plan: &Plan, d: &mut D) -> dpik::Result<Outcome> {
+    let args = &plan.args;
+    let quiet = args.quiet;
+    let mut ctx = Ctx {
+        plan,
+        log: args
+            .mcap
+            .as_ref()
+            .map(|p| McapLog::create(p, &plan.robot))
+            .transpose()?,
+        log_error: None,
+        bar: ProgressBar::hidden(),
+        plain: !std::io::stderr().is_terminal(),
+        flag: interrupt_flag(),
+        ticks: 0,
+        time: 0.0,
+        refs: Vec::new(),
+    };
+    let result = phases(plan, d, &mut ctx);
+    let outcome = match result {
+        Ok(o) => o,
+        Err(e) => {
+            let _ = d.stop();
+            ctx.event("fault", &e.to_string());
+            ctx.close_log()?;
+            return Err(e);
+        }
+    };
+    if outcome == Outcome::Interrupted {
+        d.stop()?;
+        ctx.event("interrupted", "Ctrl-C: every joint commanded zero velocity");
+        if !quiet {
+            println!("interrupted: every joint commanded zero velocity");
+        }
+    }
+    ctx.close_log()?;
+    Ok(outcome)
+}
+
+fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<Outcome> {
+    let args = &plan.args;
+    let dt = args.period;
+    let gains = Gains::uniform(args.gain)
+        .and_then(|g| g.with_max_speeds(args.max_rate, args.max_speed))
+        .map_err(|source| dpik::Error::Task {
+            index: 0,
+            link: String::new(),
+            source,
+        })?;
+    let mut outcome = Outcome::Done;
+    if plan.targets.iter().any(Option::is_some) {
+        let q = d.positions();
+        ctx.refs = (0..plan.tasks.len())
+            .map(|i| {
+                let target = match plan.targets[i] {
+                    Some(t) => t,
+                    None => tool_pose(plan, &q, i)?, // hold still
+                };
+                Ok(Reference::Pose {
+                    target,
+                    feedforward: Twist::zeros(),
+                    gains,
+                })
+            })
+            .collect::<dpik::Result<_>>()?;
+        for (i, r) in ctx.refs.iter().enumerate() {
+            d.set_reference(i, *r)?;
+        }
+        let max = args.ticks.unwrap_or(20_000);
+        if !args.quiet {
+            println!(
+                "reach: {} task(s), at most {max} ticks of {:.3} ms",
+                plan.tasks.len(),
+                dt * 1e3
+            );
+        }
+        ctx.bar(max, "reach");
+        let goal = Goal::new(args.tol, args.tol_rot, max);
+        let r = motion::reach(d, dt, &goal, |s, dr| ctx.on_tick(s, dr))?;
+        ctx.ticks += r.ticks;
+        ctx.time += r.ticks as f64 * dt;
+        ctx.bar.finish_and_clear();
+        if r.interrupted {
+            return Ok(Outcome::Interrupted);
+        }
+        if !args.quiet {
+            println!(
+                "{} after {} ticks ({:.3} s); {} joint clamp(s)",
+                if r.converged {
+                    "reached"
+                } else if r.unreachable {
+                    "UNREACHABLE (the robot rests at its least-squares best pose)"
+                } else {
+                    "NOT reached (out of ticks)"
+                },
+                r.ticks,
+                r.ticks as f64 * dt,
+                r.clamps
+            );
+            for (t, o) in plan.tasks.iter().zip(&r.tasks) {
+                println!(
+                    "  {:<28} position error {:.2e} m, orientation error {:.2e} rad, {}",
+                    t.link,
+                    o.position_error,
+                    o.orientation_error,
+                    match o.ticks {
+                        Some(k) if o.reached => format!("reached at tick {k}"),
+                        _ => "not reached".into(),
+                    }
+                );
+            }
+        }
+        if !r.converged {
+            ctx.event(
+                if r.unreachable { "unreachable" } else { "note" },
+                "the targets were not reached",
+            );
+            outcome = Outcome::NotReached;
+        }
+    }
+    if plan.tracks.iter().any(Option::is_some) {
+        let q = d.positions();
+        let mut longest = 0.0f64;
+        ctx.refs = (0..plan.tasks.len())
+            .map(|i| {
+                let now = tool_pose(plan, &q, i)?;
+                Ok(match &plan.tracks[i] {
+                    Some(tr) => {
+                        let trajectory = trajectory(tr, &now)?;
+                        longest = longest.max(match tr {
+                            TrackArg::Circle { frequency, .. } => 2.0 / frequency.abs().max(1e-3),
+                            TrackArg::Line { seconds, .. } => seconds + 0.5,
+                        });
+                        Reference::Track { trajectory, gains }
+                    }
+                    None => Reference::Pose {
+                        target: now,
+                        feedforward: Twist::zeros(),
+                        gains,
+                    },
+                })
+            })
+            .collect::<dpik::Result<_>>()?;
+        for (i, r) in ctx.refs.iter().enumerate() {
+            d.set_reference(i, *r)?;
+        }
+        let ticks = args.ticks.unwrap_or((longest / dt).ceil() as u64);
+        let settle = (ticks as f64 * dt / 2.0).min(1.0);
+        if !args.quiet {
+            println!(
+                "track: {ticks} ticks of {:.3} ms ({:.2} s); errors counted after {settle:.2} s",
+                dt * 1e3,
+                ticks as f64 * dt
+            );
+        }
+        ctx.bar(ticks, "track");
+        let r = motion::track(d, dt, ticks, settle, |s, dr| ctx.on_tick(s, dr))?;
+        ctx.ticks += r.ticks;
+        ctx.time += r.ticks as f64 * dt;
+        ctx.bar.finish_and_clear();
+        if r.interrupted {
+            return Ok(Outcome::Interrupted);
+        }
+        if !args.quiet {
+            println!("tracked {} ticks; {} joint clamp(s)", r.ticks, r.clamps);
+            for ((t, e), tr) in plan.tasks.iter().zip(&r.tasks).zip(&plan.tracks) {
+                println!(
+                    "  {:<28} {} max position error {:.3} mm (RMS {:.3} mm), max orientation error {:.2e} rad",
+                    t.link,
+                    if tr.is_some() { "tracking:" } else { "holding: " },
+                    e.max_position * 1e3,
+                    e.rms_position * 1e3,
+                    e.max_orientation
+                );
+            }
+        }
+    }
+    Ok(outcome)
+}
