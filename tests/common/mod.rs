@@ -2,6 +2,8 @@
 //! comparison, and the robots of `example-robot-data`.
 #![allow(dead_code)]
 
+pub mod mcap_log;
+
 use dpik::oracle;
 use dpik::prelude::*;
 use std::path::PathBuf;

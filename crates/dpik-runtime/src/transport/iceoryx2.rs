@@ -492,9 +492,7 @@ impl PcuPorts for Iceoryx2Pcu {
                 *f = true;
             }
         };
-        self.listener
-            .timed_wait(mark, timeout)
-            .map_err(|e| err("wait")(&e))?;
+        interruptible(self.listener.timed_wait(mark, timeout))?;
         // Data is sent before its notification: a port that was not named
         // holds nothing that an earlier wake-up did not read.
         if std::mem::take(&mut self.fed[0]) {
@@ -521,6 +519,15 @@ impl PcuPorts for Iceoryx2Pcu {
     }
 }
 
+/// A wait that a signal (Ctrl-C, which the program handles) cut short is a
+/// wake-up with nothing new: the caller waits again until its deadline.
+fn interruptible(r: Result<u64, iceoryx2::port::listener::ListenerWaitError>) -> TResult<()> {
+    match r {
+        Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+        other => other.map(|_| ()).map_err(|e| err("wait")(&e)),
+    }
+}
+
 impl ControlPorts for Iceoryx2Control {
     fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
         let (p, n) = &self.commands[pcu];
@@ -531,9 +538,7 @@ impl ControlPorts for Iceoryx2Control {
     }
 
     fn wait(&mut self, timeout: Duration, into: &mut Vec<Report>) -> TResult<()> {
-        self.listener
-            .timed_wait(|_| {}, timeout)
-            .map_err(|e| err("wait")(&e))?;
+        interruptible(self.listener.timed_wait(|_| {}, timeout))?;
         while let Some(s) = self.reports.receive().map_err(|e| err("receive")(&e))? {
             into.push(*s);
         }

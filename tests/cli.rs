@@ -1,0 +1,278 @@
+//! The `dpik` program end to end, run as a subprocess: demo, run with an
+//! MCAP log, inspect, Ctrl-C, and one-line errors with nonzero exit codes.
+
+mod common;
+
+use common::mcap_log::Log;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// One program at a time: the runtime's threads share two cores here.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+fn dpik(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dpik"))
+        .args(args)
+        .output()
+        .expect("dpik runs")
+}
+
+fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dpik-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn panda() -> String {
+    common::robots_dir()
+        .join("panda_description/urdf/panda.urdf")
+        .display()
+        .to_string()
+}
+
+#[test]
+fn demo_reaches_then_tracks_and_logs_every_tick() {
+    let _serial = serial();
+    let log = scratch("demo.mcap");
+    let o = dpik(&[
+        "demo",
+        "--transport",
+        "inproc",
+        "--mcap",
+        log.to_str().unwrap(),
+    ]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
+    assert!(out.contains("reached after"), "{out}");
+    assert!(out.contains("tracked 4000 ticks"), "{out}");
+    let l = Log::read(&log);
+    let n = l.check_ticks();
+    assert!(n > 4000, "reach and track ticks: {n}");
+    // The 3D panel's frames: every link but the root, each tick.
+    let frames = l.topics["/tf"][0].1["transforms"].as_array().unwrap().len();
+    assert_eq!(frames, dpik::Structure::default_robot().links().len() - 1);
+    let tasks = &l.topics["/tasks"][0].1["tasks"];
+    assert_eq!(tasks[0]["link"], "left_hand");
+    assert!(tasks[0]["target"]["position"]["x"].is_number());
+}
+
+#[test]
+fn the_default_command_runs_the_demo_over_iceoryx2() {
+    let _serial = serial();
+    let o = dpik(&["--quiet"]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
+    assert!(err.is_empty(), "{err}");
+}
+
+#[test]
+fn run_reaches_a_panda_target_tracks_a_circle_and_logs_it() {
+    let _serial = serial();
+    let log = scratch("panda.mcap");
+    let o = dpik(&[
+        "run",
+        &panda(),
+        "--task",
+        "panda_hand_tcp:position:0.4,0.2,0.5",
+        "--track",
+        "panda_hand_tcp:circle:0.1,0.5,0,1,0",
+        "--ticks",
+        "3000",
+        "--transport",
+        "sequential",
+        "--mcap",
+        log.to_str().unwrap(),
+    ]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
+    assert!(out.contains("reached after"), "{out}");
+    let track = out.lines().find(|l| l.contains("tracking:")).unwrap();
+    let mm: f64 = track
+        .split("max position error ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|x| x.parse().ok())
+        .unwrap();
+    assert!(mm < 1.0, "{track}");
+    let l = Log::read(&log);
+    assert!(l.check_ticks() > 3000);
+    let names = &l.topics["/joint_states"][0].1["name"];
+    assert_eq!(names[0], "panda_joint1");
+}
+
+#[test]
+fn an_unreachable_target_ends_with_exit_code_3() {
+    let _serial = serial();
+    let o = dpik(&[
+        "run",
+        &panda(),
+        "--task",
+        "panda_hand_tcp:position:0,0,2",
+        "--transport",
+        "sequential",
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(3), "{:?}", text(&o));
+    let o = dpik(&[
+        "run",
+        &panda(),
+        "--task",
+        "panda_hand_tcp:position:0,0,2",
+        "--transport",
+        "sequential",
+    ]);
+    assert!(text(&o).0.contains("UNREACHABLE"), "{:?}", text(&o));
+}
+
+#[test]
+fn inspect_prints_the_pcu_network_and_where_tasks_sit() {
+    let _serial = serial();
+    let o = dpik(&["inspect", &panda(), "--task", "panda_hand_tcp:pose"]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        out.contains("messages of 256 (up) and 176 (down) bytes"),
+        "{out}"
+    );
+    assert!(out.contains("panda_joint7 (joint)"), "{out}");
+    assert!(out.contains("← pose task on panda_hand_tcp"), "{out}");
+}
+
+#[test]
+fn help_shows_examples() {
+    let _serial = serial();
+    let o = dpik(&["--help"]);
+    assert!(o.status.success());
+    let out = text(&o).0;
+    assert!(out.contains("EXAMPLES") && out.contains("--mcap") && out.contains("EXIT CODES"));
+}
+
+/// One line on stderr, starting `dpik: error:`, and exit code `code`.
+fn fails(args: &[&str], code: i32, want: &str) {
+    let o = dpik(args);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(code), "{args:?}: {out}{err}");
+    assert_eq!(err.lines().count(), 1, "{args:?}: one line: {err}");
+    assert!(
+        err.starts_with("dpik: error: ") && err.contains(want),
+        "{args:?}: {err}"
+    );
+}
+
+#[test]
+fn bad_arguments_and_bad_files_are_one_line_errors() {
+    let _serial = serial();
+    let p = panda();
+    fails(&["frobnicate"], 2, "unknown command 'frobnicate'");
+    fails(&["run", &p], 2, "at least one --task");
+    fails(
+        &["run", &p, "--task", "panda_hand_tcp:pose:1,2,3"],
+        2,
+        "expected 7 numbers",
+    );
+    fails(
+        &[
+            "run",
+            &p,
+            "--task",
+            "panda_hand_tcp:pose",
+            "--period",
+            "-1ms",
+        ],
+        2,
+        "--period",
+    );
+    fails(
+        &["run", &p, "--task", "nope:position:0,0,1"],
+        2,
+        "unknown link 'nope'",
+    );
+    fails(
+        &["run", "/no/such.urdf", "--task", "a:pose"],
+        2,
+        "cannot read URDF file '/no/such.urdf'",
+    );
+    let bad = scratch("bad.urdf");
+    std::fs::write(&bad, "<robot name='r'><link name='a'></robot>").unwrap();
+    fails(&["inspect", bad.to_str().unwrap()], 2, "malformed XML");
+    let log = scratch("no-such-dir/x.mcap");
+    fails(
+        &[
+            "run",
+            &p,
+            "--task",
+            "panda_hand_tcp:position:0.4,0.2,0.5",
+            "--mcap",
+            log.to_str().unwrap(),
+        ],
+        1,
+        "MCAP log",
+    );
+}
+
+/// Waits until `path` holds at least `bytes`.
+fn wait_for(path: &Path, bytes: u64) {
+    let start = Instant::now();
+    while std::fs::metadata(path).map_or(0, |m| m.len()) < bytes {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the log did not grow"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn ctrl_c_stops_the_robot_and_leaves_a_complete_log() {
+    let _serial = serial();
+    for transport in ["iceoryx2", "sequential"] {
+        let log = scratch(&format!("interrupted-{transport}.mcap"));
+        let _ = std::fs::remove_file(&log);
+        let child = Command::new(env!("CARGO_BIN_EXE_dpik"))
+            .args([
+                "run",
+                &panda(),
+                "--task",
+                "panda_hand_tcp:pose",
+                "--track",
+                "panda_hand_tcp:circle:0.05,0.5,0,1,0",
+                "--ticks",
+                "10000000",
+                "--transport",
+                transport,
+                "--mcap",
+                log.to_str().unwrap(),
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Some ticks are on disk (the log flushes every 100 ticks).
+        wait_for(&log, 1_000_000);
+        unsafe {
+            libc::kill(child.id() as i32, libc::SIGINT);
+        }
+        let o = child.wait_with_output().unwrap();
+        let (out, err) = text(&o);
+        assert_eq!(o.status.code(), Some(130), "{transport}: {out}{err}");
+        assert!(
+            out.contains("interrupted: every joint commanded zero velocity"),
+            "{out}"
+        );
+        let l = Log::read(&log);
+        assert!(l.check_ticks() > 50);
+        assert_eq!(l.events("interrupted").len(), 1);
+    }
+}
