@@ -83,16 +83,32 @@ impl Limits {
         (lo, hi)
     }
 
-    /// The damping a joint at `q` adds to its own μ near a position limit,
-    /// so that the joints upstream take over before it saturates:
-    /// `LIMIT_DAMPING · (1 − d/m)²` for a distance `d < m` to the nearest
-    /// limit, with the margin `m = MARGIN · (upper − lower)`; 0 elsewhere.
-    pub fn damping_near(&self, q: f64) -> f64 {
+    /// True if a joint at `q` is at one of its position limits (to 1e-9)
+    /// and `qdot` would take it past.
+    pub fn pushes_into(&self, q: f64, qdot: f64) -> bool {
+        self.range().is_some_and(|(lower, upper)| {
+            (qdot < 0.0 && q - lower <= 1e-9) || (qdot > 0.0 && upper - q <= 1e-9)
+        })
+    }
+
+    /// The damping a joint at `q`, last moving at `qdot`, adds to its own μ
+    /// near a position limit it is heading for, so that the joints upstream
+    /// take over before it saturates: `LIMIT_DAMPING · (1 − d/m)²` for a
+    /// distance `d < m` to that limit, with the margin
+    /// `m = MARGIN · (upper − lower)`; 0 elsewhere, and 0 for a joint moving
+    /// away from its limit (it must stay free to leave it).
+    pub fn damping_near(&self, q: f64, qdot: f64) -> f64 {
         let Some((lower, upper)) = self.range() else {
             return 0.0;
         };
         let m = Limits::MARGIN * (upper - lower);
-        let d = (q - lower).min(upper - q);
+        let d = if qdot < 0.0 {
+            q - lower
+        } else if qdot > 0.0 {
+            upper - q
+        } else {
+            return 0.0;
+        };
         if d >= m || !m.is_finite() {
             return 0.0;
         }

@@ -10,6 +10,9 @@ import pytest
 
 import dpik
 
+# The repository (for the dpik program, built by cargo in target/release).
+REPO = pathlib.Path(__file__).resolve().parents[3]
+
 
 def robots_dir() -> pathlib.Path:
     env = os.environ.get("DPIK_ROBOTS")
@@ -49,6 +52,17 @@ def random_q(robot: dpik.Robot, rng: np.random.Generator) -> np.ndarray:
     lo = np.maximum(robot.lower_limits, -np.pi)
     hi = np.minimum(robot.upper_limits, np.pi)
     return lo + (hi - lo) * rng.uniform(0.05, 0.95, robot.dof)
+
+
+def talos_arms_bent(robot: dpik.Robot) -> np.ndarray:
+    """Talos with its elbows bent and arms off their limits (its neutral
+    configuration has straight arms resting on joint limits, a singular
+    start from which a hand cannot rise)."""
+    q = robot.neutral()
+    for name, x in [("arm_left_4_joint", -1.5), ("arm_right_4_joint", -1.5),
+                    ("arm_left_2_joint", 0.3), ("arm_right_2_joint", -0.3)]:
+        q[robot.joint_names.index(name)] = x
+    return q
 
 
 class PinocchioModel:

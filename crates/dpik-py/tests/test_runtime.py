@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import dpik
-from conftest import EFFECTORS, random_q
+from conftest import EFFECTORS, random_q, talos_arms_bent
 
 
 @pytest.mark.parametrize("transport", ["iceoryx2", "inproc"])
@@ -59,7 +59,7 @@ def test_reach_converges_on_panda(robots):
 
 def test_reach_converges_on_both_talos_hands_at_once(robots):
     robot = robots["talos"]
-    q0 = robot.neutral()
+    q0 = talos_arms_bent(robot)
     hands = ["gripper_left_base_link", "gripper_right_base_link"]
     tasks = [dpik.Task(link) for link in hands]
     goals = [target_from(robot, q0, hands[0], 0.05, 0.2), target_from(robot, q0, hands[1], -0.05, -0.2)]

@@ -35,6 +35,13 @@ pub struct JointPcu {
     lock: Lock,
     /// The last tick moved the joint (dt > 0): limits are enforced.
     moving: bool,
+    /// The q̇ the policy asked for in the last tick, before any clamp: the
+    /// direction the joint is heading.
+    intent: f64,
+    /// Held at a position limit it pushes into (see [`Limits::pushes_into`]).
+    blocked: bool,
+    /// While blocked: the policy it would follow if free.
+    free: Policy,
     /// Ticks in which the joint clamped its q̇ to its limits.
     clamps: u64,
     clamped: bool,
@@ -78,6 +85,9 @@ impl JointPcu {
             twist: Twist::zeros(),
             lock: Lock::Free,
             moving: false,
+            intent: 0.0,
+            blocked: false,
+            free: Policy::STILL,
             clamps: 0,
             clamped: false,
         };
@@ -125,6 +135,13 @@ impl JointPcu {
         }
         self.policy = if held {
             // As if μ = ∞: the cost passes up unchanged, upstream joints take over.
+            Policy::STILL
+        } else if self.blocked {
+            // Held by a position limit it pushes into: as locked, but the
+            // policy it would follow if free is kept, to see when it would
+            // leave the limit.
+            let mut free = msg.quadratic;
+            self.free = free.eliminate(&self.screw, self.effective_damping());
             Policy::STILL
         } else {
             msg.quadratic
@@ -175,10 +192,23 @@ impl JointPcu {
             0.0
         };
         self.moving = msg.dt > 0.0;
-        self.clamped = false;
+        self.intent = if self.blocked {
+            self.free.apply(&msg.twist)
+        } else {
+            self.qdot
+        };
+        self.clamped = self.blocked && self.lock == Lock::Free;
+        if self.clamped {
+            self.clamps += 1;
+        }
         if self.moving {
             self.saturate(msg.dt);
         }
+        // At a position limit and pushing into it: held there from the next
+        // tick (an active-set step; upstream joints then take over), until
+        // the free policy would leave the limit.
+        self.blocked =
+            self.moving && self.lock == Lock::Free && self.limits.pushes_into(self.q, self.intent);
         self.twist = msg.twist + self.screw.twist() * self.qdot;
         advance(&mut self.tasks, msg.dt);
         self.set_frame(&msg.pose());
@@ -209,11 +239,12 @@ impl JointPcu {
     }
 
     /// μ in this tick's elimination: the joint's own, plus
-    /// [`Limits::damping_near`] a position limit while the robot moves (a
-    /// velocity-only tick, dt = 0, is the exact optimum with the joint's μ).
+    /// [`Limits::damping_near`] a position limit it was heading for in the
+    /// last tick, while the robot moves (a velocity-only tick, dt = 0, is
+    /// the exact optimum with the joint's μ).
     fn effective_damping(&self) -> f64 {
         if self.moving {
-            self.damping + self.limits.damping_near(self.q)
+            self.damping + self.limits.damping_near(self.q, self.intent)
         } else {
             self.damping
         }

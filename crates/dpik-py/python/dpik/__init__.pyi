@@ -189,11 +189,62 @@ def solve_velocity_reference(
     """The same optimum by the centralized reference solver (QR; SVD where
     some μ = 0)."""
 
+class Trajectory:
+    """A path of a task's tool frame that the task's PCU holds and samples
+    at its own tick time (s since ``Runtime.track`` began). Positions in m,
+    world (root) frame."""
+
+    @staticmethod
+    def circle(
+        center: ArrayLike,
+        radius: float,
+        frequency: float,
+        axis: Optional[ArrayLike] = None,
+        start: Optional[ArrayLike] = None,
+        orientation: Optional[ArrayLike] = None,
+    ) -> Trajectory:
+        """A circle of ``radius`` m at ``frequency`` Hz about ``axis`` (default
+        z) through ``center``, from ``center + radius · start`` (default x), at
+        a constant ``orientation`` (3×3 or 4×4; identity if omitted)."""
+    @staticmethod
+    def line(start: ArrayLike, end: ArrayLike, duration: float) -> Trajectory:
+        """A straight line between two 4×4 poses in ``duration`` s, eased."""
+    @staticmethod
+    def waypoints(times: ArrayLike, poses: Sequence[ArrayLike]) -> Trajectory:
+        """Timed 4×4 waypoints (1 to 16; times increasing): positions by a C¹
+        cubic spline, orientations by slerp."""
+    @property
+    def duration(self) -> float:
+        """How long it moves (s); inf for a circle."""
+    def sample(self, t: float) -> Tuple[Matrix, Vector]:
+        """The desired 4×4 pose and feed-forward twist ``[ω; v]`` at ``t`` s."""
+
+class TaskOutcome(TypedDict):
+    link: str
+    position_error: float
+    orientation_error: float
+    reached: bool
+    ticks: Optional[int]
+
 class Reached(TypedDict):
     ticks: int
     position_error: float
     orientation_error: float
     converged: bool
+    unreachable: bool
+    clamps: int
+    tasks: list[TaskOutcome]
+
+class TrackError(TypedDict):
+    link: str
+    max_position_error: float
+    rms_position_error: float
+    max_orientation_error: float
+
+class Tracked(TypedDict):
+    ticks: int
+    clamps: int
+    tasks: list[TrackError]
 
 class Stats(TypedDict):
     ticks: int
@@ -244,8 +295,26 @@ class Runtime:
         max_ticks: int = 10000,
         tol: float = 1e-4,
         tol_orientation: Optional[float] = None,
+        max_speed: Optional[float] = None,
+        max_rate: Optional[float] = None,
     ) -> Reached:
-        """Closed-loop IK toward one 4×4 tool pose per task (None: hold still)."""
+        """Closed-loop IK toward one 4×4 tool pose per task (None: hold still),
+        until every task is within ``tol`` m / ``tol_orientation`` rad, the
+        robot stalls short of them (``unreachable``), or ``max_ticks`` ran.
+        The joints' limits are enforced and clamps counted; ``max_speed``
+        (m/s) and ``max_rate`` (rad/s) bound the feedback."""
+    def track(
+        self,
+        trajectories: Sequence[Union[Trajectory, ArrayLike, None]],
+        duration: float,
+        dt: float = 0.001,
+        gain: float = 50.0,
+        settle: float = 1.0,
+        max_speed: Optional[float] = None,
+        max_rate: Optional[float] = None,
+    ) -> Tracked:
+        """Tracks one trajectory per task (a 4×4 pose: hold it; None: zero
+        velocity) for ``duration`` s; errors measured after ``settle`` s."""
     def stop(self) -> None:
         """Every joint commands zero velocity."""
     def set_locked(self, joint: str, locked: bool) -> None: ...
