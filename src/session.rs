@@ -5,7 +5,7 @@
 use crate::args::{Exec, RunArgs, TrackArg};
 use dpik::motion::{self, Drive, Goal, TickState};
 use dpik::prelude::*;
-use dpik::runtime::{McapLog, TaskLog, TickLog};
+use dpik::runtime::{McapLog, TaskLog};
 use dpik::Trajectory;
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
@@ -179,18 +179,7 @@ impl Ctx<'_> {
                     error: *e,
                 })
                 .collect();
-            let (q, qdot) = (d.positions(), d.velocities());
-            let entry = TickLog {
-                tick,
-                time,
-                q: &q,
-                qdot: &qdot,
-                gamma: d.gamma(),
-                latency_us: d.latency_us(),
-                tasks: &tasks,
-                clamped: s.clamped,
-            };
-            if let Err(e) = log.tick(&entry) {
+            if let Err(e) = log.closed_loop_tick(tick, time, s, d, &tasks) {
                 self.log_error = Some(e);
                 return false;
             }
@@ -224,6 +213,14 @@ impl Ctx<'_> {
                 .progress_chars("=> "),
         );
         self.bar.set_prefix(what.to_string());
+    }
+
+    /// A phase of `ticks` ticks of `dt` s ended; true if Ctrl-C ended it.
+    fn end_phase(&mut self, ticks: u64, dt: f64, interrupted: bool) -> bool {
+        self.ticks += ticks;
+        self.time += ticks as f64 * dt;
+        self.bar.finish_and_clear();
+        interrupted
     }
 
     fn event(&mut self, kind: &str, message: &str) {
@@ -371,10 +368,7 @@ fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<O
         ctx.bar(max, "reach");
         let goal = Goal::new(args.tol, args.tol_rot, max);
         let r = motion::reach(d, dt, &goal, |s, dr| ctx.on_tick(s, dr))?;
-        ctx.ticks += r.ticks;
-        ctx.time += r.ticks as f64 * dt;
-        ctx.bar.finish_and_clear();
-        if r.interrupted {
+        if ctx.end_phase(r.ticks, dt, r.interrupted) {
             return Ok(Outcome::Interrupted);
         }
         if !args.quiet {
@@ -449,10 +443,7 @@ fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<O
         }
         ctx.bar(ticks, "track");
         let r = motion::track(d, dt, ticks, settle, |s, dr| ctx.on_tick(s, dr))?;
-        ctx.ticks += r.ticks;
-        ctx.time += r.ticks as f64 * dt;
-        ctx.bar.finish_and_clear();
-        if r.interrupted {
+        if ctx.end_phase(r.ticks, dt, r.interrupted) {
             return Ok(Outcome::Interrupted);
         }
         if !args.quiet {

@@ -6,7 +6,7 @@ mod common;
 use common::mcap_log::Log;
 use dpik::motion::{self, Drive, Goal, TickState};
 use dpik::prelude::*;
-use dpik::runtime::{Injection, McapLog, TaskLog, TickLog};
+use dpik::runtime::{Injection, McapLog, TaskLog};
 
 fn log_tick(log: &mut McapLog, offset: u64, s: &TickState<'_>, d: &dyn Drive, links: &[&str]) {
     let tasks: Vec<TaskLog<'_>> = links
@@ -18,18 +18,9 @@ fn log_tick(log: &mut McapLog, offset: u64, s: &TickState<'_>, d: &dyn Drive, li
             error: *e,
         })
         .collect();
-    let (q, qdot) = (d.positions(), d.velocities());
-    log.tick(&TickLog {
-        tick: offset + s.tick,
-        time: (offset + s.tick) as f64 * 1e-3,
-        q: &q,
-        qdot: &qdot,
-        gamma: d.gamma(),
-        latency_us: d.latency_us(),
-        tasks: &tasks,
-        clamped: s.clamped,
-    })
-    .unwrap();
+    let tick = offset + s.tick;
+    log.closed_loop_tick(tick, tick as f64 * 1e-3, s, d, &tasks)
+        .unwrap();
 }
 
 #[test]

@@ -10,7 +10,7 @@ use nalgebra::{Matrix3, Rotation3, Translation3, Vector3};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
-use pyo3::types::PyType;
+use pyo3::types::{PyModule, PyType};
 
 /// The Python class (in `dpik.errors`) a Rust error becomes.
 fn class_of(e: &Error) -> &'static str {
@@ -36,20 +36,12 @@ fn class_of(e: &Error) -> &'static str {
     }
 }
 
-/// One of the exception classes of `dpik.errors`.
+/// The exception class `name` of `dpik.errors` (the module is imported
+/// once; an error is rare enough to look its class up by name).
 pub fn exception<'py>(py: Python<'py>, name: &'static str) -> PyResult<Bound<'py, PyType>> {
-    static CLASSES: [PyOnceLock<Py<PyType>>; 7] = [const { PyOnceLock::new() }; 7];
-    const NAMES: [&str; 7] = [
-        "DpikError",
-        "UrdfError",
-        "UnknownNameError",
-        "InvalidInputError",
-        "FaultError",
-        "TransportError",
-        "ClosedError",
-    ];
-    let i = NAMES.iter().position(|n| *n == name).unwrap_or(0);
-    Ok(CLASSES[i].import(py, "dpik.errors", NAMES[i])?.clone())
+    static ERRORS: PyOnceLock<Py<PyModule>> = PyOnceLock::new();
+    let module = ERRORS.get_or_try_init(py, || py.import("dpik.errors").map(Bound::unbind))?;
+    Ok(module.bind(py).getattr(name)?.cast_into()?)
 }
 
 /// A `PyErr` of class `name` (of `dpik.errors`) with `message`.

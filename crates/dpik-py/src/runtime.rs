@@ -133,6 +133,35 @@ impl PyRuntime {
         Ok(items)
     }
 
+    /// One dict per task: its `link`, and what `fill` puts from its item.
+    fn task_dicts<'py, T>(
+        &self,
+        py: Python<'py>,
+        items: &[T],
+        fill: impl Fn(&Bound<'py, PyDict>, &T) -> PyResult<()>,
+    ) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        items
+            .iter()
+            .zip(&self.tasks)
+            .map(|(item, task)| {
+                let d = PyDict::new(py);
+                d.set_item("link", &task.get().spec.link)?;
+                fill(&d, item)?;
+                Ok(d)
+            })
+            .collect()
+    }
+
+    /// Gives every task its reference, in task order.
+    fn set_references(&mut self, py: Python<'_>, refs: Vec<Reference>) -> PyResult<()> {
+        self.run(py, |rt| {
+            for (i, r) in refs.into_iter().enumerate() {
+                rt.set_reference(i, r)?;
+            }
+            Ok(())
+        })
+    }
+
     /// After a closed loop: if Ctrl-C stopped it, every joint stops and the
     /// `KeyboardInterrupt` is raised.
     fn after_signal(&mut self, py: Python<'_>, signal: Option<PyErr>) -> PyResult<()> {
@@ -314,12 +343,7 @@ impl PyRuntime {
                 }
             });
         }
-        self.run(py, |rt| {
-            for (i, r) in refs.into_iter().enumerate() {
-                rt.set_reference(i, r)?;
-            }
-            Ok(())
-        })?;
+        self.set_references(py, refs)?;
         let goal = Goal::new(tol, tol_o, max_ticks);
         let mut signal = None;
         let r = self.run(py, |rt| {
@@ -333,20 +357,12 @@ impl PyRuntime {
         d.set_item("converged", r.converged)?;
         d.set_item("unreachable", r.unreachable)?;
         d.set_item("clamps", r.clamps)?;
-        let tasks = r
-            .tasks
-            .iter()
-            .zip(&self.tasks)
-            .map(|(t, task)| {
-                let d = PyDict::new(py);
-                d.set_item("link", &task.get().spec.link)?;
-                d.set_item("position_error", t.position_error)?;
-                d.set_item("orientation_error", t.orientation_error)?;
-                d.set_item("reached", t.reached)?;
-                d.set_item("ticks", t.ticks)?;
-                Ok(d)
-            })
-            .collect::<PyResult<Vec<_>>>()?;
+        let tasks = self.task_dicts(py, &r.tasks, |d, t| {
+            d.set_item("position_error", t.position_error)?;
+            d.set_item("orientation_error", t.orientation_error)?;
+            d.set_item("reached", t.reached)?;
+            d.set_item("ticks", t.ticks)
+        })?;
         d.set_item("tasks", tasks)?;
         Ok(d)
     }
@@ -397,12 +413,7 @@ impl PyRuntime {
                 }
             });
         }
-        self.run(py, |rt| {
-            for (i, r) in refs.into_iter().enumerate() {
-                rt.set_reference(i, r)?;
-            }
-            Ok(())
-        })?;
+        self.set_references(py, refs)?;
         let ticks = (duration / dt).round() as u64;
         let mut signal = None;
         let r = self.run(py, |rt| {
@@ -414,19 +425,11 @@ impl PyRuntime {
         let d = PyDict::new(py);
         d.set_item("ticks", r.ticks)?;
         d.set_item("clamps", r.clamps)?;
-        let tasks = r
-            .tasks
-            .iter()
-            .zip(&self.tasks)
-            .map(|(t, task)| {
-                let d = PyDict::new(py);
-                d.set_item("link", &task.get().spec.link)?;
-                d.set_item("max_position_error", t.max_position)?;
-                d.set_item("rms_position_error", t.rms_position)?;
-                d.set_item("max_orientation_error", t.max_orientation)?;
-                Ok(d)
-            })
-            .collect::<PyResult<Vec<_>>>()?;
+        let tasks = self.task_dicts(py, &r.tasks, |d, t| {
+            d.set_item("max_position_error", t.max_position)?;
+            d.set_item("rms_position_error", t.rms_position)?;
+            d.set_item("max_orientation_error", t.max_orientation)
+        })?;
         d.set_item("tasks", tasks)?;
         Ok(d)
     }

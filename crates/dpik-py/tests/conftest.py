@@ -28,6 +28,8 @@ URDFS = {
     "panda": "panda_description/urdf/panda.urdf",
     "ur5": "ur_description/urdf/ur5_robot.urdf",
     "talos": "talos_data/robots/talos_reduced.urdf",
+    # Three continuous joints: Pinocchio's (cos, sin) coordinates.
+    "kinova": "kinova_description/robots/kinova.urdf",
 }
 
 # End-effector links of each robot.
@@ -35,6 +37,7 @@ EFFECTORS = {
     "panda": ["panda_hand_tcp"],
     "ur5": ["tool0"],
     "talos": ["gripper_left_base_link", "gripper_right_base_link", "left_sole_link", "right_sole_link"],
+    "kinova": ["j2s6s200_end_effector"],
 }
 
 

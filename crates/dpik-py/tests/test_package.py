@@ -60,3 +60,15 @@ def test_the_example_runs_as_is():
     assert out.returncode == 0, out.stdout + out.stderr
     assert "converged=True" in out.stdout
     assert "max |DP − centralized|" in out.stdout
+
+
+def test_the_readme_python_example_runs_as_written(tmp_path):
+    from conftest import urdf
+
+    readme = (REPO / "README.md").read_text()
+    block = readme.split("### From Python")[1].split("```python\n")[1].split("```")[0]
+    assert "dpik.Robot.from_urdf(\"panda.urdf\")" in block
+    code = block.replace("\"panda.urdf\"", repr(urdf("panda")))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "'converged': True" in out.stdout

@@ -16,6 +16,7 @@
 //! too, so the log is complete after a normal end, a fault or Ctrl-C.
 
 use crate::error::{Error, Result};
+use crate::motion::{Drive, TickState};
 use crate::structure::Structure;
 use dpik_core::Pose;
 use mcap::records::MessageHeader;
@@ -313,6 +314,29 @@ impl McapLog {
             self.writer.flush().map_err(|e| self.error(&e))?;
         }
         Ok(())
+    }
+
+    /// Logs tick `tick` at `time` s of a closed loop, from what the loop
+    /// reports ([`TickState`]) and what the driver holds after it.
+    pub fn closed_loop_tick(
+        &mut self,
+        tick: u64,
+        time: f64,
+        state: &TickState<'_>,
+        drive: &dyn Drive,
+        tasks: &[TaskLog<'_>],
+    ) -> Result<()> {
+        let (q, qdot) = (drive.positions(), drive.velocities());
+        self.tick(&TickLog {
+            tick,
+            time,
+            q: &q,
+            qdot: &qdot,
+            gamma: drive.gamma(),
+            latency_us: drive.latency_us(),
+            tasks,
+            clamped: state.clamped,
+        })
     }
 
     /// Logs an event: `kind` is "clamp", "fault", "interrupted",
