@@ -90,3 +90,30 @@ fn solo_four_feet() {
     let feet = ["FL_FOOT", "FR_FOOT", "HL_FOOT", "HR_FOOT"].map(|l| (l, TaskKind::Position));
     check("solo_description/robots/solo12.urdf", &feet, 12);
 }
+
+#[test]
+fn a_reused_executor_follows_new_positions_exactly() {
+    // Frames are recomputed only where a position or a parent pose changed:
+    // change one joint at a time (the first, a middle one, the last) and the
+    // tick must still equal a fresh oracle solve.
+    let s = robot("panda_description/urdf/panda.urdf");
+    let tasks = [TaskSpec::new("panda_hand_tcp", {
+        let mut t = Task::of(TaskKind::Pose);
+        t.set_velocity(&[0.1, -0.2, 0.3, 0.05, 0.1, -0.1]).unwrap();
+        t
+    })];
+    let mu = vec![1e-4; s.dof()];
+    let mut exec = Sequential::new(&s, &tasks, &Damping::PerJoint(mu.clone())).unwrap();
+    let mut q = s.neutral();
+    for (k, j) in [0usize, 3, 6, 0, 6].iter().enumerate() {
+        q[*j] += 0.3 + 0.1 * k as f64;
+        exec.set_positions(&q).unwrap();
+        exec.tick(0.0).unwrap();
+        let sol = dpik::oracle::solve(&s, &q, &tasks, &mu).unwrap();
+        let e = common::rel(&exec.velocities(), sol.qdot.as_slice(), 1e-3);
+        assert!(e < 1e-9, "step {k} (joint {j}): {e}");
+        // A second velocity tick at the same positions: the same answer.
+        let again = exec.tick(0.0).unwrap().gamma;
+        assert!((again - sol.cost).abs() <= 1e-9 * sol.cost.abs().max(1e-12));
+    }
+}

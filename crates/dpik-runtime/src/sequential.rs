@@ -257,26 +257,23 @@ impl Sequential {
     /// Sets task `index`'s desired value `θ̄` (its rows; rad/s and m/s,
     /// angular-first, world axes).
     pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
-        let link = self.task_links.get(index).cloned().unwrap_or_default();
-        self.task_mut(index)?
-            .set_velocity(theta)
-            .map_err(|source| Error::Task {
-                index,
-                link,
-                source,
-            })
+        let r = self.task_mut(index)?.set_velocity(theta);
+        r.map_err(|source| self.task_error(index, source))
     }
 
     /// Sets task `index`'s reference (a velocity, or a pose to reach or track).
     pub fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
-        let link = self.task_links.get(index).cloned().unwrap_or_default();
-        self.task_mut(index)?
-            .set_reference(reference)
-            .map_err(|source| Error::Task {
-                index,
-                link,
-                source,
-            })
+        let r = self.task_mut(index)?.set_reference(reference);
+        r.map_err(|source| self.task_error(index, source))
+    }
+
+    /// Task `index`'s refusal, named by its link.
+    fn task_error(&self, index: usize, source: dpik_core::Error) -> Error {
+        Error::Task {
+            index,
+            link: self.task_links.get(index).cloned().unwrap_or_default(),
+            source,
+        }
     }
 
     /// The world pose of task `index`'s tool frame now.

@@ -82,6 +82,10 @@ pub struct Status {
 impl Status {
     /// A down message that carries only the pose (the pass before the first tick).
     pub const POSE_ONLY: u32 = 1;
+    /// A down message whose pose equals the one in the sender's previous
+    /// down message: a receiver whose own position did not change either
+    /// need not recompute its frame (the result would be the same).
+    pub const POSE_UNCHANGED: u32 = 2;
     /// Nothing to report.
     pub const OK: Status = Status {
         flags: 0,
@@ -114,6 +118,22 @@ impl Status {
     /// True on a pose-only down message.
     pub fn is_pose_only(&self) -> bool {
         self.flags & Status::POSE_ONLY != 0
+    }
+
+    /// True if the pose equals the sender's previous one
+    /// ([`Status::POSE_UNCHANGED`]).
+    pub fn is_pose_unchanged(&self) -> bool {
+        self.flags & Status::POSE_UNCHANGED != 0
+    }
+
+    /// This status with [`Status::POSE_UNCHANGED`] set or cleared.
+    pub fn with_pose_unchanged(mut self, unchanged: bool) -> Status {
+        if unchanged {
+            self.flags |= Status::POSE_UNCHANGED;
+        } else {
+            self.flags &= !Status::POSE_UNCHANGED;
+        }
+        self
     }
 }
 

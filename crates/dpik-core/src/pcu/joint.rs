@@ -25,9 +25,9 @@ pub struct JointPcu {
     posed: bool,
     /// The carried link's world pose.
     pose: Pose,
-    /// The parent pose and the position `pose` was computed from: a PCU
-    /// recomputes its frame only when one of them changed.
-    posed_from: (Pose, f64),
+    /// The position `pose` was computed at: the frame is recomputed only
+    /// when it or the parent's pose changed.
+    posed_q: f64,
     screw: Screw,
     policy: Policy,
     /// The link's spatial twist of the last tick.
@@ -38,10 +38,9 @@ pub struct JointPcu {
     /// The q̇ the policy asked for in the last tick, before any clamp: the
     /// direction the joint is heading.
     intent: f64,
-    /// Held at a position limit it pushes into (see [`Limits::pushes_into`]).
+    /// Held at a position limit it pushes into (see [`Limits::pushes_into`]);
+    /// `policy` is then the one it would follow if free.
     blocked: bool,
-    /// While blocked: the policy it would follow if free.
-    free: Policy,
     /// Ticks in which the joint clamped its q̇ to its limits.
     clamps: u64,
     clamped: bool,
@@ -79,7 +78,7 @@ impl JointPcu {
             tick: 0,
             posed: false,
             pose: Pose::identity(),
-            posed_from: (Pose::identity(), 0.0),
+            posed_q: 0.0,
             screw: Screw::ZERO,
             policy: Policy::STILL,
             twist: Twist::zeros(),
@@ -87,7 +86,6 @@ impl JointPcu {
             moving: false,
             intent: 0.0,
             blocked: false,
-            free: Policy::STILL,
             clamps: 0,
             clamped: false,
         };
@@ -137,12 +135,11 @@ impl JointPcu {
             // As if μ = ∞: the cost passes up unchanged, upstream joints take over.
             Policy::STILL
         } else if self.blocked {
-            // Held by a position limit it pushes into: as locked, but the
-            // policy it would follow if free is kept, to see when it would
-            // leave the limit.
+            // Held by a position limit it pushes into: as locked (the cost
+            // passes up unchanged), but the policy it would follow if free is
+            // kept, to see when it would leave the limit.
             let mut free = msg.quadratic;
-            self.free = free.eliminate(&self.screw, self.effective_damping());
-            Policy::STILL
+            free.eliminate(&self.screw, self.effective_damping())
         } else {
             msg.quadratic
                 .eliminate(&self.screw, self.effective_damping())
@@ -160,9 +157,7 @@ impl JointPcu {
         if msg.status.is_pose_only() {
             self.tick = msg.tick;
             if msg.is_finite() {
-                self.set_frame(&msg.pose());
-                msg.rotation = *self.pose.rotation.matrix();
-                msg.translation = self.pose.translation.vector;
+                self.pass_pose(msg);
             } else {
                 self.posed = false;
                 *msg = Down::new(
@@ -186,18 +181,15 @@ impl JointPcu {
         }
         // A locked joint commands q̇ = 0 at once; its children see the twist
         // it really produces and compensate in this tick (ALGORITHM.md §4).
-        self.qdot = if self.lock == Lock::Free {
+        let free = self.lock == Lock::Free;
+        self.intent = if free {
             self.policy.apply(&msg.twist)
         } else {
             0.0
         };
+        self.qdot = if self.blocked { 0.0 } else { self.intent };
         self.moving = msg.dt > 0.0;
-        self.intent = if self.blocked {
-            self.free.apply(&msg.twist)
-        } else {
-            self.qdot
-        };
-        self.clamped = self.blocked && self.lock == Lock::Free;
+        self.clamped = self.blocked && free;
         if self.clamped {
             self.clamps += 1;
         }
@@ -207,13 +199,10 @@ impl JointPcu {
         // At a position limit and pushing into it: held there from the next
         // tick (an active-set step; upstream joints then take over), until
         // the free policy would leave the limit.
-        self.blocked =
-            self.moving && self.lock == Lock::Free && self.limits.pushes_into(self.q, self.intent);
+        self.blocked = self.moving && free && self.limits.pushes_into(self.q, self.intent);
         self.twist = msg.twist + self.screw.twist() * self.qdot;
         advance(&mut self.tasks, msg.dt);
-        self.set_frame(&msg.pose());
-        msg.rotation = *self.pose.rotation.matrix();
-        msg.translation = self.pose.translation.vector;
+        self.pass_pose(msg);
         msg.twist = self.twist;
     }
 
@@ -250,19 +239,30 @@ impl JointPcu {
         }
     }
 
+    /// Turns the parent's pose in `msg` into this link's, for the child.
+    #[inline]
+    fn pass_pose(&mut self, msg: &mut Down) {
+        let same = self.set_frame(&msg.pose(), msg.status.is_pose_unchanged());
+        msg.status = msg.status.with_pose_unchanged(same);
+        msg.rotation = *self.pose.rotation.matrix();
+        msg.translation = self.pose.translation.vector;
+    }
+
     /// The joint frame, link pose and screw from the parent's pose and `q`
-    /// (ALGORITHM.md §1), unless they are those of the last computation
-    /// (a velocity-only tick, a pose pass at unchanged positions): the result
-    /// is the same either way, only the work differs.
-    fn set_frame(&mut self, parent: &Pose) {
-        if self.posed && self.posed_from.1 == self.q && self.posed_from.0 == *parent {
-            return;
+    /// (ALGORITHM.md §1), unless neither changed since the last computation
+    /// (`parent_unchanged`: the parent says its pose is the one it sent
+    /// before; a velocity-only tick, a pose pass at unchanged positions): the
+    /// result would be the same. Returns true if the pose did not change.
+    fn set_frame(&mut self, parent: &Pose, parent_unchanged: bool) -> bool {
+        if self.posed && parent_unchanged && self.posed_q == self.q {
+            return true;
         }
-        self.posed_from = (*parent, self.q);
+        self.posed_q = self.q;
         let frame = self.model.joint_frame(parent);
         self.pose = self.model.link_pose(&frame, self.q);
         self.screw = self.model.screw(&frame);
         self.posed = true;
+        false
     }
 
     /// The last tick whose down pass reached the PCU.

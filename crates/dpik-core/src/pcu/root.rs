@@ -36,7 +36,10 @@ impl Root {
     /// The pose-only down message that precedes the first tick (or follows new
     /// joint positions).
     pub fn pose_pass(&self) -> Down {
-        Down::pose_only(self.tick, &Pose::identity())
+        let mut d = Down::pose_only(self.tick, &Pose::identity());
+        // The base never moves.
+        d.status = d.status.with_pose_unchanged(true);
+        d
     }
 
     /// **Up** pass, closing: the children's quadratics and the base's tasks,
@@ -71,7 +74,7 @@ impl Root {
         super::advance(&mut self.tasks, dt);
         Down::new(
             self.tick,
-            self.status,
+            self.status.with_pose_unchanged(!self.status.is_fault()),
             dt,
             &Pose::identity(),
             &Twist::zeros(),
