@@ -212,6 +212,18 @@ impl JointPcu {
     /// twist sent on is the one the clamped `q̇` really produces, so the
     /// joints downstream compensate in this tick (ALGORITHM.md §4).
     fn saturate(&mut self, dt: f64) {
+        let Limits {
+            lower,
+            upper,
+            velocity,
+        } = self.limits;
+        let next = self.q + self.qdot * dt;
+        // The common case, without divisions: within the speed limit and,
+        // after the step, within the range (or no range: lower ≥ upper).
+        if self.qdot.abs() <= velocity && ((lower <= next && next <= upper) || lower >= upper) {
+            self.q = next;
+            return;
+        }
         let (lo, hi) = self.limits.velocity_bounds(self.q, dt);
         if self.qdot < lo || self.qdot > hi {
             self.qdot = self.qdot.clamp(lo, hi);
