@@ -205,6 +205,9 @@ fn track(text: &str) -> Result<TrackArg, Usage> {
             if radius <= 0.0 {
                 return usage(format!("{what}: the radius must be > 0 m, got {radius}"));
             }
+            if axis.iter().all(|x| *x == 0.0) {
+                return usage(format!("{what}: the axis has zero length"));
+            }
             Ok(TrackArg::Circle {
                 link,
                 radius,
@@ -400,6 +403,10 @@ mod tests {
                 "unknown trajectory 'square'",
             ),
             ("run r.urdf --track h:circle:-1,1", "radius must be > 0"),
+            (
+                "run r.urdf --track h:circle:0.1,1,0,0,0",
+                "axis has zero length",
+            ),
             ("run r.urdf --task h:pose --mcap", "--mcap needs a value"),
         ] {
             let e = parse(&args(line)).unwrap_err().0;

@@ -103,10 +103,10 @@ fn tool_pose(plan: &Plan, q: &[f64], i: usize) -> dpik::Result<Pose> {
     Ok(plan.robot.link_pose(q, &t.link)? * t.task.tool())
 }
 
-/// The trajectory of `track` from the tool pose `now`.
-fn trajectory(track: &TrackArg, now: &Pose) -> dpik::Result<Trajectory> {
+/// The trajectory of `track` (for task `index`) from the tool pose `now`.
+fn trajectory(index: usize, track: &TrackArg, now: &Pose) -> dpik::Result<Trajectory> {
     let bad = |link: &str, source| dpik::Error::Task {
-        index: 0,
+        index,
         link: link.to_string(),
         source,
     };
@@ -414,7 +414,7 @@ fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<O
                 let now = tool_pose(plan, &q, i)?;
                 Ok(match &plan.tracks[i] {
                     Some(tr) => {
-                        let trajectory = trajectory(tr, &now)?;
+                        let trajectory = trajectory(i, tr, &now)?;
                         longest = longest.max(match tr {
                             TrackArg::Circle { frequency, .. } => 2.0 / frequency.abs().max(1e-3),
                             TrackArg::Line { seconds, .. } => seconds + 0.5,
