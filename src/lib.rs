@@ -36,8 +36,8 @@ pub use dpik_core::{
     Up, Waypoint, YNode,
 };
 pub use dpik_runtime::{
-    motion, oracle, transport, Damping, Error, Network, Options, PcuKind, PcuNode, Reached, Result,
-    Runtime, Sequential, Stats, Structure, TaskSpec, TickReport, Traffic, TransportKind,
+    motion, oracle, transport, Damping, Drive, Error, Network, Options, PcuKind, PcuNode, Reached,
+    Result, Runtime, Sequential, Stats, Structure, TaskSpec, TickReport, Traffic, TransportKind,
     DEFAULT_ROBOT_URDF,
 };
 pub use nalgebra;
@@ -45,7 +45,7 @@ pub use nalgebra;
 /// The handful of names a user of dpik touches.
 pub mod prelude {
     pub use crate::{
-        Damping, Gains, Options, Pose, Reference, Runtime, Selection, Sequential, Structure, Task,
-        TaskKind, TaskSpec, Trajectory, TransportKind, Twist, Waypoint,
+        Damping, Drive, Gains, Options, Pose, Reference, Runtime, Selection, Sequential, Structure,
+        Task, TaskKind, TaskSpec, Trajectory, TransportKind, Twist, Waypoint,
     };
 }

@@ -85,6 +85,37 @@ fn gains(gain: f64, max_speed: Option<f64>, max_rate: Option<f64>) -> PyResult<G
         .map_err(|e| invalid("max_speed/max_rate", e))
 }
 
+/// One reference per item of argument `what`: None holds the task at zero
+/// velocity, a 4×4 pose is a target, and (where `track`) a
+/// `dpik.Trajectory` is tracked.
+fn references(
+    items: &[Bound<'_, PyAny>],
+    what: &str,
+    gains: Gains,
+    track: bool,
+) -> PyResult<Vec<Reference>> {
+    items
+        .iter()
+        .enumerate()
+        .map(|(i, x)| {
+            if x.is_none() {
+                return Ok(Reference::Velocity(Twist::zeros()));
+            }
+            if let Some(t) = x.cast::<PyTrajectory>().ok().filter(|_| track) {
+                return Ok(Reference::Track {
+                    trajectory: t.get().inner,
+                    gains,
+                });
+            }
+            Ok(Reference::Pose {
+                target: pose(x, &format!("{what}[{i}]"))?,
+                feedforward: Twist::zeros(),
+                gains,
+            })
+        })
+        .collect()
+}
+
 /// `dt`: a tick period, seconds > 0.
 fn check_period(dt: f64) -> PyResult<()> {
     if dt.is_finite() && dt > 0.0 {
@@ -191,10 +222,7 @@ impl PyRuntime {
         let r = robot.get();
         let dof = r.structure.dof();
         let tasks = task_list(tasks)?;
-        let damping = match damping {
-            Some(d) => damping_of(d, dof)?,
-            None => dpik_runtime::Damping::Uniform(crate::DEFAULT_DAMPING),
-        };
+        let damping = damping_of(damping, dof)?;
         let transport: TransportKind = transport
             .parse()
             .map_err(|e: String| invalid("transport", e))?;
@@ -331,18 +359,7 @@ impl PyRuntime {
             }
         }
         let gains = gains(gain, max_speed, max_rate)?;
-        let mut refs = Vec::with_capacity(poses.len());
-        for (i, p) in poses.iter().enumerate() {
-            refs.push(if p.is_none() {
-                Reference::Velocity(Twist::zeros())
-            } else {
-                Reference::Pose {
-                    target: pose(p, &format!("poses[{i}]"))?,
-                    feedforward: Twist::zeros(),
-                    gains,
-                }
-            });
-        }
+        let refs = references(&poses, "poses", gains, false)?;
         self.set_references(py, refs)?;
         let goal = Goal::new(tol, tol_o, max_ticks);
         let mut signal = None;
@@ -396,23 +413,7 @@ impl PyRuntime {
             ));
         }
         let gains = gains(gain, max_speed, max_rate)?;
-        let mut refs = Vec::with_capacity(items.len());
-        for (i, x) in items.iter().enumerate() {
-            refs.push(if x.is_none() {
-                Reference::Velocity(Twist::zeros())
-            } else if let Ok(t) = x.cast::<PyTrajectory>() {
-                Reference::Track {
-                    trajectory: t.get().inner,
-                    gains,
-                }
-            } else {
-                Reference::Pose {
-                    target: pose(x, &format!("trajectories[{i}]"))?,
-                    feedforward: Twist::zeros(),
-                    gains,
-                }
-            });
-        }
+        let refs = references(&items, "trajectories", gains, true)?;
         self.set_references(py, refs)?;
         let ticks = (duration / dt).round() as u64;
         let mut signal = None;

@@ -136,8 +136,12 @@ pub fn target_list(targets: &Bound<'_, PyAny>, tasks: &[Py<PyTask>]) -> PyResult
     Ok(flat)
 }
 
-/// `damping`: one μ ≥ 0 for every joint, or one per joint.
-pub fn damping_of(damping: &Bound<'_, PyAny>, dof: usize) -> PyResult<Damping> {
+/// `damping`: one μ ≥ 0 for every joint, or one per joint; `None` for
+/// [`crate::DEFAULT_DAMPING`].
+pub fn damping_of(damping: Option<&Bound<'_, PyAny>>, dof: usize) -> PyResult<Damping> {
+    let Some(damping) = damping else {
+        return Ok(Damping::Uniform(crate::DEFAULT_DAMPING));
+    };
     if damping.is_instance_of::<PyFloat>() || damping.is_instance_of::<PyInt>() {
         return Ok(Damping::Uniform(damping.extract()?));
     }
@@ -150,7 +154,7 @@ impl Problem {
         q: &Bound<'_, PyAny>,
         tasks: &Bound<'_, PyAny>,
         targets: &Bound<'_, PyAny>,
-        damping: &Bound<'_, PyAny>,
+        damping: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Problem> {
         let dof = robot.structure.dof();
         let q = robot.positions(q)?;
@@ -201,8 +205,7 @@ pub fn solve_velocity<'py>(
     return_cost: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let r = robot.get();
-    let default = PyFloat::new(py, crate::DEFAULT_DAMPING).into_any();
-    let p = Problem::read(r, q, tasks, targets, damping.unwrap_or(&default))?;
+    let p = Problem::read(r, q, tasks, targets, damping)?;
     let ids: Vec<u64> = p.tasks.iter().map(|t| t.get().id).collect();
     let (qdot, cost) = py
         .detach(|| {
@@ -243,8 +246,7 @@ pub fn solve_velocity_reference<'py>(
     return_cost: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let r = robot.get();
-    let default = PyFloat::new(py, crate::DEFAULT_DAMPING).into_any();
-    let p = Problem::read(r, q, tasks, targets, damping.unwrap_or(&default))?;
+    let p = Problem::read(r, q, tasks, targets, damping)?;
     let sol = py
         .detach(|| {
             let mut specs = p.specs();

@@ -7,7 +7,6 @@
 //! PCUs report after each.
 
 use crate::error::Result;
-use crate::sequential::worst;
 use dpik_core::Reference;
 
 /// What runs closed-loop ticks: the [`Sequential`](crate::Sequential)
@@ -35,6 +34,46 @@ pub trait Drive {
     fn latency_us(&self) -> Option<f64> {
         None
     }
+
+    /// [`reach`] with tolerances `tol_position` (m), `tol_orientation`
+    /// (rad) and at most `max_ticks` ticks of period `dt` (s); `progress` is
+    /// called after every tick with the tick number and the largest
+    /// (position, orientation) errors.
+    fn reach(
+        &mut self,
+        dt: f64,
+        max_ticks: u64,
+        tol_position: f64,
+        tol_orientation: f64,
+        mut progress: impl FnMut(u64, f64, f64),
+    ) -> Result<Reached>
+    where
+        Self: Sized,
+    {
+        let goal = Goal::new(tol_position, tol_orientation, max_ticks);
+        reach(self, dt, &goal, |s, _| {
+            let (r, p) = worst(s.errors);
+            progress(s.tick, p, r);
+            true
+        })
+    }
+
+    /// [`track`]: `ticks` ticks of period `dt` along the trajectories the
+    /// tasks hold, errors measured from `settle` s on.
+    fn track(&mut self, dt: f64, ticks: u64, settle: f64) -> Result<Tracked>
+    where
+        Self: Sized,
+    {
+        track(self, dt, ticks, settle, |_, _| true)
+    }
+}
+
+/// The largest (orientation, position) error over the tasks that have one.
+pub(crate) fn worst(errors: &[Option<(f64, f64)>]) -> (f64, f64) {
+    errors
+        .iter()
+        .flatten()
+        .fold((0.0f64, 0.0f64), |a, e| (a.0.max(e.0), a.1.max(e.1)))
 }
 
 /// When a reach has converged, or given up.

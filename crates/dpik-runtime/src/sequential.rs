@@ -3,7 +3,7 @@
 //! same messages a distributed runtime carries.
 
 use crate::error::{Error, Result};
-use crate::motion::{self, Drive, Goal, Reached, Tracked};
+use crate::motion::Drive;
 use crate::structure::{Network, PcuKind, Structure};
 use crate::tasks::TaskSpec;
 use dpik_core::{Down, JointPcu, Pose, Reference, Root, Status, Task, Twist, Up, YNode};
@@ -385,45 +385,10 @@ impl Sequential {
         Ok(&self.report)
     }
 
-    /// Closed-loop IK (ALGORITHM.md §6) until every pose task is within
-    /// `tol_position` (m) and `tol_orientation` (rad) of its target, the
-    /// robot stalls short of them, or `max_ticks` ticks of period `dt` (s)
-    /// have run. `progress` is called after every tick with the tick number
-    /// and the largest (position, orientation) errors. See [`motion::reach`].
-    pub fn reach(
-        &mut self,
-        dt: f64,
-        max_ticks: u64,
-        tol_position: f64,
-        tol_orientation: f64,
-        mut progress: impl FnMut(u64, f64, f64),
-    ) -> Result<Reached> {
-        let goal = Goal::new(tol_position, tol_orientation, max_ticks);
-        motion::reach(self, dt, &goal, |s, _| {
-            let (r, p) = worst(s.errors);
-            progress(s.tick, p, r);
-            true
-        })
-    }
-
-    /// `ticks` closed-loop ticks of period `dt` along the trajectories the
-    /// tasks hold; errors measured from `settle` s on. See [`motion::track`].
-    pub fn track(&mut self, dt: f64, ticks: u64, settle: f64) -> Result<Tracked> {
-        motion::track(self, dt, ticks, settle, |_, _| true)
-    }
-
     /// The report of the last tick.
     pub fn report(&self) -> &TickReport {
         &self.report
     }
-}
-
-/// The largest (orientation, position) error over the tasks that have one.
-pub(crate) fn worst(errors: &[Option<(f64, f64)>]) -> (f64, f64) {
-    errors
-        .iter()
-        .flatten()
-        .fold((0.0f64, 0.0f64), |a, e| (a.0.max(e.0), a.1.max(e.1)))
 }
 
 impl Drive for Sequential {

@@ -31,15 +31,7 @@ from ._dpik import (
     solve_velocity,
     solve_velocity_reference,
 )
-from .errors import (
-    ClosedError,
-    DpikError,
-    FaultError,
-    InvalidInputError,
-    TransportError,
-    UnknownNameError,
-    UrdfError,
-)
+from .errors import *  # noqa: F401,F403  (the exception classes)
 
 __all__ = [
     "Robot",
@@ -51,13 +43,6 @@ __all__ = [
     "DEFAULT_DAMPING",
     "UP_MESSAGE_BYTES",
     "DOWN_MESSAGE_BYTES",
-    "DpikError",
-    "UrdfError",
-    "UnknownNameError",
-    "InvalidInputError",
-    "FaultError",
-    "TransportError",
-    "ClosedError",
     "errors",
     "__version__",
-]
+] + errors.__all__

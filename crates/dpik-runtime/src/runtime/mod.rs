@@ -12,7 +12,7 @@ pub mod control;
 pub use actor::Injection;
 
 use crate::error::{Error, Result};
-use crate::motion::{self, Drive, Goal, Reached, Tracked};
+use crate::motion::Drive;
 use crate::sequential::Damping;
 use crate::sequential::Unit;
 use crate::structure::{Network, PcuKind, Structure};
@@ -477,38 +477,13 @@ impl Runtime {
     /// The largest (orientation, position) pose error over the pose tasks,
     /// as the PCUs reported after the last tick.
     pub fn pose_error(&self) -> (f64, f64) {
-        crate::sequential::worst(&self.task_errors)
+        crate::motion::worst(&self.task_errors)
     }
 
     /// Per task, (orientation error in rad, position error in m) as its PCU
     /// reported after the last tick; `None` for a velocity reference.
     pub fn task_errors(&self) -> &[Option<(f64, f64)>] {
         &self.task_errors
-    }
-
-    /// Closed-loop IK until every pose task is within `tol_position` (m) and
-    /// `tol_orientation` (rad), the robot stalls short of them, or
-    /// `max_ticks` ticks of period `dt` ran. See [`motion::reach`].
-    pub fn reach(
-        &mut self,
-        dt: f64,
-        max_ticks: u64,
-        tol_position: f64,
-        tol_orientation: f64,
-        mut progress: impl FnMut(u64, f64, f64),
-    ) -> Result<Reached> {
-        let goal = Goal::new(tol_position, tol_orientation, max_ticks);
-        motion::reach(self, dt, &goal, |s, _| {
-            let (r, p) = crate::sequential::worst(s.errors);
-            progress(s.tick, p, r);
-            true
-        })
-    }
-
-    /// `ticks` closed-loop ticks of period `dt` along the trajectories the
-    /// tasks hold; errors measured from `settle` s on. See [`motion::track`].
-    pub fn track(&mut self, dt: f64, ticks: u64, settle: f64) -> Result<Tracked> {
-        motion::track(self, dt, ticks, settle, |_, _| true)
     }
 
     /// Locks or frees a joint by name (see [`dpik_core::JointPcu::set_locked`]).
