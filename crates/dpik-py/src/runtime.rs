@@ -301,21 +301,9 @@ impl PyRuntime {
         py: Python<'py>,
         targets: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let flat = target_list(targets, &self.tasks)?;
-        let rows: Vec<usize> = self
-            .tasks
-            .iter()
-            .map(|t| t.get().spec.task.rows())
-            .collect();
+        let targets = target_list(targets, &self.tasks)?;
         let qdot = self.run(py, |rt| {
-            let mut at = 0;
-            let slices: Vec<&[f64]> = rows
-                .iter()
-                .map(|&m| {
-                    at += m;
-                    &flat[at - m..at]
-                })
-                .collect();
+            let slices: Vec<&[f64]> = targets.iter().map(Vec::as_slice).collect();
             rt.step_velocity(&slices)
         })?;
         Ok(PyArray1::from_vec(py, qdot))

@@ -69,21 +69,12 @@ impl Solvers {
 pub struct Problem {
     pub q: Vec<f64>,
     pub tasks: Vec<Py<PyTask>>,
-    /// Every task's target, concatenated in task order.
-    pub targets: Vec<f64>,
+    /// Every task's target, in task order.
+    pub targets: Vec<Vec<f64>>,
     pub mu: Vec<f64>,
 }
 
 impl Problem {
-    /// Task `i`'s target within `targets`.
-    pub fn target(&self, i: usize) -> &[f64] {
-        let at: usize = self.tasks[..i]
-            .iter()
-            .map(|t| t.get().spec.task.rows())
-            .sum();
-        &self.targets[at..at + self.tasks[i].get().spec.task.rows()]
-    }
-
     pub fn specs(&self) -> Vec<TaskSpec> {
         self.tasks.iter().map(|t| t.get().spec.clone()).collect()
     }
@@ -112,8 +103,8 @@ pub fn task_list(tasks: &Bound<'_, PyAny>) -> PyResult<Vec<Py<PyTask>>> {
     Ok(out)
 }
 
-/// `targets`: one vector of `task.rows` values per task, concatenated.
-pub fn target_list(targets: &Bound<'_, PyAny>, tasks: &[Py<PyTask>]) -> PyResult<Vec<f64>> {
+/// `targets`: one vector of `task.rows` values per task.
+pub fn target_list(targets: &Bound<'_, PyAny>, tasks: &[Py<PyTask>]) -> PyResult<Vec<Vec<f64>>> {
     let items: Vec<Bound<'_, PyAny>> = targets
         .try_iter()
         .map_err(|_| invalid("targets", "expected a sequence of arrays, one per task"))?
@@ -128,12 +119,12 @@ pub fn target_list(targets: &Bound<'_, PyAny>, tasks: &[Py<PyTask>]) -> PyResult
             ),
         ));
     }
-    let mut flat = Vec::new();
-    for (i, (x, t)) in items.iter().zip(tasks).enumerate() {
-        let rows = t.get().spec.task.rows();
-        flat.extend(vector(x, &format!("targets[{i}]"), Some(rows))?);
-    }
-    Ok(flat)
+    items
+        .iter()
+        .zip(tasks)
+        .enumerate()
+        .map(|(i, (x, t))| vector(x, &format!("targets[{i}]"), Some(t.get().spec.task.rows())))
+        .collect()
 }
 
 /// `damping`: one μ ≥ 0 for every joint, or one per joint; `None` for
@@ -217,7 +208,7 @@ pub fn solve_velocity<'py>(
                 let exec = &mut solver.exec;
                 exec.set_positions(&p.q)?;
                 for i in 0..p.tasks.len() {
-                    exec.set_velocity_target(i, p.target(i))?;
+                    exec.set_velocity_target(i, &p.targets[i])?;
                 }
                 let gamma = exec.tick(0.0)?.gamma;
                 Ok((exec.velocities(), gamma))
@@ -252,7 +243,7 @@ pub fn solve_velocity_reference<'py>(
             let mut specs = p.specs();
             for (i, s) in specs.iter_mut().enumerate() {
                 s.task
-                    .set_velocity(p.target(i))
+                    .set_velocity(&p.targets[i])
                     .map_err(|source| Error::Task {
                         index: i,
                         link: s.link.clone(),
