@@ -119,6 +119,8 @@ pub struct Runtime {
     gamma: f64,
     /// Per task, (orientation, position) error after the last tick.
     task_errors: Vec<Option<(f64, f64)>>,
+    /// Per PCU, the task errors of its last report.
+    reported_errors: Vec<[[f64; 2]; REPORTED_TASKS]>,
     /// Joints that clamped in the last tick.
     clamped: Vec<usize>,
     tick: u64,
@@ -185,6 +187,7 @@ impl Runtime {
             qdot: vec![0.0; structure.dof()],
             gamma: 0.0,
             task_errors: vec![None; tasks.len()],
+            reported_errors: vec![[[f64::NAN; 2]; REPORTED_TASKS]; n],
             clamped: Vec::new(),
             tick: 0,
             latencies: Vec::new(),
@@ -426,6 +429,7 @@ impl Runtime {
         for r in &got {
             let i = r.pcu as usize;
             self.per_pcu[i] = (r.sent[0], r.sent[1]);
+            self.reported_errors[i] = r.errors;
             match self.network.nodes[i].kind {
                 PcuKind::Joint { joint } => {
                     self.q[joint] = r.q;
@@ -439,10 +443,7 @@ impl Runtime {
             }
         }
         for (t, &(node, slot)) in self.task_slot.iter().enumerate() {
-            let e = got
-                .iter()
-                .find(|r| r.pcu as usize == node)
-                .map_or([f64::NAN; 2], |r| r.errors[slot.min(REPORTED_TASKS - 1)]);
+            let e = self.reported_errors[node][slot.min(REPORTED_TASKS - 1)];
             self.task_errors[t] = (!e[0].is_nan()).then_some((e[0], e[1]));
         }
         self.clamped.sort_unstable();
