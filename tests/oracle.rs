@@ -231,9 +231,28 @@ fn the_report_counts_constant_size_messages_per_pcu() {
     let report = exec.tick(0.0).unwrap().clone();
     let net = exec.network();
     assert_eq!(report.traffic.len(), net.nodes.len());
-    for (node, t) in net.nodes.iter().zip(&report.traffic) {
-        assert_eq!(t.up_messages as usize, usize::from(node.parent.is_some()));
-        assert_eq!(t.down_messages as usize, node.children.len());
+    // A PCU runs if some task sits on its branch (every joint is in range
+    // here); an idle branch sends nothing.
+    let mut busy: Vec<bool> = vec![false; net.nodes.len()];
+    busy[0] = true;
+    for t in &tasks {
+        let mut node = net.owner[s.link(&t.link).unwrap().body];
+        loop {
+            busy[node] = true;
+            match net.nodes[node].parent {
+                Some(p) => node = p,
+                None => break,
+            }
+        }
+    }
+    assert!(busy.iter().any(|b| !b), "the test tree has no idle branch");
+    for ((node, t), &runs) in net.nodes.iter().zip(&report.traffic).zip(&busy) {
+        let down = node.children.iter().filter(|&&c| busy[c]).count();
+        assert_eq!(
+            t.up_messages as usize,
+            usize::from(runs && node.parent.is_some())
+        );
+        assert_eq!(t.down_messages as usize, down);
         assert_eq!(
             t.bytes as usize,
             t.up_messages as usize * 256 + t.down_messages as usize * 176

@@ -60,13 +60,25 @@ fn lockstep(
     ticks: u64,
     transport: TransportKind,
 ) {
+    let mut rng = Lcg(s.dof() as u64);
+    let q0: Vec<f64> = s.neutral().iter().map(|x| x + 0.2 * rng.sym()).collect();
+    lockstep_from(s, tasks, refs, &q0, ticks, transport);
+}
+
+/// [`lockstep`] from `q0`; returns the sequential executor.
+fn lockstep_from(
+    s: &Structure,
+    tasks: &[TaskSpec],
+    refs: &[Reference],
+    q0: &[f64],
+    ticks: u64,
+    transport: TransportKind,
+) -> Sequential {
     let damping = Damping::Uniform(1e-3);
     let mut seq = Sequential::new(s, tasks, &damping).unwrap();
     let mut rt = Runtime::new(s, tasks, &damping, options(transport)).unwrap();
-    let mut rng = Lcg(s.dof() as u64);
-    let q0: Vec<f64> = s.neutral().iter().map(|x| x + 0.2 * rng.sym()).collect();
-    seq.set_positions(&q0).unwrap();
-    rt.set_positions(&q0).unwrap();
+    seq.set_positions(q0).unwrap();
+    rt.set_positions(q0).unwrap();
     for (i, r) in refs.iter().enumerate() {
         seq.set_reference(i, *r).unwrap();
         rt.set_reference(i, *r).unwrap();
@@ -109,6 +121,48 @@ fn lockstep(
         );
     }
     rt.close().unwrap();
+    seq
+}
+
+#[test]
+fn idle_branches_skipped_by_the_sequential_executor_match_the_runtime() {
+    // Panda's fingers carry no task: within their range they are an idle
+    // branch the sequential executor does not run (the runtime runs every
+    // PCU); outside it they move back, and the executor runs them.
+    let _serial = serial();
+    let s = robot("panda_description/urdf/panda.urdf");
+    let (tasks, refs) = pose_tasks(&s, &["panda_hand_tcp"], 5);
+    let fingers: Vec<usize> = ["panda_finger_joint1", "panda_finger_joint2"]
+        .iter()
+        .map(|n| s.joints().iter().position(|j| j.name == *n).unwrap())
+        .collect();
+    let mut q0 = s.neutral();
+    for (i, x) in q0.iter_mut().enumerate() {
+        *x += 0.1 * ((i % 3) as f64 - 1.0);
+    }
+    for &f in &fingers {
+        q0[f] = 0.02;
+    }
+    let seq = lockstep_from(&s, &tasks, &refs, &q0, 300, TransportKind::InProcess);
+    let net = seq.network();
+    for &f in &fingers {
+        let node = net
+            .nodes
+            .iter()
+            .position(|n| n.name == s.joints()[f].name)
+            .unwrap();
+        assert_eq!(seq.report().traffic[node].up_messages, 0, "finger {f} ran");
+        assert_eq!(seq.positions()[f], 0.02);
+    }
+    // 5 cm past the upper limit (0.04 m): back at the joint's speed limit.
+    for &f in &fingers {
+        q0[f] = 0.09;
+    }
+    let seq = lockstep_from(&s, &tasks, &refs, &q0, 300, TransportKind::InProcess);
+    for &f in &fingers {
+        let q = seq.positions()[f];
+        assert!((0.0..=0.04).contains(&q), "finger {f} at {q}");
+    }
 }
 
 #[test]

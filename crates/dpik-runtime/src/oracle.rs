@@ -105,6 +105,9 @@ pub struct Centralized {
     mu: Vec<f64>,
     tasks: Vec<(usize, Task)>,
     paths: Vec<Vec<usize>>,
+    /// The joints on some task's path to the root, parents first: the only
+    /// ones whose frames the step needs.
+    moved: Vec<usize>,
     poses: Vec<Pose>,
     screws: Vec<Screw>,
     /// Jᵀ, dof × rows: row j holds joint j's column of J, contiguous per task row.
@@ -141,11 +144,16 @@ impl Centralized {
         let n = s.dof();
         let small = rows <= n && mu.iter().all(|&x| x > 0.0) && weights.iter().all(|&w| w > 0.0);
         let k = if small { rows } else { n };
+        let paths: Vec<Vec<usize>> = placed.iter().map(|(b, _)| s.path_to_root(*b)).collect();
+        let mut moved: Vec<usize> = paths.iter().flatten().copied().collect();
+        moved.sort_unstable();
+        moved.dedup();
         Ok(Centralized {
             models: s.joints().iter().map(|j| j.model).collect(),
             parent_body: s.joints().iter().map(|j| j.parent_body).collect(),
             mu: mu.to_vec(),
-            paths: placed.iter().map(|(b, _)| s.path_to_root(*b)).collect(),
+            paths,
+            moved,
             tasks: placed,
             poses: vec![Pose::identity(); n + 1],
             screws: vec![Screw::ZERO; n],
@@ -179,7 +187,7 @@ impl Centralized {
     #[allow(clippy::needless_range_loop)] // joint j indexes five parallel arrays
     pub fn step(&mut self, q: &[f64]) -> Option<&[f64]> {
         let n = self.models.len();
-        for j in 0..n {
+        for &j in &self.moved {
             let frame = self.models[j].joint_frame(&self.poses[self.parent_body[j]]);
             self.screws[j] = self.models[j].screw(&frame);
             self.poses[j + 1] = self.models[j].link_pose(&frame, q[j]);

@@ -1,6 +1,15 @@
 //! The sequential executor: the PCU network run in-process, one tick = the up
 //! pass then the down pass of ALGORITHM.md §5, with the same PCU code and the
 //! same messages a distributed runtime carries.
+//!
+//! It runs only the PCUs that can matter: a branch with no task on any of its
+//! bodies and every joint within its range is *idle*. Its up message would be
+//! the zero quadratic, exactly (every quadratic is a sum that starts from +0,
+//! so adding it changes no bit), and its joints would command `q̇ = 0`
+//! exactly (their policy is `k = 0, k0 = 0`), so the executor skips it and
+//! its joints hold still. A joint outside its range is not idle: it moves
+//! back (see [`dpik_core::Limits::velocity_bounds`]). The actor runtime runs
+//! every PCU, and the two agree bit for bit.
 
 use crate::error::{Error, Result};
 use crate::motion::Drive;
@@ -32,8 +41,6 @@ impl Damping {
     }
 }
 
-const NONE: u32 = u32::MAX;
-
 // Joint PCUs are nearly all of them: boxing the large variant would only add
 // an indirection to the hot loop.
 #[allow(clippy::large_enum_variant)]
@@ -64,7 +71,9 @@ pub struct TickReport {
     pub gamma: f64,
     /// Per task, `‖θ̄ − H X(p) V‖²_W` with the twist the joints produced.
     pub task_residuals: Vec<f64>,
-    /// Per PCU (network order), the messages and bytes it sent.
+    /// Per PCU (network order), the messages and bytes it sent: nothing for
+    /// the PCUs of an idle branch, which the executor does not run (see the
+    /// module doc; the actor runtime's PCUs all send every tick).
     pub traffic: Vec<Traffic>,
 }
 
@@ -72,16 +81,10 @@ pub struct TickReport {
 pub struct Sequential {
     network: Network,
     pcus: Vec<Unit>,
-    /// Compact wiring for the hot loop: each PCU's upstream port (NONE for
-    /// the root), first downstream port (NONE for a tip) and port count.
-    parent: Vec<u32>,
-    first_child: Vec<u32>,
-    fanout: Vec<u32>,
-    /// Which buffer holds the message each PCU sends up, and down. A joint's
-    /// message lies where its child's (up) or its parent's (down) lay: the PCUs
-    /// transform messages in place, and only a fan-out copies.
-    up_slot: Vec<u32>,
-    down_slot: Vec<u32>,
+    wiring: Wiring,
+    /// Which PCUs run (see the module doc), and a buffer to recompute it.
+    busy: Vec<bool>,
+    scratch: Vec<bool>,
     up: Vec<Up>,
     down: Vec<Down>,
     joint_node: Vec<usize>,
@@ -101,45 +104,12 @@ impl Sequential {
         let task_slot = network.task_slots(structure, tasks)?;
         let joint_node = network.joint_nodes(structure.dof());
         let n = network.nodes.len();
-        let parent = network
-            .nodes
-            .iter()
-            .map(|n| n.parent.map_or(NONE, |p| p as u32))
-            .collect();
-        let first_child = network
-            .nodes
-            .iter()
-            .map(|n| n.children.first().map_or(NONE, |&c| c as u32))
-            .collect();
-        let fanout: Vec<u32> = network
-            .nodes
-            .iter()
-            .map(|n| n.children.len() as u32)
-            .collect();
-        let mut up_slot = vec![0u32; n];
-        for i in (0..n).rev() {
-            up_slot[i] = network.nodes[i]
-                .children
-                .first()
-                .map_or(i as u32, |&c| up_slot[c]);
-        }
-        let mut down_slot = vec![0u32; n];
-        for (i, node) in network.nodes.iter().enumerate().skip(1) {
-            let p = node.parent.unwrap_or(0);
-            down_slot[i] = if fanout[p] == 1 {
-                down_slot[p]
-            } else {
-                i as u32
-            };
-        }
         let mut exec = Sequential {
             network,
             pcus,
-            parent,
-            first_child,
-            fanout,
-            up_slot,
-            down_slot,
+            wiring: Wiring::default(),
+            busy: Vec::new(),
+            scratch: Vec::new(),
             up: vec![Up::fault(0, Status::OK); n],
             down: vec![Down::pose_only(0, &Pose::identity()); n],
             joint_node,
@@ -151,6 +121,7 @@ impl Sequential {
                 ..Default::default()
             },
         };
+        exec.plan();
         exec.pose_pass();
         Ok(exec)
     }
@@ -183,8 +154,55 @@ impl Sequential {
                 })?;
             }
         }
+        self.plan();
         self.pose_pass();
         Ok(())
+    }
+
+    /// Which PCUs run (see the module doc), how their messages lie, and what
+    /// each sends per tick. Joints that stop running hold still.
+    fn plan(&mut self) {
+        let nodes = &self.network.nodes;
+        let mut busy = core::mem::take(&mut self.scratch);
+        busy.clear();
+        busy.extend(self.pcus.iter().map(|u| match u {
+            Unit::Root(_) => true,
+            Unit::Y(y) => !y.tasks().is_empty(),
+            Unit::Joint(j) => {
+                let outside = j
+                    .limits()
+                    .range()
+                    .is_some_and(|(lower, upper)| !(lower..=upper).contains(&j.q()));
+                !j.tasks().is_empty() || outside
+            }
+        }));
+        for i in (1..nodes.len()).rev() {
+            if busy[i] {
+                busy[nodes[i].parent.unwrap_or(0)] = true;
+            }
+        }
+        // The same PCUs as before (every call from a control loop that only
+        // sets positions): nothing to rewire.
+        if busy == self.busy {
+            self.scratch = busy;
+            return;
+        }
+        for (unit, &runs) in self.pcus.iter_mut().zip(&busy) {
+            if let (Unit::Joint(j), false) = (unit, runs) {
+                j.halt();
+            }
+        }
+        self.wiring = Wiring::of(&self.network, &busy);
+        for (i, t) in self.report.traffic.iter_mut().enumerate() {
+            let up = u32::from(busy[i] && i != 0);
+            let down = self.wiring.children[i].len() as u32;
+            *t = Traffic {
+                up_messages: up,
+                down_messages: down,
+                bytes: up * Up::SIZE as u32 + down * Down::SIZE as u32,
+            };
+        }
+        self.scratch = core::mem::replace(&mut self.busy, busy);
     }
 
     /// Every joint's position.
@@ -298,16 +316,16 @@ impl Sequential {
         self.down_pass(first);
     }
 
-    /// Root → tips: `first` is the root's message; every other PCU
+    /// Root → tips: `first` is the root's message; every other running PCU
     /// transforms its parent's message in place (a fan-out copies it first).
-    #[allow(clippy::needless_range_loop)] // i indexes five parallel arrays
     fn down_pass(&mut self, first: Down) {
+        let w = &self.wiring;
         self.down[0] = first;
-        for i in 1..self.pcus.len() {
-            let slot = self.down_slot[i] as usize;
-            let parent = self.parent[i] as usize;
+        for &i in &w.order {
+            let i = i as usize;
+            let slot = w.down_slot[i] as usize;
             if slot == i {
-                self.down[i] = self.down[self.down_slot[parent] as usize];
+                self.down[i] = self.down[w.down_slot[w.parent[i] as usize] as usize];
             }
             let msg = &mut self.down[slot];
             match &mut self.pcus[i] {
@@ -315,55 +333,45 @@ impl Sequential {
                 Unit::Y(y) => y.down(msg),
                 Unit::Root(_) => unreachable!("only PCU 0 is the root"), // ok: built so
             }
-            let sent_up = 1;
-            let sent_down = self.fanout[i];
-            self.report.traffic[i] = Traffic {
-                up_messages: sent_up,
-                down_messages: sent_down,
-                bytes: sent_up * Up::SIZE as u32 + sent_down * Down::SIZE as u32,
-            };
         }
-        self.report.traffic[0] = Traffic {
-            up_messages: 0,
-            down_messages: self.fanout[0],
-            bytes: self.fanout[0] * Down::SIZE as u32,
-        };
     }
 
     /// One tick: the up pass (tips → root), then the down pass (root → tips)
     /// that applies every policy and advances `q` by `q̇ dt` (dt in s; 0 for a
     /// velocity-only tick). On a fault every joint commands zero velocity and
     /// the error names the PCU that raised it.
-    // Indices, not iterators: each PCU reads its neighbours' messages by index.
-    #[allow(clippy::needless_range_loop)]
     pub fn tick(&mut self, dt: f64) -> Result<&TickReport> {
-        let nodes = &self.network.nodes;
-        let mut root_status = Status::OK;
-        for i in (0..self.pcus.len()).rev() {
-            let slot = self.up_slot[i] as usize;
+        let w = &self.wiring;
+        let up = &mut self.up;
+        for &i in w.order.iter().rev() {
+            let i = i as usize;
+            let slot = w.up_slot[i] as usize;
+            let children = &w.children[i];
             match &mut self.pcus[i] {
-                Unit::Joint(p) => p.up(&mut self.up[slot], self.first_child[i] != NONE),
+                Unit::Joint(p) => p.up(&mut up[slot], !children.is_empty()),
                 Unit::Y(y) => {
-                    let mut msg = self.up[slot];
-                    let up = &self.up;
-                    let slots = &self.up_slot;
+                    // With every child idle, the message it would get is the
+                    // zero quadratic of this tick.
+                    let mut msg = match children.first() {
+                        Some(_) => up[slot],
+                        None => Up::fault(y.tick() + 1, Status::OK),
+                    };
+                    let others = children.iter().skip(1);
                     y.up(
                         &mut msg,
-                        nodes[i].children[1..]
-                            .iter()
-                            .map(|&c| &up[slots[c] as usize]),
+                        others.map(|&c| &up[w.up_slot[c as usize] as usize]),
                     );
-                    self.up[slot] = msg;
+                    up[slot] = msg;
                 }
-                Unit::Root(r) => {
-                    let (up, slots) = (&self.up, &self.up_slot);
-                    root_status = r.up(nodes[i].children.iter().map(|&c| &up[slots[c] as usize]));
-                }
+                Unit::Root(_) => unreachable!("only PCU 0 is the root"), // ok: built so
             }
         }
         let Unit::Root(root) = &mut self.pcus[0] else {
             unreachable!("PCU 0 is the root")
         }; // ok: built so
+        let root_status = root.up(w.children[0]
+            .iter()
+            .map(|&c| &up[w.up_slot[c as usize] as usize]));
         let first = root.down(dt);
         self.down_pass(first);
         let Unit::Root(root) = &self.pcus[0] else {
@@ -431,6 +439,58 @@ impl Drive for Sequential {
             .filter(|(_, j)| j.clamped())
             .map(|(i, _)| i)
             .collect()
+    }
+}
+
+/// How the running PCUs' messages lie in the executor's buffers.
+#[derive(Default)]
+struct Wiring {
+    /// The running PCUs but the root, parents before children.
+    order: Vec<u32>,
+    /// Each PCU's parent (0 for the root) and running children.
+    parent: Vec<u32>,
+    children: Vec<Vec<u32>>,
+    /// Which buffer holds the message each PCU sends up, and down. A joint's
+    /// message lies where its child's (up) or its parent's (down) lay: the
+    /// PCUs transform messages in place, and only a fan-out copies.
+    up_slot: Vec<u32>,
+    down_slot: Vec<u32>,
+}
+
+impl Wiring {
+    fn of(network: &Network, runs: &[bool]) -> Wiring {
+        let nodes = &network.nodes;
+        let n = nodes.len();
+        let children: Vec<Vec<u32>> = nodes
+            .iter()
+            .map(|node| {
+                let running = node.children.iter().filter(|&&c| runs[c]);
+                running.map(|&c| c as u32).collect()
+            })
+            .collect();
+        let mut up_slot = vec![0u32; n];
+        for i in (0..n).rev() {
+            up_slot[i] = children[i]
+                .first()
+                .map_or(i as u32, |&c| up_slot[c as usize]);
+        }
+        let parent: Vec<u32> = nodes.iter().map(|n| n.parent.unwrap_or(0) as u32).collect();
+        let mut down_slot = vec![0u32; n];
+        for i in 1..n {
+            let p = parent[i] as usize;
+            down_slot[i] = if children[p].len() == 1 {
+                down_slot[p]
+            } else {
+                i as u32
+            };
+        }
+        Wiring {
+            order: (1..n).filter(|&i| runs[i]).map(|i| i as u32).collect(),
+            parent,
+            children,
+            up_slot,
+            down_slot,
+        }
     }
 }
 
