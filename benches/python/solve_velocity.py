@@ -7,14 +7,15 @@ forward-kinematics pass) stacked, then numpy's damped least squares
 q̇ = Jᵀ (J Jᵀ + μ I)⁻¹ θ̄. dpik: one DP tick by the sequential executor, the
 call as a user makes it (numpy in, numpy out, GIL released). Both see a new q
 at every call (16 configurations in turn) and solve the same problem; the
-script checks that they agree before timing. Per case it prints the median
-over repeats of the per-call time, and a markdown table row.
+script checks that they agree before timing. The routes take turns, one
+block of calls each, 15 times over; per case it prints the best block's
+per-call time of each route (the least disturbed by the rest of the machine,
+as timeit advises), and a markdown table row.
 """
 
 import itertools
 import os
 import pathlib
-import statistics
 import sys
 import timeit
 
@@ -41,8 +42,13 @@ def robots_dir() -> pathlib.Path:
     return sorted(pathlib.Path(sys.prefix).glob("**/share/example-robot-data/robots"))[0]
 
 
-def per_call_us(fn, number: int, repeat: int = 7) -> float:
-    return statistics.median(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+def per_call_us(fns, number: int, repeat: int = 15) -> list[float]:
+    """Best per-call time (µs) of each function, timed in turn, `repeat` blocks of `number` calls."""
+    best = [float("inf")] * len(fns)
+    for _ in range(repeat):
+        for i, fn in enumerate(fns):
+            best[i] = min(best[i], timeit.timeit(fn, number=number) / number * 1e6)
+    return best
 
 
 def case(name: str, rel: str, links: list[str]):
@@ -80,11 +86,15 @@ def case(name: str, rel: str, links: list[str]):
         Js.append(np.vstack([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED) for f in fids]))
 
     cyc = itertools.cycle(range(16))
-    n = 20000
-    t_dpik = per_call_us(lambda: dpik.solve_velocity(robot, qs[next(cyc)], tasks, targets, MU), n)
-    t_pin = per_call_us(lambda: pinocchio_numpy(qs_pin[next(cyc)]), n)
-    t_numpy = per_call_us(lambda: (lambda J: J.T @ np.linalg.solve(J @ J.T + eye, theta_pin))(Js[next(cyc)]), n)
-    t_loop = per_call_us(lambda: (qs[next(cyc)], qs_pin[next(cyc)]), n)
+    t_dpik, t_pin, t_numpy, t_loop = per_call_us(
+        [
+            lambda: dpik.solve_velocity(robot, qs[next(cyc)], tasks, targets, MU),
+            lambda: pinocchio_numpy(qs_pin[next(cyc)]),
+            lambda: (lambda J: J.T @ np.linalg.solve(J @ J.T + eye, theta_pin))(Js[next(cyc)]),
+            lambda: (qs[next(cyc)], qs_pin[next(cyc)]),
+        ],
+        5000,
+    )
     return name, robot.dof, 6 * len(links), t_dpik, t_pin, t_numpy, t_loop
 
 

@@ -138,6 +138,10 @@ pub struct JointModel {
     axis: Vector3<f64>,
     origin: Pose,
     shape: AxisShape,
+    /// The origin's rotation is exactly the identity (a URDF `rpy="0 0 0"`,
+    /// most joints of many robots): the joint frame is the parent's rotation
+    /// with a shifted origin, without a rotation product.
+    unrotated: bool,
 }
 
 impl JointModel {
@@ -171,6 +175,7 @@ impl JointModel {
             axis,
             origin,
             shape,
+            unrotated: *m == Matrix3::identity(),
         })
     }
 
@@ -192,6 +197,10 @@ impl JointModel {
     /// The joint frame in the world, from the parent link's world pose.
     #[inline]
     pub fn joint_frame(&self, parent: &Pose) -> Pose {
+        if self.unrotated {
+            let t = parent.translation.vector + parent.rotation * self.origin.translation.vector;
+            return Pose::from_parts(Translation3::from(t), parent.rotation);
+        }
         parent * self.origin
     }
 

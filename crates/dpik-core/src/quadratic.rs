@@ -2,7 +2,7 @@
 //! keeps for the way down (§4).
 
 use crate::screw::{Screw, Twist};
-use nalgebra::{Matrix6, Vector6};
+use nalgebra::{Matrix6, Vector3, Vector6};
 
 /// A symmetric 6×6 matrix stored as its 21-number upper triangle, row by row:
 /// `(0,0) (0,1) … (0,5) (1,1) … (5,5)`.
@@ -40,6 +40,12 @@ impl Sym6 {
             }
         }
         Vector6::from(y)
+    }
+
+    /// `P(i, j) += x` (and so `P(j, i)`), for `i ≤ j`.
+    #[inline]
+    pub fn add(&mut self, i: usize, j: usize, x: f64) {
+        self.0[ROW[i] + j - i] += x;
     }
 
     /// `P += c x xᵀ`.
@@ -158,6 +164,56 @@ impl Quadratic {
         self.scale += w * b.norm_squared();
     }
 
+    /// Adds the three angular rows `h = [e_i; 0]` of a task (an orientation
+    /// task, the first half of a pose task): `B` rows `[e_i; 0]` whatever
+    /// the tool point, so `P_ωω += diag(w)`, `r_ω += w ∘ θ`, `γ += Σ w θ²`
+    /// (ALGORITHM.md §3, the closed form of three [`Quadratic::add_row`]s;
+    /// θ in rad/s).
+    #[inline]
+    pub fn add_angular_rows(&mut self, w: &[f64; 3], theta: &[f64; 3]) {
+        for i in 0..3 {
+            self.p.add(i, i, w[i]);
+            self.r[i] += w[i] * theta[i];
+            self.gamma += w[i] * theta[i] * theta[i];
+            self.scale += w[i];
+        }
+    }
+
+    /// Adds the three linear rows `h = [0; e_i]` of a task whose tool point
+    /// is `p` (world, m; a position task, the second half of a pose task):
+    /// `B` rows `[u_i; e_i]` with `u_i = p × e_i`, so, with `C = diag(w)`,
+    /// `P_ωω += Σ w_i u_i u_iᵀ`, `P_ωv += [p]× C`, `P_vv += C`,
+    /// `r_ω += p × (C θ)`, `r_v += C θ`, `γ += Σ w θ²` (ALGORITHM.md §3, the
+    /// closed form of three [`Quadratic::add_row`]s; θ in m/s).
+    #[inline]
+    pub fn add_linear_rows(&mut self, p: &Vector3<f64>, w: &[f64; 3], theta: &[f64; 3]) {
+        let u = [
+            Vector3::new(0.0, p.z, -p.y),
+            Vector3::new(-p.z, 0.0, p.x),
+            Vector3::new(p.y, -p.x, 0.0),
+        ];
+        for a in 0..3 {
+            for b in a..3 {
+                let ab =
+                    w[0] * u[0][a] * u[0][b] + w[1] * u[1][a] * u[1][b] + w[2] * u[2][a] * u[2][b];
+                self.p.add(a, b, ab);
+            }
+            // P_ωv: row a, column 3 + i holds w_i u_i[a].
+            for i in 0..3 {
+                self.p.add(a, 3 + i, w[i] * u[i][a]);
+            }
+            self.p.add(3 + a, 3 + a, w[a]);
+        }
+        let ct = Vector3::new(w[0] * theta[0], w[1] * theta[1], w[2] * theta[2]);
+        let top = p.cross(&ct);
+        for i in 0..3 {
+            self.r[i] += top[i];
+            self.r[3 + i] += ct[i];
+            self.gamma += ct[i] * theta[i];
+            self.scale += w[i] * (u[i].norm_squared() + 1.0);
+        }
+    }
+
     /// The Y-node combine: `P = Σ P_k, r = Σ r_k, γ = Σ γ_k` (ALGORITHM.md §3).
     #[inline]
     pub fn add(&mut self, other: &Quadratic) {
@@ -226,6 +282,39 @@ mod tests {
         assert!((q.p.mul_vec(&x) - full).norm() < 1e-14);
         assert_eq!(Sym6::from_matrix(&q.p.to_matrix()), q.p);
         assert!((q.p.trace() - q.p.to_matrix().trace()).abs() < 1e-14);
+    }
+
+    #[test]
+    fn closed_forms_of_the_usual_rows_equal_row_by_row_sums() {
+        let p = Vector3::new(0.3, -1.2, 0.7);
+        let (w, th) = ([0.5, 2.0, 1.5], [0.1, -0.4, 0.9]);
+        let mut closed = spd();
+        closed.add_angular_rows(&w, &th);
+        closed.add_linear_rows(&p, &w, &th);
+        let mut rows = spd();
+        for i in 0..3 {
+            let mut b = Vector6::zeros();
+            b[i] = 1.0;
+            rows.add_row(&b, w[i], th[i]);
+        }
+        for i in 0..3 {
+            let mut h = Vector3::zeros();
+            h[i] = 1.0;
+            let top = p.cross(&h);
+            let b = Vector6::new(top.x, top.y, top.z, h.x, h.y, h.z);
+            rows.add_row(&b, w[i], th[i]);
+        }
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-14 * (1.0 + b.abs());
+        assert!(
+            closed.p.0.iter().zip(&rows.p.0).all(|(a, b)| close(*a, *b)),
+            "{closed:?} {rows:?}"
+        );
+        assert!(closed
+            .r
+            .iter()
+            .zip(rows.r.iter())
+            .all(|(a, b)| close(*a, *b)));
+        assert!(close(closed.gamma, rows.gamma) && close(closed.scale, rows.scale));
     }
 
     #[test]

@@ -27,6 +27,10 @@ pub enum TaskKind {
 pub struct Selection {
     rows: [Vector6<f64>; 6],
     m: usize,
+    /// The usual kind whose `H` this is, exactly, if any: its quadratic has
+    /// a closed form ([`Quadratic::add_angular_rows`],
+    /// [`Quadratic::add_linear_rows`]).
+    kind: Option<TaskKind>,
 }
 
 impl Selection {
@@ -43,7 +47,10 @@ impl Selection {
         for (o, r) in out.iter_mut().zip(rows) {
             *o = Vector6::from(*r);
         }
-        Ok(Selection { rows: out, m })
+        let kind = [TaskKind::Pose, TaskKind::Position, TaskKind::Orientation]
+            .into_iter()
+            .find(|&k| Selection::of(k).rows == out);
+        Ok(Selection { rows: out, m, kind })
     }
 
     /// The selection of a [`TaskKind`].
@@ -57,7 +64,11 @@ impl Selection {
         for (i, row) in rows.iter_mut().take(m).enumerate() {
             row[first + i] = 1.0;
         }
-        Selection { rows, m }
+        Selection {
+            rows,
+            m,
+            kind: Some(kind),
+        }
     }
 
     /// Number of rows `m`.
@@ -416,6 +427,24 @@ impl Task {
         let tool_pose = self.tool_pose(body);
         self.point = tool_pose.translation.vector;
         self.theta = self.desired(&tool_pose);
+        let (w, th) = (&self.weights, &self.theta);
+        let three = |a: &[f64]| [a[0], a[1], a[2]];
+        match self.selection.kind {
+            Some(TaskKind::Pose) => {
+                acc.add_angular_rows(&three(&w[..3]), &three(&th.as_slice()[..3]));
+                acc.add_linear_rows(&self.point, &three(&w[3..]), &three(&th.as_slice()[3..]));
+                return;
+            }
+            Some(TaskKind::Orientation) => {
+                acc.add_angular_rows(&three(&w[..3]), &three(&th.as_slice()[..3]));
+                return;
+            }
+            Some(TaskKind::Position) => {
+                acc.add_linear_rows(&self.point, &three(&w[..3]), &three(&th.as_slice()[..3]));
+                return;
+            }
+            None => {}
+        }
         for i in 0..self.selection.m {
             let h = &self.selection.rows[i];
             let hv = Vector3::new(h[3], h[4], h[5]);

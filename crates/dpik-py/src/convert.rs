@@ -11,6 +11,7 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyModule, PyType};
+use std::fmt::Display;
 
 /// The Python class (in `dpik.errors`) a Rust error becomes.
 fn class_of(e: &Error) -> &'static str {
@@ -58,8 +59,19 @@ pub fn to_py(e: Error) -> PyErr {
 }
 
 /// `InvalidInputError` (a `ValueError`) for argument `what`.
-pub fn invalid(what: &str, message: impl std::fmt::Display) -> PyErr {
+pub fn invalid(what: impl Display, message: impl Display) -> PyErr {
     raise("InvalidInputError", format!("{what}: {message}"))
+}
+
+/// An argument's name with an index, `targets[2]`, formatted only for an
+/// error message.
+#[derive(Clone, Copy)]
+pub struct Item(pub &'static str, pub usize);
+
+impl Display for Item {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}[{}]", self.0, self.1)
+    }
 }
 
 /// The shape of an array, as numpy prints it.
@@ -77,7 +89,7 @@ fn shape_text(shape: &[usize]) -> String {
 }
 
 /// `obj` as a float64 numpy array (no copy if it already is one).
-fn as_f64_array<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<Bound<'py, PyAny>> {
+fn as_f64_array<'py>(obj: &Bound<'py, PyAny>, what: impl Display) -> PyResult<Bound<'py, PyAny>> {
     static ASARRAY: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
     let py = obj.py();
     let asarray = ASARRAY.import(py, "numpy", "asarray")?;
@@ -88,7 +100,11 @@ fn as_f64_array<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<Bound<'py,
 }
 
 /// A vector argument: `len` float64 values (any length if `None`).
-pub fn vector(obj: &Bound<'_, PyAny>, what: &str, len: Option<usize>) -> PyResult<Vec<f64>> {
+pub fn vector(
+    obj: &Bound<'_, PyAny>,
+    what: impl Display + Copy,
+    len: Option<usize>,
+) -> PyResult<Vec<f64>> {
     let expected = |got: &[usize]| {
         let want = len.map_or_else(|| "(n,)".to_string(), |n| format!("({n},)"));
         invalid(
@@ -131,24 +147,19 @@ pub fn matrix(
     cols: usize,
 ) -> PyResult<(usize, Vec<f64>)> {
     let any = as_f64_array(obj, what)?;
-    let want = format!(
-        "({}, {cols})",
-        rows.map_or_else(|| "m".to_string(), |r| r.to_string())
-    );
+    let expected = |got: &[usize]| {
+        let rows = rows.map_or_else(|| "m".to_string(), |r| r.to_string());
+        let got = shape_text(got);
+        invalid(what, format!("expected shape ({rows}, {cols}), got {got}"))
+    };
     let Ok(a) = any.cast::<PyArray2<f64>>() else {
         let shape: Vec<usize> = any.getattr("shape")?.extract()?;
-        return Err(invalid(
-            what,
-            format!("expected shape {want}, got {}", shape_text(&shape)),
-        ));
+        return Err(expected(&shape));
     };
     let r = a.readonly();
     let shape = r.shape();
     if shape[1] != cols || rows.is_some_and(|n| n != shape[0]) {
-        return Err(invalid(
-            what,
-            format!("expected shape {want}, got {}", shape_text(shape)),
-        ));
+        return Err(expected(shape));
     }
     Ok((shape[0], r.as_array().iter().copied().collect()))
 }

@@ -6,7 +6,7 @@
 //! identities and the damping: a control loop that calls `solve_velocity` with
 //! the same tasks pays one tick (and the argument conversion) per call.
 
-use crate::convert::{invalid, to_py, vector};
+use crate::convert::{invalid, to_py, vector, Item};
 use crate::robot::PyRobot;
 use crate::task::PyTask;
 use dpik_runtime::{oracle, Damping, Error, Sequential, TaskSpec};
@@ -21,7 +21,7 @@ const CACHED: usize = 4;
 /// One task set's executor.
 pub struct Solver {
     ids: Vec<u64>,
-    mu: Vec<f64>,
+    damping: Damping,
     exec: Sequential,
 }
 
@@ -32,14 +32,15 @@ pub struct Solvers {
 }
 
 impl Solvers {
-    /// The executor for `ids` and `mu`, built by `build` if none is cached.
+    /// The executor for `ids` and `damping`, built by `build` if none is cached.
     fn get(
         &mut self,
         ids: &[u64],
-        mu: &[f64],
+        damping: &Damping,
         build: impl FnOnce() -> Result<Sequential, Error>,
     ) -> Result<&mut Solver, Error> {
-        match self.cached.iter().position(|s| s.ids == ids && s.mu == mu) {
+        let hit = |s: &Solver| s.ids == ids && s.damping == *damping;
+        match self.cached.iter().position(hit) {
             Some(i) => self.cached[..=i].rotate_right(1),
             None => {
                 let exec = build()?;
@@ -48,7 +49,7 @@ impl Solvers {
                     0,
                     Solver {
                         ids: ids.to_vec(),
-                        mu: mu.to_vec(),
+                        damping: damping.clone(),
                         exec,
                     },
                 );
@@ -71,7 +72,8 @@ pub struct Problem {
     pub tasks: Vec<Py<PyTask>>,
     /// Every task's target, in task order.
     pub targets: Vec<Vec<f64>>,
-    pub mu: Vec<f64>,
+    /// μ, of the right length if per joint.
+    pub damping: Damping,
 }
 
 impl Problem {
@@ -91,7 +93,7 @@ pub fn task_list(tasks: &Bound<'_, PyAny>) -> PyResult<Vec<Py<PyTask>>> {
         let t = t?;
         let task = t.cast::<PyTask>().map_err(|_| {
             invalid(
-                &format!("tasks[{i}]"),
+                Item("tasks", i),
                 format!(
                     "expected a dpik.Task, got {}",
                     t.get_type().name().map_or("?".into(), |n| n.to_string())
@@ -123,7 +125,7 @@ pub fn target_list(targets: &Bound<'_, PyAny>, tasks: &[Py<PyTask>]) -> PyResult
         .iter()
         .zip(tasks)
         .enumerate()
-        .map(|(i, (x, t))| vector(x, &format!("targets[{i}]"), Some(t.get().spec.task.rows())))
+        .map(|(i, (x, t))| vector(x, Item("targets", i), Some(t.get().spec.task.rows())))
         .collect()
 }
 
@@ -151,12 +153,12 @@ impl Problem {
         let q = robot.positions(q)?;
         let tasks = task_list(tasks)?;
         let targets = target_list(targets, &tasks)?;
-        let mu = damping_of(damping, dof)?.resolve(dof).map_err(to_py)?;
+        let damping = damping_of(damping, dof)?;
         Ok(Problem {
             q,
             tasks,
             targets,
-            mu,
+            damping,
         })
     }
 }
@@ -201,8 +203,8 @@ pub fn solve_velocity<'py>(
     let (qdot, cost) = py
         .detach(|| {
             let mut cache = r.solvers.lock().unwrap_or_else(PoisonError::into_inner);
-            let solver = cache.get(&ids, &p.mu, || {
-                Sequential::new(&r.structure, &p.specs(), &Damping::PerJoint(p.mu.clone()))
+            let solver = cache.get(&ids, &p.damping, || {
+                Sequential::new(&r.structure, &p.specs(), &p.damping)
             })?;
             let out = (|| {
                 let exec = &mut solver.exec;
@@ -250,13 +252,14 @@ pub fn solve_velocity_reference<'py>(
                         source,
                     })?;
             }
-            if let Some(mu) = p.mu.iter().find(|m| !(m.is_finite() && **m >= 0.0)) {
+            let mu = p.damping.resolve(r.structure.dof())?;
+            if let Some(mu) = mu.iter().find(|m| !(m.is_finite() && **m >= 0.0)) {
                 return Err(Error::Value {
                     what: "damping μ, finite and >= 0",
                     value: *mu,
                 });
             }
-            oracle::solve(&r.structure, &p.q, &specs, &p.mu)
+            oracle::solve(&r.structure, &p.q, &specs, &mu)
         })
         .map_err(to_py)?;
     answer(py, sol.qdot.as_slice().to_vec(), sol.cost, return_cost)

@@ -85,6 +85,8 @@ pub struct Sequential {
     /// Which PCUs run (see the module doc), and a buffer to recompute it.
     busy: Vec<bool>,
     scratch: Vec<bool>,
+    /// Per joint (the order of `q`): outside its position range.
+    outside: Vec<bool>,
     up: Vec<Up>,
     down: Vec<Down>,
     joint_node: Vec<usize>,
@@ -110,6 +112,7 @@ impl Sequential {
             wiring: Wiring::default(),
             busy: Vec::new(),
             scratch: Vec::new(),
+            outside: Vec::new(),
             up: vec![Up::fault(0, Status::OK); n],
             down: vec![Down::pose_only(0, &Pose::identity()); n],
             joint_node,
@@ -121,6 +124,7 @@ impl Sequential {
                 ..Default::default()
             },
         };
+        exec.outside = exec.joints().map(outside_range).collect();
         exec.plan();
         exec.pose_pass();
         Ok(exec)
@@ -146,15 +150,22 @@ impl Sequential {
                 got: q.len(),
             });
         }
+        let mut replan = false;
         for (j, &x) in q.iter().enumerate() {
             if let Unit::Joint(p) = &mut self.pcus[self.joint_node[j]] {
                 p.set_position(x).map_err(|source| Error::Joint {
                     joint: self.network.nodes[self.joint_node[j]].name.clone(),
                     source,
                 })?;
+                let outside = outside_range(p);
+                replan |= outside != self.outside[j];
+                self.outside[j] = outside;
             }
         }
-        self.plan();
+        // Which PCUs run changes only where a joint left or re-entered its range.
+        if replan {
+            self.plan();
+        }
         self.pose_pass();
         Ok(())
     }
@@ -168,13 +179,7 @@ impl Sequential {
         busy.extend(self.pcus.iter().map(|u| match u {
             Unit::Root(_) => true,
             Unit::Y(y) => !y.tasks().is_empty(),
-            Unit::Joint(j) => {
-                let outside = j
-                    .limits()
-                    .range()
-                    .is_some_and(|(lower, upper)| !(lower..=upper).contains(&j.q()));
-                !j.tasks().is_empty() || outside
-            }
+            Unit::Joint(j) => !j.tasks().is_empty() || outside_range(j),
         }));
         for i in (1..nodes.len()).rev() {
             if busy[i] {
@@ -440,6 +445,12 @@ impl Drive for Sequential {
             .map(|(i, _)| i)
             .collect()
     }
+}
+
+/// True if the joint is outside its position range (it moves back, so it runs).
+fn outside_range(j: &JointPcu) -> bool {
+    let range = j.limits().range();
+    range.is_some_and(|(lower, upper)| !(lower..=upper).contains(&j.q()))
 }
 
 /// How the running PCUs' messages lie in the executor's buffers.
