@@ -105,6 +105,17 @@ pub fn vector(
     what: impl Display + Copy,
     len: Option<usize>,
 ) -> PyResult<Vec<f64>> {
+    vector_with(obj, what, len, <[f64]>::to_vec)
+}
+
+/// A vector argument of `len` float64 values (any length if `None`), handed
+/// to `use_it` as a slice.
+pub fn vector_with<R>(
+    obj: &Bound<'_, PyAny>,
+    what: impl Display + Copy,
+    len: Option<usize>,
+    use_it: impl FnOnce(&[f64]) -> R,
+) -> PyResult<R> {
     let expected = |got: &[usize]| {
         let want = len.map_or_else(|| "(n,)".to_string(), |n| format!("({n},)"));
         invalid(
@@ -112,18 +123,20 @@ pub fn vector(
             format!("expected shape {want}, got {}", shape_text(got)),
         )
     };
-    let read = |a: &Bound<'_, PyArray1<f64>>| -> PyResult<Vec<f64>> {
+    let read = |a: &Bound<'_, PyArray1<f64>>| -> PyResult<R> {
         if len.is_some_and(|n| n != a.len()) {
             return Err(expected(a.shape()));
         }
-        // SAFETY: the array is copied at once, with the GIL held, and no Rust
-        // reference to its data exists: nothing can write it meanwhile. This
-        // skips rust-numpy's borrow bookkeeping, a third of the call's
-        // overhead for small arrays.
+        // SAFETY: the slice is used at once, with the GIL held, by code that
+        // does not call back into Python, and no other Rust reference to
+        // the array's data exists: nothing can write it meanwhile. This skips
+        // rust-numpy's borrow bookkeeping, a third of the call's overhead
+        // for small arrays.
         if let Ok(s) = unsafe { a.as_slice() } {
-            return Ok(s.to_vec());
+            return Ok(use_it(s));
         }
-        Ok(a.readonly().as_array().iter().copied().collect())
+        let copy: Vec<f64> = a.readonly().as_array().iter().copied().collect();
+        Ok(use_it(&copy))
     };
     if let Ok(a) = obj.cast::<PyArray1<f64>>() {
         return read(a);

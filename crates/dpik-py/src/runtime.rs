@@ -303,7 +303,7 @@ impl PyRuntime {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let targets = target_list(targets, &self.tasks)?;
         let qdot = self.run(py, |rt| {
-            let slices: Vec<&[f64]> = targets.iter().map(Vec::as_slice).collect();
+            let slices: Vec<&[f64]> = targets.iter().map(|t| t.values()).collect();
             rt.step_velocity(&slices)
         })?;
         Ok(PyArray1::from_vec(py, qdot))

@@ -6,7 +6,7 @@
 //! identities and the damping: a control loop that calls `solve_velocity` with
 //! the same tasks pays one tick (and the argument conversion) per call.
 
-use crate::convert::{invalid, to_py, vector, Item};
+use crate::convert::{invalid, to_py, vector, vector_with, Item};
 use crate::robot::PyRobot;
 use crate::task::PyTask;
 use dpik_runtime::{oracle, Damping, Error, Sequential, TaskSpec};
@@ -71,7 +71,7 @@ pub struct Problem {
     pub q: Vec<f64>,
     pub tasks: Vec<Py<PyTask>>,
     /// Every task's target, in task order.
-    pub targets: Vec<Vec<f64>>,
+    pub targets: Vec<Target>,
     /// μ, of the right length if per joint.
     pub damping: Damping,
 }
@@ -105,28 +105,51 @@ pub fn task_list(tasks: &Bound<'_, PyAny>) -> PyResult<Vec<Py<PyTask>>> {
     Ok(out)
 }
 
-/// `targets`: one vector of `task.rows` values per task.
-pub fn target_list(targets: &Bound<'_, PyAny>, tasks: &[Py<PyTask>]) -> PyResult<Vec<Vec<f64>>> {
-    let items: Vec<Bound<'_, PyAny>> = targets
-        .try_iter()
-        .map_err(|_| invalid("targets", "expected a sequence of arrays, one per task"))?
-        .collect::<PyResult<_>>()?;
-    if items.len() != tasks.len() {
-        return Err(invalid(
-            "targets",
-            format!(
-                "expected one array per task ({}), got {}",
-                tasks.len(),
-                items.len()
-            ),
-        ));
+/// One task's `θ̄`: a task has at most 6 rows, so no allocation.
+#[derive(Clone, Copy)]
+pub struct Target {
+    values: [f64; 6],
+    rows: usize,
+}
+
+impl Target {
+    /// The task's `rows` values.
+    pub fn values(&self) -> &[f64] {
+        &self.values[..self.rows]
     }
-    items
-        .iter()
-        .zip(tasks)
-        .enumerate()
-        .map(|(i, (x, t))| vector(x, Item("targets", i), Some(t.get().spec.task.rows())))
-        .collect()
+}
+
+/// `targets`: one vector of `task.rows` values per task.
+pub fn target_list(targets: &Bound<'_, PyAny>, tasks: &[Py<PyTask>]) -> PyResult<Vec<Target>> {
+    let mut out = Vec::with_capacity(tasks.len());
+    let items = targets
+        .try_iter()
+        .map_err(|_| invalid("targets", "expected a sequence of arrays, one per task"))?;
+    for (i, x) in items.enumerate() {
+        let x = x?;
+        let Some(task) = tasks.get(i) else {
+            // Count them all, for the message.
+            let got = i + 1 + targets.try_iter()?.skip(i + 1).count();
+            return Err(count_mismatch(tasks.len(), got));
+        };
+        let rows = task.get().spec.task.rows();
+        let mut values = [0.0; 6];
+        vector_with(x.as_any(), Item("targets", i), Some(rows), |s| {
+            values[..rows].copy_from_slice(s)
+        })?;
+        out.push(Target { values, rows });
+    }
+    if out.len() != tasks.len() {
+        return Err(count_mismatch(tasks.len(), out.len()));
+    }
+    Ok(out)
+}
+
+fn count_mismatch(tasks: usize, got: usize) -> PyErr {
+    invalid(
+        "targets",
+        format!("expected one array per task ({tasks}), got {got}"),
+    )
 }
 
 /// `damping`: one μ ≥ 0 for every joint, or one per joint; `None` for
@@ -210,7 +233,7 @@ pub fn solve_velocity<'py>(
                 let exec = &mut solver.exec;
                 exec.set_positions(&p.q)?;
                 for i in 0..p.tasks.len() {
-                    exec.set_velocity_target(i, &p.targets[i])?;
+                    exec.set_velocity_target(i, p.targets[i].values())?;
                 }
                 let gamma = exec.tick(0.0)?.gamma;
                 Ok((exec.velocities(), gamma))
@@ -245,7 +268,7 @@ pub fn solve_velocity_reference<'py>(
             let mut specs = p.specs();
             for (i, s) in specs.iter_mut().enumerate() {
                 s.task
-                    .set_velocity(&p.targets[i])
+                    .set_velocity(p.targets[i].values())
                     .map_err(|source| Error::Task {
                         index: i,
                         link: s.link.clone(),
