@@ -49,7 +49,10 @@ impl Selection {
         }
         let kind = [TaskKind::Pose, TaskKind::Position, TaskKind::Orientation]
             .into_iter()
-            .find(|&k| Selection::of(k).rows == out);
+            .find(|&k| {
+                let usual = Selection::of(k);
+                usual.m == m && usual.rows == out
+            });
         Ok(Selection { rows: out, m, kind })
     }
 
@@ -516,6 +519,52 @@ mod tests {
         t.add_quadratic(&body, &mut q);
         let v = Vector6::new(0.4, -0.1, 0.2, 1.0, 0.5, -0.3);
         assert!((q.cost(&v) - t.residual(&v)).abs() < 1e-13);
+    }
+
+    #[test]
+    fn the_closed_forms_of_the_usual_kinds_are_their_weighted_error() {
+        let rows = |k: usize, zeros: usize| {
+            let mut r = [[0.0; 6]; 6];
+            for (i, row) in r.iter_mut().take(k).enumerate() {
+                row[3 + i] = 1.0;
+            }
+            (r, k + zeros)
+        };
+        let selections = [
+            Selection::of(TaskKind::Pose),
+            Selection::of(TaskKind::Position),
+            Selection::of(TaskKind::Orientation),
+            Selection::new(&rows(3, 0).0[..rows(3, 0).1]).unwrap(),
+            // Position rows and three zero rows: not a usual kind; the zero
+            // rows still cost their θ̄², which no twist can reduce.
+            Selection::new(&rows(3, 3).0[..rows(3, 3).1]).unwrap(),
+        ];
+        assert_eq!(selections[3].kind, Some(TaskKind::Position));
+        assert_eq!(selections[4].kind, None);
+        let tool = Pose::from_parts(
+            Translation3::new(0.1, 0.2, 0.3),
+            Rotation3::from_euler_angles(0.3, 0.0, -0.2),
+        );
+        let body = Pose::from_parts(
+            Translation3::new(1.0, -1.0, 0.5),
+            Rotation3::from_euler_angles(0.1, 0.2, 0.3),
+        );
+        for sel in selections {
+            let m = sel.rows();
+            let w: [f64; 6] = core::array::from_fn(|i| 0.5 + i as f64);
+            let theta: [f64; 6] = core::array::from_fn(|i| 0.3 - 0.2 * i as f64);
+            let mut t = Task::new(sel, tool).unwrap().with_weights(&w[..m]).unwrap();
+            t.set_velocity(&theta[..m]).unwrap();
+            let mut q = Quadratic::ZERO;
+            t.add_quadratic(&body, &mut q);
+            for v in [
+                Vector6::new(0.4, -0.1, 0.2, 1.0, 0.5, -0.3),
+                Vector6::new(-2.0, 0.3, 0.0, 0.1, -0.7, 1.5),
+            ] {
+                let (c, e) = (q.cost(&v), t.residual(&v));
+                assert!((c - e).abs() < 1e-13 * (1.0 + e), "{m} rows: {c} != {e}");
+            }
+        }
     }
 
     #[test]
