@@ -291,6 +291,35 @@ fn a_silent_neighbour_times_out_within_the_deadline_and_is_named() {
 }
 
 #[test]
+fn a_silent_only_child_of_the_root_is_named() {
+    // The root takes its period with its children's messages (no wake-up of
+    // its own): with its only child silent it never begins the tick, and
+    // the handle names the child that fell silent, not the root.
+    let _serial = serial();
+    let s = Structure::from_urdf_str(
+        "<robot name=\"one\"><link name=\"base\"/><link name=\"arm\"/>\
+         <joint name=\"shoulder\" type=\"revolute\"><parent link=\"base\"/><child link=\"arm\"/>\
+         <origin xyz=\"0 0 0.1\"/><axis xyz=\"0 0 1\"/>\
+         <limit lower=\"-3\" upper=\"3\" velocity=\"2\" effort=\"1\"/></joint></robot>",
+    )
+    .unwrap();
+    let tasks = [TaskSpec::new("arm", Task::of(TaskKind::Orientation))];
+    for t in BOTH {
+        let deadline = Duration::from_millis(500);
+        let options = Options {
+            transport: t,
+            deadline,
+            cpus: None,
+        };
+        let mut rt = Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), options).unwrap();
+        rt.step_velocity(&[&[0.0, 0.0, 0.1]]).unwrap();
+        rt.inject("shoulder", Injection::Silence).unwrap();
+        expect_fault(&mut rt, "shoulder", &[FaultKind::Timeout], deadline);
+        rt.close().unwrap();
+    }
+}
+
+#[test]
 fn a_panicking_pcu_is_detected_and_the_runtime_closes_cleanly() {
     let _serial = serial();
     for t in BOTH {

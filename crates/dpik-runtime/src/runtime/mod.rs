@@ -319,7 +319,7 @@ impl Runtime {
         self.command(0, &Command::new(CommandKind::PosePass))?;
         let n = self.network.nodes.len();
         let got = self.collect(n, 2 * self.deadline, |r| r.is(ReportKind::Pose))?;
-        match blame(&got, n) {
+        match blame(&got, &self.network) {
             Some((pcu, kind)) => self.fail(self.tick, pcu, kind),
             None => Ok(()),
         }
@@ -410,7 +410,14 @@ impl Runtime {
         let started = Instant::now();
         let mut begin = Command::with(CommandKind::Begin, dt);
         begin.tick = tick;
-        self.command(0, &begin)?;
+        // The root needs the period only when its children's messages have
+        // come, and they wake it: posted first, without a wake-up of its own
+        // (a whole hop on one CPU). A root with no child is a tip.
+        if self.network.nodes[0].children.is_empty() {
+            self.command(0, &begin)?;
+        } else {
+            self.control.post(0, &begin).map_err(transport_error)?;
+        }
         for i in 0..self.tips.len() {
             let t = self.tips[i];
             if t != 0 {
@@ -422,7 +429,7 @@ impl Runtime {
             r.tick == tick && (r.is(ReportKind::Tick) || r.is(ReportKind::Fault))
         })?;
         self.latencies.push(started.elapsed().as_secs_f64() * 1e6);
-        if let Some((pcu, kind)) = blame(&got, n) {
+        if let Some((pcu, kind)) = blame(&got, &self.network) {
             return self.fail(tick, pcu, kind);
         }
         self.clamped.clear();
@@ -652,6 +659,9 @@ impl ControlPorts for Closed {
     fn command(&mut self, _: usize, _: &Command) -> crate::transport::TResult<()> {
         Err(TransportError("runtime closed".into()))
     }
+    fn post(&mut self, _: usize, _: &Command) -> crate::transport::TResult<()> {
+        Err(TransportError("runtime closed".into()))
+    }
     fn wait(&mut self, _: Duration, _: &mut Vec<Report>) -> crate::transport::TResult<()> {
         Err(TransportError("runtime closed".into()))
     }
@@ -735,10 +745,13 @@ fn spawn<T: Transport>(
 
 /// The cause of a failed tick, from the reports that came: a fault a PCU
 /// raised itself (panic, non-finite or mistimed message) first; else a PCU
-/// that a neighbour named as silent and that did not report; else any PCU that
-/// did not report (timeouts cascade, so the first one to arrive is not the
-/// cause). None if the tick is complete and clean.
-fn blame(got: &[Report], n: usize) -> Option<(usize, FaultKind)> {
+/// that a neighbour named as silent and that did not report; else the first
+/// PCU that did not report though all its children did (timeouts cascade, so
+/// the first one to arrive is not the cause; a PCU whose children all fell
+/// silent, such as a root whose only child died, never began the tick and is
+/// not the cause either). None if the tick is complete and clean.
+fn blame(got: &[Report], network: &Network) -> Option<(usize, FaultKind)> {
+    let n = network.nodes.len();
     let reported = |i: usize| got.iter().any(|r| r.pcu as usize == i);
     let faults: Vec<(FaultKind, usize)> = got
         .iter()
@@ -751,7 +764,11 @@ fn blame(got: &[Report], n: usize) -> Option<(usize, FaultKind)> {
     if let Some(&(k, p)) = faults.iter().find(|(_, p)| !reported(*p)) {
         return Some((p, k));
     }
-    if let Some(p) = (0..n).find(|&i| !reported(i)) {
+    let silent = |i: usize| {
+        let children = &network.nodes[i].children;
+        !reported(i) && children.iter().all(|&c| reported(c))
+    };
+    if let Some(p) = (0..n).find(|&i| silent(i)) {
         return Some((p, FaultKind::Timeout));
     }
     faults.first().map(|&(k, p)| (p, k))

@@ -493,12 +493,13 @@ impl PcuPorts for Iceoryx2Pcu {
             }
         };
         interruptible(self.listener.timed_wait(mark, timeout))?;
-        // Data is sent before its notification: a port that was not named
-        // holds nothing that an earlier wake-up did not read.
-        if std::mem::take(&mut self.fed[0]) {
-            while let Some(s) = self.commands.receive().map_err(|e| err("receive")(&e))? {
-                into.push(Inbound::Command(*s));
-            }
+        // Commands are read at every wake-up: the handle posts some without
+        // a notification (`ControlPorts::post`). Other data is sent before
+        // its notification: a port that was not named holds nothing that an
+        // earlier wake-up did not read.
+        self.fed[0] = false;
+        while let Some(s) = self.commands.receive().map_err(|e| err("receive")(&e))? {
+            into.push(Inbound::Command(*s));
         }
         for (port, sub) in self.from_children.iter().enumerate() {
             if std::mem::take(&mut self.fed[1 + port]) {
@@ -534,6 +535,12 @@ impl ControlPorts for Iceoryx2Control {
         p.send_copy(*cmd).map_err(|e| err("send command")(&e))?;
         n.notify_with_custom_event_id(FROM_HANDLE)
             .map_err(|e| err("notify")(&e))?;
+        Ok(())
+    }
+
+    fn post(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
+        let (p, _) = &self.commands[pcu];
+        p.send_copy(*cmd).map_err(|e| err("send command")(&e))?;
         Ok(())
     }
 

@@ -11,8 +11,12 @@ use std::time::Duration;
 pub struct InProcess {
     inboxes: Vec<Sender<Inbound>>,
     pending: Mutex<Vec<Option<Receiver<Inbound>>>>,
+    posted: Vec<Posted>,
     reports: Arc<Reports>,
 }
+
+/// Commands posted to a PCU without waking it (`ControlPorts::post`).
+type Posted = Arc<Mutex<Vec<Command>>>;
 
 /// The handle's inbox: a queue that wakes the handle only when asked to.
 #[derive(Default)]
@@ -28,6 +32,7 @@ impl InProcess {
         InProcess {
             inboxes,
             pending: Mutex::new(rx.into_iter().map(Some).collect()),
+            posted: (0..pcus).map(|_| Posted::default()).collect(),
             reports: Arc::default(),
         }
     }
@@ -36,6 +41,7 @@ impl InProcess {
 /// A PCU's end of the channels.
 pub struct InProcessPcu {
     inbox: Receiver<Inbound>,
+    posted: Posted,
     parent: Option<(Sender<Inbound>, usize)>,
     children: Vec<Sender<Inbound>>,
     reports: Arc<Reports>,
@@ -44,6 +50,7 @@ pub struct InProcessPcu {
 /// The handle's end.
 pub struct InProcessControl {
     inboxes: Vec<Sender<Inbound>>,
+    posted: Vec<Posted>,
     reports: Arc<Reports>,
 }
 
@@ -61,6 +68,7 @@ impl Transport for InProcess {
             .ok_or_else(|| TransportError(format!("ports of PCU {} made twice", w.pcu)))?;
         Ok(InProcessPcu {
             inbox,
+            posted: self.posted[w.pcu].clone(),
             parent: w
                 .parent
                 .map(|p| (self.inboxes[p].clone(), w.port_in_parent)),
@@ -76,6 +84,7 @@ impl Transport for InProcess {
     fn control_ports(&self, _pcus: usize) -> TResult<InProcessControl> {
         Ok(InProcessControl {
             inboxes: self.inboxes.clone(),
+            posted: self.posted.clone(),
             reports: self.reports.clone(),
         })
     }
@@ -119,6 +128,8 @@ impl PcuPorts for InProcessPcu {
             Err(RecvTimeoutError::Disconnected) => return Err(gone(())),
         }
         into.extend(self.inbox.try_iter());
+        let posted = std::mem::take(&mut *self.posted.lock().map_err(gone)?);
+        into.extend(posted.into_iter().map(Inbound::Command));
         // Commands first, as over any transport.
         into.sort_by_key(|m| !matches!(m, Inbound::Command(_)));
         Ok(())
@@ -128,6 +139,11 @@ impl PcuPorts for InProcessPcu {
 impl ControlPorts for InProcessControl {
     fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
         self.inboxes[pcu].send(Inbound::Command(*cmd)).map_err(gone)
+    }
+
+    fn post(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
+        self.posted[pcu].lock().map_err(gone)?.push(*cmd);
+        Ok(())
     }
 
     fn wait(&mut self, timeout: Duration, into: &mut Vec<Report>) -> TResult<()> {

@@ -108,6 +108,10 @@ pub trait PcuPorts {
 pub trait ControlPorts {
     /// To PCU `pcu`.
     fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()>;
+    /// To PCU `pcu`, without waking it: it takes the command with whatever
+    /// wakes it next (a neighbour's message), before that message. Saves a
+    /// wake-up where one is coming anyway.
+    fn post(&mut self, pcu: usize, cmd: &Command) -> TResult<()>;
     /// Blocks until reports arrive or `timeout` passes; appends them.
     fn wait(&mut self, timeout: Duration, into: &mut Vec<Report>) -> TResult<()>;
 }
