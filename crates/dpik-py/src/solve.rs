@@ -122,15 +122,14 @@ impl Target {
 /// `targets`: one vector of `task.rows` values per task.
 pub fn target_list(targets: &Bound<'_, PyAny>, tasks: &[Py<PyTask>]) -> PyResult<Vec<Target>> {
     let mut out = Vec::with_capacity(tasks.len());
-    let items = targets
+    let mut items = targets
         .try_iter()
         .map_err(|_| invalid("targets", "expected a sequence of arrays, one per task"))?;
-    for (i, x) in items.enumerate() {
-        let x = x?;
+    while let Some(x) = items.next() {
+        let (i, x) = (out.len(), x?);
         let Some(task) = tasks.get(i) else {
-            // Count them all, for the message.
-            let got = i + 1 + targets.try_iter()?.skip(i + 1).count();
-            return Err(count_mismatch(tasks.len(), got));
+            // The rest counted from the same iterator, for the message.
+            return Err(count_mismatch(tasks.len(), i + 1 + items.count()));
         };
         let rows = task.get().spec.task.rows();
         let mut values = [0.0; 6];

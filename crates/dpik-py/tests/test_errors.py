@@ -31,6 +31,10 @@ def test_the_hierarchy():
         (lambda: solve(targets=[np.zeros(3)]), r"targets\[0\]: expected shape \(6,\), got \(3,\)"),
         (lambda: solve(targets=[]), r"targets: expected one array per task \(1\), got 0"),
         (lambda: solve(targets=[np.zeros(6)] * 3), r"targets: expected one array per task \(1\), got 3"),
+        (
+            lambda: dpik.solve_velocity(ROBOT, Q, [TASK], (np.zeros(6) for _ in range(3))),
+            r"targets: expected one array per task \(1\), got 3",
+        ),
         (lambda: solve(tasks=[3]), r"tasks\[0\]: expected a dpik.Task, got int"),
         (lambda: solve(damping=np.ones(4)), r"damping: expected shape \(15,\), got \(4,\)"),
         (lambda: solve(damping=-1.0), r"joint 'trunk_yaw': damping is -1"),
