@@ -36,10 +36,7 @@ fn track(
     q0: &[f64],
     (axis, start): (Vector3<f64>, Vector3<f64>),
 ) -> Vec<f64> {
-    let tasks: Vec<TaskSpec> = links
-        .iter()
-        .map(|l| TaskSpec::new(*l, Task::of(TaskKind::Pose)))
-        .collect();
+    let tasks = common::pose_specs(links);
     let mut exec = Sequential::new(s, &tasks, &Damping::Uniform(1e-4)).unwrap();
     exec.set_positions(q0).unwrap();
     for (i, l) in links.iter().enumerate() {
@@ -296,10 +293,7 @@ fn velocity_ticks_ignore_limits_and_stay_the_exact_optimum() {
 fn tracking_on_the_runtime_equals_the_sequential_executor_bit_for_bit() {
     let s = Structure::default_robot();
     let links = ["left_hand", "right_hand"];
-    let tasks: Vec<TaskSpec> = links
-        .iter()
-        .map(|l| TaskSpec::new(*l, Task::of(TaskKind::Pose)))
-        .collect();
+    let tasks = common::pose_specs(&links);
     let q0: Vec<f64> = (0..s.dof())
         .map(|i| if i % 4 == 3 { 0.6 } else { 0.1 })
         .collect();

@@ -27,10 +27,7 @@ fn log_tick(log: &mut McapLog, offset: u64, s: &TickState<'_>, d: &dyn Drive, li
 fn a_log_is_complete_after_a_pcu_fault() {
     let s = Structure::default_robot();
     let links = ["left_hand", "right_hand"];
-    let tasks: Vec<TaskSpec> = links
-        .iter()
-        .map(|l| TaskSpec::new(*l, Task::of(TaskKind::Pose)))
-        .collect();
+    let tasks = common::pose_specs(&links);
     let options = Options {
         transport: TransportKind::InProcess,
         deadline: std::time::Duration::from_secs(5),

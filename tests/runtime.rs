@@ -36,10 +36,7 @@ fn options(transport: TransportKind) -> Options {
 fn pose_tasks(s: &Structure, links: &[&str], seed: u64) -> (Vec<TaskSpec>, Vec<Reference>) {
     let mut rng = Lcg(seed);
     let goal: Vec<f64> = s.neutral().iter().map(|x| x + 0.4 * rng.sym()).collect();
-    let tasks: Vec<TaskSpec> = links
-        .iter()
-        .map(|l| TaskSpec::new(*l, Task::of(TaskKind::Pose)))
-        .collect();
+    let tasks = pose_specs(links);
     let refs = links
         .iter()
         .map(|l| Reference::Pose {

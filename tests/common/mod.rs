@@ -8,6 +8,14 @@ use dpik::oracle;
 use dpik::prelude::*;
 use std::path::PathBuf;
 
+/// A pose task on each of `links`.
+pub fn pose_specs(links: &[&str]) -> Vec<TaskSpec> {
+    links
+        .iter()
+        .map(|l| TaskSpec::new(*l, Task::of(TaskKind::Pose)))
+        .collect()
+}
+
 /// `‖a − b‖ / max(‖b‖, floor)`.
 pub fn rel(a: &[f64], b: &[f64], floor: f64) -> f64 {
     let d: f64 = a
