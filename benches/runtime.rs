@@ -14,7 +14,7 @@ use dpik::transport::{
 };
 use dpik::{Down, Status, Up};
 use std::sync::{Arc, Barrier};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 fn cases() -> Vec<(String, Structure, Vec<TaskSpec>)> {
     let load = robot;
@@ -170,6 +170,66 @@ fn pin(cpu: usize) {
     }
 }
 
+/// Rounds of the interleaved comparison, and the time each block of ticks takes.
+const ROUNDS: usize = 15;
+const BLOCK: Duration = Duration::from_millis(40);
+
+/// The runtime against its floor under the same conditions: blocks of ticks
+/// of the runtime, of the relay and of the sequential executor in turn (this
+/// VM's speed drifts for seconds at a time, longer than one criterion
+/// measurement), and the median over the rounds of
+/// `runtime / (relay + sequential)`.
+fn interleaved(rt: &mut Runtime, relay: &mut Relay, seq: &mut Sequential) -> f64 {
+    let mean = |f: &mut dyn FnMut(), n: usize| {
+        let t = Instant::now();
+        for _ in 0..n {
+            f();
+        }
+        t.elapsed().as_secs_f64() / n as f64
+    };
+    let mut rt_tick = || {
+        rt.tick(0.0).expect("tick");
+    };
+    let mut relay_tick = || relay.tick();
+    let mut seq_tick = || {
+        std::hint::black_box(seq.tick(0.0).expect("tick").gamma);
+    };
+    let n = ((BLOCK.as_secs_f64() / mean(&mut rt_tick, 20)) as usize).max(10);
+    let mut ratios: Vec<f64> = (0..ROUNDS)
+        .map(|_| {
+            let a = mean(&mut rt_tick, n);
+            let b = mean(&mut relay_tick, n);
+            let c = mean(&mut seq_tick, n);
+            a / (b + c)
+        })
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    ratios[ROUNDS / 2]
+}
+
+/// Appends `case/route → ratio` to `target/bench-runtime-interleaved.json`
+/// (one object per run of the bench; `scripts/bench` reads it).
+fn record(case: &str, route: &str, ratio: f64) {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/target/bench-runtime-interleaved.json"
+    );
+    let mut runs: Vec<serde_json::Map<String, serde_json::Value>> = std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    if RUN_STARTED.swap(false, std::sync::atomic::Ordering::Relaxed) || runs.is_empty() {
+        runs.push(Default::default());
+    }
+    if let Some(run) = runs.last_mut() {
+        run.insert(format!("{case}/{route}"), ratio.into());
+    }
+    let _ = std::fs::write(path, serde_json::to_string(&runs).expect("json"));
+}
+
+/// True until the first record of this run of the bench.
+static RUN_STARTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
 fn runtime(c: &mut Criterion) {
     for (name, s, tasks) in cases() {
         let net = s.network();
@@ -217,7 +277,6 @@ fn runtime(c: &mut Criterion) {
                     BenchmarkId::new(format!("runtime_{tag}"), net.depth()),
                     |b| b.iter(|| rt.tick(0.0).expect("tick")),
                 );
-                rt.close().expect("close");
                 let mut relay = match transport {
                     TransportKind::Iceoryx2 => Relay::new(
                         Arc::new(Iceoryx2::new(&wirings).expect("iceoryx2")),
@@ -233,7 +292,10 @@ fn runtime(c: &mut Criterion) {
                 g.bench_function(BenchmarkId::new(format!("relay_{tag}"), net.depth()), |b| {
                     b.iter(|| relay.tick())
                 });
+                let ratio = interleaved(&mut rt, &mut relay, &mut seq);
+                record(&name, &tag, ratio);
                 relay.close(wirings.len());
+                rt.close().expect("close");
             }
         }
         g.finish();

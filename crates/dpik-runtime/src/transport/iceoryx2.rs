@@ -296,6 +296,11 @@ pub struct Iceoryx2Control {
 
 const DATA_BUFFER: usize = 4;
 const COMMAND_BUFFER: usize = 32;
+/// Reports one PCU may have queued for the handle: an acknowledgement per
+/// command it holds (at most [`COMMAND_BUFFER`]) plus a tick's and a pose
+/// pass's. Each PCU's publisher has its own queue to the handle, so this
+/// does not grow with the structure.
+const REPORT_BUFFER: usize = COMMAND_BUFFER + 16;
 
 impl Transport for Iceoryx2 {
     type Pcu = Iceoryx2Pcu;
@@ -382,7 +387,7 @@ impl Transport for Iceoryx2 {
             .subscriber_builder()
             .create()
             .map_err(|e| err("subscriber")(&e))?;
-        let rep = Self::pubsub::<Report>(&node, "r", n, 1, 4 * n + 16)?;
+        let rep = Self::pubsub::<Report>(&node, "r", n, 1, REPORT_BUFFER)?;
         let ctl = Self::event(&node, "w/ctl", n)?;
         let reports = (
             rep.publisher_builder()
@@ -429,7 +434,7 @@ impl Transport for Iceoryx2 {
                     .map_err(|e| err("notifier")(&e))?,
             ));
         }
-        let rep = Self::pubsub::<Report>(&node, "r", pcus, 1, 4 * pcus + 16)?;
+        let rep = Self::pubsub::<Report>(&node, "r", pcus, 1, REPORT_BUFFER)?;
         let reports = rep
             .subscriber_builder()
             .create()
