@@ -1,7 +1,8 @@
 //! One tick, side by side in one run: the sequential DP tick (forward
 //! kinematics + up pass + down pass) and the best centralized route from the
 //! same state (forward kinematics + stacked Jacobian + Cholesky of the smaller
-//! normal system). `scripts/bench` runs this and prints the README table.
+//! normal system), and the forward kinematics alone, which both pay.
+//! `scripts/bench` runs this and prints the README table.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dpik::oracle::Centralized;
@@ -94,6 +95,10 @@ fn tick(c: &mut Criterion) {
         });
         g.bench_function(BenchmarkId::new("centralized_cholesky", s.dof()), |b| {
             b.iter(|| black_box(central.step(black_box(&q)).expect("positive definite")[0]))
+        });
+        // The floor both routes share: the frames alone.
+        g.bench_function(BenchmarkId::new("forward_kinematics", s.dof()), |b| {
+            b.iter(|| central.forward_kinematics(black_box(&q)))
         });
         g.finish();
     }

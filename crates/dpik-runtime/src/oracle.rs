@@ -182,16 +182,24 @@ impl Centralized {
         })
     }
 
-    /// One centralized step at `q`: returns `q̇*`, or `None` if the normal
-    /// matrix is not positive definite.
-    #[allow(clippy::needless_range_loop)] // joint j indexes five parallel arrays
-    pub fn step(&mut self, q: &[f64]) -> Option<&[f64]> {
-        let n = self.models.len();
+    /// The first part of [`Centralized::step`]: the world frame and screw of
+    /// every joint on a task's path, and the pose of the link it carries, at
+    /// `q` (one per joint; the same code as the joint PCUs'). Alone, it is the floor that
+    /// any route needing every joint's screw each tick pays.
+    pub fn forward_kinematics(&mut self, q: &[f64]) {
         for &j in &self.moved {
             let frame = self.models[j].joint_frame(&self.poses[self.parent_body[j]]);
             self.screws[j] = self.models[j].screw(&frame);
             self.poses[j + 1] = self.models[j].link_pose(&frame, q[j]);
         }
+    }
+
+    /// One centralized step at `q`: returns `q̇*`, or `None` if the normal
+    /// matrix is not positive definite.
+    #[allow(clippy::needless_range_loop)] // joint j indexes five parallel arrays
+    pub fn step(&mut self, q: &[f64]) -> Option<&[f64]> {
+        let n = self.models.len();
+        self.forward_kinematics(q);
         let mut at = 0;
         for ((body, task), path) in self.tasks.iter().zip(&self.paths) {
             let tool = task.tool_pose(&self.poses[*body]);
