@@ -184,8 +184,8 @@ impl Centralized {
 
     /// The first part of [`Centralized::step`]: the world frame and screw of
     /// every joint on a task's path, and the pose of the link it carries, at
-    /// `q` (one per joint; the same code as the joint PCUs'). Alone, it is the floor that
-    /// any route needing every joint's screw each tick pays.
+    /// `q` (one per joint; the same code as the joint PCUs'). Alone, it is
+    /// the floor that any route needing every joint's screw each tick pays.
     pub fn forward_kinematics(&mut self, q: &[f64]) {
         for &j in &self.moved {
             let frame = self.models[j].joint_frame(&self.poses[self.parent_body[j]]);
