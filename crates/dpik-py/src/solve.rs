@@ -247,7 +247,8 @@ pub fn solve_velocity<'py>(
 }
 
 /// The same optimum by the centralized reference solver (stacked task
-/// Jacobians, weighted damped least squares by QR; SVD where some μ = 0):
+/// Jacobians, weighted damped least squares by QR; where some μ = 0, the
+/// minimum-norm minimizer by column-pivoted QR):
 /// for users who want to compare. Arguments and results as `solve_velocity`.
 #[pyfunction]
 #[pyo3(signature = (robot, q, tasks, targets, damping = None, return_cost = false))]

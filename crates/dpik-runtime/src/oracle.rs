@@ -53,7 +53,10 @@ fn stack(s: &Structure, q: &[f64], tasks: &[TaskSpec]) -> Result<(DMatrix<f64>, 
 }
 
 /// The centralized optimum of one tick at configuration `q`, with each
-/// task's `θ̄` from its reference at `q`, and damping `mu` (one per joint).
+/// task's `θ̄` from its reference at `q`, and damping `mu` (one per joint):
+/// Householder QR of `[W^½HJ; diag √μ]` where every μ > 0, else the
+/// minimum-norm minimizer of [`least_squares`] (with μ = 0 the minimizer is
+/// not unique; the minimum is).
 pub fn solve(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> Result<Solution> {
     if mu.len() != s.dof() {
         return Err(Error::Dimension {
@@ -64,32 +67,69 @@ pub fn solve(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> Result
     }
     let (jw, bw) = stack(s, q, tasks)?;
     let (m, n) = jw.shape();
-    let mut a = DMatrix::zeros(m + n, n);
+    // The damping rows √μ_j e_jᵀ, only where μ_j > 0 (a row of zeros adds
+    // nothing to the problem).
+    let damped: Vec<usize> = (0..n).filter(|&j| mu[j] > 0.0).collect();
+    let mut a = DMatrix::zeros(m + damped.len(), n);
     a.view_mut((0, 0), (m, n)).copy_from(&jw);
-    for (j, &mu) in mu.iter().enumerate() {
-        a[(m + j, j)] = mu.sqrt();
+    for (row, &j) in damped.iter().enumerate() {
+        a[(m + row, j)] = mu[j].sqrt();
     }
-    let mut b = DVector::zeros(m + n);
+    let mut b = DVector::zeros(m + damped.len());
     b.rows_mut(0, m).copy_from(&bw);
-    let qdot = if n == 0 {
-        DVector::zeros(0)
-    } else if mu.iter().all(|&x| x > 0.0) {
+    let (qdot, cost) = if n == 0 {
+        (DVector::zeros(0), b.norm_squared())
+    } else if damped.len() == n {
         let qr = a.clone().qr();
         let qtb = qr.q().transpose() * &b;
-        qr.r()
+        let qdot = qr
+            .r()
             .solve_upper_triangular(&qtb)
-            .expect("R has the positive diagonal of √μ") // ok: μ > 0
+            .expect("R has the positive diagonal of √μ"); // ok: μ > 0
+        let cost = (&a * &qdot - &b).norm_squared();
+        (qdot, cost)
     } else {
-        let svd = a.clone().svd(true, true);
-        let tol = svd.singular_values.max() * 1e-12;
-        svd.solve(&b, tol).expect("U and V were computed") // ok: asked for both
+        least_squares(a, &b)
     };
-    let cost = (&a * &qdot - &b).norm_squared();
     Ok(Solution {
         qdot,
         cost,
         jacobian: jw,
     })
+}
+
+/// The minimum-norm minimizer of `‖A x − b‖²` where `A` may be
+/// rank-deficient, and the minimum, by a complete orthogonal decomposition:
+/// Householder QR with column pivoting, `A P = Q [R₁₁ R₁₂; 0 0]` with the
+/// rank where `R`'s diagonal stays above 1e-12 of its first entry, then the
+/// QR of `[R₁₁ R₁₂]ᵀ = Z T`, so that `x = P Z T⁻ᵀ (Qᵀb)₁`; the minimum is
+/// `‖(Qᵀb)` beyond the rank`‖²` (no cancellation). Not by nalgebra 0.35's
+/// SVD: asked for its singular vectors, it returns wrong singular values for
+/// some matrices (nalgebra issue #1172; here it put the μ = 0 optimum too
+/// high, by up to 1.4%, on 7 of 6000 random undamped chains and trees),
+/// which the unit test below catches.
+fn least_squares(a: DMatrix<f64>, b: &DVector<f64>) -> (DVector<f64>, f64) {
+    let n = a.ncols();
+    let qr = a.col_piv_qr();
+    let r = qr.r();
+    let first = r.get((0, 0)).map_or(0.0, |x| x.abs());
+    let rank = (0..r.nrows())
+        .take_while(|&i| r[(i, i)].abs() > 1e-12 * first)
+        .count();
+    let mut qtb = b.clone();
+    qr.q_tr_mul(&mut qtb);
+    let mut x = DVector::zeros(n);
+    if rank > 0 {
+        let zt = r.rows(0, rank).transpose().qr();
+        let w = zt
+            .r()
+            .transpose()
+            .solve_lower_triangular(&qtb.rows(0, rank))
+            .expect("T has the nonzero diagonal of a full-rank R₁₁"); // ok: above the rank tolerance
+        x = zt.q() * w;
+    }
+    qr.p().inv_permute_rows(&mut x);
+    (x, qtb.rows(rank, qtb.len() - rank).norm_squared())
 }
 
 /// The best centralized route from the same state, for comparison: forward
@@ -303,4 +343,32 @@ fn cholesky_solve(a: &mut DMatrix<f64>, b: &mut DVector<f64>) -> bool {
         b[i] = v / a[(i, i)];
     }
     true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rank_deficient_least_squares_reaches_the_minimum() {
+        // All ones, 3 × 5: rank one, range spanned by (1, 1, 1). nalgebra
+        // 0.35's SVD with singular vectors returns σ₁ = 4.54 here, not √15.
+        let a = DMatrix::from_element(3, 5, 1.0);
+        let b = DVector::from_vec(vec![1.0, 2.0, 3.0]);
+        let (x, cost) = least_squares(a.clone(), &b);
+        // The projection of b is (2, 2, 2): the residual (−1, 0, 1).
+        assert!((cost - 2.0).abs() < 1e-14, "cost {cost}");
+        // The minimum-norm minimizer: x = 0.4 everywhere (A x = 2).
+        assert!(x.iter().all(|v| (v - 0.4).abs() < 1e-14), "{x}");
+        assert!(((&a * &x - &b).norm_squared() - cost).abs() < 1e-14);
+        // Full rank, tall: the usual solution; no rows: zero.
+        let a = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 2.0, 1.0, 1.0]);
+        let (x, cost) = least_squares(a.clone(), &b);
+        let normal = (a.transpose() * &a).try_inverse().unwrap() * a.transpose() * &b;
+        assert!(
+            (&x - &normal).norm() < 1e-14 && ((&a * &x - &b).norm_squared() - cost).abs() < 1e-14
+        );
+        let (x, cost) = least_squares(DMatrix::zeros(0, 3), &DVector::zeros(0));
+        assert_eq!((x, cost), (DVector::zeros(3), 0.0));
+    }
 }

@@ -186,8 +186,8 @@ def solve_velocity_reference(
     damping: Union[float, ArrayLike, None] = None,
     return_cost: bool = False,
 ) -> Union[Vector, Tuple[Vector, float]]:
-    """The same optimum by the centralized reference solver (QR; SVD where
-    some μ = 0)."""
+    """The same optimum by the centralized reference solver (QR; where some
+    μ = 0, the minimum-norm minimizer by column-pivoted QR)."""
 
 class Trajectory:
     """A path of a task's tool frame that the task's PCU holds and samples
