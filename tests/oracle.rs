@@ -3,7 +3,7 @@
 
 mod common;
 use common::*;
-use dpik::nalgebra::{Rotation3, Translation3};
+use dpik::nalgebra::{DMatrix, DVector, Rotation3, Translation3, Vector3, Vector6};
 use dpik::prelude::*;
 use proptest::prelude::*;
 
@@ -146,6 +146,108 @@ fn check_undamped(
     Ok(())
 }
 
+/// An independent check of the oracle's undamped optimum: the same
+/// tip-to-root recursion as the DP, carried in square-root form by
+/// orthogonal transformations (the cost downstream of a body is
+/// `‖R V − z‖² + ρ`, `P = RᵀR`), which loses nothing to cancellation. A
+/// body stacks its tasks' rows `W^½ H X(p)` (right side `W^½ θ̄`) and its
+/// children's `[R | z]`, compressed by QR to at most 6 rows (what drops out
+/// adds to `ρ`); its joint then takes the column `R s` out by one Householder
+/// reflection and drops the row that `q̇` zeroes. Where `‖R s‖` is below
+/// 1e-6 of `‖s‖` times the root of the tasks' `Σ‖W^½ H X(p)‖²` downstream,
+/// the joint cannot move the cost (the DP's rank test, in root form). At the
+/// root, `V = 0`: the cost is `‖z‖² + ρ`. Centralized (it reads the whole
+/// structure), for tests only.
+fn orthogonal_cost(s: &Structure, q: &[f64], tasks: &[TaskSpec]) -> f64 {
+    let n = s.dof();
+    let joints = s.joints();
+    let mut poses = vec![Pose::identity(); n + 1];
+    let mut screws = vec![Vector6::zeros(); n];
+    for (j, joint) in joints.iter().enumerate() {
+        let frame = joint.model.joint_frame(&poses[joint.parent_body]);
+        screws[j] = *joint.model.screw(&frame).twist();
+        poses[j + 1] = joint.model.link_pose(&frame, q[j]);
+    }
+    // Per body: rows [a | y] of ‖A V − y‖², and the tasks' scale downstream.
+    let mut rows: Vec<Vec<[f64; 7]>> = vec![Vec::new(); n + 1];
+    let mut scale = vec![0.0; n + 1];
+    let mut rho = 0.0;
+    for t in tasks {
+        let link = s.link(&t.link).unwrap();
+        let tool = t.task.tool_pose(&(poses[link.body] * link.offset));
+        let p = tool.translation.vector;
+        let theta = t.task.desired(&tool);
+        for i in 0..t.task.rows() {
+            let h = t.task.selection().row(i);
+            let top = p.cross(&Vector3::new(h[3], h[4], h[5]));
+            let w = t.task.weights()[i].sqrt();
+            let b = [h[0] + top.x, h[1] + top.y, h[2] + top.z, h[3], h[4], h[5]].map(|x| w * x);
+            rows[link.body].push([b[0], b[1], b[2], b[3], b[4], b[5], w * theta[i]]);
+            scale[link.body] += b.iter().map(|x| x * x).sum::<f64>();
+        }
+    }
+    // [R | z] of a body's rows: QR of the stacked rows when more than 6.
+    let compress = |rows: &[[f64; 7]], rho: &mut f64| -> DMatrix<f64> {
+        let a = DMatrix::from_fn(rows.len(), 7, |i, c| rows[i][c]);
+        if rows.len() <= 6 {
+            return a;
+        }
+        let r = a.qr().r();
+        *rho += r[(6, 6)] * r[(6, 6)];
+        r.rows(0, 6).into_owned()
+    };
+    for body in (1..=n).rev() {
+        let mut rz = compress(&std::mem::take(&mut rows[body]), &mut rho);
+        let j = body - 1;
+        let s_j = DVector::from_column_slice(screws[j].as_slice());
+        let u = rz.columns(0, 6) * &s_j;
+        let parent = joints[j].parent_body;
+        let k = rz.nrows();
+        let first = if k > 0 && u.norm() > 1e-6 * scale[body].sqrt() * s_j.norm() {
+            // Householder: u ↦ ∓‖u‖ e₁, applied to every column of [R | z].
+            let mut v = u.clone();
+            v[0] += u.norm().copysign(u[0]);
+            let vv = v.norm_squared();
+            for c in 0..7 {
+                let d = 2.0 * v.dot(&rz.column(c)) / vv;
+                let col = rz.column(c) - &v * d;
+                rz.set_column(c, &col);
+            }
+            1
+        } else {
+            0
+        };
+        for i in first..k {
+            rows[parent].push(std::array::from_fn(|c| rz[(i, c)]));
+        }
+        scale[parent] += scale[body];
+    }
+    let rz = compress(&rows[0], &mut rho);
+    rz.column(6).norm_squared() + rho
+}
+
+/// The undamped oracle (rank-revealing least squares over the stacked
+/// Jacobian) against [`orthogonal_cost`], to 1e-9 relative and 1e-10 of
+/// `‖W^½θ̄‖²`: two different algorithms, the same optimum.
+fn check_undamped_oracle(
+    s: &Structure,
+    links: &[String],
+    tasks: usize,
+    rng: &mut Lcg,
+) -> Result<(), TestCaseError> {
+    let tasks = random_tasks(links, tasks, rng);
+    let q = random_q(s, rng);
+    let sol = dpik::oracle::solve(s, &q, &tasks, &vec![0.0; s.dof()]).unwrap();
+    let other = orthogonal_cost(s, &q, &tasks);
+    let tol = 1e-9 * sol.cost + 1e-10 * still_cost(&tasks);
+    prop_assert!(
+        (other - sol.cost).abs() <= tol,
+        "μ = 0: oracle {:e}, orthogonal recursion {other:e}, tol {tol:e}",
+        sol.cost
+    );
+    Ok(())
+}
+
 fn chain(n: usize, seed: u64) -> (Structure, Vec<String>) {
     let s = Structure::from_urdf_str(&chain_urdf(n, seed)).unwrap();
     let links = s.link_names().iter().map(|l| l.to_string()).collect();
@@ -179,6 +281,20 @@ proptest! {
         let (s, links) = chain(n, seed);
         let mut rng = Lcg(seed ^ 0x7f4a);
         check_undamped(&s, &links, tasks, &mut rng, true)?;
+    }
+
+    #[test]
+    fn the_undamped_oracle_agrees_with_an_orthogonal_recursion_on_chains(n in 1usize..=200, tasks in 1usize..=4, seed in any::<u64>()) {
+        let (s, links) = chain(n, seed);
+        let mut rng = Lcg(seed ^ 0x33d1);
+        check_undamped_oracle(&s, &links, tasks, &mut rng)?;
+    }
+
+    #[test]
+    fn the_undamped_oracle_agrees_with_an_orthogonal_recursion_on_trees(n in 2usize..=300, tasks in 1usize..=10, seed in any::<u64>()) {
+        let (s, links) = tree(n, seed);
+        let mut rng = Lcg(seed ^ 0x6c07);
+        check_undamped_oracle(&s, &links, tasks, &mut rng)?;
     }
 
     #[test]
