@@ -55,8 +55,8 @@ fn stack(s: &Structure, q: &[f64], tasks: &[TaskSpec]) -> Result<(DMatrix<f64>, 
 /// The centralized optimum of one tick at configuration `q`, with each
 /// task's `θ̄` from its reference at `q`, and damping `mu` (one per joint):
 /// Householder QR of `[W^½HJ; diag √μ]` where every μ > 0, else the
-/// minimum-norm minimizer of [`least_squares`] (with μ = 0 the minimizer is
-/// not unique; the minimum is).
+/// minimum-norm minimizer by a complete orthogonal decomposition (with
+/// μ = 0 the minimizer is not unique; the minimum is).
 pub fn solve(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> Result<Solution> {
     if mu.len() != s.dof() {
         return Err(Error::Dimension {
