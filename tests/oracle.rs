@@ -113,11 +113,12 @@ fn normal_condition(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) ->
 /// basic solution of its fixed tip-to-root order (ALGORITHM.md §2), whose
 /// size ‖q̇‖ grows where distal joints are nearly singular, and its γ is right
 /// to the backward error of that elimination, about ε σ_max² ‖q̇‖² (on top of
-/// 1e-9 relative and 1e-10 of θ̄ᵀWθ̄, the rounding of the subtractions from it). Measured over 600 chains of up to
-/// 200 joints: the error stays under 0.3% of that bound. On trees it does not
-/// (a near-singular undamped pivot in one branch corrupts P without a large
-/// q̇), so undamped trees are held only up to 12 joints, where they agree to
-/// 6e-12 of ‖W^½θ̄‖² (3000 seeds); see the README's "Numerics".
+/// 1e-9 relative and 1e-10 of θ̄ᵀWθ̄, the rounding of the subtractions from
+/// it). Measured over 600 chains of up to 200 joints: the error stays under
+/// 0.3% of that bound; trees of up to 300 joints hold it too (6000 seeds),
+/// and trees of up to 12 joints agree without it, to 6e-12 of ‖W^½θ̄‖² (3000
+/// seeds); see the README's "Numerics". (Trees once seemed not to hold it:
+/// the oracle's former SVD route was wrong there.)
 fn check_undamped(
     s: &Structure,
     links: &[String],
@@ -295,6 +296,13 @@ proptest! {
         let (s, links) = tree(n, seed);
         let mut rng = Lcg(seed ^ 0x6c07);
         check_undamped_oracle(&s, &links, tasks, &mut rng)?;
+    }
+
+    #[test]
+    fn undamped_trees_reach_the_least_squares_cost_within_the_backward_error(n in 2usize..=300, tasks in 1usize..=10, seed in any::<u64>()) {
+        let (s, links) = tree(n, seed);
+        let mut rng = Lcg(seed ^ 0x4e21);
+        check_undamped(&s, &links, tasks, &mut rng, true)?;
     }
 
     #[test]
