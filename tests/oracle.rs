@@ -277,32 +277,23 @@ proptest! {
         check_damped(&s, &links, tasks, &mut rng)?;
     }
 
+    /// The DP against the oracle, and the oracle against the orthogonal
+    /// recursion, on two draws of tasks and q.
     #[test]
     fn undamped_chains_reach_the_least_squares_cost(n in 1usize..=200, tasks in 1usize..=4, seed in any::<u64>()) {
         let (s, links) = chain(n, seed);
         let mut rng = Lcg(seed ^ 0x7f4a);
         check_undamped(&s, &links, tasks, &mut rng, true)?;
-    }
-
-    #[test]
-    fn the_undamped_oracle_agrees_with_an_orthogonal_recursion_on_chains(n in 1usize..=200, tasks in 1usize..=4, seed in any::<u64>()) {
-        let (s, links) = chain(n, seed);
-        let mut rng = Lcg(seed ^ 0x33d1);
         check_undamped_oracle(&s, &links, tasks, &mut rng)?;
     }
 
-    #[test]
-    fn the_undamped_oracle_agrees_with_an_orthogonal_recursion_on_trees(n in 2usize..=300, tasks in 1usize..=10, seed in any::<u64>()) {
-        let (s, links) = tree(n, seed);
-        let mut rng = Lcg(seed ^ 0x6c07);
-        check_undamped_oracle(&s, &links, tasks, &mut rng)?;
-    }
-
+    /// As for chains, up to 300 joints.
     #[test]
     fn undamped_trees_reach_the_least_squares_cost_within_the_backward_error(n in 2usize..=300, tasks in 1usize..=10, seed in any::<u64>()) {
         let (s, links) = tree(n, seed);
         let mut rng = Lcg(seed ^ 0x4e21);
         check_undamped(&s, &links, tasks, &mut rng, true)?;
+        check_undamped_oracle(&s, &links, tasks, &mut rng)?;
     }
 
     #[test]
