@@ -14,8 +14,8 @@ pub enum Error {
     },
     /// A number that must be finite is not (NaN or ±∞).
     NonFinite {
-        /// Which input: "selection", "weight", "tool", "target", "damping", "axis", "origin", "position", "gain".
-        what: &'static str,
+        /// Which input.
+        what: Input,
     },
     /// A task weight must be ≥ 0 (W is positive semi-definite).
     NegativeWeight {
@@ -50,13 +50,16 @@ pub enum Error {
         /// Entries given.
         got: usize,
     },
-    /// A trajectory the task cannot follow.
+    /// A trajectory (or a speed bound of its gains) the task cannot follow.
     Trajectory {
         /// What is wrong.
-        what: &'static str,
+        what: TrajectoryFault,
         /// The value given.
         value: f64,
     },
+    /// A command for another kind of PCU (a joint's position sent to a Y
+    /// node, a pose pass to a joint).
+    WrongPcu,
     /// A task slot index past the PCU's tasks.
     NoSuchTask {
         /// Index asked for.
@@ -64,6 +67,136 @@ pub enum Error {
         /// Tasks the PCU owns.
         count: usize,
     },
+}
+
+/// The inputs a PCU checks, as named in [`Error::NonFinite`]. A wire code
+/// each (`as u32`), so that a refusal crosses processes as it is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+#[non_exhaustive]
+pub enum Input {
+    /// A task's selection `H`.
+    Selection = 1,
+    /// A task's weight.
+    Weight = 2,
+    /// A task's tool offset.
+    Tool = 3,
+    /// A task's target (`θ̄`, a pose, a feed-forward).
+    Target = 4,
+    /// A joint's damping μ.
+    Damping = 5,
+    /// A joint's axis.
+    Axis = 6,
+    /// A joint's origin transform.
+    Origin = 7,
+    /// A joint's position.
+    Position = 8,
+    /// A closed-loop IK gain.
+    Gain = 9,
+    /// A trajectory's numbers.
+    Trajectory = 10,
+}
+
+impl Input {
+    /// Every input, in code order.
+    pub const ALL: [Input; 10] = [
+        Input::Selection,
+        Input::Weight,
+        Input::Tool,
+        Input::Target,
+        Input::Damping,
+        Input::Axis,
+        Input::Origin,
+        Input::Position,
+        Input::Gain,
+        Input::Trajectory,
+    ];
+
+    /// The input of a wire code.
+    pub fn from_code(code: u32) -> Option<Input> {
+        Input::ALL.into_iter().find(|i| *i as u32 == code)
+    }
+
+    /// Its name in messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Input::Selection => "selection",
+            Input::Weight => "weight",
+            Input::Tool => "tool",
+            Input::Target => "target",
+            Input::Damping => "damping",
+            Input::Axis => "axis",
+            Input::Origin => "origin",
+            Input::Position => "position",
+            Input::Gain => "gain",
+            Input::Trajectory => "trajectory",
+        }
+    }
+}
+
+impl fmt::Display for Input {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What is wrong with a trajectory or a speed bound ([`Error::Trajectory`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+#[non_exhaustive]
+pub enum TrajectoryFault {
+    /// A circle's radius is not > 0.
+    Radius = 1,
+    /// A circle's axis has zero length.
+    ZeroAxis = 2,
+    /// A circle's start direction lies along its axis.
+    StartAlongAxis = 3,
+    /// A circle's axis and start direction are not unit and at right angles.
+    NotOrthonormal = 4,
+    /// A speed bound is not > 0.
+    SpeedBound = 5,
+    /// The waypoint count is not 1 to 16.
+    WaypointCount = 6,
+    /// Waypoint times do not increase.
+    WaypointTimes = 7,
+    /// An orientation quaternion is not of unit norm.
+    NotUnitQuaternion = 8,
+}
+
+impl TrajectoryFault {
+    /// Every fault, in code order.
+    pub const ALL: [TrajectoryFault; 8] = [
+        TrajectoryFault::Radius,
+        TrajectoryFault::ZeroAxis,
+        TrajectoryFault::StartAlongAxis,
+        TrajectoryFault::NotOrthonormal,
+        TrajectoryFault::SpeedBound,
+        TrajectoryFault::WaypointCount,
+        TrajectoryFault::WaypointTimes,
+        TrajectoryFault::NotUnitQuaternion,
+    ];
+
+    /// The fault of a wire code.
+    pub fn from_code(code: u32) -> Option<TrajectoryFault> {
+        TrajectoryFault::ALL.into_iter().find(|i| *i as u32 == code)
+    }
+}
+
+impl fmt::Display for TrajectoryFault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            TrajectoryFault::Radius => "circle radius must be > 0",
+            TrajectoryFault::ZeroAxis => "circle axis has zero length",
+            TrajectoryFault::StartAlongAxis => "circle start direction is along its axis",
+            TrajectoryFault::NotOrthonormal => {
+                "circle axis and start direction must be unit and at right angles"
+            }
+            TrajectoryFault::SpeedBound => "a speed bound must be > 0",
+            TrajectoryFault::WaypointCount => "waypoint count must be 1 to 16",
+            TrajectoryFault::WaypointTimes => "waypoint times must increase",
+            TrajectoryFault::NotUnitQuaternion => "an orientation quaternion must have norm 1",
+        })
+    }
 }
 
 impl fmt::Display for Error {
@@ -89,6 +222,7 @@ impl fmt::Display for Error {
             Error::NoSuchTask { index, count } => {
                 write!(f, "task slot {index} does not exist, the PCU owns {count}")
             }
+            Error::WrongPcu => write!(f, "the command is for another kind of PCU"),
         }
     }
 }

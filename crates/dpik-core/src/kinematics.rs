@@ -1,7 +1,7 @@
 //! Kinematics primitives of one joint: its frame, its screw, the pose of the
 //! link it carries (ALGORITHM.md §1), and the pose error of closed-loop IK (§6).
 
-use crate::error::Error;
+use crate::error::{Error, Input};
 use crate::screw::Screw;
 use nalgebra::{
     IsometryMatrix3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6,
@@ -149,7 +149,7 @@ impl JointModel {
     /// here), whose frame sits at `origin` in the parent link frame.
     pub fn new(kind: JointKind, axis: Vector3<f64>, origin: Pose) -> Result<JointModel, Error> {
         if !axis.iter().all(|x| x.is_finite()) {
-            return Err(Error::NonFinite { what: "axis" });
+            return Err(Error::NonFinite { what: Input::Axis });
         }
         let m = origin.rotation.matrix();
         if !m
@@ -157,7 +157,9 @@ impl JointModel {
             .chain(origin.translation.vector.iter())
             .all(|x| x.is_finite())
         {
-            return Err(Error::NonFinite { what: "origin" });
+            return Err(Error::NonFinite {
+                what: Input::Origin,
+            });
         }
         let n = axis.norm();
         if n == 0.0 || !n.is_finite() {
@@ -366,7 +368,7 @@ mod tests {
                 Vector3::new(f64::NAN, 0.0, 1.0),
                 Pose::identity()
             ),
-            Err(Error::NonFinite { what: "axis" })
+            Err(Error::NonFinite { what: Input::Axis })
         );
     }
 

@@ -30,11 +30,13 @@ mod screw;
 mod task;
 pub mod trajectory;
 
-pub use error::Error;
+pub use error::{Error, Input, TrajectoryFault};
 pub use kinematics::{pose_error, JointKind, JointModel, Limits, Pose};
-pub use message::{Down, FaultKind, PcuId, Status, Up};
+pub use message::{
+    Command, Down, FaultKind, FromPcu, Injection, PcuId, Report, Status, TickDone, Up,
+};
 pub use pcu::{JointPcu, Root, YNode};
 pub use quadratic::{Policy, Quadratic, Sym6, RANK_TOLERANCE};
 pub use screw::{twist_at, Screw, Twist};
-pub use task::{Gains, Reference, Selection, Task, TaskKind};
+pub use task::{Gains, PoseError, Reference, Selection, Task, TaskKind};
 pub use trajectory::{Trajectory, Waypoint, MAX_WAYPOINTS};

@@ -2,12 +2,32 @@
 //! and its desired value (ALGORITHM.md §2), the task's quadratic (§3) and the
 //! closed-loop IK reference (§6).
 
-use crate::error::Error;
+use crate::error::{Error, Input, TrajectoryFault};
 use crate::kinematics::{pose_error, Pose};
 use crate::quadratic::Quadratic;
 use crate::screw::{twist_at, Twist};
 use crate::trajectory::Trajectory;
 use nalgebra::{Vector3, Vector6};
+
+/// A tool's distance to its target pose: the norms of the orientation error
+/// (rad) and of the position error (m) of ALGORITHM.md §6.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PoseError {
+    /// Orientation error (rad): the rotation vector's norm.
+    pub orientation: f64,
+    /// Position error (m).
+    pub position: f64,
+}
+
+impl PoseError {
+    /// The larger of each part (NaN-free parts win: `NaN.max(x) = x`).
+    pub fn max(self, other: PoseError) -> PoseError {
+        PoseError {
+            orientation: self.orientation.max(other.orientation),
+            position: self.position.max(other.position),
+        }
+    }
+}
 
 /// The usual selections.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -41,7 +61,9 @@ impl Selection {
             return Err(Error::SelectionRows { rows: m });
         }
         if !rows.iter().flatten().all(|x| x.is_finite()) {
-            return Err(Error::NonFinite { what: "selection" });
+            return Err(Error::NonFinite {
+                what: Input::Selection,
+            });
         }
         let mut out = [Vector6::zeros(); 6];
         for (o, r) in out.iter_mut().zip(rows) {
@@ -120,7 +142,7 @@ impl Gains {
     pub fn new(orientation: f64, position: f64) -> Result<Gains, Error> {
         for g in [orientation, position] {
             if !g.is_finite() {
-                return Err(Error::NonFinite { what: "gain" });
+                return Err(Error::NonFinite { what: Input::Gain });
             }
             if g < 0.0 {
                 return Err(Error::NegativeGain { value: g });
@@ -140,7 +162,7 @@ impl Gains {
         for v in [max_angular, max_linear] {
             if v.is_nan() || v <= 0.0 {
                 return Err(Error::Trajectory {
-                    what: "a speed bound must be > 0",
+                    what: TrajectoryFault::SpeedBound,
                     value: v,
                 });
             }
@@ -257,7 +279,7 @@ impl Task {
             .chain(tool.translation.vector.iter())
             .all(|x| x.is_finite())
         {
-            return Err(Error::NonFinite { what: "tool" });
+            return Err(Error::NonFinite { what: Input::Tool });
         }
         Ok(Task {
             selection,
@@ -299,7 +321,9 @@ impl Task {
         }
         for (row, &value) in w.iter().enumerate() {
             if !value.is_finite() {
-                return Err(Error::NonFinite { what: "weight" });
+                return Err(Error::NonFinite {
+                    what: Input::Weight,
+                });
             }
             if value < 0.0 {
                 return Err(Error::NegativeWeight { row, value });
@@ -345,18 +369,31 @@ impl Task {
 
     /// Sets `θ̄` directly (m entries; rad/s and m/s, world axes).
     pub fn set_velocity(&mut self, theta: &[f64]) -> Result<(), Error> {
+        let mut v = Vector6::zeros();
+        let given = theta.len();
+        let n = given.min(6);
+        v.as_mut_slice()[..n].copy_from_slice(&theta[..n]);
+        self.set_velocity_rows(&v, given)
+    }
+
+    /// Sets `θ̄` from the first `rows` entries of `theta` (as a command
+    /// carries it), where `rows` must be the task's row count; the rest of
+    /// `theta` is ignored.
+    pub fn set_velocity_rows(&mut self, theta: &Vector6<f64>, rows: usize) -> Result<(), Error> {
         let m = self.selection.m;
-        if theta.len() != m {
+        if rows != m {
             return Err(Error::TargetRows {
                 expected: m,
-                got: theta.len(),
+                got: rows,
             });
         }
-        if !theta.iter().all(|x| x.is_finite()) {
-            return Err(Error::NonFinite { what: "target" });
+        if !theta.iter().take(m).all(|x| x.is_finite()) {
+            return Err(Error::NonFinite {
+                what: Input::Target,
+            });
         }
-        let mut v = Vector6::zeros();
-        v.as_mut_slice()[..m].copy_from_slice(theta);
+        let mut v = *theta;
+        v.as_mut_slice()[m..].fill(0.0);
         self.reference = Reference::Velocity(v);
         Ok(())
     }
@@ -382,7 +419,9 @@ impl Task {
             }
         };
         if !finite {
-            return Err(Error::NonFinite { what: "target" });
+            return Err(Error::NonFinite {
+                what: Input::Target,
+            });
         }
         self.reference = reference;
         self.elapsed = 0.0;
@@ -460,7 +499,7 @@ impl Task {
     /// For a pose or trajectory reference, the (orientation, position) error
     /// norms (rad, m) of the tool now, from the body's world pose, each 0 if
     /// the selection has no row on it; `None` for a velocity reference.
-    pub fn pose_error_norms(&self, body: &Pose) -> Option<(f64, f64)> {
+    pub fn pose_error_norms(&self, body: &Pose) -> Option<PoseError> {
         let (target, _, _) = self.reference.target_at(self.elapsed)?;
         let e = pose_error(&self.tool_pose(body), &target);
         // Only the parts the selection acts on: a position task has no
@@ -472,7 +511,10 @@ impl Task {
             linear |= h.fixed_rows::<3>(3).iter().any(|x| *x != 0.0);
         }
         let (r, p) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
-        Some((if angular { r } else { 0.0 }, if linear { p } else { 0.0 }))
+        Some(PoseError {
+            orientation: if angular { r } else { 0.0 },
+            position: if linear { p } else { 0.0 },
+        })
     }
 
     /// `θ̄` of the last up pass.
@@ -599,7 +641,9 @@ mod tests {
         );
         assert_eq!(
             t.set_velocity(&[f64::NAN, 0.0, 0.0]),
-            Err(Error::NonFinite { what: "target" })
+            Err(Error::NonFinite {
+                what: Input::Target
+            })
         );
     }
 

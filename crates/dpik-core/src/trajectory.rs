@@ -6,7 +6,7 @@
 //!
 //! Fixed-size, `Copy`, no heap: a PCU on a microcontroller holds one as is.
 
-use crate::error::Error;
+use crate::error::{Error, Input, TrajectoryFault};
 use crate::kinematics::Pose;
 use crate::screw::Twist;
 use core::f64::consts::PI;
@@ -26,7 +26,7 @@ pub struct Waypoint {
     pub position: Vector3<f64>,
     /// Orientation of the tool frame (world).
     pub orientation: UnitQuaternion<f64>,
-    velocity: Vector3<f64>,
+    pub(crate) velocity: Vector3<f64>,
 }
 
 impl Waypoint {
@@ -91,6 +91,20 @@ pub enum Trajectory {
     },
 }
 
+/// A quaternion built without normalization (as a PCU receives one) must be
+/// of unit norm.
+fn unit_quaternion(q: &UnitQuaternion<f64>) -> Result<(), Error> {
+    let norm = q.as_ref().norm();
+    if (norm - 1.0).abs() < 1e-9 {
+        Ok(())
+    } else {
+        Err(Error::Trajectory {
+            what: TrajectoryFault::NotUnitQuaternion,
+            value: norm,
+        })
+    }
+}
+
 impl Trajectory {
     /// A circle of `radius` m at `frequency` Hz about `axis` through
     /// `center`, starting at `center + radius · start` (the part of `start`
@@ -111,21 +125,23 @@ impl Trajectory {
             && radius.is_finite()
             && frequency.is_finite();
         if !finite {
-            return Err(Error::NonFinite { what: "trajectory" });
+            return Err(Error::NonFinite {
+                what: Input::Trajectory,
+            });
         }
         if radius <= 0.0 {
             return Err(Error::Trajectory {
-                what: "circle radius must be > 0",
+                what: TrajectoryFault::Radius,
                 value: radius,
             });
         }
         let n = Unit::try_new(axis, 1e-12).ok_or(Error::Trajectory {
-            what: "circle axis has zero length",
+            what: TrajectoryFault::ZeroAxis,
             value: axis.norm(),
         })?;
         let radial = start - n.into_inner() * n.dot(&start);
         let u = Unit::try_new(radial, 1e-12).ok_or(Error::Trajectory {
-            what: "circle start direction is along its axis",
+            what: TrajectoryFault::StartAlongAxis,
             value: radial.norm(),
         })?;
         Ok(Trajectory::Circle {
@@ -149,7 +165,7 @@ impl Trajectory {
         let len = points.len();
         if len == 0 || len > MAX_WAYPOINTS {
             return Err(Error::Trajectory {
-                what: "waypoint count must be 1 to 16",
+                what: TrajectoryFault::WaypointCount,
                 value: len as f64,
             });
         }
@@ -159,12 +175,14 @@ impl Trajectory {
                 && w.position.iter().all(|x| x.is_finite())
                 && q.iter().all(|x| x.is_finite()))
             {
-                return Err(Error::NonFinite { what: "trajectory" });
+                return Err(Error::NonFinite {
+                    what: Input::Trajectory,
+                });
             }
         }
         if let Some(w) = points.windows(2).find(|w| w[1].time <= w[0].time) {
             return Err(Error::Trajectory {
-                what: "waypoint times must increase",
+                what: TrajectoryFault::WaypointTimes,
                 value: w[1].time,
             });
         }
@@ -199,16 +217,22 @@ impl Trajectory {
                 orientation,
             } => {
                 Trajectory::circle(*center, *axis, *start, *radius, *frequency, *orientation)?;
+                unit_quaternion(orientation)?;
                 let unit = |v: &Vector3<f64>| (v.norm() - 1.0).abs() < 1e-9;
                 if !(unit(axis) && unit(start) && axis.dot(start).abs() < 1e-9) {
                     return Err(Error::Trajectory {
-                        what: "circle axis and start direction must be unit and at right angles",
+                        what: TrajectoryFault::NotOrthonormal,
                         value: axis.dot(start),
                     });
                 }
                 Ok(())
             }
-            Trajectory::Waypoints { .. } => Trajectory::waypoints(self.points()).map(|_| ()),
+            Trajectory::Waypoints { .. } => {
+                for w in self.points() {
+                    unit_quaternion(&w.orientation)?;
+                }
+                Trajectory::waypoints(self.points()).map(|_| ())
+            }
         }
     }
 

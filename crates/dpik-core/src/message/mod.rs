@@ -1,10 +1,14 @@
-//! The two messages of a tick (ALGORITHM.md §5), one file per direction.
-//! Plain `#[repr(C)]` data of one fixed size for any structure: no pointers,
-//! fit for zero-copy shared memory.
+//! The two messages of a tick (ALGORITHM.md §5), one file per direction, and
+//! the control plane between the operator's handle and each PCU
+//! ([`control`]). The tick's messages are plain `#[repr(C)]` data of one
+//! fixed size for any structure: no pointers, fit for zero-copy shared
+//! memory; commands and reports have one fixed-size wire form each.
 
+pub mod control;
 mod down;
 mod up;
 
+pub use control::{Command, FromPcu, Injection, Report, TickDone};
 pub use down::Down;
 pub use up::Up;
 

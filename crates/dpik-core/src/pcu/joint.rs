@@ -1,7 +1,7 @@
 //! The joint PCU: one joint and the link it carries.
 
 use super::{accept, advance, gather, task_mut};
-use crate::error::Error;
+use crate::error::{Error, Input};
 use crate::kinematics::{JointModel, Limits, Pose};
 use crate::message::{Down, FaultKind, PcuId, Status, Up};
 use crate::quadratic::Policy;
@@ -341,7 +341,9 @@ impl JointPcu {
     /// down message.
     pub fn set_position(&mut self, q: f64) -> Result<(), Error> {
         if !q.is_finite() {
-            return Err(Error::NonFinite { what: "position" });
+            return Err(Error::NonFinite {
+                what: Input::Position,
+            });
         }
         self.q = q;
         Ok(())
@@ -383,7 +385,9 @@ impl JointPcu {
     /// Sets the damping μ ≥ 0.
     pub fn set_damping(&mut self, mu: f64) -> Result<(), Error> {
         if !mu.is_finite() {
-            return Err(Error::NonFinite { what: "damping" });
+            return Err(Error::NonFinite {
+                what: Input::Damping,
+            });
         }
         if mu < 0.0 {
             return Err(Error::NegativeDamping { value: mu });
