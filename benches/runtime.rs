@@ -7,8 +7,8 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 mod common;
 
 use common::{chain, pose, robot};
+use dpik::core::{Command, FromPcu, Report, TickDone};
 use dpik::prelude::*;
-use dpik::runtime::runtime::control::{Command, CommandKind, Report, ReportKind};
 use dpik::transport::{
     iceoryx2::Iceoryx2, inproc::InProcess, ControlPorts, Inbound, PcuPorts, Transport, Wiring,
 };
@@ -55,7 +55,7 @@ struct Relay {
     tips: Vec<usize>,
     threads: Vec<std::thread::JoinHandle<()>>,
     tick: u64,
-    reports: Vec<Report>,
+    reports: Vec<FromPcu>,
     cleanup: Box<dyn Fn()>,
 }
 
@@ -68,8 +68,13 @@ fn relay_actor<P: PcuPorts>(mut p: P, w: Wiring) {
             .expect("wait");
         for m in inbox.drain(..) {
             match m {
-                Inbound::Command(c) if c.is(CommandKind::Shutdown) => return,
-                Inbound::Command(c) => p.send_up(&Up::fault(c.tick, Status::OK)).expect("send"),
+                Inbound::Command(c) => match *c {
+                    Command::Shutdown => return,
+                    Command::Begin { tick, .. } => {
+                        p.send_up(&Up::fault(tick, Status::OK)).expect("send")
+                    }
+                    _ => {}
+                },
                 Inbound::Up { msg, .. } => {
                     waiting += 1;
                     if waiting == w.children.len() {
@@ -83,7 +88,13 @@ fn relay_actor<P: PcuPorts>(mut p: P, w: Wiring) {
                     }
                 }
                 Inbound::Down(d) if w.children.is_empty() => p
-                    .report(&Report::new(w.pcu as u32, ReportKind::Tick, d.tick), true)
+                    .report(
+                        &FromPcu {
+                            pcu: w.pcu as u32,
+                            report: Report::Tick(TickDone::new(d.tick, Status::OK)),
+                        },
+                        true,
+                    )
                     .expect("report"),
                 Inbound::Down(d) => p.send_down(&d).expect("send"),
             }
@@ -132,8 +143,10 @@ impl Relay {
 
     fn tick(&mut self) {
         self.tick += 1;
-        let mut c = Command::new(CommandKind::Begin);
-        c.tick = self.tick;
+        let c = Command::Begin {
+            tick: self.tick,
+            dt: 0.0,
+        };
         for &t in &self.tips {
             self.control.command(t, &c).expect("command");
         }
@@ -143,15 +156,18 @@ impl Relay {
             self.control
                 .wait(Duration::from_secs(1), &mut self.reports)
                 .expect("wait");
-            got += self.reports.iter().filter(|r| r.tick == self.tick).count();
+            let tick = Some(self.tick);
+            got += self
+                .reports
+                .iter()
+                .filter(|r| r.report.tick() == tick)
+                .count();
         }
     }
 
     fn close(mut self, n: usize) {
         for i in 0..n {
-            let _ = self
-                .control
-                .command(i, &Command::new(CommandKind::Shutdown));
+            let _ = self.control.command(i, &Command::Shutdown);
         }
         for t in self.threads.drain(..) {
             let _ = t.join();

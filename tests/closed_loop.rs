@@ -34,10 +34,10 @@ fn the_default_robot_reaches_two_hand_poses_to_a_micrometre() {
     }
     let initial = exec.pose_error(0).unwrap().unwrap();
     assert!(
-        initial.1 > 0.1,
+        initial.position > 0.1,
         "the start is far from the target: {initial:?}"
     );
-    let r = exec.reach(1e-3, 5000, 1e-6, 1e-6, |_, _, _| {}).unwrap();
+    let r = exec.reach(1e-3, 5000, 1e-6, 1e-6, |_, _| {}).unwrap();
     assert!(r.converged, "{r:?}");
     // Checked independently: the structure's FK at the executor's q.
     let q = exec.positions();

@@ -380,7 +380,7 @@ fn a_locked_joint_holds_and_the_task_still_converges() {
         rt.set_locked("left_elbow", true).unwrap();
         let elbow = s.joint_index("left_elbow").unwrap();
         let held = rt.positions()[elbow];
-        let r = rt.reach(1e-3, 5000, 1e-6, 10.0, |_, _, _| {}).unwrap();
+        let r = rt.reach(1e-3, 5000, 1e-6, 10.0, |_, _| {}).unwrap();
         assert!(r.converged, "{t:?}: {r:?}");
         assert_eq!(rt.positions()[elbow], held, "the locked joint moved");
         // The position task is met, checked independently.

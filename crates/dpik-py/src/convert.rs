@@ -30,7 +30,11 @@ fn class_of(e: &Error) -> &'static str {
             "UnknownNameError"
         }
         Error::Fault { .. } => "FaultError",
-        Error::Transport(_) | Error::Refused { .. } => "TransportError",
+        Error::Transport(_)
+        | Error::Ports { .. }
+        | Error::Spawn { .. }
+        | Error::Panicked { .. }
+        | Error::Refused { .. } => "TransportError",
         Error::Closed => "ClosedError",
         Error::Log { .. } => "DpikError",
         _ => "InvalidInputError",

@@ -16,9 +16,6 @@ mod trajectory;
 
 use pyo3::prelude::*;
 
-/// The damping μ when none is given: small enough not to bias a
-/// well-conditioned solve, large enough to bound `q̇` at a singularity.
-pub(crate) const DEFAULT_DAMPING: f64 = 1e-6;
 
 #[pymodule]
 fn _dpik(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -28,7 +25,7 @@ fn _dpik(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<trajectory::PyTrajectory>()?;
     m.add_function(wrap_pyfunction!(solve::solve_velocity, m)?)?;
     m.add_function(wrap_pyfunction!(solve::solve_velocity_reference, m)?)?;
-    m.add("DEFAULT_DAMPING", DEFAULT_DAMPING)?;
+    m.add("DEFAULT_DAMPING", dpik_runtime::Damping::DEFAULT_MU)?;
     m.add("UP_MESSAGE_BYTES", dpik_core::Up::SIZE)?;
     m.add("DOWN_MESSAGE_BYTES", dpik_core::Down::SIZE)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

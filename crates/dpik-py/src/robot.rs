@@ -193,7 +193,7 @@ impl PyRobot {
                 let (kind, joint) = match n.kind {
                     PcuKind::Root => ("root", None),
                     PcuKind::Joint { joint } => ("joint", Some(names[joint])),
-                    PcuKind::YNode { .. } => ("ynode", None),
+                    _ => ("ynode", None),
                 };
                 d.set_item("kind", kind)?;
                 d.set_item("joint", joint)?;

@@ -11,7 +11,7 @@ use crate::solve::{damping_of, target_list, task_list};
 use crate::task::PyTask;
 use crate::trajectory::PyTrajectory;
 use dpik_core::{Gains, Reference, Twist};
-use dpik_runtime::{motion, Error, Goal, Options, Runtime, TransportKind};
+use dpik_runtime::{motion, ControlLoop, Error, Goal, Options, Runtime, TransportKind};
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -209,7 +209,14 @@ impl PyRuntime {
 #[pymethods]
 impl PyRuntime {
     #[new]
-    #[pyo3(signature = (robot, tasks, damping = None, transport = "iceoryx2", cpus = None, deadline = 0.5))]
+    #[pyo3(signature = (
+        robot,
+        tasks,
+        damping = None,
+        transport = "iceoryx2",
+        cpus = None,
+        deadline = Options::DEFAULT_DEADLINE.as_secs_f64(),
+    ))]
     fn new(
         py: Python<'_>,
         robot: &Bound<'_, PyRobot>,
@@ -313,15 +320,25 @@ impl PyRuntime {
     /// the task's tool frame per task, root frame; `None` holds that task
     /// still), ticks of period `dt` (s), gain `gain` (1/s) on orientation and
     /// position, until every task is within `tol` (m) and `tol_orientation`
-    /// (rad, default `tol`), the robot stalls short of them (`unreachable`),
-    /// or `max_ticks` ran; the feedback is bounded to `max_speed` m/s and
-    /// `max_rate` rad/s if given. Returns a dict: `ticks`, `position_error`
+    /// (rad), the robot stalls short of them (`unreachable`), or `max_ticks`
+    /// ran; the feedback is bounded to `max_speed` m/s and `max_rate` rad/s
+    /// (None: unbounded). The defaults are dpik's, the same as the CLI's
+    /// (`dpik run --help`). Returns a dict: `ticks`, `position_error`
     /// (m), `orientation_error` (rad), `converged`, `unreachable`, `clamps`
     /// (joint-ticks clamped to the joints' limits) and per task (`tasks`) its
     /// errors, `reached` and the tick it was reached at.
     /// Ctrl-C stops the robot (every joint at zero velocity) and raises
     /// `KeyboardInterrupt`.
-    #[pyo3(signature = (poses, dt = 0.001, gain = 50.0, max_ticks = 10_000, tol = 1e-4, tol_orientation = None, max_speed = None, max_rate = None))]
+    #[pyo3(signature = (
+        poses,
+        dt = ControlLoop::DEFAULT.period,
+        gain = ControlLoop::DEFAULT.gain,
+        max_ticks = Goal::DEFAULT_MAX_TICKS,
+        tol = Goal::DEFAULT_TOL_POSITION,
+        tol_orientation = Goal::DEFAULT_TOL_ORIENTATION,
+        max_speed = Some(ControlLoop::DEFAULT.max_speed),
+        max_rate = Some(ControlLoop::DEFAULT.max_rate),
+    ))]
     #[allow(clippy::too_many_arguments)]
     fn reach<'py>(
         &mut self,
@@ -331,13 +348,13 @@ impl PyRuntime {
         gain: f64,
         max_ticks: u64,
         tol: f64,
-        tol_orientation: Option<f64>,
+        tol_orientation: f64,
         max_speed: Option<f64>,
         max_rate: Option<f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let poses = self.per_task(poses, "poses")?;
         check_period(dt)?;
-        let tol_o = tol_orientation.unwrap_or(tol);
+        let tol_o = tol_orientation;
         for (what, v) in [("tol", tol), ("tol_orientation", tol_o)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(invalid(
@@ -379,7 +396,15 @@ impl PyRuntime {
     /// `clamps`, and per task (`tasks`) the largest and RMS position error
     /// (m) and the largest orientation error (rad) after `settle` s.
     /// Ctrl-C stops the robot and raises `KeyboardInterrupt`.
-    #[pyo3(signature = (trajectories, duration, dt = 0.001, gain = 50.0, settle = 1.0, max_speed = None, max_rate = None))]
+    #[pyo3(signature = (
+        trajectories,
+        duration,
+        dt = ControlLoop::DEFAULT.period,
+        gain = ControlLoop::DEFAULT.gain,
+        settle = 1.0,
+        max_speed = Some(ControlLoop::DEFAULT.max_speed),
+        max_rate = Some(ControlLoop::DEFAULT.max_rate),
+    ))]
     #[allow(clippy::too_many_arguments)] // Python keyword arguments
     fn track<'py>(
         &mut self,

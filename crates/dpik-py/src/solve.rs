@@ -152,10 +152,10 @@ fn count_mismatch(tasks: usize, got: usize) -> PyErr {
 }
 
 /// `damping`: one μ ≥ 0 for every joint, or one per joint; `None` for
-/// [`crate::DEFAULT_DAMPING`].
+/// [`Damping::DEFAULT_MU`].
 pub fn damping_of(damping: Option<&Bound<'_, PyAny>>, dof: usize) -> PyResult<Damping> {
     let Some(damping) = damping else {
-        return Ok(Damping::Uniform(crate::DEFAULT_DAMPING));
+        return Ok(Damping::default());
     };
     if damping.is_instance_of::<PyFloat>() || damping.is_instance_of::<PyInt>() {
         return Ok(Damping::Uniform(damping.extract()?));

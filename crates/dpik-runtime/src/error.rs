@@ -187,9 +187,31 @@ pub enum Error {
         /// The value given.
         value: f64,
     },
-    /// The transport failed (shared memory, a channel, a thread).
+    /// The transport failed (shared memory, a channel).
     #[error("transport: {0}")]
-    Transport(String),
+    Transport(#[from] crate::transport::TransportError),
+    /// The ports of a PCU (or of the handle) could not be made.
+    #[error("transport: cannot make the ports of PCU '{pcu}': {source}")]
+    Ports {
+        /// The PCU.
+        pcu: String,
+        /// Why.
+        source: crate::transport::TransportError,
+    },
+    /// A PCU's thread could not be started.
+    #[error("cannot start the thread of PCU '{pcu}': {source}")]
+    Spawn {
+        /// The PCU.
+        pcu: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// PCU threads ended in a panic (found when the runtime closed).
+    #[error("the threads of PCUs {pcus:?} ended in a panic")]
+    Panicked {
+        /// Their PCUs.
+        pcus: Vec<String>,
+    },
     /// The MCAP log could not be written.
     #[error("MCAP log '{}': {message}", path.display())]
     Log {
@@ -201,11 +223,13 @@ pub enum Error {
     /// The runtime was closed.
     #[error("the runtime is closed")]
     Closed,
-    /// A PCU refused a command (a value it cannot take).
-    #[error("PCU '{pcu}' refused the command")]
+    /// A PCU refused a command, and why.
+    #[error("PCU '{pcu}' refused the command: {source}")]
     Refused {
         /// The PCU.
         pcu: String,
+        /// Its reason.
+        source: dpik_core::Error,
     },
 }
 

@@ -20,14 +20,16 @@ mod sequential;
 pub mod structure;
 mod tasks;
 pub mod transport;
+mod units;
 
 pub use error::{Error, Result};
 pub use log::{McapLog, TaskLog, TickLog};
-pub use motion::{Drive, Goal, Reached, TaskOutcome, TickState, TrackError, Tracked};
+pub use motion::{ControlLoop, Drive, Goal, Reached, TaskOutcome, TickState, TrackError, Tracked};
 pub use runtime::{Injection, Options, Runtime, Stats, TransportKind};
-pub use sequential::{Damping, Sequential, TickReport, Traffic};
+pub use sequential::{Sequential, TickReport, Traffic};
 pub use structure::{Network, PcuKind, PcuNode, Structure};
 pub use tasks::TaskSpec;
+pub use units::Damping;
 
 /// The URDF of the built-in default robot: a modular Y-shaped structure (a
 /// 3-joint trunk, a Y node, two 6-joint arms, a hand on each).

@@ -7,16 +7,16 @@
 //! PCUs report after each.
 
 use crate::error::Result;
-use dpik_core::Reference;
+use dpik_core::{Gains, PoseError, Reference};
 
 /// What runs closed-loop ticks: the [`Sequential`](crate::Sequential)
 /// executor or the actor [`Runtime`](crate::Runtime).
 pub trait Drive {
     /// One tick of period `dt` (s).
     fn tick(&mut self, dt: f64) -> Result<()>;
-    /// Per task, its (orientation error in rad, position error in m) after the
-    /// last tick; `None` for a velocity reference.
-    fn task_errors(&self, out: &mut Vec<Option<(f64, f64)>>) -> Result<()>;
+    /// Per task, its pose error after the last tick; `None` for a velocity
+    /// reference.
+    fn task_errors(&self, out: &mut Vec<Option<PoseError>>) -> Result<()>;
     /// Joint positions after the last tick (rad or m).
     fn positions(&self) -> Vec<f64>;
     /// Joint velocities of the last tick (rad/s or m/s).
@@ -37,23 +37,22 @@ pub trait Drive {
 
     /// [`reach`] with tolerances `tol_position` (m), `tol_orientation`
     /// (rad) and at most `max_ticks` ticks of period `dt` (s); `progress` is
-    /// called after every tick with the tick number and the largest
-    /// (position, orientation) errors.
+    /// called after every tick with the tick number and the largest errors
+    /// over the tasks.
     fn reach(
         &mut self,
         dt: f64,
         max_ticks: u64,
         tol_position: f64,
         tol_orientation: f64,
-        mut progress: impl FnMut(u64, f64, f64),
+        mut progress: impl FnMut(u64, PoseError),
     ) -> Result<Reached>
     where
         Self: Sized,
     {
         let goal = Goal::new(tol_position, tol_orientation, max_ticks);
         reach(self, dt, &goal, |s, _| {
-            let (r, p) = worst(s.errors);
-            progress(s.tick, p, r);
+            progress(s.tick, worst(s.errors));
             true
         })
     }
@@ -68,12 +67,12 @@ pub trait Drive {
     }
 }
 
-/// The largest (orientation, position) error over the tasks that have one.
-pub(crate) fn worst(errors: &[Option<(f64, f64)>]) -> (f64, f64) {
+/// The largest orientation and position errors over the tasks that have one.
+pub(crate) fn worst(errors: &[Option<PoseError>]) -> PoseError {
     errors
         .iter()
         .flatten()
-        .fold((0.0f64, 0.0f64), |a, e| (a.0.max(e.0), a.1.max(e.1)))
+        .fold(PoseError::default(), |a, e| a.max(*e))
 }
 
 /// When a reach has converged, or given up.
@@ -95,10 +94,21 @@ pub struct Goal {
 impl Goal {
     /// Relative progress below which a window of ticks counts as a stall.
     pub const STALL_RATIO: f64 = 1e-3;
+    /// Position tolerance unless told (m): 10 µm, below the repeatability
+    /// of the arms dpik drives, so that a reached target is reached for the
+    /// robot too.
+    pub const DEFAULT_TOL_POSITION: f64 = 1e-5;
+    /// Orientation tolerance unless told (rad): 1e-4, the angle that moves
+    /// a point 10 cm from the tool by 10 µm.
+    pub const DEFAULT_TOL_ORIENTATION: f64 = 1e-4;
+    /// Most ticks unless told: 20 s at 1 kHz. At the default speed bound
+    /// (0.5 m/s) a tool crosses a 2 m workspace in 4 s; the rest is margin
+    /// for the exponential approach (50/s) and joint limits.
+    pub const DEFAULT_MAX_TICKS: u64 = 20_000;
 
     /// How far the tasks are from the tolerances, in tolerances:
     /// `Σ max(0, e_p/tol_p − 1) + max(0, e_r/tol_r − 1)`; 0 when all are met.
-    fn excess(&self, errors: &[Option<(f64, f64)>]) -> f64 {
+    fn excess(&self, errors: &[Option<PoseError>]) -> f64 {
         let over = |e: f64, tol: f64| {
             if e <= tol {
                 0.0
@@ -111,7 +121,9 @@ impl Goal {
         errors
             .iter()
             .flatten()
-            .map(|(r, p)| over(*p, self.tol_position) + over(*r, self.tol_orientation))
+            .map(|e| {
+                over(e.position, self.tol_position) + over(e.orientation, self.tol_orientation)
+            })
             .sum()
     }
 
@@ -123,6 +135,56 @@ impl Goal {
             max_ticks,
             stall_ticks: 1000,
         }
+    }
+}
+
+impl Default for Goal {
+    fn default() -> Goal {
+        Goal::new(
+            Goal::DEFAULT_TOL_POSITION,
+            Goal::DEFAULT_TOL_ORIENTATION,
+            Goal::DEFAULT_MAX_TICKS,
+        )
+    }
+}
+
+/// The closed loop around the tick (ALGORITHM.md §6): its period and the
+/// feedback's gain and speed bounds. The CLI and the Python bindings start
+/// from [`ControlLoop::DEFAULT`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControlLoop {
+    /// Tick period (s).
+    pub period: f64,
+    /// Gain `K` on orientation and position errors (1/s).
+    pub gain: f64,
+    /// Bound of the feedback's linear speed (m/s).
+    pub max_speed: f64,
+    /// Bound of the feedback's angular speed (rad/s).
+    pub max_rate: f64,
+}
+
+impl ControlLoop {
+    /// 1 kHz; gain 50/s (an error's time constant of 20 ms, 20 ticks: fast,
+    /// and far from the discrete loop's stability bound of 2/period); the
+    /// feedback bounded to 0.5 m/s and 1 rad/s, speeds that arms of the
+    /// robot datasets allow near everywhere, so that a far target is
+    /// approached at a steady speed rather than with a jump.
+    pub const DEFAULT: ControlLoop = ControlLoop {
+        period: 1e-3,
+        gain: 50.0,
+        max_speed: 0.5,
+        max_rate: 1.0,
+    };
+
+    /// The gains `K` of this loop, checked.
+    pub fn gains(&self) -> std::result::Result<Gains, dpik_core::Error> {
+        Gains::uniform(self.gain)?.with_max_speeds(self.max_rate, self.max_speed)
+    }
+}
+
+impl Default for ControlLoop {
+    fn default() -> ControlLoop {
+        ControlLoop::DEFAULT
     }
 }
 
@@ -193,8 +255,8 @@ pub struct TickState<'a> {
     pub tick: u64,
     /// Time since the run began (s): `tick · dt`.
     pub time: f64,
-    /// Per task, (orientation, position) error after the tick.
-    pub errors: &'a [Option<(f64, f64)>],
+    /// Per task, its pose error after the tick.
+    pub errors: &'a [Option<PoseError>],
     /// Joints that clamped in this tick.
     pub clamped: &'a [usize],
 }
@@ -211,8 +273,8 @@ pub fn reach(
 ) -> Result<Reached> {
     let mut errors = Vec::new();
     drive.task_errors(&mut errors)?;
-    let within = |e: &Option<(f64, f64)>| {
-        e.is_none_or(|(r, p)| p <= goal.tol_position && r <= goal.tol_orientation)
+    let within = |e: &Option<PoseError>| {
+        e.is_none_or(|e| e.position <= goal.tol_position && e.orientation <= goal.tol_orientation)
     };
     let mut since: Vec<Option<u64>> = errors.iter().map(|e| within(e).then_some(0)).collect();
     let (mut ticks, mut clamps, mut interrupted) = (0u64, 0u64, false);
@@ -251,15 +313,15 @@ pub fn reach(
             break;
         }
     }
-    let (r, p) = worst(&errors);
+    let left = worst(&errors);
     let tasks: Vec<TaskOutcome> = errors
         .iter()
         .zip(&since)
         .map(|(e, s)| {
-            let (orientation_error, position_error) = e.unwrap_or((0.0, 0.0));
+            let left = e.unwrap_or_default();
             TaskOutcome {
-                position_error,
-                orientation_error,
+                position_error: left.position,
+                orientation_error: left.orientation,
                 reached: within(e),
                 ticks: *s,
             }
@@ -268,8 +330,8 @@ pub fn reach(
     let converged = tasks.iter().all(|t| t.reached);
     Ok(Reached {
         ticks,
-        position_error: p,
-        orientation_error: r,
+        position_error: left.position,
+        orientation_error: left.orientation,
         converged,
         unreachable: unreachable && !converged,
         tasks,
@@ -302,10 +364,10 @@ pub fn track(
         if time > settle {
             counted += 1;
             for ((s, sq), e) in stats.iter_mut().zip(&mut squares).zip(&errors) {
-                if let Some((r, p)) = e {
-                    s.max_position = s.max_position.max(*p);
-                    s.max_orientation = s.max_orientation.max(*r);
-                    *sq += p * p;
+                if let Some(e) = e {
+                    s.max_position = s.max_position.max(e.position);
+                    s.max_orientation = s.max_orientation.max(e.orientation);
+                    *sq += e.position * e.position;
                 }
             }
         }

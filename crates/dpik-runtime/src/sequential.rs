@@ -13,42 +13,10 @@
 
 use crate::error::{Error, Result};
 use crate::motion::Drive;
-use crate::structure::{Network, PcuKind, Structure};
+use crate::structure::{Network, Structure};
 use crate::tasks::TaskSpec;
-use dpik_core::{Down, JointPcu, Pose, Reference, Root, Status, Task, Twist, Up, YNode};
-
-/// Per-joint damping μ (ALGORITHM.md §2).
-#[derive(Clone, Debug, PartialEq)]
-pub enum Damping {
-    /// The same μ ≥ 0 on every joint.
-    Uniform(f64),
-    /// One μ ≥ 0 per joint, in the order of `q`.
-    PerJoint(Vec<f64>),
-}
-
-impl Damping {
-    /// μ of every joint, checked for length.
-    pub fn resolve(&self, dof: usize) -> Result<Vec<f64>> {
-        match self {
-            Damping::Uniform(mu) => Ok(vec![*mu; dof]),
-            Damping::PerJoint(v) if v.len() == dof => Ok(v.clone()),
-            Damping::PerJoint(v) => Err(Error::Dimension {
-                what: "damping",
-                expected: dof,
-                got: v.len(),
-            }),
-        }
-    }
-}
-
-// Joint PCUs are nearly all of them: boxing the large variant would only add
-// an indirection to the hot loop.
-#[allow(clippy::large_enum_variant)]
-pub(crate) enum Unit {
-    Root(Root),
-    Joint(JointPcu),
-    Y(YNode),
-}
+use crate::units::{Damping, Layout, Pcus, Unit};
+use dpik_core::{Down, JointPcu, Pose, PoseError, Reference, Status, Task, Twist, Up};
 
 /// What one PCU sent in a tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -80,7 +48,8 @@ pub struct TickReport {
 /// The PCU network of a structure, run in-process.
 pub struct Sequential {
     network: Network,
-    pcus: Vec<Unit>,
+    pcus: Pcus,
+    layout: Layout,
     wiring: Wiring,
     /// Which PCUs run (see the module doc), and a buffer to recompute it.
     busy: Vec<bool>,
@@ -89,10 +58,6 @@ pub struct Sequential {
     outside: Vec<bool>,
     up: Vec<Up>,
     down: Vec<Down>,
-    joint_node: Vec<usize>,
-    /// Per task: owning PCU and slot in it.
-    task_slot: Vec<(usize, usize)>,
-    task_links: Vec<String>,
     report: TickReport,
 }
 
@@ -102,22 +67,19 @@ impl Sequential {
     /// from the neutral configuration.
     pub fn new(structure: &Structure, tasks: &[TaskSpec], damping: &Damping) -> Result<Sequential> {
         let network = structure.network();
-        let pcus = build_units(structure, tasks, damping, &network)?;
-        let task_slot = network.task_slots(structure, tasks)?;
-        let joint_node = network.joint_nodes(structure.dof());
+        let pcus = Pcus::build(structure, tasks, damping, &network)?;
+        let layout = Layout::new(structure, tasks, &network)?;
         let n = network.nodes.len();
         let mut exec = Sequential {
             network,
             pcus,
+            layout,
             wiring: Wiring::default(),
             busy: Vec::new(),
             scratch: Vec::new(),
             outside: Vec::new(),
             up: vec![Up::fault(0, Status::OK); n],
             down: vec![Down::pose_only(0, &Pose::identity()); n],
-            joint_node,
-            task_slot,
-            task_links: tasks.iter().map(|t| t.link.clone()).collect(),
             report: TickReport {
                 task_residuals: vec![0.0; tasks.len()],
                 traffic: vec![Traffic::default(); n],
@@ -137,7 +99,7 @@ impl Sequential {
 
     /// Degrees of freedom.
     pub fn dof(&self) -> usize {
-        self.joint_node.len()
+        self.layout.dof()
     }
 
     /// Sets every joint's position (rad or m, the order of `q`) and sends the
@@ -152,9 +114,10 @@ impl Sequential {
         }
         let mut replan = false;
         for (j, &x) in q.iter().enumerate() {
-            if let Unit::Joint(p) = &mut self.pcus[self.joint_node[j]] {
+            let node = self.layout.joint_node[j];
+            if let Some(p) = self.pcus.unit_mut(node).and_then(Unit::joint_mut) {
                 p.set_position(x).map_err(|source| Error::Joint {
-                    joint: self.network.nodes[self.joint_node[j]].name.clone(),
+                    joint: self.layout.joint_names[j].clone(),
                     source,
                 })?;
                 let outside = outside_range(p);
@@ -176,11 +139,13 @@ impl Sequential {
         let nodes = &self.network.nodes;
         let mut busy = core::mem::take(&mut self.scratch);
         busy.clear();
-        busy.extend(self.pcus.iter().map(|u| match u {
-            Unit::Root(_) => true,
-            Unit::Y(y) => !y.tasks().is_empty(),
-            Unit::Joint(j) => !j.tasks().is_empty() || outside_range(j),
-        }));
+        busy.push(true);
+        busy.extend(
+            self.pcus
+                .units
+                .iter()
+                .map(|u| !u.tasks().is_empty() || u.joint().is_some_and(outside_range)),
+        );
         for i in (1..nodes.len()).rev() {
             if busy[i] {
                 busy[nodes[i].parent.unwrap_or(0)] = true;
@@ -192,8 +157,8 @@ impl Sequential {
             self.scratch = busy;
             return;
         }
-        for (unit, &runs) in self.pcus.iter_mut().zip(&busy) {
-            if let (Unit::Joint(j), false) = (unit, runs) {
+        for (unit, &runs) in self.pcus.units.iter_mut().zip(&busy[1..]) {
+            if let (Some(j), false) = (unit.joint_mut(), runs) {
                 j.halt();
             }
         }
@@ -221,48 +186,33 @@ impl Sequential {
     }
 
     fn joints(&self) -> impl Iterator<Item = &JointPcu> + '_ {
-        self.joint_node.iter().map(|&n| match &self.pcus[n] {
-            Unit::Joint(p) => p,
-            _ => unreachable!("joint_node points at joint PCUs"), // ok: built so
-        })
+        // Every joint node holds a joint PCU: both are built from the network.
+        self.layout
+            .joint_node
+            .iter()
+            .filter_map(|&n| self.pcus.unit(n).and_then(Unit::joint))
     }
 
     fn task_mut(&mut self, index: usize) -> Result<&mut Task> {
-        let count = self.task_slot.len();
-        let &(node, slot) = self
-            .task_slot
-            .get(index)
-            .ok_or(Error::NoSuchTask { index, count })?;
-        let r = match &mut self.pcus[node] {
-            Unit::Root(p) => p.task_mut(slot),
-            Unit::Joint(p) => p.task_mut(slot),
-            Unit::Y(p) => p.task_mut(slot),
-        };
-        Ok(r.expect("task slots are built with the PCUs")) // ok: built so
+        let (node, slot) = self.layout.task(index)?;
+        let count = self.layout.task_slot.len();
+        self.pcus
+            .task_mut(node, slot)
+            .map_err(|_| Error::NoSuchTask { index, count })
     }
 
     fn task_and_owner(&self, index: usize) -> Result<(&Task, Pose, Twist)> {
-        let count = self.task_slot.len();
-        let &(node, slot) = self
-            .task_slot
-            .get(index)
-            .ok_or(Error::NoSuchTask { index, count })?;
-        Ok(match &self.pcus[node] {
-            Unit::Root(p) => (&p.tasks()[slot], Pose::identity(), Twist::zeros()),
-            Unit::Joint(p) => (&p.tasks()[slot], *p.pose(), *p.twist()),
-            Unit::Y(p) => (&p.tasks()[slot], *p.pose(), *p.twist()),
-        })
+        let (node, slot) = self.layout.task(index)?;
+        let count = self.layout.task_slot.len();
+        self.pcus
+            .task(node, slot)
+            .ok_or(Error::NoSuchTask { index, count })
     }
 
-    /// Locks or frees joint `joint` (index in `q`); see [`JointPcu::set_locked`].
-    pub fn set_locked(&mut self, joint: usize, locked: bool) -> Result<()> {
-        let count = self.joint_node.len();
-        let node = *self.joint_node.get(joint).ok_or(Error::Dimension {
-            what: "joint index",
-            expected: count,
-            got: joint,
-        })?;
-        if let Unit::Joint(p) = &mut self.pcus[node] {
+    /// Locks or frees the joint named `joint`; see [`JointPcu::set_locked`].
+    pub fn set_locked(&mut self, joint: &str, locked: bool) -> Result<()> {
+        let node = self.layout.joint_node[self.layout.joint(joint)?];
+        if let Some(p) = self.pcus.unit_mut(node).and_then(Unit::joint_mut) {
             p.set_locked(locked);
         }
         Ok(())
@@ -270,10 +220,8 @@ impl Sequential {
 
     /// Every joint commands zero velocity (between ticks).
     pub fn stop(&mut self) {
-        for p in &mut self.pcus {
-            if let Unit::Joint(j) = p {
-                j.halt();
-            }
+        for j in self.pcus.units.iter_mut().filter_map(Unit::joint_mut) {
+            j.halt();
         }
     }
 
@@ -281,22 +229,13 @@ impl Sequential {
     /// angular-first, world axes).
     pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
         let r = self.task_mut(index)?.set_velocity(theta);
-        r.map_err(|source| self.task_error(index, source))
+        r.map_err(|source| self.layout.task_error(index, source))
     }
 
     /// Sets task `index`'s reference (a velocity, or a pose to reach or track).
     pub fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
         let r = self.task_mut(index)?.set_reference(reference);
-        r.map_err(|source| self.task_error(index, source))
-    }
-
-    /// Task `index`'s refusal, named by its link.
-    fn task_error(&self, index: usize, source: dpik_core::Error) -> Error {
-        Error::Task {
-            index,
-            link: self.task_links.get(index).cloned().unwrap_or_default(),
-            source,
-        }
+        r.map_err(|source| self.layout.task_error(index, source))
     }
 
     /// The world pose of task `index`'s tool frame now.
@@ -307,17 +246,14 @@ impl Sequential {
 
     /// For a pose reference: (orientation error in rad, position error in m)
     /// of task `index` now; `None` for a velocity reference.
-    pub fn pose_error(&self, index: usize) -> Result<Option<(f64, f64)>> {
+    pub fn pose_error(&self, index: usize) -> Result<Option<PoseError>> {
         let (task, body, _) = self.task_and_owner(index)?;
         Ok(task.pose_error_norms(&body))
     }
 
     /// The pose-only down pass (before the first tick, after new positions).
     fn pose_pass(&mut self) {
-        let Unit::Root(root) = &self.pcus[0] else {
-            unreachable!("PCU 0 is the root")
-        }; // ok: built so
-        let first = root.pose_pass();
+        let first = self.pcus.root.pose_pass();
         self.down_pass(first);
     }
 
@@ -332,11 +268,8 @@ impl Sequential {
             if slot == i {
                 self.down[i] = self.down[w.down_slot[w.parent[i] as usize] as usize];
             }
-            let msg = &mut self.down[slot];
-            match &mut self.pcus[i] {
-                Unit::Joint(p) => p.down(msg),
-                Unit::Y(y) => y.down(msg),
-                Unit::Root(_) => unreachable!("only PCU 0 is the root"), // ok: built so
+            if let Some(u) = self.pcus.unit_mut(i) {
+                u.down(&mut self.down[slot]);
             }
         }
     }
@@ -352,9 +285,9 @@ impl Sequential {
             let i = i as usize;
             let slot = w.up_slot[i] as usize;
             let children = &w.children[i];
-            match &mut self.pcus[i] {
-                Unit::Joint(p) => p.up(&mut up[slot], !children.is_empty()),
-                Unit::Y(y) => {
+            match self.pcus.unit_mut(i) {
+                Some(Unit::Joint(p)) => p.up(&mut up[slot], !children.is_empty()),
+                Some(Unit::Y(y)) => {
                     // With every child idle, the message it would get is the
                     // zero quadratic of this tick.
                     let mut msg = match children.first() {
@@ -368,20 +301,17 @@ impl Sequential {
                     );
                     up[slot] = msg;
                 }
-                Unit::Root(_) => unreachable!("only PCU 0 is the root"), // ok: built so
+                // `order` holds every running PCU but the root.
+                None => {}
             }
         }
-        let Unit::Root(root) = &mut self.pcus[0] else {
-            unreachable!("PCU 0 is the root")
-        }; // ok: built so
+        let root = &mut self.pcus.root;
         let root_status = root.up(w.children[0]
             .iter()
             .map(|&c| &up[w.up_slot[c as usize] as usize]));
         let first = root.down(dt);
         self.down_pass(first);
-        let Unit::Root(root) = &self.pcus[0] else {
-            unreachable!("PCU 0 is the root")
-        }; // ok: built so
+        let root = &self.pcus.root;
         self.report.tick = root.tick();
         self.report.gamma = root.gamma();
         if let Some((kind, pcu)) = root_status.fault_kind() {
@@ -391,7 +321,7 @@ impl Sequential {
                 kind,
             });
         }
-        for t in 0..self.task_slot.len() {
+        for t in 0..self.layout.task_slot.len() {
             let (task, _, twist) = self.task_and_owner(t)?;
             self.report.task_residuals[t] = task.residual(&twist);
         }
@@ -409,9 +339,9 @@ impl Drive for Sequential {
         Sequential::tick(self, dt).map(|_| ())
     }
 
-    fn task_errors(&self, out: &mut Vec<Option<(f64, f64)>>) -> Result<()> {
+    fn task_errors(&self, out: &mut Vec<Option<PoseError>>) -> Result<()> {
         out.clear();
-        for t in 0..self.task_slot.len() {
+        for t in 0..self.layout.task_slot.len() {
             out.push(self.pose_error(t)?);
         }
         Ok(())
@@ -503,42 +433,4 @@ impl Wiring {
             down_slot,
         }
     }
-}
-
-/// Builds every PCU of `network` from its local parameters, with each task on
-/// the PCU that owns its body (in the order given), from the neutral
-/// configuration. The sequential executor and the actor runtime share it.
-pub(crate) fn build_units(
-    structure: &Structure,
-    tasks: &[TaskSpec],
-    damping: &Damping,
-    network: &Network,
-) -> Result<Vec<Unit>> {
-    let mu = damping.resolve(structure.dof())?;
-    let mut per_node: Vec<Vec<Task>> = vec![Vec::new(); network.nodes.len()];
-    for (i, spec) in tasks.iter().enumerate() {
-        let (body, task) = spec.on_body(i, structure)?;
-        per_node[network.owner[body]].push(task);
-    }
-    let q0 = structure.neutral();
-    network
-        .nodes
-        .iter()
-        .zip(per_node)
-        .map(|(node, mine)| {
-            Ok(match node.kind {
-                PcuKind::Root => Unit::Root(Root::new(node.id, mine)),
-                PcuKind::YNode { .. } => Unit::Y(YNode::new(node.id, mine)),
-                PcuKind::Joint { joint } => {
-                    let j = &structure.joints()[joint];
-                    let pcu = JointPcu::new(node.id, j.model, j.limits, mu[joint], q0[joint], mine)
-                        .map_err(|source| Error::Joint {
-                            joint: j.name.clone(),
-                            source,
-                        })?;
-                    Unit::Joint(pcu)
-                }
-            })
-        })
-        .collect()
 }

@@ -292,17 +292,18 @@ class Runtime:
         poses: Sequence[Optional[ArrayLike]],
         dt: float = 0.001,
         gain: float = 50.0,
-        max_ticks: int = 10000,
-        tol: float = 1e-4,
-        tol_orientation: Optional[float] = None,
-        max_speed: Optional[float] = None,
-        max_rate: Optional[float] = None,
+        max_ticks: int = 20000,
+        tol: float = 1e-5,
+        tol_orientation: float = 1e-4,
+        max_speed: Optional[float] = 0.5,
+        max_rate: Optional[float] = 1.0,
     ) -> Reached:
         """Closed-loop IK toward one 4×4 tool pose per task (None: hold still),
         until every task is within ``tol`` m / ``tol_orientation`` rad, the
         robot stalls short of them (``unreachable``), or ``max_ticks`` ran.
         The joints' limits are enforced and clamps counted; ``max_speed``
-        (m/s) and ``max_rate`` (rad/s) bound the feedback."""
+        (m/s) and ``max_rate`` (rad/s) bound the feedback (None: unbounded).
+        The defaults are dpik's, the CLI's too."""
     def track(
         self,
         trajectories: Sequence[Union[Trajectory, ArrayLike, None]],
@@ -310,8 +311,8 @@ class Runtime:
         dt: float = 0.001,
         gain: float = 50.0,
         settle: float = 1.0,
-        max_speed: Optional[float] = None,
-        max_rate: Optional[float] = None,
+        max_speed: Optional[float] = 0.5,
+        max_rate: Optional[float] = 1.0,
     ) -> Tracked:
         """Tracks one trajectory per task (a 4×4 pose: hold it; None: zero
         velocity) for ``duration`` s; errors measured after ``settle`` s."""

@@ -1,35 +1,26 @@
 //! One PCU actor: a thread that owns one PCU of `dpik-core` and its ports,
 //! and only moves messages; the math is the PCU's.
 
-use super::control::{Assembler, Command, CommandKind, Report, ReportKind, REPORTED_TASKS};
-use crate::sequential::Unit;
 use crate::transport::{Inbound, PcuPorts, TResult, Wiring};
-use dpik_core::{Down, FaultKind, PcuId, Status, Task, Up};
+use crate::units::{ActorPcu, Unit};
+use dpik_core::message::control::REPORTED_TASKS;
+use dpik_core::{
+    Command, Down, FaultKind, FromPcu, Injection, PcuId, Report, Status, Task, TickDone, Up,
+};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-/// Faults a test can inject into one actor (fault-injection hooks).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(u32)]
-pub enum Injection {
-    /// The actor panics at its next message.
-    Panic = 1,
-    /// The actor stops answering (a dead link).
-    Silence = 2,
-    /// The actor's next up message carries NaN.
-    NonFinite = 3,
-}
-
-/// The command that carries an [`Injection`] (not part of the public protocol).
-pub(crate) const INJECT: u32 = 100;
 
 /// How long an idle actor sleeps between looks at its ports.
 const IDLE: Duration = Duration::from_millis(200);
 
 pub(crate) struct Actor<P: PcuPorts> {
-    pub unit: Unit,
+    pub unit: ActorPcu,
     pub wiring: Wiring,
     pub ports: P,
     pub deadline: Duration,
+    /// Set when the runtime could not start: return at the next wake-up.
+    stop: Arc<AtomicBool>,
     ups: Vec<Option<Up>>,
     /// The tick under way: its period, once the handle began it (tips, root).
     dt: Option<f64>,
@@ -40,25 +31,29 @@ pub(crate) struct Actor<P: PcuPorts> {
     up_sent: bool,
     /// The children's messages of the tick, in port order.
     taken: Vec<Up>,
-    /// Reference commands that come in several parts (trajectories).
-    references: Assembler,
 }
 
 impl<P: PcuPorts> Actor<P> {
-    pub fn new(unit: Unit, wiring: Wiring, ports: P, deadline: Duration) -> Actor<P> {
+    pub fn new(
+        unit: ActorPcu,
+        wiring: Wiring,
+        ports: P,
+        deadline: Duration,
+        stop: Arc<AtomicBool>,
+    ) -> Actor<P> {
         let n = wiring.children.len();
         Actor {
             unit,
             wiring,
             ports,
             deadline,
+            stop,
             ups: vec![None; n],
             dt: None,
             since: None,
             sent: [0, 0],
             injected: None,
             up_sent: false,
-            references: Assembler::default(),
             taken: Vec::with_capacity(n),
         }
     }
@@ -77,10 +72,13 @@ impl<P: PcuPorts> Actor<P> {
                 None => IDLE,
             };
             self.ports.wait(timeout, &mut inbox)?;
+            if self.stop.load(Ordering::Relaxed) {
+                return Ok(());
+            }
             if self.injected == Some(Injection::Silence) {
                 if inbox
                     .iter()
-                    .any(|m| matches!(m, Inbound::Command(c) if c.is(CommandKind::Shutdown)))
+                    .any(|m| matches!(m, Inbound::Command(c) if **c == Command::Shutdown))
                 {
                     return Ok(());
                 }
@@ -97,7 +95,7 @@ impl<P: PcuPorts> Actor<P> {
                     panic!("injected panic in PCU {}", self.wiring.pcu);
                 }
                 match m {
-                    Inbound::Command(c) if c.is(CommandKind::Shutdown) => return Ok(()),
+                    Inbound::Command(c) if *c == Command::Shutdown => return Ok(()),
                     Inbound::Command(c) => self.command(&c)?,
                     Inbound::Up { port, msg } => self.on_up(port, msg)?,
                     Inbound::Down(msg) => self.on_down(msg)?,
@@ -114,64 +112,60 @@ impl<P: PcuPorts> Actor<P> {
         }
     }
 
+    fn report(&mut self, report: Report, wake: bool) -> TResult<()> {
+        let pcu = self.wiring.pcu as u32;
+        self.ports.report(&FromPcu { pcu, report }, wake)
+    }
+
+    /// Applies one command; its acknowledgement or refusal (with the core's
+    /// reason) goes to the handle.
     fn command(&mut self, c: &Command) -> TResult<()> {
-        let me = self.wiring.pcu as u32;
-        let mut ack = Report::new(me, ReportKind::Ack, 0);
-        let refused = |mut r: Report| {
-            r.kind = ReportKind::Refused as u32;
-            r
-        };
-        if c.kind == INJECT {
-            self.injected = match c.slot {
-                1 => Some(Injection::Panic),
-                2 => Some(Injection::Silence),
-                _ => Some(Injection::NonFinite),
-            };
-            return self.ports.report(&ack, true);
-        }
-        if c.is(CommandKind::Begin) {
-            self.start();
-            self.dt = Some(c.values[0]);
-            return self.try_up();
-        }
-        if c.is(CommandKind::PosePass) {
-            if let Unit::Root(r) = &self.unit {
+        let done: Result<(), dpik_core::Error> = match (c, &mut self.unit) {
+            (Command::Begin { dt, .. }, _) => {
+                self.start();
+                self.dt = Some(*dt);
+                return self.try_up();
+            }
+            (Command::PosePass, ActorPcu::Root(r)) => {
                 let msg = r.pose_pass();
                 let tip = self.wiring.children.is_empty();
-                self.ports
-                    .report(&Report::new(me, ReportKind::Pose, msg.tick), tip)?;
+                self.report(Report::Pose { tick: msg.tick }, tip)?;
                 return self.ports.send_down(&msg);
             }
-            return self.ports.report(&refused(ack), true);
-        }
-        let ok = match (&mut self.unit, c.kind) {
-            (Unit::Joint(j), k) if k == CommandKind::SetPosition as u32 => {
-                j.set_position(c.values[0]).is_ok()
+            (Command::Inject(i), _) => {
+                self.injected = Some(*i);
+                Ok(())
             }
-            (Unit::Joint(j), k) if k == CommandKind::SetLocked as u32 => {
-                j.set_locked(c.values[0] != 0.0);
-                true
+            (Command::SetPosition(q), ActorPcu::Unit(Unit::Joint(j))) => j.set_position(*q),
+            (Command::SetLocked(locked), ActorPcu::Unit(Unit::Joint(j))) => {
+                j.set_locked(*locked);
+                Ok(())
             }
-            (Unit::Joint(j), k) if k == CommandKind::Halt as u32 => {
+            (Command::Halt, ActorPcu::Unit(Unit::Joint(j))) => {
                 j.halt();
-                true
+                Ok(())
             }
-            (_, k) if k == CommandKind::Halt as u32 => true,
-            (unit, _) => match self.references.feed(c) {
-                Some(Ok((slot, r))) => {
-                    task_mut(unit, slot).is_some_and(|t| t.set_reference(r).is_ok())
-                }
-                Some(Err(())) => false,
-                // A part of a trajectory: taken, the rest is to come.
-                None => c.is(CommandKind::SetTrack) || c.is(CommandKind::AddWaypoints),
-            },
+            (Command::Halt, _) => Ok(()),
+            (Command::SetVelocity { slot, theta, rows }, unit) => {
+                task_mut(unit, *slot).and_then(|t| t.set_velocity_rows(theta, *rows as usize))
+            }
+            (Command::SetReference { slot, reference }, unit) => {
+                task_mut(unit, *slot).and_then(|t| t.set_reference(*reference))
+            }
+            // A position for a Y node, a pose pass for a joint, …
+            _ => Err(dpik_core::Error::WrongPcu),
         };
-        if let Unit::Joint(j) = &self.unit {
-            ack.q = j.q();
-            ack.qdot = j.qdot();
-        }
-        self.ports
-            .report(&if ok { ack } else { refused(ack) }, true)
+        let report = match done {
+            Ok(()) => match &self.unit {
+                ActorPcu::Unit(Unit::Joint(j)) => Report::Ack {
+                    q: j.q(),
+                    qdot: j.qdot(),
+                },
+                _ => Report::Ack { q: 0.0, qdot: 0.0 },
+            },
+            Err(e) => Report::Refused(e),
+        };
+        self.report(report, true)
     }
 
     fn on_up(&mut self, port: usize, msg: Up) -> TResult<()> {
@@ -188,7 +182,7 @@ impl<P: PcuPorts> Actor<P> {
         if self.ups.iter().any(Option::is_none) || self.since.is_none() {
             return Ok(());
         }
-        let needs_begin = self.ups.is_empty() || matches!(self.unit, Unit::Root(_));
+        let needs_begin = self.ups.is_empty() || matches!(self.unit, ActorPcu::Root(_));
         if needs_begin && self.dt.is_none() {
             return Ok(());
         }
@@ -199,28 +193,19 @@ impl<P: PcuPorts> Actor<P> {
         let ups = &self.taken;
         let mut out = ups.first().copied().unwrap_or(Up::fault(0, Status::OK));
         match &mut self.unit {
-            Unit::Joint(j) => j.up(&mut out, !ups.is_empty()),
-            Unit::Y(y) => y.up(&mut out, ups[1..].iter()),
-            Unit::Root(r) => {
+            ActorPcu::Unit(Unit::Joint(j)) => j.up(&mut out, !ups.is_empty()),
+            ActorPcu::Unit(Unit::Y(y)) => y.up(&mut out, ups[1..].iter()),
+            ActorPcu::Root(r) => {
                 let status = r.up(ups.iter());
                 let msg = r.down(self.dt.unwrap_or(0.0));
                 self.sent[1] += self.wiring.children.len() as u32;
-                let mut rep = Report::new(
-                    self.wiring.pcu as u32,
-                    if status.is_fault() {
-                        ReportKind::Fault
-                    } else {
-                        ReportKind::Tick
-                    },
-                    msg.tick,
-                );
-                rep.status = status;
-                rep.gamma = r.gamma();
-                rep.sent = self.sent;
+                let mut done = TickDone::new(msg.tick, status);
+                done.gamma = r.gamma();
+                done.sent = self.sent;
                 self.finish();
                 // Report first: the tips' reports then come last, and wake the handle.
-                self.ports
-                    .report(&rep, self.wiring.children.is_empty() || status.is_fault())?;
+                let wake = self.wiring.children.is_empty() || status.is_fault();
+                self.report(Report::Tick(done), wake)?;
                 return self.ports.send_down(&msg);
             }
         }
@@ -239,47 +224,34 @@ impl<P: PcuPorts> Actor<P> {
         if !pose_only {
             self.start();
         }
-        match &mut self.unit {
-            Unit::Joint(j) => j.down(&mut msg),
-            Unit::Y(y) => y.down(&mut msg),
-            Unit::Root(_) => return Ok(()),
-        }
-        let me = self.wiring.pcu as u32;
+        let ActorPcu::Unit(unit) = &mut self.unit else {
+            return Ok(());
+        };
+        unit.down(&mut msg);
         let tip = self.wiring.children.is_empty();
         if pose_only {
-            self.ports
-                .report(&Report::new(me, ReportKind::Pose, msg.tick), tip)?;
+            self.report(Report::Pose { tick: msg.tick }, tip)?;
             return self.ports.send_down(&msg);
         }
         self.sent[1] += self.wiring.children.len() as u32;
-        let kind = if msg.status.is_fault() {
-            ReportKind::Fault
-        } else {
-            ReportKind::Tick
-        };
-        let mut rep = Report::new(me, kind, msg.tick);
-        rep.status = msg.status;
-        rep.sent = self.sent;
-        let (tasks, pose): (&[Task], _) = match &self.unit {
-            Unit::Joint(j) => {
-                rep.q = j.q();
-                rep.qdot = j.qdot();
-                rep.clamped = u32::from(j.clamped());
-                (j.tasks(), *j.pose())
-            }
-            Unit::Y(y) => (y.tasks(), *y.pose()),
-            Unit::Root(_) => (&[], dpik_core::Pose::identity()),
-        };
-        for (i, t) in tasks.iter().enumerate() {
-            if let Some((rot, pos)) = t.pose_error_norms(&pose) {
-                let e = &mut rep.errors[i.min(REPORTED_TASKS - 1)];
-                // The last slot holds the largest of the rest (NaN.max(x) = x).
-                *e = [e[0].max(rot), e[1].max(pos)];
+        let mut done = TickDone::new(msg.tick, msg.status);
+        done.sent = self.sent;
+        if let Some(j) = unit.joint() {
+            done.q = j.q();
+            done.qdot = j.qdot();
+            done.clamped = j.clamped();
+        }
+        let pose = *unit.pose();
+        for (i, t) in unit.tasks().iter().enumerate() {
+            if let Some(e) = t.pose_error_norms(&pose) {
+                let slot = &mut done.errors[i.min(REPORTED_TASKS - 1)];
+                // The last slot holds the largest of the rest.
+                *slot = Some(slot.map_or(e, |s| s.max(e)));
             }
         }
         self.finish();
         // Report first, then pass on: the tips' reports come last and wake the handle.
-        self.ports.report(&rep, tip || msg.status.is_fault())?;
+        self.report(Report::Tick(done), tip || msg.status.is_fault())?;
         self.ports.send_down(&msg)
     }
 
@@ -306,32 +278,24 @@ impl<P: PcuPorts> Actor<P> {
         if !self.up_sent && self.wiring.parent.is_some() {
             self.ports.send_up(&Up::fault(tick, status))?;
         }
-        let mut down = Down::new(
-            tick,
-            status,
-            0.0,
-            &dpik_core::Pose::identity(),
-            &dpik_core::Twist::zeros(),
-        );
-        if let Unit::Joint(j) = &mut self.unit {
+        let mut pose = dpik_core::Pose::identity();
+        if let ActorPcu::Unit(Unit::Joint(j)) = &mut self.unit {
             j.halt();
-            down = Down::new(tick, status, 0.0, j.pose(), &dpik_core::Twist::zeros());
+            pose = *j.pose();
         }
+        let down = Down::new(tick, status, 0.0, &pose, &dpik_core::Twist::zeros());
         self.ports.send_down(&down)?;
         for u in &mut self.ups {
             *u = None;
         }
         self.finish();
-        let mut rep = Report::new(self.wiring.pcu as u32, ReportKind::Fault, tick);
-        rep.status = status;
-        self.ports.report(&rep, true)
+        self.report(Report::Fault { tick, status }, true)
     }
 
     fn current_tick(&self) -> u64 {
-        match &self.unit {
-            Unit::Root(r) => r.tick() + 1,
-            Unit::Joint(j) => j.tick() + 1,
-            Unit::Y(y) => y.tick() + 1,
+        1 + match &self.unit {
+            ActorPcu::Root(r) => r.tick(),
+            ActorPcu::Unit(u) => u.tick(),
         }
     }
 
@@ -341,10 +305,9 @@ impl<P: PcuPorts> Actor<P> {
     }
 }
 
-fn task_mut(unit: &mut Unit, slot: usize) -> Option<&mut Task> {
+fn task_mut(unit: &mut ActorPcu, slot: u32) -> Result<&mut Task, dpik_core::Error> {
     match unit {
-        Unit::Root(p) => p.task_mut(slot).ok(),
-        Unit::Joint(p) => p.task_mut(slot).ok(),
-        Unit::Y(p) => p.task_mut(slot).ok(),
+        ActorPcu::Root(p) => p.task_mut(slot as usize),
+        ActorPcu::Unit(u) => u.task_mut(slot as usize),
     }
 }

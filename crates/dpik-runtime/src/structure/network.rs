@@ -7,6 +7,7 @@ use dpik_core::PcuId;
 
 /// What a PCU is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum PcuKind {
     /// The fixed base (a Y node when the root link has several child joints).
     Root,

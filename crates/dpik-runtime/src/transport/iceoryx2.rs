@@ -10,9 +10,9 @@
 //! several processes run at once without seeing each other; resources of a
 //! process that died (SIGKILL) are cleaned by the next runtime's start.
 
-use super::{ControlPorts, Inbound, PcuPorts, TResult, Transport, TransportError, Wiring};
-use crate::runtime::control::{Command, Report};
-use dpik_core::{Down, Up};
+use super::{ControlPorts, Inbound, On, PcuPorts, TResult, Transport, TransportError, Wiring};
+use dpik_core::message::control::{CommandFrame, ReportFrame};
+use dpik_core::{Command, Down, FromPcu, Up};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -22,7 +22,7 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-/// The shared-memory payload of a core message.
+/// The shared-memory payload of a core message or of a control frame.
 #[derive(Debug, Clone, Copy)]
 #[repr(transparent)]
 pub struct Wire<T>(pub T);
@@ -31,16 +31,15 @@ pub struct Wire<T>(pub T);
 unsafe impl ZeroCopySend for Wire<Up> {}
 // SAFETY: as above.
 unsafe impl ZeroCopySend for Wire<Down> {}
-// SAFETY: Command is #[repr(C)] plain data.
-unsafe impl ZeroCopySend for Command {}
-// SAFETY: Report is #[repr(C)] plain data.
-unsafe impl ZeroCopySend for Report {}
+// SAFETY: control frames are #[repr(C)] numbers only; every bit pattern
+// is a valid value (decoding checks what they mean).
+unsafe impl ZeroCopySend for Wire<CommandFrame> {}
+// SAFETY: as above.
+unsafe impl ZeroCopySend for Wire<ReportFrame> {}
 
 type Pub<T> = Publisher<ipc::Service, T, ()>;
 type Sub<T> = Subscriber<ipc::Service, T, ()>;
 type Wake = Notifier<ipc::Service>;
-/// A notifier and the event id it sends with.
-type Doorbell = (Wake, EventId);
 
 /// Where every runtime keeps its iceoryx2 files: one folder per runtime,
 /// named `<pid>-<n>`.
@@ -49,10 +48,6 @@ fn base_dir() -> PathBuf {
 }
 
 const SHM: &str = "/dev/shm";
-
-fn err(what: &str) -> impl Fn(&dyn std::fmt::Debug) -> TransportError + '_ {
-    move |e| TransportError(format!("iceoryx2: {what}: {e:?}"))
-}
 
 /// The iceoryx2 transport of one runtime.
 pub struct Iceoryx2 {
@@ -79,8 +74,10 @@ impl Iceoryx2 {
             COUNT.fetch_add(1, Ordering::Relaxed)
         );
         let root = base_dir().join(&tag);
-        std::fs::create_dir_all(&root)
-            .map_err(|e| TransportError(format!("cannot create {}: {e}", root.display())))?;
+        std::fs::create_dir_all(&root).map_err(|source| TransportError::Io {
+            path: root.clone(),
+            source,
+        })?;
         Ok(Iceoryx2 {
             config: config_for(&tag, &root)?,
             tag,
@@ -97,19 +94,18 @@ impl Iceoryx2 {
             .signal_handling_mode(iceoryx2::prelude::SignalHandlingMode::Disabled)
             .config(&self.config)
             .create::<ipc::Service>()
-            .map_err(|e| err("create node")(&e))
+            .on("create node", &self.tag)
     }
 
     fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
         node: &Node<ipc::Service>,
-        name: &str,
+        service: &str,
         publishers: usize,
         subscribers: usize,
         buffer: usize,
-    ) -> TResult<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>>
-    {
-        let name: ServiceName = name.try_into().map_err(|e| err("service name")(&e))?;
-        retry(&name, || {
+    ) -> TResult<Service<T>> {
+        let name: ServiceName = service.try_into().on("name service", service)?;
+        let factory = retry(&name, || {
             node.service_builder(&name)
                 .publish_subscribe::<T>()
                 .max_publishers(publishers)
@@ -118,16 +114,16 @@ impl Iceoryx2 {
                 .subscriber_max_buffer_size(buffer)
                 .history_size(0)
                 .open_or_create()
+        })?;
+        Ok(Service {
+            name: service.to_string(),
+            factory,
         })
     }
 
-    fn event(
-        node: &Node<ipc::Service>,
-        name: &str,
-        notifiers: usize,
-    ) -> TResult<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>> {
-        let name: ServiceName = name.try_into().map_err(|e| err("service name")(&e))?;
-        retry(&name, || {
+    fn event(node: &Node<ipc::Service>, service: &str, notifiers: usize) -> TResult<Event> {
+        let name: ServiceName = service.try_into().on("name service", service)?;
+        let factory = retry(&name, || {
             node.service_builder(&name)
                 .event()
                 .event_id_max_value(notifiers)
@@ -135,6 +131,10 @@ impl Iceoryx2 {
                 .max_listeners(1)
                 .max_nodes(notifiers + 2)
                 .open_or_create()
+        })?;
+        Ok(Event {
+            name: service.to_string(),
+            factory,
         })
     }
 
@@ -146,21 +146,69 @@ impl Iceoryx2 {
 /// `open_or_create` of one service from many threads at once can lose the race
 /// against its creator (`DoesNotExist` while the creator is still writing it):
 /// try again for a while before giving up.
-fn retry<T, E: std::fmt::Debug>(
+fn retry<T, E: std::error::Error + Send + Sync + 'static>(
     name: &ServiceName,
     mut f: impl FnMut() -> Result<T, E>,
 ) -> TResult<T> {
-    let mut last = None;
-    for attempt in 0..200u32 {
-        match f() {
-            Ok(v) => return Ok(v),
-            Err(e) => last = Some(e),
+    const ATTEMPTS: u32 = 200;
+    for attempt in 1..ATTEMPTS {
+        if let Ok(v) = f() {
+            return Ok(v);
         }
         std::thread::sleep(Duration::from_micros(200 + 50 * u64::from(attempt)));
     }
-    Err(TransportError(format!(
-        "iceoryx2: service {name}: {last:?}"
-    )))
+    f().on("open or create service", &name.to_string())
+}
+
+/// A publish-subscribe service and its name (for errors).
+struct Service<T: std::fmt::Debug + ZeroCopySend> {
+    name: String,
+    factory: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+}
+
+/// An event service and its name (for errors).
+struct Event {
+    name: String,
+    factory: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+}
+
+impl Event {
+    fn notifier(&self) -> TResult<Named<Wake>> {
+        let n = self.factory.notifier_builder().create();
+        Ok(Named(
+            n.on("create notifier", &self.name)?,
+            self.name.clone(),
+        ))
+    }
+
+    fn listener(&self) -> TResult<Named<Listener<ipc::Service>>> {
+        let l = self.factory.listener_builder().create();
+        Ok(Named(
+            l.on("create listener", &self.name)?,
+            self.name.clone(),
+        ))
+    }
+}
+
+/// A port and the name of its service (for errors).
+struct Named<T>(T, String);
+
+impl<T: std::fmt::Debug + ZeroCopySend> Service<T> {
+    fn publisher(&self) -> TResult<Named<Pub<T>>> {
+        let p = self.factory.publisher_builder().create();
+        Ok(Named(
+            p.on("create publisher", &self.name)?,
+            self.name.clone(),
+        ))
+    }
+
+    fn subscriber(&self) -> TResult<Named<Sub<T>>> {
+        let s = self.factory.subscriber_builder().create();
+        Ok(Named(
+            s.on("create subscriber", &self.name)?,
+            self.name.clone(),
+        ))
+    }
 }
 
 /// The event id that tells a PCU which port was fed: 0 for the handle's
@@ -176,12 +224,12 @@ fn from_parent(children: usize) -> EventId {
 
 fn config_for(tag: &str, root: &std::path::Path) -> TResult<Config> {
     let mut c = Config::default();
-    c.global.prefix = FileName::new(format!("dpik_{}_", tag.replace('-', "_")).as_bytes())
-        .map_err(|e| err("prefix")(&e))?;
+    let prefix = format!("dpik_{}_", tag.replace('-', "_"));
+    c.global.prefix = FileName::new(prefix.as_bytes()).on("set prefix", &prefix)?;
     let mut root_s = root.display().to_string();
     root_s.push('/');
     c.global
-        .set_root_path(&Path::new(root_s.as_bytes()).map_err(|e| err("root path")(&e))?);
+        .set_root_path(&Path::new(root_s.as_bytes()).on("set root path", &root_s)?);
     // Dead nodes are cleaned once, at start (sweep_dead), not at every node.
     c.global.node.cleanup_dead_nodes_on_creation = false;
     c.global.node.cleanup_dead_nodes_on_destruction = false;
@@ -275,13 +323,13 @@ pub fn resources_of_this_process() -> Vec<PathBuf> {
 /// One PCU's iceoryx2 ports.
 pub struct Iceoryx2Pcu {
     _node: Node<ipc::Service>,
-    up: Option<(Pub<Wire<Up>>, Wake, EventId)>,
-    down: Option<(Pub<Wire<Down>>, Vec<Doorbell>)>,
-    from_children: Vec<Sub<Wire<Up>>>,
-    from_parent: Option<Sub<Wire<Down>>>,
-    commands: Sub<Command>,
-    reports: (Pub<Report>, Notifier<ipc::Service>),
-    listener: Listener<ipc::Service>,
+    up: Option<Outlet<Wire<Up>>>,
+    down: Option<Outlet<Wire<Down>>>,
+    from_children: Vec<Named<Sub<Wire<Up>>>>,
+    from_parent: Option<Named<Sub<Wire<Down>>>>,
+    commands: Named<Sub<Wire<CommandFrame>>>,
+    reports: Outlet<Wire<ReportFrame>>,
+    listener: Named<Listener<ipc::Service>>,
     /// Which ports the last wake-up named: commands, each child, the parent.
     fed: Vec<bool>,
 }
@@ -289,9 +337,9 @@ pub struct Iceoryx2Pcu {
 /// The handle's iceoryx2 ports.
 pub struct Iceoryx2Control {
     _node: Node<ipc::Service>,
-    commands: Vec<(Pub<Command>, Notifier<ipc::Service>)>,
-    reports: Sub<Report>,
-    listener: Listener<ipc::Service>,
+    commands: Vec<Outlet<Wire<CommandFrame>>>,
+    reports: Named<Sub<Wire<ReportFrame>>>,
+    listener: Named<Listener<ipc::Service>>,
 }
 
 const DATA_BUFFER: usize = 4;
@@ -310,26 +358,17 @@ impl Transport for Iceoryx2 {
         let node = self.node()?;
         let n = self.wirings.len();
         let i = w.pcu;
-        let wake = |j: usize| -> TResult<Notifier<ipc::Service>> {
-            let ev = Self::event(
-                &node,
-                &format!("w/{j}"),
-                self.wake_notifiers(&self.wirings[j]),
-            )?;
-            ev.notifier_builder()
-                .create()
-                .map_err(|e| err("notifier")(&e))
+        let wake = |j: usize| -> TResult<Named<Wake>> {
+            let notifiers = self.wake_notifiers(&self.wirings[j]);
+            Self::event(&node, &format!("w/{j}"), notifiers)?.notifier()
         };
         let up = match w.parent {
             Some(p) => {
                 let s = Self::pubsub::<Wire<Up>>(&node, &format!("u/{i}"), 1, 1, DATA_BUFFER)?;
-                Some((
-                    s.publisher_builder()
-                        .create()
-                        .map_err(|e| err("publisher")(&e))?,
-                    wake(p)?,
-                    from_child(w.port_in_parent),
-                ))
+                Some(Outlet {
+                    publisher: s.publisher()?,
+                    bells: vec![(wake(p)?, from_child(w.port_in_parent))],
+                })
             }
             None => None,
         };
@@ -348,60 +387,36 @@ impl Transport for Iceoryx2 {
                 .iter()
                 .map(|&c| Ok((wake(c)?, from_parent(self.wirings[c].children.len()))))
                 .collect::<TResult<Vec<_>>>()?;
-            Some((
-                s.publisher_builder()
-                    .create()
-                    .map_err(|e| err("publisher")(&e))?,
-                notifiers,
-            ))
+            Some(Outlet {
+                publisher: s.publisher()?,
+                bells: notifiers,
+            })
         };
         let from_children = w
             .children
             .iter()
             .map(|&c| {
-                let s = Self::pubsub::<Wire<Up>>(&node, &format!("u/{c}"), 1, 1, DATA_BUFFER)?;
-                s.subscriber_builder()
-                    .create()
-                    .map_err(|e| err("subscriber")(&e))
+                Self::pubsub::<Wire<Up>>(&node, &format!("u/{c}"), 1, 1, DATA_BUFFER)?.subscriber()
             })
             .collect::<TResult<Vec<_>>>()?;
         let from_parent = match w.parent {
             Some(p) => {
-                let s = Self::pubsub::<Wire<Down>>(
-                    &node,
-                    &format!("d/{p}"),
-                    1,
-                    self.wirings[p].children.len(),
-                    DATA_BUFFER,
-                )?;
-                Some(
-                    s.subscriber_builder()
-                        .create()
-                        .map_err(|e| err("subscriber")(&e))?,
-                )
+                let children = self.wirings[p].children.len();
+                let s =
+                    Self::pubsub::<Wire<Down>>(&node, &format!("d/{p}"), 1, children, DATA_BUFFER)?;
+                Some(s.subscriber()?)
             }
             None => None,
         };
-        let cmd = Self::pubsub::<Command>(&node, &format!("c/{i}"), 1, 1, COMMAND_BUFFER)?;
-        let commands = cmd
-            .subscriber_builder()
-            .create()
-            .map_err(|e| err("subscriber")(&e))?;
-        let rep = Self::pubsub::<Report>(&node, "r", n, 1, REPORT_BUFFER)?;
-        let ctl = Self::event(&node, "w/ctl", n)?;
-        let reports = (
-            rep.publisher_builder()
-                .create()
-                .map_err(|e| err("publisher")(&e))?,
-            ctl.notifier_builder()
-                .create()
-                .map_err(|e| err("notifier")(&e))?,
-        );
+        let commands =
+            Self::pubsub::<Wire<CommandFrame>>(&node, &format!("c/{i}"), 1, 1, COMMAND_BUFFER)?
+                .subscriber()?;
+        let rep = Self::pubsub::<Wire<ReportFrame>>(&node, "r", n, 1, REPORT_BUFFER)?;
+        let reports = Outlet {
+            publisher: rep.publisher()?,
+            bells: vec![(Self::event(&node, "w/ctl", n)?.notifier()?, ANY)],
+        };
         let mine = Self::event(&node, &format!("w/{i}"), self.wake_notifiers(w))?;
-        let listener = mine
-            .listener_builder()
-            .create()
-            .map_err(|e| err("listener")(&e))?;
         Ok(Iceoryx2Pcu {
             _node: node,
             up,
@@ -410,7 +425,7 @@ impl Transport for Iceoryx2 {
             from_parent,
             commands,
             reports,
-            listener,
+            listener: mine.listener()?,
             fed: vec![false; w.children.len() + 2],
         })
     }
@@ -419,31 +434,18 @@ impl Transport for Iceoryx2 {
         let node = self.node()?;
         let mut commands = Vec::with_capacity(pcus);
         for i in 0..pcus {
-            let s = Self::pubsub::<Command>(&node, &format!("c/{i}"), 1, 1, COMMAND_BUFFER)?;
-            let ev = Self::event(
-                &node,
-                &format!("w/{i}"),
-                self.wake_notifiers(&self.wirings[i]),
-            )?;
-            commands.push((
-                s.publisher_builder()
-                    .create()
-                    .map_err(|e| err("publisher")(&e))?,
-                ev.notifier_builder()
-                    .create()
-                    .map_err(|e| err("notifier")(&e))?,
-            ));
+            let s =
+                Self::pubsub::<Wire<CommandFrame>>(&node, &format!("c/{i}"), 1, 1, COMMAND_BUFFER)?;
+            let notifiers = self.wake_notifiers(&self.wirings[i]);
+            let ev = Self::event(&node, &format!("w/{i}"), notifiers)?;
+            commands.push(Outlet {
+                publisher: s.publisher()?,
+                bells: vec![(ev.notifier()?, FROM_HANDLE)],
+            });
         }
-        let rep = Self::pubsub::<Report>(&node, "r", pcus, 1, REPORT_BUFFER)?;
-        let reports = rep
-            .subscriber_builder()
-            .create()
-            .map_err(|e| err("subscriber")(&e))?;
-        let ctl = Self::event(&node, "w/ctl", pcus)?;
-        let listener = ctl
-            .listener_builder()
-            .create()
-            .map_err(|e| err("listener")(&e))?;
+        let rep = Self::pubsub::<Wire<ReportFrame>>(&node, "r", pcus, 1, REPORT_BUFFER)?;
+        let reports = rep.subscriber()?;
+        let listener = Self::event(&node, "w/ctl", pcus)?.listener()?;
         Ok(Iceoryx2Control {
             _node: node,
             commands,
@@ -458,36 +460,76 @@ impl Transport for Iceoryx2 {
     }
 }
 
-impl PcuPorts for Iceoryx2Pcu {
-    fn send_up(&mut self, msg: &Up) -> TResult<()> {
-        if let Some((p, n, id)) = &self.up {
-            p.send_copy(Wire(*msg)).map_err(|e| err("send up")(&e))?;
-            n.notify_with_custom_event_id(*id)
-                .map_err(|e| err("notify")(&e))?;
+impl<T: std::fmt::Debug + ZeroCopySend + Copy> Named<Pub<T>> {
+    fn send(&self, msg: T) -> TResult<()> {
+        self.0.send_copy(msg).on("send", &self.1).map(|_| ())
+    }
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy> Named<Sub<T>> {
+    /// Appends every queued message, mapped by `f`.
+    fn drain<U>(&self, into: &mut Vec<U>, mut f: impl FnMut(T) -> TResult<U>) -> TResult<()> {
+        while let Some(s) = self.0.receive().on("receive", &self.1)? {
+            into.push(f(*s)?);
         }
         Ok(())
+    }
+}
+
+/// A publisher and the notifiers that wake its subscribers, each with the
+/// event id that names the port it feeds.
+struct Outlet<T: std::fmt::Debug + ZeroCopySend + 'static> {
+    publisher: Named<Pub<T>>,
+    bells: Vec<(Named<Wake>, EventId)>,
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Outlet<T> {
+    /// Publishes `msg`, without waking anyone.
+    fn post(&self, msg: T) -> TResult<()> {
+        self.publisher.send(msg)
+    }
+
+    /// Wakes every subscriber.
+    fn ring(&self) -> TResult<()> {
+        for (n, id) in &self.bells {
+            let r = n.0.notify_with_custom_event_id(*id);
+            r.on("notify", &n.1)?;
+        }
+        Ok(())
+    }
+
+    /// Publishes `msg` and wakes every subscriber.
+    fn send(&self, msg: T) -> TResult<()> {
+        self.post(msg)?;
+        self.ring()
+    }
+}
+
+/// The wake-up id of a notifier that does not say which port it fed.
+const ANY: EventId = EventId::new(0);
+
+impl PcuPorts for Iceoryx2Pcu {
+    fn send_up(&mut self, msg: &Up) -> TResult<()> {
+        match &self.up {
+            Some(o) => o.send(Wire(*msg)),
+            None => Ok(()),
+        }
     }
 
     fn send_down(&mut self, msg: &Down) -> TResult<()> {
-        if let Some((p, ns)) = &self.down {
-            p.send_copy(Wire(*msg)).map_err(|e| err("send down")(&e))?;
-            for (n, id) in ns {
-                n.notify_with_custom_event_id(*id)
-                    .map_err(|e| err("notify")(&e))?;
-            }
+        match &self.down {
+            Some(o) => o.send(Wire(*msg)),
+            None => Ok(()),
         }
-        Ok(())
     }
 
-    fn report(&mut self, report: &Report, wake: bool) -> TResult<()> {
-        self.reports
-            .0
-            .send_copy(*report)
-            .map_err(|e| err("send report")(&e))?;
+    fn report(&mut self, report: &FromPcu, wake: bool) -> TResult<()> {
+        let frame = Wire(report.encode());
         if wake {
-            self.reports.1.notify().map_err(|e| err("notify")(&e))?;
+            self.reports.send(frame)
+        } else {
+            self.reports.post(frame)
         }
-        Ok(())
     }
 
     fn wait(&mut self, timeout: Duration, into: &mut Vec<Inbound>) -> TResult<()> {
@@ -497,28 +539,30 @@ impl PcuPorts for Iceoryx2Pcu {
                 *f = true;
             }
         };
-        interruptible(self.listener.timed_wait(mark, timeout))?;
+        interruptible(self.listener.0.timed_wait(mark, timeout), &self.listener.1)?;
         // Commands are read at every wake-up: the handle posts some without
         // a notification (`ControlPorts::post`). Other data is sent before
         // its notification: a port that was not named holds nothing that an
         // earlier wake-up did not read.
         self.fed[0] = false;
-        while let Some(s) = self.commands.receive().map_err(|e| err("receive")(&e))? {
-            into.push(Inbound::Command(*s));
-        }
+        let commands = &self.commands.1;
+        self.commands.drain(into, |f| {
+            Command::decode(&f.0)
+                .map(|c| Inbound::Command(Box::new(c)))
+                .map_err(|source| TransportError::Decode {
+                    service: commands.clone(),
+                    source,
+                })
+        })?;
         for (port, sub) in self.from_children.iter().enumerate() {
             if std::mem::take(&mut self.fed[1 + port]) {
-                while let Some(s) = sub.receive().map_err(|e| err("receive")(&e))? {
-                    into.push(Inbound::Up { port, msg: s.0 });
-                }
+                sub.drain(into, |s| Ok(Inbound::Up { port, msg: s.0 }))?;
             }
         }
         let last = self.fed.len() - 1;
         if let Some(sub) = &self.from_parent {
             if std::mem::take(&mut self.fed[last]) {
-                while let Some(s) = sub.receive().map_err(|e| err("receive")(&e))? {
-                    into.push(Inbound::Down(s.0));
-                }
+                sub.drain(into, |s| Ok(Inbound::Down(s.0)))?;
             }
         }
         Ok(())
@@ -527,33 +571,36 @@ impl PcuPorts for Iceoryx2Pcu {
 
 /// A wait that a signal (Ctrl-C, which the program handles) cut short is a
 /// wake-up with nothing new: the caller waits again until its deadline.
-fn interruptible(r: Result<u64, iceoryx2::port::listener::ListenerWaitError>) -> TResult<()> {
+fn interruptible(
+    r: Result<u64, iceoryx2::port::listener::ListenerWaitError>,
+    service: &str,
+) -> TResult<()> {
     match r {
         Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
-        other => other.map(|_| ()).map_err(|e| err("wait")(&e)),
+        other => other.map(|_| ()).on("wait", service),
     }
 }
 
 impl ControlPorts for Iceoryx2Control {
     fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
-        let (p, n) = &self.commands[pcu];
-        p.send_copy(*cmd).map_err(|e| err("send command")(&e))?;
-        n.notify_with_custom_event_id(FROM_HANDLE)
-            .map_err(|e| err("notify")(&e))?;
-        Ok(())
+        self.commands[pcu].send(Wire(cmd.encode()))
     }
 
     fn post(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
-        let (p, _) = &self.commands[pcu];
-        p.send_copy(*cmd).map_err(|e| err("send command")(&e))?;
-        Ok(())
+        self.commands[pcu].post(Wire(cmd.encode()))
     }
 
-    fn wait(&mut self, timeout: Duration, into: &mut Vec<Report>) -> TResult<()> {
-        interruptible(self.listener.timed_wait(|_| {}, timeout))?;
-        while let Some(s) = self.reports.receive().map_err(|e| err("receive")(&e))? {
-            into.push(*s);
-        }
-        Ok(())
+    fn wait(&mut self, timeout: Duration, into: &mut Vec<FromPcu>) -> TResult<()> {
+        interruptible(
+            self.listener.0.timed_wait(|_| {}, timeout),
+            &self.listener.1,
+        )?;
+        let service = &self.reports.1;
+        self.reports.drain(into, |f| {
+            FromPcu::decode(&f.0).map_err(|source| TransportError::Decode {
+                service: service.clone(),
+                source,
+            })
+        })
     }
 }

@@ -1,8 +1,7 @@
 //! Plain in-process channels: one inbox per PCU, one for the handle.
 
 use super::{ControlPorts, Inbound, PcuPorts, TResult, Transport, TransportError, Wiring};
-use crate::runtime::control::{Command, Report};
-use dpik_core::{Down, Up};
+use dpik_core::{Command, Down, FromPcu, Up};
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
@@ -21,7 +20,7 @@ type Posted = Arc<Mutex<Vec<Command>>>;
 /// The handle's inbox: a queue that wakes the handle only when asked to.
 #[derive(Default)]
 pub struct Reports {
-    queue: Mutex<Vec<Report>>,
+    queue: Mutex<Vec<FromPcu>>,
     ready: Condvar,
 }
 
@@ -54,8 +53,9 @@ pub struct InProcessControl {
     reports: Arc<Reports>,
 }
 
-fn gone<T>(_: T) -> TransportError {
-    TransportError("the receiving end of an in-process channel is gone".into())
+/// The channel `what` lost its other end (or its lock, to a panic).
+fn gone<T>(what: &'static str, pcu: Option<usize>) -> impl FnOnce(T) -> TransportError {
+    move |_| TransportError::Disconnected { what, pcu }
 }
 
 impl Transport for InProcess {
@@ -63,9 +63,9 @@ impl Transport for InProcess {
     type Control = InProcessControl;
 
     fn pcu_ports(&self, w: &Wiring) -> TResult<InProcessPcu> {
-        let inbox = self.pending.lock().map_err(gone)?[w.pcu]
+        let inbox = self.pending.lock().map_err(gone("inbox list", None))?[w.pcu]
             .take()
-            .ok_or_else(|| TransportError(format!("ports of PCU {} made twice", w.pcu)))?;
+            .ok_or(TransportError::PortsTaken { pcu: w.pcu })?;
         Ok(InProcessPcu {
             inbox,
             posted: self.posted[w.pcu].clone(),
@@ -101,20 +101,25 @@ impl PcuPorts for InProcessPcu {
                 port: *port,
                 msg: *msg,
             })
-            .map_err(gone)?;
+            .map_err(gone("inbox of the parent", None))?;
         }
         Ok(())
     }
 
     fn send_down(&mut self, msg: &Down) -> TResult<()> {
         for c in &self.children {
-            c.send(Inbound::Down(*msg)).map_err(gone)?;
+            c.send(Inbound::Down(*msg))
+                .map_err(gone("inbox of a child", None))?;
         }
         Ok(())
     }
 
-    fn report(&mut self, report: &Report, wake: bool) -> TResult<()> {
-        self.reports.queue.lock().map_err(gone)?.push(*report);
+    fn report(&mut self, report: &FromPcu, wake: bool) -> TResult<()> {
+        self.reports
+            .queue
+            .lock()
+            .map_err(gone("report queue", None))?
+            .push(*report);
         if wake {
             self.reports.ready.notify_one();
         }
@@ -125,11 +130,12 @@ impl PcuPorts for InProcessPcu {
         match self.inbox.recv_timeout(timeout) {
             Ok(m) => into.push(m),
             Err(RecvTimeoutError::Timeout) => return Ok(()),
-            Err(RecvTimeoutError::Disconnected) => return Err(gone(())),
+            Err(RecvTimeoutError::Disconnected) => return Err(gone("own inbox", None)(())),
         }
         into.extend(self.inbox.try_iter());
-        let posted = std::mem::take(&mut *self.posted.lock().map_err(gone)?);
-        into.extend(posted.into_iter().map(Inbound::Command));
+        let posted =
+            std::mem::take(&mut *self.posted.lock().map_err(gone("posted commands", None))?);
+        into.extend(posted.into_iter().map(|c| Inbound::Command(Box::new(c))));
         // Commands first, as over any transport.
         into.sort_by_key(|m| !matches!(m, Inbound::Command(_)));
         Ok(())
@@ -138,18 +144,32 @@ impl PcuPorts for InProcessPcu {
 
 impl ControlPorts for InProcessControl {
     fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
-        self.inboxes[pcu].send(Inbound::Command(*cmd)).map_err(gone)
+        self.inboxes[pcu]
+            .send(Inbound::Command(Box::new(*cmd)))
+            .map_err(gone("inbox", Some(pcu)))
     }
 
     fn post(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
-        self.posted[pcu].lock().map_err(gone)?.push(*cmd);
+        self.posted[pcu]
+            .lock()
+            .map_err(gone("posted commands", Some(pcu)))?
+            .push(*cmd);
         Ok(())
     }
 
-    fn wait(&mut self, timeout: Duration, into: &mut Vec<Report>) -> TResult<()> {
-        let mut q = self.reports.queue.lock().map_err(gone)?;
+    fn wait(&mut self, timeout: Duration, into: &mut Vec<FromPcu>) -> TResult<()> {
+        let mut q = self
+            .reports
+            .queue
+            .lock()
+            .map_err(gone("report queue", None))?;
         if q.is_empty() {
-            q = self.reports.ready.wait_timeout(q, timeout).map_err(gone)?.0;
+            q = self
+                .reports
+                .ready
+                .wait_timeout(q, timeout)
+                .map_err(gone("report queue", None))?
+                .0;
         }
         into.append(&mut q);
         Ok(())

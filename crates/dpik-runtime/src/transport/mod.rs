@@ -8,8 +8,8 @@
 pub mod iceoryx2;
 pub mod inproc;
 
-use crate::runtime::control::{Command, Report};
-use dpik_core::{Down, Up};
+use dpik_core::message::control::DecodeError;
+use dpik_core::{Command, Down, FromPcu, Up};
 use std::time::Duration;
 
 /// A PCU's ports, as the structure builder wired them.
@@ -45,7 +45,7 @@ impl Wiring {
 }
 
 /// What reaches a PCU.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub enum Inbound {
     /// From downstream port `port`.
     Up {
@@ -56,17 +56,76 @@ pub enum Inbound {
     },
     /// From the upstream port.
     Down(Down),
-    /// From the handle.
-    Command(Command),
+    /// From the handle (boxed: a command may carry a whole trajectory,
+    /// the messages of a tick are small).
+    Command(Box<Command>),
 }
 
-/// A transport failure, with what it was doing.
-#[derive(Debug, Clone)]
-pub struct TransportError(pub String);
+/// A transport failure: what failed, on which service or PCU, and the
+/// underlying error.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TransportError {
+    /// An iceoryx2 call failed.
+    #[error("iceoryx2: {op} on '{service}': {source}")]
+    Iceoryx2 {
+        /// What was done ("create publisher", "send up", "wait", …).
+        op: &'static str,
+        /// The service (or node) it was done on.
+        service: String,
+        /// iceoryx2's error.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// A message on `service` did not decode.
+    #[error("malformed message on '{service}': {source}")]
+    Decode {
+        /// The service.
+        service: String,
+        /// What is wrong with it.
+        source: DecodeError,
+    },
+    /// The transport's folder could not be made.
+    #[error("cannot create '{}': {source}", path.display())]
+    Io {
+        /// The folder.
+        path: std::path::PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The other end of an in-process channel is gone (or its lock was
+    /// poisoned by a panic).
+    #[error("in-process transport: the other end of the {what}{} is gone", pcu.map(|p| format!(" of PCU {p}")).unwrap_or_default())]
+    Disconnected {
+        /// Which channel ("inbox", "report queue", …).
+        what: &'static str,
+        /// Whose, where it belongs to one PCU.
+        pcu: Option<usize>,
+    },
+    /// A PCU's ports were asked for twice.
+    #[error("the ports of PCU {pcu} were made twice")]
+    PortsTaken {
+        /// The PCU.
+        pcu: usize,
+    },
+    /// The runtime was closed.
+    #[error("the runtime is closed")]
+    Closed,
+}
 
-impl std::fmt::Display for TransportError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
+/// Context for an iceoryx2 result: `.on("send up", &service)?`.
+pub(crate) trait On<T> {
+    /// The error, as a [`TransportError::Iceoryx2`] saying what was done on
+    /// which service.
+    fn on(self, op: &'static str, service: &str) -> TResult<T>;
+}
+
+impl<T, E: std::error::Error + Send + Sync + 'static> On<T> for std::result::Result<T, E> {
+    fn on(self, op: &'static str, service: &str) -> TResult<T> {
+        self.map_err(|e| TransportError::Iceoryx2 {
+            op,
+            service: service.to_string(),
+            source: Box::new(e),
+        })
     }
 }
 
@@ -98,7 +157,7 @@ pub trait PcuPorts {
     /// To the handle; `wake` also wakes it (the handle needs waking only by
     /// the last reports of a tick: the tips', since every PCU reports before
     /// it passes the down message on).
-    fn report(&mut self, report: &Report, wake: bool) -> TResult<()>;
+    fn report(&mut self, report: &FromPcu, wake: bool) -> TResult<()>;
     /// Blocks until something arrives or `timeout` passes; appends what
     /// arrived, commands first.
     fn wait(&mut self, timeout: Duration, into: &mut Vec<Inbound>) -> TResult<()>;
@@ -113,5 +172,5 @@ pub trait ControlPorts {
     /// wake-up where one is coming anyway.
     fn post(&mut self, pcu: usize, cmd: &Command) -> TResult<()>;
     /// Blocks until reports arrive or `timeout` passes; appends them.
-    fn wait(&mut self, timeout: Duration, into: &mut Vec<Report>) -> TResult<()>;
+    fn wait(&mut self, timeout: Duration, into: &mut Vec<FromPcu>) -> TResult<()>;
 }

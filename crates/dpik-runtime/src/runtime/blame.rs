@@ -1,0 +1,115 @@
+//! Which PCU caused a failed tick, from the reports that came.
+
+use crate::structure::Network;
+use dpik_core::{FaultKind, FromPcu};
+
+/// The cause of a failed tick, from the reports that came: a fault a PCU
+/// raised itself (panic, non-finite or mistimed message) first; else a PCU
+/// that a neighbour named as silent and that did not report; else the first
+/// PCU that did not report though all its children did (timeouts cascade, so
+/// the first one to arrive is not the cause; a PCU whose children all fell
+/// silent, such as a root whose only child died, never began the tick and is
+/// not the cause either). None if the tick is complete and clean.
+pub(super) fn blame(got: &[FromPcu], network: &Network) -> Option<(usize, FaultKind)> {
+    let n = network.nodes.len();
+    let reported = |i: usize| got.iter().any(|r| r.pcu as usize == i);
+    let faults: Vec<(FaultKind, usize)> = got
+        .iter()
+        .filter_map(|r| r.report.status().fault_kind())
+        .map(|(k, p)| (k, p.0 as usize))
+        .collect();
+    if let Some(&(k, p)) = faults.iter().find(|(k, _)| *k != FaultKind::Timeout) {
+        return Some((p, k));
+    }
+    if let Some(&(k, p)) = faults.iter().find(|(_, p)| !reported(*p)) {
+        return Some((p, k));
+    }
+    let silent = |i: usize| {
+        let children = &network.nodes[i].children;
+        !reported(i) && children.iter().all(|&c| reported(c))
+    };
+    if let Some(p) = (0..n).find(|&i| silent(i)) {
+        return Some((p, FaultKind::Timeout));
+    }
+    faults.first().map(|&(k, p)| (p, k))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::structure::{PcuKind, PcuNode};
+    use dpik_core::{PcuId, Report, Status, TickDone};
+
+    /// root 0 → joint 1 → Y node 2 → joints 3 and 4.
+    fn tree() -> Network {
+        let node = |i: usize, kind, parent, children: Vec<usize>| PcuNode {
+            id: PcuId(i as u32),
+            name: format!("pcu{i}"),
+            kind,
+            parent,
+            children,
+        };
+        Network {
+            nodes: vec![
+                node(0, PcuKind::Root, None, vec![1]),
+                node(1, PcuKind::Joint { joint: 0 }, Some(0), vec![2]),
+                node(2, PcuKind::YNode { body: 2 }, Some(1), vec![3, 4]),
+                node(3, PcuKind::Joint { joint: 1 }, Some(2), vec![]),
+                node(4, PcuKind::Joint { joint: 2 }, Some(2), vec![]),
+            ],
+            owner: vec![0, 1, 2, 3, 4],
+        }
+    }
+
+    fn tick(pcu: u32, status: Status) -> FromPcu {
+        FromPcu {
+            pcu,
+            report: Report::Tick(TickDone::new(1, status)),
+        }
+    }
+
+    fn ok(pcus: &[u32]) -> Vec<FromPcu> {
+        pcus.iter().map(|&p| tick(p, Status::OK)).collect()
+    }
+
+    fn timeout(by: u32, names: u32) -> FromPcu {
+        tick(by, Status::fault(FaultKind::Timeout, PcuId(names)))
+    }
+
+    #[test]
+    fn a_complete_clean_tick_blames_nobody() {
+        assert_eq!(blame(&ok(&[0, 1, 2, 3, 4]), &tree()), None);
+    }
+
+    #[test]
+    fn a_raised_fault_beats_the_timeouts_it_caused() {
+        let mut got = ok(&[3]);
+        got.push(timeout(2, 4));
+        got.push(tick(4, Status::fault(FaultKind::NonFinite, PcuId(4))));
+        got.push(timeout(1, 2));
+        assert_eq!(blame(&got, &tree()), Some((4, FaultKind::NonFinite)));
+    }
+
+    #[test]
+    fn a_neighbour_names_the_silent_pcu() {
+        // Tip 4 died: the Y node times out naming it; nothing else came.
+        let mut got = ok(&[3]);
+        got.push(timeout(2, 4));
+        assert_eq!(blame(&got, &tree()), Some((4, FaultKind::Timeout)));
+    }
+
+    #[test]
+    fn without_names_the_first_silent_pcu_whose_children_spoke_is_blamed() {
+        // Joint 1 fell silent after its child reported; the root never began.
+        let got = ok(&[2, 3, 4]);
+        assert_eq!(blame(&got, &tree()), Some((1, FaultKind::Timeout)));
+    }
+
+    #[test]
+    fn a_timeout_naming_a_pcu_that_reported_falls_back_to_the_silent_one() {
+        // The Y node blamed tip 3, which did report (late): the silent one is 1.
+        let mut got = ok(&[3, 4]);
+        got.push(timeout(2, 3));
+        assert_eq!(blame(&got, &tree()), Some((1, FaultKind::Timeout)));
+    }
+}

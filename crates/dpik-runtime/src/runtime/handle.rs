@@ -1,0 +1,571 @@
+//! The operator's handle on a running network of PCU actors: it starts
+//! ticks, delivers commands and collects the PCUs' reports.
+
+use super::blame::blame;
+use super::spawn::{spawn, Cleanup, Spawned};
+use super::{Options, Stats, TransportKind};
+use crate::error::{Error, Result};
+use crate::motion::Drive;
+use crate::structure::{Network, PcuKind, Structure};
+use crate::tasks::TaskSpec;
+use crate::transport::iceoryx2::Iceoryx2;
+use crate::transport::inproc::InProcess;
+use crate::transport::{ControlPorts, TResult, TransportError, Wiring};
+use crate::units::{Damping, Layout, Pcus};
+use dpik_core::message::control::REPORTED_TASKS;
+use dpik_core::{
+    Command, Down, FaultKind, FromPcu, Injection, PoseError, Reference, Report, Twist, Up,
+};
+use std::marker::PhantomData;
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// A running network of PCU actors. Its handle lives in the thread that
+/// built it (shared-memory ports do not move between threads).
+pub struct Runtime {
+    control: Box<dyn ControlPorts>,
+    cleanup: Cleanup,
+    threads: Vec<(String, JoinHandle<()>)>,
+    network: Network,
+    layout: Layout,
+    tips: Vec<usize>,
+    deadline: Duration,
+    q: Vec<f64>,
+    qdot: Vec<f64>,
+    gamma: f64,
+    /// Per task, its pose error after the last tick.
+    task_errors: Vec<Option<PoseError>>,
+    /// Per PCU, the task errors of its last report.
+    reported_errors: Vec<[Option<PoseError>; REPORTED_TASKS]>,
+    /// Joints that clamped in the last tick.
+    clamped: Vec<usize>,
+    tick: u64,
+    latencies: Vec<f64>,
+    per_pcu: Vec<(u32, u32)>,
+    fault: Option<(u64, String, FaultKind)>,
+    closed: bool,
+    reports: Vec<FromPcu>,
+    _not_send: PhantomData<*const ()>,
+}
+
+impl Runtime {
+    /// Starts one actor per PCU of `structure`, with `tasks` on the PCUs that
+    /// own their bodies, and runs the pose-only pass from the neutral
+    /// configuration.
+    pub fn new(
+        structure: &Structure,
+        tasks: &[TaskSpec],
+        damping: &Damping,
+        options: Options,
+    ) -> Result<Runtime> {
+        let network = structure.network();
+        let n = network.nodes.len();
+        let wirings = Wiring::of(&network);
+        let pcus = Pcus::build(structure, tasks, damping, &network)?.into_actors();
+        let layout = Layout::new(structure, tasks, &network)?;
+        let Spawned {
+            control,
+            cleanup,
+            threads,
+        } = match options.transport {
+            TransportKind::Iceoryx2 => {
+                let t = Arc::new(Iceoryx2::new(&wirings)?);
+                spawn(t, &network, wirings, pcus, &options)?
+            }
+            TransportKind::InProcess => spawn(
+                Arc::new(InProcess::new(n)),
+                &network,
+                wirings,
+                pcus,
+                &options,
+            )?,
+        };
+        let tips = (0..n)
+            .filter(|&i| network.nodes[i].children.is_empty())
+            .collect();
+        let mut rt = Runtime {
+            control,
+            cleanup,
+            threads,
+            tips,
+            deadline: options.deadline,
+            q: structure.neutral(),
+            qdot: vec![0.0; structure.dof()],
+            gamma: 0.0,
+            task_errors: vec![None; tasks.len()],
+            reported_errors: vec![[None; REPORTED_TASKS]; n],
+            clamped: Vec::new(),
+            tick: 0,
+            latencies: Vec::new(),
+            per_pcu: vec![(0, 0); n],
+            fault: None,
+            closed: false,
+            reports: Vec::with_capacity(2 * n),
+            layout,
+            network,
+            _not_send: PhantomData,
+        };
+        rt.pose_pass()?;
+        Ok(rt)
+    }
+
+    /// The PCU network.
+    pub fn network(&self) -> &Network {
+        &self.network
+    }
+
+    /// Degrees of freedom.
+    pub fn dof(&self) -> usize {
+        self.layout.dof()
+    }
+
+    /// Joint positions after the last tick (rad or m, the order of `q`).
+    pub fn positions(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// Joint velocities of the last tick.
+    pub fn velocities(&self) -> &[f64] {
+        &self.qdot
+    }
+
+    /// The root's γ of the last tick: the optimal cost.
+    pub fn gamma(&self) -> f64 {
+        self.gamma
+    }
+
+    fn command(&mut self, pcu: usize, cmd: &Command) -> Result<()> {
+        Ok(self.control.command(pcu, cmd)?)
+    }
+
+    fn check_usable(&self) -> Result<()> {
+        if self.closed {
+            return Err(Error::Closed);
+        }
+        if let Some((tick, pcu, kind)) = &self.fault {
+            return Err(Error::Fault {
+                tick: *tick,
+                pcu: pcu.clone(),
+                kind: *kind,
+            });
+        }
+        Ok(())
+    }
+
+    /// Waits until `expected` reports accepted by `want` came, or `timeout`
+    /// passed; returns those that came.
+    fn collect(
+        &mut self,
+        expected: usize,
+        timeout: Duration,
+        want: impl Fn(&FromPcu) -> bool,
+    ) -> Result<Vec<FromPcu>> {
+        let until = Instant::now() + timeout;
+        let mut got: Vec<FromPcu> = Vec::with_capacity(expected);
+        while got.len() < expected {
+            let left = until.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            self.reports.clear();
+            let mut buf = std::mem::take(&mut self.reports);
+            self.control.wait(left, &mut buf)?;
+            got.extend(buf.iter().filter(|r| want(r)).copied());
+            self.reports = buf;
+        }
+        Ok(got)
+    }
+
+    fn name(&self, pcu: usize) -> String {
+        self.network
+            .nodes
+            .get(pcu)
+            .map_or_else(|| format!("#{pcu}"), |n| n.name.clone())
+    }
+
+    /// Sends the commands and waits for each PCU's acknowledgement; a refusal
+    /// is the error `refused` makes of the PCU's reason, a silence a timeout
+    /// fault naming the PCU.
+    fn command_and_ack(
+        &mut self,
+        cmds: &[(usize, Command)],
+        refused: impl Fn(&Self, usize, dpik_core::Error) -> Error,
+    ) -> Result<()> {
+        for (pcu, c) in cmds {
+            self.command(*pcu, c)?;
+        }
+        let got = self.collect(cmds.len(), 2 * self.deadline, |r| {
+            matches!(r.report, Report::Ack { .. } | Report::Refused(_))
+        })?;
+        for r in &got {
+            if let Report::Refused(source) = r.report {
+                return Err(refused(self, r.pcu as usize, source));
+            }
+        }
+        if got.len() < cmds.len() {
+            let answered: Vec<usize> = got.iter().map(|r| r.pcu as usize).collect();
+            let silent = cmds
+                .iter()
+                .map(|(p, _)| *p)
+                .find(|p| !answered.contains(p))
+                .unwrap_or(0);
+            return self.fail(self.tick, silent, FaultKind::Timeout);
+        }
+        Ok(())
+    }
+
+    /// A refusal named by the PCU alone.
+    fn refused_by(&self, pcu: usize, source: dpik_core::Error) -> Error {
+        Error::Refused {
+            pcu: self.name(pcu),
+            source,
+        }
+    }
+
+    fn fail<T>(&mut self, tick: u64, pcu: usize, kind: FaultKind) -> Result<T> {
+        // Every joint commanded zero velocity (ALGORITHM.md §5, faults).
+        self.qdot.iter_mut().for_each(|v| *v = 0.0);
+        let name = self.name(pcu);
+        self.fault = Some((tick, name.clone(), kind));
+        Err(Error::Fault {
+            tick,
+            pcu: name,
+            kind,
+        })
+    }
+
+    fn pose_pass(&mut self) -> Result<()> {
+        self.command(0, &Command::PosePass)?;
+        let n = self.network.nodes.len();
+        let got = self.collect(n, 2 * self.deadline, |r| {
+            matches!(r.report, Report::Pose { .. })
+        })?;
+        match blame(&got, &self.network) {
+            Some((pcu, kind)) => self.fail(self.tick, pcu, kind),
+            None => Ok(()),
+        }
+    }
+
+    /// Sets every joint's position (the order of `q`) and sends the poses down.
+    pub fn set_positions(&mut self, q: &[f64]) -> Result<()> {
+        self.check_usable()?;
+        // Checked whole before any PCU takes its value, so that a bad one
+        // changes no joint.
+        let names = &self.layout.joint_names;
+        crate::structure::check_positions(self.dof(), |j| names[j].clone(), q)?;
+        let cmds: Vec<(usize, Command)> = q
+            .iter()
+            .enumerate()
+            .map(|(j, &x)| (self.layout.joint_node[j], Command::SetPosition(x)))
+            .collect();
+        self.command_and_ack(&cmds, |rt, pcu, source| match rt.network.nodes[pcu].kind {
+            PcuKind::Joint { joint } => Error::Joint {
+                joint: rt.layout.joint_names[joint].clone(),
+                source,
+            },
+            _ => rt.refused_by(pcu, source),
+        })?;
+        self.q.copy_from_slice(q);
+        self.pose_pass()
+    }
+
+    /// Delivers task `index`'s reference to the PCU that owns the task, which
+    /// checks it; a refusal names the task and its link.
+    pub fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
+        self.check_usable()?;
+        let (node, slot) = self.layout.task(index)?;
+        let cmd = Command::SetReference {
+            slot: slot as u32,
+            reference,
+        };
+        self.command_and_ack(&[(node, cmd)], |rt, _, source| {
+            rt.layout.task_error(index, source)
+        })
+    }
+
+    /// Task `index`'s desired velocity `θ̄` (its rows; angular-first, world
+    /// axes), checked by the task's PCU.
+    pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
+        self.check_usable()?;
+        let (node, slot) = self.layout.task(index)?;
+        let mut padded = Twist::zeros();
+        let n = theta.len().min(6);
+        padded.as_mut_slice()[..n].copy_from_slice(&theta[..n]);
+        let cmd = Command::SetVelocity {
+            slot: slot as u32,
+            theta: padded,
+            rows: u32::try_from(theta.len()).unwrap_or(u32::MAX),
+        };
+        self.command_and_ack(&[(node, cmd)], |rt, _, source| {
+            rt.layout.task_error(index, source)
+        })
+    }
+
+    /// One distributed tick of period `dt` (s; 0: velocity only, no
+    /// integration). Returns after every PCU reported, or with the fault that
+    /// one raised (every joint then commands zero velocity).
+    pub fn tick(&mut self, dt: f64) -> Result<()> {
+        self.check_usable()?;
+        if !dt.is_finite() || dt < 0.0 {
+            return Err(Error::Value {
+                what: "tick period dt (s), finite and >= 0",
+                value: dt,
+            });
+        }
+        self.tick += 1;
+        let tick = self.tick;
+        let started = Instant::now();
+        let begin = Command::Begin { tick, dt };
+        // The root needs the period only when its children's messages have
+        // come, and they wake it: posted first, without a wake-up of its own
+        // (a whole hop on one CPU). A root with no child is a tip.
+        if self.network.nodes[0].children.is_empty() {
+            self.command(0, &begin)?;
+        } else {
+            self.control.post(0, &begin)?;
+        }
+        for i in 0..self.tips.len() {
+            let t = self.tips[i];
+            if t != 0 {
+                self.command(t, &begin)?;
+            }
+        }
+        let n = self.network.nodes.len();
+        let got = self.collect(n, 2 * self.deadline, |r| {
+            matches!(r.report, Report::Tick(_) | Report::Fault { .. })
+                && r.report.tick() == Some(tick)
+        })?;
+        self.latencies.push(started.elapsed().as_secs_f64() * 1e6);
+        if let Some((pcu, kind)) = blame(&got, &self.network) {
+            return self.fail(tick, pcu, kind);
+        }
+        self.clamped.clear();
+        for r in &got {
+            let Report::Tick(t) = &r.report else { continue };
+            let i = r.pcu as usize;
+            self.per_pcu[i] = (t.sent[0], t.sent[1]);
+            self.reported_errors[i] = t.errors;
+            match self.network.nodes[i].kind {
+                PcuKind::Joint { joint } => {
+                    self.q[joint] = t.q;
+                    self.qdot[joint] = t.qdot;
+                    if t.clamped {
+                        self.clamped.push(joint);
+                    }
+                }
+                PcuKind::Root => self.gamma = t.gamma,
+                _ => {}
+            }
+        }
+        for (t, &(node, slot)) in self.layout.task_slot.iter().enumerate() {
+            self.task_errors[t] = self.reported_errors[node][slot.min(REPORTED_TASKS - 1)];
+        }
+        self.clamped.sort_unstable();
+        Ok(())
+    }
+
+    /// Sets the velocity targets of every task (one slice per task) and runs
+    /// one tick without integration: returns q̇.
+    pub fn step_velocity(&mut self, targets: &[&[f64]]) -> Result<Vec<f64>> {
+        let tasks = self.layout.task_slot.len();
+        if targets.len() != tasks {
+            return Err(Error::Dimension {
+                what: "targets (one per task)",
+                expected: tasks,
+                got: targets.len(),
+            });
+        }
+        for (i, t) in targets.iter().enumerate() {
+            self.set_velocity_target(i, t)?;
+        }
+        self.tick(0.0)?;
+        Ok(self.qdot.clone())
+    }
+
+    /// `n` closed-loop ticks of period `dt`.
+    pub fn run(&mut self, n: u64, dt: f64) -> Result<()> {
+        for _ in 0..n {
+            self.tick(dt)?;
+        }
+        Ok(())
+    }
+
+    /// The largest orientation and position errors over the pose tasks, as
+    /// the PCUs reported after the last tick.
+    pub fn pose_error(&self) -> PoseError {
+        crate::motion::worst(&self.task_errors)
+    }
+
+    /// Per task, its pose error as its PCU reported after the last tick;
+    /// `None` for a velocity reference.
+    pub fn task_errors(&self) -> &[Option<PoseError>] {
+        &self.task_errors
+    }
+
+    /// Locks or frees the joint named `joint` (see
+    /// [`dpik_core::JointPcu::set_locked`]).
+    pub fn set_locked(&mut self, joint: &str, locked: bool) -> Result<()> {
+        self.check_usable()?;
+        let node = self.layout.joint_node[self.layout.joint(joint)?];
+        self.command_and_ack(&[(node, Command::SetLocked(locked))], Self::refused_by)
+    }
+
+    /// Every joint commands zero velocity.
+    pub fn stop(&mut self) -> Result<()> {
+        if self.closed {
+            return Err(Error::Closed);
+        }
+        let cmds: Vec<(usize, Command)> = self
+            .layout
+            .joint_node
+            .iter()
+            .map(|&n| (n, Command::Halt))
+            .collect();
+        self.command_and_ack(&cmds, Self::refused_by)?;
+        self.qdot.iter_mut().for_each(|x| *x = 0.0);
+        Ok(())
+    }
+
+    /// Statistics of the run so far.
+    pub fn stats(&self) -> Stats {
+        let mut l = self.latencies.clone();
+        l.sort_by(f64::total_cmp);
+        let pct = |p: f64| {
+            if l.is_empty() {
+                0.0
+            } else {
+                l[((l.len() - 1) as f64 * p).round() as usize]
+            }
+        };
+        let messages: u64 = self.per_pcu.iter().map(|&(u, d)| u64::from(u + d)).sum();
+        let bytes: u64 = self
+            .per_pcu
+            .iter()
+            .map(|&(u, d)| u64::from(u) * Up::SIZE as u64 + u64::from(d) * Down::SIZE as u64)
+            .sum();
+        Stats {
+            ticks: self.latencies.len() as u64,
+            latency_p50_us: pct(0.5),
+            latency_p99_us: pct(0.99),
+            latency_max_us: l.last().copied().unwrap_or(0.0),
+            messages_per_tick: messages,
+            bytes_per_tick: bytes,
+            messages_per_pcu: self.per_pcu.clone(),
+            up_bytes: Up::SIZE,
+            down_bytes: Down::SIZE,
+        }
+    }
+
+    /// Test hook: injects a fault into one PCU's actor, named as in the
+    /// network.
+    #[doc(hidden)]
+    pub fn inject(&mut self, pcu: &str, what: Injection) -> Result<()> {
+        let i = self
+            .network
+            .nodes
+            .iter()
+            .position(|n| n.name == pcu)
+            .ok_or_else(|| Error::NoSuchJoint {
+                joint: pcu.to_string(),
+                known: self
+                    .network
+                    .nodes
+                    .iter()
+                    .map(|n| n.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })?;
+        self.command_and_ack(&[(i, Command::Inject(what))], Self::refused_by)
+    }
+
+    /// Stops every actor, joins their threads and removes every transport
+    /// resource. Errors name what could not be cleaned.
+    pub fn close(mut self) -> Result<()> {
+        self.shutdown()
+    }
+
+    fn shutdown(&mut self) -> Result<()> {
+        if self.closed {
+            return Ok(());
+        }
+        self.closed = true;
+        for i in 0..self.network.nodes.len() {
+            let _ = self.control.command(i, &Command::Shutdown);
+        }
+        let mut panicked = Vec::new();
+        for (name, t) in self.threads.drain(..) {
+            if t.join().is_err() {
+                panicked.push(name);
+            }
+        }
+        // The handle's ports go before the files they use.
+        self.control = Box::new(Closed);
+        (self.cleanup)()?;
+        if !panicked.is_empty() {
+            return Err(Error::Panicked { pcus: panicked });
+        }
+        Ok(())
+    }
+}
+
+impl Drive for Runtime {
+    fn tick(&mut self, dt: f64) -> Result<()> {
+        Runtime::tick(self, dt)
+    }
+
+    fn task_errors(&self, out: &mut Vec<Option<PoseError>>) -> Result<()> {
+        out.clear();
+        out.extend_from_slice(&self.task_errors);
+        Ok(())
+    }
+
+    fn positions(&self) -> Vec<f64> {
+        self.q.clone()
+    }
+
+    fn velocities(&self) -> Vec<f64> {
+        self.qdot.clone()
+    }
+
+    fn gamma(&self) -> f64 {
+        self.gamma
+    }
+
+    fn clamped(&self) -> Vec<usize> {
+        self.clamped.clone()
+    }
+
+    fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
+        Runtime::set_reference(self, index, reference)
+    }
+
+    fn stop(&mut self) -> Result<()> {
+        Runtime::stop(self)
+    }
+
+    fn latency_us(&self) -> Option<f64> {
+        self.latencies.last().copied()
+    }
+}
+
+impl Drop for Runtime {
+    fn drop(&mut self) {
+        let _ = self.shutdown();
+    }
+}
+
+/// The ports of a closed runtime: every call says so.
+struct Closed;
+
+impl ControlPorts for Closed {
+    fn command(&mut self, _: usize, _: &Command) -> TResult<()> {
+        Err(TransportError::Closed)
+    }
+    fn post(&mut self, _: usize, _: &Command) -> TResult<()> {
+        Err(TransportError::Closed)
+    }
+    fn wait(&mut self, _: Duration, _: &mut Vec<FromPcu>) -> TResult<()> {
+        Err(TransportError::Closed)
+    }
+}
