@@ -1,43 +1,190 @@
-//! The `dpik` program's arguments: parsed by hand, so that every mistake is
-//! one line naming the argument and what it must be.
+//! The `dpik` program's arguments, on clap: typed values for `--task`,
+//! `--track` and `--period`, defaults from `dpik-runtime`, help generated
+//! from these definitions, and every mistake as one line naming the argument.
 
+use clap::error::{ContextKind, ContextValue, ErrorKind};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use dpik::motion::{ControlLoop, Goal};
+use dpik::{Damping, TaskKind};
 use std::path::PathBuf;
 
-/// A mistake in the arguments.
-#[derive(Debug)]
-pub struct Usage(pub String);
+const AFTER_HELP: &str = "\
+TASKS AND TRAJECTORIES (positions in m in the root link's frame, quaternions x,y,z,w):
+    --task LINK:pose:X,Y,Z,QX,QY,QZ,QW    reach a pose (LINK:pose alone: hold it)
+    --task LINK:position:X,Y,Z            reach a position (orientation free)
+    --task LINK:orientation:QX,QY,QZ,QW   reach an orientation (position free)
+    --track LINK:circle:RADIUS,FREQ[,AX,AY,AZ]
+                          after reaching, a circle of RADIUS m at FREQ Hz about the
+                          axis (default z) from where LINK is
+    --track LINK:line:X,Y,Z,QX,QY,QZ,QW,SECONDS
+                          after reaching, a straight line to that pose
 
-impl std::fmt::Display for Usage {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
+EXIT CODES:
+    0 done · 1 the run failed (a PCU fault, the transport, the log) · 2 bad arguments
+    or input (URDF, link names) · 3 a target was not reached · 130 interrupted (Ctrl-C)
+
+EXAMPLES:
+    cargo run --release
+    dpik demo --transport inproc --mcap demo.mcap
+    dpik run panda.urdf --task panda_hand_tcp:position:0.4,0.2,0.5 --mcap run.mcap
+    dpik run panda.urdf --task panda_hand_tcp:pose --track panda_hand_tcp:circle:0.1,0.5
+    dpik inspect talos.urdf --task gripper_left_base_link:pose
+    dpik completions bash > /etc/bash_completion.d/dpik";
+
+/// dpik — distributed DP kinematic inversion for modular robots.
+///
+/// With no command, the built-in robot reaches a pose with each hand, then
+/// tracks a circle with each (`dpik demo`).
+#[derive(Parser, Debug)]
+#[command(
+    name = "dpik",
+    version,
+    after_help = AFTER_HELP,
+    args_conflicts_with_subcommands = true,
+    disable_help_subcommand = true
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Sub>,
+    /// The demo's options, when no command is given.
+    #[command(flatten)]
+    pub options: RunOptions,
 }
 
-fn usage<T>(msg: impl Into<String>) -> Result<T, Usage> {
-    Err(Usage(msg.into()))
+/// What `dpik` does.
+#[derive(Subcommand, Debug)]
+pub enum Sub {
+    /// The built-in robot reaches a pose with each hand, then tracks a circle
+    /// with each (the default).
+    #[command(after_help = AFTER_HELP)]
+    Demo(RunOptions),
+    /// Reach targets, then track trajectories, on any robot.
+    #[command(after_help = AFTER_HELP)]
+    Run(RunArgs),
+    /// The PCU network: joints, Y nodes, tasks, message sizes.
+    Inspect(InspectArgs),
+    /// Prints a shell completion script for dpik.
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
 }
 
 /// What runs the ticks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Exec {
-    /// The actor runtime over iceoryx2 shared memory.
+    /// The actor runtime, one thread per PCU, over iceoryx2 shared memory.
     Iceoryx2,
     /// The actor runtime over in-process channels.
-    InProcess,
-    /// The sequential executor.
+    Inproc,
+    /// The sequential executor, in this thread.
     Sequential,
+}
+
+/// The options of a control session (`demo` and `run`).
+#[derive(Args, Clone, Debug)]
+pub struct RunOptions {
+    /// Tick period (1ms, 500us, 0.002s; a bare number is in seconds).
+    #[arg(long, value_name = "DURATION", value_parser = period,
+          default_value_t = ControlLoop::DEFAULT.period, allow_hyphen_values = true)]
+    pub period: f64,
+    /// Most ticks to reach; ticks to track [default: 20000 to reach; two
+    /// turns of a circle, or a line's duration, to track].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..),
+          allow_hyphen_values = true)]
+    pub ticks: Option<u64>,
+    /// What runs the ticks.
+    #[arg(long, value_enum, value_name = "T", default_value_t = Exec::Iceoryx2)]
+    pub transport: Exec,
+    /// Log every tick to FILE (MCAP; opens in Foxglove).
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
+    /// Joint damping μ, >= 0.
+    #[arg(long, value_name = "MU", value_parser = non_negative,
+          default_value_t = Damping::DEFAULT_MU, allow_hyphen_values = true)]
+    pub damping: f64,
+    /// Closed-loop gain (1/s).
+    #[arg(long, value_name = "K", value_parser = positive,
+          default_value_t = ControlLoop::DEFAULT.gain, allow_hyphen_values = true)]
+    pub gain: f64,
+    /// Position tolerance (m).
+    #[arg(long, value_name = "M", value_parser = positive,
+          default_value_t = Goal::DEFAULT_TOL_POSITION, allow_hyphen_values = true)]
+    pub tol: f64,
+    /// Orientation tolerance (rad).
+    #[arg(long = "tol-rot", value_name = "RAD", value_parser = positive,
+          default_value_t = Goal::DEFAULT_TOL_ORIENTATION, allow_hyphen_values = true)]
+    pub tol_rot: f64,
+    /// Bound of the feedback's linear speed (m/s).
+    #[arg(long = "max-speed", value_name = "V", value_parser = positive,
+          default_value_t = ControlLoop::DEFAULT.max_speed, allow_hyphen_values = true)]
+    pub max_speed: f64,
+    /// Bound of the feedback's angular speed (rad/s).
+    #[arg(long = "max-rate", value_name = "W", value_parser = positive,
+          default_value_t = ControlLoop::DEFAULT.max_rate, allow_hyphen_values = true)]
+    pub max_rate: f64,
+    /// Print only errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+impl RunOptions {
+    /// The closed loop these options ask for.
+    pub fn control_loop(&self) -> ControlLoop {
+        ControlLoop {
+            period: self.period,
+            gain: self.gain,
+            max_speed: self.max_speed,
+            max_rate: self.max_rate,
+        }
+    }
+}
+
+/// `dpik run`.
+#[derive(Args, Clone, Debug)]
+pub struct RunArgs {
+    /// The robot.
+    #[arg(value_name = "ROBOT.urdf")]
+    pub urdf: PathBuf,
+    /// A task and its target (see below).
+    #[arg(long = "task", value_name = "LINK:KIND[:VALUES]", value_parser = task)]
+    pub tasks: Vec<TaskArg>,
+    /// A trajectory to track after the reach (see below).
+    #[arg(long = "track", value_name = "LINK:SHAPE:VALUES", value_parser = track)]
+    pub tracks: Vec<TrackArg>,
+    #[command(flatten)]
+    pub options: RunOptions,
+}
+
+/// `dpik inspect`.
+#[derive(Args, Clone, Debug)]
+pub struct InspectArgs {
+    /// The robot.
+    #[arg(value_name = "ROBOT.urdf")]
+    pub urdf: PathBuf,
+    /// A task, to show which PCU owns it.
+    #[arg(long = "task", value_name = "LINK:KIND[:VALUES]", value_parser = task)]
+    pub tasks: Vec<TaskArg>,
 }
 
 /// A task as given by `--task LINK:KIND[:VALUES]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TaskArg {
     pub link: String,
-    /// "pose", "position" or "orientation".
-    pub kind: String,
+    pub kind: TaskKind,
     /// Target position (m, root frame), if given.
     pub position: Option<[f64; 3]>,
     /// Target orientation `[x, y, z, w]`, if given.
     pub orientation: Option<[f64; 4]>,
+}
+
+/// The word for a task kind, as `--task` takes it.
+pub fn kind_name(kind: TaskKind) -> &'static str {
+    match kind {
+        TaskKind::Position => "position",
+        TaskKind::Orientation => "orientation",
+        _ => "pose",
+    }
 }
 
 /// A trajectory as given by `--track LINK:SHAPE:VALUES`.
@@ -68,117 +215,66 @@ impl TrackArg {
     }
 }
 
-/// Everything `dpik run` (and `dpik demo`, `dpik inspect`) takes.
-#[derive(Clone, Debug)]
-pub struct RunArgs {
-    pub urdf: Option<PathBuf>,
-    pub tasks: Vec<TaskArg>,
-    pub tracks: Vec<TrackArg>,
-    /// Tick period (s).
-    pub period: f64,
-    /// Most ticks of the reach; ticks of the tracking.
-    pub ticks: Option<u64>,
-    pub exec: Exec,
-    pub mcap: Option<PathBuf>,
-    pub damping: f64,
-    pub gain: f64,
-    pub tol: f64,
-    pub tol_rot: f64,
-    /// Bounds of the feedback's linear (m/s) and angular (rad/s) speed.
-    pub max_speed: f64,
-    pub max_rate: f64,
-    pub quiet: bool,
-}
-
-impl Default for RunArgs {
-    fn default() -> RunArgs {
-        RunArgs {
-            urdf: None,
-            tasks: Vec::new(),
-            tracks: Vec::new(),
-            period: 1e-3,
-            ticks: None,
-            exec: Exec::Iceoryx2,
-            mcap: None,
-            damping: 1e-4,
-            gain: 50.0,
-            tol: 1e-5,
-            tol_rot: 1e-4,
-            max_speed: 0.5,
-            max_rate: 1.0,
-            quiet: false,
-        }
-    }
-}
-
-/// The command line.
-#[derive(Debug)]
-pub enum Command {
-    Help,
-    Demo(RunArgs),
-    Run(RunArgs),
-    Inspect(RunArgs),
-}
-
-fn numbers(what: &str, text: &str) -> Result<Vec<f64>, Usage> {
+fn numbers(text: &str) -> Result<Vec<f64>, String> {
     text.split(',')
         .map(|x| {
             let v: f64 = x
                 .trim()
                 .parse()
-                .map_err(|_| Usage(format!("{what}: '{x}' is not a number")))?;
+                .map_err(|_| format!("'{x}' is not a number"))?;
             if v.is_finite() {
                 Ok(v)
             } else {
-                usage(format!("{what}: {v} is not finite"))
+                Err(format!("{v} is not finite"))
             }
         })
         .collect()
 }
 
-fn fixed<const N: usize>(what: &str, v: &[f64]) -> Result<[f64; N], Usage> {
-    <[f64; N]>::try_from(v)
-        .map_err(|_| Usage(format!("{what}: expected {N} numbers, got {}", v.len())))
+fn fixed<const N: usize>(what: &str, v: &[f64]) -> Result<[f64; N], String> {
+    <[f64; N]>::try_from(v).map_err(|_| format!("{what}: expected {N} numbers, got {}", v.len()))
 }
 
 /// `LINK:KIND[:VALUES]`.
-fn task(text: &str) -> Result<TaskArg, Usage> {
-    let what = format!("--task {text}");
+fn task(text: &str) -> Result<TaskArg, String> {
     let mut parts = text.splitn(3, ':');
     let link = parts.next().unwrap_or_default().to_string();
-    let kind = parts.next().unwrap_or("pose").to_string();
+    let kind = parts.next().unwrap_or("pose");
     if link.is_empty() {
-        return usage(format!("{what}: expected LINK:KIND[:VALUES]"));
+        return Err("expected LINK:KIND[:VALUES]".into());
     }
-    let values = parts.next().map(|v| numbers(&what, v)).transpose()?;
+    let kind = match kind {
+        "pose" => TaskKind::Pose,
+        "position" => TaskKind::Position,
+        "orientation" => TaskKind::Orientation,
+        other => {
+            return Err(format!(
+                "unknown task kind '{other}': use pose, position or orientation"
+            ))
+        }
+    };
+    let values = parts.next().map(numbers).transpose()?;
     let mut t = TaskArg {
         link,
-        kind: kind.clone(),
+        kind,
         position: None,
         orientation: None,
     };
-    match (kind.as_str(), values.as_deref()) {
-        ("pose" | "position" | "orientation", None) => {}
-        ("pose", Some(v)) => {
-            let v: [f64; 7] = fixed(&format!("{what} (x,y,z,qx,qy,qz,qw)"), v)?;
+    match (kind, values.as_deref()) {
+        (_, None) => {}
+        (TaskKind::Position, Some(v)) => t.position = Some(fixed("x,y,z", v)?),
+        (TaskKind::Orientation, Some(v)) => t.orientation = Some(fixed("qx,qy,qz,qw", v)?),
+        (_, Some(v)) => {
+            let v: [f64; 7] = fixed("x,y,z,qx,qy,qz,qw", v)?;
             t.position = Some([v[0], v[1], v[2]]);
             t.orientation = Some([v[3], v[4], v[5], v[6]]);
-        }
-        ("position", Some(v)) => t.position = Some(fixed(&format!("{what} (x,y,z)"), v)?),
-        ("orientation", Some(v)) => {
-            t.orientation = Some(fixed(&format!("{what} (qx,qy,qz,qw)"), v)?)
-        }
-        (other, _) => {
-            return usage(format!(
-                "{what}: unknown task kind '{other}': use pose, position or orientation"
-            ))
         }
     }
     if let Some(q) = t.orientation {
         let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
         if (n - 1.0).abs() > 1e-3 {
-            return usage(format!(
-                "{what}: the quaternion (qx,qy,qz,qw) has norm {n:.4}, expected 1"
+            return Err(format!(
+                "the quaternion (qx,qy,qz,qw) has norm {n:.4}, expected 1"
             ));
         }
     }
@@ -187,26 +283,25 @@ fn task(text: &str) -> Result<TaskArg, Usage> {
 
 /// `LINK:circle:RADIUS,FREQUENCY[,AX,AY,AZ]` or
 /// `LINK:line:X,Y,Z,QX,QY,QZ,QW,SECONDS`.
-fn track(text: &str) -> Result<TrackArg, Usage> {
-    let what = format!("--track {text}");
+fn track(text: &str) -> Result<TrackArg, String> {
     let parts: Vec<&str> = text.splitn(3, ':').collect();
     let [link, shape, values] = parts[..] else {
-        return usage(format!("{what}: expected LINK:circle:RADIUS,FREQUENCY[,AX,AY,AZ] or LINK:line:X,Y,Z,QX,QY,QZ,QW,SECONDS"));
+        return Err("expected LINK:circle:RADIUS,FREQUENCY[,AX,AY,AZ] or LINK:line:X,Y,Z,QX,QY,QZ,QW,SECONDS".into());
     };
-    let v = numbers(&what, values)?;
+    let v = numbers(values)?;
     let link = link.to_string();
     match shape {
         "circle" => {
             let (radius, frequency, axis) = match v[..] {
                 [r, f] => (r, f, [0.0, 0.0, 1.0]),
                 [r, f, x, y, z] => (r, f, [x, y, z]),
-                _ => return usage(format!("{what}: expected RADIUS,FREQUENCY[,AX,AY,AZ]")),
+                _ => return Err("expected RADIUS,FREQUENCY[,AX,AY,AZ]".into()),
             };
             if radius <= 0.0 {
-                return usage(format!("{what}: the radius must be > 0 m, got {radius}"));
+                return Err(format!("the radius must be > 0 m, got {radius}"));
             }
             if axis.iter().all(|x| *x == 0.0) {
-                return usage(format!("{what}: the axis has zero length"));
+                return Err("the axis has zero length".into());
             }
             Ok(TrackArg::Circle {
                 link,
@@ -216,9 +311,9 @@ fn track(text: &str) -> Result<TrackArg, Usage> {
             })
         }
         "line" => {
-            let v: [f64; 8] = fixed(&format!("{what} (x,y,z,qx,qy,qz,qw,seconds)"), &v)?;
+            let v: [f64; 8] = fixed("x,y,z,qx,qy,qz,qw,seconds", &v)?;
             if v[7] <= 0.0 {
-                return usage(format!("{what}: the duration must be > 0 s, got {}", v[7]));
+                return Err(format!("the duration must be > 0 s, got {}", v[7]));
             }
             Ok(TrackArg::Line {
                 link,
@@ -227,14 +322,12 @@ fn track(text: &str) -> Result<TrackArg, Usage> {
                 seconds: v[7],
             })
         }
-        other => usage(format!(
-            "{what}: unknown trajectory '{other}': use circle or line"
-        )),
+        other => Err(format!("unknown trajectory '{other}': use circle or line")),
     }
 }
 
-/// `1ms`, `500us`, `0.002s`, `0.002`.
-fn period(text: &str) -> Result<f64, Usage> {
+/// `1ms`, `500us`, `0.002s`, `0.002` (s).
+fn period(text: &str) -> Result<f64, String> {
     let (number, scale) = if let Some(n) = text.strip_suffix("ms") {
         (n, 1e-3)
     } else if let Some(n) = text.strip_suffix("us") {
@@ -246,99 +339,91 @@ fn period(text: &str) -> Result<f64, Usage> {
     };
     match number.parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v * scale),
-        _ => usage(format!(
-            "--period {text}: expected a positive duration such as 1ms, 500us or 0.002s"
-        )),
+        _ => Err("expected a positive duration such as 1ms, 500us or 0.002s".into()),
     }
 }
 
-fn positive(flag: &str, text: &str, allow_zero: bool) -> Result<f64, Usage> {
+fn number(text: &str, allow_zero: bool) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(v) if v.is_finite() && (v > 0.0 || (allow_zero && v == 0.0)) => Ok(v),
-        _ => usage(format!(
-            "{flag} {text}: expected a number {}",
+        _ => Err(format!(
+            "expected a finite number {}",
             if allow_zero { ">= 0" } else { "> 0" }
         )),
     }
 }
 
-/// Parses the arguments after the program name.
-pub fn parse(args: &[String]) -> Result<Command, Usage> {
-    let mut it = args.iter().map(String::as_str).peekable();
-    let command = match it.peek().copied() {
-        None => return Ok(Command::Demo(RunArgs::default())),
-        Some("--help" | "-h" | "help") => return Ok(Command::Help),
-        Some("demo") | Some("run") | Some("inspect") => it.next().unwrap_or_default(),
-        Some(flag) if flag.starts_with("--") => "demo",
-        Some(other) => {
-            return usage(format!(
-                "unknown command '{other}': use demo, run or inspect (see dpik --help)"
-            ))
+fn positive(text: &str) -> Result<f64, String> {
+    number(text, false)
+}
+
+fn non_negative(text: &str) -> Result<f64, String> {
+    number(text, true)
+}
+
+/// What the command line asks for, or what `--help`/`--version` print.
+pub enum Parsed {
+    /// Run this.
+    Run(Box<Cli>),
+    /// Print this and exit 0.
+    Print(String),
+}
+
+/// Parses the arguments (program name first); a mistake is one line,
+/// without clap's usage block.
+pub fn parse<I, T>(args: I) -> Result<Parsed, String>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    match Cli::try_parse_from(args) {
+        Ok(cli) => check(cli).map(|c| Parsed::Run(Box::new(c))),
+        Err(e) if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) => {
+            Ok(Parsed::Print(e.render().to_string()))
         }
-    };
-    let mut a = RunArgs::default();
-    while let Some(arg) = it.next() {
-        let mut value = |flag: &str| {
-            it.next()
-                .ok_or_else(|| Usage(format!("{flag} needs a value (see dpik --help)")))
-        };
-        match arg {
-            "--task" => a.tasks.push(task(value(arg)?)?),
-            "--track" => a.tracks.push(track(value(arg)?)?),
-            "--period" => a.period = period(value(arg)?)?,
-            "--ticks" => {
-                let v = value(arg)?;
-                a.ticks =
-                    Some(v.parse().ok().filter(|n| *n > 0).ok_or_else(|| {
-                        Usage(format!("--ticks {v}: expected a whole number > 0"))
-                    })?)
-            }
-            "--transport" => {
-                a.exec = match value(arg)? {
-                    "iceoryx2" => Exec::Iceoryx2,
-                    "inproc" => Exec::InProcess,
-                    "sequential" => Exec::Sequential,
-                    other => {
-                        return usage(format!(
-                            "--transport {other}: use iceoryx2, inproc or sequential"
-                        ))
-                    }
-                }
-            }
-            "--mcap" => a.mcap = Some(PathBuf::from(value(arg)?)),
-            "--damping" => a.damping = positive(arg, value(arg)?, true)?,
-            "--gain" => a.gain = positive(arg, value(arg)?, false)?,
-            "--tol" => a.tol = positive(arg, value(arg)?, false)?,
-            "--tol-rot" => a.tol_rot = positive(arg, value(arg)?, false)?,
-            "--max-speed" => a.max_speed = positive(arg, value(arg)?, false)?,
-            "--max-rate" => a.max_rate = positive(arg, value(arg)?, false)?,
-            "--quiet" | "-q" => a.quiet = true,
-            "--help" | "-h" => return Ok(Command::Help),
-            flag if flag.starts_with('-') => {
-                return usage(format!("unknown option '{flag}' (see dpik --help)"))
-            }
-            file if a.urdf.is_none() && command != "demo" => a.urdf = Some(PathBuf::from(file)),
-            extra => return usage(format!("unexpected argument '{extra}' (see dpik --help)")),
+        Err(e) => Err(one_line(&e)),
+    }
+}
+
+/// What clap cannot say: a run needs something to do.
+fn check(cli: Cli) -> Result<Cli, String> {
+    if let Some(Sub::Run(r)) = &cli.command {
+        if r.tasks.is_empty() && r.tracks.is_empty() {
+            return Err("run needs at least one --task with a target, or a --track".into());
         }
     }
-    match command {
-        "demo" => {
-            if !a.tasks.is_empty() || !a.tracks.is_empty() {
-                return usage("demo takes no --task or --track: use dpik run ROBOT.urdf");
+    Ok(cli)
+}
+
+/// clap's error as one line naming the argument.
+fn one_line(e: &clap::Error) -> String {
+    let context = |kind| match e.get(kind) {
+        Some(ContextValue::String(s)) => s.clone(),
+        Some(ContextValue::Strings(v)) => v.join(", "),
+        _ => String::new(),
+    };
+    match e.kind() {
+        ErrorKind::InvalidSubcommand => format!(
+            "unknown command '{}': use demo, run, inspect or completions (see dpik --help)",
+            context(ContextKind::InvalidSubcommand)
+        ),
+        ErrorKind::UnknownArgument => {
+            let arg = context(ContextKind::InvalidArg);
+            if arg.starts_with('-') {
+                format!("unknown option '{arg}' (see dpik --help)")
+            } else {
+                format!("unknown command '{arg}': use demo, run, inspect or completions (see dpik --help)")
             }
-            Ok(Command::Demo(a))
         }
-        "inspect" if a.urdf.is_none() => {
-            usage("inspect needs a URDF file: dpik inspect ROBOT.urdf")
+        ErrorKind::MissingRequiredArgument => format!(
+            "missing {} (see dpik --help)",
+            context(ContextKind::InvalidArg)
+        ),
+        _ => {
+            let text = e.render().to_string();
+            let first = text.lines().next().unwrap_or_default();
+            first.strip_prefix("error: ").unwrap_or(first).to_string()
         }
-        "inspect" => Ok(Command::Inspect(a)),
-        _ if a.urdf.is_none() => {
-            usage("run needs a URDF file: dpik run ROBOT.urdf --task LINK:pose:x,y,z,qx,qy,qz,qw")
-        }
-        _ if a.tasks.is_empty() && a.tracks.is_empty() => {
-            usage("run needs at least one --task with a target, or a --track")
-        }
-        _ => Ok(Command::Run(a)),
     }
 }
 
@@ -346,26 +431,60 @@ pub fn parse(args: &[String]) -> Result<Command, Usage> {
 mod tests {
     use super::*;
 
-    fn args(s: &str) -> Vec<String> {
-        s.split_whitespace().map(String::from).collect()
+    fn cli(s: &str) -> Cli {
+        match parse(std::iter::once("dpik").chain(s.split_whitespace())) {
+            Ok(Parsed::Run(c)) => *c,
+            Ok(Parsed::Print(p)) => panic!("{s}: printed {p}"),
+            Err(e) => panic!("{s}: {e}"),
+        }
+    }
+
+    fn mistake(s: &str) -> String {
+        match parse(std::iter::once("dpik").chain(s.split_whitespace())) {
+            Err(e) => e,
+            Ok(_) => panic!("{s}: accepted"),
+        }
     }
 
     #[test]
-    fn a_run_line_parses() {
-        let Command::Run(a) = parse(&args(
+    fn a_run_line_parses_into_typed_values() {
+        let Some(Sub::Run(a)) = cli(
             "run r.urdf --task hand:pose:0.1,0.2,0.3,0,0,0,1 --task foot:position \
              --track foot:circle:0.1,0.5 --period 2ms --ticks 300 --transport inproc --mcap o.mcap",
-        ))
-        .unwrap() else {
+        )
+        .command
+        else {
             panic!("not a run")
         };
-        assert_eq!(a.urdf, Some(PathBuf::from("r.urdf")));
+        assert_eq!(a.urdf, PathBuf::from("r.urdf"));
         assert_eq!(a.tasks[0].position, Some([0.1, 0.2, 0.3]));
         assert_eq!(a.tasks[0].orientation, Some([0.0, 0.0, 0.0, 1.0]));
-        assert_eq!(a.tasks[1].kind, "position");
+        assert_eq!(a.tasks[1].kind, TaskKind::Position);
         assert_eq!(a.tracks[0].link(), "foot");
-        assert!((a.period - 2e-3).abs() < 1e-15);
-        assert_eq!((a.ticks, a.exec), (Some(300), Exec::InProcess));
+        assert!((a.options.period - 2e-3).abs() < 1e-15);
+        assert_eq!(a.options.ticks, Some(300));
+        assert_eq!(a.options.transport, Exec::Inproc);
+        assert_eq!(a.options.mcap, Some(PathBuf::from("o.mcap")));
+    }
+
+    #[test]
+    fn defaults_come_from_the_library() {
+        let c = cli("");
+        assert!(c.command.is_none());
+        let o = &c.options;
+        assert_eq!(o.control_loop(), ControlLoop::DEFAULT);
+        assert_eq!(o.damping, Damping::DEFAULT_MU);
+        assert_eq!(
+            (o.tol, o.tol_rot),
+            (Goal::DEFAULT_TOL_POSITION, Goal::DEFAULT_TOL_ORIENTATION)
+        );
+        assert_eq!(o.transport, Exec::Iceoryx2);
+        assert!(cli("--quiet").options.quiet);
+        assert!(matches!(cli("demo -q").command, Some(Sub::Demo(d)) if d.quiet));
+        assert!(matches!(
+            cli("completions zsh").command,
+            Some(Sub::Completions { .. })
+        ));
     }
 
     #[test]
@@ -384,20 +503,22 @@ mod tests {
                 "run r.urdf --task hand:position:a,b,c",
                 "'a' is not a number",
             ),
-            ("run r.urdf --task h:pose --period fast", "--period fast"),
-            ("run r.urdf --task h:pose --ticks -3", "--ticks -3"),
-            (
-                "run r.urdf --task h:pose --transport udp",
-                "--transport udp",
-            ),
+            ("run r.urdf --task h:pose --period fast", "--period"),
+            ("run r.urdf --task h:pose --period -1ms", "--period"),
+            ("run r.urdf --task h:pose --ticks -3", "--ticks"),
+            ("run r.urdf --task h:pose --ticks 0", "--ticks"),
+            ("run r.urdf --task h:pose --damping -1", "--damping"),
+            ("run r.urdf --task h:pose --gain 0", "--gain"),
+            ("run r.urdf --task h:pose --transport udp", "--transport"),
             (
                 "run r.urdf --task h:pose --frobnicate",
                 "unknown option '--frobnicate'",
             ),
             ("run r.urdf", "at least one --task"),
-            ("run --task h:pose", "run needs a URDF file"),
-            ("inspect", "inspect needs a URDF file"),
+            ("run --task h:pose", "ROBOT.urdf"),
+            ("inspect", "ROBOT.urdf"),
             ("fly", "unknown command 'fly'"),
+            ("completions tcsh", "tcsh"),
             (
                 "run r.urdf --track h:square:1",
                 "unknown trajectory 'square'",
@@ -407,10 +528,19 @@ mod tests {
                 "run r.urdf --track h:circle:0.1,1,0,0,0",
                 "axis has zero length",
             ),
-            ("run r.urdf --task h:pose --mcap", "--mcap needs a value"),
+            ("run r.urdf --task h:pose --mcap", "--mcap"),
+            ("demo --task h:pose", "--task"),
         ] {
-            let e = parse(&args(line)).unwrap_err().0;
+            let e = mistake(line);
             assert!(e.contains(want) && !e.contains('\n'), "{line}: {e}");
+        }
+    }
+
+    #[test]
+    fn help_and_version_are_printed_not_errors() {
+        for line in ["--help", "run --help", "inspect -h", "--version"] {
+            let p = parse(std::iter::once("dpik").chain(line.split_whitespace()));
+            assert!(matches!(p, Ok(Parsed::Print(_))), "{line}");
         }
     }
 }

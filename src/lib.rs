@@ -31,21 +31,22 @@ pub use dpik_core as core;
 pub use dpik_runtime as runtime;
 
 pub use dpik_core::{
-    pose_error, Down, FaultKind, Gains, JointKind, JointModel, JointPcu, Limits, PcuId, Policy,
-    Pose, Quadratic, Reference, Root, Screw, Selection, Status, Task, TaskKind, Trajectory, Twist,
-    Up, Waypoint, YNode,
+    pose_error, Down, FaultKind, Gains, Injection, JointKind, JointModel, JointPcu, Limits, PcuId,
+    Policy, Pose, PoseError, Quadratic, Reference, Root, Screw, Selection, Status, Task, TaskKind,
+    Trajectory, Twist, Up, Waypoint, YNode,
 };
 pub use dpik_runtime::{
-    motion, oracle, transport, Damping, Drive, Error, Network, Options, PcuKind, PcuNode, Reached,
-    Result, Runtime, Sequential, Stats, Structure, TaskSpec, TickReport, Traffic, TransportKind,
-    DEFAULT_ROBOT_URDF,
+    motion, oracle, transport, ControlLoop, Damping, Drive, Error, Goal, Network, Options, PcuKind,
+    PcuNode, Reached, Result, Runtime, Sequential, Stats, Structure, TaskSpec, TickReport, Traffic,
+    TransportKind, DEFAULT_ROBOT_URDF,
 };
 pub use nalgebra;
 
 /// The handful of names a user of dpik touches.
 pub mod prelude {
     pub use crate::{
-        Damping, Drive, Gains, Options, Pose, Reference, Runtime, Selection, Sequential, Structure,
-        Task, TaskKind, TaskSpec, Trajectory, TransportKind, Twist, Waypoint,
+        ControlLoop, Damping, Drive, Gains, Goal, Options, Pose, PoseError, Reference, Runtime,
+        Selection, Sequential, Structure, Task, TaskKind, TaskSpec, Trajectory, TransportKind,
+        Twist, Waypoint,
     };
 }

@@ -2,7 +2,7 @@
 //! track the given trajectories, on the sequential executor or the actor
 //! runtime, with a progress bar, an MCAP log, and Ctrl-C stopping the robot.
 
-use crate::args::{Exec, RunArgs, TrackArg};
+use crate::args::{Exec, RunOptions, TaskArg, TrackArg};
 use dpik::motion::{self, Drive, Goal, TickState};
 use dpik::prelude::*;
 use dpik::runtime::{McapLog, TaskLog};
@@ -32,22 +32,22 @@ pub struct Plan {
     pub targets: Vec<Option<Pose>>,
     pub tracks: Vec<Option<TrackArg>>,
     pub start: Vec<f64>,
-    pub args: RunArgs,
+    pub options: RunOptions,
 }
 
 impl Plan {
     /// The plan of `dpik run`: the tasks and trajectories of the arguments
     /// (a `--track` on a link without a `--task` adds a pose task there).
-    pub fn from_args(robot: Structure, args: RunArgs) -> dpik::Result<Plan> {
+    pub fn from_args(
+        robot: Structure,
+        task_args: &[TaskArg],
+        track_args: &[TrackArg],
+        options: RunOptions,
+    ) -> dpik::Result<Plan> {
         let start = robot.neutral();
         let mut tasks = Vec::new();
         let mut targets = Vec::new();
-        for t in &args.tasks {
-            let kind = match t.kind.as_str() {
-                "position" => TaskKind::Position,
-                "orientation" => TaskKind::Orientation,
-                _ => TaskKind::Pose,
-            };
+        for t in task_args {
             robot.link(&t.link)?;
             let now = robot.link_pose(&start, &t.link)?;
             let target = (t.position.is_some() || t.orientation.is_some()).then(|| {
@@ -58,11 +58,11 @@ impl Plan {
                 });
                 Pose::from_parts(Translation3::from(p), r)
             });
-            tasks.push(TaskSpec::new(t.link.clone(), Task::of(kind)));
+            tasks.push(TaskSpec::new(t.link.clone(), Task::of(t.kind)));
             targets.push(target);
         }
         let mut tracks = vec![None; tasks.len()];
-        for tr in &args.tracks {
+        for tr in track_args {
             robot.link(tr.link())?;
             match tasks.iter().position(|t| t.link == tr.link()) {
                 Some(i) => tracks[i] = Some(tr.clone()),
@@ -79,7 +79,7 @@ impl Plan {
             targets,
             tracks,
             start,
-            args,
+            options,
         })
     }
 }
@@ -185,11 +185,12 @@ impl Ctx<'_> {
             }
         }
         if s.tick.is_multiple_of(20) {
-            let (r, p) = s
+            let worst = s
                 .errors
                 .iter()
                 .flatten()
-                .fold((0.0f64, 0.0f64), |a, e| (a.0.max(e.0), a.1.max(e.1)));
+                .fold(PoseError::default(), |a, e| a.max(*e));
+            let (p, r) = (worst.position, worst.orientation);
             self.bar.set_position(s.tick);
             self.bar
                 .set_message(format!("position error {p:.2e} m, orientation {r:.2e} rad"));
@@ -202,7 +203,7 @@ impl Ctx<'_> {
 
     fn bar(&mut self, len: u64, what: &str) {
         self.bar.finish_and_clear();
-        self.bar = if self.plain || self.plan.args.quiet {
+        self.bar = if self.plain || self.plan.options.quiet {
             ProgressBar::hidden()
         } else {
             ProgressBar::new(len)
@@ -238,7 +239,7 @@ impl Ctx<'_> {
         if let Some(log) = self.log.take() {
             let (path, n) = (log.path().display().to_string(), log.messages());
             log.finish()?;
-            if !self.plan.args.quiet {
+            if !self.plan.options.quiet {
                 println!("log: {path} ({n} messages; open it in Foxglove)");
             }
         }
@@ -251,15 +252,15 @@ impl Ctx<'_> {
 
 /// Runs the plan on the executor its arguments name.
 pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
-    let damping = Damping::Uniform(plan.args.damping);
-    match plan.args.exec {
+    let damping = Damping::Uniform(plan.options.damping);
+    match plan.options.transport {
         Exec::Sequential => {
             let mut exec = Sequential::new(&plan.robot, &plan.tasks, &damping)?;
             exec.set_positions(&plan.start)?;
             session(plan, &mut exec)
         }
-        Exec::Iceoryx2 | Exec::InProcess => {
-            let transport = if plan.args.exec == Exec::Iceoryx2 {
+        Exec::Iceoryx2 | Exec::Inproc => {
+            let transport = if plan.options.transport == Exec::Iceoryx2 {
                 TransportKind::Iceoryx2
             } else {
                 TransportKind::InProcess
@@ -277,7 +278,7 @@ pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
             let outcome = session(plan, &mut rt);
             let stats = rt.stats();
             rt.close()?;
-            if !plan.args.quiet && stats.ticks > 0 {
+            if !plan.options.quiet && stats.ticks > 0 {
                 println!(
                     "tick latency: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; per tick {} messages, {} bytes (up {} B, down {} B each)",
                     stats.latency_p50_us, stats.latency_p99_us, stats.latency_max_us,
@@ -290,7 +291,7 @@ pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
 }
 
 fn session<D: Drive>(plan: &Plan, d: &mut D) -> dpik::Result<Outcome> {
-    let args = &plan.args;
+    let args = &plan.options;
     let quiet = args.quiet;
     let mut ctx = Ctx {
         plan,
@@ -329,13 +330,19 @@ fn session<D: Drive>(plan: &Plan, d: &mut D) -> dpik::Result<Outcome> {
 }
 
 fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<Outcome> {
-    let args = &plan.args;
+    let args = &plan.options;
     let dt = args.period;
-    let gains = Gains::uniform(args.gain)
-        .and_then(|g| g.with_max_speeds(args.max_rate, args.max_speed))
+    // The parser took gain and speed bounds > 0 only: the core accepts them.
+    let gains = args
+        .control_loop()
+        .gains()
         .map_err(|source| dpik::Error::Task {
             index: 0,
-            link: String::new(),
+            link: plan
+                .tasks
+                .first()
+                .map(|t| t.link.clone())
+                .unwrap_or_default(),
             source,
         })?;
     let mut outcome = Outcome::Done;
@@ -357,7 +364,7 @@ fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<O
         for (i, r) in ctx.refs.iter().enumerate() {
             d.set_reference(i, *r)?;
         }
-        let max = args.ticks.unwrap_or(20_000);
+        let max = args.ticks.unwrap_or(Goal::DEFAULT_MAX_TICKS);
         if !args.quiet {
             println!(
                 "reach: {} task(s), at most {max} ticks of {:.3} ms",
