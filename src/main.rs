@@ -26,6 +26,7 @@ fn is_input_error(e: &dpik::Error) -> bool {
             | dpik::Error::Closed
             | dpik::Error::Refused { .. }
             | dpik::Error::Log { .. }
+            | dpik::Error::Live { .. }
     )
 }
 

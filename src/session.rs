@@ -1,11 +1,12 @@
 //! One control session of the `dpik` program: reach the given targets, then
 //! track the given trajectories, on the sequential executor or the actor
-//! runtime, with a progress bar, an MCAP log, and Ctrl-C stopping the robot.
+//! runtime, with a progress bar, an MCAP log and a live view, and Ctrl-C
+//! stopping the robot.
 
 use crate::args::{Exec, RunOptions, TaskArg, TrackArg};
 use dpik::motion::{self, Drive, Goal, TickState};
 use dpik::prelude::*;
-use dpik::runtime::{McapLog, TaskLog};
+use dpik::runtime::{EventKind, Recorded, Recorder, Telemetry};
 use dpik::Trajectory;
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
@@ -150,40 +151,19 @@ fn trajectory(index: usize, track: &TrackArg, now: &Pose) -> dpik::Result<Trajec
 /// What the loop keeps across ticks and phases.
 struct Ctx<'a> {
     plan: &'a Plan,
-    log: Option<McapLog>,
-    log_error: Option<dpik::Error>,
     bar: ProgressBar,
     plain: bool,
     flag: Arc<AtomicBool>,
     /// Ticks and seconds of the phases before this one.
     ticks: u64,
     time: f64,
-    refs: Vec<Reference>,
 }
 
 impl Ctx<'_> {
-    /// After every tick: log it, show progress, see whether Ctrl-C came.
-    fn on_tick(&mut self, s: &TickState<'_>, d: &dyn Drive) -> bool {
+    /// After every tick: show progress, see whether Ctrl-C came.
+    fn on_tick(&mut self, s: &TickState<'_>) -> bool {
         let time = self.time + s.time;
         let tick = self.ticks + s.tick;
-        if let Some(log) = &mut self.log {
-            let tasks: Vec<TaskLog<'_>> = self
-                .plan
-                .tasks
-                .iter()
-                .zip(&self.refs)
-                .zip(s.errors)
-                .map(|((t, r), e)| TaskLog {
-                    link: &t.link,
-                    target: r.target_at(s.time).map(|(p, _, _)| p),
-                    error: *e,
-                })
-                .collect();
-            if let Err(e) = log.closed_loop_tick(tick, time, s, d, &tasks) {
-                self.log_error = Some(e);
-                return false;
-            }
-        }
         if s.tick.is_multiple_of(20) {
             let worst = s
                 .errors
@@ -224,29 +204,18 @@ impl Ctx<'_> {
         interrupted
     }
 
-    fn event(&mut self, kind: &str, message: &str) {
-        let (tick, time) = (self.ticks, self.time);
-        if let Some(log) = &mut self.log {
-            if let Err(e) = log.event(tick, time, kind, message) {
-                self.log_error.get_or_insert(e);
-            }
-        }
-    }
-
-    /// Finishes the log (also after a fault or Ctrl-C) and reports it.
-    fn close_log(&mut self) -> dpik::Result<()> {
+    /// Finishes the log and the live view (also after a fault or Ctrl-C)
+    /// and says where the log is.
+    fn finish(&mut self, recorder: Option<Recorder>) -> dpik::Result<()> {
         self.bar.finish_and_clear();
-        if let Some(log) = self.log.take() {
-            let (path, n) = (log.path().display().to_string(), log.messages());
-            log.finish()?;
-            if !self.plan.options.quiet {
-                println!("log: {path} ({n} messages; open it in Foxglove)");
-            }
+        let Some(r) = recorder else { return Ok(()) };
+        let path = r.telemetry().path().map(|p| p.display().to_string());
+        let n = r.telemetry().messages();
+        r.finish()?;
+        if let (Some(path), false) = (path, self.plan.options.quiet) {
+            println!("log: {path} ({n} messages; open it in Foxglove)");
         }
-        match self.log_error.take() {
-            Some(e) => Err(e),
-            None => Ok(()),
-        }
+        Ok(())
     }
 }
 
@@ -290,46 +259,66 @@ pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
     }
 }
 
+/// The MCAP log and the live view the options ask for, if any.
+fn telemetry(plan: &Plan) -> dpik::Result<Option<Telemetry>> {
+    let o = &plan.options;
+    if o.mcap.is_none() && o.live.is_none() {
+        return Ok(None);
+    }
+    let t = Telemetry::new(&plan.robot, o.mcap.as_deref(), o.live.as_deref())?;
+    if let (Some(port), false) = (t.live_port(), o.quiet) {
+        println!(
+            "live view: ws://{}:{port} (in Foxglove: Open connection → Foxglove WebSocket)",
+            o.live
+                .as_deref()
+                .and_then(|a| a.rsplit_once(':'))
+                .map_or("127.0.0.1", |(host, _)| host)
+        );
+    }
+    Ok(Some(t))
+}
+
 fn session<D: Drive>(plan: &Plan, d: &mut D) -> dpik::Result<Outcome> {
-    let args = &plan.options;
-    let quiet = args.quiet;
+    let quiet = plan.options.quiet;
+    let mut recorder = telemetry(plan)?.map(|t| Recorder::new(t, &plan.tasks));
     let mut ctx = Ctx {
         plan,
-        log: args
-            .mcap
-            .as_ref()
-            .map(|p| McapLog::create(p, &plan.robot))
-            .transpose()?,
-        log_error: None,
         bar: ProgressBar::hidden(),
         plain: !std::io::stderr().is_terminal(),
         flag: interrupt_flag(),
         ticks: 0,
         time: 0.0,
-        refs: Vec::new(),
     };
-    let result = phases(plan, d, &mut ctx);
-    let outcome = match result {
+    let mut d = Recorded::new(d, recorder.as_mut());
+    let outcome = match phases(plan, &mut d, &mut ctx) {
         Ok(o) => o,
         Err(e) => {
+            // The robot stops and the log says why, whatever else fails.
             let _ = d.stop();
-            ctx.event("fault", &e.to_string());
-            ctx.close_log()?;
+            let _ = d.event(EventKind::Fault, &e.to_string());
+            ctx.finish(recorder)?;
             return Err(e);
         }
     };
     if outcome == Outcome::Interrupted {
         d.stop()?;
-        ctx.event("interrupted", "Ctrl-C: every joint commanded zero velocity");
+        d.event(
+            EventKind::Interrupted,
+            "Ctrl-C: every joint commanded zero velocity",
+        )?;
         if !quiet {
             println!("interrupted: every joint commanded zero velocity");
         }
     }
-    ctx.close_log()?;
+    ctx.finish(recorder)?;
     Ok(outcome)
 }
 
-fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<Outcome> {
+fn phases<D: Drive>(
+    plan: &Plan,
+    d: &mut Recorded<'_, D>,
+    ctx: &mut Ctx<'_>,
+) -> dpik::Result<Outcome> {
     let args = &plan.options;
     let dt = args.period;
     // The parser took gain and speed bounds > 0 only: the core accepts them.
@@ -348,7 +337,7 @@ fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<O
     let mut outcome = Outcome::Done;
     if plan.targets.iter().any(Option::is_some) {
         let q = d.positions();
-        ctx.refs = (0..plan.tasks.len())
+        let refs: Vec<Reference> = (0..plan.tasks.len())
             .map(|i| {
                 let target = match plan.targets[i] {
                     Some(t) => t,
@@ -361,7 +350,7 @@ fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<O
                 })
             })
             .collect::<dpik::Result<_>>()?;
-        for (i, r) in ctx.refs.iter().enumerate() {
+        for (i, r) in refs.iter().enumerate() {
             d.set_reference(i, *r)?;
         }
         let max = args.ticks.unwrap_or(Goal::DEFAULT_MAX_TICKS);
@@ -374,7 +363,7 @@ fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<O
         }
         ctx.bar(max, "reach");
         let goal = Goal::new(args.tol, args.tol_rot, max);
-        let r = motion::reach(d, dt, &goal, |s, dr| ctx.on_tick(s, dr))?;
+        let r = motion::reach(d, dt, &goal, |s, _| ctx.on_tick(s))?;
         if ctx.end_phase(r.ticks, dt, r.interrupted) {
             return Ok(Outcome::Interrupted);
         }
@@ -406,17 +395,21 @@ fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<O
             }
         }
         if !r.converged {
-            ctx.event(
-                if r.unreachable { "unreachable" } else { "note" },
+            d.event(
+                if r.unreachable {
+                    EventKind::Unreachable
+                } else {
+                    EventKind::Note
+                },
                 "the targets were not reached",
-            );
+            )?;
             outcome = Outcome::NotReached;
         }
     }
     if plan.tracks.iter().any(Option::is_some) {
         let q = d.positions();
         let mut longest = 0.0f64;
-        ctx.refs = (0..plan.tasks.len())
+        let refs: Vec<Reference> = (0..plan.tasks.len())
             .map(|i| {
                 let now = tool_pose(plan, &q, i)?;
                 Ok(match &plan.tracks[i] {
@@ -436,7 +429,7 @@ fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<O
                 })
             })
             .collect::<dpik::Result<_>>()?;
-        for (i, r) in ctx.refs.iter().enumerate() {
+        for (i, r) in refs.iter().enumerate() {
             d.set_reference(i, *r)?;
         }
         let ticks = args.ticks.unwrap_or((longest / dt).ceil() as u64);
@@ -449,7 +442,7 @@ fn phases<D: Drive>(plan: &Plan, d: &mut D, ctx: &mut Ctx<'_>) -> dpik::Result<O
             );
         }
         ctx.bar(ticks, "track");
-        let r = motion::track(d, dt, ticks, settle, |s, dr| ctx.on_tick(s, dr))?;
+        let r = motion::track(d, dt, ticks, settle, |s, _| ctx.on_tick(s))?;
         if ctx.end_phase(r.ticks, dt, r.interrupted) {
             return Ok(Outcome::Interrupted);
         }

@@ -65,7 +65,10 @@ fn demo_reaches_then_tracks_and_logs_every_tick() {
     assert_eq!(frames, dpik::Structure::default_robot().links().len() - 1);
     let tasks = &l.topics["/tasks"][0].1["tasks"];
     assert_eq!(tasks[0]["link"], "left_hand");
-    assert!(tasks[0]["target"]["position"]["x"].is_number());
+    assert!(tasks[0]["position_error"].is_number());
+    let targets = &l.topics["/targets"][0].1["poses"];
+    assert_eq!(targets.as_array().unwrap().len(), 2, "both hands' targets");
+    assert!(targets[0]["position"]["x"].is_number());
 }
 
 #[test]
@@ -108,8 +111,9 @@ fn run_reaches_a_panda_target_tracks_a_circle_and_logs_it() {
     assert!(mm < 1.0, "{track}");
     let l = Log::read(&log);
     assert!(l.check_ticks() > 3000);
-    let names = &l.topics["/joint_states"][0].1["name"];
-    assert_eq!(names[0], "panda_joint1");
+    let joints = &l.topics["/joint_states"][0].1["joints"];
+    assert_eq!(joints[0]["name"], "panda_joint1");
+    assert!(joints[0]["position"].is_number() && joints[0]["velocity"].is_number());
 }
 
 #[test]

@@ -4,24 +4,9 @@
 mod common;
 
 use common::mcap_log::Log;
-use dpik::motion::{self, Drive, Goal, TickState};
+use dpik::motion::{self, Goal};
 use dpik::prelude::*;
-use dpik::runtime::{Injection, McapLog, TaskLog};
-
-fn log_tick(log: &mut McapLog, offset: u64, s: &TickState<'_>, d: &dyn Drive, links: &[&str]) {
-    let tasks: Vec<TaskLog<'_>> = links
-        .iter()
-        .zip(s.errors)
-        .map(|(l, e)| TaskLog {
-            link: l,
-            target: None,
-            error: *e,
-        })
-        .collect();
-    let tick = offset + s.tick;
-    log.closed_loop_tick(tick, tick as f64 * 1e-3, s, d, &tasks)
-        .unwrap();
-}
+use dpik::runtime::{EventKind, Injection, Recorded, Recorder, Telemetry};
 
 #[test]
 fn a_log_is_complete_after_a_pcu_fault() {
@@ -52,26 +37,31 @@ fn a_log_is_complete_after_a_pcu_fault() {
         .unwrap();
     }
     let path = std::env::temp_dir().join(format!("dpik-fault-{}.mcap", std::process::id()));
-    let mut log = McapLog::create(&path, &s).unwrap();
+    let mut log = Recorder::new(Telemetry::new(&s, Some(&path), None).unwrap(), &tasks);
     // 50 ticks, logged; then a PCU sends NaN and the next tick faults.
-    let first = motion::reach(&mut rt, 1e-3, &Goal::new(1e-12, 1e-12, 50), |st, d| {
-        log_tick(&mut log, 0, st, d, &links);
-        true
-    })
+    let goal = Goal::new(1e-12, 1e-12, 50);
+    let first = motion::reach(
+        &mut Recorded::new(&mut rt, Some(&mut log)),
+        1e-3,
+        &goal,
+        |_, _| true,
+    )
     .unwrap();
     assert_eq!(first.ticks, 50);
     rt.inject("left_elbow", Injection::NonFinite).unwrap();
-    let fault = motion::reach(&mut rt, 1e-3, &Goal::new(1e-12, 1e-12, 50), |st, d| {
-        log_tick(&mut log, 50, st, d, &links);
-        true
-    })
+    let fault = motion::reach(
+        &mut Recorded::new(&mut rt, Some(&mut log)),
+        1e-3,
+        &goal,
+        |_, _| true,
+    )
     .unwrap_err();
     assert!(matches!(fault, dpik::Error::Fault { .. }), "{fault}");
     assert!(
         rt.velocities().iter().all(|v| *v == 0.0),
         "every joint stopped"
     );
-    log.event(51, 0.051, "fault", &fault.to_string()).unwrap();
+    log.event(EventKind::Fault, &fault.to_string()).unwrap();
     log.finish().unwrap();
     rt.close().unwrap();
     let l = Log::read(&path);

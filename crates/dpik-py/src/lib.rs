@@ -16,7 +16,6 @@ mod trajectory;
 
 use pyo3::prelude::*;
 
-
 #[pymodule]
 fn _dpik(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<robot::PyRobot>()?;

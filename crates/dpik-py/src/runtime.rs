@@ -11,7 +11,10 @@ use crate::solve::{damping_of, target_list, task_list};
 use crate::task::PyTask;
 use crate::trajectory::PyTrajectory;
 use dpik_core::{Gains, Reference, Twist};
-use dpik_runtime::{motion, ControlLoop, Error, Goal, Options, Runtime, TransportKind};
+use dpik_runtime::{
+    motion, ControlLoop, Drive, Error, Goal, Options, Recorded, Recorder, Runtime, Telemetry,
+    TransportKind,
+};
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -43,10 +46,13 @@ const CHUNK: u64 = 200;
 ///
 /// `cpus`: pin the PCU threads round-robin to these CPUs (None: the kernel
 /// places them). `deadline` (s): how long a PCU waits for a neighbour before
-/// it raises a timeout fault.
+/// it raises a timeout fault. `mcap`: log every tick to this MCAP file;
+/// `live`: serve a live view at `"HOST:PORT"` (the Foxglove WebSocket
+/// protocol), the closed loops then keeping to the wall clock.
 #[pyclass(unsendable, module = "dpik", name = "Runtime")]
 pub struct PyRuntime {
     inner: Option<Runtime>,
+    recorder: Option<Recorder>,
     tasks: Vec<Py<PyTask>>,
     dof: usize,
 }
@@ -54,6 +60,23 @@ pub struct PyRuntime {
 impl PyRuntime {
     fn handle(&mut self) -> PyResult<&mut Runtime> {
         self.inner.as_mut().ok_or_else(|| to_py(Error::Closed))
+    }
+
+    /// Runs `f` on the runtime, recorded if there is a log or a live view,
+    /// with the GIL released.
+    fn run_recorded<T: Send>(
+        &mut self,
+        py: Python<'_>,
+        f: impl FnOnce(&mut Recorded<'_, Runtime>) -> Result<T, Error>,
+    ) -> PyResult<T> {
+        let rt = self.inner.as_mut().ok_or_else(|| to_py(Error::Closed))?;
+        let both = SameThread((rt, self.recorder.as_mut()));
+        let f = SameThread(f);
+        py.detach(move || {
+            let (rt, recorder) = both.take();
+            f.take()(&mut Recorded::new(rt, recorder))
+        })
+        .map_err(to_py)
     }
 
     /// Runs `f` on the runtime with the GIL released.
@@ -185,7 +208,7 @@ impl PyRuntime {
 
     /// Gives every task its reference, in task order.
     fn set_references(&mut self, py: Python<'_>, refs: Vec<Reference>) -> PyResult<()> {
-        self.run(py, |rt| {
+        self.run_recorded(py, |rt| {
             for (i, r) in refs.into_iter().enumerate() {
                 rt.set_reference(i, r)?;
             }
@@ -216,7 +239,10 @@ impl PyRuntime {
         transport = "iceoryx2",
         cpus = None,
         deadline = Options::DEFAULT_DEADLINE.as_secs_f64(),
+        mcap = None,
+        live = None,
     ))]
+    #[allow(clippy::too_many_arguments)] // Python keyword arguments
     fn new(
         py: Python<'_>,
         robot: &Bound<'_, PyRobot>,
@@ -225,6 +251,8 @@ impl PyRuntime {
         transport: &str,
         cpus: Option<Vec<usize>>,
         deadline: f64,
+        mcap: Option<std::path::PathBuf>,
+        live: Option<String>,
     ) -> PyResult<PyRuntime> {
         let r = robot.get();
         let dof = r.structure.dof();
@@ -248,6 +276,13 @@ impl PyRuntime {
             cpus,
         };
         let specs: Vec<_> = tasks.iter().map(|t| t.get().spec.clone()).collect();
+        let recorder = match (&mcap, &live) {
+            (None, None) => None,
+            _ => {
+                let t = Telemetry::new(&r.structure, mcap.as_deref(), live.as_deref());
+                Some(Recorder::new(t.map_err(to_py)?, &specs))
+            }
+        };
         let structure = r.structure.clone();
         // The runtime is built on this thread (its ports stay here); only the
         // wait for the PCU threads to connect runs without the GIL.
@@ -260,9 +295,18 @@ impl PyRuntime {
             .map_err(to_py)?;
         Ok(PyRuntime {
             inner: Some(rt.0),
+            recorder,
             tasks,
             dof,
         })
+    }
+
+    /// The port the live view listens on (None without one).
+    #[getter]
+    fn live_port(&self) -> Option<u16> {
+        self.recorder
+            .as_ref()
+            .and_then(|r| r.telemetry().live_port())
     }
 
     /// Degrees of freedom.
@@ -309,9 +353,12 @@ impl PyRuntime {
         targets: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let targets = target_list(targets, &self.tasks)?;
-        let qdot = self.run(py, |rt| {
-            let slices: Vec<&[f64]> = targets.iter().map(|t| t.values()).collect();
-            rt.step_velocity(&slices)
+        let qdot = self.run_recorded(py, |d| {
+            for (i, t) in targets.iter().enumerate() {
+                d.set_velocity_target(i, t.values())?;
+            }
+            d.tick(0.0)?;
+            Ok(d.velocities())
         })?;
         Ok(PyArray1::from_vec(py, qdot))
     }
@@ -368,7 +415,7 @@ impl PyRuntime {
         self.set_references(py, refs)?;
         let goal = Goal::new(tol, tol_o, max_ticks);
         let mut signal = None;
-        let r = self.run(py, |rt| {
+        let r = self.run_recorded(py, |rt| {
             motion::reach(rt, dt, &goal, |s, _| interruptible(s.tick, &mut signal))
         })?;
         self.after_signal(py, signal)?;
@@ -430,7 +477,7 @@ impl PyRuntime {
         self.set_references(py, refs)?;
         let ticks = (duration / dt).round() as u64;
         let mut signal = None;
-        let r = self.run(py, |rt| {
+        let r = self.run_recorded(py, |rt| {
             motion::track(rt, dt, ticks, settle, |s, _| {
                 interruptible(s.tick, &mut signal)
             })
@@ -479,13 +526,19 @@ impl PyRuntime {
     /// resource. Closing twice is allowed; any other call after it raises
     /// `ClosedError`.
     fn close(&mut self, py: Python<'_>) -> PyResult<()> {
-        match self.inner.take() {
+        let closed = match self.inner.take() {
             Some(rt) => {
                 let rt = SameThread(rt);
                 py.detach(move || rt.take().close()).map_err(to_py)
             }
             None => Ok(()),
-        }
+        };
+        // The log is finished even if the runtime could not be cleaned.
+        let finished = match self.recorder.take() {
+            Some(r) => r.finish().map_err(to_py),
+            None => Ok(()),
+        };
+        closed.and(finished)
     }
 
     fn __enter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {

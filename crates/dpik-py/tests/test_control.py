@@ -108,31 +108,35 @@ def test_bad_trajectories(call, match):
 
 
 def read_mcap(path):
+    """Every message of the log, decoded from the protobuf schema it carries
+    (mcap-protobuf-support), per topic: (schema name, message)."""
     from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
 
     per_topic = {}
     with open(path, "rb") as f:
-        reader = make_reader(f)
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         assert summary is not None, "the log was finished"
-        for schema, channel, message in reader.iter_messages():
-            assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
-            import json
-
-            body = json.loads(message.data)
-            stamp = body["timestamp"]
-            assert stamp["sec"] * 10**9 + stamp["nsec"] == message.log_time
+        for schema, channel, message, body in reader.iter_decoded_messages():
+            assert schema.encoding == "protobuf" and channel.message_encoding == "protobuf"
+            if "timestamp" in body.DESCRIPTOR.fields_by_name:
+                stamp = body.timestamp
+                assert stamp.seconds * 10**9 + stamp.nanos == message.log_time, channel.topic
             per_topic.setdefault(channel.topic, []).append((schema.name, body))
     return per_topic
 
 
 def check_every_tick(per_topic):
-    ticks = [b["tick"] for _, b in per_topic["/tick"]]
+    ticks = [b.tick for _, b in per_topic["/tick"]]
     assert ticks == list(range(1, len(ticks) + 1))
-    for topic, schema in [("/tf", "foxglove.FrameTransforms"), ("/joint_states", "dpik.JointState"),
-                          ("/tasks", "dpik.TaskState")]:
+    for topic, schema in [("/tf", "foxglove.FrameTransforms"), ("/joint_states", "foxglove.JointStates"),
+                          ("/targets", "foxglove.PosesInFrame"), ("/tasks", "taskstates.TaskStates"),
+                          ("/tick", "tick.Tick")]:
         assert len(per_topic[topic]) == len(ticks), topic
         assert per_topic[topic][0][0] == schema
+    assert per_topic["/scene"][0][0] == "foxglove.SceneUpdate"
+    assert "<robot" in per_topic["/robot_description"][0][1].data
     return len(ticks)
 
 
@@ -148,7 +152,7 @@ def test_the_programs_mcap_log_reads_back_with_the_mcap_package(tmp_path):
     per_topic = read_mcap(log)
     n = check_every_tick(per_topic)
     assert n > 1500
-    names = per_topic["/joint_states"][0][1]["name"]
+    names = [j.name for j in per_topic["/joint_states"][0][1].joints]
     assert names[:2] == ["panda_joint1", "panda_joint2"]
 
 
@@ -167,4 +171,4 @@ def test_a_log_cut_by_ctrl_c_is_complete(tmp_path):
     assert child.returncode == 130, (out, err)
     per_topic = read_mcap(log)
     assert check_every_tick(per_topic) > 50
-    assert [b["kind"] for _, b in per_topic["/events"]][-1] == "interrupted"
+    assert [b.name for _, b in per_topic["/events"]][-1] == "interrupted"

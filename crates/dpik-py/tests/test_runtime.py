@@ -50,7 +50,7 @@ def test_reach_converges_on_panda(robots):
     goal = target_from(robot, q0, "panda_hand_tcp", -0.1, 0.3)
     with dpik.Runtime(robot, tasks, damping=1e-6, deadline=5.0) as rt:
         rt.set_positions(q0)
-        r = rt.reach([goal], dt=0.001, gain=100.0, max_ticks=5000, tol=1e-5)
+        r = rt.reach([goal], dt=0.001, gain=100.0, max_ticks=5000, tol=1e-5, tol_orientation=1e-5)
         assert r["converged"], r
         assert r["position_error"] <= 1e-5 and r["orientation_error"] <= 1e-5
         q = rt.positions
@@ -65,7 +65,7 @@ def test_reach_converges_on_both_talos_hands_at_once(robots):
     goals = [target_from(robot, q0, hands[0], 0.05, 0.2), target_from(robot, q0, hands[1], -0.05, -0.2)]
     with dpik.Runtime(robot, tasks, damping=1e-6, transport="inproc", deadline=5.0) as rt:
         rt.set_positions(q0)
-        r = rt.reach(goals, dt=0.001, gain=100.0, max_ticks=5000, tol=1e-5)
+        r = rt.reach(goals, dt=0.001, gain=100.0, max_ticks=5000, tol=1e-5, tol_orientation=1e-5)
         assert r["converged"], r
         q = rt.positions
     for link, goal in zip(hands, goals):

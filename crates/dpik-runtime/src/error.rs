@@ -220,6 +220,14 @@ pub enum Error {
         /// What went wrong.
         message: String,
     },
+    /// The live view could not be served.
+    #[error("live view at '{addr}': {message}")]
+    Live {
+        /// The address asked for.
+        addr: String,
+        /// What went wrong.
+        message: String,
+    },
     /// The runtime was closed.
     #[error("the runtime is closed")]
     Closed,

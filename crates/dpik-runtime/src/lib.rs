@@ -23,7 +23,7 @@ pub mod transport;
 mod units;
 
 pub use error::{Error, Result};
-pub use log::{McapLog, TaskLog, TickLog};
+pub use log::{EventKind, Recorded, Recorder, TaskLog, Telemetry, TickLog};
 pub use motion::{ControlLoop, Drive, Goal, Reached, TaskOutcome, TickState, TrackError, Tracked};
 pub use runtime::{Injection, Options, Runtime, Stats, TransportKind};
 pub use sequential::{Sequential, TickReport, Traffic};

@@ -1,123 +1,55 @@
-//! MCAP logs of a control run that Foxglove opens without ROS: JSON messages
-//! with JSON-schema schemas, one message per tick per channel.
+//! What a control run shows: an MCAP log and a live view (the Foxglove
+//! WebSocket protocol), both through the Foxglove SDK, with the same
+//! channels. Foxglove's own schemas where one exists, schemas derived from
+//! dpik's types for the rest; protobuf encoding.
 //!
 //! | topic | schema | what |
 //! |---|---|---|
-//! | `/tf` | `foxglove.FrameTransforms` | every link's pose in the root link's frame (the 3D panel shows the structure move) |
-//! | `/joint_states` | `dpik.JointState` | names, positions, velocities (mirrors `sensor_msgs/JointState`) |
-//! | `/tasks` | `dpik.TaskState` | per task: link, target pose, position and orientation error |
-//! | `/tick` | `dpik.Tick` | tick number, root γ, latency, joints clamped |
-//! | `/events` | `dpik.Event` | clamps, faults, interruptions (only when they happen) |
+//! | `/tf` | `foxglove.FrameTransforms` | every link's pose in the root link's frame |
+//! | `/joint_states` | `foxglove.JointStates` | per joint: name, position, velocity |
+//! | `/targets` | `foxglove.PosesInFrame` | the target pose of every task that has one (root frame) |
+//! | `/tasks` | `taskstates.TaskStates` | per task: link, position and orientation error |
+//! | `/tick` | `tick.Tick` | tick number, root γ, latency, joints clamped |
+//! | `/events` | `foxglove.Log` | clamps, faults, interruptions (only when they happen) |
+//! | `/scene` | `foxglove.SceneUpdate` | the robot's links as shapes attached to the `/tf` frames |
+//! | `/robot_description` | `robotdescription.RobotDescription` | the URDF text (`data`) |
 //!
-//! Every message's own `timestamp` field equals its log time (Foxglove's 3D
-//! panel reads the field): the run's start time plus the ticks' periods. The
-//! file is written in chunks and flushed every [`FLUSH_EVERY`] ticks;
-//! [`McapLog::finish`] writes the summary, and dropping the log finishes it
-//! too, so the log is complete after a normal end, a fault or Ctrl-C.
+//! The per-tick channels (`/tf` to `/tick`) carry one message per tick,
+//! whose log time and `timestamp` field are the tick's time: the run's
+//! start plus the ticks' periods. `/scene` and `/robot_description` are
+//! sent at the start and every [`SCENE_EVERY`] ticks, for a viewer that
+//! connects later. The MCAP file is flushed every [`FLUSH_EVERY`] ticks;
+//! [`Telemetry::finish`] writes its summary, and dropping it does too, so
+//! the log is complete after a normal end, a fault or Ctrl-C. A live viewer
+//! never holds the tick up: each has a bounded queue whose oldest messages
+//! are dropped when it falls behind. A [`Recorder`] sends a driver's every
+//! tick, whichever executor it is.
 
 use crate::error::{Error, Result};
-use crate::motion::{Drive, TickState};
-use crate::structure::Structure;
-use dpik_core::Pose;
-use mcap::records::MessageHeader;
+use crate::motion::Drive;
+use crate::structure::{Shape, Structure};
+use crate::tasks::TaskSpec;
+use dpik_core::{Pose, PoseError, Reference};
+use foxglove::schemas::log::Level as LogLevel;
+use foxglove::schemas::{
+    Color, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms, JointState,
+    JointStates, Log, PosesInFrame, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive,
+    Timestamp, Vector3,
+};
+use foxglove::{Channel, Context, McapWriterHandle, WebSocketServerHandle};
 use nalgebra::UnitQuaternion;
-use serde_json::{json, Value};
-use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
-/// Ticks between two flushes of the file.
+/// Ticks between two flushes of the MCAP file.
 pub const FLUSH_EVERY: u64 = 100;
-
-const TIME: &str = r#"{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}}"#;
-
-fn vector3() -> Value {
-    json!({"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}})
-}
-
-fn quaternion() -> Value {
-    json!({"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}})
-}
-
-fn time_schema() -> Value {
-    serde_json::from_str(TIME).expect("a literal") // ok: a constant
-}
-
-fn numbers() -> Value {
-    json!({"type": "array", "items": {"type": "number"}})
-}
-
-/// The channels: (topic, schema name, JSON schema).
-fn channels() -> Vec<(&'static str, &'static str, Value)> {
-    let frame = json!({
-        "type": "object",
-        "title": "foxglove.FrameTransform",
-        "properties": {
-            "timestamp": time_schema(),
-            "parent_frame_id": {"type": "string"},
-            "child_frame_id": {"type": "string"},
-            "translation": vector3(),
-            "rotation": quaternion(),
-        }
-    });
-    let pose = json!({"type": "object", "properties": {"position": vector3(), "orientation": quaternion()}});
-    vec![
-        (
-            "/tf",
-            "foxglove.FrameTransforms",
-            json!({"title": "foxglove.FrameTransforms", "type": "object",
-                   "properties": {"transforms": {"type": "array", "items": frame}}}),
-        ),
-        (
-            "/joint_states",
-            "dpik.JointState",
-            json!({"title": "dpik.JointState", "type": "object",
-                   "description": "Joint positions (rad or m) and velocities (rad/s or m/s), as sensor_msgs/JointState",
-                   "properties": {"timestamp": time_schema(),
-                                  "name": {"type": "array", "items": {"type": "string"}},
-                                  "position": numbers(), "velocity": numbers(), "effort": numbers()}}),
-        ),
-        (
-            "/tasks",
-            "dpik.TaskState",
-            json!({"title": "dpik.TaskState", "type": "object",
-                   "properties": {"timestamp": time_schema(),
-                                  "tasks": {"type": "array", "items": {"type": "object", "properties": {
-                                      "link": {"type": "string"},
-                                      "target": pose,
-                                      "position_error": {"type": "number", "description": "m"},
-                                      "orientation_error": {"type": "number", "description": "rad"}}}}}}),
-        ),
-        (
-            "/tick",
-            "dpik.Tick",
-            json!({"title": "dpik.Tick", "type": "object",
-                   "properties": {"timestamp": time_schema(), "tick": {"type": "integer"},
-                                  "gamma": {"type": "number", "description": "the root's optimal cost"},
-                                  "latency_us": {"type": "number"},
-                                  "clamped": {"type": "integer", "description": "joints that clamped q̇ to their limits"}}}),
-        ),
-        (
-            "/events",
-            "dpik.Event",
-            json!({"title": "dpik.Event", "type": "object",
-                   "properties": {"timestamp": time_schema(), "tick": {"type": "integer"},
-                                  "kind": {"type": "string", "enum": ["clamp", "fault", "interrupted", "unreachable", "note"]},
-                                  "message": {"type": "string"}}}),
-        ),
-    ]
-}
-
-/// A channel of the log, by purpose.
-#[derive(Clone, Copy)]
-enum Topic {
-    Tf = 0,
-    Joints = 1,
-    Tasks = 2,
-    Tick = 3,
-    Events = 4,
-}
+/// Ticks between two sendings of the scene and the robot description.
+pub const SCENE_EVERY: u64 = 1000;
+/// Where the live view listens unless told.
+pub const DEFAULT_LIVE: &str = "127.0.0.1:8765";
 
 /// What one tick logs about a task.
 #[derive(Clone, Debug)]
@@ -126,8 +58,8 @@ pub struct TaskLog<'a> {
     pub link: &'a str,
     /// Its target pose now (world), if it has one.
     pub target: Option<Pose>,
-    /// (orientation error in rad, position error in m), if it has a target.
-    pub error: Option<(f64, f64)>,
+    /// Its pose error, if it has a target.
+    pub error: Option<PoseError>,
 }
 
 /// What one tick logs.
@@ -151,63 +83,319 @@ pub struct TickLog<'a> {
     pub clamped: &'a [usize],
 }
 
-/// An MCAP log being written.
-pub struct McapLog {
-    writer: mcap::Writer<BufWriter<File>>,
-    path: PathBuf,
-    channels: [u16; 5],
-    sequence: u32,
+/// What an event is about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum EventKind {
+    /// Joints clamped their q̇ to their limits.
+    Clamp,
+    /// A PCU raised a fault.
+    Fault,
+    /// The run was interrupted (Ctrl-C).
+    Interrupted,
+    /// The targets are out of reach.
+    Unreachable,
+    /// Anything else worth a line.
+    Note,
+}
+
+impl EventKind {
+    fn name(self) -> &'static str {
+        match self {
+            EventKind::Clamp => "clamp",
+            EventKind::Fault => "fault",
+            EventKind::Interrupted => "interrupted",
+            EventKind::Unreachable => "unreachable",
+            EventKind::Note => "note",
+        }
+    }
+
+    fn level(self) -> LogLevel {
+        match self {
+            EventKind::Fault => LogLevel::Error,
+            EventKind::Note => LogLevel::Info,
+            _ => LogLevel::Warning,
+        }
+    }
+}
+
+pub use derived::{RobotDescription, TaskState, TaskStates, Tick};
+
+/// dpik's own messages, their schemas derived from the types (in a module
+/// of their own: the derive names `Result` as the prelude's).
+mod derived {
+    use foxglove::schemas::Timestamp;
+
+    /// One task's state in a tick (`/tasks`).
+    #[derive(Clone, Debug, foxglove::Encode)]
+    pub struct TaskState {
+        /// The task's link.
+        pub link: String,
+        /// Position error (m), for a task with a target.
+        pub position_error: Option<f64>,
+        /// Orientation error (rad), for a task with a target.
+        pub orientation_error: Option<f64>,
+    }
+
+    /// Every task's state in a tick (`/tasks`).
+    #[derive(Clone, Debug, foxglove::Encode)]
+    pub struct TaskStates {
+        /// The tick's time.
+        pub timestamp: Timestamp,
+        /// In the order of the tasks.
+        pub tasks: Vec<TaskState>,
+    }
+
+    /// One tick's figures (`/tick`).
+    #[derive(Clone, Debug, foxglove::Encode)]
+    pub struct Tick {
+        /// The tick's time.
+        pub timestamp: Timestamp,
+        /// Tick number (1 for the first).
+        pub tick: u64,
+        /// The root's γ: the tick's optimal cost.
+        pub gamma: f64,
+        /// The tick's latency (µs), where measured.
+        pub latency_us: Option<f64>,
+        /// Joints that clamped q̇ to their limits.
+        pub clamped: u32,
+    }
+
+    /// The robot's URDF (`/robot_description`).
+    #[derive(Clone, Debug, foxglove::Encode)]
+    pub struct RobotDescription {
+        /// The URDF text.
+        pub data: String,
+    }
+}
+
+/// The channels of a run.
+struct Channels {
+    tf: Channel<FrameTransforms>,
+    joints: Channel<JointStates>,
+    targets: Channel<PosesInFrame>,
+    tasks: Channel<TaskStates>,
+    tick: Channel<Tick>,
+    events: Channel<Log>,
+    scene: Channel<SceneUpdate>,
+    description: Channel<RobotDescription>,
+}
+
+impl Channels {
+    fn new(ctx: &Arc<Context>) -> Channels {
+        let b = |topic: &str| ctx.channel_builder(topic);
+        Channels {
+            tf: b("/tf").build(),
+            joints: b("/joint_states").build(),
+            targets: b("/targets").build(),
+            tasks: b("/tasks").build(),
+            tick: b("/tick").build(),
+            events: b("/events").build(),
+            scene: b("/scene").build(),
+            description: b("/robot_description").build(),
+        }
+    }
+}
+
+/// The MCAP log and the live view of a run (either or both).
+pub struct Telemetry {
+    channels: Channels,
+    mcap: Option<(McapWriterHandle<BufWriter<File>>, PathBuf)>,
+    live: Option<WebSocketServerHandle>,
     start_ns: u64,
     structure: Structure,
     joint_names: Vec<String>,
+    root: String,
+    scene: SceneUpdate,
     messages: u64,
+    /// Dropped last: the channels and sinks belong to it.
+    _ctx: Arc<Context>,
 }
 
-fn stamp(ns: u64) -> Value {
-    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+fn timestamp(ns: u64) -> Timestamp {
+    Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
 }
 
-fn pose_json(p: &Pose) -> Value {
+fn vector(v: &nalgebra::Vector3<f64>) -> Vector3 {
+    Vector3 {
+        x: v.x,
+        y: v.y,
+        z: v.z,
+    }
+}
+
+fn quaternion(p: &Pose) -> Quaternion {
     let q = UnitQuaternion::from_rotation_matrix(&p.rotation);
-    let t = p.translation.vector;
-    json!({"position": {"x": t.x, "y": t.y, "z": t.z},
-           "orientation": {"x": q.i, "y": q.j, "z": q.k, "w": q.w}})
+    Quaternion {
+        x: q.i,
+        y: q.j,
+        z: q.k,
+        w: q.w,
+    }
 }
 
-impl McapLog {
-    /// Creates `path` for a run of `structure`, time stamps from now.
-    pub fn create(path: impl AsRef<Path>, structure: &Structure) -> Result<McapLog> {
-        let path = path.as_ref().to_path_buf();
-        let fail = |e: &dyn std::fmt::Display| Error::Log {
-            path: path.clone(),
-            message: e.to_string(),
-        };
-        let file = File::create(&path).map_err(|e| fail(&e))?;
-        let mut writer = mcap::WriteOptions::new()
-            .compression(None)
-            .profile("")
-            .library(concat!("dpik ", env!("CARGO_PKG_VERSION")))
-            .chunk_size(Some(256 * 1024))
-            .create(BufWriter::new(file))
-            .map_err(|e| fail(&e))?;
-        let mut ids = [0u16; 5];
-        for (i, (topic, name, schema)) in channels().into_iter().enumerate() {
-            let data = serde_json::to_vec(&schema).map_err(|e| fail(&e))?;
-            let schema_id = writer
-                .add_schema(name, "jsonschema", &data)
-                .map_err(|e| fail(&e))?;
-            ids[i] = writer
-                .add_channel(schema_id, topic, "json", &BTreeMap::new())
-                .map_err(|e| fail(&e))?;
+fn pose(p: &Pose) -> foxglove::schemas::Pose {
+    foxglove::schemas::Pose {
+        position: Some(vector(&p.translation.vector)),
+        orientation: Some(quaternion(p)),
+    }
+}
+
+/// The robot as Foxglove draws it: per link an entity attached to the
+/// link's `/tf` frame, with the URDF's primitive visuals, or where a link
+/// has none, a capsule from its origin to each link it carries.
+fn scene(structure: &Structure) -> SceneUpdate {
+    let grey = Some(Color {
+        r: 0.6,
+        g: 0.65,
+        b: 0.7,
+        a: 1.0,
+    });
+    let links = structure.links();
+    // At the neutral configuration (a joint's motion moves no child's origin
+    // in its parent's frame, but for prismatic joints, drawn at q = 0).
+    let poses = structure
+        .forward_kinematics(&vec![0.0; structure.dof()])
+        .unwrap_or_default();
+    let entities = links
+        .iter()
+        .enumerate()
+        .map(|(i, link)| {
+            let mut e = SceneEntity {
+                frame_id: link.name.clone(),
+                id: link.name.clone(),
+                frame_locked: true,
+                ..Default::default()
+            };
+            for v in &link.visuals {
+                let (p, c) = (Some(pose(&v.origin)), grey);
+                match v.shape {
+                    Shape::Box { size } => e.cubes.push(CubePrimitive {
+                        pose: p,
+                        size: Some(vector(&size.into())),
+                        color: c,
+                    }),
+                    Shape::Cylinder { radius, length } => e.cylinders.push(CylinderPrimitive {
+                        pose: p,
+                        size: Some(vector(&[2.0 * radius, 2.0 * radius, length].into())),
+                        bottom_scale: 1.0,
+                        top_scale: 1.0,
+                        color: c,
+                    }),
+                    Shape::Sphere { radius } => e.spheres.push(SpherePrimitive {
+                        pose: p,
+                        size: Some(vector(&[2.0 * radius; 3].into())),
+                        color: c,
+                    }),
+                }
+            }
+            if e.cubes.is_empty() && e.cylinders.is_empty() && e.spheres.is_empty() {
+                capsules(&mut e, i, structure, &poses, grey);
+            }
+            e
+        })
+        .collect();
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities,
+    }
+}
+
+/// Capsules from link `i`'s origin to the origins of the links it carries
+/// (the child links of its joints, and the links fixed to it).
+fn capsules(
+    e: &mut SceneEntity,
+    i: usize,
+    structure: &Structure,
+    poses: &[Pose],
+    color: Option<Color>,
+) {
+    let (Some(me), links) = (poses.get(i), structure.links()) else {
+        return;
+    };
+    let link = &links[i];
+    let carried = links.iter().enumerate().filter(|(k, l)| {
+        // Only a body's own link (the frame of its joint) carries others.
+        *k != i
+            && link.offset == Pose::identity()
+            && (l.body == link.body
+                || structure.parent_body(l.body) == Some(link.body) && l.offset == Pose::identity())
+    });
+    let radius = 0.02;
+    e.spheres.push(SpherePrimitive {
+        pose: Some(pose(&Pose::identity())),
+        size: Some(vector(&[2.0 * radius; 3].into())),
+        color,
+    });
+    for (k, _) in carried {
+        let Some(other) = poses.get(k) else { continue };
+        let d = (me.inverse() * other).translation.vector;
+        let length = d.norm();
+        if length < 1e-6 {
+            continue;
         }
+        // A cylinder along z, turned onto d, centred half-way.
+        let turn = UnitQuaternion::rotation_between(&nalgebra::Vector3::z(), &d)
+            .unwrap_or_else(|| UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0));
+        let mid = Pose::from_parts((d / 2.0).into(), turn.to_rotation_matrix());
+        e.cylinders.push(CylinderPrimitive {
+            pose: Some(pose(&mid)),
+            size: Some(vector(&[2.0 * radius, 2.0 * radius, length].into())),
+            bottom_scale: 1.0,
+            top_scale: 1.0,
+            color,
+        });
+        e.spheres.push(SpherePrimitive {
+            pose: Some(pose(&Pose::from_parts(
+                d.into(),
+                nalgebra::Rotation3::identity(),
+            ))),
+            size: Some(vector(&[2.0 * radius; 3].into())),
+            color,
+        });
+    }
+}
+
+impl Telemetry {
+    /// Telemetry of a run of `structure`, time stamps from now: an MCAP log
+    /// at `mcap` (created or overwritten) and a live view served at `live`
+    /// (`HOST:PORT`), each if given.
+    pub fn new(
+        structure: &Structure,
+        mcap: Option<&Path>,
+        live: Option<&str>,
+    ) -> Result<Telemetry> {
+        let ctx = Context::new();
+        let mcap = match mcap {
+            Some(path) => {
+                let fail = |message: String| Error::Log {
+                    path: path.to_path_buf(),
+                    message,
+                };
+                let file = File::create(path).map_err(|e| fail(e.to_string()))?;
+                let options = foxglove::McapWriteOptions::new()
+                    .compression(None)
+                    .chunk_size(Some(256 * 1024))
+                    .library(concat!("dpik ", env!("CARGO_PKG_VERSION")));
+                let writer = ctx
+                    .mcap_writer_with_options(options)
+                    .create(BufWriter::new(file))
+                    .map_err(|e| fail(e.to_string()))?;
+                Some((writer, path.to_path_buf()))
+            }
+            None => None,
+        };
+        let live = match live {
+            Some(addr) => Some(serve(&ctx, addr)?),
+            None => None,
+        };
         let start_ns = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos() as u64);
-        Ok(McapLog {
-            writer,
-            path,
-            channels: ids,
-            sequence: 0,
+        let mut t = Telemetry {
+            channels: Channels::new(&ctx),
+            mcap,
+            live,
             start_ns,
             structure: structure.clone(),
             joint_names: structure
@@ -215,92 +403,125 @@ impl McapLog {
                 .iter()
                 .map(|s| s.to_string())
                 .collect(),
+            root: structure.root_link().to_string(),
+            scene: scene(structure),
             messages: 0,
-        })
+            _ctx: ctx,
+        };
+        t.send_scene(start_ns);
+        Ok(t)
     }
 
-    /// The file.
-    pub fn path(&self) -> &Path {
-        &self.path
+    /// The MCAP file, if one is written.
+    pub fn path(&self) -> Option<&Path> {
+        self.mcap.as_ref().map(|(_, p)| p.as_path())
     }
 
-    /// Messages written so far.
+    /// The port the live view listens on, if it runs.
+    pub fn live_port(&self) -> Option<u16> {
+        self.live.as_ref().map(WebSocketServerHandle::port)
+    }
+
+    /// Messages sent so far.
     pub fn messages(&self) -> u64 {
         self.messages
-    }
-
-    fn error(&self, e: &dyn std::fmt::Display) -> Error {
-        Error::Log {
-            path: self.path.clone(),
-            message: e.to_string(),
-        }
-    }
-
-    fn write(&mut self, topic: Topic, ns: u64, mut body: Value) -> Result<()> {
-        body["timestamp"] = stamp(ns);
-        let data = serde_json::to_vec(&body).map_err(|e| self.error(&e))?;
-        self.sequence += 1;
-        let header = MessageHeader {
-            channel_id: self.channels[topic as usize],
-            sequence: self.sequence,
-            log_time: ns,
-            publish_time: ns,
-        };
-        self.writer
-            .write_to_known_channel(&header, &data)
-            .map_err(|e| self.error(&e))?;
-        self.messages += 1;
-        Ok(())
     }
 
     fn ns(&self, time: f64) -> u64 {
         self.start_ns + (time.max(0.0) * 1e9).round() as u64
     }
 
-    /// Logs one tick on every channel (and a clamp event if a joint clamped).
+    fn send_scene(&mut self, ns: u64) {
+        let stamp = Some(timestamp(ns));
+        for e in &mut self.scene.entities {
+            e.timestamp = stamp;
+        }
+        self.channels.scene.log_with_time(&self.scene, ns);
+        let urdf = RobotDescription {
+            data: self.structure.urdf().to_string(),
+        };
+        self.channels.description.log_with_time(&urdf, ns);
+        self.messages += 2;
+    }
+
+    /// Logs one tick on every per-tick channel (and a clamp event if a joint
+    /// clamped).
     pub fn tick(&mut self, t: &TickLog<'_>) -> Result<()> {
         let ns = self.ns(t.time);
-        let poses = self.structure.forward_kinematics(t.q)?;
-        let root = self.structure.root_link().to_string();
-        let transforms: Vec<Value> = self
-            .structure
-            .links()
-            .iter()
-            .zip(&poses)
-            .filter(|(l, _)| l.name != root)
-            .map(|(l, p)| {
-                let q = UnitQuaternion::from_rotation_matrix(&p.rotation);
-                let v = p.translation.vector;
-                json!({"timestamp": stamp(ns), "parent_frame_id": root, "child_frame_id": l.name,
-                       "translation": {"x": v.x, "y": v.y, "z": v.z},
-                       "rotation": {"x": q.i, "y": q.j, "z": q.k, "w": q.w}})
-            })
-            .collect();
-        self.write(Topic::Tf, ns, json!({ "transforms": transforms }))?;
-        let names = self.joint_names.clone();
-        self.write(
-            Topic::Joints,
-            ns,
-            json!({"name": names, "position": t.q, "velocity": t.qdot, "effort": []}),
-        )?;
-        let tasks: Vec<Value> = t
-            .tasks
-            .iter()
-            .map(|task| {
-                let (r, p) = task
-                    .error
-                    .map_or((Value::Null, Value::Null), |(r, p)| (json!(r), json!(p)));
-                json!({"link": task.link,
-                       "target": task.target.as_ref().map_or(Value::Null, pose_json),
-                       "position_error": p, "orientation_error": r})
-            })
-            .collect();
-        self.write(Topic::Tasks, ns, json!({ "tasks": tasks }))?;
-        self.write(
-            Topic::Tick,
-            ns,
-            json!({"tick": t.tick, "gamma": t.gamma, "latency_us": t.latency_us, "clamped": t.clamped.len()}),
-        )?;
+        let stamp = Some(timestamp(ns));
+        let c = &self.channels;
+        self.messages += 5;
+        // Nothing is built for a channel nobody takes (a live view without
+        // a viewer and no log): the loop then pays nothing.
+        if c.tf.has_sinks() {
+            let poses = self.structure.forward_kinematics(t.q)?;
+            let transforms = self
+                .structure
+                .links()
+                .iter()
+                .zip(&poses)
+                .filter(|(l, _)| l.name != self.root)
+                .map(|(l, p)| FrameTransform {
+                    timestamp: stamp,
+                    parent_frame_id: self.root.clone(),
+                    child_frame_id: l.name.clone(),
+                    translation: Some(vector(&p.translation.vector)),
+                    rotation: Some(quaternion(p)),
+                })
+                .collect();
+            c.tf.log_with_time(&FrameTransforms { transforms }, ns);
+        }
+        if c.joints.has_sinks() {
+            let joints = self
+                .joint_names
+                .iter()
+                .zip(t.q.iter().zip(t.qdot))
+                .map(|(name, (&q, &v))| JointState {
+                    name: name.clone(),
+                    position: Some(q),
+                    velocity: Some(v),
+                    ..Default::default()
+                })
+                .collect();
+            let joints = JointStates {
+                timestamp: stamp,
+                joints,
+            };
+            c.joints.log_with_time(&joints, ns);
+        }
+        if c.targets.has_sinks() {
+            let targets = PosesInFrame {
+                timestamp: stamp,
+                frame_id: self.root.clone(),
+                poses: t
+                    .tasks
+                    .iter()
+                    .filter_map(|k| k.target.as_ref())
+                    .map(pose)
+                    .collect(),
+            };
+            c.targets.log_with_time(&targets, ns);
+        }
+        if c.tasks.has_sinks() {
+            let tasks = t.tasks.iter().map(|k| TaskState {
+                link: k.link.to_string(),
+                position_error: k.error.map(|e| e.position),
+                orientation_error: k.error.map(|e| e.orientation),
+            });
+            let tasks = TaskStates {
+                timestamp: timestamp(ns),
+                tasks: tasks.collect(),
+            };
+            c.tasks.log_with_time(&tasks, ns);
+        }
+        let tick = Tick {
+            timestamp: timestamp(ns),
+            tick: t.tick,
+            gamma: t.gamma,
+            latency_us: t.latency_us,
+            clamped: t.clamped.len() as u32,
+        };
+        c.tick.log_with_time(&tick, ns);
         if !t.clamped.is_empty() {
             let joints: Vec<&str> = t
                 .clamped
@@ -308,51 +529,267 @@ impl McapLog {
                 .map(|&j| self.joint_names[j].as_str())
                 .collect();
             let message = format!("clamped to their limits: {}", joints.join(", "));
-            self.event(t.tick, t.time, "clamp", &message)?;
+            self.event(t.time, EventKind::Clamp, &message)?;
+        }
+        if t.tick.is_multiple_of(SCENE_EVERY) {
+            self.send_scene(ns);
         }
         if t.tick.is_multiple_of(FLUSH_EVERY) {
-            self.writer.flush().map_err(|e| self.error(&e))?;
+            self.flush()?;
         }
         Ok(())
     }
 
-    /// Logs tick `tick` at `time` s of a closed loop, from what the loop
-    /// reports ([`TickState`]) and what the driver holds after it.
-    pub fn closed_loop_tick(
-        &mut self,
-        tick: u64,
-        time: f64,
-        state: &TickState<'_>,
-        drive: &dyn Drive,
-        tasks: &[TaskLog<'_>],
-    ) -> Result<()> {
-        let (q, qdot) = (drive.positions(), drive.velocities());
-        self.tick(&TickLog {
-            tick,
+    fn flush(&self) -> Result<()> {
+        match &self.mcap {
+            Some((w, path)) => w.flush().map_err(|e| Error::Log {
+                path: path.clone(),
+                message: e.to_string(),
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// Logs an event at `time` s of the run.
+    pub fn event(&mut self, time: f64, kind: EventKind, message: &str) -> Result<()> {
+        let ns = self.ns(time);
+        let log = Log {
+            timestamp: Some(timestamp(ns)),
+            level: kind.level() as i32,
+            message: message.to_string(),
+            name: kind.name().to_string(),
+            ..Default::default()
+        };
+        self.channels.events.log_with_time(&log, ns);
+        self.messages += 1;
+        Ok(())
+    }
+
+    /// Writes the MCAP summary, closes the file and stops the live view.
+    pub fn finish(mut self) -> Result<()> {
+        self.close()
+    }
+
+    fn close(&mut self) -> Result<()> {
+        if let Some(live) = self.live.take() {
+            live.stop().wait_blocking();
+        }
+        match self.mcap.take() {
+            Some((w, path)) => w.close().map(drop).map_err(|e| Error::Log {
+                path,
+                message: e.to_string(),
+            }),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for Telemetry {
+    fn drop(&mut self) {
+        let _ = self.close();
+    }
+}
+
+/// Starts the live view's server on `addr` (`HOST:PORT`) for `ctx`.
+fn serve(ctx: &Arc<Context>, addr: &str) -> Result<WebSocketServerHandle> {
+    let fail = |message: String| Error::Live {
+        addr: addr.to_string(),
+        message,
+    };
+    let (host, port) = addr
+        .rsplit_once(':')
+        .ok_or_else(|| fail("expected HOST:PORT, such as 127.0.0.1:8765".into()))?;
+    let port: u16 = port
+        .parse()
+        .map_err(|_| fail(format!("'{port}' is not a port number")))?;
+    ctx.websocket_server()
+        .name("dpik")
+        .bind(host, port)
+        .start_blocking()
+        .map_err(|e| fail(e.to_string()))
+}
+
+/// Sends every tick of whatever drives the robot to a [`Telemetry`]: the
+/// tasks' targets from the references given through it, their errors and
+/// the joints from the driver after each tick. A tick of period `dt` moves
+/// the run's clock by `dt`; a velocity-only tick (`dt = 0`) is stamped with
+/// the wall clock. With a live view the ticks keep to the wall clock (one
+/// period each), so that a viewer sees the robot move at its real speed.
+pub struct Recorder {
+    telemetry: Telemetry,
+    links: Vec<String>,
+    /// Per task, its reference and the run's time when it was set (s).
+    refs: Vec<Option<(Reference, f64)>>,
+    errors: Vec<Option<PoseError>>,
+    tick: u64,
+    time: f64,
+    /// The wall clock at the first tick.
+    started: Option<Instant>,
+}
+
+impl Recorder {
+    /// A recorder of the run of `tasks` (in their order) into `telemetry`.
+    pub fn new(telemetry: Telemetry, tasks: &[TaskSpec]) -> Recorder {
+        Recorder {
+            links: tasks.iter().map(|t| t.link.clone()).collect(),
+            refs: vec![None; tasks.len()],
+            errors: Vec::with_capacity(tasks.len()),
+            tick: 0,
+            time: 0.0,
+            started: None,
+            telemetry,
+        }
+    }
+
+    /// The telemetry it writes.
+    pub fn telemetry(&self) -> &Telemetry {
+        &self.telemetry
+    }
+
+    /// Ticks recorded so far.
+    pub fn ticks(&self) -> u64 {
+        self.tick
+    }
+
+    /// Logs an event now (at the last tick's time).
+    pub fn event(&mut self, kind: EventKind, message: &str) -> Result<()> {
+        self.telemetry.event(self.time, kind, message)
+    }
+
+    /// Finishes the telemetry (see [`Telemetry::finish`]).
+    pub fn finish(self) -> Result<()> {
+        self.telemetry.finish()
+    }
+
+    /// Task `index` took `reference` now.
+    fn set(&mut self, index: usize, reference: Reference) {
+        if let Some(slot) = self.refs.get_mut(index) {
+            *slot = Some((reference, self.time));
+        }
+    }
+
+    fn after_tick(&mut self, d: &dyn Drive, dt: f64) -> Result<()> {
+        self.tick += 1;
+        let start = *self.started.get_or_insert_with(Instant::now);
+        if dt > 0.0 {
+            self.time += dt;
+            if self.telemetry.live.is_some() {
+                let due = start + Duration::from_secs_f64(self.time);
+                std::thread::sleep(due.saturating_duration_since(Instant::now()));
+            }
+        } else {
+            self.time = self.time.max(start.elapsed().as_secs_f64());
+        }
+        d.task_errors(&mut self.errors)?;
+        let time = self.time;
+        let tasks: Vec<TaskLog<'_>> = self
+            .links
+            .iter()
+            .zip(&self.refs)
+            .zip(&self.errors)
+            .map(|((link, r), e)| TaskLog {
+                link,
+                target: r
+                    .as_ref()
+                    .and_then(|(r, set)| r.target_at(time - set))
+                    .map(|(p, _, _)| p),
+                error: *e,
+            })
+            .collect();
+        let (q, qdot, clamped) = (d.positions(), d.velocities(), d.clamped());
+        self.telemetry.tick(&TickLog {
+            tick: self.tick,
             time,
             q: &q,
             qdot: &qdot,
-            gamma: drive.gamma(),
-            latency_us: drive.latency_us(),
-            tasks,
-            clamped: state.clamped,
+            gamma: d.gamma(),
+            latency_us: d.latency_us(),
+            tasks: &tasks,
+            clamped: &clamped,
         })
     }
+}
 
-    /// Logs an event: `kind` is "clamp", "fault", "interrupted",
-    /// "unreachable" or "note".
-    pub fn event(&mut self, tick: u64, time: f64, kind: &str, message: &str) -> Result<()> {
-        let ns = self.ns(time);
-        self.write(
-            Topic::Events,
-            ns,
-            json!({"tick": tick, "kind": kind, "message": message}),
-        )
+/// A driver whose ticks a [`Recorder`] records, if there is one; a plain
+/// driver otherwise.
+pub struct Recorded<'a, D: Drive> {
+    drive: &'a mut D,
+    recorder: Option<&'a mut Recorder>,
+}
+
+impl<'a, D: Drive> Recorded<'a, D> {
+    /// `drive`, recorded by `recorder` if given.
+    pub fn new(drive: &'a mut D, recorder: Option<&'a mut Recorder>) -> Recorded<'a, D> {
+        Recorded { drive, recorder }
     }
 
-    /// Writes the summary and closes the file.
-    pub fn finish(mut self) -> Result<()> {
-        self.writer.finish().map_err(|e| self.error(&e))?;
+    /// Logs an event, if recording.
+    pub fn event(&mut self, kind: EventKind, message: &str) -> Result<()> {
+        match &mut self.recorder {
+            Some(r) => r.event(kind, message),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Recorded<'_, crate::Runtime> {
+    /// [`Runtime::set_velocity_target`](crate::Runtime::set_velocity_target):
+    /// the task has no target pose to show from now on.
+    pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
+        self.drive.set_velocity_target(index, theta)?;
+        if let Some(slot) = self
+            .recorder
+            .as_deref_mut()
+            .and_then(|r| r.refs.get_mut(index))
+        {
+            *slot = None;
+        }
         Ok(())
+    }
+}
+
+impl<D: Drive> Drive for Recorded<'_, D> {
+    fn tick(&mut self, dt: f64) -> Result<()> {
+        self.drive.tick(dt)?;
+        match &mut self.recorder {
+            Some(r) => r.after_tick(&*self.drive, dt),
+            None => Ok(()),
+        }
+    }
+
+    fn task_errors(&self, out: &mut Vec<Option<PoseError>>) -> Result<()> {
+        self.drive.task_errors(out)
+    }
+
+    fn positions(&self) -> Vec<f64> {
+        self.drive.positions()
+    }
+
+    fn velocities(&self) -> Vec<f64> {
+        self.drive.velocities()
+    }
+
+    fn gamma(&self) -> f64 {
+        self.drive.gamma()
+    }
+
+    fn clamped(&self) -> Vec<usize> {
+        self.drive.clamped()
+    }
+
+    fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
+        self.drive.set_reference(index, reference)?;
+        if let Some(r) = self.recorder.as_deref_mut() {
+            r.set(index, reference);
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<()> {
+        self.drive.stop()
+    }
+
+    fn latency_us(&self) -> Option<f64> {
+        self.drive.latency_us()
     }
 }

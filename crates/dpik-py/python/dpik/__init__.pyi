@@ -269,9 +269,18 @@ class Runtime:
         transport: Literal["iceoryx2", "inproc"] = "iceoryx2",
         cpus: Optional[Sequence[int]] = None,
         deadline: float = 0.5,
-    ) -> None: ...
+        mcap: Union[str, os.PathLike[str], None] = None,
+        live: Optional[str] = None,
+    ) -> None:
+        """``mcap``: log every tick to this MCAP file (Foxglove opens it);
+        ``live``: serve a live view at ``"HOST:PORT"`` (the Foxglove WebSocket
+        protocol; ``"127.0.0.1:8765"`` is Foxglove's default), the closed
+        loops then keeping to the wall clock."""
     @property
     def dof(self) -> int: ...
+    @property
+    def live_port(self) -> Optional[int]:
+        """The port the live view listens on (None without one)."""
     @property
     def closed(self) -> bool: ...
     @property

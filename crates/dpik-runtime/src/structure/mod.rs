@@ -21,6 +21,41 @@ pub struct Link {
     pub body: usize,
     /// The link frame in the body frame.
     pub offset: Pose,
+    /// The URDF's primitive visuals of the link (pictures only: the live
+    /// view and the log draw them).
+    pub visuals: Vec<Visual>,
+}
+
+/// A primitive visual of a link, in the link's frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Visual {
+    /// The shape's frame in the link frame (the URDF's `<origin>`).
+    pub origin: Pose,
+    /// The shape, centred on its frame (m).
+    pub shape: Shape,
+}
+
+/// A URDF primitive shape (m).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum Shape {
+    /// A box of these edge lengths along the frame's x, y, z.
+    Box {
+        /// Edge lengths.
+        size: [f64; 3],
+    },
+    /// A cylinder along the frame's z.
+    Cylinder {
+        /// Radius.
+        radius: f64,
+        /// Length.
+        length: f64,
+    },
+    /// A sphere.
+    Sphere {
+        /// Radius.
+        radius: f64,
+    },
 }
 
 /// A mimic relation read from the URDF. dpik drives mimic joints as
@@ -55,6 +90,8 @@ pub struct Joint {
 #[derive(Clone, Debug)]
 pub struct Structure {
     name: String,
+    /// The URDF text it was read from.
+    urdf: std::sync::Arc<str>,
     root: usize,
     links: Vec<Link>,
     joints: Vec<Joint>,
@@ -87,6 +124,7 @@ impl Structure {
 
     pub(crate) fn new(
         name: String,
+        urdf: &str,
         root: usize,
         links: Vec<Link>,
         joints: Vec<Joint>,
@@ -97,6 +135,7 @@ impl Structure {
         }
         Structure {
             name,
+            urdf: urdf.into(),
             root,
             links,
             joints,
@@ -107,6 +146,17 @@ impl Structure {
     /// The robot's name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// The body that body `body` hangs from (None for the root, body 0).
+    pub fn parent_body(&self, body: usize) -> Option<usize> {
+        let joint = body.checked_sub(1)?;
+        self.joints.get(joint).map(|j| j.parent_body)
+    }
+
+    /// The URDF text the structure was read from.
+    pub fn urdf(&self) -> &str {
+        &self.urdf
     }
 
     /// Degrees of freedom: the number of movable joints.
@@ -303,7 +353,9 @@ pub(crate) fn check_positions(dof: usize, name: impl Fn(usize) -> String, q: &[f
     if let Some(j) = q.iter().position(|x| !x.is_finite()) {
         return Err(Error::Joint {
             joint: name(j),
-            source: dpik_core::Error::NonFinite { what: "position" },
+            source: dpik_core::Error::NonFinite {
+                what: dpik_core::Input::Position,
+            },
         });
     }
     Ok(())

@@ -4,7 +4,7 @@
 //! refuse (an empty `<texture/>`, say) never stop a robot from loading. urdf-rs
 //! then parses the joints.
 
-use super::{Joint, Link, Mimic, Structure};
+use super::{Joint, Link, Mimic, Shape, Structure, Visual};
 use crate::error::{Error, Result};
 use dpik_core::{JointKind, JointModel, Limits, Pose};
 use nalgebra::{Rotation3, Translation3, Vector3};
@@ -113,7 +113,65 @@ pub(super) fn parse(xml: &str, file: &str) -> Result<Structure> {
     }
     let name = robot.attribute("name").unwrap_or("robot").to_string();
 
-    build(file, &name, &links, &joints, &parsed)
+    build(xml, file, &name, &links, &joints, &parsed)
+}
+
+/// Up to three numbers of attribute `name` of `node` (missing: `default`).
+fn numbers<const N: usize>(
+    node: &roxmltree::Node<'_, '_>,
+    name: &str,
+    default: [f64; N],
+) -> Option<[f64; N]> {
+    let Some(text) = node.attribute(name) else {
+        return Some(default);
+    };
+    let v: Vec<f64> = text
+        .split_whitespace()
+        .map(|x| x.parse().ok().filter(|v: &f64| v.is_finite()))
+        .collect::<Option<_>>()?;
+    v.try_into().ok()
+}
+
+/// The primitive visuals of a link element. Meshes are not drawn, and a
+/// visual whose numbers do not parse is left out, like every other detail
+/// that is not kinematics: the picture falls back to a capsule.
+fn visuals(link: &roxmltree::Node<'_, '_>) -> Vec<Visual> {
+    fn child<'a, 'i>(n: &roxmltree::Node<'a, 'i>, tag: &str) -> Option<roxmltree::Node<'a, 'i>> {
+        n.children().find(|c| c.has_tag_name(tag))
+    }
+    link.children()
+        .filter(|n| n.has_tag_name("visual"))
+        .filter_map(|v| {
+            let origin = child(&v, "origin");
+            let xyz = origin.map_or(Some([0.0; 3]), |o| numbers(&o, "xyz", [0.0; 3]))?;
+            let rpy = origin.map_or(Some([0.0; 3]), |o| numbers(&o, "rpy", [0.0; 3]))?;
+            let geometry = child(&v, "geometry")?;
+            let shape = geometry
+                .children()
+                .find_map(|g| match g.tag_name().name() {
+                    "box" => numbers(&g, "size", [f64::NAN; 3])
+                        .filter(|s| s.iter().all(|x| x.is_finite() && *x > 0.0))
+                        .map(|size| Shape::Box { size }),
+                    "cylinder" => {
+                        let [radius] = numbers(&g, "radius", [f64::NAN])?;
+                        let [length] = numbers(&g, "length", [f64::NAN])?;
+                        (radius > 0.0 && length > 0.0).then_some(Shape::Cylinder { radius, length })
+                    }
+                    "sphere" => {
+                        let [radius] = numbers(&g, "radius", [f64::NAN])?;
+                        (radius > 0.0).then_some(Shape::Sphere { radius })
+                    }
+                    _ => None,
+                })?;
+            Some(Visual {
+                origin: Pose::from_parts(
+                    Translation3::from(Vector3::from(xyz)),
+                    Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+                ),
+                shape,
+            })
+        })
+        .collect()
 }
 
 fn escape(s: &str) -> String {
@@ -123,6 +181,7 @@ fn escape(s: &str) -> String {
 }
 
 fn build(
+    xml: &str,
     file: &str,
     name: &str,
     links: &[Element<'_>],
@@ -258,9 +317,16 @@ fn build(
             name: el.name.clone(),
             body,
             offset,
+            visuals: visuals(&el.node),
         });
     }
-    Ok(Structure::new(name.to_string(), root, out_links, movable))
+    Ok(Structure::new(
+        name.to_string(),
+        xml,
+        root,
+        out_links,
+        movable,
+    ))
 }
 
 fn finite3(
