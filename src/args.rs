@@ -88,10 +88,8 @@ pub struct RunOptions {
     #[arg(long, value_name = "DURATION", value_parser = period,
           default_value_t = ControlLoop::DEFAULT.period, allow_hyphen_values = true)]
     pub period: f64,
-    /// Most ticks to reach; ticks to track [default: 20000 to reach; two
-    /// turns of a circle, or a line's duration, to track].
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..),
-          allow_hyphen_values = true)]
+          allow_hyphen_values = true, help = ticks_help())]
     pub ticks: Option<u64>,
     /// What runs the ticks.
     #[arg(long, value_enum, value_name = "T", default_value_t = Exec::Iceoryx2)]
@@ -132,6 +130,14 @@ pub struct RunOptions {
     /// Print only errors.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+fn ticks_help() -> String {
+    format!(
+        "Most ticks to reach; ticks to track [default: {} to reach; two turns of a circle, \
+         or a line's duration, to track]",
+        Goal::DEFAULT_MAX_TICKS
+    )
 }
 
 impl RunOptions {

@@ -117,8 +117,7 @@ fn normal_condition(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) ->
 /// it). Measured over 600 chains of up to 200 joints: the error stays under
 /// 0.3% of that bound; trees of up to 300 joints hold it too (6000 seeds),
 /// and trees of up to 12 joints agree without it, to 6e-12 of ‖W^½θ̄‖² (3000
-/// seeds); see the README's "Numerics". (Trees once seemed not to hold it:
-/// the oracle's former SVD route was wrong there.)
+/// seeds); see the README's "Numerics".
 fn check_undamped(
     s: &Structure,
     links: &[String],

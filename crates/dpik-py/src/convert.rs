@@ -36,7 +36,7 @@ fn class_of(e: &Error) -> &'static str {
         | Error::Panicked { .. }
         | Error::Refused { .. } => "TransportError",
         Error::Closed => "ClosedError",
-        Error::Log { .. } => "DpikError",
+        Error::Log { .. } | Error::Live { .. } => "DpikError",
         _ => "InvalidInputError",
     }
 }

@@ -6,7 +6,8 @@
 //! weighted damped least squares
 //! `min ‖W^½(θ̄ − H J q̇)‖² + Σ μ_i q̇_i²` solved by a Householder QR of the
 //! augmented system `[W^½ H J; diag √μ] q̇ ≈ [W^½ θ̄; 0]` (no normal equations,
-//! so no squared condition number), or by an SVD where some `μ_i = 0`.
+//! so no squared condition number), or by a complete orthogonal
+//! decomposition where some `μ_i = 0`.
 //!
 //! [`Centralized`] is the fastest centralized route we can write from the
 //! same state, for the benchmark: forward kinematics, stacked Jacobian and a
@@ -103,11 +104,9 @@ pub fn solve(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> Result
 /// Householder QR with column pivoting, `A P = Q [R₁₁ R₁₂; 0 0]` with the
 /// rank where `R`'s diagonal stays above 1e-12 of its first entry, then the
 /// QR of `[R₁₁ R₁₂]ᵀ = Z T`, so that `x = P Z T⁻ᵀ (Qᵀb)₁`; the minimum is
-/// `‖(Qᵀb)` beyond the rank`‖²` (no cancellation). Not by nalgebra 0.35's
-/// SVD: asked for its singular vectors, it returns wrong singular values for
-/// some matrices (nalgebra issue #1172; here it put the μ = 0 optimum too
-/// high, by up to 1.4%, on 7 of 6000 random undamped chains and trees),
-/// which the unit test below catches.
+/// `‖(Qᵀb)` beyond the rank`‖²` (no cancellation). Not nalgebra 0.35's SVD,
+/// whose singular values are wrong for some matrices (nalgebra #1172; the
+/// unit test below is one).
 fn least_squares(a: DMatrix<f64>, b: &DVector<f64>) -> (DVector<f64>, f64) {
     let n = a.ncols();
     let qr = a.col_piv_qr();

@@ -305,7 +305,7 @@ impl Reader<'_> {
     /// A count or index sent as a number.
     fn count(&mut self, what: &'static str) -> Result<usize, DecodeError> {
         let x = self.take();
-        if x >= 0.0 && x <= u32::MAX as f64 && x.fract() == 0.0 {
+        if x >= 0.0 && x <= u32::MAX as f64 && libm::trunc(x) == x {
             Ok(x as usize)
         } else {
             Err(self.bad(what))
