@@ -161,6 +161,31 @@ fn help_shows_examples() {
     assert!(o.status.success());
     let out = text(&o).0;
     assert!(out.contains("EXAMPLES") && out.contains("--mcap") && out.contains("EXIT CODES"));
+    // Every command has its own help, generated from its options.
+    for (command, option) in [
+        ("demo", "--live"),
+        ("run", "--track"),
+        ("inspect", "--task"),
+        ("completions", "bash"),
+    ] {
+        let o = dpik(&[command, "--help"]);
+        let out = text(&o).0;
+        assert!(o.status.success() && out.contains(option), "{command}: {out}");
+    }
+    let o = dpik(&["--version"]);
+    assert!(text(&o).0.starts_with("dpik "), "{:?}", text(&o));
+}
+
+#[test]
+fn completions_are_printed_for_each_shell() {
+    for shell in ["bash", "zsh", "fish"] {
+        let o = dpik(&["completions", shell]);
+        let out = text(&o).0;
+        assert!(o.status.success(), "{shell}");
+        for word in ["inspect", "--transport", "--mcap", "--live"] {
+            assert!(out.contains(word), "{shell} completes {word}");
+        }
+    }
 }
 
 /// One line on stderr, starting `dpik: error:`, and exit code `code`.
@@ -181,6 +206,10 @@ fn bad_arguments_and_bad_files_are_one_line_errors() {
     let p = panda();
     fails(&["frobnicate"], 2, "unknown command 'frobnicate'");
     fails(&["run", &p], 2, "at least one --task");
+    fails(&["run", "--task", "a:pose"], 2, "ROBOT.urdf");
+    fails(&["demo", "--live", "localhost"], 2, "HOST:PORT");
+    fails(&["demo", "--transport", "udp"], 2, "--transport");
+    fails(&["completions", "tcsh"], 2, "tcsh");
     fails(
         &["run", &p, "--task", "panda_hand_tcp:pose:1,2,3"],
         2,

@@ -208,6 +208,7 @@ impl Gains {
 // Fixed size, no heap: a PCU holds any reference as is.
 #[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum Reference {
     /// `θ̄` given directly (m entries used; rad/s and m/s, world axes).
     Velocity(Vector6<f64>),

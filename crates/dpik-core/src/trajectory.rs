@@ -62,6 +62,7 @@ impl Waypoint {
 // Fixed size, no heap: a PCU holds any trajectory as is.
 #[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum Trajectory {
     /// A circle at constant speed and constant orientation:
     /// `p(t) = c + r (cos 2πft · u + sin 2πft · (n × u))`.

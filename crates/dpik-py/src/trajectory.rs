@@ -133,6 +133,7 @@ impl PyTrajectory {
                     self.inner.duration()
                 )
             }
+            _ => format!("Trajectory({} s)", self.inner.duration()),
         }
     }
 }
