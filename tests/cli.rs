@@ -170,7 +170,10 @@ fn help_shows_examples() {
     ] {
         let o = dpik(&[command, "--help"]);
         let out = text(&o).0;
-        assert!(o.status.success() && out.contains(option), "{command}: {out}");
+        assert!(
+            o.status.success() && out.contains(option),
+            "{command}: {out}"
+        );
     }
     let o = dpik(&["--version"]);
     assert!(text(&o).0.starts_with("dpik "), "{:?}", text(&o));

@@ -5,11 +5,14 @@ use dpik_core::{FaultKind, FromPcu};
 
 /// The cause of a failed tick, from the reports that came: a fault a PCU
 /// raised itself (panic, non-finite or mistimed message) first; else a PCU
-/// that a neighbour named as silent and that did not report; else the first
-/// PCU that did not report though all its children did (timeouts cascade, so
-/// the first one to arrive is not the cause; a PCU whose children all fell
-/// silent, such as a root whose only child died, never began the tick and is
-/// not the cause either). None if the tick is complete and clean.
+/// that a neighbour named as silent and that did not report — the deepest
+/// such: a PCU above a dead one never hears from its children and never
+/// begins the tick, so its parent names it too, in a report that may come
+/// first; else the first PCU that did not report though all its children
+/// did (timeouts cascade, so the first one to arrive is not the cause; a PCU
+/// whose children all fell silent, such as a root whose only child died,
+/// never began the tick and is not the cause either). None if the tick is
+/// complete and clean.
 pub(super) fn blame(got: &[FromPcu], network: &Network) -> Option<(usize, FaultKind)> {
     let n = network.nodes.len();
     let reported = |i: usize| got.iter().any(|r| r.pcu as usize == i);
@@ -21,7 +24,25 @@ pub(super) fn blame(got: &[FromPcu], network: &Network) -> Option<(usize, FaultK
     if let Some(&(k, p)) = faults.iter().find(|(k, _)| *k != FaultKind::Timeout) {
         return Some((p, k));
     }
-    if let Some(&(k, p)) = faults.iter().find(|(_, p)| !reported(*p)) {
+    let named: Vec<(FaultKind, usize)> = faults
+        .iter()
+        .copied()
+        .filter(|&(_, p)| p < n && !reported(p))
+        .collect();
+    let above = |a: usize, b: usize| {
+        let mut up = network.nodes[b].parent;
+        while let Some(u) = up {
+            if u == a {
+                return true;
+            }
+            up = network.nodes[u].parent;
+        }
+        false
+    };
+    if let Some(&(k, p)) = named
+        .iter()
+        .find(|(_, p)| !named.iter().any(|(_, q)| above(*p, *q)))
+    {
         return Some((p, k));
     }
     let silent = |i: usize| {
@@ -96,6 +117,19 @@ mod tests {
         let mut got = ok(&[3]);
         got.push(timeout(2, 4));
         assert_eq!(blame(&got, &tree()), Some((4, FaultKind::Timeout)));
+    }
+
+    #[test]
+    fn the_deepest_named_pcu_is_blamed_whichever_report_comes_first() {
+        // Joint 3 died. The Y node, which heard from tip 4, names it; joint
+        // 1 never heard from the Y node, never began the tick, and the root
+        // names it, in a report that may come first.
+        let mut got = vec![timeout(0, 1)];
+        got.extend(ok(&[4]));
+        got.push(timeout(2, 3));
+        assert_eq!(blame(&got, &tree()), Some((3, FaultKind::Timeout)));
+        got.reverse();
+        assert_eq!(blame(&got, &tree()), Some((3, FaultKind::Timeout)));
     }
 
     #[test]
