@@ -185,7 +185,8 @@ fn completions_are_printed_for_each_shell() {
         let o = dpik(&["completions", shell]);
         let out = text(&o).0;
         assert!(o.status.success(), "{shell}");
-        for word in ["inspect", "--transport", "--mcap", "--live"] {
+        // Options by their long names (fish writes `-l transport`).
+        for word in ["inspect", "transport", "mcap", "live", "sequential"] {
             assert!(out.contains(word), "{shell} completes {word}");
         }
     }

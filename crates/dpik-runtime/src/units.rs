@@ -162,6 +162,7 @@ impl Pcus {
                             })?;
                         Unit::Joint(pcu)
                     }
+                    // The network has its root at index 0 only.
                     PcuKind::YNode { .. } | PcuKind::Root => Unit::Y(YNode::new(node.id, mine)),
                 })
             })
