@@ -100,7 +100,7 @@ pub struct RunOptions {
     /// Serve a live view of the run on ADDR (HOST:PORT, the Foxglove
     /// WebSocket protocol: connect to it from Foxglove); the ticks then keep
     /// to the wall clock, one period each.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, value_parser = live_addr,
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
           default_missing_value = dpik::runtime::log::DEFAULT_LIVE)]
     pub live: Option<String>,
     /// Joint damping μ, >= 0.
@@ -365,16 +365,6 @@ fn number(text: &str, allow_zero: bool) -> Result<f64, String> {
     }
 }
 
-/// `HOST:PORT`.
-fn live_addr(text: &str) -> Result<String, String> {
-    match text.rsplit_once(':') {
-        Some((host, port)) if !host.is_empty() && port.parse::<u16>().is_ok() => {
-            Ok(text.to_string())
-        }
-        _ => Err("expected HOST:PORT, such as 127.0.0.1:8765".into()),
-    }
-}
-
 fn positive(text: &str) -> Result<f64, String> {
     number(text, false)
 }
@@ -552,8 +542,6 @@ mod tests {
             ),
             ("run r.urdf --task h:pose --mcap", "--mcap"),
             ("demo --task h:pose", "--task"),
-            ("demo --live localhost", "HOST:PORT"),
-            ("demo --live 127.0.0.1:99999", "HOST:PORT"),
         ] {
             let e = mistake(line);
             assert!(e.contains(want) && !e.contains('\n'), "{line}: {e}");

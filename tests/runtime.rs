@@ -493,9 +493,36 @@ fn bad_calls_are_typed_errors() {
         rt.step_velocity(&[]),
         Err(Error::Dimension { .. })
     ));
+    // The task's PCU is the check: its refusal names the task, its link and why.
+    let e = rt.set_velocity_target(0, &[0.0; 7]).unwrap_err();
+    assert!(
+        matches!(
+            &e,
+            Error::Task {
+                index: 0,
+                link,
+                source: dpik::core::Error::TargetRows {
+                    expected: 3,
+                    got: 7
+                },
+            } if link == "left_hand"
+        ),
+        "{e}"
+    );
     rt.stop().unwrap();
     assert!(rt.velocities().iter().all(|&v| v == 0.0));
     rt.close().unwrap();
+    for deadline in [Duration::ZERO, Options::MAX_DEADLINE * 2] {
+        let o = Options {
+            deadline,
+            ..options(TransportKind::InProcess)
+        };
+        let e = Runtime::new(&s, &tasks, &Damping::default(), o).err();
+        assert!(
+            matches!(e, Some(Error::Value { .. })),
+            "{deadline:?}: {e:?}"
+        );
+    }
 }
 
 /// A runtime's process is killed with SIGKILL; the next runtime's start

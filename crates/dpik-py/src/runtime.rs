@@ -261,18 +261,16 @@ impl PyRuntime {
         let transport: TransportKind = transport
             .parse()
             .map_err(|e: String| invalid("transport", e))?;
-        if !(deadline.is_finite() && deadline > 0.0) {
-            return Err(invalid(
-                "deadline",
-                format!("expected seconds > 0, got {deadline}"),
-            ));
-        }
+        let deadline = Duration::try_from_secs_f64(deadline)
+            .ok()
+            .filter(|d| !d.is_zero())
+            .ok_or_else(|| invalid("deadline", format!("expected seconds > 0, got {deadline}")))?;
         if cpus.as_ref().is_some_and(|c| c.is_empty()) {
             return Err(invalid("cpus", "expected at least one CPU, or None"));
         }
         let options = Options {
             transport,
-            deadline: Duration::from_secs_f64(deadline),
+            deadline,
             cpus,
         };
         let specs: Vec<_> = tasks.iter().map(|t| t.get().spec.clone()).collect();

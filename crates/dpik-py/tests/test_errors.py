@@ -50,6 +50,9 @@ def test_the_hierarchy():
         (lambda: ROBOT.jacobian(Q, "left_hand", tool=np.full((4, 4), np.nan)), r"tool: has a non-finite"),
         (lambda: dpik.Runtime(ROBOT, [TASK], transport="udp"), r"unknown transport 'udp'"),
         (lambda: dpik.Runtime(ROBOT, [TASK], deadline=0.0), r"deadline"),
+        (lambda: dpik.Runtime(ROBOT, [TASK], deadline=1e300), r"deadline"),
+        (lambda: dpik.Runtime(ROBOT, [TASK], deadline=1e9), r"deadline"),
+        (lambda: dpik.Runtime(ROBOT, [TASK], live="localhost"), r"HOST:PORT"),
     ],
 )
 def test_invalid_input(call, match):

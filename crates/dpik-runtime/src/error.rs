@@ -220,6 +220,12 @@ pub enum Error {
         /// What went wrong.
         message: String,
     },
+    /// A live view's address that is not `HOST:PORT`.
+    #[error("live view address '{addr}': expected HOST:PORT, such as 127.0.0.1:8765")]
+    LiveAddress {
+        /// The address given.
+        addr: String,
+    },
     /// The live view could not be served.
     #[error("live view at '{addr}': {message}")]
     Live {

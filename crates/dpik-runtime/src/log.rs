@@ -596,12 +596,14 @@ fn serve(ctx: &Arc<Context>, addr: &str) -> Result<WebSocketServerHandle> {
         addr: addr.to_string(),
         message,
     };
-    let (host, port) = addr
-        .rsplit_once(':')
-        .ok_or_else(|| fail("expected HOST:PORT, such as 127.0.0.1:8765".into()))?;
-    let port: u16 = port
-        .parse()
-        .map_err(|_| fail(format!("'{port}' is not a port number")))?;
+    let bad = || Error::LiveAddress {
+        addr: addr.to_string(),
+    };
+    let (host, port) = addr.rsplit_once(':').ok_or_else(bad)?;
+    let port: u16 = port.parse().map_err(|_| bad())?;
+    if host.is_empty() {
+        return Err(bad());
+    }
     ctx.websocket_server()
         .name("dpik")
         .bind(host, port)
@@ -673,8 +675,10 @@ impl Recorder {
         let start = *self.started.get_or_insert_with(Instant::now);
         if dt > 0.0 {
             self.time += dt;
-            if self.telemetry.live.is_some() {
-                let due = start + Duration::from_secs_f64(self.time);
+            let due = Duration::try_from_secs_f64(self.time)
+                .ok()
+                .and_then(|t| start.checked_add(t));
+            if let (Some(due), true) = (due, self.telemetry.live.is_some()) {
                 std::thread::sleep(due.saturating_duration_since(Instant::now()));
             }
         } else {

@@ -59,6 +59,12 @@ impl Runtime {
         damping: &Damping,
         options: Options,
     ) -> Result<Runtime> {
+        if options.deadline.is_zero() || options.deadline > Options::MAX_DEADLINE {
+            return Err(Error::Value {
+                what: "deadline (s), > 0 and at most 3600",
+                value: options.deadline.as_secs_f64(),
+            });
+        }
         let network = structure.network();
         let n = network.nodes.len();
         let wirings = Wiring::of(&network);

@@ -58,6 +58,9 @@ impl Options {
     /// loaded machine (a few ms), short enough that a dead PCU stops the
     /// robot within a second.
     pub const DEFAULT_DEADLINE: Duration = Duration::from_millis(500);
+    /// The longest deadline taken: an hour (a PCU silent for longer is dead
+    /// for any robot).
+    pub const MAX_DEADLINE: Duration = Duration::from_secs(3600);
 }
 
 impl Default for Options {
