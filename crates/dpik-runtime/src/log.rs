@@ -252,8 +252,8 @@ fn scene(structure: &Structure) -> SceneUpdate {
         a: 1.0,
     });
     let links = structure.links();
-    // At the neutral configuration (a joint's motion moves no child's origin
-    // in its parent's frame, but for prismatic joints, drawn at q = 0).
+    // At q = 0: a revolute joint moves no child link's origin in its parent
+    // link's frame; a prismatic one would, and is drawn at q = 0.
     let poses = structure
         .forward_kinematics(&vec![0.0; structure.dof()])
         .unwrap_or_default();
