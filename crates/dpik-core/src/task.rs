@@ -29,6 +29,15 @@ impl PoseError {
     }
 }
 
+/// The first six entries of `theta`, zero-padded to six: a velocity target
+/// as [`Task::set_velocity_rows`] takes it, with `theta.len()` beside it.
+pub(crate) fn padded(theta: &[f64]) -> Vector6<f64> {
+    let mut v = Vector6::zeros();
+    let n = theta.len().min(6);
+    v.as_mut_slice()[..n].copy_from_slice(&theta[..n]);
+    v
+}
+
 /// The usual selections.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
@@ -370,11 +379,7 @@ impl Task {
 
     /// Sets `θ̄` directly (m entries; rad/s and m/s, world axes).
     pub fn set_velocity(&mut self, theta: &[f64]) -> Result<(), Error> {
-        let mut v = Vector6::zeros();
-        let given = theta.len();
-        let n = given.min(6);
-        v.as_mut_slice()[..n].copy_from_slice(&theta[..n]);
-        self.set_velocity_rows(&v, given)
+        self.set_velocity_rows(&padded(theta), theta.len())
     }
 
     /// Sets `θ̄` from the first `rows` entries of `theta` (as a command

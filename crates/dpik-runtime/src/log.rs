@@ -663,10 +663,12 @@ impl Recorder {
         self.telemetry.finish()
     }
 
-    /// Task `index` took `reference` now.
-    fn set(&mut self, index: usize, reference: Reference) {
+    /// Task `index` took `reference` now (`None`: a velocity target, no
+    /// pose to show).
+    fn set(&mut self, index: usize, reference: Option<Reference>) {
+        let time = self.time;
         if let Some(slot) = self.refs.get_mut(index) {
-            *slot = Some((reference, self.time));
+            *slot = reference.map(|r| (r, time));
         }
     }
 
@@ -741,12 +743,8 @@ impl Recorded<'_, crate::Runtime> {
     /// the task has no target pose to show from now on.
     pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
         self.drive.set_velocity_target(index, theta)?;
-        if let Some(slot) = self
-            .recorder
-            .as_deref_mut()
-            .and_then(|r| r.refs.get_mut(index))
-        {
-            *slot = None;
+        if let Some(r) = self.recorder.as_deref_mut() {
+            r.set(index, None);
         }
         Ok(())
     }
@@ -784,7 +782,7 @@ impl<D: Drive> Drive for Recorded<'_, D> {
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
         self.drive.set_reference(index, reference)?;
         if let Some(r) = self.recorder.as_deref_mut() {
-            r.set(index, reference);
+            r.set(index, Some(reference));
         }
         Ok(())
     }

@@ -401,6 +401,16 @@ mod tag {
 }
 
 impl Command {
+    /// Task `slot` takes the velocity target `theta` (its rows; rad/s and
+    /// m/s, angular-first, world axes), as given: the task checks its length.
+    pub fn velocity(slot: u32, theta: &[f64]) -> Command {
+        Command::SetVelocity {
+            slot,
+            theta: crate::task::padded(theta),
+            rows: u32::try_from(theta.len()).unwrap_or(u32::MAX),
+        }
+    }
+
     /// The command's wire form.
     pub fn encode(&self) -> CommandFrame {
         let mut f = Frame {
@@ -852,6 +862,24 @@ mod tests {
             };
             assert_eq!(FromPcu::decode(&m.encode()), Ok(m), "{m:?}");
         }
+    }
+
+    #[test]
+    fn a_velocity_command_keeps_the_length_given() {
+        let c = Command::velocity(2, &[1.0, 2.0, 3.0]);
+        let want = Vector6::new(1.0, 2.0, 3.0, 0.0, 0.0, 0.0);
+        assert_eq!(
+            c,
+            Command::SetVelocity {
+                slot: 2,
+                theta: want,
+                rows: 3
+            }
+        );
+        let Command::SetVelocity { rows, .. } = Command::velocity(0, &[0.0; 7]) else {
+            panic!("a velocity command")
+        };
+        assert_eq!(rows, 7, "the task, not the command, refuses 7 rows");
     }
 
     #[test]

@@ -13,9 +13,7 @@ use crate::transport::inproc::InProcess;
 use crate::transport::{ControlPorts, TResult, TransportError, Wiring};
 use crate::units::{Damping, Layout, Pcus};
 use dpik_core::message::control::REPORTED_TASKS;
-use dpik_core::{
-    Command, Down, FaultKind, FromPcu, Injection, PoseError, Reference, Report, Twist, Up,
-};
+use dpik_core::{Command, Down, FaultKind, FromPcu, Injection, PoseError, Reference, Report, Up};
 use std::marker::PhantomData;
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -295,14 +293,7 @@ impl Runtime {
     pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
         self.check_usable()?;
         let (node, slot) = self.layout.task(index)?;
-        let mut padded = Twist::zeros();
-        let n = theta.len().min(6);
-        padded.as_mut_slice()[..n].copy_from_slice(&theta[..n]);
-        let cmd = Command::SetVelocity {
-            slot: slot as u32,
-            theta: padded,
-            rows: u32::try_from(theta.len()).unwrap_or(u32::MAX),
-        };
+        let cmd = Command::velocity(slot as u32, theta);
         self.command_and_ack(&[(node, cmd)], |rt, _, source| {
             rt.layout.task_error(index, source)
         })
