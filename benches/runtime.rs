@@ -10,9 +10,9 @@ use common::{chain, pose, robot};
 use dpik::core::{Command, FromPcu, Report, TickDone};
 use dpik::prelude::*;
 use dpik::transport::{
-    iceoryx2::Iceoryx2, inproc::InProcess, ControlPorts, Inbound, PcuPorts, Transport, Wiring,
+    iceoryx2::Iceoryx2, inproc::InProcess, ControlPorts, Inbound, Transport, Wiring, WorkerPorts,
 };
-use dpik::{Down, Status, Up};
+use dpik::{Down, Parts, Status, Up};
 use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
@@ -59,20 +59,20 @@ struct Relay {
     cleanup: Box<dyn Fn()>,
 }
 
-fn relay_actor<P: PcuPorts>(mut p: P, w: Wiring) {
+fn relay_actor<P: WorkerPorts>(mut p: P, w: Wiring) {
     let mut inbox = Vec::new();
     let mut waiting = 0usize;
     loop {
         inbox.clear();
         p.wait(Duration::from_millis(200), &mut inbox)
             .expect("wait");
-        for m in inbox.drain(..) {
+        for (_, m) in inbox.drain(..) {
             match m {
                 Inbound::Command(c) => match *c {
                     Command::Shutdown => return,
-                    Command::Begin { tick, .. } => {
-                        p.send_up(&Up::fault(tick, Status::OK)).expect("send")
-                    }
+                    Command::Begin { tick, .. } => p
+                        .send_up(w.pcu, &Up::fault(tick, Status::OK))
+                        .expect("send"),
                     _ => {}
                 },
                 Inbound::Up { msg, .. } => {
@@ -80,23 +80,22 @@ fn relay_actor<P: PcuPorts>(mut p: P, w: Wiring) {
                     if waiting == w.children.len() {
                         waiting = 0;
                         if w.parent.is_some() {
-                            p.send_up(&msg).expect("send");
+                            p.send_up(w.pcu, &msg).expect("send");
                         } else {
-                            p.send_down(&Down::pose_only(msg.tick, &Pose::identity()))
+                            p.send_down(w.pcu, &Down::pose_only(msg.tick, &Pose::identity()))
                                 .expect("send");
                         }
                     }
                 }
-                Inbound::Down(d) if w.children.is_empty() => p
-                    .report(
-                        &FromPcu {
-                            pcu: w.pcu as u32,
-                            report: Report::Tick(TickDone::new(d.tick, Status::OK)),
-                        },
-                        true,
-                    )
-                    .expect("report"),
-                Inbound::Down(d) => p.send_down(&d).expect("send"),
+                Inbound::Down(d) if w.children.is_empty() => {
+                    p.report(&FromPcu {
+                        pcu: w.pcu as u32,
+                        report: Report::Tick(TickDone::new(d.tick, Status::OK)),
+                    })
+                    .expect("report");
+                    p.wake_handle().expect("wake");
+                }
+                Inbound::Down(d) => p.send_down(w.pcu, &d).expect("send"),
             }
         }
     }
@@ -121,14 +120,16 @@ impl Relay {
                         if let Some(cpu) = cpus {
                             pin(cpu);
                         }
-                        let p = t.pcu_ports(&w).expect("ports");
+                        let p = t
+                            .worker_ports(w.part, std::slice::from_ref(&w))
+                            .expect("ports");
                         barrier.wait();
                         relay_actor(p, w);
                     })
                     .expect("thread")
             })
             .collect();
-        let control = Box::new(t.control_ports(n).expect("control"));
+        let control = Box::new(t.control_ports().expect("control"));
         barrier.wait();
         let cleanup = Box::new(move || t.cleanup().expect("cleanup"));
         Relay {
@@ -172,7 +173,7 @@ impl Relay {
         for t in self.threads.drain(..) {
             let _ = t.join();
         }
-        self.control = Box::new(InProcess::new(0).control_ports(0).expect("placeholder"));
+        self.control = Box::new(InProcess::new(&[]).control_ports().expect("placeholder"));
         (self.cleanup)();
     }
 }
@@ -249,7 +250,8 @@ static RUN_STARTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBoo
 fn runtime(c: &mut Criterion) {
     for (name, s, tasks) in cases() {
         let net = s.network();
-        let wirings = Wiring::of(&net);
+        // The relay's threads: one per PCU, as placement `pcu`.
+        let wirings = Wiring::of(&net, &Parts::of(&net, Placement::Pcu).part);
         let mut g = c.benchmark_group(format!("runtime/{name}"));
         g.sample_size(20)
             .warm_up_time(Duration::from_millis(300))
@@ -283,6 +285,7 @@ fn runtime(c: &mut Criterion) {
                     &tasks,
                     &damping,
                     Options {
+                        placement: Placement::Pcu,
                         transport,
                         cpus,
                         ..Options::default()
@@ -300,7 +303,7 @@ fn runtime(c: &mut Criterion) {
                         pinned.then_some(0),
                     ),
                     _ => Relay::new(
-                        Arc::new(InProcess::new(wirings.len())),
+                        Arc::new(InProcess::new(&wirings)),
                         wirings.clone(),
                         pinned.then_some(0),
                     ),

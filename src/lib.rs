@@ -36,17 +36,17 @@ pub use dpik_core::{
     Trajectory, Twist, Up, Waypoint, YNode,
 };
 pub use dpik_runtime::{
-    motion, oracle, transport, ControlLoop, Damping, Drive, Error, Goal, Network, Options, PcuKind,
-    PcuNode, Reached, Result, Runtime, Sequential, Stats, Structure, TaskSpec, TickReport, Traffic,
-    TransportKind, DEFAULT_ROBOT_URDF,
+    motion, oracle, transport, ControlLoop, Damping, Drive, Error, Goal, Network, Options, Parts,
+    PcuKind, PcuNode, Placement, Reached, Result, Runtime, Sequential, Stats, Structure, TaskSpec,
+    TickReport, Traffic, TransportKind, DEFAULT_ROBOT_URDF,
 };
 pub use nalgebra;
 
 /// The handful of names a user of dpik touches.
 pub mod prelude {
     pub use crate::{
-        ControlLoop, Damping, Drive, Gains, Goal, Options, Pose, PoseError, Reference, Runtime,
-        Selection, Sequential, Structure, Task, TaskKind, TaskSpec, Trajectory, TransportKind,
-        Twist, Waypoint,
+        ControlLoop, Damping, Drive, Gains, Goal, Options, Placement, Pose, PoseError, Reference,
+        Runtime, Selection, Sequential, Structure, Task, TaskKind, TaskSpec, Trajectory,
+        TransportKind, Twist, Waypoint,
     };
 }

@@ -1,5 +1,6 @@
-//! The actor runtime: the sequential executor's results bit for bit, on both
-//! transports; faults that never hang; clean start and close.
+//! The actor runtime: the sequential executor's results bit for bit, on every
+//! placement and both transports; faults that never hang; clean start and
+//! close.
 
 mod common;
 use common::*;
@@ -8,7 +9,39 @@ use dpik::runtime::Injection;
 use dpik::{Error, FaultKind};
 use std::time::{Duration, Instant};
 
-const BOTH: [TransportKind; 2] = [TransportKind::InProcess, TransportKind::Iceoryx2];
+/// Where the PCUs run and what carries their messages between workers.
+#[derive(Clone, Copy, Debug)]
+struct Route(Placement, TransportKind);
+
+fn threads_n(n: usize) -> Placement {
+    Placement::Threads(std::num::NonZeroUsize::new(n).unwrap())
+}
+
+/// Every placement in-process: thread per PCU on both transports, worker
+/// threads (one, two, one per core) over iceoryx2, two over channels.
+fn routes() -> [Route; 6] {
+    use TransportKind::*;
+    [
+        Route(Placement::Pcu, InProcess),
+        Route(Placement::Pcu, Iceoryx2),
+        Route(threads_n(1), Iceoryx2),
+        Route(threads_n(2), Iceoryx2),
+        Route(threads_n(2), InProcess),
+        Route(Placement::ThreadsAuto, Iceoryx2),
+    ]
+}
+
+/// The routes of the fault tests: a PCU alone on its thread and one that
+/// shares its worker, over both transports.
+fn fault_routes() -> [Route; 4] {
+    use TransportKind::*;
+    [
+        Route(Placement::Pcu, InProcess),
+        Route(Placement::Pcu, Iceoryx2),
+        Route(threads_n(2), Iceoryx2),
+        Route(threads_n(3), InProcess),
+    ]
+}
 
 /// One runtime test at a time: each starts up to a few hundred threads, and a
 /// fault test on 2 cores cannot tell a dead neighbour from one starved by
@@ -23,9 +56,10 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 /// Tests that expect no fault run many runtimes at once on 2 cores: a
 /// generous deadline, so that load is not taken for a dead neighbour. (The
 /// fault tests set their own, short one.)
-fn options(transport: TransportKind) -> Options {
+fn options(route: Route) -> Options {
     Options {
-        transport,
+        placement: route.0,
+        transport: route.1,
         deadline: Duration::from_secs(5),
         cpus: None,
     }
@@ -50,13 +84,7 @@ fn pose_tasks(s: &Structure, links: &[&str], seed: u64) -> (Vec<TaskSpec>, Vec<R
 
 /// `ticks` closed-loop ticks on the runtime and on the sequential executor, in
 /// lockstep: q̇, q and γ equal to the bit, every tick.
-fn lockstep(
-    s: &Structure,
-    tasks: &[TaskSpec],
-    refs: &[Reference],
-    ticks: u64,
-    transport: TransportKind,
-) {
+fn lockstep(s: &Structure, tasks: &[TaskSpec], refs: &[Reference], ticks: u64, transport: Route) {
     let mut rng = Lcg(s.dof() as u64);
     let q0: Vec<f64> = s.neutral().iter().map(|x| x + 0.2 * rng.sym()).collect();
     lockstep_from(s, tasks, refs, &q0, ticks, transport);
@@ -69,7 +97,7 @@ fn lockstep_from(
     refs: &[Reference],
     q0: &[f64],
     ticks: u64,
-    transport: TransportKind,
+    transport: Route,
 ) -> Sequential {
     let damping = Damping::Uniform(1e-3);
     let mut seq = Sequential::new(s, tasks, &damping).unwrap();
@@ -140,7 +168,7 @@ fn idle_branches_skipped_by_the_sequential_executor_match_the_runtime() {
     for &f in &fingers {
         q0[f] = 0.02;
     }
-    let seq = lockstep_from(&s, &tasks, &refs, &q0, 300, TransportKind::InProcess);
+    let seq = lockstep_from(&s, &tasks, &refs, &q0, 300, routes()[3]);
     let net = seq.network();
     for &f in &fingers {
         let node = net
@@ -155,7 +183,7 @@ fn idle_branches_skipped_by_the_sequential_executor_match_the_runtime() {
     for &f in &fingers {
         q0[f] = 0.09;
     }
-    let seq = lockstep_from(&s, &tasks, &refs, &q0, 300, TransportKind::InProcess);
+    let seq = lockstep_from(&s, &tasks, &refs, &q0, 300, routes()[3]);
     for &f in &fingers {
         let q = seq.positions()[f];
         assert!((0.0..=0.04).contains(&q), "finger {f} at {q}");
@@ -169,7 +197,7 @@ fn chains_of_7_and_100_joints_match_the_sequential_executor_bit_for_bit() {
         let s = Structure::from_urdf_str(&chain_urdf(n, 3)).unwrap();
         let tip = format!("l{n}");
         let (tasks, refs) = pose_tasks(&s, &[tip.as_str()], 1);
-        for t in BOTH {
+        for t in routes() {
             lockstep(&s, &tasks, &refs, 1000, t);
         }
     }
@@ -194,7 +222,7 @@ fn a_random_tree_of_60_pcus_with_6_tasks_matches_bit_for_bit() {
         .map(String::as_str)
         .collect();
     let (tasks, refs) = pose_tasks(&s, &picks, 2);
-    for t in BOTH {
+    for t in routes() {
         lockstep(&s, &tasks, &refs, 1000, t);
     }
 }
@@ -226,13 +254,13 @@ fn panda_talos_and_allegro_match_bit_for_bit() {
     for (path, links) in cases {
         let s = robot(path);
         let (tasks, refs) = pose_tasks(&s, links, 5);
-        for t in BOTH {
+        for t in routes() {
             lockstep(&s, &tasks, &refs, 1000, t);
         }
     }
 }
 
-fn faulty(transport: TransportKind, deadline: Duration) -> (Structure, Runtime) {
+fn faulty(route: Route, deadline: Duration) -> (Structure, Runtime) {
     let s = Structure::default_robot();
     let (tasks, refs) = pose_tasks(&s, &["left_hand", "right_hand"], 9);
     let mut rt = Runtime::new(
@@ -240,9 +268,8 @@ fn faulty(transport: TransportKind, deadline: Duration) -> (Structure, Runtime) 
         &tasks,
         &Damping::Uniform(1e-3),
         Options {
-            transport,
             deadline,
-            cpus: None,
+            ..options(route)
         },
     )
     .unwrap();
@@ -278,7 +305,7 @@ fn expect_fault(rt: &mut Runtime, pcu: &str, kinds: &[FaultKind], deadline: Dura
 #[test]
 fn a_silent_neighbour_times_out_within_the_deadline_and_is_named() {
     let _serial = serial();
-    for t in BOTH {
+    for t in fault_routes() {
         let deadline = Duration::from_secs(1);
         let (_, mut rt) = faulty(t, deadline);
         rt.inject("left_elbow", Injection::Silence).unwrap();
@@ -301,12 +328,11 @@ fn a_silent_only_child_of_the_root_is_named() {
     )
     .unwrap();
     let tasks = [TaskSpec::new("arm", Task::of(TaskKind::Orientation))];
-    for t in BOTH {
+    for t in fault_routes() {
         let deadline = Duration::from_millis(500);
         let options = Options {
-            transport: t,
             deadline,
-            cpus: None,
+            ..options(t)
         };
         let mut rt = Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), options).unwrap();
         rt.step_velocity(&[&[0.0, 0.0, 0.1]]).unwrap();
@@ -319,7 +345,7 @@ fn a_silent_only_child_of_the_root_is_named() {
 #[test]
 fn a_panicking_pcu_is_detected_and_the_runtime_closes_cleanly() {
     let _serial = serial();
-    for t in BOTH {
+    for t in fault_routes() {
         let deadline = Duration::from_secs(1);
         // The default hook symbolizes a backtrace when RUST_BACKTRACE is set:
         // on 2 loaded cores that stalls every thread for over a second, and
@@ -346,7 +372,7 @@ fn a_panicking_pcu_is_detected_and_the_runtime_closes_cleanly() {
 #[test]
 fn a_non_finite_message_is_rejected_by_its_receiver() {
     let _serial = serial();
-    for t in BOTH {
+    for t in fault_routes() {
         let deadline = Duration::from_secs(1);
         let (_, mut rt) = faulty(t, deadline);
         let q = rt.positions().to_vec();
@@ -361,7 +387,7 @@ fn a_non_finite_message_is_rejected_by_its_receiver() {
 #[test]
 fn a_locked_joint_holds_and_the_task_still_converges() {
     let _serial = serial();
-    for t in BOTH {
+    for t in fault_routes() {
         let s = Structure::default_robot();
         let mut task = Task::of(TaskKind::Position);
         let goal: Vec<f64> = (0..s.dof())
@@ -402,12 +428,13 @@ fn twenty_runtimes_in_a_loop_leave_no_threads_and_no_resources() {
     let s = Structure::default_robot();
     let tasks = [TaskSpec::new("left_hand", Task::of(TaskKind::Pose))];
     let before = threads();
-    for _ in 0..20 {
+    for k in 0..20 {
+        let placement = [Placement::Pcu, Placement::default()][k % 2];
         let mut rt = Runtime::new(
             &s,
             &tasks,
             &Damping::Uniform(1e-3),
-            options(TransportKind::Iceoryx2),
+            options(Route(placement, TransportKind::Iceoryx2)),
         )
         .unwrap();
         rt.tick(0.0).unwrap();
@@ -439,14 +466,14 @@ fn two_runtimes_at_once_do_not_see_each_other() {
         &s,
         &tasks,
         &Damping::Uniform(1e-3),
-        options(TransportKind::Iceoryx2),
+        options(Route(Placement::default(), TransportKind::Iceoryx2)),
     )
     .unwrap();
     let mut b = Runtime::new(
         &s,
         &tasks,
         &Damping::Uniform(1e-3),
-        options(TransportKind::Iceoryx2),
+        options(Route(Placement::default(), TransportKind::Iceoryx2)),
     )
     .unwrap();
     a.set_reference(0, refs[0]).unwrap();
@@ -466,13 +493,7 @@ fn bad_calls_are_typed_errors() {
     let _serial = serial();
     let s = Structure::default_robot();
     let tasks = [TaskSpec::new("left_hand", Task::of(TaskKind::Position))];
-    let mut rt = Runtime::new(
-        &s,
-        &tasks,
-        &Damping::Uniform(1e-3),
-        options(TransportKind::InProcess),
-    )
-    .unwrap();
+    let mut rt = Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), options(routes()[4])).unwrap();
     assert!(matches!(
         rt.set_positions(&[0.0; 3]),
         Err(Error::Dimension { .. })
@@ -515,7 +536,7 @@ fn bad_calls_are_typed_errors() {
     for deadline in [Duration::ZERO, Options::MAX_DEADLINE * 2] {
         let o = Options {
             deadline,
-            ..options(TransportKind::InProcess)
+            ..options(routes()[4])
         };
         let e = Runtime::new(&s, &tasks, &Damping::default(), o).err();
         assert!(
@@ -536,7 +557,7 @@ fn after_a_sigkill_the_next_start_cleans_up_and_works() {
             &s,
             &[],
             &Damping::Uniform(1e-3),
-            options(TransportKind::Iceoryx2),
+            options(Route(Placement::default(), TransportKind::Iceoryx2)),
         )
         .unwrap();
         std::fs::write(ready, "ready").unwrap();
@@ -601,7 +622,7 @@ fn after_a_sigkill_the_next_start_cleans_up_and_works() {
         &s,
         &[TaskSpec::new("left_hand", Task::of(TaskKind::Pose))],
         &Damping::Uniform(1e-3),
-        options(TransportKind::Iceoryx2),
+        options(Route(Placement::default(), TransportKind::Iceoryx2)),
     )
     .unwrap();
     assert_eq!(
@@ -623,7 +644,7 @@ fn a_deep_chain_starts_every_time_though_its_threads_race_to_create_services() {
             &s,
             &[],
             &Damping::Uniform(1e-3),
-            options(TransportKind::Iceoryx2),
+            options(Route(Placement::Pcu, TransportKind::Iceoryx2)),
         )
         .unwrap();
         rt.tick(0.0).unwrap();

@@ -1,26 +1,31 @@
-//! One PCU actor: a thread that owns one PCU of `dpik-core` and its ports,
-//! and only moves messages; the math is the PCU's.
+//! One PCU actor: it owns one PCU of `dpik-core` and only moves its
+//! messages; the math is the PCU's. Where it runs (its own thread, or a
+//! worker with other actors) is the worker's business: the actor hands what
+//! it sends to an [`Outbox`].
 
-use crate::transport::{Inbound, PcuPorts, TResult, Wiring};
+use crate::transport::{Inbound, TResult, Wiring};
 use crate::units::{ActorPcu, Unit};
 use dpik_core::message::control::REPORTED_TASKS;
 use dpik_core::{
     Command, Down, FaultKind, FromPcu, Injection, PcuId, Report, Status, Task, TickDone, Up,
 };
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// How long an idle actor sleeps between looks at its ports.
-const IDLE: Duration = Duration::from_millis(200);
+/// Where an actor's messages go: its neighbours (in the same worker or
+/// through the transport) and the handle.
+pub(crate) trait Outbox {
+    /// The up message of the PCU of `from`, to its parent.
+    fn up(&mut self, from: &Wiring, msg: &Up) -> TResult<()>;
+    /// The down message of the PCU of `from`, to every child.
+    fn down(&mut self, from: &Wiring, msg: &Down) -> TResult<()>;
+    /// A report to the handle; `wake`: it is one the handle waits for last.
+    fn report(&mut self, report: &FromPcu, wake: bool) -> TResult<()>;
+}
 
-pub(crate) struct Actor<P: PcuPorts> {
+pub(crate) struct Actor {
     pub unit: ActorPcu,
     pub wiring: Wiring,
-    pub ports: P,
     pub deadline: Duration,
-    /// Set when the runtime could not start: return at the next wake-up.
-    stop: Arc<AtomicBool>,
     ups: Vec<Option<Up>>,
     /// The tick under way: its period, once the handle began it (tips, root).
     dt: Option<f64>,
@@ -33,21 +38,13 @@ pub(crate) struct Actor<P: PcuPorts> {
     taken: Vec<Up>,
 }
 
-impl<P: PcuPorts> Actor<P> {
-    pub fn new(
-        unit: ActorPcu,
-        wiring: Wiring,
-        ports: P,
-        deadline: Duration,
-        stop: Arc<AtomicBool>,
-    ) -> Actor<P> {
+impl Actor {
+    pub fn new(unit: ActorPcu, wiring: Wiring, deadline: Duration) -> Actor {
         let n = wiring.children.len();
         Actor {
             unit,
             wiring,
-            ports,
             deadline,
-            stop,
             ups: vec![None; n],
             dt: None,
             since: None,
@@ -62,45 +59,33 @@ impl<P: PcuPorts> Actor<P> {
         PcuId(self.wiring.pcu as u32)
     }
 
-    /// Runs until a shutdown command.
-    pub fn run(&mut self) -> TResult<()> {
-        let mut inbox = Vec::with_capacity(8);
-        loop {
-            inbox.clear();
-            let timeout = match self.since {
-                Some(t) => self.deadline.saturating_sub(t.elapsed()),
-                None => IDLE,
-            };
-            self.ports.wait(timeout, &mut inbox)?;
-            if self.stop.load(Ordering::Relaxed) {
-                return Ok(());
-            }
-            if self.injected == Some(Injection::Silence) {
-                if inbox
-                    .iter()
-                    .any(|m| matches!(m, Inbound::Command(c) if **c == Command::Shutdown))
-                {
-                    return Ok(());
-                }
-                continue;
-            }
-            if inbox.is_empty() {
-                if self.since.is_some_and(|t| t.elapsed() >= self.deadline) {
-                    self.time_out()?;
-                }
-                continue;
-            }
-            for m in inbox.drain(..) {
-                if self.injected == Some(Injection::Panic) {
-                    panic!("injected panic in PCU {}", self.wiring.pcu);
-                }
-                match m {
-                    Inbound::Command(c) if *c == Command::Shutdown => return Ok(()),
-                    Inbound::Command(c) => self.command(&c)?,
-                    Inbound::Up { port, msg } => self.on_up(port, msg)?,
-                    Inbound::Down(msg) => self.on_down(msg)?,
-                }
-            }
+    /// When this actor's tick began, if one is under way.
+    pub fn since(&self) -> Option<Instant> {
+        self.since
+    }
+
+    /// Takes one message. Once silenced, it takes none.
+    pub fn take(&mut self, m: Inbound, out: &mut impl Outbox) -> TResult<()> {
+        match self.injected {
+            Some(Injection::Silence) => return Ok(()),
+            Some(Injection::Panic) => panic!("injected panic in PCU {}", self.wiring.pcu),
+            _ => {}
+        }
+        match m {
+            Inbound::Command(c) => self.command(&c, out),
+            Inbound::Up { port, msg } => self.on_up(port, msg, out),
+            Inbound::Down(msg) => self.on_down(msg, out),
+        }
+    }
+
+    /// Raises a timeout fault if a neighbour's message is overdue at `now`.
+    pub fn check_deadline(&mut self, now: Instant, out: &mut impl Outbox) -> TResult<()> {
+        if self.injected == Some(Injection::Silence) {
+            return Ok(());
+        }
+        match self.since {
+            Some(t) if now.saturating_duration_since(t) >= self.deadline => self.time_out(out),
+            _ => Ok(()),
         }
     }
 
@@ -112,25 +97,25 @@ impl<P: PcuPorts> Actor<P> {
         }
     }
 
-    fn report(&mut self, report: Report, wake: bool) -> TResult<()> {
+    fn report(&self, report: Report, wake: bool, out: &mut impl Outbox) -> TResult<()> {
         let pcu = self.wiring.pcu as u32;
-        self.ports.report(&FromPcu { pcu, report }, wake)
+        out.report(&FromPcu { pcu, report }, wake)
     }
 
     /// Applies one command; its acknowledgement or refusal (with the core's
     /// reason) goes to the handle.
-    fn command(&mut self, c: &Command) -> TResult<()> {
+    fn command(&mut self, c: &Command, out: &mut impl Outbox) -> TResult<()> {
         let done: Result<(), dpik_core::Error> = match (c, &mut self.unit) {
             (Command::Begin { dt, .. }, _) => {
                 self.start();
                 self.dt = Some(*dt);
-                return self.try_up();
+                return self.try_up(out);
             }
             (Command::PosePass, ActorPcu::Root(r)) => {
                 let msg = r.pose_pass();
                 let tip = self.wiring.children.is_empty();
-                self.report(Report::Pose { tick: msg.tick }, tip)?;
-                return self.ports.send_down(&msg);
+                self.report(Report::Pose { tick: msg.tick }, tip, out)?;
+                return out.down(&self.wiring, &msg);
             }
             (Command::Inject(i), _) => {
                 self.injected = Some(*i);
@@ -165,20 +150,20 @@ impl<P: PcuPorts> Actor<P> {
             },
             Err(e) => Report::Refused(e),
         };
-        self.report(report, true)
+        self.report(report, true, out)
     }
 
-    fn on_up(&mut self, port: usize, msg: Up) -> TResult<()> {
+    fn on_up(&mut self, port: usize, msg: Up, out: &mut impl Outbox) -> TResult<()> {
         self.start();
         if let Some(slot) = self.ups.get_mut(port) {
             *slot = Some(msg);
         }
-        self.try_up()
+        self.try_up(out)
     }
 
     /// The up pass, once every child has spoken (and, at a tip or the root,
     /// once the handle began the tick).
-    fn try_up(&mut self) -> TResult<()> {
+    fn try_up(&mut self, out: &mut impl Outbox) -> TResult<()> {
         if self.ups.iter().any(Option::is_none) || self.since.is_none() {
             return Ok(());
         }
@@ -191,10 +176,10 @@ impl<P: PcuPorts> Actor<P> {
         self.taken
             .extend(self.ups.iter_mut().filter_map(Option::take));
         let ups = &self.taken;
-        let mut out = ups.first().copied().unwrap_or(Up::fault(0, Status::OK));
+        let mut up = ups.first().copied().unwrap_or(Up::fault(0, Status::OK));
         match &mut self.unit {
-            ActorPcu::Unit(Unit::Joint(j)) => j.up(&mut out, !ups.is_empty()),
-            ActorPcu::Unit(Unit::Y(y)) => y.up(&mut out, ups[1..].iter()),
+            ActorPcu::Unit(Unit::Joint(j)) => j.up(&mut up, !ups.is_empty()),
+            ActorPcu::Unit(Unit::Y(y)) => y.up(&mut up, ups[1..].iter()),
             ActorPcu::Root(r) => {
                 let status = r.up(ups.iter());
                 let msg = r.down(self.dt.unwrap_or(0.0));
@@ -205,21 +190,21 @@ impl<P: PcuPorts> Actor<P> {
                 self.finish();
                 // Report first: the tips' reports then come last, and wake the handle.
                 let wake = self.wiring.children.is_empty() || status.is_fault();
-                self.report(Report::Tick(done), wake)?;
-                return self.ports.send_down(&msg);
+                self.report(Report::Tick(done), wake, out)?;
+                return out.down(&self.wiring, &msg);
             }
         }
         if self.injected == Some(Injection::NonFinite) {
-            out.quadratic.gamma = f64::NAN;
+            up.quadratic.gamma = f64::NAN;
             self.injected = None;
         }
-        self.ports.send_up(&out)?;
+        out.up(&self.wiring, &up)?;
         self.sent[0] += 1;
         self.up_sent = true;
         Ok(())
     }
 
-    fn on_down(&mut self, mut msg: Down) -> TResult<()> {
+    fn on_down(&mut self, mut msg: Down, out: &mut impl Outbox) -> TResult<()> {
         let pose_only = msg.status.is_pose_only();
         if !pose_only {
             self.start();
@@ -230,8 +215,8 @@ impl<P: PcuPorts> Actor<P> {
         unit.down(&mut msg);
         let tip = self.wiring.children.is_empty();
         if pose_only {
-            self.report(Report::Pose { tick: msg.tick }, tip)?;
-            return self.ports.send_down(&msg);
+            self.report(Report::Pose { tick: msg.tick }, tip, out)?;
+            return out.down(&self.wiring, &msg);
         }
         self.sent[1] += self.wiring.children.len() as u32;
         let mut done = TickDone::new(msg.tick, msg.status);
@@ -251,8 +236,8 @@ impl<P: PcuPorts> Actor<P> {
         }
         self.finish();
         // Report first, then pass on: the tips' reports come last and wake the handle.
-        self.report(Report::Tick(done), tip || msg.status.is_fault())?;
-        self.ports.send_down(&msg)
+        self.report(Report::Tick(done), tip || msg.status.is_fault(), out)?;
+        out.down(&self.wiring, &msg)
     }
 
     fn finish(&mut self) {
@@ -262,21 +247,21 @@ impl<P: PcuPorts> Actor<P> {
 
     /// A neighbour's message did not come within the deadline: name it, pass
     /// the fault both ways where not yet sent, command zero velocity.
-    fn time_out(&mut self) -> TResult<()> {
+    fn time_out(&mut self, out: &mut impl Outbox) -> TResult<()> {
         let silent = match self.ups.iter().position(Option::is_none) {
             Some(port) if !self.up_sent => self.wiring.children[port],
             _ => self.wiring.parent.unwrap_or(self.wiring.pcu),
         };
         let status = Status::fault(FaultKind::Timeout, PcuId(silent as u32));
-        self.fail(status)
+        self.fail(status, out)
     }
 
     /// Passes `status` on to the neighbours that still wait for this PCU, stops
     /// the joint, and reports.
-    pub fn fail(&mut self, status: Status) -> TResult<()> {
+    pub fn fail(&mut self, status: Status, out: &mut impl Outbox) -> TResult<()> {
         let tick = self.current_tick();
         if !self.up_sent && self.wiring.parent.is_some() {
-            self.ports.send_up(&Up::fault(tick, status))?;
+            out.up(&self.wiring, &Up::fault(tick, status))?;
         }
         let mut pose = dpik_core::Pose::identity();
         if let ActorPcu::Unit(Unit::Joint(j)) = &mut self.unit {
@@ -284,12 +269,12 @@ impl<P: PcuPorts> Actor<P> {
             pose = *j.pose();
         }
         let down = Down::new(tick, status, 0.0, &pose, &dpik_core::Twist::zeros());
-        self.ports.send_down(&down)?;
+        out.down(&self.wiring, &down)?;
         for u in &mut self.ups {
             *u = None;
         }
         self.finish();
-        self.report(Report::Fault { tick, status }, true)
+        self.report(Report::Fault { tick, status }, true, out)
     }
 
     fn current_tick(&self) -> u64 {
@@ -299,8 +284,10 @@ impl<P: PcuPorts> Actor<P> {
         }
     }
 
-    /// The fault that a panic of this actor raises.
-    pub fn panicked(&self) -> Status {
+    /// The fault that a panic of this actor raises. The actor takes no
+    /// message after it.
+    pub fn panicked(&mut self) -> Status {
+        self.injected = Some(Injection::Silence);
         Status::fault(FaultKind::Panicked, self.id())
     }
 }

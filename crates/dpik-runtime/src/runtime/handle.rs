@@ -2,13 +2,14 @@
 //! ticks, delivers commands and collects the PCUs' reports.
 
 use super::blame::blame;
+use super::placement::Parts;
 use super::spawn::{spawn, Cleanup, Spawned};
 use super::{Options, Stats, TransportKind};
 use crate::error::{Error, Result};
 use crate::motion::Drive;
 use crate::structure::{Network, PcuKind, Structure};
 use crate::tasks::TaskSpec;
-use crate::transport::iceoryx2::Iceoryx2;
+use crate::transport::iceoryx2::{Iceoryx2, COMMAND_BUFFER};
 use crate::transport::inproc::InProcess;
 use crate::transport::{ControlPorts, TResult, TransportError, Wiring};
 use crate::units::{Damping, Layout, Pcus};
@@ -27,7 +28,10 @@ pub struct Runtime {
     threads: Vec<(String, JoinHandle<()>)>,
     network: Network,
     layout: Layout,
+    parts: Parts,
     tips: Vec<usize>,
+    /// One tip of each worker that has tips: waking it wakes the worker.
+    tip_workers: Vec<usize>,
     deadline: Duration,
     q: Vec<f64>,
     qdot: Vec<f64>,
@@ -44,6 +48,8 @@ pub struct Runtime {
     fault: Option<(u64, String, FaultKind)>,
     closed: bool,
     reports: Vec<FromPcu>,
+    /// Per PCU, whether the reports being collected hold one of it.
+    heard: Vec<bool>,
     _not_send: PhantomData<*const ()>,
 }
 
@@ -65,7 +71,8 @@ impl Runtime {
         }
         let network = structure.network();
         let n = network.nodes.len();
-        let wirings = Wiring::of(&network);
+        let parts = Parts::of(&network, options.placement);
+        let wirings = Wiring::of(&network, &parts.part);
         let pcus = Pcus::build(structure, tasks, damping, &network)?.into_actors();
         let layout = Layout::new(structure, tasks, &network)?;
         let Spawned {
@@ -78,17 +85,25 @@ impl Runtime {
                 spawn(t, &network, wirings, pcus, &options)?
             }
             TransportKind::InProcess => spawn(
-                Arc::new(InProcess::new(n)),
+                Arc::new(InProcess::new(&wirings)),
                 &network,
                 wirings,
                 pcus,
                 &options,
             )?,
         };
-        let tips = (0..n)
+        let tips: Vec<usize> = (0..n)
             .filter(|&i| network.nodes[i].children.is_empty())
             .collect();
+        let mut tip_workers: Vec<usize> = Vec::new();
+        for &t in &tips {
+            if !tip_workers.iter().any(|&w| parts.part[w] == parts.part[t]) {
+                tip_workers.push(t);
+            }
+        }
         let mut rt = Runtime {
+            parts,
+            tip_workers,
             control,
             cleanup,
             threads,
@@ -106,6 +121,7 @@ impl Runtime {
             fault: None,
             closed: false,
             reports: Vec::with_capacity(2 * n),
+            heard: vec![false; n],
             layout,
             network,
             _not_send: PhantomData,
@@ -157,8 +173,9 @@ impl Runtime {
         Ok(())
     }
 
-    /// Waits until `expected` reports accepted by `want` came, or `timeout`
-    /// passed; returns those that came.
+    /// Waits until reports accepted by `want` came from `expected` PCUs, or
+    /// `timeout` passed; returns those that came. (A PCU may report twice in
+    /// a failed tick: its own timeout, then the fault its neighbour passed.)
     fn collect(
         &mut self,
         expected: usize,
@@ -167,7 +184,10 @@ impl Runtime {
     ) -> Result<Vec<FromPcu>> {
         let until = Instant::now() + timeout;
         let mut got: Vec<FromPcu> = Vec::with_capacity(expected);
-        while got.len() < expected {
+        self.heard.clear();
+        self.heard.resize(self.network.nodes.len(), false);
+        let mut distinct = 0;
+        while distinct < expected {
             let left = until.saturating_duration_since(Instant::now());
             if left.is_zero() {
                 break;
@@ -175,7 +195,13 @@ impl Runtime {
             self.reports.clear();
             let mut buf = std::mem::take(&mut self.reports);
             self.control.wait(left, &mut buf)?;
-            got.extend(buf.iter().filter(|r| want(r)).copied());
+            for r in buf.iter().filter(|r| want(r)) {
+                if let Some(h) = self.heard.get_mut(r.pcu as usize) {
+                    distinct += usize::from(!*h);
+                    *h = true;
+                }
+                got.push(*r);
+            }
             self.reports = buf;
         }
         Ok(got)
@@ -196,12 +222,22 @@ impl Runtime {
         cmds: &[(usize, Command)],
         refused: impl Fn(&Self, usize, dpik_core::Error) -> Error,
     ) -> Result<()> {
-        for (pcu, c) in cmds {
-            self.command(*pcu, c)?;
+        // At most COMMAND_BUFFER in flight: a worker's command queue holds
+        // that many, whatever the size of its part.
+        let mut got = Vec::with_capacity(cmds.len());
+        for chunk in cmds.chunks(COMMAND_BUFFER) {
+            for (pcu, c) in chunk {
+                self.command(*pcu, c)?;
+            }
+            let acks = self.collect(chunk.len(), 2 * self.deadline, |r| {
+                matches!(r.report, Report::Ack { .. } | Report::Refused(_))
+            })?;
+            let short = acks.len() < chunk.len();
+            got.extend(acks);
+            if short {
+                break;
+            }
         }
-        let got = self.collect(cmds.len(), 2 * self.deadline, |r| {
-            matches!(r.report, Report::Ack { .. } | Report::Refused(_))
-        })?;
         for r in &got {
             if let Report::Refused(source) = r.report {
                 return Err(refused(self, r.pcu as usize, source));
@@ -322,10 +358,17 @@ impl Runtime {
         } else {
             self.control.post(0, &begin)?;
         }
+        // Every tip's Begin posted, then each worker with tips woken once.
         for i in 0..self.tips.len() {
             let t = self.tips[i];
             if t != 0 {
-                self.command(t, &begin)?;
+                self.control.post(t, &begin)?;
+            }
+        }
+        for i in 0..self.tip_workers.len() {
+            let t = self.tip_workers[i];
+            if t != 0 {
+                self.control.wake(t)?;
             }
         }
         let n = self.network.nodes.len();
@@ -487,8 +530,11 @@ impl Runtime {
             return Ok(());
         }
         self.closed = true;
-        for i in 0..self.network.nodes.len() {
-            let _ = self.control.command(i, &Command::Shutdown);
+        // One shutdown per worker, to its first PCU.
+        for k in 0..self.parts.count {
+            if let Some(first) = self.parts.part.iter().position(|&p| p == k) {
+                let _ = self.control.command(first, &Command::Shutdown);
+            }
         }
         let mut panicked = Vec::new();
         for (name, t) in self.threads.drain(..) {
@@ -560,6 +606,9 @@ impl ControlPorts for Closed {
         Err(TransportError::Closed)
     }
     fn post(&mut self, _: usize, _: &Command) -> TResult<()> {
+        Err(TransportError::Closed)
+    }
+    fn wake(&mut self, _: usize) -> TResult<()> {
         Err(TransportError::Closed)
     }
     fn wait(&mut self, _: Duration, _: &mut Vec<FromPcu>) -> TResult<()> {

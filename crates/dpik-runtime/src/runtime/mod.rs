@@ -1,18 +1,23 @@
-//! The actor runtime: one thread per PCU (joint PCUs, Y nodes, the root), each
-//! seeing only its own parameters and its ports, exchanging the fixed-size
-//! `Up` and `Down` messages over a [`Transport`](crate::transport) — iceoryx2
-//! shared memory by default, in-process channels as the baseline. Every tick
-//! runs the very PCU code of `dpik-core` in the very order of the
-//! [`Sequential`](crate::Sequential) executor, so its results are the same,
-//! bit for bit.
+//! The actor runtime: one actor per PCU (joint PCUs, Y nodes, the root), each
+//! seeing only its own parameters, exchanging the fixed-size `Up` and `Down`
+//! messages. A [`Placement`] puts the actors on worker threads, each running
+//! a connected part of the structure: inside a worker the messages are
+//! handed over in memory, between workers they take a
+//! [`Transport`](crate::transport) — iceoryx2 shared memory by default,
+//! in-process channels as the baseline. Every tick runs the very PCU code of
+//! `dpik-core` on the very messages of the [`Sequential`](crate::Sequential)
+//! executor, so its results are the same, bit for bit, on every placement.
 
 mod actor;
 mod blame;
 mod handle;
+mod placement;
 mod spawn;
+mod worker;
 
 pub use dpik_core::Injection;
 pub use handle::Runtime;
+pub use placement::{Parts, Placement};
 
 use std::time::Duration;
 
@@ -42,14 +47,17 @@ impl std::str::FromStr for TransportKind {
 /// How a runtime runs.
 #[derive(Clone, Debug)]
 pub struct Options {
-    /// The transport.
+    /// Where the PCUs run.
+    pub placement: Placement,
+    /// The transport between workers.
     pub transport: TransportKind,
     /// How long a PCU waits for a neighbour's message once its tick began
     /// before it raises a timeout fault. The handle gives a tick twice that.
     pub deadline: Duration,
-    /// Pin PCU `i`'s thread to CPU `cpus[i % cpus.len()]` (None: the kernel
-    /// places them). A tick along a chain is sequential: one CPU for all
-    /// avoids cross-CPU wake-ups.
+    /// Pin worker `k`'s thread to CPU `cpus[k % cpus.len()]` (None: the
+    /// kernel places them; with placement `pcu`, worker `k` is PCU `k`). A
+    /// tick along a chain is sequential: one CPU for all avoids cross-CPU
+    /// wake-ups.
     pub cpus: Option<Vec<usize>>,
 }
 
@@ -66,6 +74,7 @@ impl Options {
 impl Default for Options {
     fn default() -> Options {
         Options {
+            placement: Placement::default(),
             transport: TransportKind::Iceoryx2,
             deadline: Options::DEFAULT_DEADLINE,
             cpus: None,

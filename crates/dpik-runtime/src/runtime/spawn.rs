@@ -1,28 +1,32 @@
-//! Starting the actors: one thread per PCU, each making its own ports (a
-//! shared-memory port may not move between threads), then the handle's.
+//! Starting the workers: one thread per part of the placement, each making
+//! its own ports (a shared-memory port may not move between threads), then
+//! the handle's.
 
 use super::actor::Actor;
+use super::worker::Worker;
 use super::Options;
 use crate::error::{Error, Result};
 use crate::structure::Network;
 use crate::transport::{ControlPorts, Transport, TransportError, Wiring};
 use crate::units::ActorPcu;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Barrier};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 
 /// Removes what the transport left, once every port is dropped.
 pub(super) type Cleanup = Box<dyn Fn() -> std::result::Result<(), TransportError>>;
 
-/// The running actors: the handle's ports, the cleanup, each PCU's thread.
+/// The running workers: the handle's ports, the cleanup, each worker's
+/// thread (named by its first PCU).
 pub(super) struct Spawned {
     pub control: Box<dyn ControlPorts>,
     pub cleanup: Cleanup,
     pub threads: Vec<(String, JoinHandle<()>)>,
 }
 
-/// Starts one thread per PCU of `network` on transport `t`. If any PCU's
-/// ports cannot be made, stops what started, cleans up and names them.
+/// Starts one worker thread per part of `wirings` on transport `t`, each
+/// running the actors of its part. If any worker's ports cannot be made,
+/// stops what started, cleans up and names the worker's first PCU.
 pub(super) fn spawn<T: Transport>(
     t: Arc<T>,
     network: &Network,
@@ -30,75 +34,91 @@ pub(super) fn spawn<T: Transport>(
     pcus: impl Iterator<Item = ActorPcu>,
     options: &Options,
 ) -> Result<Spawned> {
-    let n = wirings.len();
-    let barrier = Arc::new(Barrier::new(n + 1));
-    let (err_tx, err_rx) = std::sync::mpsc::channel::<(String, TransportError)>();
-    let mut threads = Vec::with_capacity(n);
-    let stop = Arc::new(AtomicBool::new(false));
+    let parts = wirings.iter().map(|w| w.part + 1).max().unwrap_or(0);
+    let mut members: Vec<Vec<(Wiring, ActorPcu)>> = (0..parts).map(|_| Vec::new()).collect();
     for (w, unit) in wirings.into_iter().zip(pcus) {
-        let (t, barrier, err_tx) = (t.clone(), barrier.clone(), err_tx.clone());
+        members[w.part].push((w, unit));
+    }
+    // Each worker says whether its ports were made; the handle sends nothing
+    // before every worker has.
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Option<(String, TransportError)>>();
+    let mut threads = Vec::with_capacity(parts);
+    let mut spawn_error = None;
+    let stop = Arc::new(AtomicBool::new(false));
+    for (part, mine) in members.into_iter().enumerate() {
+        let (t, ready) = (t.clone(), ready_tx.clone());
         let stop = stop.clone();
-        let name = network.nodes[w.pcu].name.clone();
+        let first = mine.first().map_or(0, |(w, _)| w.pcu);
+        let name = network.nodes[first].name.clone();
         let deadline = options.deadline;
         let cpu = options
             .cpus
             .as_ref()
             .filter(|c| !c.is_empty())
-            .map(|c| c[w.pcu % c.len()]);
+            .map(|c| c[part % c.len()]);
         let thread_name = name.clone();
         let handle = std::thread::Builder::new()
-            .name(format!("pcu-{}", w.pcu))
+            .name(format!("dpik-worker-{part}"))
             .stack_size(1 << 20)
             .spawn(move || {
                 if let Some(cpu) = cpu {
                     pin_to(cpu);
                 }
-                let ports = t.pcu_ports(&w);
-                let ports = match ports {
+                let wirings: Vec<Wiring> = mine.iter().map(|(w, _)| w.clone()).collect();
+                let ports = match t.worker_ports(part, &wirings) {
                     Ok(p) => {
-                        barrier.wait();
+                        let _ = ready.send(None);
                         p
                     }
                     Err(e) => {
-                        let _ = err_tx.send((thread_name, e));
-                        barrier.wait();
+                        let _ = ready.send(Some((thread_name, e)));
                         return;
                     }
                 };
-                let mut actor = Actor::new(unit, w, ports, deadline, stop);
-                let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| actor.run()));
-                if run.is_err() {
-                    let status = actor.panicked();
-                    let _ = actor.fail(status);
-                }
-            })
-            .map_err(|source| Error::Spawn {
-                pcu: name.clone(),
-                source,
-            })?;
-        threads.push((name, handle));
+                let actors = mine
+                    .into_iter()
+                    .map(|(w, unit)| Actor::new(unit, w, deadline))
+                    .collect();
+                // A transport failure ends the worker; its PCUs fall silent and
+                // the handle names them at its deadline.
+                let _ = Worker::new(part, actors, ports, deadline, stop).run();
+            });
+        match handle {
+            Ok(h) => threads.push((name, h)),
+            Err(source) => {
+                spawn_error = Some(Error::Spawn { pcu: name, source });
+                break;
+            }
+        }
     }
-    let control = t.control_ports(n);
-    barrier.wait();
-    drop(err_tx);
-    let failed: Vec<(String, TransportError)> = err_rx.try_iter().collect();
+    drop(ready_tx);
+    let mut failed = None;
+    for _ in 0..threads.len() {
+        match ready_rx.recv() {
+            Ok(Some(f)) => failed = failed.or(Some(f)),
+            Ok(None) => {}
+            Err(_) => break,
+        }
+    }
+    let control = t.control_ports();
     let cleanup_t = t.clone();
     let cleanup: Cleanup = Box::new(move || cleanup_t.cleanup());
-    let error = match (control, failed.into_iter().next()) {
-        (Ok(c), None) => {
+    let error = match (spawn_error, control, failed) {
+        (Some(e), _, _) => e,
+        (None, Ok(c), None) => {
             return Ok(Spawned {
                 control: Box::new(c),
                 cleanup,
                 threads,
             })
         }
-        (_, Some((pcu, source))) => Error::Ports { pcu, source },
-        (Err(source), None) => Error::Ports {
+        (None, _, Some((pcu, source))) => Error::Ports { pcu, source },
+        (None, Err(source), None) => Error::Ports {
             pcu: "the handle".into(),
             source,
         },
     };
-    // Stop what started (the actors see `stop` at their next wake-up,
+    // Stop what started (the workers see `stop` at their next wake-up,
     // within their idle period), then report.
     stop.store(true, Ordering::Relaxed);
     for (_, h) in threads {

@@ -1,16 +1,21 @@
 //! iceoryx2 inter-process shared-memory services (crate `iceoryx2` 0.10).
 //!
-//! Per PCU `i`: `u/i` (its up messages; the parent subscribes), `d/i` (its down
-//! messages; every child subscribes: the fan-out of a Y node is the
-//! service's), `c/i` (commands from the handle), and the event service `w/i`
-//! that wakes it (notified by its neighbours and the handle). One service `r`
-//! carries every PCU's reports to the handle, woken through `w/ctl`.
+//! Per worker `k`: `c/k` (the handle's commands to its PCUs, each addressed
+//! to one) and the event service `w/k` that wakes it, notified by the
+//! handle and by the workers of its neighbours, each notification naming
+//! what it fed. Per PCU `i` whose parent runs in another worker: `u/i` (its
+//! up messages; the parent's worker subscribes); per PCU with a child in
+//! another worker: `d/i` (its down messages; each such child's worker
+//! subscribes once, for all its children of `i`). One service `r` carries
+//! every worker's reports to the handle, woken through `w/ctl`.
 //!
 //! Each runtime has its own prefix and root path, so several runtimes and
 //! several processes run at once without seeing each other; resources of a
 //! process that died (SIGKILL) are cleaned by the next runtime's start.
 
-use super::{ControlPorts, Inbound, On, PcuPorts, TResult, Transport, TransportError, Wiring};
+use super::{
+    ControlPorts, Inbound, On, Sizes, TResult, Transport, TransportError, Wiring, WorkerPorts,
+};
 use dpik_core::message::control::{CommandFrame, ReportFrame};
 use dpik_core::{Command, Down, FromPcu, Up};
 use iceoryx2::port::listener::Listener;
@@ -18,6 +23,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
@@ -36,10 +42,24 @@ unsafe impl ZeroCopySend for Wire<Down> {}
 unsafe impl ZeroCopySend for Wire<CommandFrame> {}
 // SAFETY: as above.
 unsafe impl ZeroCopySend for Wire<ReportFrame> {}
+// SAFETY: a PCU index and a command frame: numbers only.
+unsafe impl ZeroCopySend for Wire<Addressed> {}
+
+/// A command frame and the PCU it is for (a worker's command service
+/// serves all its PCUs).
+#[derive(Debug, Clone, Copy)]
+#[repr(C)]
+pub struct Addressed {
+    /// The PCU's index in the network.
+    pub pcu: u64,
+    /// The command.
+    pub frame: CommandFrame,
+}
 
 type Pub<T> = Publisher<ipc::Service, T, ()>;
 type Sub<T> = Subscriber<ipc::Service, T, ()>;
 type Wake = Notifier<ipc::Service>;
+type CommandPub = Named<Pub<Wire<Addressed>>>;
 
 /// Where every runtime keeps its iceoryx2 files: one folder per runtime,
 /// named `<pid>-<n>`.
@@ -54,7 +74,9 @@ pub struct Iceoryx2 {
     config: Config,
     tag: String,
     root: PathBuf,
-    wirings: Vec<Wiring>,
+    sizes: Sizes,
+    /// Each PCU's part (the handle's side knows every PCU's).
+    part: Vec<usize>,
 }
 
 impl Iceoryx2 {
@@ -82,7 +104,8 @@ impl Iceoryx2 {
             config: config_for(&tag, &root)?,
             tag,
             root,
-            wirings: wirings.to_vec(),
+            sizes: Sizes::of(wirings),
+            part: wirings.iter().map(|w| w.part).collect(),
         })
     }
 
@@ -121,12 +144,12 @@ impl Iceoryx2 {
         })
     }
 
-    fn event(node: &Node<ipc::Service>, service: &str, notifiers: usize) -> TResult<Event> {
+    fn event(&self, node: &Node<ipc::Service>, service: &str, notifiers: usize) -> TResult<Event> {
         let name: ServiceName = service.try_into().on("name service", service)?;
         let factory = retry(&name, || {
             node.service_builder(&name)
                 .event()
-                .event_id_max_value(notifiers)
+                .event_id_max_value(2 * self.sizes.pcus + 2)
                 .max_notifiers(notifiers)
                 .max_listeners(1)
                 .max_nodes(notifiers + 2)
@@ -138,8 +161,28 @@ impl Iceoryx2 {
         })
     }
 
-    fn wake_notifiers(&self, w: &Wiring) -> usize {
-        w.children.len() + 2
+    /// The event service that wakes worker `part`: notified by the handle
+    /// and by one notifier of each neighbouring worker.
+    fn wake_of(&self, node: &Node<ipc::Service>, part: usize) -> TResult<Event> {
+        self.event(node, &format!("w/{part}"), self.sizes.neighbours + 1)
+    }
+
+    fn reports(&self, node: &Node<ipc::Service>) -> TResult<Service<Wire<ReportFrame>>> {
+        // Reports one worker may have queued for the handle: a tick's and a
+        // pose pass's per PCU, and an acknowledgement per command in flight
+        // (the handle keeps at most COMMAND_BUFFER in flight).
+        let buffer = 2 * self.sizes.largest_part + COMMAND_BUFFER + 16;
+        Self::pubsub(node, "r", self.sizes.parts, 1, buffer)
+    }
+
+    fn down_service(&self, node: &Node<ipc::Service>, pcu: usize) -> TResult<Service<Wire<Down>>> {
+        Self::pubsub(
+            node,
+            &format!("d/{pcu}"),
+            1,
+            self.sizes.neighbours,
+            DATA_BUFFER,
+        )
     }
 }
 
@@ -211,15 +254,15 @@ impl<T: std::fmt::Debug + ZeroCopySend> Service<T> {
     }
 }
 
-/// The event id that tells a PCU which port was fed: 0 for the handle's
-/// commands, `1 + port` for a child's up message, `1 + children` for the
-/// parent's down message. A woken PCU then reads only those ports.
+/// The event id that tells a worker what was fed: 0 for the handle's
+/// commands, `1 + 2i` for PCU `i`'s up message, `2 + 2i` for its down
+/// message. A woken worker then reads only those services.
 const FROM_HANDLE: EventId = EventId::new(0);
-fn from_child(port: usize) -> EventId {
-    EventId::new(1 + port)
+fn up_from(pcu: usize) -> EventId {
+    EventId::new(1 + 2 * pcu)
 }
-fn from_parent(children: usize) -> EventId {
-    EventId::new(1 + children)
+fn down_from(pcu: usize) -> EventId {
+    EventId::new(2 + 2 * pcu)
 }
 
 fn config_for(tag: &str, root: &std::path::Path) -> TResult<Config> {
@@ -320,134 +363,173 @@ pub fn resources_of_this_process() -> Vec<PathBuf> {
     out
 }
 
-/// One PCU's iceoryx2 ports.
-pub struct Iceoryx2Pcu {
+/// A subscription of a worker to a neighbouring worker's PCU.
+enum Inlet {
+    /// Child `from`'s up messages, for its parent `to` on port `port`.
+    Up {
+        sub: Named<Sub<Wire<Up>>>,
+        to: usize,
+        port: usize,
+    },
+    /// A parent's down messages, for its children `to` in this worker.
+    Down {
+        sub: Named<Sub<Wire<Down>>>,
+        to: Vec<usize>,
+    },
+}
+
+/// One worker's iceoryx2 ports.
+pub struct Iceoryx2Worker {
     _node: Node<ipc::Service>,
-    up: Option<Outlet<Wire<Up>>>,
-    down: Option<Outlet<Wire<Down>>>,
-    from_children: Vec<Named<Sub<Wire<Up>>>>,
-    from_parent: Option<Named<Sub<Wire<Down>>>>,
-    commands: Named<Sub<Wire<CommandFrame>>>,
-    reports: Outlet<Wire<ReportFrame>>,
+    /// Per PCU whose parent is in another worker.
+    up: HashMap<usize, Outlet<Wire<Up>>>,
+    /// Per PCU with a child in another worker.
+    down: HashMap<usize, Outlet<Wire<Down>>>,
+    /// One notifier per neighbouring worker, shared by the outlets.
+    bells: Vec<Named<Wake>>,
+    inlets: Vec<Inlet>,
+    /// Event id → inlet.
+    by_event: HashMap<usize, usize>,
+    commands: Named<Sub<Wire<Addressed>>>,
+    reports: Named<Pub<Wire<ReportFrame>>>,
+    handle_bell: Named<Wake>,
     listener: Named<Listener<ipc::Service>>,
-    /// Which ports the last wake-up named: commands, each child, the parent.
+    /// Which inlets the last wake-up named.
     fed: Vec<bool>,
 }
 
 /// The handle's iceoryx2 ports.
 pub struct Iceoryx2Control {
     _node: Node<ipc::Service>,
-    commands: Vec<Outlet<Wire<CommandFrame>>>,
+    /// Each PCU's worker.
+    part: Vec<usize>,
+    /// Per worker: its command service and the notifier that wakes it.
+    commands: Vec<(CommandPub, Named<Wake>)>,
     reports: Named<Sub<Wire<ReportFrame>>>,
     listener: Named<Listener<ipc::Service>>,
 }
 
 const DATA_BUFFER: usize = 4;
-const COMMAND_BUFFER: usize = 32;
-/// Reports one PCU may have queued for the handle: an acknowledgement per
-/// command it holds (at most [`COMMAND_BUFFER`]) plus a tick's and a pose
-/// pass's. Each PCU's publisher has its own queue to the handle, so this
-/// does not grow with the structure.
-const REPORT_BUFFER: usize = COMMAND_BUFFER + 16;
+/// Commands the handle keeps in flight at most (each worker's command
+/// service holds as many).
+pub const COMMAND_BUFFER: usize = 32;
 
 impl Transport for Iceoryx2 {
-    type Pcu = Iceoryx2Pcu;
+    type Worker = Iceoryx2Worker;
     type Control = Iceoryx2Control;
 
-    fn pcu_ports(&self, w: &Wiring) -> TResult<Iceoryx2Pcu> {
+    fn worker_ports(&self, part: usize, pcus: &[Wiring]) -> TResult<Iceoryx2Worker> {
         let node = self.node()?;
-        let n = self.wirings.len();
-        let i = w.pcu;
-        let wake = |j: usize| -> TResult<Named<Wake>> {
-            let notifiers = self.wake_notifiers(&self.wirings[j]);
-            Self::event(&node, &format!("w/{j}"), notifiers)?.notifier()
-        };
-        let up = match w.parent {
-            Some(p) => {
-                let s = Self::pubsub::<Wire<Up>>(&node, &format!("u/{i}"), 1, 1, DATA_BUFFER)?;
-                Some(Outlet {
-                    publisher: s.publisher()?,
-                    bells: vec![(wake(p)?, from_child(w.port_in_parent))],
-                })
+        // One notifier per neighbouring worker.
+        let mut bell_of: HashMap<usize, usize> = HashMap::new();
+        let mut bells = Vec::new();
+        let mut bell = |k: usize| -> TResult<usize> {
+            if let Some(&b) = bell_of.get(&k) {
+                return Ok(b);
             }
-            None => None,
+            bells.push(self.wake_of(&node, k)?.notifier()?);
+            bell_of.insert(k, bells.len() - 1);
+            Ok(bells.len() - 1)
         };
-        let down = if w.children.is_empty() {
-            None
-        } else {
-            let s = Self::pubsub::<Wire<Down>>(
-                &node,
-                &format!("d/{i}"),
-                1,
-                w.children.len(),
-                DATA_BUFFER,
-            )?;
-            let notifiers = w
-                .children
-                .iter()
-                .map(|&c| Ok((wake(c)?, from_parent(self.wirings[c].children.len()))))
-                .collect::<TResult<Vec<_>>>()?;
-            Some(Outlet {
-                publisher: s.publisher()?,
-                bells: notifiers,
-            })
-        };
-        let from_children = w
-            .children
-            .iter()
-            .map(|&c| {
-                Self::pubsub::<Wire<Up>>(&node, &format!("u/{c}"), 1, 1, DATA_BUFFER)?.subscriber()
-            })
-            .collect::<TResult<Vec<_>>>()?;
-        let from_parent = match w.parent {
-            Some(p) => {
-                let children = self.wirings[p].children.len();
-                let s =
-                    Self::pubsub::<Wire<Down>>(&node, &format!("d/{p}"), 1, children, DATA_BUFFER)?;
-                Some(s.subscriber()?)
+        let mut up = HashMap::new();
+        let mut down = HashMap::new();
+        let mut inlets = Vec::new();
+        let mut by_event = HashMap::new();
+        let mut down_inlet: HashMap<usize, usize> = HashMap::new();
+        for w in pcus {
+            let i = w.pcu;
+            if let (Some(p), Some(k)) = (w.parent, w.parent_part) {
+                if k != part {
+                    let s = Self::pubsub::<Wire<Up>>(&node, &format!("u/{i}"), 1, 1, DATA_BUFFER)?;
+                    up.insert(
+                        i,
+                        Outlet {
+                            publisher: s.publisher()?,
+                            bells: vec![(bell(k)?, up_from(i))],
+                        },
+                    );
+                    // The parent's down messages, once for all its children here.
+                    match down_inlet.get(&p) {
+                        Some(&d) => {
+                            if let Inlet::Down { to, .. } = &mut inlets[d] {
+                                to.push(i);
+                            }
+                        }
+                        None => {
+                            let sub = self.down_service(&node, p)?.subscriber()?;
+                            inlets.push(Inlet::Down { sub, to: vec![i] });
+                            down_inlet.insert(p, inlets.len() - 1);
+                            by_event.insert(down_from(p).as_value(), inlets.len() - 1);
+                        }
+                    }
+                }
             }
-            None => None,
-        };
+            let mut remote: Vec<usize> = Vec::new();
+            for (port, (&c, &k)) in w.children.iter().zip(&w.child_parts).enumerate() {
+                if k == part {
+                    continue;
+                }
+                let s = Self::pubsub::<Wire<Up>>(&node, &format!("u/{c}"), 1, 1, DATA_BUFFER)?;
+                inlets.push(Inlet::Up {
+                    sub: s.subscriber()?,
+                    to: i,
+                    port,
+                });
+                by_event.insert(up_from(c).as_value(), inlets.len() - 1);
+                if !remote.contains(&k) {
+                    remote.push(k);
+                }
+            }
+            if !remote.is_empty() {
+                let s = self.down_service(&node, i)?;
+                let bells = remote
+                    .into_iter()
+                    .map(|k| Ok((bell(k)?, down_from(i))))
+                    .collect::<TResult<Vec<_>>>()?;
+                down.insert(
+                    i,
+                    Outlet {
+                        publisher: s.publisher()?,
+                        bells,
+                    },
+                );
+            }
+        }
         let commands =
-            Self::pubsub::<Wire<CommandFrame>>(&node, &format!("c/{i}"), 1, 1, COMMAND_BUFFER)?
+            Self::pubsub::<Wire<Addressed>>(&node, &format!("c/{part}"), 1, 1, COMMAND_BUFFER)?
                 .subscriber()?;
-        let rep = Self::pubsub::<Wire<ReportFrame>>(&node, "r", n, 1, REPORT_BUFFER)?;
-        let reports = Outlet {
-            publisher: rep.publisher()?,
-            bells: vec![(Self::event(&node, "w/ctl", n)?.notifier()?, ANY)],
-        };
-        let mine = Self::event(&node, &format!("w/{i}"), self.wake_notifiers(w))?;
-        Ok(Iceoryx2Pcu {
+        let reports = self.reports(&node)?.publisher()?;
+        let handle_bell = self.event(&node, "w/ctl", self.sizes.parts)?.notifier()?;
+        let listener = self.wake_of(&node, part)?.listener()?;
+        let fed = vec![false; inlets.len()];
+        Ok(Iceoryx2Worker {
             _node: node,
             up,
             down,
-            from_children,
-            from_parent,
+            bells,
+            inlets,
+            by_event,
             commands,
             reports,
-            listener: mine.listener()?,
-            fed: vec![false; w.children.len() + 2],
+            handle_bell,
+            listener,
+            fed,
         })
     }
 
-    fn control_ports(&self, pcus: usize) -> TResult<Iceoryx2Control> {
+    fn control_ports(&self) -> TResult<Iceoryx2Control> {
         let node = self.node()?;
-        let mut commands = Vec::with_capacity(pcus);
-        for i in 0..pcus {
+        let mut commands = Vec::with_capacity(self.sizes.parts);
+        for k in 0..self.sizes.parts {
             let s =
-                Self::pubsub::<Wire<CommandFrame>>(&node, &format!("c/{i}"), 1, 1, COMMAND_BUFFER)?;
-            let notifiers = self.wake_notifiers(&self.wirings[i]);
-            let ev = Self::event(&node, &format!("w/{i}"), notifiers)?;
-            commands.push(Outlet {
-                publisher: s.publisher()?,
-                bells: vec![(ev.notifier()?, FROM_HANDLE)],
-            });
+                Self::pubsub::<Wire<Addressed>>(&node, &format!("c/{k}"), 1, 1, COMMAND_BUFFER)?;
+            commands.push((s.publisher()?, self.wake_of(&node, k)?.notifier()?));
         }
-        let rep = Self::pubsub::<Wire<ReportFrame>>(&node, "r", pcus, 1, REPORT_BUFFER)?;
-        let reports = rep.subscriber()?;
-        let listener = Self::event(&node, "w/ctl", pcus)?.listener()?;
+        let reports = self.reports(&node)?.subscriber()?;
+        let listener = self.event(&node, "w/ctl", self.sizes.parts)?.listener()?;
         Ok(Iceoryx2Control {
             _node: node,
+            part: self.part.clone(),
             commands,
             reports,
             listener,
@@ -476,93 +558,97 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy> Named<Sub<T>> {
     }
 }
 
-/// A publisher and the notifiers that wake its subscribers, each with the
-/// event id that names the port it feeds.
+/// A publisher and the notifiers (indices into the worker's bells) that
+/// wake its subscribers, each with the event id that names what it fed.
 struct Outlet<T: std::fmt::Debug + ZeroCopySend + 'static> {
     publisher: Named<Pub<T>>,
-    bells: Vec<(Named<Wake>, EventId)>,
+    bells: Vec<(usize, EventId)>,
 }
 
 impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Outlet<T> {
-    /// Publishes `msg`, without waking anyone.
-    fn post(&self, msg: T) -> TResult<()> {
-        self.publisher.send(msg)
-    }
-
-    /// Wakes every subscriber.
-    fn ring(&self) -> TResult<()> {
-        for (n, id) in &self.bells {
-            let r = n.0.notify_with_custom_event_id(*id);
-            r.on("notify", &n.1)?;
+    /// Publishes `msg` and wakes every subscriber.
+    fn send(&self, msg: T, bells: &[Named<Wake>]) -> TResult<()> {
+        self.publisher.send(msg)?;
+        for &(b, id) in &self.bells {
+            ring(&bells[b], id)?;
         }
         Ok(())
     }
-
-    /// Publishes `msg` and wakes every subscriber.
-    fn send(&self, msg: T) -> TResult<()> {
-        self.post(msg)?;
-        self.ring()
-    }
 }
 
-/// The wake-up id of a notifier that does not say which port it fed.
-const ANY: EventId = EventId::new(0);
+fn ring(bell: &Named<Wake>, id: EventId) -> TResult<()> {
+    bell.0
+        .notify_with_custom_event_id(id)
+        .on("notify", &bell.1)
+        .map(|_| ())
+}
 
-impl PcuPorts for Iceoryx2Pcu {
-    fn send_up(&mut self, msg: &Up) -> TResult<()> {
-        match &self.up {
-            Some(o) => o.send(Wire(*msg)),
+impl WorkerPorts for Iceoryx2Worker {
+    fn send_up(&mut self, from: usize, msg: &Up) -> TResult<()> {
+        match self.up.get(&from) {
+            Some(o) => o.send(Wire(*msg), &self.bells),
             None => Ok(()),
         }
     }
 
-    fn send_down(&mut self, msg: &Down) -> TResult<()> {
-        match &self.down {
-            Some(o) => o.send(Wire(*msg)),
+    fn send_down(&mut self, from: usize, msg: &Down) -> TResult<()> {
+        match self.down.get(&from) {
+            Some(o) => o.send(Wire(*msg), &self.bells),
             None => Ok(()),
         }
     }
 
-    fn report(&mut self, report: &FromPcu, wake: bool) -> TResult<()> {
-        let frame = Wire(report.encode());
-        if wake {
-            self.reports.send(frame)
-        } else {
-            self.reports.post(frame)
-        }
+    fn report(&mut self, report: &FromPcu) -> TResult<()> {
+        self.reports.send(Wire(report.encode()))
     }
 
-    fn wait(&mut self, timeout: Duration, into: &mut Vec<Inbound>) -> TResult<()> {
-        let fed = &mut self.fed;
+    fn wake_handle(&mut self) -> TResult<()> {
+        ring(&self.handle_bell, FROM_HANDLE)
+    }
+
+    fn wait(&mut self, timeout: Duration, into: &mut Vec<(usize, Inbound)>) -> TResult<()> {
+        let (fed, by_event) = (&mut self.fed, &self.by_event);
         let mark = |e: iceoryx2::port::EventActivation| {
-            if let Some(f) = fed.get_mut(e.id.as_value()) {
-                *f = true;
+            if let Some(&k) = by_event.get(&e.id.as_value()) {
+                fed[k] = true;
             }
         };
         interruptible(self.listener.0.timed_wait(mark, timeout), &self.listener.1)?;
         // Commands are read at every wake-up: the handle posts some without
         // a notification (`ControlPorts::post`). Other data is sent before
-        // its notification: a port that was not named holds nothing that an
-        // earlier wake-up did not read.
-        self.fed[0] = false;
+        // its notification: a service that was not named holds nothing that
+        // an earlier wake-up did not read.
         let commands = &self.commands.1;
         self.commands.drain(into, |f| {
-            Command::decode(&f.0)
-                .map(|c| Inbound::Command(Box::new(c)))
-                .map_err(|source| TransportError::Decode {
-                    service: commands.clone(),
-                    source,
-                })
+            let c = Command::decode(&f.0.frame).map_err(|source| TransportError::Decode {
+                service: commands.clone(),
+                source,
+            })?;
+            Ok((f.0.pcu as usize, Inbound::Command(Box::new(c))))
         })?;
-        for (port, sub) in self.from_children.iter().enumerate() {
-            if std::mem::take(&mut self.fed[1 + port]) {
-                sub.drain(into, |s| Ok(Inbound::Up { port, msg: s.0 }))?;
+        for (k, inlet) in self.inlets.iter().enumerate() {
+            if !std::mem::take(&mut self.fed[k]) {
+                continue;
             }
-        }
-        let last = self.fed.len() - 1;
-        if let Some(sub) = &self.from_parent {
-            if std::mem::take(&mut self.fed[last]) {
-                sub.drain(into, |s| Ok(Inbound::Down(s.0)))?;
+            match inlet {
+                Inlet::Up { sub, to, port } => sub.drain(into, |s| {
+                    Ok((
+                        *to,
+                        Inbound::Up {
+                            port: *port,
+                            msg: s.0,
+                        },
+                    ))
+                })?,
+                Inlet::Down { sub, to } => {
+                    let start = into.len();
+                    sub.drain(into, |s| Ok((to[0], Inbound::Down(s.0))))?;
+                    // The same message for every other child of that parent here.
+                    for i in start..into.len() {
+                        let (_, m) = into[i].clone();
+                        into.extend(to[1..].iter().map(|&c| (c, m.clone())));
+                    }
+                }
             }
         }
         Ok(())
@@ -581,13 +667,32 @@ fn interruptible(
     }
 }
 
+impl Iceoryx2Control {
+    fn send(&self, pcu: usize, cmd: &Command, wake: bool) -> TResult<()> {
+        let (publisher, bell) = &self.commands[self.part[pcu]];
+        let frame = Addressed {
+            pcu: pcu as u64,
+            frame: cmd.encode(),
+        };
+        publisher.send(Wire(frame))?;
+        if wake {
+            ring(bell, FROM_HANDLE)?;
+        }
+        Ok(())
+    }
+}
+
 impl ControlPorts for Iceoryx2Control {
     fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
-        self.commands[pcu].send(Wire(cmd.encode()))
+        self.send(pcu, cmd, true)
     }
 
     fn post(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
-        self.commands[pcu].post(Wire(cmd.encode()))
+        self.send(pcu, cmd, false)
+    }
+
+    fn wake(&mut self, pcu: usize) -> TResult<()> {
+        ring(&self.commands[self.part[pcu]].1, FROM_HANDLE)
     }
 
     fn wait(&mut self, timeout: Duration, into: &mut Vec<FromPcu>) -> TResult<()> {

@@ -1,21 +1,25 @@
-//! Plain in-process channels: one inbox per PCU, one for the handle.
+//! Plain in-process channels: one inbox per worker, one for the handle.
 
-use super::{ControlPorts, Inbound, PcuPorts, TResult, Transport, TransportError, Wiring};
+use super::{ControlPorts, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
 use dpik_core::{Command, Down, FromPcu, Up};
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
+/// What a worker's inbox carries: a message and the PCU it is for.
+type Letter = (usize, Inbound);
+
 /// In-process channels (`std::sync::mpsc`).
 pub struct InProcess {
-    inboxes: Vec<Sender<Inbound>>,
-    pending: Mutex<Vec<Option<Receiver<Inbound>>>>,
+    wirings: Vec<Wiring>,
+    inboxes: Vec<Sender<Letter>>,
+    pending: Mutex<Vec<Option<Receiver<Letter>>>>,
     posted: Vec<Posted>,
     reports: Arc<Reports>,
 }
 
-/// Commands posted to a PCU without waking it (`ControlPorts::post`).
-type Posted = Arc<Mutex<Vec<Command>>>;
+/// Commands posted to a worker without waking it (`ControlPorts::post`).
+type Posted = Arc<Mutex<Vec<(usize, Command)>>>;
 
 /// The handle's inbox: a queue that wakes the handle only when asked to.
 #[derive(Default)]
@@ -25,30 +29,33 @@ pub struct Reports {
 }
 
 impl InProcess {
-    /// Channels for a network of `pcus` PCUs.
-    pub fn new(pcus: usize) -> InProcess {
-        let (inboxes, rx): (Vec<_>, Vec<_>) = (0..pcus).map(|_| channel()).unzip();
+    /// Channels for the network of `wirings`.
+    pub fn new(wirings: &[Wiring]) -> InProcess {
+        let parts = wirings.iter().map(|w| w.part + 1).max().unwrap_or(0);
+        let (inboxes, rx): (Vec<_>, Vec<_>) = (0..parts).map(|_| channel()).unzip();
         InProcess {
+            wirings: wirings.to_vec(),
             inboxes,
             pending: Mutex::new(rx.into_iter().map(Some).collect()),
-            posted: (0..pcus).map(|_| Posted::default()).collect(),
+            posted: (0..parts).map(|_| Posted::default()).collect(),
             reports: Arc::default(),
         }
     }
 }
 
-/// A PCU's end of the channels.
-pub struct InProcessPcu {
-    inbox: Receiver<Inbound>,
+/// A worker's end of the channels.
+pub struct InProcessWorker {
+    wirings: Vec<Wiring>,
+    inbox: Receiver<Letter>,
     posted: Posted,
-    parent: Option<(Sender<Inbound>, usize)>,
-    children: Vec<Sender<Inbound>>,
+    inboxes: Vec<Sender<Letter>>,
     reports: Arc<Reports>,
 }
 
 /// The handle's end.
 pub struct InProcessControl {
-    inboxes: Vec<Sender<Inbound>>,
+    part: Vec<usize>,
+    inboxes: Vec<Sender<Letter>>,
     posted: Vec<Posted>,
     reports: Arc<Reports>,
 }
@@ -59,30 +66,25 @@ fn gone<T>(what: &'static str, pcu: Option<usize>) -> impl FnOnce(T) -> Transpor
 }
 
 impl Transport for InProcess {
-    type Pcu = InProcessPcu;
+    type Worker = InProcessWorker;
     type Control = InProcessControl;
 
-    fn pcu_ports(&self, w: &Wiring) -> TResult<InProcessPcu> {
-        let inbox = self.pending.lock().map_err(gone("inbox list", None))?[w.pcu]
+    fn worker_ports(&self, part: usize, _pcus: &[Wiring]) -> TResult<InProcessWorker> {
+        let inbox = self.pending.lock().map_err(gone("inbox list", None))?[part]
             .take()
-            .ok_or(TransportError::PortsTaken { pcu: w.pcu })?;
-        Ok(InProcessPcu {
+            .ok_or(TransportError::PortsTaken { part })?;
+        Ok(InProcessWorker {
+            wirings: self.wirings.clone(),
             inbox,
-            posted: self.posted[w.pcu].clone(),
-            parent: w
-                .parent
-                .map(|p| (self.inboxes[p].clone(), w.port_in_parent)),
-            children: w
-                .children
-                .iter()
-                .map(|&c| self.inboxes[c].clone())
-                .collect(),
+            posted: self.posted[part].clone(),
+            inboxes: self.inboxes.clone(),
             reports: self.reports.clone(),
         })
     }
 
-    fn control_ports(&self, _pcus: usize) -> TResult<InProcessControl> {
+    fn control_ports(&self) -> TResult<InProcessControl> {
         Ok(InProcessControl {
+            part: self.wirings.iter().map(|w| w.part).collect(),
             inboxes: self.inboxes.clone(),
             posted: self.posted.clone(),
             reports: self.reports.clone(),
@@ -94,39 +96,49 @@ impl Transport for InProcess {
     }
 }
 
-impl PcuPorts for InProcessPcu {
-    fn send_up(&mut self, msg: &Up) -> TResult<()> {
-        if let Some((p, port)) = &self.parent {
-            p.send(Inbound::Up {
-                port: *port,
+impl WorkerPorts for InProcessWorker {
+    fn send_up(&mut self, from: usize, msg: &Up) -> TResult<()> {
+        let w = &self.wirings[from];
+        if let (Some(p), Some(part)) = (w.parent, w.parent_part) {
+            let up = Inbound::Up {
+                port: w.port_in_parent,
                 msg: *msg,
-            })
-            .map_err(gone("inbox of the parent", None))?;
+            };
+            self.inboxes[part]
+                .send((p, up))
+                .map_err(gone("inbox of the parent", Some(p)))?;
         }
         Ok(())
     }
 
-    fn send_down(&mut self, msg: &Down) -> TResult<()> {
-        for c in &self.children {
-            c.send(Inbound::Down(*msg))
-                .map_err(gone("inbox of a child", None))?;
+    fn send_down(&mut self, from: usize, msg: &Down) -> TResult<()> {
+        let w = &self.wirings[from];
+        for (&c, &part) in w.children.iter().zip(&w.child_parts) {
+            if part != w.part {
+                self.inboxes[part]
+                    .send((c, Inbound::Down(*msg)))
+                    .map_err(gone("inbox of a child", Some(c)))?;
+            }
         }
         Ok(())
     }
 
-    fn report(&mut self, report: &FromPcu, wake: bool) -> TResult<()> {
+    fn report(&mut self, report: &FromPcu) -> TResult<()> {
         self.reports
             .queue
             .lock()
             .map_err(gone("report queue", None))?
             .push(*report);
-        if wake {
-            self.reports.ready.notify_one();
-        }
         Ok(())
     }
 
-    fn wait(&mut self, timeout: Duration, into: &mut Vec<Inbound>) -> TResult<()> {
+    fn wake_handle(&mut self) -> TResult<()> {
+        self.reports.ready.notify_one();
+        Ok(())
+    }
+
+    fn wait(&mut self, timeout: Duration, into: &mut Vec<Letter>) -> TResult<()> {
+        let start = into.len();
         match self.inbox.recv_timeout(timeout) {
             Ok(m) => into.push(m),
             Err(RecvTimeoutError::Timeout) => return Ok(()),
@@ -135,25 +147,45 @@ impl PcuPorts for InProcessPcu {
         into.extend(self.inbox.try_iter());
         let posted =
             std::mem::take(&mut *self.posted.lock().map_err(gone("posted commands", None))?);
-        into.extend(posted.into_iter().map(|c| Inbound::Command(Box::new(c))));
+        into.extend(
+            posted
+                .into_iter()
+                .map(|(p, c)| (p, Inbound::Command(Box::new(c)))),
+        );
         // Commands first, as over any transport.
-        into.sort_by_key(|m| !matches!(m, Inbound::Command(_)));
+        into[start..].sort_by_key(|(_, m)| !matches!(m, Inbound::Command(_)));
         Ok(())
     }
 }
 
 impl ControlPorts for InProcessControl {
     fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
-        self.inboxes[pcu]
-            .send(Inbound::Command(Box::new(*cmd)))
+        self.inboxes[self.part[pcu]]
+            .send((pcu, Inbound::Command(Box::new(*cmd))))
             .map_err(gone("inbox", Some(pcu)))
     }
 
     fn post(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
-        self.posted[pcu]
+        self.posted[self.part[pcu]]
             .lock()
             .map_err(gone("posted commands", Some(pcu)))?
-            .push(*cmd);
+            .push((pcu, *cmd));
+        Ok(())
+    }
+
+    fn wake(&mut self, pcu: usize) -> TResult<()> {
+        // What was posted goes into the inbox, which wakes the worker.
+        let part = self.part[pcu];
+        let posted = std::mem::take(
+            &mut *self.posted[part]
+                .lock()
+                .map_err(gone("posted commands", Some(pcu)))?,
+        );
+        for (p, c) in posted {
+            self.inboxes[part]
+                .send((p, Inbound::Command(Box::new(c))))
+                .map_err(gone("inbox", Some(p)))?;
+        }
         Ok(())
     }
 

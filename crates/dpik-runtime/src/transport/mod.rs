@@ -12,8 +12,9 @@ use dpik_core::message::control::DecodeError;
 use dpik_core::{Command, Down, FromPcu, Up};
 use std::time::Duration;
 
-/// A PCU's ports, as the structure builder wired them.
-#[derive(Clone, Debug)]
+/// A PCU's ports, as the structure builder wired them, and the parts
+/// (workers) its neighbours run in.
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Wiring {
     /// The PCU's index in the network.
     pub pcu: usize,
@@ -23,11 +24,18 @@ pub struct Wiring {
     pub children: Vec<usize>,
     /// Which of the parent's ports this PCU is.
     pub port_in_parent: usize,
+    /// The part (worker) this PCU runs in.
+    pub part: usize,
+    /// The parent's part.
+    pub parent_part: Option<usize>,
+    /// Each child's part, in port order.
+    pub child_parts: Vec<usize>,
 }
 
 impl Wiring {
-    /// The ports of every PCU of `network`, in network order.
-    pub fn of(network: &crate::Network) -> Vec<Wiring> {
+    /// The ports of every PCU of `network`, in network order, with PCU `i`
+    /// in part `parts[i]`.
+    pub fn of(network: &crate::Network, parts: &[usize]) -> Vec<Wiring> {
         let nodes = &network.nodes;
         nodes
             .iter()
@@ -39,8 +47,59 @@ impl Wiring {
                 port_in_parent: node.parent.map_or(0, |p| {
                     nodes[p].children.iter().position(|&c| c == i).unwrap_or(0)
                 }),
+                part: parts[i],
+                parent_part: node.parent.map(|p| parts[p]),
+                child_parts: node.children.iter().map(|&c| parts[c]).collect(),
             })
             .collect()
+    }
+
+    /// The parent runs in another part.
+    pub fn remote_parent(&self) -> bool {
+        self.parent_part.is_some_and(|p| p != self.part)
+    }
+
+    /// Some child runs in another part.
+    pub fn remote_children(&self) -> bool {
+        self.child_parts.iter().any(|&p| p != self.part)
+    }
+}
+
+/// How large the services of one network's transport are: the numbers every
+/// worker must agree on to open the same services, none of them a fact about
+/// the structure beyond its size.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Sizes {
+    /// PCUs in the network (the range of PCU indices).
+    pub pcus: usize,
+    /// Parts (workers).
+    pub parts: usize,
+    /// PCUs in the largest part.
+    pub largest_part: usize,
+    /// The most parts any one part talks to.
+    pub neighbours: usize,
+}
+
+impl Sizes {
+    /// The sizes of `wirings`' network.
+    pub fn of(wirings: &[Wiring]) -> Sizes {
+        let parts = wirings.iter().map(|w| w.part + 1).max().unwrap_or(0);
+        let mut size = vec![0usize; parts];
+        let mut talks: Vec<std::collections::BTreeSet<usize>> = vec![Default::default(); parts];
+        for w in wirings {
+            size[w.part] += 1;
+            for &p in w.parent_part.iter().chain(&w.child_parts) {
+                if p != w.part {
+                    talks[w.part].insert(p);
+                }
+            }
+        }
+        Sizes {
+            pcus: wirings.len(),
+            parts,
+            largest_part: size.into_iter().max().unwrap_or(0),
+            neighbours: talks.iter().map(|t| t.len()).max().unwrap_or(0),
+        }
     }
 }
 
@@ -101,11 +160,11 @@ pub enum TransportError {
         /// Whose, where it belongs to one PCU.
         pcu: Option<usize>,
     },
-    /// A PCU's ports were asked for twice.
-    #[error("the ports of PCU {pcu} were made twice")]
+    /// A worker's ports were asked for twice.
+    #[error("the ports of worker {part} were made twice")]
     PortsTaken {
-        /// The PCU.
-        pcu: usize,
+        /// The worker's part.
+        part: usize,
     },
     /// The runtime was closed.
     #[error("the runtime is closed")]
@@ -132,45 +191,54 @@ impl<T, E: std::error::Error + Send + Sync + 'static> On<T> for std::result::Res
 /// Shorthand.
 pub type TResult<T> = std::result::Result<T, TransportError>;
 
-/// A transport: makes the ports of each PCU (inside the PCU's own thread,
-/// since shared-memory ports may not move between threads) and of the handle.
+/// A transport: makes the ports of each worker (inside the worker's own
+/// thread, since shared-memory ports may not move between threads) and of
+/// the handle.
 pub trait Transport: Send + Sync + 'static {
-    /// One PCU's ports.
-    type Pcu: PcuPorts;
+    /// One worker's ports.
+    type Worker: WorkerPorts;
     /// The handle's ports.
     type Control: ControlPorts;
-    /// Creates the ports of the PCU of `wiring`. Called in that PCU's thread.
-    fn pcu_ports(&self, wiring: &Wiring) -> TResult<Self::Pcu>;
-    /// Creates the handle's ports to every PCU. Called in the handle's thread.
-    fn control_ports(&self, pcus: usize) -> TResult<Self::Control>;
+    /// Creates the ports of the worker of part `part`, which runs the PCUs
+    /// of `pcus` (their wirings). Called in that worker's thread.
+    fn worker_ports(&self, part: usize, pcus: &[Wiring]) -> TResult<Self::Worker>;
+    /// Creates the handle's ports to every worker. Called in the handle's
+    /// thread.
+    fn control_ports(&self) -> TResult<Self::Control>;
     /// Removes every resource this transport left (files, shared memory),
     /// once all ports are dropped.
     fn cleanup(&self) -> TResult<()>;
 }
 
-/// What a PCU actor does with its ports.
-pub trait PcuPorts {
-    /// To the parent.
-    fn send_up(&mut self, msg: &Up) -> TResult<()>;
-    /// To every child.
-    fn send_down(&mut self, msg: &Down) -> TResult<()>;
-    /// To the handle; `wake` also wakes it (the handle needs waking only by
-    /// the last reports of a tick: the tips', since every PCU reports before
-    /// it passes the down message on).
-    fn report(&mut self, report: &FromPcu, wake: bool) -> TResult<()>;
+/// What a worker does with its ports: the messages of its PCUs whose
+/// neighbours run in other parts (inside a part, the worker hands them over
+/// itself).
+pub trait WorkerPorts {
+    /// PCU `from`'s up message, to its parent in another part.
+    fn send_up(&mut self, from: usize, msg: &Up) -> TResult<()>;
+    /// PCU `from`'s down message, to its children in other parts.
+    fn send_down(&mut self, from: usize, msg: &Down) -> TResult<()>;
+    /// A report to the handle, without waking it.
+    fn report(&mut self, report: &FromPcu) -> TResult<()>;
+    /// Wakes the handle (the handle needs waking only by the last reports
+    /// of a tick: the tips', since every PCU reports before it passes the
+    /// down message on).
+    fn wake_handle(&mut self) -> TResult<()>;
     /// Blocks until something arrives or `timeout` passes; appends what
-    /// arrived, commands first.
-    fn wait(&mut self, timeout: Duration, into: &mut Vec<Inbound>) -> TResult<()>;
+    /// arrived, each with the PCU it is for, commands first.
+    fn wait(&mut self, timeout: Duration, into: &mut Vec<(usize, Inbound)>) -> TResult<()>;
 }
 
 /// What the handle does with its ports.
 pub trait ControlPorts {
-    /// To PCU `pcu`.
+    /// To PCU `pcu`, waking its worker.
     fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()>;
-    /// To PCU `pcu`, without waking it: it takes the command with whatever
-    /// wakes it next (a neighbour's message), before that message. Saves a
-    /// wake-up where one is coming anyway.
+    /// To PCU `pcu`, without waking its worker: the worker takes the command
+    /// with whatever wakes it next, before that. Saves a wake-up where one is
+    /// coming anyway.
     fn post(&mut self, pcu: usize, cmd: &Command) -> TResult<()>;
+    /// Wakes the worker of PCU `pcu` (to take what was posted).
+    fn wake(&mut self, pcu: usize) -> TResult<()>;
     /// Blocks until reports arrive or `timeout` passes; appends them.
     fn wait(&mut self, timeout: Duration, into: &mut Vec<FromPcu>) -> TResult<()>;
 }
