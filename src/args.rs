@@ -5,7 +5,7 @@
 use clap::error::{ContextKind, ContextValue, ErrorKind};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use dpik::motion::{ControlLoop, Goal};
-use dpik::{Damping, TaskKind};
+use dpik::{Damping, Placement, TaskKind};
 use std::path::PathBuf;
 
 const AFTER_HELP: &str = "\
@@ -68,14 +68,18 @@ pub enum Sub {
         /// The shell.
         shell: clap_complete::Shell,
     },
+    /// Runs one worker of a runtime placed on processes (`--placement
+    /// processes:N`): the handle starts it and gives it its part of the
+    /// structure on standard input; it says "ready" on standard output.
+    Worker,
 }
 
 /// What runs the ticks.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Exec {
-    /// The actor runtime, one thread per PCU, over iceoryx2 shared memory.
+    /// The actor runtime, over iceoryx2 shared memory between its workers.
     Iceoryx2,
-    /// The actor runtime over in-process channels.
+    /// The actor runtime, over in-process channels between its workers.
     Inproc,
     /// The sequential executor, in this thread.
     Sequential,
@@ -94,6 +98,11 @@ pub struct RunOptions {
     /// What runs the ticks.
     #[arg(long, value_enum, value_name = "T", default_value_t = Exec::Iceoryx2)]
     pub transport: Exec,
+    /// Where the PCUs run: pcu (a thread each), threads:N (N worker threads,
+    /// each a connected part of the structure) or threads:auto (one per core).
+    #[arg(long, value_name = "P", value_parser = placement,
+          default_value_t = Placement::default())]
+    pub placement: Placement,
     /// Log every tick to FILE (MCAP; opens in Foxglove).
     #[arg(long, value_name = "FILE")]
     pub mcap: Option<PathBuf>,
@@ -369,6 +378,10 @@ fn positive(text: &str) -> Result<f64, String> {
     number(text, false)
 }
 
+fn placement(text: &str) -> Result<Placement, String> {
+    text.parse()
+}
+
 fn non_negative(text: &str) -> Result<f64, String> {
     number(text, true)
 }
@@ -491,6 +504,8 @@ mod tests {
             (Goal::DEFAULT_TOL_POSITION, Goal::DEFAULT_TOL_ORIENTATION)
         );
         assert_eq!(o.transport, Exec::Iceoryx2);
+        assert_eq!(o.placement, Placement::ThreadsAuto);
+        assert_eq!(cli("--placement pcu").options.placement, Placement::Pcu);
         assert!(cli("--quiet").options.quiet);
         assert!(matches!(cli("demo -q").command, Some(Sub::Demo(d)) if d.quiet));
         assert!(matches!(
@@ -522,6 +537,10 @@ mod tests {
             ("run r.urdf --task h:pose --damping -1", "--damping"),
             ("run r.urdf --task h:pose --gain 0", "--gain"),
             ("run r.urdf --task h:pose --transport udp", "--transport"),
+            (
+                "run r.urdf --task h:pose --placement threads:x",
+                "--placement",
+            ),
             (
                 "run r.urdf --task h:pose --frobnicate",
                 "unknown option '--frobnicate'",

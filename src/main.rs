@@ -27,6 +27,9 @@ fn is_input_error(e: &dpik::Error) -> bool {
             | dpik::Error::Refused { .. }
             | dpik::Error::Log { .. }
             | dpik::Error::Live { .. }
+            | dpik::Error::Worker { .. }
+            | dpik::Error::WorkerLost { .. }
+            | dpik::Error::WorkerInput { .. }
     )
 }
 
@@ -47,6 +50,11 @@ fn main() -> ExitCode {
         Some(Sub::Demo(o)) => demo(o),
         Some(Sub::Run(a)) => run(a),
         Some(Sub::Inspect(a)) => inspect(&a).map(|()| Outcome::Done),
+        Some(Sub::Worker) => dpik::runtime::runtime::worker_main(
+            &mut std::io::stdin().lock(),
+            &mut std::io::stdout().lock(),
+        )
+        .map(|()| Outcome::Done),
         Some(Sub::Completions { shell }) => {
             clap_complete::generate(shell, &mut Cli::command(), "dpik", &mut std::io::stdout());
             return ExitCode::SUCCESS;

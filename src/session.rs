@@ -239,6 +239,7 @@ pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
                 &plan.tasks,
                 &damping,
                 Options {
+                    placement: plan.options.placement,
                     transport,
                     ..Options::default()
                 },
@@ -249,8 +250,22 @@ pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
             rt.close()?;
             if !plan.options.quiet && stats.ticks > 0 {
                 println!(
-                    "tick latency: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; per tick {} messages, {} bytes (up {} B, down {} B each)",
+                    "placement {}: {} worker {}; {} edge(s) in memory, {} over {}",
+                    stats.placement,
+                    stats.workers,
+                    if matches!(stats.placement, dpik::Placement::Processes(_)) {
+                        "process(es)"
+                    } else {
+                        "thread(s)"
+                    },
+                    stats.edges_in_memory,
+                    stats.edges_transported,
+                    stats.transport
+                );
+                println!(
+                    "tick latency: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; {} of {} ticks over their period; per tick {} messages, {} bytes (up {} B, down {} B each)",
                     stats.latency_p50_us, stats.latency_p99_us, stats.latency_max_us,
+                    stats.missed_periods, stats.ticks,
                     stats.messages_per_tick, stats.bytes_per_tick, stats.up_bytes, stats.down_bytes
                 );
             }

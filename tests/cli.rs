@@ -81,6 +81,31 @@ fn the_default_command_runs_the_demo_over_iceoryx2() {
 }
 
 #[test]
+fn the_summary_names_the_placement_and_the_transport_of_its_edges() {
+    let _serial = serial();
+    // The built-in robot: 17 PCUs, 16 edges.
+    for (placement, want) in [
+        (
+            "pcu",
+            "placement pcu: 17 worker thread(s); 0 edge(s) in memory, 16 over iceoryx2",
+        ),
+        (
+            "threads:1",
+            "placement threads:1: 1 worker thread(s); 16 edge(s) in memory, 0 over iceoryx2",
+        ),
+        ("threads:auto", "placement threads:auto: "),
+    ] {
+        // 50 ticks do not reach the demo's targets (exit 3); the summary
+        // comes all the same.
+        let o = dpik(&["demo", "--placement", placement, "--ticks", "50"]);
+        let (out, err) = text(&o);
+        assert_eq!(o.status.code(), Some(3), "{out}\n{err}");
+        assert!(out.contains(want), "{placement}: {out}");
+        assert!(out.contains("ticks over their period"), "{out}");
+    }
+}
+
+#[test]
 fn run_reaches_a_panda_target_tracks_a_circle_and_logs_it() {
     let _serial = serial();
     let log = scratch("panda.mcap");

@@ -17,10 +17,12 @@ fn threads_n(n: usize) -> Placement {
     Placement::Threads(std::num::NonZeroUsize::new(n).unwrap())
 }
 
-/// Every placement in-process: thread per PCU on both transports, worker
-/// threads (one, two, one per core) over iceoryx2, two over channels.
-fn routes() -> [Route; 6] {
+/// Every placement: thread per PCU on both transports, worker threads (one,
+/// two, one per core) over iceoryx2, two over channels, two and four worker
+/// processes (spawned `dpik worker` binaries).
+fn routes() -> [Route; 8] {
     use TransportKind::*;
+    let processes = |n| Placement::Processes(std::num::NonZeroUsize::new(n).unwrap());
     [
         Route(Placement::Pcu, InProcess),
         Route(Placement::Pcu, Iceoryx2),
@@ -28,6 +30,8 @@ fn routes() -> [Route; 6] {
         Route(threads_n(2), Iceoryx2),
         Route(threads_n(2), InProcess),
         Route(Placement::ThreadsAuto, Iceoryx2),
+        Route(processes(2), Iceoryx2),
+        Route(processes(4), Iceoryx2),
     ]
 }
 
@@ -61,7 +65,8 @@ fn options(route: Route) -> Options {
         placement: route.0,
         transport: route.1,
         deadline: Duration::from_secs(5),
-        cpus: None,
+        worker_program: Some(worker_program()),
+        ..Options::default()
     }
 }
 
@@ -553,14 +558,17 @@ fn after_a_sigkill_the_next_start_cleans_up_and_works() {
     let _serial = serial();
     if let Ok(ready) = std::env::var("DPIK_VICTIM") {
         let s = Structure::default_robot();
+        // Worker processes: they must end with it.
+        let placement = Placement::Processes(std::num::NonZeroUsize::new(2).unwrap());
         let rt = Runtime::new(
             &s,
             &[],
             &Damping::Uniform(1e-3),
-            options(Route(Placement::default(), TransportKind::Iceoryx2)),
+            options(Route(placement, TransportKind::Iceoryx2)),
         )
         .unwrap();
-        std::fs::write(ready, "ready").unwrap();
+        let pids: Vec<String> = rt.worker_pids().iter().map(|p| p.to_string()).collect();
+        std::fs::write(ready, pids.join(" ")).unwrap();
         std::thread::sleep(Duration::from_secs(60));
         drop(rt);
         return;
@@ -583,6 +591,13 @@ fn after_a_sigkill_the_next_start_cleans_up_and_works() {
         std::thread::sleep(Duration::from_millis(20));
     }
     assert!(flag.exists(), "the victim did not start");
+    std::thread::sleep(Duration::from_millis(50));
+    let workers: Vec<u32> = std::fs::read_to_string(&flag)
+        .unwrap()
+        .split_whitespace()
+        .map(|p| p.parse().unwrap())
+        .collect();
+    assert_eq!(workers.len(), 2);
     let _ = std::fs::remove_file(&flag);
     let theirs = |pid: u32| {
         let dir = std::env::temp_dir().join("dpik-iceoryx2");
@@ -613,6 +628,21 @@ fn after_a_sigkill_the_next_start_cleans_up_and_works() {
     // SAFETY: kill with a pid this test spawned.
     unsafe { libc::kill(pid as i32, libc::SIGKILL) };
     child.wait().unwrap();
+    // Its worker processes end with it (and are reaped by init).
+    let t0 = Instant::now();
+    let alive = |p: &u32| {
+        std::fs::read_to_string(format!("/proc/{p}/stat")).is_ok_and(|s| {
+            !s.rsplit_once(')')
+                .is_some_and(|(_, r)| r.trim_start().starts_with('Z'))
+        })
+    };
+    while workers.iter().any(alive) && t0.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(
+        !workers.iter().any(alive),
+        "workers {workers:?} outlived their handle"
+    );
     assert!(
         theirs(pid) > 0,
         "the killed process left nothing to clean: the test tests nothing"

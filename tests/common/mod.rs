@@ -150,3 +150,10 @@ impl Lcg {
         2.0 * self.next() - 1.0
     }
 }
+
+/// The program that runs a worker process in these tests: the `dpik` binary
+/// cargo built for them, with its `worker` command.
+#[allow(dead_code)] // not every test binary places PCUs on processes
+pub fn worker_program() -> Vec<std::ffi::OsString> {
+    vec![env!("CARGO_BIN_EXE_dpik").into(), "worker".into()]
+}

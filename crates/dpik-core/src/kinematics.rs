@@ -14,6 +14,7 @@ pub type Pose = IsometryMatrix3<f64>;
 /// The kinds of 1-DoF joints a PCU can drive.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum JointKind {
     /// Rotation about the axis within position limits (rad).
     Revolute,
@@ -32,6 +33,7 @@ impl JointKind {
 
 /// A joint's limits, in its own units (rad or m, rad/s or m/s). ±∞ where none.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Limits {
     /// Lowest position.
     pub lower: f64,
@@ -120,6 +122,7 @@ impl Limits {
 /// How the axis sits in the joint frame: along a coordinate axis (the common
 /// case, composed with four products) or anywhere.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 enum AxisShape {
     /// Coordinate axis `index`, pointing `sign` (±1).
     Coordinate {
@@ -133,6 +136,7 @@ enum AxisShape {
 /// and the joint frame in its parent link's frame (URDF `<origin>`, with any
 /// fixed joints before it folded in).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct JointModel {
     kind: JointKind,
     axis: Vector3<f64>,

@@ -41,6 +41,7 @@ pub(crate) fn padded(theta: &[f64]) -> Vector6<f64> {
 /// The usual selections.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum TaskKind {
     /// All of `[ω; v]`: `H = I₆`, 6 rows.
     Pose,
@@ -53,6 +54,7 @@ pub enum TaskKind {
 /// A selection `H` (m×6, 1 ≤ m ≤ 6) applied to the tool point's twist
 /// `[ω; v_p]` (angular-first, world axes). Any linear map; rank-deficient allowed.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Selection {
     rows: [Vector6<f64>; 6],
     m: usize,
@@ -130,6 +132,7 @@ impl Selection {
 /// bound). Bounding the feedback keeps a far or unreachable target from
 /// asking for speeds no joint can give; the feed-forward is not bounded.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Gains {
     /// Gain on the orientation error (1/s).
     pub orientation: f64,
@@ -218,6 +221,7 @@ impl Gains {
 #[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Reference {
     /// `θ̄` given directly (m entries used; rad/s and m/s, world axes).
     Velocity(Vector6<f64>),
@@ -266,6 +270,7 @@ impl Reference {
 /// (diagonal `W ⪰ 0`), a tool frame in the body's frame, and its reference.
 /// The PCU that owns the body owns the task.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Task {
     selection: Selection,
     weights: [f64; 6],

@@ -19,6 +19,7 @@ pub const MAX_WAYPOINTS: usize = 16;
 /// (m, world) and orientation (world), and the path's velocity there (m/s),
 /// chosen when the trajectory is built.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Waypoint {
     /// Time from the start of the trajectory (s).
     pub time: f64,
@@ -63,6 +64,7 @@ impl Waypoint {
 #[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Trajectory {
     /// A circle at constant speed and constant orientation:
     /// `p(t) = c + r (cos 2πft · u + sin 2πft · (n × u))`.

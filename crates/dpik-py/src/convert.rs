@@ -29,10 +29,12 @@ fn class_of(e: &Error) -> &'static str {
         Error::NoSuchLink { .. } | Error::NoSuchJoint { .. } | Error::NoSuchTask { .. } => {
             "UnknownNameError"
         }
-        Error::Fault { .. } => "FaultError",
+        Error::Fault { .. } | Error::WorkerLost { .. } => "FaultError",
         Error::Transport(_)
         | Error::Ports { .. }
         | Error::Spawn { .. }
+        | Error::Worker { .. }
+        | Error::WorkerInput { .. }
         | Error::Panicked { .. }
         | Error::Refused { .. } => "TransportError",
         Error::Closed => "ClosedError",

@@ -12,8 +12,8 @@ use crate::task::PyTask;
 use crate::trajectory::PyTrajectory;
 use dpik_core::{Gains, Reference, Twist};
 use dpik_runtime::{
-    motion, ControlLoop, Drive, Error, Goal, Options, Recorded, Recorder, Runtime, Telemetry,
-    TransportKind,
+    motion, ControlLoop, Drive, Error, Goal, Options, Placement, Recorded, Recorder, Runtime,
+    Telemetry, TransportKind,
 };
 use numpy::PyArray1;
 use pyo3::prelude::*;
@@ -38,14 +38,19 @@ impl<T> SameThread<T> {
 /// How many ticks a closed loop runs between two checks for Ctrl-C.
 const CHUNK: u64 = 200;
 
-/// A running network of PCU actors for a robot and its tasks: one thread per
-/// joint PCU, per Y node and for the root, exchanging constant-size messages
-/// over iceoryx2 shared memory (`transport="iceoryx2"`, the default) or
-/// in-process channels (`"inproc"`). Every tick equals `solve_velocity`'s
-/// result exactly. Use it as a context manager, or call `close()`.
+/// A running network of PCU actors for a robot and its tasks (joint PCUs, Y
+/// nodes, the root), exchanging constant-size messages. `placement` says
+/// where they run: `"threads:auto"` (the default: one worker thread per
+/// core, each running a connected part of the structure), `"threads:N"`, or
+/// `"pcu"` (a thread per PCU), or `"processes:N"` (the parts of `threads:N`,
+/// each in a worker process: this Python running `python -m dpik worker`). Between workers the messages take iceoryx2
+/// shared memory (`transport="iceoryx2"`, the default) or in-process
+/// channels (`"inproc"`). Every tick equals `solve_velocity`'s result
+/// exactly, on every placement. Use it as a context manager, or call
+/// `close()`.
 ///
-/// `cpus`: pin the PCU threads round-robin to these CPUs (None: the kernel
-/// places them). `deadline` (s): how long a PCU waits for a neighbour before
+/// `cpus`: pin the worker threads round-robin to these CPUs (None: the
+/// kernel places them). `deadline` (s): how long a PCU waits for a neighbour before
 /// it raises a timeout fault. `mcap`: log every tick to this MCAP file;
 /// `live`: serve a live view at `"HOST:PORT"` (the Foxglove WebSocket
 /// protocol), the closed loops then keeping to the wall clock.
@@ -229,6 +234,27 @@ impl PyRuntime {
     }
 }
 
+/// `python -m dpik worker`: runs one worker process of a runtime placed on
+/// processes, its part read from standard input; returns the exit status
+/// (0, or 1 with the error on standard error).
+#[pyfunction]
+#[pyo3(name = "_worker_main")]
+pub fn worker_main(py: Python<'_>) -> i32 {
+    let run = py.detach(|| {
+        dpik_runtime::runtime::worker_main(
+            &mut std::io::stdin().lock(),
+            &mut std::io::stdout().lock(),
+        )
+    });
+    match run {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("dpik worker: error: {e}");
+            1
+        }
+    }
+}
+
 #[pymethods]
 impl PyRuntime {
     #[new]
@@ -241,6 +267,7 @@ impl PyRuntime {
         deadline = Options::DEFAULT_DEADLINE.as_secs_f64(),
         mcap = None,
         live = None,
+        placement = "threads:auto",
     ))]
     #[allow(clippy::too_many_arguments)] // Python keyword arguments
     fn new(
@@ -253,6 +280,7 @@ impl PyRuntime {
         deadline: f64,
         mcap: Option<std::path::PathBuf>,
         live: Option<String>,
+        placement: &str,
     ) -> PyResult<PyRuntime> {
         let r = robot.get();
         let dof = r.structure.dof();
@@ -268,10 +296,23 @@ impl PyRuntime {
         if cpus.as_ref().is_some_and(|c| c.is_empty()) {
             return Err(invalid("cpus", "expected at least one CPU, or None"));
         }
+        let placement: Placement = placement
+            .parse()
+            .map_err(|e: String| invalid("placement", e))?;
+        // A pip install puts no `dpik` binary on the PATH: worker processes
+        // are this Python, running `python -m dpik worker`.
+        let executable: std::path::PathBuf = py.import("sys")?.getattr("executable")?.extract()?;
         let options = Options {
+            placement,
             transport,
             deadline,
             cpus,
+            worker_program: Some(vec![
+                executable.into_os_string(),
+                "-m".into(),
+                "dpik".into(),
+                "worker".into(),
+            ]),
         };
         let specs: Vec<_> = tasks.iter().map(|t| t.get().spec.clone()).collect();
         let recorder = match (&mcap, &live) {
@@ -505,7 +546,10 @@ impl PyRuntime {
 
     /// Statistics of the run so far: `ticks`, tick latency `latency_p50_us`,
     /// `latency_p99_us`, `latency_max_us` (µs), `messages_per_tick`,
-    /// `bytes_per_tick`, `up_bytes` and `down_bytes` (message sizes).
+    /// `bytes_per_tick`, `up_bytes` and `down_bytes` (message sizes),
+    /// `placement`, `workers`, `transport`, `edges_in_memory`,
+    /// `edges_transported` and `missed_periods` (ticks with dt > 0 whose
+    /// latency exceeded dt).
     fn stats<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let s = self.handle()?.stats();
         let d = PyDict::new(py);
@@ -517,6 +561,12 @@ impl PyRuntime {
         d.set_item("bytes_per_tick", s.bytes_per_tick)?;
         d.set_item("up_bytes", s.up_bytes)?;
         d.set_item("down_bytes", s.down_bytes)?;
+        d.set_item("placement", s.placement.to_string())?;
+        d.set_item("workers", s.workers)?;
+        d.set_item("transport", s.transport.to_string())?;
+        d.set_item("edges_in_memory", s.edges_in_memory)?;
+        d.set_item("edges_transported", s.edges_transported)?;
+        d.set_item("missed_periods", s.missed_periods)?;
         Ok(d)
     }
 

@@ -49,6 +49,8 @@ def test_the_hierarchy():
         (lambda: dpik.Task("left_hand", tool=2 * np.eye(4)), r"tool: .*not a rotation|last row"),
         (lambda: ROBOT.jacobian(Q, "left_hand", tool=np.full((4, 4), np.nan)), r"tool: has a non-finite"),
         (lambda: dpik.Runtime(ROBOT, [TASK], transport="udp"), r"unknown transport 'udp'"),
+        (lambda: dpik.Runtime(ROBOT, [TASK], placement="threads:0"), r"placement 'threads:0'"),
+        (lambda: dpik.Runtime(ROBOT, [TASK], placement="hosts"), r"unknown placement 'hosts'"),
         (lambda: dpik.Runtime(ROBOT, [TASK], deadline=0.0), r"deadline"),
         (lambda: dpik.Runtime(ROBOT, [TASK], deadline=1e300), r"deadline"),
         (lambda: dpik.Runtime(ROBOT, [TASK], deadline=1e9), r"deadline"),

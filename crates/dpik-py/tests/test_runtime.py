@@ -8,14 +8,20 @@ import dpik
 from conftest import EFFECTORS, random_q, talos_arms_bent
 
 
-@pytest.mark.parametrize("transport", ["iceoryx2", "inproc"])
+@pytest.mark.parametrize(
+    "placement,transport",
+    [("threads:auto", "iceoryx2"), ("threads:auto", "inproc"), ("threads:1", "iceoryx2"),
+     ("threads:3", "iceoryx2"), ("pcu", "iceoryx2"), ("pcu", "inproc"),
+     ("processes:2", "iceoryx2")],
+)
 @pytest.mark.parametrize("name", ["panda", "talos"])
-def test_step_velocity_equals_solve_velocity_exactly(name, transport, robots):
+def test_step_velocity_equals_solve_velocity_exactly(name, placement, transport, robots):
     robot = robots[name]
     rng = np.random.default_rng(10)
     tasks = [dpik.Task(link) for link in EFFECTORS[name]]
     mu = rng.uniform(1e-4, 1e-2, robot.dof)
-    with dpik.Runtime(robot, tasks, damping=mu, transport=transport, deadline=5.0) as rt:
+    with dpik.Runtime(robot, tasks, damping=mu, transport=transport, placement=placement,
+                      deadline=5.0) as rt:
         for _ in range(3):
             q = random_q(robot, rng)
             targets = [rng.normal(size=t.rows) for t in tasks]
@@ -31,6 +37,13 @@ def test_step_velocity_equals_solve_velocity_exactly(name, transport, robots):
     assert stats["up_bytes"] == dpik.UP_MESSAGE_BYTES == 256
     assert stats["down_bytes"] == dpik.DOWN_MESSAGE_BYTES == 176
     assert stats["latency_p50_us"] > 0 and stats["latency_max_us"] >= stats["latency_p99_us"]
+    assert stats["placement"] == placement and stats["transport"] == transport
+    edges = stats["edges_in_memory"] + stats["edges_transported"]
+    if placement == "pcu":
+        assert stats["edges_in_memory"] == 0 and stats["workers"] == edges + 1
+    if placement == "threads:1":
+        assert stats["edges_transported"] == 0 and stats["workers"] == 1
+    assert stats["missed_periods"] == 0  # dt = 0: no period to miss
     assert rt.closed
 
 

@@ -206,6 +206,44 @@ pub enum Error {
         /// Why.
         source: std::io::Error,
     },
+    /// A placement that cannot be built as asked.
+    #[error("placement '{placement}': {reason}")]
+    Placement {
+        /// The placement.
+        placement: String,
+        /// Why not.
+        reason: &'static str,
+    },
+    /// A worker process could not be started, or did not come up.
+    #[error("worker {worker} ({program}): {reason}")]
+    Worker {
+        /// The worker (its part's index).
+        worker: usize,
+        /// The program it was started as.
+        program: String,
+        /// What went wrong.
+        reason: String,
+    },
+    /// This process, run as a worker, cannot take its part.
+    #[error("this worker: {reason}")]
+    WorkerInput {
+        /// What is wrong.
+        reason: String,
+    },
+    /// A worker process died or stopped during a tick.
+    #[error("tick {tick}: worker {worker} (process {pid}) {state}; its first silent PCU is '{pcu}'; every other joint commanded zero velocity")]
+    WorkerLost {
+        /// The tick.
+        tick: u64,
+        /// The worker (its part's index).
+        worker: usize,
+        /// Its process id.
+        pid: u32,
+        /// "exited with …", "was killed by signal …", "is stopped".
+        state: String,
+        /// Its first PCU that fell silent.
+        pcu: String,
+    },
     /// PCU threads ended in a panic (found when the runtime closed).
     #[error("the threads of PCUs {pcus:?} ended in a panic")]
     Panicked {

@@ -6,7 +6,7 @@
 use crate::error::{Error, Result};
 use crate::structure::{Network, PcuKind, Structure};
 use crate::tasks::TaskSpec;
-use dpik_core::{JointPcu, Pose, Root, Task, Twist, YNode};
+use dpik_core::{JointModel, JointPcu, Limits, PcuId, Pose, Root, Task, Twist, YNode};
 
 /// Per-joint damping μ (ALGORITHM.md §2).
 #[derive(Clone, Debug, PartialEq)]
@@ -138,35 +138,19 @@ impl Pcus {
         damping: &Damping,
         network: &Network,
     ) -> Result<Pcus> {
-        let mu = damping.resolve(structure.dof())?;
-        let mut per_node: Vec<Vec<Task>> = vec![Vec::new(); network.nodes.len()];
-        for (i, spec) in tasks.iter().enumerate() {
-            let (body, task) = spec.on_body(i, structure)?;
-            per_node[network.owner[body]].push(task);
+        Pcus::from_params(Params::of(structure, tasks, damping, network)?)
+    }
+
+    /// The PCUs of `params` (network order: the root is the first).
+    fn from_params(params: Vec<Params>) -> Result<Pcus> {
+        let mut root = Root::new(PcuId(0), Vec::new());
+        let mut units = Vec::with_capacity(params.len().saturating_sub(1));
+        for p in params {
+            match p.build()? {
+                ActorPcu::Root(r) => root = r,
+                ActorPcu::Unit(u) => units.push(u),
+            }
         }
-        let q0 = structure.neutral();
-        let mut per_node = per_node.into_iter();
-        let root = Root::new(network.nodes[0].id, per_node.next().unwrap_or_default());
-        let units = network.nodes[1..]
-            .iter()
-            .zip(per_node)
-            .map(|(node, mine)| {
-                Ok(match node.kind {
-                    PcuKind::Joint { joint } => {
-                        let j = &structure.joints()[joint];
-                        let pcu =
-                            JointPcu::new(node.id, j.model, j.limits, mu[joint], q0[joint], mine)
-                                .map_err(|source| Error::Joint {
-                                joint: j.name.clone(),
-                                source,
-                            })?;
-                        Unit::Joint(pcu)
-                    }
-                    // The network has its root at index 0 only.
-                    PcuKind::YNode { .. } | PcuKind::Root => Unit::Y(YNode::new(node.id, mine)),
-                })
-            })
-            .collect::<Result<Vec<_>>>()?;
         Ok(Pcus { root, units })
     }
 
@@ -207,11 +191,105 @@ impl Pcus {
             )),
         }
     }
+}
 
-    /// Every PCU as the actor runtime runs them, one per thread, in network
-    /// order.
-    pub fn into_actors(self) -> impl Iterator<Item = ActorPcu> {
-        std::iter::once(ActorPcu::Root(self.root)).chain(self.units.into_iter().map(ActorPcu::Unit))
+/// One PCU's local parameters: all it is built from, and all a worker
+/// process is given of it.
+// Made once per PCU at start: boxing the joint's variant would save nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub(crate) enum Params {
+    /// The root, with the tasks on the base link.
+    Root { id: PcuId, tasks: Vec<Task> },
+    /// A Y node, with the tasks on its link.
+    Y { id: PcuId, tasks: Vec<Task> },
+    /// A joint PCU.
+    Joint {
+        id: PcuId,
+        /// Its joint's name (for errors).
+        name: String,
+        model: JointModel,
+        limits: Limits,
+        /// μ ≥ 0.
+        damping: f64,
+        /// Its position (rad or m).
+        q: f64,
+        tasks: Vec<Task>,
+    },
+}
+
+impl Params {
+    /// The local parameters of every PCU of `network` (network order), each
+    /// task on the PCU that owns its body, from the neutral configuration.
+    /// Each joint's are checked by building it.
+    pub fn of(
+        structure: &Structure,
+        tasks: &[TaskSpec],
+        damping: &Damping,
+        network: &Network,
+    ) -> Result<Vec<Params>> {
+        let mu = damping.resolve(structure.dof())?;
+        let mut per_node: Vec<Vec<Task>> = vec![Vec::new(); network.nodes.len()];
+        for (i, spec) in tasks.iter().enumerate() {
+            let (body, task) = spec.on_body(i, structure)?;
+            per_node[network.owner[body]].push(task);
+        }
+        let q0 = structure.neutral();
+        let params: Vec<Params> = network
+            .nodes
+            .iter()
+            .zip(per_node)
+            .map(|(node, mine)| match node.kind {
+                PcuKind::Root => Params::Root {
+                    id: node.id,
+                    tasks: mine,
+                },
+                PcuKind::YNode { .. } => Params::Y {
+                    id: node.id,
+                    tasks: mine,
+                },
+                PcuKind::Joint { joint } => {
+                    let j = &structure.joints()[joint];
+                    Params::Joint {
+                        id: node.id,
+                        name: j.name.clone(),
+                        model: j.model,
+                        limits: j.limits,
+                        damping: mu[joint],
+                        q: q0[joint],
+                        tasks: mine,
+                    }
+                }
+            })
+            .collect();
+        for p in &params {
+            p.clone().build()?;
+        }
+        Ok(params)
+    }
+
+    /// The PCU.
+    pub fn build(self) -> Result<ActorPcu> {
+        Ok(match self {
+            Params::Root { id, tasks } => ActorPcu::Root(Root::new(id, tasks)),
+            Params::Y { id, tasks } => ActorPcu::Unit(Unit::Y(YNode::new(id, tasks))),
+            Params::Joint {
+                id,
+                name,
+                model,
+                limits,
+                damping,
+                q,
+                tasks,
+            } => ActorPcu::Unit(Unit::Joint(
+                JointPcu::new(id, model, limits, damping, q, tasks).map_err(|source| {
+                    Error::Joint {
+                        joint: name,
+                        source,
+                    }
+                })?,
+            )),
+        })
     }
 }
 

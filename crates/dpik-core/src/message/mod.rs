@@ -16,6 +16,7 @@ pub use up::Up;
 /// (a bus address on a real modular robot).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 #[repr(transparent)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PcuId(pub u32);
 
 /// What went wrong, as carried in a message's [`Status`].

@@ -255,11 +255,19 @@ class Stats(TypedDict):
     bytes_per_tick: int
     up_bytes: int
     down_bytes: int
+    placement: str
+    workers: int
+    transport: str
+    edges_in_memory: int
+    edges_transported: int
+    missed_periods: int
 
 class Runtime:
-    """A running network of PCU actors (one thread per PCU), messages over
-    iceoryx2 shared memory or in-process channels. A context manager; use it
-    from the thread that made it."""
+    """A running network of PCU actors placed on worker threads
+    (``placement``: ``"threads:auto"``, ``"threads:N"`` or ``"pcu"``) or on
+    worker processes (``"processes:N"``, each ``python -m dpik worker``),
+    messages between workers over iceoryx2 shared memory or in-process
+    channels. A context manager; use it from the thread that made it."""
 
     def __init__(
         self,
@@ -271,6 +279,7 @@ class Runtime:
         deadline: float = 0.5,
         mcap: Union[str, os.PathLike[str], None] = None,
         live: Optional[str] = None,
+        placement: str = "threads:auto",
     ) -> None:
         """``mcap``: log every tick to this MCAP file (Foxglove opens it);
         ``live``: serve a live view at ``"HOST:PORT"`` (the Foxglove WebSocket

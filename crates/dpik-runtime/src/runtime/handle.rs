@@ -2,8 +2,9 @@
 //! ticks, delivers commands and collects the PCUs' reports.
 
 use super::blame::blame;
-use super::placement::Parts;
-use super::spawn::{spawn, Cleanup, Spawned};
+use super::placement::{Parts, Placement};
+use super::process::{lost, spawn_processes};
+use super::spawn::{spawn, Cleanup, Member, Spawned};
 use super::{Options, Stats, TransportKind};
 use crate::error::{Error, Result};
 use crate::motion::Drive;
@@ -12,12 +13,11 @@ use crate::tasks::TaskSpec;
 use crate::transport::iceoryx2::{Iceoryx2, COMMAND_BUFFER};
 use crate::transport::inproc::InProcess;
 use crate::transport::{ControlPorts, TResult, TransportError, Wiring};
-use crate::units::{Damping, Layout, Pcus};
+use crate::units::{ActorPcu, Damping, Layout, Params};
 use dpik_core::message::control::REPORTED_TASKS;
 use dpik_core::{Command, Down, FaultKind, FromPcu, Injection, PoseError, Reference, Report, Up};
 use std::marker::PhantomData;
 use std::sync::Arc;
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 /// A running network of PCU actors. Its handle lives in the thread that
@@ -25,10 +25,15 @@ use std::time::{Duration, Instant};
 pub struct Runtime {
     control: Box<dyn ControlPorts>,
     cleanup: Cleanup,
-    threads: Vec<(String, JoinHandle<()>)>,
+    /// Per part, its worker (named by its first PCU).
+    members: Vec<(String, Member)>,
     network: Network,
     layout: Layout,
     parts: Parts,
+    placement: Placement,
+    transport: TransportKind,
+    /// Ticks whose latency exceeded their period.
+    missed: u64,
     tips: Vec<usize>,
     /// One tip of each worker that has tips: waking it wakes the worker.
     tip_workers: Vec<usize>,
@@ -73,22 +78,33 @@ impl Runtime {
         let n = network.nodes.len();
         let parts = Parts::of(&network, options.placement);
         let wirings = Wiring::of(&network, &parts.part);
-        let pcus = Pcus::build(structure, tasks, damping, &network)?.into_actors();
+        let params = Params::of(structure, tasks, damping, &network)?;
         let layout = Layout::new(structure, tasks, &network)?;
+        let processes = matches!(options.placement, Placement::Processes(_));
         let Spawned {
             control,
             cleanup,
-            threads,
+            members,
         } = match options.transport {
+            TransportKind::Iceoryx2 if processes => {
+                let t = Arc::new(Iceoryx2::new(&wirings)?);
+                spawn_processes(t, &network, wirings, params, &options)?
+            }
+            TransportKind::InProcess if processes => {
+                return Err(Error::Placement {
+                    placement: options.placement.to_string(),
+                    reason: "worker processes talk over iceoryx2, not in-process channels",
+                })
+            }
             TransportKind::Iceoryx2 => {
                 let t = Arc::new(Iceoryx2::new(&wirings)?);
-                spawn(t, &network, wirings, pcus, &options)?
+                spawn(t, &network, wirings, actors(params)?, &options)?
             }
             TransportKind::InProcess => spawn(
                 Arc::new(InProcess::new(&wirings)),
                 &network,
                 wirings,
-                pcus,
+                actors(params)?,
                 &options,
             )?,
         };
@@ -103,10 +119,13 @@ impl Runtime {
         }
         let mut rt = Runtime {
             parts,
+            placement: options.placement,
+            transport: options.transport,
+            missed: 0,
             tip_workers,
             control,
             cleanup,
-            threads,
+            members,
             tips,
             deadline: options.deadline,
             q: structure.neutral(),
@@ -128,6 +147,18 @@ impl Runtime {
         };
         rt.pose_pass()?;
         Ok(rt)
+    }
+
+    /// The process id of each worker process (placement `processes:N`), in
+    /// part order; empty when the workers are threads of this process.
+    pub fn worker_pids(&self) -> Vec<u32> {
+        self.members
+            .iter()
+            .filter_map(|(_, m)| match m {
+                Member::Process(c) => Some(c.id()),
+                Member::Thread(_) => None,
+            })
+            .collect()
     }
 
     /// The PCU network.
@@ -268,11 +299,42 @@ impl Runtime {
         self.qdot.iter_mut().for_each(|v| *v = 0.0);
         let name = self.name(pcu);
         self.fault = Some((tick, name.clone(), kind));
+        if let Some((worker, pid, state)) = self.lost_worker() {
+            // Its first silent PCU: the blamed one if it is there, else the
+            // first of its part.
+            let first = if self.parts.part.get(pcu) == Some(&worker) {
+                pcu
+            } else {
+                self.parts
+                    .part
+                    .iter()
+                    .position(|&p| p == worker)
+                    .unwrap_or(pcu)
+            };
+            return Err(Error::WorkerLost {
+                tick,
+                worker,
+                pid,
+                state,
+                pcu: self.name(first),
+            });
+        }
         Err(Error::Fault {
             tick,
             pcu: name,
             kind,
         })
+    }
+
+    /// A worker process that died or stopped: its part, pid and state.
+    fn lost_worker(&mut self) -> Option<(usize, u32, String)> {
+        self.members
+            .iter_mut()
+            .enumerate()
+            .find_map(|(k, (_, m))| match m {
+                Member::Process(child) => lost(child).map(|s| (k, child.id(), s)),
+                Member::Thread(_) => None,
+            })
     }
 
     fn pose_pass(&mut self) -> Result<()> {
@@ -376,7 +438,11 @@ impl Runtime {
             matches!(r.report, Report::Tick(_) | Report::Fault { .. })
                 && r.report.tick() == Some(tick)
         })?;
-        self.latencies.push(started.elapsed().as_secs_f64() * 1e6);
+        let took = started.elapsed();
+        self.latencies.push(took.as_secs_f64() * 1e6);
+        if dt > 0.0 && took.as_secs_f64() > dt {
+            self.missed += 1;
+        }
         if let Some((pcu, kind)) = blame(&got, &self.network) {
             return self.fail(tick, pcu, kind);
         }
@@ -479,6 +545,14 @@ impl Runtime {
             }
         };
         let messages: u64 = self.per_pcu.iter().map(|&(u, d)| u64::from(u + d)).sum();
+        let part = &self.parts.part;
+        let local = (1..part.len())
+            .filter(|&i| {
+                self.network.nodes[i]
+                    .parent
+                    .is_some_and(|p| part[p] == part[i])
+            })
+            .count();
         let bytes: u64 = self
             .per_pcu
             .iter()
@@ -494,6 +568,12 @@ impl Runtime {
             messages_per_pcu: self.per_pcu.clone(),
             up_bytes: Up::SIZE,
             down_bytes: Down::SIZE,
+            placement: self.placement,
+            workers: self.parts.count,
+            transport: self.transport,
+            edges_in_memory: local,
+            edges_transported: self.network.nodes.len().saturating_sub(1) - local,
+            missed_periods: self.missed,
         }
     }
 
@@ -537,8 +617,11 @@ impl Runtime {
             }
         }
         let mut panicked = Vec::new();
-        for (name, t) in self.threads.drain(..) {
-            if t.join().is_err() {
+        // A worker process that does not end at its shutdown (one that was
+        // stopped, say) is killed after twice the deadline.
+        let grace = (2 * self.deadline).min(Duration::from_secs(5));
+        for (name, m) in self.members.drain(..) {
+            if !m.join(grace) {
                 panicked.push(name);
             }
         }
@@ -596,6 +679,11 @@ impl Drop for Runtime {
     fn drop(&mut self) {
         let _ = self.shutdown();
     }
+}
+
+/// The actors of every PCU, from their local parameters.
+fn actors(params: Vec<Params>) -> Result<Vec<ActorPcu>> {
+    params.into_iter().map(Params::build).collect()
 }
 
 /// The ports of a closed runtime: every call says so.

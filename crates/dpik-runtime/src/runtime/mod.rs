@@ -12,12 +12,14 @@ mod actor;
 mod blame;
 mod handle;
 mod placement;
+mod process;
 mod spawn;
 mod worker;
 
 pub use dpik_core::Injection;
 pub use handle::Runtime;
 pub use placement::{Parts, Placement};
+pub use process::worker_main;
 
 use std::time::Duration;
 
@@ -59,6 +61,10 @@ pub struct Options {
     /// tick along a chain is sequential: one CPU for all avoids cross-CPU
     /// wake-ups.
     pub cpus: Option<Vec<usize>>,
+    /// The program (and its first arguments) that runs a worker process of
+    /// placement `processes:N`, given its part on standard input; `None`:
+    /// this executable with the argument `worker` (right for `dpik`).
+    pub worker_program: Option<Vec<std::ffi::OsString>>,
 }
 
 impl Options {
@@ -78,12 +84,13 @@ impl Default for Options {
             transport: TransportKind::Iceoryx2,
             deadline: Options::DEFAULT_DEADLINE,
             cpus: None,
+            worker_program: None,
         }
     }
 }
 
 /// Per-run statistics.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Stats {
     /// Ticks completed.
     pub ticks: u64,
@@ -104,4 +111,26 @@ pub struct Stats {
     pub up_bytes: usize,
     /// Down message size (bytes).
     pub down_bytes: usize,
+    /// Where the PCUs ran.
+    pub placement: Placement,
+    /// Workers (threads, or processes for `processes:N`).
+    pub workers: usize,
+    /// The transport between workers.
+    pub transport: TransportKind,
+    /// Edges of the structure whose two PCUs share a worker: their messages
+    /// are handed over in memory.
+    pub edges_in_memory: usize,
+    /// Edges between two workers: their messages take the transport.
+    pub edges_transported: usize,
+    /// Ticks with a period (dt > 0) whose latency exceeded it.
+    pub missed_periods: u64,
+}
+
+impl std::fmt::Display for TransportKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            TransportKind::Iceoryx2 => "iceoryx2",
+            TransportKind::InProcess => "inproc",
+        })
+    }
 }

@@ -18,11 +18,13 @@ pub enum Placement {
     ThreadsAuto,
     /// `N` worker threads.
     Threads(NonZeroUsize),
+    /// The parts of `threads:N`, each in a worker process of its own.
+    Processes(NonZeroUsize),
 }
 
 impl Placement {
     /// The grammar, for messages.
-    pub const GRAMMAR: &'static str = "pcu, threads:N or threads:auto";
+    pub const GRAMMAR: &'static str = "pcu, threads:N, threads:auto or processes:N";
 
     /// How many workers this placement asks for on `pcus` PCUs (never more
     /// than there are PCUs).
@@ -30,7 +32,7 @@ impl Placement {
         let asked = match self {
             Placement::Pcu => pcus,
             Placement::ThreadsAuto => std::thread::available_parallelism().map_or(1, |n| n.get()),
-            Placement::Threads(n) => n.get(),
+            Placement::Threads(n) | Placement::Processes(n) => n.get(),
         };
         asked.clamp(1, pcus.max(1))
     }
@@ -42,6 +44,7 @@ impl std::fmt::Display for Placement {
             Placement::Pcu => write!(f, "pcu"),
             Placement::ThreadsAuto => write!(f, "threads:auto"),
             Placement::Threads(n) => write!(f, "threads:{n}"),
+            Placement::Processes(n) => write!(f, "processes:{n}"),
         }
     }
 }
@@ -57,6 +60,10 @@ impl std::str::FromStr for Placement {
                 .parse::<NonZeroUsize>()
                 .map(Placement::Threads)
                 .map_err(|_| format!("placement '{s}': the count must be an integer >= 1 or auto")),
+            Some(("processes", n)) => n
+                .parse::<NonZeroUsize>()
+                .map(Placement::Processes)
+                .map_err(|_| format!("placement '{s}': the count must be an integer >= 1")),
             _ => Err(bad()),
         }
     }
@@ -162,7 +169,7 @@ mod tests {
             let e = bad.parse::<Placement>().unwrap_err();
             assert!(e.contains(bad), "{bad}: {e}");
         }
-        for p in ["pcu", "threads:auto", "threads:7"] {
+        for p in ["pcu", "threads:auto", "threads:7", "processes:3"] {
             assert_eq!(p.parse::<Placement>().unwrap().to_string(), p);
         }
     }

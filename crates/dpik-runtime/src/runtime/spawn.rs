@@ -16,12 +16,50 @@ use std::thread::JoinHandle;
 /// Removes what the transport left, once every port is dropped.
 pub(super) type Cleanup = Box<dyn Fn() -> std::result::Result<(), TransportError>>;
 
-/// The running workers: the handle's ports, the cleanup, each worker's
-/// thread (named by its first PCU).
+/// The running workers: the handle's ports, the cleanup, each worker (named
+/// by its first PCU).
 pub(super) struct Spawned {
     pub control: Box<dyn ControlPorts>,
     pub cleanup: Cleanup,
-    pub threads: Vec<(String, JoinHandle<()>)>,
+    pub members: Vec<(String, Member)>,
+}
+
+/// A worker: a thread of this process, or a process of its own.
+pub(super) enum Member {
+    Thread(JoinHandle<()>),
+    Process(std::process::Child),
+}
+
+impl Member {
+    /// Waits for the worker to end after its shutdown; a process that does
+    /// not end within `grace` (stopped, or stuck) is killed. Reaps it. False
+    /// if a thread panicked.
+    pub fn join(self, grace: std::time::Duration) -> bool {
+        match self {
+            Member::Thread(h) => h.join().is_ok(),
+            Member::Process(mut child) => {
+                let until = std::time::Instant::now() + grace;
+                while std::time::Instant::now() < until {
+                    if let Ok(Some(_)) = child.try_wait() {
+                        return true;
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(2));
+                }
+                let _ = child.kill();
+                let _ = child.wait();
+                true
+            }
+        }
+    }
+
+    /// Kills a worker process and reaps it (a thread cannot be killed: it
+    /// ends at its next look at the stop flag).
+    pub fn kill(&mut self) {
+        if let Member::Process(child) = self {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
 }
 
 /// Starts one worker thread per part of `wirings` on transport `t`, each
@@ -31,7 +69,7 @@ pub(super) fn spawn<T: Transport>(
     t: Arc<T>,
     network: &Network,
     wirings: Vec<Wiring>,
-    pcus: impl Iterator<Item = ActorPcu>,
+    pcus: Vec<ActorPcu>,
     options: &Options,
 ) -> Result<Spawned> {
     let parts = wirings.iter().map(|w| w.part + 1).max().unwrap_or(0);
@@ -42,7 +80,7 @@ pub(super) fn spawn<T: Transport>(
     // Each worker says whether its ports were made; the handle sends nothing
     // before every worker has.
     let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Option<(String, TransportError)>>();
-    let mut threads = Vec::with_capacity(parts);
+    let mut threads: Vec<(String, JoinHandle<()>)> = Vec::with_capacity(parts);
     let mut spawn_error = None;
     let stop = Arc::new(AtomicBool::new(false));
     for (part, mine) in members.into_iter().enumerate() {
@@ -109,7 +147,10 @@ pub(super) fn spawn<T: Transport>(
             return Ok(Spawned {
                 control: Box::new(c),
                 cleanup,
-                threads,
+                members: threads
+                    .into_iter()
+                    .map(|(n, h)| (n, Member::Thread(h)))
+                    .collect(),
             })
         }
         (None, _, Some((pcu, source))) => Error::Ports { pcu, source },

@@ -84,10 +84,7 @@ impl Iceoryx2 {
     /// runtime. Cleans first what dead processes left.
     pub fn new(wirings: &[Wiring]) -> TResult<Iceoryx2> {
         static COUNT: AtomicU64 = AtomicU64::new(0);
-        static LOG: std::sync::Once = std::sync::Once::new();
-        // iceoryx2 warns while it cleans what a killed process left; errors
-        // stay visible (IOX2_LOG_LEVEL overrides).
-        LOG.call_once(|| set_log_level_from_env_or(LogLevel::Error));
+        quiet();
         sweep_dead();
         raise_fd_limit();
         let tag = format!(
@@ -107,6 +104,40 @@ impl Iceoryx2 {
             sizes: Sizes::of(wirings),
             part: wirings.iter().map(|w| w.part).collect(),
         })
+    }
+
+    /// The transport of a runtime that another process started (its tag):
+    /// what a worker process opens.
+    pub fn join(tag: &str, sizes: Sizes) -> TResult<Iceoryx2> {
+        let root = base_dir().join(tag);
+        if !root.is_dir() {
+            return Err(TransportError::Io {
+                path: root,
+                source: std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    "no runtime of this tag is running",
+                ),
+            });
+        }
+        quiet();
+        raise_fd_limit();
+        Ok(Iceoryx2 {
+            config: config_for(tag, &root)?,
+            tag: tag.to_string(),
+            root,
+            sizes,
+            part: Vec::new(),
+        })
+    }
+
+    /// The runtime's tag (`<pid>-<n>`): its services' prefix and folder.
+    pub fn tag(&self) -> &str {
+        &self.tag
+    }
+
+    /// The sizes of its services.
+    pub fn sizes(&self) -> Sizes {
+        self.sizes
     }
 
     fn node(&self) -> TResult<Node<ipc::Service>> {
@@ -184,6 +215,13 @@ impl Iceoryx2 {
             DATA_BUFFER,
         )
     }
+}
+
+/// iceoryx2 warns while it cleans what a killed process left; errors stay
+/// visible (IOX2_LOG_LEVEL overrides).
+fn quiet() {
+    static LOG: std::sync::Once = std::sync::Once::new();
+    LOG.call_once(|| set_log_level_from_env_or(LogLevel::Error));
 }
 
 /// `open_or_create` of one service from many threads at once can lose the race

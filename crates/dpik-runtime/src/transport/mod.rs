@@ -14,7 +14,7 @@ use std::time::Duration;
 
 /// A PCU's ports, as the structure builder wired them, and the parts
 /// (workers) its neighbours run in.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Wiring {
     /// The PCU's index in the network.
     pub pcu: usize,
@@ -68,7 +68,7 @@ impl Wiring {
 /// How large the services of one network's transport are: the numbers every
 /// worker must agree on to open the same services, none of them a fact about
 /// the structure beyond its size.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Sizes {
     /// PCUs in the network (the range of PCU indices).
     pub pcus: usize,

@@ -1,0 +1,196 @@
+//! Worker processes (`processes:N`): spawned `dpik worker` binaries given
+//! only their part. A worker killed, stalled or never ready is detected within
+//! the deadline and named; the handle reaps its workers and leaves no file.
+//! (Bit-for-bit equality with the sequential executor on processes is in
+//! `runtime.rs`, with the other placements.)
+
+mod common;
+use common::*;
+use dpik::prelude::*;
+use dpik::Error;
+use std::num::NonZeroUsize;
+use std::time::{Duration, Instant};
+
+fn processes(n: usize) -> Placement {
+    Placement::Processes(NonZeroUsize::new(n).unwrap())
+}
+
+fn options(n: usize, deadline: Duration) -> Options {
+    Options {
+        placement: processes(n),
+        deadline,
+        worker_program: Some(worker_program()),
+        ..Options::default()
+    }
+}
+
+/// One test at a time: a fault test on 2 cores cannot tell a dead neighbour
+/// from one starved by another test's processes.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SERIAL
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// The processes whose parent is this process (zombies included).
+fn children() -> Vec<u32> {
+    let me = std::process::id().to_string();
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            std::fs::read_to_string(format!("/proc/{pid}/stat"))
+                .ok()
+                .and_then(|s| {
+                    let ppid = s.rsplit_once(')')?.1.split_whitespace().nth(1)?.to_string();
+                    Some(ppid == me)
+                })
+                .unwrap_or(false)
+        })
+        .collect()
+}
+
+fn left_behind() -> Vec<std::path::PathBuf> {
+    dpik::transport::iceoryx2::resources_of_this_process()
+}
+
+fn reaching(s: &Structure) -> (Vec<TaskSpec>, Vec<Reference>) {
+    let links = ["left_hand", "right_hand"];
+    let goal: Vec<f64> = s.neutral().iter().map(|x| x + 0.3).collect();
+    let refs = links
+        .iter()
+        .map(|l| Reference::Pose {
+            target: s.link_pose(&goal, l).unwrap(),
+            feedforward: Twist::zeros(),
+            gains: Gains::uniform(20.0).unwrap(),
+        })
+        .collect();
+    (pose_specs(&links), refs)
+}
+
+/// A worker process that dies (SIGKILL) or stalls (SIGSTOP) mid-run: the
+/// next tick fails within the deadline naming the worker, its process and
+/// its first silent PCU; every joint commands zero velocity; closing reaps
+/// every worker (a stopped one is killed) and removes every file.
+#[test]
+fn a_killed_or_stopped_worker_is_named_within_the_deadline_and_nothing_is_left() {
+    let _serial = serial();
+    let s = Structure::default_robot();
+    let (tasks, refs) = reaching(&s);
+    for (signal, state) in [
+        (libc::SIGKILL, "killed by signal 9"),
+        (libc::SIGSTOP, "is stopped"),
+    ] {
+        let deadline = Duration::from_millis(500);
+        let mut rt =
+            Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), options(2, deadline)).unwrap();
+        for (i, r) in refs.iter().enumerate() {
+            rt.set_reference(i, *r).unwrap();
+        }
+        rt.run(20, 1e-3).unwrap();
+        assert!(rt.velocities().iter().any(|&v| v != 0.0));
+        let pids = rt.worker_pids();
+        assert_eq!(pids.len(), 2);
+        // The second worker: the part without the root.
+        // SAFETY: kill with a pid this runtime spawned.
+        unsafe { libc::kill(pids[1] as i32, signal) };
+        let t0 = Instant::now();
+        let e = rt.tick(1e-3).unwrap_err();
+        let took = t0.elapsed();
+        match &e {
+            Error::WorkerLost {
+                worker,
+                pid,
+                state: st,
+                pcu,
+                ..
+            } => {
+                assert_eq!((*worker, *pid), (1, pids[1]), "{e}");
+                assert!(st.contains(state), "{e}");
+                let first = rt.network().nodes.iter().find(|n| &n.name == pcu);
+                assert!(first.is_some(), "{e}");
+            }
+            other => panic!("expected the lost worker, got {other}"),
+        }
+        assert!(
+            took < 2 * deadline + Duration::from_millis(500),
+            "took {took:?}"
+        );
+        assert!(rt.velocities().iter().all(|&v| v == 0.0));
+        assert!(matches!(rt.tick(1e-3), Err(Error::Fault { .. })));
+        rt.close().unwrap();
+        assert!(children().is_empty(), "not reaped: {:?}", children());
+        assert!(left_behind().is_empty(), "left: {:?}", left_behind());
+    }
+}
+
+#[test]
+fn twenty_multi_process_runtimes_in_a_loop_leave_no_process_and_no_file() {
+    let _serial = serial();
+    let s = Structure::default_robot();
+    let tasks = pose_specs(&["left_hand"]);
+    for k in 0..20 {
+        let mut rt = Runtime::new(
+            &s,
+            &tasks,
+            &Damping::Uniform(1e-3),
+            options(2 + k % 3, Duration::from_secs(5)),
+        )
+        .unwrap();
+        rt.tick(0.0).unwrap();
+        rt.close().unwrap();
+    }
+    assert!(children().is_empty(), "not reaped: {:?}", children());
+    assert!(left_behind().is_empty(), "left: {:?}", left_behind());
+}
+
+#[test]
+fn a_worker_program_that_cannot_start_or_is_not_a_worker_is_named() {
+    let _serial = serial();
+    let s = Structure::default_robot();
+    for (program, says) in [
+        (
+            vec!["/nonexistent/dpik".into(), "worker".into()],
+            "cannot start it",
+        ),
+        // `true` reads nothing and ends without saying it is ready.
+        (vec!["true".into()], "ended before it was ready"),
+        // `dpik demo` runs instead of a worker: not a worker's answer.
+        (
+            vec![env!("CARGO_BIN_EXE_dpik").into(), "--version".into()],
+            "instead of 'ready'",
+        ),
+    ] {
+        let o = Options {
+            worker_program: Some(program),
+            ..options(2, Duration::from_secs(1))
+        };
+        let e = Runtime::new(&s, &[], &Damping::default(), o).err().unwrap();
+        assert!(
+            matches!(e, Error::Worker { .. }) && e.to_string().contains(says),
+            "{e}"
+        );
+        assert!(children().is_empty(), "not reaped: {:?}", children());
+        assert!(left_behind().is_empty(), "left: {:?}", left_behind());
+    }
+    let o = Options {
+        transport: TransportKind::InProcess,
+        ..options(2, Duration::from_secs(1))
+    };
+    let e = Runtime::new(&s, &[], &Damping::default(), o).err().unwrap();
+    assert!(matches!(e, Error::Placement { .. }), "{e}");
+}
+
+#[test]
+fn a_worker_given_garbage_says_what_is_wrong() {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_dpik"))
+        .arg("worker")
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("does not decode (0 bytes)"), "{err}");
+}
