@@ -68,10 +68,29 @@ pub enum Sub {
         /// The shell.
         shell: clap_complete::Shell,
     },
-    /// Runs one worker of a runtime placed on processes (`--placement
-    /// processes:N`): the handle starts it and gives it its part of the
-    /// structure on standard input; it says "ready" on standard output.
-    Worker,
+    /// Runs one worker: of a runtime placed on processes (`--placement
+    /// processes:N`; the handle starts it and gives it its part on standard
+    /// input, it says "ready" on standard output), or, with
+    /// --zenoh-listen, for placement files' runtimes on any host, one after
+    /// another, each giving it its part over Zenoh.
+    Worker(WorkerArgs),
+}
+
+/// `dpik worker`.
+#[derive(Args, Clone, Debug, Default)]
+pub struct WorkerArgs {
+    /// Serve runtimes over Zenoh on this endpoint (e.g. tcp/0.0.0.0:7447):
+    /// the endpoint a placement file names for this worker.
+    #[arg(long = "zenoh-listen", value_name = "ENDPOINT")]
+    pub zenoh_listen: Option<String>,
+    /// Zenoh endpoints to connect to as well (other workers, a handle that
+    /// listens).
+    #[arg(
+        long = "zenoh-connect",
+        value_name = "ENDPOINT",
+        requires = "zenoh_listen"
+    )]
+    pub zenoh_connect: Vec<String>,
 }
 
 /// What runs the ticks.
@@ -99,10 +118,18 @@ pub struct RunOptions {
     #[arg(long, value_enum, value_name = "T", default_value_t = Exec::Iceoryx2)]
     pub transport: Exec,
     /// Where the PCUs run: pcu (a thread each), threads:N (N worker threads,
-    /// each a connected part of the structure) or threads:auto (one per core).
+    /// each a connected part of the structure), threads:auto (one per core),
+    /// processes:N (the parts in worker processes) or FILE.toml (parts on
+    /// workers on any host, over Zenoh).
     #[arg(long, value_name = "P", value_parser = placement,
           default_value_t = Placement::default())]
     pub placement: Placement,
+    /// Zenoh endpoints the handle listens on (placement files only).
+    #[arg(long = "zenoh-listen", value_name = "ENDPOINT")]
+    pub zenoh_listen: Vec<String>,
+    /// Zenoh endpoints the handle connects to, beside its workers'.
+    #[arg(long = "zenoh-connect", value_name = "ENDPOINT")]
+    pub zenoh_connect: Vec<String>,
     /// Log every tick to FILE (MCAP; opens in Foxglove).
     #[arg(long, value_name = "FILE")]
     pub mcap: Option<PathBuf>,

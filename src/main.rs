@@ -50,10 +50,13 @@ fn main() -> ExitCode {
         Some(Sub::Demo(o)) => demo(o),
         Some(Sub::Run(a)) => run(a),
         Some(Sub::Inspect(a)) => inspect(&a).map(|()| Outcome::Done),
-        Some(Sub::Worker) => dpik::runtime::runtime::worker_main(
-            &mut std::io::stdin().lock(),
-            &mut std::io::stdout().lock(),
-        )
+        Some(Sub::Worker(w)) => match w.zenoh_listen {
+            Some(listen) => dpik::runtime::runtime::serve(&[listen], &w.zenoh_connect),
+            None => dpik::runtime::runtime::worker_main(
+                &mut std::io::stdin().lock(),
+                &mut std::io::stdout().lock(),
+            ),
+        }
         .map(|()| Outcome::Done),
         Some(Sub::Completions { shell }) => {
             clap_complete::generate(shell, &mut Cli::command(), "dpik", &mut std::io::stdout());

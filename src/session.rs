@@ -239,8 +239,10 @@ pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
                 &plan.tasks,
                 &damping,
                 Options {
-                    placement: plan.options.placement,
+                    placement: plan.options.placement.clone(),
                     transport,
+                    zenoh_listen: plan.options.zenoh_listen.clone(),
+                    zenoh_connect: plan.options.zenoh_connect.clone(),
                     ..Options::default()
                 },
             )?;
@@ -253,10 +255,10 @@ pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
                     "placement {}: {} worker {}; {} edge(s) in memory, {} over {}",
                     stats.placement,
                     stats.workers,
-                    if matches!(stats.placement, dpik::Placement::Processes(_)) {
-                        "process(es)"
-                    } else {
-                        "thread(s)"
+                    match stats.placement {
+                        dpik::Placement::Processes(_) => "process(es)",
+                        dpik::Placement::Hosts(_) => "(any host)",
+                        _ => "thread(s)",
                     },
                     stats.edges_in_memory,
                     stats.edges_transported,

@@ -102,12 +102,13 @@ fn a_killed_or_stopped_worker_is_named_within_the_deadline_and_nothing_is_left()
         match &e {
             Error::WorkerLost {
                 worker,
-                pid,
+                at,
                 state: st,
                 pcu,
                 ..
             } => {
-                assert_eq!((*worker, *pid), (1, pids[1]), "{e}");
+                assert_eq!(*worker, 1, "{e}");
+                assert_eq!(at, &format!("process {}", pids[1]), "{e}");
                 assert!(st.contains(state), "{e}");
                 let first = rt.network().nodes.iter().find(|n| &n.name == pcu);
                 assert!(first.is_some(), "{e}");

@@ -10,7 +10,7 @@ use dpik::{Error, FaultKind};
 use std::time::{Duration, Instant};
 
 /// Where the PCUs run and what carries their messages between workers.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 struct Route(Placement, TransportKind);
 
 fn threads_n(n: usize) -> Placement {
@@ -70,90 +70,6 @@ fn options(route: Route) -> Options {
     }
 }
 
-/// Pose tasks toward the tasks' poses at another configuration, so that the
-/// closed loop moves every joint for many ticks.
-fn pose_tasks(s: &Structure, links: &[&str], seed: u64) -> (Vec<TaskSpec>, Vec<Reference>) {
-    let mut rng = Lcg(seed);
-    let goal: Vec<f64> = s.neutral().iter().map(|x| x + 0.4 * rng.sym()).collect();
-    let tasks = pose_specs(links);
-    let refs = links
-        .iter()
-        .map(|l| Reference::Pose {
-            target: s.link_pose(&goal, l).unwrap(),
-            feedforward: Twist::zeros(),
-            gains: Gains::uniform(20.0).unwrap(),
-        })
-        .collect();
-    (tasks, refs)
-}
-
-/// `ticks` closed-loop ticks on the runtime and on the sequential executor, in
-/// lockstep: q̇, q and γ equal to the bit, every tick.
-fn lockstep(s: &Structure, tasks: &[TaskSpec], refs: &[Reference], ticks: u64, transport: Route) {
-    let mut rng = Lcg(s.dof() as u64);
-    let q0: Vec<f64> = s.neutral().iter().map(|x| x + 0.2 * rng.sym()).collect();
-    lockstep_from(s, tasks, refs, &q0, ticks, transport);
-}
-
-/// [`lockstep`] from `q0`; returns the sequential executor.
-fn lockstep_from(
-    s: &Structure,
-    tasks: &[TaskSpec],
-    refs: &[Reference],
-    q0: &[f64],
-    ticks: u64,
-    transport: Route,
-) -> Sequential {
-    let damping = Damping::Uniform(1e-3);
-    let mut seq = Sequential::new(s, tasks, &damping).unwrap();
-    let mut rt = Runtime::new(s, tasks, &damping, options(transport)).unwrap();
-    seq.set_positions(q0).unwrap();
-    rt.set_positions(q0).unwrap();
-    for (i, r) in refs.iter().enumerate() {
-        seq.set_reference(i, *r).unwrap();
-        rt.set_reference(i, *r).unwrap();
-    }
-    let mut moved = 0.0f64;
-    for k in 0..ticks {
-        let gamma = seq.tick(1e-3).unwrap().gamma;
-        rt.tick(1e-3).unwrap();
-        let (a, b) = (seq.velocities(), rt.velocities());
-        let same = a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
-        assert!(
-            same,
-            "{transport:?}, {} joints, tick {k}: q̇ differs",
-            s.dof()
-        );
-        assert_eq!(
-            gamma.to_bits(),
-            rt.gamma().to_bits(),
-            "{transport:?} tick {k}: γ"
-        );
-        moved = moved.max(a.iter().fold(0.0, |m: f64, x| m.max(x.abs())));
-    }
-    let q: Vec<u64> = seq.positions().iter().map(|x| x.to_bits()).collect();
-    assert_eq!(
-        q,
-        rt.positions()
-            .iter()
-            .map(|x| x.to_bits())
-            .collect::<Vec<_>>()
-    );
-    assert!(moved > 1e-3, "the test moved nothing");
-    let stats = rt.stats();
-    assert_eq!(stats.ticks, ticks);
-    // Constant-size traffic: one up per PCU but the root, one down per port.
-    let net = rt.network();
-    for (node, &(up, down)) in net.nodes.iter().zip(&stats.messages_per_pcu) {
-        assert_eq!(
-            (up as usize, down as usize),
-            (usize::from(node.parent.is_some()), node.children.len())
-        );
-    }
-    rt.close().unwrap();
-    seq
-}
-
 #[test]
 fn idle_branches_skipped_by_the_sequential_executor_match_the_runtime() {
     // Panda's fingers carry no task: within their range they are an idle
@@ -173,7 +89,7 @@ fn idle_branches_skipped_by_the_sequential_executor_match_the_runtime() {
     for &f in &fingers {
         q0[f] = 0.02;
     }
-    let seq = lockstep_from(&s, &tasks, &refs, &q0, 300, routes()[3]);
+    let seq = lockstep_from(&s, &tasks, &refs, &q0, 300, options(routes()[3].clone()));
     let net = seq.network();
     for &f in &fingers {
         let node = net
@@ -188,7 +104,7 @@ fn idle_branches_skipped_by_the_sequential_executor_match_the_runtime() {
     for &f in &fingers {
         q0[f] = 0.09;
     }
-    let seq = lockstep_from(&s, &tasks, &refs, &q0, 300, routes()[3]);
+    let seq = lockstep_from(&s, &tasks, &refs, &q0, 300, options(routes()[3].clone()));
     for &f in &fingers {
         let q = seq.positions()[f];
         assert!((0.0..=0.04).contains(&q), "finger {f} at {q}");
@@ -203,7 +119,7 @@ fn chains_of_7_and_100_joints_match_the_sequential_executor_bit_for_bit() {
         let tip = format!("l{n}");
         let (tasks, refs) = pose_tasks(&s, &[tip.as_str()], 1);
         for t in routes() {
-            lockstep(&s, &tasks, &refs, 1000, t);
+            lockstep(&s, &tasks, &refs, 1000, options(t));
         }
     }
 }
@@ -228,7 +144,7 @@ fn a_random_tree_of_60_pcus_with_6_tasks_matches_bit_for_bit() {
         .collect();
     let (tasks, refs) = pose_tasks(&s, &picks, 2);
     for t in routes() {
-        lockstep(&s, &tasks, &refs, 1000, t);
+        lockstep(&s, &tasks, &refs, 1000, options(t));
     }
 }
 
@@ -260,7 +176,7 @@ fn panda_talos_and_allegro_match_bit_for_bit() {
         let s = robot(path);
         let (tasks, refs) = pose_tasks(&s, links, 5);
         for t in routes() {
-            lockstep(&s, &tasks, &refs, 1000, t);
+            lockstep(&s, &tasks, &refs, 1000, options(t));
         }
     }
 }
@@ -406,7 +322,7 @@ fn a_locked_joint_holds_and_the_task_still_converges() {
         })
         .unwrap();
         let tasks = [TaskSpec::new("left_hand", task)];
-        let mut rt = Runtime::new(&s, &tasks, &Damping::Uniform(1e-4), options(t)).unwrap();
+        let mut rt = Runtime::new(&s, &tasks, &Damping::Uniform(1e-4), options(t.clone())).unwrap();
         rt.run(3, 1e-3).unwrap();
         rt.set_locked("left_elbow", true).unwrap();
         let elbow = s.joint_index("left_elbow").unwrap();
@@ -434,7 +350,7 @@ fn twenty_runtimes_in_a_loop_leave_no_threads_and_no_resources() {
     let tasks = [TaskSpec::new("left_hand", Task::of(TaskKind::Pose))];
     let before = threads();
     for k in 0..20 {
-        let placement = [Placement::Pcu, Placement::default()][k % 2];
+        let placement = [Placement::Pcu, Placement::default()][k % 2].clone();
         let mut rt = Runtime::new(
             &s,
             &tasks,
@@ -498,7 +414,13 @@ fn bad_calls_are_typed_errors() {
     let _serial = serial();
     let s = Structure::default_robot();
     let tasks = [TaskSpec::new("left_hand", Task::of(TaskKind::Position))];
-    let mut rt = Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), options(routes()[4])).unwrap();
+    let mut rt = Runtime::new(
+        &s,
+        &tasks,
+        &Damping::Uniform(1e-3),
+        options(routes()[4].clone()),
+    )
+    .unwrap();
     assert!(matches!(
         rt.set_positions(&[0.0; 3]),
         Err(Error::Dimension { .. })
@@ -541,7 +463,7 @@ fn bad_calls_are_typed_errors() {
     for deadline in [Duration::ZERO, Options::MAX_DEADLINE * 2] {
         let o = Options {
             deadline,
-            ..options(routes()[4])
+            ..options(routes()[4].clone())
         };
         let e = Runtime::new(&s, &tasks, &Damping::default(), o).err();
         assert!(

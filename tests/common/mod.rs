@@ -153,7 +153,89 @@ impl Lcg {
 
 /// The program that runs a worker process in these tests: the `dpik` binary
 /// cargo built for them, with its `worker` command.
-#[allow(dead_code)] // not every test binary places PCUs on processes
 pub fn worker_program() -> Vec<std::ffi::OsString> {
     vec![env!("CARGO_BIN_EXE_dpik").into(), "worker".into()]
+}
+
+/// Pose tasks toward the tasks' poses at another configuration, so that the
+/// closed loop moves every joint for many ticks.
+pub fn pose_tasks(s: &Structure, links: &[&str], seed: u64) -> (Vec<TaskSpec>, Vec<Reference>) {
+    let mut rng = Lcg(seed);
+    let goal: Vec<f64> = s.neutral().iter().map(|x| x + 0.4 * rng.sym()).collect();
+    let tasks = pose_specs(links);
+    let refs = links
+        .iter()
+        .map(|l| Reference::Pose {
+            target: s.link_pose(&goal, l).unwrap(),
+            feedforward: Twist::zeros(),
+            gains: Gains::uniform(20.0).unwrap(),
+        })
+        .collect();
+    (tasks, refs)
+}
+
+/// `ticks` closed-loop ticks on the runtime and on the sequential executor, in
+/// lockstep: q̇, q and γ equal to the bit, every tick.
+pub fn lockstep(
+    s: &Structure,
+    tasks: &[TaskSpec],
+    refs: &[Reference],
+    ticks: u64,
+    options: Options,
+) {
+    let mut rng = Lcg(s.dof() as u64);
+    let q0: Vec<f64> = s.neutral().iter().map(|x| x + 0.2 * rng.sym()).collect();
+    lockstep_from(s, tasks, refs, &q0, ticks, options);
+}
+
+/// [`lockstep`] from `q0`; returns the sequential executor.
+pub fn lockstep_from(
+    s: &Structure,
+    tasks: &[TaskSpec],
+    refs: &[Reference],
+    q0: &[f64],
+    ticks: u64,
+    options: Options,
+) -> Sequential {
+    let damping = Damping::Uniform(1e-3);
+    let mut seq = Sequential::new(s, tasks, &damping).unwrap();
+    let route = format!("{} over {}", options.placement, options.transport);
+    let mut rt = Runtime::new(s, tasks, &damping, options).unwrap();
+    seq.set_positions(q0).unwrap();
+    rt.set_positions(q0).unwrap();
+    for (i, r) in refs.iter().enumerate() {
+        seq.set_reference(i, *r).unwrap();
+        rt.set_reference(i, *r).unwrap();
+    }
+    let mut moved = 0.0f64;
+    for k in 0..ticks {
+        let gamma = seq.tick(1e-3).unwrap().gamma;
+        rt.tick(1e-3).unwrap();
+        let (a, b) = (seq.velocities(), rt.velocities());
+        let same = a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+        assert!(same, "{route}, {} joints, tick {k}: q̇ differs", s.dof());
+        assert_eq!(gamma.to_bits(), rt.gamma().to_bits(), "{route} tick {k}: γ");
+        moved = moved.max(a.iter().fold(0.0, |m: f64, x| m.max(x.abs())));
+    }
+    let q: Vec<u64> = seq.positions().iter().map(|x| x.to_bits()).collect();
+    assert_eq!(
+        q,
+        rt.positions()
+            .iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>()
+    );
+    assert!(moved > 1e-3, "the test moved nothing");
+    let stats = rt.stats();
+    assert_eq!(stats.ticks, ticks);
+    // Constant-size traffic: one up per PCU but the root, one down per port.
+    let net = rt.network();
+    for (node, &(up, down)) in net.nodes.iter().zip(&stats.messages_per_pcu) {
+        assert_eq!(
+            (up as usize, down as usize),
+            (usize::from(node.parent.is_some()), node.children.len())
+        );
+    }
+    rt.close().unwrap();
+    seq
 }

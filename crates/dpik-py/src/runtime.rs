@@ -43,7 +43,10 @@ const CHUNK: u64 = 200;
 /// where they run: `"threads:auto"` (the default: one worker thread per
 /// core, each running a connected part of the structure), `"threads:N"`, or
 /// `"pcu"` (a thread per PCU), or `"processes:N"` (the parts of `threads:N`,
-/// each in a worker process: this Python running `python -m dpik worker`). Between workers the messages take iceoryx2
+/// each in a worker process: this Python running `python -m dpik worker`),
+/// or `"FILE.toml"` (a placement file: parts on `dpik worker --zenoh-listen`
+/// workers on any host, over Zenoh; `zenoh_listen`, `zenoh_connect`: the
+/// handle's own endpoints). Between workers the messages take iceoryx2
 /// shared memory (`transport="iceoryx2"`, the default) or in-process
 /// channels (`"inproc"`). Every tick equals `solve_velocity`'s result
 /// exactly, on every placement. Use it as a context manager, or call
@@ -255,6 +258,21 @@ pub fn worker_main(py: Python<'_>) -> i32 {
     }
 }
 
+/// `python -m dpik worker --zenoh-listen …`: serves runtimes over Zenoh, one
+/// after another; returns only on an error (exit status 1, the error on
+/// standard error).
+#[pyfunction]
+#[pyo3(name = "_serve")]
+pub fn serve(py: Python<'_>, listen: String, connect: Vec<String>) -> i32 {
+    match py.detach(|| dpik_runtime::runtime::serve(&[listen], &connect)) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("dpik worker: error: {e}");
+            1
+        }
+    }
+}
+
 #[pymethods]
 impl PyRuntime {
     #[new]
@@ -268,6 +286,8 @@ impl PyRuntime {
         mcap = None,
         live = None,
         placement = "threads:auto",
+        zenoh_listen = Vec::new(),
+        zenoh_connect = Vec::new(),
     ))]
     #[allow(clippy::too_many_arguments)] // Python keyword arguments
     fn new(
@@ -281,6 +301,8 @@ impl PyRuntime {
         mcap: Option<std::path::PathBuf>,
         live: Option<String>,
         placement: &str,
+        zenoh_listen: Vec<String>,
+        zenoh_connect: Vec<String>,
     ) -> PyResult<PyRuntime> {
         let r = robot.get();
         let dof = r.structure.dof();
@@ -313,6 +335,8 @@ impl PyRuntime {
                 "dpik".into(),
                 "worker".into(),
             ]),
+            zenoh_listen,
+            zenoh_connect,
         };
         let specs: Vec<_> = tasks.iter().map(|t| t.get().spec.clone()).collect();
         let recorder = match (&mcap, &live) {

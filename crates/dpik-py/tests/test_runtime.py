@@ -105,3 +105,50 @@ def test_several_runtimes_at_once_do_not_see_each_other(robots):
         ta, tb = [rng.normal(size=6)], [rng.normal(size=6)]
         assert np.array_equal(a.step_velocity(ta), dpik.solve_velocity(robot, qa, tasks, ta))
         assert np.array_equal(b.step_velocity(tb), dpik.solve_velocity(robot, qb, tasks, tb))
+
+
+def test_a_placement_file_runs_the_parts_on_zenoh_workers(robots, tmp_path):
+    """Two ``python -m dpik worker --zenoh-listen`` processes on loopback, a
+    placement file naming them: every tick equals solve_velocity's."""
+    import socket
+    import subprocess
+    import sys
+
+    def endpoint():
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+    ends = [endpoint(), endpoint()]
+    workers = [subprocess.Popen([sys.executable, "-m", "dpik", "worker", "--zenoh-listen", e]) for e in ends]
+    try:
+        plan = tmp_path / "hosts.toml"
+        plan.write_text(f'[[worker]]\nzenoh = "{ends[0]}"\n\n'
+                        f'[[worker]]\nfrom = "panda_joint4"\nzenoh = "{ends[1]}"\n')
+        robot = robots["panda"]
+        rng = np.random.default_rng(3)
+        tasks = [dpik.Task("panda_hand_tcp")]
+        with dpik.Runtime(robot, tasks, placement=str(plan), deadline=5.0) as rt:
+            for _ in range(3):
+                q = random_q(robot, rng)
+                targets = [rng.normal(size=6)]
+                rt.set_positions(q)
+                assert np.array_equal(rt.step_velocity(targets), dpik.solve_velocity(robot, q, tasks, targets))
+            stats = rt.stats()
+        assert stats["transport"] == "zenoh" and stats["workers"] == 2 and stats["edges_transported"] == 1
+    finally:
+        for w in workers:
+            w.kill()
+            w.wait()
+
+
+def test_python_m_dpik_worker_says_what_is_wrong():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "dpik", "worker"], stdin=subprocess.DEVNULL,
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and "does not decode (0 bytes)" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "dpik", "worker", "--zenoh-connect", "tcp/127.0.0.1:1"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--zenoh-connect needs --zenoh-listen" in r.stderr

@@ -212,7 +212,7 @@ pub enum Error {
         /// The placement.
         placement: String,
         /// Why not.
-        reason: &'static str,
+        reason: String,
     },
     /// A worker process could not be started, or did not come up.
     #[error("worker {worker} ({program}): {reason}")]
@@ -231,15 +231,16 @@ pub enum Error {
         reason: String,
     },
     /// A worker process died or stopped during a tick.
-    #[error("tick {tick}: worker {worker} (process {pid}) {state}; its first silent PCU is '{pcu}'; every other joint commanded zero velocity")]
+    #[error("tick {tick}: worker {worker} ({at}) {state}; its first silent PCU is '{pcu}'; every other joint commanded zero velocity")]
     WorkerLost {
         /// The tick.
         tick: u64,
         /// The worker (its part's index).
         worker: usize,
-        /// Its process id.
-        pid: u32,
-        /// "exited with …", "was killed by signal …", "is stopped".
+        /// Where it ran: `process PID`, or `zenoh ENDPOINT`.
+        at: String,
+        /// "exited with …", "was killed by signal …", "is stopped", "is gone
+        /// from Zenoh …", "fell silent".
         state: String,
         /// Its first PCU that fell silent.
         pcu: String,

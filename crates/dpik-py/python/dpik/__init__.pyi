@@ -265,7 +265,8 @@ class Stats(TypedDict):
 class Runtime:
     """A running network of PCU actors placed on worker threads
     (``placement``: ``"threads:auto"``, ``"threads:N"`` or ``"pcu"``) or on
-    worker processes (``"processes:N"``, each ``python -m dpik worker``),
+    worker processes (``"processes:N"``, each ``python -m dpik worker``), or
+    on the workers a placement file names (``"FILE.toml"``, over Zenoh),
     messages between workers over iceoryx2 shared memory or in-process
     channels. A context manager; use it from the thread that made it."""
 
@@ -280,6 +281,8 @@ class Runtime:
         mcap: Union[str, os.PathLike[str], None] = None,
         live: Optional[str] = None,
         placement: str = "threads:auto",
+        zenoh_listen: Sequence[str] = (),
+        zenoh_connect: Sequence[str] = (),
     ) -> None:
         """``mcap``: log every tick to this MCAP file (Foxglove opens it);
         ``live``: serve a live view at ``"HOST:PORT"`` (the Foxglove WebSocket

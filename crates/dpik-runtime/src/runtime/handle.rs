@@ -2,6 +2,7 @@
 //! ticks, delivers commands and collects the PCUs' reports.
 
 use super::blame::blame;
+use super::hosts::{spawn_remote, HostPlan};
 use super::placement::{Parts, Placement};
 use super::process::{lost, spawn_processes};
 use super::spawn::{spawn, Cleanup, Member, Spawned};
@@ -12,6 +13,7 @@ use crate::structure::{Network, PcuKind, Structure};
 use crate::tasks::TaskSpec;
 use crate::transport::iceoryx2::{Iceoryx2, COMMAND_BUFFER};
 use crate::transport::inproc::InProcess;
+use crate::transport::zenoh::Zenoh;
 use crate::transport::{ControlPorts, TResult, TransportError, Wiring};
 use crate::units::{ActorPcu, Damping, Layout, Params};
 use dpik_core::message::control::REPORTED_TASKS;
@@ -32,6 +34,10 @@ pub struct Runtime {
     parts: Parts,
     placement: Placement,
     transport: TransportKind,
+    /// The Zenoh transport of a placement file's workers.
+    zenoh: Option<Arc<Zenoh>>,
+    /// The handle's liveliness token there.
+    _presence: Option<zenoh::liveliness::LivelinessToken>,
     /// Ticks whose latency exceeded their period.
     missed: u64,
     tips: Vec<usize>,
@@ -76,37 +82,71 @@ impl Runtime {
         }
         let network = structure.network();
         let n = network.nodes.len();
-        let parts = Parts::of(&network, options.placement);
+        let (parts, endpoints) = match &options.placement {
+            Placement::Hosts(file) => {
+                let (part, endpoints) =
+                    HostPlan::read(file)?.parts(&network, &file.display().to_string())?;
+                let count = endpoints.len();
+                (Parts { part, count }, endpoints)
+            }
+            p => (Parts::of(&network, p), Vec::new()),
+        };
         let wirings = Wiring::of(&network, &parts.part);
         let params = Params::of(structure, tasks, damping, &network)?;
         let layout = Layout::new(structure, tasks, &network)?;
-        let processes = matches!(options.placement, Placement::Processes(_));
+        let mut zenoh = None;
         let Spawned {
             control,
             cleanup,
             members,
-        } = match options.transport {
-            TransportKind::Iceoryx2 if processes => {
+            presence,
+        } = match (&options.placement, options.transport) {
+            (Placement::Hosts(_), _) => {
+                let mut connect = endpoints.clone();
+                connect.extend(options.zenoh_connect.iter().cloned());
+                let session = crate::transport::zenoh::open(&options.zenoh_listen, &connect)?;
+                let t = Arc::new(Zenoh::new(
+                    session.clone(),
+                    &unique_tag(),
+                    parts.part.clone(),
+                    parts.count,
+                ));
+                zenoh = Some(t.clone());
+                spawn_remote(
+                    t,
+                    &session,
+                    &network,
+                    wirings,
+                    params,
+                    &endpoints,
+                    options.deadline,
+                )?
+            }
+            (Placement::Processes(_), TransportKind::Iceoryx2) => {
                 let t = Arc::new(Iceoryx2::new(&wirings)?);
                 spawn_processes(t, &network, wirings, params, &options)?
             }
-            TransportKind::InProcess if processes => {
+            (Placement::Processes(_), _) => {
                 return Err(Error::Placement {
                     placement: options.placement.to_string(),
-                    reason: "worker processes talk over iceoryx2, not in-process channels",
+                    reason: "worker processes talk over iceoryx2 (--transport iceoryx2)".into(),
                 })
             }
-            TransportKind::Iceoryx2 => {
-                let t = Arc::new(Iceoryx2::new(&wirings)?);
-                spawn(t, &network, wirings, actors(params)?, &options)?
-            }
-            TransportKind::InProcess => spawn(
+            (_, TransportKind::InProcess) => spawn(
                 Arc::new(InProcess::new(&wirings)),
                 &network,
                 wirings,
                 actors(params)?,
                 &options,
             )?,
+            (_, _) => {
+                let t = Arc::new(Iceoryx2::new(&wirings)?);
+                spawn(t, &network, wirings, actors(params)?, &options)?
+            }
+        };
+        let transport = match options.placement {
+            Placement::Hosts(_) => TransportKind::Zenoh,
+            _ => options.transport,
         };
         let tips: Vec<usize> = (0..n)
             .filter(|&i| network.nodes[i].children.is_empty())
@@ -119,8 +159,10 @@ impl Runtime {
         }
         let mut rt = Runtime {
             parts,
-            placement: options.placement,
-            transport: options.transport,
+            placement: options.placement.clone(),
+            transport,
+            zenoh,
+            _presence: presence,
             missed: 0,
             tip_workers,
             control,
@@ -156,7 +198,7 @@ impl Runtime {
             .iter()
             .filter_map(|(_, m)| match m {
                 Member::Process(c) => Some(c.id()),
-                Member::Thread(_) => None,
+                _ => None,
             })
             .collect()
     }
@@ -299,7 +341,8 @@ impl Runtime {
         self.qdot.iter_mut().for_each(|v| *v = 0.0);
         let name = self.name(pcu);
         self.fault = Some((tick, name.clone(), kind));
-        if let Some((worker, pid, state)) = self.lost_worker() {
+        let silent = (kind == FaultKind::Timeout).then_some(pcu);
+        if let Some((worker, at, state)) = self.lost_worker(silent) {
             // Its first silent PCU: the blamed one if it is there, else the
             // first of its part.
             let first = if self.parts.part.get(pcu) == Some(&worker) {
@@ -314,7 +357,7 @@ impl Runtime {
             return Err(Error::WorkerLost {
                 tick,
                 worker,
-                pid,
+                at,
                 state,
                 pcu: self.name(first),
             });
@@ -326,14 +369,30 @@ impl Runtime {
         })
     }
 
-    /// A worker process that died or stopped: its part, pid and state.
-    fn lost_worker(&mut self) -> Option<(usize, u32, String)> {
+    /// A worker that died, stopped or fell silent: its part, where it ran,
+    /// and its state. `silent`: the PCU a timeout names.
+    fn lost_worker(&mut self, silent: Option<usize>) -> Option<(usize, String, String)> {
+        if let Some(z) = &self.zenoh {
+            let alive = z.alive(Duration::from_millis(300));
+            let endpoint = |k: usize, members: &[(String, Member)]| match members.get(k) {
+                Some((_, Member::Remote { endpoint })) => format!("zenoh {endpoint}"),
+                _ => format!("worker {k}"),
+            };
+            if let Some(k) = alive.iter().position(|a| !a) {
+                let gone = "is gone from Zenoh (its process ended, or its link was cut)";
+                return Some((k, endpoint(k, &self.members), gone.into()));
+            }
+            let k = self.parts.part.get(silent?).copied()?;
+            return Some((k, endpoint(k, &self.members), "fell silent".into()));
+        }
         self.members
             .iter_mut()
             .enumerate()
             .find_map(|(k, (_, m))| match m {
-                Member::Process(child) => lost(child).map(|s| (k, child.id(), s)),
-                Member::Thread(_) => None,
+                Member::Process(child) => {
+                    lost(child).map(|s| (k, format!("process {}", child.id()), s))
+                }
+                _ => None,
             })
     }
 
@@ -568,7 +627,7 @@ impl Runtime {
             messages_per_pcu: self.per_pcu.clone(),
             up_bytes: Up::SIZE,
             down_bytes: Down::SIZE,
-            placement: self.placement,
+            placement: self.placement.clone(),
             workers: self.parts.count,
             transport: self.transport,
             edges_in_memory: local,
@@ -679,6 +738,16 @@ impl Drop for Runtime {
     fn drop(&mut self) {
         let _ = self.shutdown();
     }
+}
+
+/// A tag no other runtime has, on any host: this process, a count, the time.
+fn unique_tag() -> String {
+    static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    format!("{}-{n}-{nanos}", std::process::id())
 }
 
 /// The actors of every PCU, from their local parameters.

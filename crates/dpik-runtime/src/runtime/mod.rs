@@ -11,6 +11,7 @@
 mod actor;
 mod blame;
 mod handle;
+mod hosts;
 mod placement;
 mod process;
 mod spawn;
@@ -18,6 +19,7 @@ mod worker;
 
 pub use dpik_core::Injection;
 pub use handle::Runtime;
+pub use hosts::{serve, HostPlan, HostWorker};
 pub use placement::{Parts, Placement};
 pub use process::worker_main;
 
@@ -31,6 +33,9 @@ pub enum TransportKind {
     Iceoryx2,
     /// Plain in-process channels.
     InProcess,
+    /// Zenoh: what a placement file's workers take between them, whatever
+    /// `transport` says.
+    Zenoh,
 }
 
 impl std::str::FromStr for TransportKind {
@@ -65,6 +70,11 @@ pub struct Options {
     /// placement `processes:N`, given its part on standard input; `None`:
     /// this executable with the argument `worker` (right for `dpik`).
     pub worker_program: Option<Vec<std::ffi::OsString>>,
+    /// Zenoh endpoints the handle listens on (a placement file's workers
+    /// may then connect to it), e.g. `tcp/0.0.0.0:7447`.
+    pub zenoh_listen: Vec<String>,
+    /// Zenoh endpoints the handle connects to, beside its workers'.
+    pub zenoh_connect: Vec<String>,
 }
 
 impl Options {
@@ -85,6 +95,8 @@ impl Default for Options {
             deadline: Options::DEFAULT_DEADLINE,
             cpus: None,
             worker_program: None,
+            zenoh_listen: Vec::new(),
+            zenoh_connect: Vec::new(),
         }
     }
 }
@@ -131,6 +143,7 @@ impl std::fmt::Display for TransportKind {
         f.write_str(match self {
             TransportKind::Iceoryx2 => "iceoryx2",
             TransportKind::InProcess => "inproc",
+            TransportKind::Zenoh => "zenoh",
         })
     }
 }

@@ -7,7 +7,7 @@ use crate::structure::Network;
 use std::num::NonZeroUsize;
 
 /// How the PCUs of a network are placed on execution contexts.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Debug, PartialEq, Eq, Default)]
 #[non_exhaustive]
 pub enum Placement {
     /// One thread per PCU: the model of one processor per module.
@@ -20,11 +20,15 @@ pub enum Placement {
     Threads(NonZeroUsize),
     /// The parts of `threads:N`, each in a worker process of its own.
     Processes(NonZeroUsize),
+    /// The parts a placement file names (`FILE.toml`), each on a worker it
+    /// names, on this host or another, over Zenoh (see
+    /// [`HostPlan`](super::HostPlan)).
+    Hosts(std::path::PathBuf),
 }
 
 impl Placement {
     /// The grammar, for messages.
-    pub const GRAMMAR: &'static str = "pcu, threads:N, threads:auto or processes:N";
+    pub const GRAMMAR: &'static str = "pcu, threads:N, threads:auto, processes:N or FILE.toml";
 
     /// How many workers this placement asks for on `pcus` PCUs (never more
     /// than there are PCUs).
@@ -33,6 +37,8 @@ impl Placement {
             Placement::Pcu => pcus,
             Placement::ThreadsAuto => std::thread::available_parallelism().map_or(1, |n| n.get()),
             Placement::Threads(n) | Placement::Processes(n) => n.get(),
+            // The file says; see HostPlan::parts.
+            Placement::Hosts(_) => 1,
         };
         asked.clamp(1, pcus.max(1))
     }
@@ -45,6 +51,7 @@ impl std::fmt::Display for Placement {
             Placement::ThreadsAuto => write!(f, "threads:auto"),
             Placement::Threads(n) => write!(f, "threads:{n}"),
             Placement::Processes(n) => write!(f, "processes:{n}"),
+            Placement::Hosts(file) => write!(f, "{}", file.display()),
         }
     }
 }
@@ -53,6 +60,9 @@ impl std::str::FromStr for Placement {
     type Err = String;
     fn from_str(s: &str) -> std::result::Result<Placement, String> {
         let bad = || format!("unknown placement '{s}': use {}", Placement::GRAMMAR);
+        if s.ends_with(".toml") {
+            return Ok(Placement::Hosts(s.into()));
+        }
         match s.split_once(':') {
             None if s == "pcu" => Ok(Placement::Pcu),
             Some(("threads", "auto")) => Ok(Placement::ThreadsAuto),
@@ -80,8 +90,9 @@ pub struct Parts {
 }
 
 impl Parts {
-    /// `placement` applied to `network`.
-    pub fn of(network: &Network, placement: Placement) -> Parts {
+    /// `placement` applied to `network` (a placement file's parts are
+    /// [`HostPlan::parts`](super::HostPlan::parts)).
+    pub fn of(network: &Network, placement: &Placement) -> Parts {
         let n = network.nodes.len();
         match placement {
             Placement::Pcu => Parts {
@@ -169,7 +180,11 @@ mod tests {
             let e = bad.parse::<Placement>().unwrap_err();
             assert!(e.contains(bad), "{bad}: {e}");
         }
-        for p in ["pcu", "threads:auto", "threads:7", "processes:3"] {
+        assert_eq!(
+            "robot/hosts.toml".parse(),
+            Ok(Placement::Hosts("robot/hosts.toml".into()))
+        );
+        for p in ["pcu", "threads:auto", "threads:7", "processes:3", "a.toml"] {
             assert_eq!(p.parse::<Placement>().unwrap().to_string(), p);
         }
     }
@@ -182,7 +197,7 @@ mod tests {
         let net = crate::Structure::default_robot().network();
         let n = net.nodes.len();
         for k in 1..=n + 2 {
-            let parts = Parts::of(&net, Placement::Threads(NonZeroUsize::new(k).unwrap()));
+            let parts = Parts::of(&net, &Placement::Threads(NonZeroUsize::new(k).unwrap()));
             assert!(
                 parts.count <= k.min(n) && parts.count >= 1,
                 "{k}: {parts:?}"
@@ -198,6 +213,6 @@ mod tests {
             }
             assert!(parts.largest() <= 2 * n.div_ceil(k), "{k}: {parts:?}");
         }
-        assert_eq!(Parts::of(&net, Placement::Pcu).count, n);
+        assert_eq!(Parts::of(&net, &Placement::Pcu).count, n);
     }
 }

@@ -24,17 +24,17 @@ use std::time::Duration;
 
 /// What a worker process is given.
 #[derive(serde::Serialize, serde::Deserialize)]
-struct WorkerSpec {
-    /// The runtime's iceoryx2 tag (its services' prefix).
-    tag: String,
+pub(super) struct WorkerSpec {
+    /// The runtime's tag (its services' prefix, its Zenoh keys' root).
+    pub tag: String,
     /// The sizes of its services.
-    sizes: Sizes,
+    pub sizes: Sizes,
     /// This worker's part.
-    part: usize,
+    pub part: usize,
     /// How long a PCU waits for a neighbour.
-    deadline: Duration,
+    pub deadline: Duration,
     /// Its PCUs: wiring and local parameters.
-    pcus: Vec<(Wiring, Params)>,
+    pub pcus: Vec<(Wiring, Params)>,
 }
 
 /// The line a worker process writes once its ports are made.
@@ -44,7 +44,7 @@ const READY: &str = "ready";
 const START: Duration = Duration::from_secs(30);
 
 /// Runs one worker process: reads its part from `input` (until end of
-/// file), opens its ports, says [`READY`] on `ready`, and runs its PCUs until
+/// file), opens its ports, says `ready` on `ready`, and runs its PCUs until
 /// the handle shuts it down. What `dpik worker` (and `python -m dpik
 /// worker`) runs.
 pub fn worker_main(input: &mut impl Read, ready: &mut impl Write) -> Result<()> {
@@ -193,6 +193,7 @@ pub(super) fn spawn_processes(
                     control: Box::new(c),
                     cleanup,
                     members,
+                    presence: None,
                 })
             }
             Err(source) => Error::Ports {

@@ -22,12 +22,16 @@ pub(super) struct Spawned {
     pub control: Box<dyn ControlPorts>,
     pub cleanup: Cleanup,
     pub members: Vec<(String, Member)>,
+    /// The handle's liveliness token, for workers on other hosts.
+    pub presence: Option<zenoh::liveliness::LivelinessToken>,
 }
 
-/// A worker: a thread of this process, or a process of its own.
+/// A worker: a thread of this process, a process of its own, or a worker
+/// on another host (reached over Zenoh).
 pub(super) enum Member {
     Thread(JoinHandle<()>),
     Process(std::process::Child),
+    Remote { endpoint: String },
 }
 
 impl Member {
@@ -49,6 +53,8 @@ impl Member {
                 let _ = child.wait();
                 true
             }
+            // It goes back to serving once it has its shutdown.
+            Member::Remote { .. } => true,
         }
     }
 
@@ -151,6 +157,7 @@ pub(super) fn spawn<T: Transport>(
                     .into_iter()
                     .map(|(n, h)| (n, Member::Thread(h)))
                     .collect(),
+                presence: None,
             })
         }
         (None, _, Some((pcu, source))) => Error::Ports { pcu, source },

@@ -120,6 +120,7 @@ impl<P: WorkerPorts> Worker<P> {
             if self.armed.is_some_and(|t| t.elapsed() >= self.deadline) {
                 self.check_deadlines(&mut wake)?;
             }
+            self.ports.flush()?;
             if wake {
                 self.ports.wake_handle()?;
             }

@@ -4,9 +4,11 @@
 //! - [`iceoryx2`]: inter-process shared-memory services (the default).
 //! - [`inproc`]: plain in-process channels, the baseline that shows what
 //!   shared memory costs.
+//! - [`zenoh`]: Zenoh between hosts.
 
 pub mod iceoryx2;
 pub mod inproc;
+pub mod zenoh;
 
 use dpik_core::message::control::DecodeError;
 use dpik_core::{Command, Down, FromPcu, Up};
@@ -135,6 +137,16 @@ pub enum TransportError {
         /// iceoryx2's error.
         source: Box<dyn std::error::Error + Send + Sync>,
     },
+    /// A Zenoh call failed.
+    #[error("zenoh: {op} on '{key}': {message}")]
+    Zenoh {
+        /// What was done ("open session", "put", "receive", …).
+        op: &'static str,
+        /// The key expression (or endpoints) it was done on.
+        key: String,
+        /// Zenoh's error.
+        message: String,
+    },
     /// A message on `service` did not decode.
     #[error("malformed message on '{service}': {source}")]
     Decode {
@@ -224,6 +236,11 @@ pub trait WorkerPorts {
     /// of a tick: the tips', since every PCU reports before it passes the
     /// down message on).
     fn wake_handle(&mut self) -> TResult<()>;
+    /// Sends what `report` kept back, at the end of each of the worker's
+    /// rounds (a transport that batches its reports).
+    fn flush(&mut self) -> TResult<()> {
+        Ok(())
+    }
     /// Blocks until something arrives or `timeout` passes; appends what
     /// arrived, each with the PCU it is for, commands first.
     fn wait(&mut self, timeout: Duration, into: &mut Vec<(usize, Inbound)>) -> TResult<()>;

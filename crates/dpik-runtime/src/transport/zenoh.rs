@@ -1,0 +1,493 @@
+//! Zenoh between hosts (crate `zenoh` 1.x, peer mode with explicit
+//! endpoints, no multicast scouting).
+//!
+//! Per worker `k`: one key `dpik/<tag>/w/<k>` carries everything sent to it —
+//! the handle's commands, its PCUs' up messages from children in other
+//! workers, down messages from parents in other workers — each with a
+//! 12-byte header (kind, PCU, port) before the message's own bytes, which
+//! are those of the fixed-size `#[repr(C)]` message (256 B up, 176 B down):
+//! the tick's bytes per message do not change. `dpik/<tag>/r` carries every
+//! worker's reports to the handle, those of one round of the worker in one
+//! sample; `dpik/<tag>/alive/<k>` is worker `k`'s
+//! liveliness token. Every host runs the same build of dpik (the messages'
+//! bytes are their in-memory layout).
+
+use super::{ControlPorts, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
+use dpik_core::message::control::{CommandFrame, ReportFrame};
+use dpik_core::{Command, Down, FromPcu, Up};
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::sample::Sample;
+use zenoh::{Session, Wait};
+
+/// A Zenoh call that failed: what, on which key, and Zenoh's error.
+fn failed<'a>(op: &'static str, key: &'a str) -> impl FnOnce(zenoh::Error) -> TransportError + 'a {
+    move |e| TransportError::Zenoh {
+        op,
+        key: key.to_string(),
+        message: e.to_string(),
+    }
+}
+
+/// A Zenoh session's configuration: peer mode, these endpoints, no
+/// multicast scouting (peers learn each other's endpoints by gossip through
+/// those they connect to).
+pub fn config(listen: &[String], connect: &[String]) -> TResult<zenoh::Config> {
+    let mut c = zenoh::Config::default();
+    let json = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
+    for (key, value) in [
+        ("mode", "\"peer\"".to_string()),
+        ("scouting/multicast/enabled", "false".to_string()),
+        ("listen/endpoints", json(listen)),
+        ("connect/endpoints", json(connect)),
+    ] {
+        c.insert_json5(key, &value)
+            .map_err(|e| TransportError::Zenoh {
+                op: "configure",
+                key: format!("{key} = {value}"),
+                message: e.to_string(),
+            })?;
+    }
+    Ok(c)
+}
+
+/// Opens a Zenoh session on these endpoints.
+pub fn open(listen: &[String], connect: &[String]) -> TResult<Session> {
+    let what = format!("listen {listen:?}, connect {connect:?}");
+    zenoh::open(config(listen, connect)?)
+        .wait()
+        .map_err(|e| TransportError::Zenoh {
+            op: "open session",
+            key: what,
+            message: e.to_string(),
+        })
+}
+
+/// The kinds of what a worker's key carries.
+const COMMAND: u32 = 0;
+const UP: u32 = 1;
+const DOWN: u32 = 2;
+const HEADER: usize = 12;
+
+/// The bytes of a fixed-size message.
+fn bytes_of<T: Copy>(header: [u32; 3], msg: &T) -> Vec<u8> {
+    let mut out = Vec::with_capacity(HEADER + std::mem::size_of::<T>());
+    for h in header {
+        out.extend_from_slice(&h.to_le_bytes());
+    }
+    // SAFETY: T is one of Up, Down, CommandFrame, ReportFrame: #[repr(C)],
+    // numbers only, without padding (their sizes are the sums of their
+    // fields'), so every byte is initialized.
+    let raw = unsafe {
+        std::slice::from_raw_parts((msg as *const T).cast::<u8>(), std::mem::size_of::<T>())
+    };
+    out.extend_from_slice(raw);
+    out
+}
+
+/// A fixed-size message from its bytes, if there are exactly enough.
+fn from_bytes<T: Copy>(raw: &[u8]) -> Option<T> {
+    (raw.len() == std::mem::size_of::<T>()).then(|| {
+        // SAFETY: the length is checked; every bit pattern of these
+        // numbers-only types is a value (decoding checks what it means).
+        unsafe { std::ptr::read_unaligned(raw.as_ptr().cast::<T>()) }
+    })
+}
+
+fn header(raw: &[u8]) -> Option<[u32; 3]> {
+    let h = raw.get(..HEADER)?;
+    let word = |i: usize| u32::from_le_bytes([h[i], h[i + 1], h[i + 2], h[i + 3]]);
+    Some([word(0), word(4), word(8)])
+}
+
+/// The Zenoh transport of one runtime, on a session of this process.
+pub struct Zenoh {
+    session: Session,
+    tag: String,
+    /// Each PCU's part (the handle's side knows every PCU's).
+    part: Vec<usize>,
+    parts: usize,
+}
+
+impl Zenoh {
+    /// A transport for the runtime `tag` on `session`; `part` (the handle's
+    /// side): each PCU's part; `parts`: how many.
+    pub fn new(session: Session, tag: &str, part: Vec<usize>, parts: usize) -> Zenoh {
+        Zenoh {
+            session,
+            tag: tag.to_string(),
+            part,
+            parts,
+        }
+    }
+
+    fn key(&self, what: &str) -> String {
+        format!("dpik/{}/{what}", self.tag)
+    }
+
+    /// The runtime's tag.
+    pub fn tag(&self) -> &str {
+        &self.tag
+    }
+
+    /// The handle's liveliness key: its workers leave when it goes.
+    pub fn handle_key(&self) -> String {
+        self.key("handle")
+    }
+
+    /// Worker `part`'s liveliness key.
+    pub fn alive_key(&self, part: usize) -> String {
+        self.key(&format!("alive/{part}"))
+    }
+
+    fn publisher(&self, key: String) -> TResult<Publisher<'static>> {
+        self.session
+            .declare_publisher(key.clone())
+            .wait()
+            .map_err(failed("declare publisher", &key))
+    }
+
+    fn subscriber(&self, key: String) -> TResult<Subscriber<FifoChannelHandler<Sample>>> {
+        self.session
+            .declare_subscriber(key.clone())
+            .wait()
+            .map_err(failed("declare subscriber", &key))
+    }
+
+    /// The workers alive now (their liveliness tokens), by part.
+    pub fn alive(&self, within: Duration) -> Vec<bool> {
+        let mut alive = vec![false; self.parts];
+        let key = self.key("alive/*");
+        if let Ok(replies) = self.session.liveliness().get(key).timeout(within).wait() {
+            while let Ok(Some(r)) = replies.recv_timeout(within) {
+                if let Ok(s) = r.into_result() {
+                    let k = s
+                        .key_expr()
+                        .as_str()
+                        .rsplit('/')
+                        .next()
+                        .and_then(|p| p.parse().ok());
+                    if let Some(a) = k.and_then(|k: usize| alive.get_mut(k)) {
+                        *a = true;
+                    }
+                }
+            }
+        }
+        alive
+    }
+}
+
+/// Waits until every publisher has a subscriber (Zenoh drops what it sends
+/// before the other end's subscription has reached it).
+fn matched(publishers: &[&Publisher<'static>], within: Duration) -> TResult<()> {
+    let until = Instant::now() + within;
+    for p in publishers {
+        loop {
+            let m = p
+                .matching_status()
+                .wait()
+                .map_err(failed("matching status", p.key_expr().as_str()))?;
+            if m.matching() {
+                break;
+            }
+            if Instant::now() >= until {
+                return Err(TransportError::Zenoh {
+                    op: "wait for a subscriber",
+                    key: p.key_expr().as_str().to_string(),
+                    message: format!("none within {} s", within.as_secs()),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+    Ok(())
+}
+
+/// How long the ends of a new runtime may take to find each other.
+const MATCH: Duration = Duration::from_secs(20);
+
+/// One worker's Zenoh ports.
+pub struct ZenohWorker {
+    inbox: Subscriber<FifoChannelHandler<Sample>>,
+    inbox_key: String,
+    /// To each neighbouring worker, by part.
+    to: HashMap<usize, Publisher<'static>>,
+    reports: Publisher<'static>,
+    /// This round's reports, sent at its end.
+    batch: Vec<u8>,
+    batched: u32,
+    /// The wirings of this worker's PCUs.
+    wirings: HashMap<usize, Wiring>,
+    /// A remote parent → its children in this worker.
+    children_of: HashMap<usize, Vec<usize>>,
+    _alive: zenoh::liveliness::LivelinessToken,
+}
+
+/// The handle's Zenoh ports.
+pub struct ZenohControl {
+    part: Vec<usize>,
+    to: Vec<Publisher<'static>>,
+    reports: Subscriber<FifoChannelHandler<Sample>>,
+    reports_key: String,
+}
+
+impl Zenoh {
+    /// The handle's subscription to the reports, made before any worker
+    /// starts (a worker waits for it).
+    pub fn reports(&self) -> TResult<Subscriber<FifoChannelHandler<Sample>>> {
+        self.subscriber(self.key("r"))
+    }
+
+    /// The handle's ports, on the reports subscription made first.
+    pub fn control_with(
+        &self,
+        reports: Subscriber<FifoChannelHandler<Sample>>,
+    ) -> TResult<ZenohControl> {
+        let to = (0..self.parts)
+            .map(|k| self.publisher(self.key(&format!("w/{k}"))))
+            .collect::<TResult<Vec<_>>>()?;
+        matched(&to.iter().collect::<Vec<_>>(), MATCH)?;
+        Ok(ZenohControl {
+            part: self.part.clone(),
+            to,
+            reports,
+            reports_key: self.key("r"),
+        })
+    }
+}
+
+impl Transport for Zenoh {
+    type Worker = ZenohWorker;
+    type Control = ZenohControl;
+
+    fn worker_ports(&self, part: usize, pcus: &[Wiring]) -> TResult<ZenohWorker> {
+        let inbox_key = self.key(&format!("w/{part}"));
+        let inbox = self.subscriber(inbox_key.clone())?;
+        let mut to = HashMap::new();
+        let mut children_of: HashMap<usize, Vec<usize>> = HashMap::new();
+        for w in pcus {
+            for &k in w.parent_part.iter().chain(&w.child_parts) {
+                if k != part && !to.contains_key(&k) {
+                    to.insert(k, self.publisher(self.key(&format!("w/{k}")))?);
+                }
+            }
+            if let (true, Some(p)) = (w.remote_parent(), w.parent) {
+                children_of.entry(p).or_default().push(w.pcu);
+            }
+        }
+        let reports = self.publisher(self.key("r"))?;
+        let mut all: Vec<&Publisher<'static>> = to.values().collect();
+        all.push(&reports);
+        matched(&all, MATCH)?;
+        let alive_key = self.alive_key(part);
+        let alive = self
+            .session
+            .liveliness()
+            .declare_token(alive_key.clone())
+            .wait()
+            .map_err(failed("declare liveliness token", &alive_key))?;
+        Ok(ZenohWorker {
+            inbox,
+            inbox_key,
+            to,
+            reports,
+            batch: Vec::new(),
+            batched: 0,
+            wirings: pcus.iter().map(|w| (w.pcu, w.clone())).collect(),
+            children_of,
+            _alive: alive,
+        })
+    }
+
+    fn control_ports(&self) -> TResult<ZenohControl> {
+        self.control_with(self.reports()?)
+    }
+
+    fn cleanup(&self) -> TResult<()> {
+        Ok(())
+    }
+}
+
+impl ZenohWorker {
+    fn put(&self, part: usize, bytes: Vec<u8>) -> TResult<()> {
+        match self.to.get(&part) {
+            Some(p) => p
+                .put(bytes)
+                .wait()
+                .map_err(failed("put", p.key_expr().as_str())),
+            None => Ok(()),
+        }
+    }
+
+    /// What one sample carries, for which PCUs.
+    fn decode(&self, raw: &[u8], into: &mut Vec<(usize, Inbound)>) -> TResult<()> {
+        let bad = |what: &str| TransportError::Zenoh {
+            op: "decode",
+            key: self.inbox_key.clone(),
+            message: format!("{what} ({} bytes)", raw.len()),
+        };
+        let [kind, pcu, port] = header(raw).ok_or_else(|| bad("no header"))?;
+        let body = &raw[HEADER..];
+        let (pcu, port) = (pcu as usize, port as usize);
+        match kind {
+            COMMAND => {
+                let frame: CommandFrame = from_bytes(body).ok_or_else(|| bad("a short command"))?;
+                let c = Command::decode(&frame).map_err(|source| TransportError::Decode {
+                    service: self.inbox_key.clone(),
+                    source,
+                })?;
+                into.push((pcu, Inbound::Command(Box::new(c))));
+            }
+            UP => {
+                let msg: Up = from_bytes(body).ok_or_else(|| bad("a short up message"))?;
+                into.push((pcu, Inbound::Up { port, msg }));
+            }
+            DOWN => {
+                let msg: Down = from_bytes(body).ok_or_else(|| bad("a short down message"))?;
+                for &c in self.children_of.get(&pcu).into_iter().flatten() {
+                    into.push((c, Inbound::Down(msg)));
+                }
+            }
+            _ => return Err(bad("an unknown kind")),
+        }
+        Ok(())
+    }
+}
+
+impl WorkerPorts for ZenohWorker {
+    fn send_up(&mut self, from: usize, msg: &Up) -> TResult<()> {
+        let Some(w) = self.wirings.get(&from) else {
+            return Ok(());
+        };
+        match (w.parent, w.parent_part) {
+            (Some(p), Some(k)) => {
+                let bytes = bytes_of([UP, p as u32, w.port_in_parent as u32], msg);
+                self.put(k, bytes)
+            }
+            _ => Ok(()),
+        }
+    }
+
+    fn send_down(&mut self, from: usize, msg: &Down) -> TResult<()> {
+        let Some(w) = self.wirings.get(&from) else {
+            return Ok(());
+        };
+        let mut sent: Vec<usize> = Vec::new();
+        for &k in &w.child_parts {
+            if k != w.part && !sent.contains(&k) {
+                sent.push(k);
+                self.put(k, bytes_of([DOWN, from as u32, 0], msg))?;
+            }
+        }
+        Ok(())
+    }
+
+    fn report(&mut self, report: &FromPcu) -> TResult<()> {
+        let frame: ReportFrame = report.encode();
+        if self.batch.is_empty() {
+            self.batch.resize(HEADER, 0);
+        }
+        // The frame's bytes, without a header of their own.
+        self.batch
+            .extend_from_slice(&bytes_of([0, 0, 0], &frame)[HEADER..]);
+        self.batched += 1;
+        Ok(())
+    }
+
+    fn wake_handle(&mut self) -> TResult<()> {
+        // Every round's reports went at its end.
+        Ok(())
+    }
+
+    fn flush(&mut self) -> TResult<()> {
+        if self.batched == 0 {
+            return Ok(());
+        }
+        let mut batch = std::mem::take(&mut self.batch);
+        batch[4..8].copy_from_slice(&self.batched.to_le_bytes());
+        self.batched = 0;
+        self.reports
+            .put(batch)
+            .wait()
+            .map_err(failed("put", self.reports.key_expr().as_str()))
+    }
+
+    fn wait(&mut self, timeout: Duration, into: &mut Vec<(usize, Inbound)>) -> TResult<()> {
+        let start = into.len();
+        let first = self
+            .inbox
+            .recv_timeout(timeout)
+            .map_err(failed("receive", &self.inbox_key))?;
+        let Some(first) = first else {
+            return Ok(());
+        };
+        self.decode(&first.payload().to_bytes(), into)?;
+        while let Ok(Some(s)) = self.inbox.try_recv() {
+            self.decode(&s.payload().to_bytes(), into)?;
+        }
+        // Commands first, as over any transport.
+        into[start..].sort_by_key(|(_, m)| !matches!(m, Inbound::Command(_)));
+        Ok(())
+    }
+}
+
+impl ControlPorts for ZenohControl {
+    fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
+        let p = &self.to[self.part[pcu]];
+        p.put(bytes_of([COMMAND, pcu as u32, 0], &cmd.encode()))
+            .wait()
+            .map_err(failed("put", p.key_expr().as_str()))
+    }
+
+    fn post(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
+        // Over Zenoh every message wakes its receiver.
+        self.command(pcu, cmd)
+    }
+
+    fn wake(&mut self, _pcu: usize) -> TResult<()> {
+        Ok(())
+    }
+
+    fn wait(&mut self, timeout: Duration, into: &mut Vec<FromPcu>) -> TResult<()> {
+        let key = &self.reports_key;
+        // One worker's round: a header with the count, then the frames.
+        let decode = |s: Sample, into: &mut Vec<FromPcu>| -> TResult<()> {
+            let raw = s.payload().to_bytes();
+            let size = std::mem::size_of::<ReportFrame>();
+            let count = header(&raw).map_or(0, |h| h[1] as usize);
+            if count == 0 || raw.len() != HEADER + count * size {
+                return Err(TransportError::Zenoh {
+                    op: "decode",
+                    key: key.clone(),
+                    message: format!("{count} reports in {} bytes", raw.len()),
+                });
+            }
+            for chunk in raw[HEADER..].chunks_exact(size) {
+                // Each chunk is a frame's size: it decodes.
+                let Some(frame) = from_bytes::<ReportFrame>(chunk) else {
+                    continue;
+                };
+                into.push(
+                    FromPcu::decode(&frame).map_err(|source| TransportError::Decode {
+                        service: key.clone(),
+                        source,
+                    })?,
+                );
+            }
+            Ok(())
+        };
+        let first = self
+            .reports
+            .recv_timeout(timeout)
+            .map_err(failed("receive", key))?;
+        if let Some(s) = first {
+            decode(s, into)?;
+            while let Ok(Some(s)) = self.reports.try_recv() {
+                decode(s, into)?;
+            }
+        }
+        Ok(())
+    }
+}
