@@ -89,13 +89,6 @@ fn options(plan: &tempfile_path::TempPath, deadline: Duration) -> Options {
     }
 }
 
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    SERIAL
-        .lock()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
-}
-
 #[test]
 fn panda_talos_and_a_random_tree_over_zenoh_match_bit_for_bit() {
     let _serial = serial();
@@ -106,14 +99,7 @@ fn panda_talos_and_a_random_tree_over_zenoh_match_bit_for_bit() {
         "left_sole_link",
         "right_sole_link",
     ];
-    let (tree, tree_links) = (0..100u64)
-        .flat_map(|seed| (30..60).map(move |n| (n, seed)))
-        .map(|(n, seed)| {
-            let (xml, links) = tree_urdf(n, seed);
-            (Structure::from_urdf_str(&xml).unwrap(), links)
-        })
-        .find(|(s, _)| s.network().nodes.len() == 60)
-        .expect("a tree of 60 PCUs");
+    let (tree, tree_links) = tree_of(60);
     let net = tree.network();
     let (a, b) = (net.nodes[20].name.clone(), net.nodes[45].name.clone());
     let picks: Vec<&str> = tree_links

@@ -24,15 +24,6 @@ fn options(n: usize, deadline: Duration) -> Options {
     }
 }
 
-/// One test at a time: a fault test on 2 cores cannot tell a dead neighbour
-/// from one starved by another test's processes.
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    SERIAL
-        .lock()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
-}
-
 /// The processes whose parent is this process (zombies included).
 fn children() -> Vec<u32> {
     let me = std::process::id().to_string();
@@ -56,20 +47,6 @@ fn left_behind() -> Vec<std::path::PathBuf> {
     dpik::transport::iceoryx2::resources_of_this_process()
 }
 
-fn reaching(s: &Structure) -> (Vec<TaskSpec>, Vec<Reference>) {
-    let links = ["left_hand", "right_hand"];
-    let goal: Vec<f64> = s.neutral().iter().map(|x| x + 0.3).collect();
-    let refs = links
-        .iter()
-        .map(|l| Reference::Pose {
-            target: s.link_pose(&goal, l).unwrap(),
-            feedforward: Twist::zeros(),
-            gains: Gains::uniform(20.0).unwrap(),
-        })
-        .collect();
-    (pose_specs(&links), refs)
-}
-
 /// A worker process that dies (SIGKILL) or stalls (SIGSTOP) mid-run: the
 /// next tick fails within the deadline naming the worker, its process and
 /// its first silent PCU; every joint commands zero velocity; closing reaps
@@ -78,7 +55,7 @@ fn reaching(s: &Structure) -> (Vec<TaskSpec>, Vec<Reference>) {
 fn a_killed_or_stopped_worker_is_named_within_the_deadline_and_nothing_is_left() {
     let _serial = serial();
     let s = Structure::default_robot();
-    let (tasks, refs) = reaching(&s);
+    let (tasks, refs) = pose_tasks(&s, &["left_hand", "right_hand"], 7);
     for (signal, state) in [
         (libc::SIGKILL, "killed by signal 9"),
         (libc::SIGSTOP, "is stopped"),

@@ -47,16 +47,6 @@ fn fault_routes() -> [Route; 4] {
     ]
 }
 
-/// One runtime test at a time: each starts up to a few hundred threads, and a
-/// fault test on 2 cores cannot tell a dead neighbour from one starved by
-/// another test's runtime.
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    SERIAL
-        .lock()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
-}
-
 /// Tests that expect no fault run many runtimes at once on 2 cores: a
 /// generous deadline, so that load is not taken for a dead neighbour. (The
 /// fault tests set their own, short one.)
@@ -127,14 +117,7 @@ fn chains_of_7_and_100_joints_match_the_sequential_executor_bit_for_bit() {
 #[test]
 fn a_random_tree_of_60_pcus_with_6_tasks_matches_bit_for_bit() {
     let _serial = serial();
-    let (s, links) = (0..100u64)
-        .flat_map(|seed| (30..60).map(move |n| (n, seed)))
-        .map(|(n, seed)| {
-            let (xml, links) = tree_urdf(n, seed);
-            (Structure::from_urdf_str(&xml).unwrap(), links)
-        })
-        .find(|(s, _)| s.network().nodes.len() == 60)
-        .expect("a tree of 60 PCUs");
+    let (s, links) = tree_of(60);
     let picks: Vec<&str> = links
         .iter()
         .skip(3)

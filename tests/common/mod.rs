@@ -239,3 +239,26 @@ pub fn lockstep_from(
     rt.close().unwrap();
     seq
 }
+
+/// One test of a binary at a time: each starts many threads or processes,
+/// and a fault test on 2 cores cannot tell a dead neighbour from one starved
+/// by another test's runtime.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SERIAL
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// A random tree of exactly `pcus` PCUs (the first of the seeds that makes
+/// one), and its links.
+pub fn tree_of(pcus: usize) -> (Structure, Vec<String>) {
+    (0..100u64)
+        .flat_map(|seed| (pcus / 2..pcus).map(move |n| (n, seed)))
+        .map(|(n, seed)| {
+            let (xml, links) = tree_urdf(n, seed);
+            (Structure::from_urdf_str(&xml).unwrap(), links)
+        })
+        .find(|(s, _)| s.network().nodes.len() == pcus)
+        .unwrap_or_else(|| panic!("a tree of {pcus} PCUs"))
+}
