@@ -466,7 +466,7 @@ fn free_endpoint() -> String {
 /// edges each cross between workers (6 one-way hops a tick: the handle to
 /// the tip's worker, two up, two down, the tip's worker to the handle).
 fn floors(c: &mut Criterion) {
-    let mut g = c.benchmark_group("floor");
+    let mut g = c.benchmark_group("runtime_floor");
     g.sample_size(20)
         .warm_up_time(Duration::from_millis(300))
         .measurement_time(Duration::from_millis(1500));
