@@ -159,6 +159,15 @@ fn a_worker_program_that_cannot_start_or_is_not_a_worker_is_named() {
     };
     let e = Runtime::new(&s, &[], &Damping::default(), o).err().unwrap();
     assert!(matches!(e, Error::Placement { .. }), "{e}");
+    let o = Options {
+        transport: TransportKind::Zenoh,
+        ..Options::default()
+    };
+    let e = Runtime::new(&s, &[], &Damping::default(), o).err().unwrap();
+    assert!(
+        matches!(e, Error::Placement { .. }) && e.to_string().contains("FILE.toml"),
+        "{e}"
+    );
 }
 
 #[test]

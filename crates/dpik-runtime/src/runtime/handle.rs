@@ -139,7 +139,15 @@ impl Runtime {
                 actors(params)?,
                 &options,
             )?,
-            (_, _) => {
+            (_, TransportKind::Zenoh) => {
+                return Err(Error::Placement {
+                    placement: options.placement.to_string(),
+                    reason: "Zenoh carries the edges of a placement file (FILE.toml) that names \
+                             its workers; threads take iceoryx2 or in-process channels"
+                        .into(),
+                })
+            }
+            (_, TransportKind::Iceoryx2) => {
                 let t = Arc::new(Iceoryx2::new(&wirings)?);
                 spawn(t, &network, wirings, actors(params)?, &options)?
             }
