@@ -210,3 +210,37 @@ fn a_placement_file_that_is_wrong_says_what_and_where() {
         assert!(e.to_string().contains(&plan.0.display().to_string()), "{e}");
     }
 }
+
+#[test]
+fn a_worker_leaves_the_runtime_of_a_killed_handle_and_serves_the_next() {
+    let _serial = serial();
+    let workers = Workers::start(1);
+    let plan = workers.plan(&[]);
+    // A handle in another process: the demo, killed mid-run.
+    let mut handle = Command::new(env!("CARGO_BIN_EXE_dpik"))
+        .args(["demo", "--quiet", "--ticks", "100000", "--placement"])
+        .arg(&plan.0)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    if let Some(status) = handle.try_wait().unwrap() {
+        let mut err = String::new();
+        std::io::Read::read_to_string(&mut handle.stderr.take().unwrap(), &mut err).unwrap();
+        panic!("the demo ended ({status}) before it was killed: {err}");
+    }
+    handle.kill().unwrap();
+    handle.wait().unwrap();
+    // The worker is free again: a new runtime gets it and ticks.
+    let s = Structure::default_robot();
+    let mut rt = Runtime::new(
+        &s,
+        &[],
+        &Damping::default(),
+        options(&plan, Duration::from_secs(5)),
+    )
+    .unwrap();
+    rt.run(10, 1e-3).unwrap();
+    rt.close().unwrap();
+}
