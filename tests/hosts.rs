@@ -9,7 +9,7 @@ use common::*;
 use dpik::prelude::*;
 use dpik::Error;
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// `dpik worker --zenoh-listen` processes, killed when dropped.
 struct Workers(Vec<(Child, String)>);
@@ -154,34 +154,18 @@ fn a_killed_or_stopped_worker_on_zenoh_is_named_within_the_deadline() {
             options(&plan, deadline),
         )
         .unwrap();
-        for (i, r) in refs.iter().enumerate() {
-            rt.set_reference(i, *r).unwrap();
-        }
-        rt.run(20, 1e-3).unwrap();
         assert_eq!(rt.stats().transport, TransportKind::Zenoh);
-        // SAFETY: kill with a pid this test spawned.
-        unsafe { libc::kill(workers.pid(1), signal) };
-        let t0 = Instant::now();
-        let e = rt.tick(1e-3).unwrap_err();
-        let took = t0.elapsed();
-        match &e {
-            Error::WorkerLost {
-                worker,
-                at,
-                state: st,
-                ..
-            } => {
-                assert_eq!(*worker, 1, "{e}");
-                assert!(at.contains(&workers.0[1].1), "{e}");
-                assert!(st.contains(state), "{e}");
-            }
-            other => panic!("expected the lost worker, got {other}"),
-        }
-        assert!(
-            took < 2 * deadline + Duration::from_millis(800),
-            "took {took:?}"
+        let at = workers.0[1].1.clone();
+        let slack = Duration::from_millis(800);
+        lose_worker_1(
+            &mut rt,
+            &refs,
+            workers.pid(1),
+            signal,
+            (&at, state),
+            deadline,
+            slack,
         );
-        assert!(rt.velocities().iter().all(|&v| v == 0.0));
         rt.close().unwrap();
         if signal == libc::SIGSTOP {
             // SAFETY: as above.

@@ -9,7 +9,7 @@ use common::*;
 use dpik::prelude::*;
 use dpik::Error;
 use std::num::NonZeroUsize;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn processes(n: usize) -> Placement {
     Placement::Processes(NonZeroUsize::new(n).unwrap())
@@ -63,41 +63,20 @@ fn a_killed_or_stopped_worker_is_named_within_the_deadline_and_nothing_is_left()
         let deadline = Duration::from_millis(500);
         let mut rt =
             Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), options(2, deadline)).unwrap();
-        for (i, r) in refs.iter().enumerate() {
-            rt.set_reference(i, *r).unwrap();
-        }
-        rt.run(20, 1e-3).unwrap();
-        assert!(rt.velocities().iter().any(|&v| v != 0.0));
         let pids = rt.worker_pids();
         assert_eq!(pids.len(), 2);
         // The second worker: the part without the root.
-        // SAFETY: kill with a pid this runtime spawned.
-        unsafe { libc::kill(pids[1] as i32, signal) };
-        let t0 = Instant::now();
-        let e = rt.tick(1e-3).unwrap_err();
-        let took = t0.elapsed();
-        match &e {
-            Error::WorkerLost {
-                worker,
-                at,
-                state: st,
-                pcu,
-                ..
-            } => {
-                assert_eq!(*worker, 1, "{e}");
-                assert_eq!(at, &format!("process {}", pids[1]), "{e}");
-                assert!(st.contains(state), "{e}");
-                let first = rt.network().nodes.iter().find(|n| &n.name == pcu);
-                assert!(first.is_some(), "{e}");
-            }
-            other => panic!("expected the lost worker, got {other}"),
-        }
-        assert!(
-            took < 2 * deadline + Duration::from_millis(500),
-            "took {took:?}"
+        let at = format!("process {}", pids[1]);
+        let slack = Duration::from_millis(500);
+        lose_worker_1(
+            &mut rt,
+            &refs,
+            pids[1] as i32,
+            signal,
+            (&at, state),
+            deadline,
+            slack,
         );
-        assert!(rt.velocities().iter().all(|&v| v == 0.0));
-        assert!(matches!(rt.tick(1e-3), Err(Error::Fault { .. })));
         rt.close().unwrap();
         assert!(children().is_empty(), "not reaped: {:?}", children());
         assert!(left_behind().is_empty(), "left: {:?}", left_behind());

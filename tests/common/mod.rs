@@ -262,3 +262,47 @@ pub fn tree_of(pcus: usize) -> (Structure, Vec<String>) {
         .find(|(s, _)| s.network().nodes.len() == pcus)
         .unwrap_or_else(|| panic!("a tree of {pcus} PCUs"))
 }
+
+/// Worker 1 of `rt`, lost by `signal` to process `pid` after 20 closed-loop
+/// ticks toward `refs`: the next tick fails within about twice the deadline
+/// (`slack` more) with the lost worker named — where it ran contains
+/// `at`, what happened contains `state`, its first silent PCU is one of the
+/// network's — and every joint commands zero velocity.
+pub fn lose_worker_1(
+    rt: &mut Runtime,
+    refs: &[Reference],
+    pid: i32,
+    signal: i32,
+    (at, state): (&str, &str),
+    deadline: std::time::Duration,
+    slack: std::time::Duration,
+) {
+    for (i, r) in refs.iter().enumerate() {
+        rt.set_reference(i, *r).unwrap();
+    }
+    rt.run(20, 1e-3).unwrap();
+    assert!(rt.velocities().iter().any(|&v| v != 0.0));
+    // SAFETY: kill with a pid the test spawned.
+    unsafe { libc::kill(pid, signal) };
+    let t0 = std::time::Instant::now();
+    let e = rt.tick(1e-3).unwrap_err();
+    let took = t0.elapsed();
+    match &e {
+        dpik::Error::WorkerLost {
+            worker,
+            at: where_,
+            state: what,
+            pcu,
+            ..
+        } => {
+            assert_eq!(*worker, 1, "{e}");
+            assert!(where_.contains(at), "{e}");
+            assert!(what.contains(state), "{e}");
+            assert!(rt.network().nodes.iter().any(|n| &n.name == pcu), "{e}");
+        }
+        other => panic!("expected the lost worker, got {other}"),
+    }
+    assert!(took < 2 * deadline + slack, "took {took:?}");
+    assert!(rt.velocities().iter().all(|&v| v == 0.0));
+    assert!(matches!(rt.tick(1e-3), Err(dpik::Error::Fault { .. })));
+}
