@@ -78,7 +78,7 @@ pub(super) fn spawn<T: Transport>(
     pcus: Vec<ActorPcu>,
     options: &Options,
 ) -> Result<Spawned> {
-    let parts = wirings.iter().map(|w| w.part + 1).max().unwrap_or(0);
+    let parts = Wiring::parts(&wirings);
     let mut members: Vec<Vec<(Wiring, ActorPcu)>> = (0..parts).map(|_| Vec::new()).collect();
     for (w, unit) in wirings.into_iter().zip(pcus) {
         members[w.part].push((w, unit));

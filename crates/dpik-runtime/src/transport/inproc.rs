@@ -31,7 +31,7 @@ pub struct Reports {
 impl InProcess {
     /// Channels for the network of `wirings`.
     pub fn new(wirings: &[Wiring]) -> InProcess {
-        let parts = wirings.iter().map(|w| w.part + 1).max().unwrap_or(0);
+        let parts = Wiring::parts(wirings);
         let (inboxes, rx): (Vec<_>, Vec<_>) = (0..parts).map(|_| channel()).unzip();
         InProcess {
             wirings: wirings.to_vec(),

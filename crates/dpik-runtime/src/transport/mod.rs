@@ -56,6 +56,11 @@ impl Wiring {
             .collect()
     }
 
+    /// How many parts the PCUs of `wirings` run in.
+    pub fn parts(wirings: &[Wiring]) -> usize {
+        wirings.iter().map(|w| w.part + 1).max().unwrap_or(0)
+    }
+
     /// The parent runs in another part.
     pub fn remote_parent(&self) -> bool {
         self.parent_part.is_some_and(|p| p != self.part)
@@ -85,7 +90,7 @@ pub struct Sizes {
 impl Sizes {
     /// The sizes of `wirings`' network.
     pub fn of(wirings: &[Wiring]) -> Sizes {
-        let parts = wirings.iter().map(|w| w.part + 1).max().unwrap_or(0);
+        let parts = Wiring::parts(wirings);
         let mut size = vec![0usize; parts];
         let mut talks: Vec<std::collections::BTreeSet<usize>> = vec![Default::default(); parts];
         for w in wirings {
