@@ -114,10 +114,15 @@ fn a_worker_program_that_cannot_start_or_is_not_a_worker_is_named() {
         ),
         // `true` reads nothing and ends without saying it is ready.
         (vec!["true".into()], "ended before it was ready"),
-        // `dpik demo` runs instead of a worker: not a worker's answer.
+        // A program that reads its part, then answers something else (reading
+        // first: one that ends before it is given its part is the case above).
         (
-            vec![env!("CARGO_BIN_EXE_dpik").into(), "--version".into()],
-            "instead of 'ready'",
+            vec![
+                "sh".into(),
+                "-c".into(),
+                "cat >/dev/null; echo hello".into(),
+            ],
+            "said 'hello' instead of 'ready'",
         ),
     ] {
         let o = Options {
