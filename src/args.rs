@@ -120,7 +120,8 @@ pub struct RunOptions {
     /// Where the PCUs run: pcu (a thread each), threads:N (N worker threads,
     /// each a connected part of the structure), threads:auto (one per core),
     /// processes:N (the parts in worker processes) or FILE.toml (parts on
-    /// workers on any host, over Zenoh).
+    /// threads, worker processes and workers on other hosts, over iceoryx2
+    /// on this host and Zenoh to the others).
     #[arg(long, value_name = "P", value_parser = placement,
           default_value_t = Placement::default())]
     pub placement: Placement,

@@ -251,18 +251,31 @@ pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
             let stats = rt.stats();
             rt.close()?;
             if !plan.options.quiet && stats.ticks > 0 {
+                let (between, zenoh) = (stats.edges_transported, stats.edges_over_zenoh);
                 println!(
-                    "placement {}: {} worker {}; {} edge(s) in memory, {} over {}",
+                    "placement {}: {} {}; {} edge(s) in memory, {}",
                     stats.placement,
                     stats.workers,
                     match stats.placement {
-                        dpik::Placement::Processes(_) => "process(es)",
-                        dpik::Placement::Hosts(_) => "(any host)",
-                        _ => "thread(s)",
+                        dpik::Placement::Processes(_) => "worker process(es)",
+                        dpik::Placement::Hosts(_) => "worker(s)",
+                        _ => "worker thread(s)",
                     },
                     stats.edges_in_memory,
-                    stats.edges_transported,
-                    stats.transport
+                    if zenoh == 0 || zenoh == between {
+                        let over = if zenoh == 0 {
+                            stats.transport.to_string()
+                        } else {
+                            "zenoh".into()
+                        };
+                        format!("{between} over {over}")
+                    } else {
+                        format!(
+                            "{} over {}, {zenoh} over zenoh",
+                            between - zenoh,
+                            stats.transport
+                        )
+                    }
                 );
                 println!(
                     "tick latency: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; {} of {} ticks over their period; per tick {} messages, {} bytes (up {} B, down {} B each)",

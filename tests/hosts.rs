@@ -1,12 +1,14 @@
 //! Workers on other hosts, over Zenoh: `dpik worker --zenoh-listen` processes
 //! on this machine (loopback endpoints), placed by a placement file, so that
-//! every edge between workers and the handle's commands and reports take
-//! Zenoh. Bit for bit the sequential executor's ticks; a worker killed or
-//! stopped is named within the deadline.
+//! every edge to them and the handle's commands and reports to them take
+//! Zenoh; with threads and worker processes of the handle's host in the same
+//! file, edges between those take iceoryx2. Bit for bit the sequential
+//! executor's ticks; a worker killed or stopped is named within the deadline.
 
 mod common;
 use common::*;
 use dpik::prelude::*;
+use dpik::runtime::runtime::{HostPlan, Site};
 use dpik::Error;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
@@ -85,7 +87,107 @@ fn options(plan: &tempfile_path::TempPath, deadline: Duration) -> Options {
     Options {
         placement: Placement::Hosts(plan.0.clone()),
         deadline,
+        worker_program: Some(worker_program()),
         ..Options::default()
+    }
+}
+
+/// Talos placed on every kind of worker: the root's part a thread, the
+/// left arm from its first joint a worker process, from its fourth joint
+/// the first Zenoh worker, the right leg the second, the right arm a
+/// thread. Edges: thread–process over iceoryx2, process–Zenoh,
+/// thread–Zenoh.
+fn talos_everywhere(workers: &Workers) -> tempfile_path::TempPath {
+    tempfile_path::TempPath::with(&format!(
+        "[[worker]]\nthread = true\n\n\
+         [[worker]]\nfrom = \"arm_left_1_joint\"\nprocess = true\n\n\
+         [[worker]]\nfrom = \"arm_left_4_joint\"\nzenoh = \"{}\"\n\n\
+         [[worker]]\nfrom = \"leg_right_1_joint\"\nzenoh = \"{}\"\n\n\
+         [[worker]]\nfrom = \"arm_right_1_joint\"\nthread = true\n",
+        workers.0[0].1, workers.0[1].1
+    ))
+}
+
+const TALOS_TIPS: [&str; 4] = [
+    "gripper_left_base_link",
+    "gripper_right_base_link",
+    "left_sole_link",
+    "right_sole_link",
+];
+
+#[test]
+fn threads_processes_and_zenoh_workers_in_one_file_match_bit_for_bit() {
+    let _serial = serial();
+    let workers = Workers::start(2);
+    let talos = robot("talos_data/robots/talos_reduced.urdf");
+    let plan = talos_everywhere(&workers);
+    let (tasks, refs) = pose_tasks(&talos, &TALOS_TIPS, 7);
+    let o = options(&plan, Duration::from_secs(5));
+    let rt = Runtime::new(&talos, &tasks, &Damping::Uniform(1e-3), o.clone()).unwrap();
+    let stats = rt.stats();
+    // Parts: root thread, right arm thread, left arm process, its wrist on
+    // Zenoh, right leg on Zenoh: four edges between workers, two of them
+    // with an end on another host (root–leg, arm–wrist).
+    assert_eq!(stats.workers, 5);
+    assert_eq!(stats.transport, TransportKind::Iceoryx2);
+    assert_eq!((stats.edges_transported, stats.edges_over_zenoh), (4, 2));
+    drop(rt);
+    lockstep(&talos, &tasks, &refs, 1000, o);
+}
+
+#[test]
+fn a_worker_lost_in_a_file_of_threads_processes_and_zenoh_is_named() {
+    let _serial = serial();
+    let talos = robot("talos_data/robots/talos_reduced.urdf");
+    let (tasks, refs) = pose_tasks(&talos, &TALOS_TIPS, 8);
+    let deadline = Duration::from_millis(500);
+    // The Zenoh worker of the left wrist, then the worker process of the
+    // left arm above it.
+    for lose in ["zenoh", "process"] {
+        let workers = Workers::start(2);
+        let plan = talos_everywhere(&workers);
+        let mut rt = Runtime::new(
+            &talos,
+            &tasks,
+            &Damping::Uniform(1e-3),
+            options(&plan, deadline),
+        )
+        .unwrap();
+        let (pid, at) = match lose {
+            "zenoh" => (workers.pid(0), format!("zenoh {}", workers.0[0].1)),
+            _ => {
+                let pid = rt.worker_pids()[0] as i32;
+                (pid, format!("process {pid}"))
+            }
+        };
+        let state = if lose == "zenoh" {
+            "is gone from Zenoh"
+        } else {
+            "was killed"
+        };
+        let (_, sites) = HostPlan::read(&plan.0)
+            .unwrap()
+            .parts(&talos.network(), "")
+            .unwrap();
+        let worker = match lose {
+            "zenoh" => sites
+                .iter()
+                .position(|s| *s == Site::Zenoh(workers.0[0].1.clone())),
+            _ => sites.iter().position(|s| *s == Site::Process),
+        }
+        .unwrap();
+        let slack = Duration::from_millis(800);
+        lose_worker(
+            &mut rt,
+            &refs,
+            worker,
+            pid,
+            libc::SIGKILL,
+            (&at, state),
+            deadline,
+            slack,
+        );
+        rt.close().unwrap();
     }
 }
 
@@ -157,9 +259,10 @@ fn a_killed_or_stopped_worker_on_zenoh_is_named_within_the_deadline() {
         assert_eq!(rt.stats().transport, TransportKind::Zenoh);
         let at = workers.0[1].1.clone();
         let slack = Duration::from_millis(800);
-        lose_worker_1(
+        lose_worker(
             &mut rt,
             &refs,
+            1,
             workers.pid(1),
             signal,
             (&at, state),
@@ -185,6 +288,8 @@ fn a_placement_file_that_is_wrong_says_what_and_where() {
         ),
         ("[[worker]]\nzenoh = 3\n", "invalid type"),
         ("[[worker]]\nzenoh = \"tcp/127.0.0.1:1\"\nhost = \"x\"\n", "unknown field `host`"),
+        ("[[worker]]\nthread = true\nprocess = true\n", "worker 0: give exactly one of `thread = true`"),
+        ("[[worker]]\nthread = true\n[[worker]]\nfrom = \"left_elbow\"\n", "worker 1: give exactly one of"),
     ] {
         let plan = tempfile_path::TempPath::with(text);
         let e = Runtime::new(&s, &[], &Damping::default(), options(&plan, Duration::from_secs(1)))
@@ -227,4 +332,36 @@ fn a_worker_leaves_the_runtime_of_a_killed_handle_and_serves_the_next() {
     .unwrap();
     rt.run(10, 1e-3).unwrap();
     rt.close().unwrap();
+}
+
+#[test]
+fn the_summary_counts_the_edges_each_transport_carried() {
+    let _serial = serial();
+    let workers = Workers::start(1);
+    // The built-in robot: the root's part a thread, the left arm a worker
+    // process, the right arm on the Zenoh worker.
+    let plan = tempfile_path::TempPath::with(&format!(
+        "[[worker]]\nthread = true\n\n\
+         [[worker]]\nfrom = \"left_shoulder_pitch\"\nprocess = true\n\n\
+         [[worker]]\nfrom = \"right_shoulder_pitch\"\nzenoh = \"{}\"\n",
+        workers.0[0].1
+    ));
+    let o = Command::new(env!("CARGO_BIN_EXE_dpik"))
+        .args(["demo", "--ticks", "50", "--placement"])
+        .arg(&plan.0)
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    // 50 ticks do not reach the demo's targets (exit 3).
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "{out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let want = format!(
+        "placement {}: 3 worker(s); 14 edge(s) in memory, 1 over iceoryx2, 1 over zenoh",
+        plan.0.display()
+    );
+    assert!(out.contains(&want), "{out}");
 }

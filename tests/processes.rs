@@ -68,9 +68,10 @@ fn a_killed_or_stopped_worker_is_named_within_the_deadline_and_nothing_is_left()
         // The second worker: the part without the root.
         let at = format!("process {}", pids[1]);
         let slack = Duration::from_millis(500);
-        lose_worker_1(
+        lose_worker(
             &mut rt,
             &refs,
+            1,
             pids[1] as i32,
             signal,
             (&at, state),

@@ -263,14 +263,16 @@ pub fn tree_of(pcus: usize) -> (Structure, Vec<String>) {
         .unwrap_or_else(|| panic!("a tree of {pcus} PCUs"))
 }
 
-/// Worker 1 of `rt`, lost by `signal` to process `pid` after 20 closed-loop
+/// Worker `worker` of `rt`, lost by `signal` to process `pid` after 20 closed-loop
 /// ticks toward `refs`: the next tick fails within about twice the deadline
 /// (`slack` more) with the lost worker named — where it ran contains
 /// `at`, what happened contains `state`, its first silent PCU is one of the
 /// network's — and every joint commands zero velocity.
-pub fn lose_worker_1(
+#[allow(clippy::too_many_arguments)]
+pub fn lose_worker(
     rt: &mut Runtime,
     refs: &[Reference],
+    worker: usize,
     pid: i32,
     signal: i32,
     (at, state): (&str, &str),
@@ -289,13 +291,13 @@ pub fn lose_worker_1(
     let took = t0.elapsed();
     match &e {
         dpik::Error::WorkerLost {
-            worker,
+            worker: lost,
             at: where_,
             state: what,
             pcu,
             ..
         } => {
-            assert_eq!(*worker, 1, "{e}");
+            assert_eq!(*lost, worker, "{e}");
             assert!(where_.contains(at), "{e}");
             assert!(what.contains(state), "{e}");
             assert!(rt.network().nodes.iter().any(|n| &n.name == pcu), "{e}");

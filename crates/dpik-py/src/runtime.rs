@@ -44,9 +44,10 @@ const CHUNK: u64 = 200;
 /// core, each running a connected part of the structure), `"threads:N"`, or
 /// `"pcu"` (a thread per PCU), or `"processes:N"` (the parts of `threads:N`,
 /// each in a worker process: this Python running `python -m dpik worker`),
-/// or `"FILE.toml"` (a placement file: parts on `dpik worker --zenoh-listen`
-/// workers on any host, over Zenoh; `zenoh_listen`, `zenoh_connect`: the
-/// handle's own endpoints). Between workers the messages take iceoryx2
+/// or `"FILE.toml"` (a placement file: parts on threads, worker processes
+/// and `dpik worker --zenoh-listen` workers on other hosts, over iceoryx2
+/// on this host and Zenoh to the others; `zenoh_listen`, `zenoh_connect`:
+/// the handle's own endpoints). Between workers the messages take iceoryx2
 /// shared memory (`transport="iceoryx2"`, the default) or in-process
 /// channels (`"inproc"`). Every tick equals `solve_velocity`'s result
 /// exactly, on every placement. Use it as a context manager, or call
@@ -572,8 +573,9 @@ impl PyRuntime {
     /// `latency_p99_us`, `latency_max_us` (µs), `messages_per_tick`,
     /// `bytes_per_tick`, `up_bytes` and `down_bytes` (message sizes),
     /// `placement`, `workers`, `transport`, `edges_in_memory`,
-    /// `edges_transported` and `missed_periods` (ticks with dt > 0 whose
-    /// latency exceeded dt).
+    /// `edges_transported` (between workers), `edges_over_zenoh` (those of
+    /// them with an end on another host) and `missed_periods` (ticks with
+    /// dt > 0 whose latency exceeded dt).
     fn stats<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let s = self.handle()?.stats();
         let d = PyDict::new(py);
@@ -590,6 +592,7 @@ impl PyRuntime {
         d.set_item("transport", s.transport.to_string())?;
         d.set_item("edges_in_memory", s.edges_in_memory)?;
         d.set_item("edges_transported", s.edges_transported)?;
+        d.set_item("edges_over_zenoh", s.edges_over_zenoh)?;
         d.set_item("missed_periods", s.missed_periods)?;
         Ok(d)
     }

@@ -107,9 +107,11 @@ def test_several_runtimes_at_once_do_not_see_each_other(robots):
         assert np.array_equal(b.step_velocity(tb), dpik.solve_velocity(robot, qb, tasks, tb))
 
 
-def test_a_placement_file_runs_the_parts_on_zenoh_workers(robots, tmp_path):
-    """Two ``python -m dpik worker --zenoh-listen`` processes on loopback, a
-    placement file naming them: every tick equals solve_velocity's."""
+@pytest.mark.parametrize("mixed", [False, True], ids=["zenoh", "thread-process-zenoh"])
+def test_a_placement_file_runs_the_parts_where_it_says(robots, tmp_path, mixed):
+    """``python -m dpik worker --zenoh-listen`` processes on loopback and a
+    placement file naming them (and, mixed, a thread and a worker process of
+    this host beside one): every tick equals solve_velocity's."""
     import socket
     import subprocess
     import sys
@@ -119,12 +121,17 @@ def test_a_placement_file_runs_the_parts_on_zenoh_workers(robots, tmp_path):
             s.bind(("127.0.0.1", 0))
             return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
-    ends = [endpoint(), endpoint()]
+    ends = [endpoint()] if mixed else [endpoint(), endpoint()]
     workers = [subprocess.Popen([sys.executable, "-m", "dpik", "worker", "--zenoh-listen", e]) for e in ends]
     try:
         plan = tmp_path / "hosts.toml"
-        plan.write_text(f'[[worker]]\nzenoh = "{ends[0]}"\n\n'
-                        f'[[worker]]\nfrom = "panda_joint4"\nzenoh = "{ends[1]}"\n')
+        if mixed:
+            plan.write_text('[[worker]]\nthread = true\n\n'
+                            '[[worker]]\nfrom = "panda_joint2"\nprocess = true\n\n'
+                            f'[[worker]]\nfrom = "panda_joint5"\nzenoh = "{ends[0]}"\n')
+        else:
+            plan.write_text(f'[[worker]]\nzenoh = "{ends[0]}"\n\n'
+                            f'[[worker]]\nfrom = "panda_joint4"\nzenoh = "{ends[1]}"\n')
         robot = robots["panda"]
         rng = np.random.default_rng(3)
         tasks = [dpik.Task("panda_hand_tcp")]
@@ -135,7 +142,12 @@ def test_a_placement_file_runs_the_parts_on_zenoh_workers(robots, tmp_path):
                 rt.set_positions(q)
                 assert np.array_equal(rt.step_velocity(targets), dpik.solve_velocity(robot, q, tasks, targets))
             stats = rt.stats()
-        assert stats["transport"] == "zenoh" and stats["workers"] == 2 and stats["edges_transported"] == 1
+        if mixed:
+            assert stats["transport"] == "iceoryx2" and stats["workers"] == 3
+            assert stats["edges_transported"] == 2 and stats["edges_over_zenoh"] == 1
+        else:
+            assert stats["transport"] == "zenoh" and stats["workers"] == 2
+            assert stats["edges_transported"] == 1 and stats["edges_over_zenoh"] == 1
     finally:
         for w in workers:
             w.kill()

@@ -260,13 +260,15 @@ class Stats(TypedDict):
     transport: str
     edges_in_memory: int
     edges_transported: int
+    edges_over_zenoh: int
     missed_periods: int
 
 class Runtime:
     """A running network of PCU actors placed on worker threads
     (``placement``: ``"threads:auto"``, ``"threads:N"`` or ``"pcu"``) or on
     worker processes (``"processes:N"``, each ``python -m dpik worker``), or
-    on the workers a placement file names (``"FILE.toml"``, over Zenoh),
+    on what a placement file names (``"FILE.toml"``: threads, worker
+    processes, workers on other hosts over Zenoh),
     messages between workers over iceoryx2 shared memory or in-process
     channels. A context manager; use it from the thread that made it."""
 

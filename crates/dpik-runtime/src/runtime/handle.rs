@@ -2,7 +2,7 @@
 //! ticks, delivers commands and collects the PCUs' reports.
 
 use super::blame::blame;
-use super::hosts::{spawn_remote, HostPlan};
+use super::hosts::{spawn_plan, HostPlan, Site};
 use super::placement::{Parts, Placement};
 use super::process::{lost, spawn_processes};
 use super::spawn::{spawn, Cleanup, Member, Spawned};
@@ -34,8 +34,10 @@ pub struct Runtime {
     parts: Parts,
     placement: Placement,
     transport: TransportKind,
-    /// The Zenoh transport of a placement file's workers.
+    /// The Zenoh transport of a placement file's workers on other hosts.
     zenoh: Option<Arc<Zenoh>>,
+    /// Per part: whether its worker is on another host.
+    remote_parts: Vec<bool>,
     /// The handle's liveliness token there.
     _presence: Option<zenoh::liveliness::LivelinessToken>,
     /// Ticks whose latency exceeded their period.
@@ -82,12 +84,12 @@ impl Runtime {
         }
         let network = structure.network();
         let n = network.nodes.len();
-        let (parts, endpoints) = match &options.placement {
+        let (parts, sites) = match &options.placement {
             Placement::Hosts(file) => {
-                let (part, endpoints) =
+                let (part, sites) =
                     HostPlan::read(file)?.parts(&network, &file.display().to_string())?;
-                let count = endpoints.len();
-                (Parts { part, count }, endpoints)
+                let count = sites.len();
+                (Parts { part, count }, sites)
             }
             p => (Parts::of(&network, p), Vec::new()),
         };
@@ -102,25 +104,9 @@ impl Runtime {
             presence,
         } = match (&options.placement, options.transport) {
             (Placement::Hosts(_), _) => {
-                let mut connect = endpoints.clone();
-                connect.extend(options.zenoh_connect.iter().cloned());
-                let session = crate::transport::zenoh::open(&options.zenoh_listen, &connect)?;
-                let t = Arc::new(Zenoh::new(
-                    session.clone(),
-                    &unique_tag(),
-                    parts.part.clone(),
-                    parts.count,
-                ));
-                zenoh = Some(t.clone());
-                spawn_remote(
-                    t,
-                    &session,
-                    &network,
-                    wirings,
-                    params,
-                    &endpoints,
-                    options.deadline,
-                )?
+                let (spawned, z) = spawn_plan(&network, wirings, params, &sites, &options)?;
+                zenoh = z;
+                spawned
             }
             (Placement::Processes(_), TransportKind::Iceoryx2) => {
                 let t = Arc::new(Iceoryx2::new(&wirings)?);
@@ -152,8 +138,10 @@ impl Runtime {
                 spawn(t, &network, wirings, actors(params)?, &options)?
             }
         };
+        let remote_parts: Vec<bool> = sites.iter().map(|s| matches!(s, Site::Zenoh(_))).collect();
         let transport = match options.placement {
-            Placement::Hosts(_) => TransportKind::Zenoh,
+            Placement::Hosts(_) if remote_parts.iter().all(|&r| r) => TransportKind::Zenoh,
+            Placement::Hosts(_) => TransportKind::Iceoryx2,
             _ => options.transport,
         };
         let tips: Vec<usize> = (0..n)
@@ -170,6 +158,7 @@ impl Runtime {
             placement: options.placement.clone(),
             transport,
             zenoh,
+            remote_parts,
             _presence: presence,
             missed: 0,
             tip_workers,
@@ -380,20 +369,8 @@ impl Runtime {
     /// A worker that died, stopped or fell silent: its part, where it ran,
     /// and its state. `silent`: the PCU a timeout names.
     fn lost_worker(&mut self, silent: Option<usize>) -> Option<(usize, String, String)> {
-        if let Some(z) = &self.zenoh {
-            let alive = z.alive(Duration::from_millis(300));
-            let endpoint = |k: usize, members: &[(String, Member)]| match members.get(k) {
-                Some((_, Member::Remote { endpoint })) => format!("zenoh {endpoint}"),
-                _ => format!("worker {k}"),
-            };
-            if let Some(k) = alive.iter().position(|a| !a) {
-                let gone = "is gone from Zenoh (its process ended, or its link was cut)";
-                return Some((k, endpoint(k, &self.members), gone.into()));
-            }
-            let k = self.parts.part.get(silent?).copied()?;
-            return Some((k, endpoint(k, &self.members), "fell silent".into()));
-        }
-        self.members
+        let process = self
+            .members
             .iter_mut()
             .enumerate()
             .find_map(|(k, (_, m))| match m {
@@ -401,7 +378,24 @@ impl Runtime {
                     lost(child).map(|s| (k, format!("process {}", child.id()), s))
                 }
                 _ => None,
-            })
+            });
+        if process.is_some() {
+            return process;
+        }
+        let z = self.zenoh.as_ref()?;
+        let remote = |k: usize| match self.members.get(k) {
+            Some((_, Member::Remote { endpoint })) => Some(format!("zenoh {endpoint}")),
+            _ => None,
+        };
+        let alive = z.alive(Duration::from_millis(300));
+        for (k, a) in alive.iter().enumerate() {
+            if let (false, Some(at)) = (a, remote(k)) {
+                let gone = "is gone from Zenoh (its process ended, or its link was cut)";
+                return Some((k, at, gone.into()));
+            }
+        }
+        let k = self.parts.part.get(silent?).copied()?;
+        Some((k, remote(k)?, "fell silent".into()))
     }
 
     fn pose_pass(&mut self) -> Result<()> {
@@ -620,6 +614,14 @@ impl Runtime {
                     .is_some_and(|p| part[p] == part[i])
             })
             .count();
+        let remote = |k: usize| self.remote_parts.get(k).copied().unwrap_or(false);
+        let over_zenoh = (1..part.len())
+            .filter(|&i| {
+                self.network.nodes[i]
+                    .parent
+                    .is_some_and(|p| part[p] != part[i] && (remote(part[p]) || remote(part[i])))
+            })
+            .count();
         let bytes: u64 = self
             .per_pcu
             .iter()
@@ -640,6 +642,7 @@ impl Runtime {
             transport: self.transport,
             edges_in_memory: local,
             edges_transported: self.network.nodes.len().saturating_sub(1) - local,
+            edges_over_zenoh: over_zenoh,
             missed_periods: self.missed,
         }
     }
@@ -746,16 +749,6 @@ impl Drop for Runtime {
     fn drop(&mut self) {
         let _ = self.shutdown();
     }
-}
-
-/// A tag no other runtime has, on any host: this process, a count, the time.
-fn unique_tag() -> String {
-    static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.subsec_nanos());
-    let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    format!("{}-{n}-{nanos}", std::process::id())
 }
 
 /// The actors of every PCU, from their local parameters.

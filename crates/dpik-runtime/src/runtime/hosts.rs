@@ -1,14 +1,19 @@
-//! Workers on other hosts, over Zenoh. A placement file names the parts of
-//! the structure and the worker that runs each:
+//! A placement file: the parts of the structure and where each runs — a
+//! thread of the handle's process, a worker process of the handle's host,
+//! or a worker on another host, reached over Zenoh:
 //!
 //! ```toml
 //! # The root's part: every PCU not below another worker's `from`.
 //! [[worker]]
-//! zenoh = "tcp/192.168.1.10:7447"
+//! thread = true
 //!
 //! # The part from this PCU (a joint's name, or Y:<link>) down.
 //! [[worker]]
 //! from = "left_shoulder_pitch"
+//! process = true
+//!
+//! [[worker]]
+//! from = "right_shoulder_pitch"
 //! zenoh = "tcp/192.168.1.11:7447"
 //! ```
 //!
@@ -17,16 +22,21 @@
 //! (its PCUs' wiring and local parameters, never the structure) as the
 //! payload of a Zenoh query, and the worker answers once its ports are up.
 //! A worker serves one runtime after another, and leaves a runtime whose
-//! handle is gone.
+//! handle is gone. Edges between the workers of the handle's host take
+//! iceoryx2, edges to a worker on another host Zenoh (see
+//! [`crate::transport::mixed`]).
 
 use super::actor::Actor;
-use super::process::WorkerSpec;
-use super::spawn::{Member, Spawned};
+use super::process::{start_processes, WorkerSpec, ZenohSide};
+use super::spawn::{abandon, groups, name_of, start_threads, Cleanup, Member, Spawned};
 use super::worker::Worker;
+use super::Options;
 use crate::error::{Error, Result};
 use crate::structure::Network;
+use crate::transport::iceoryx2::Iceoryx2;
+use crate::transport::mixed::{remote_neighbours, Mixed};
 use crate::transport::zenoh::{self as z, Zenoh};
-use crate::transport::{Sizes, Transport, TransportError, Wiring};
+use crate::transport::{ControlPorts, Sizes, Transport, TransportError, Wiring};
 use crate::units::Params;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -43,15 +53,45 @@ pub struct HostPlan {
     pub workers: Vec<HostWorker>,
 }
 
-/// One worker of a placement file.
-#[derive(Clone, Debug, PartialEq, Eq, serde::Deserialize)]
+/// One worker of a placement file: exactly one of `thread`, `process`,
+/// `zenoh` says where it runs.
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HostWorker {
     /// The PCU at the top of its part (a joint's name, or `Y:<link>`);
     /// `None` for the root's part.
     pub from: Option<String>,
-    /// The Zenoh endpoint its `dpik worker --zenoh-listen` listens on.
-    pub zenoh: String,
+    /// A thread of the handle's process.
+    #[serde(default)]
+    pub thread: bool,
+    /// A `dpik worker` process of the handle's host.
+    #[serde(default)]
+    pub process: bool,
+    /// The Zenoh endpoint of the `dpik worker --zenoh-listen` (on another
+    /// host) that runs it.
+    pub zenoh: Option<String>,
+}
+
+/// Where a part runs.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Site {
+    /// A thread of the handle's process.
+    Thread,
+    /// A worker process of the handle's host.
+    Process,
+    /// The worker listening on this Zenoh endpoint.
+    Zenoh(String),
+}
+
+impl HostWorker {
+    fn site(&self) -> Option<Site> {
+        match (self.thread, self.process, &self.zenoh) {
+            (true, false, None) => Some(Site::Thread),
+            (false, true, None) => Some(Site::Process),
+            (false, false, Some(e)) => Some(Site::Zenoh(e.clone())),
+            _ => None,
+        }
+    }
 }
 
 impl HostPlan {
@@ -66,6 +106,15 @@ impl HostPlan {
             placement: shown.clone(),
             reason: e.to_string().trim().replace('\n', " "),
         })?;
+        if let Some(k) = plan.workers.iter().position(|w| w.site().is_none()) {
+            return Err(Error::Placement {
+                placement: shown,
+                reason: format!(
+                    "worker {k}: give exactly one of `thread = true`, `process = true`, \
+                     `zenoh = \"ENDPOINT\"`"
+                ),
+            });
+        }
         let roots = plan.workers.iter().filter(|w| w.from.is_none()).count();
         if roots != 1 {
             return Err(Error::Placement {
@@ -78,9 +127,9 @@ impl HostPlan {
         Ok(plan)
     }
 
-    /// Each PCU's part, the count, and each part's endpoint. Parts are
-    /// numbered in network order of their top PCU (the root's is 0).
-    pub fn parts(&self, network: &Network, shown: &str) -> Result<(Vec<usize>, Vec<String>)> {
+    /// Each PCU's part and each part's site. Parts are numbered in network
+    /// order of their top PCU (the root's is 0).
+    pub fn parts(&self, network: &Network, shown: &str) -> Result<(Vec<usize>, Vec<Site>)> {
         let n = network.nodes.len();
         let mut head: Vec<Option<usize>> = vec![None; n];
         for (k, w) in self.workers.iter().enumerate() {
@@ -111,17 +160,18 @@ impl HostPlan {
             }
         }
         let mut part = vec![0usize; n];
-        let mut endpoints = Vec::new();
+        let mut sites = Vec::new();
         for i in 0..n {
             part[i] = match head[i] {
                 Some(k) => {
-                    endpoints.push(self.workers[k].zenoh.clone());
-                    endpoints.len() - 1
+                    // Checked by `read`.
+                    sites.push(self.workers[k].site().unwrap_or(Site::Thread));
+                    sites.len() - 1
                 }
                 None => network.nodes[i].parent.map_or(0, |p| part[p]),
             };
         }
-        Ok((part, endpoints))
+        Ok((part, sites))
     }
 }
 
@@ -140,20 +190,218 @@ const READY: &str = "ready";
 /// How long a worker on another host may take to come up.
 const START: Duration = Duration::from_secs(30);
 
-/// Gives each remote worker its part and waits until every one is up; then
-/// makes the handle's ports.
-pub(super) fn spawn_remote(
-    t: Arc<Zenoh>,
-    session: &zenoh::Session,
+/// What a placement file started: its workers, the handle's ports, and
+/// the Zenoh transport if some worker is on another host.
+pub(super) type Started = (Spawned, Option<Arc<Zenoh>>);
+
+/// Starts the workers of a placement file where it says (`sites`, by part),
+/// over iceoryx2 on this host and Zenoh to the others; waits until every
+/// one is up; then makes the handle's ports. On a failure stops what
+/// started (a remote worker leaves when the handle's token goes), cleans
+/// up and names the worker.
+pub(super) fn spawn_plan(
     network: &Network,
     wirings: Vec<Wiring>,
     params: Vec<Params>,
-    endpoints: &[String],
-    deadline: Duration,
-) -> Result<Spawned> {
+    sites: &[Site],
+    options: &Options,
+) -> Result<Started> {
+    let remote: Vec<bool> = sites.iter().map(|s| matches!(s, Site::Zenoh(_))).collect();
+    let part: Vec<usize> = wirings.iter().map(|w| w.part).collect();
     let sizes = Sizes::of(&wirings);
-    let reports = t.reports()?;
-    // The handle's presence: a worker leaves the runtime when it goes.
+    let endpoints: Vec<String> = sites
+        .iter()
+        .filter_map(|s| match s {
+            Site::Zenoh(e) => Some(e.clone()),
+            _ => None,
+        })
+        .collect();
+    let mut connect = endpoints.clone();
+    connect.extend(options.zenoh_connect.iter().cloned());
+    let zenoh = if endpoints.is_empty() {
+        None
+    } else {
+        Some((z::open(&options.zenoh_listen, &connect)?, unique_tag()))
+    };
+    let local = match (remote.iter().all(|&r| r), &zenoh) {
+        (true, _) => None,
+        (false, None) => Some(Local::Iceoryx2(Arc::new(Iceoryx2::new(&wirings)?))),
+        (false, Some((session, tag))) => {
+            let zen = Zenoh::new(session.clone(), tag, part.clone(), sizes.parts);
+            let ice = Iceoryx2::new(&wirings)?;
+            Some(Local::Mixed(Arc::new(Mixed::new(
+                ice,
+                zen,
+                remote.clone(),
+                part.clone(),
+            ))))
+        }
+    };
+    let ice_tag = local.as_ref().map(|l| l.iceoryx2().tag().to_string());
+    let cleanup: Cleanup = match &local {
+        Some(Local::Iceoryx2(t)) => {
+            let t = t.clone();
+            Box::new(move || t.cleanup())
+        }
+        Some(Local::Mixed(t)) => {
+            let t = t.clone();
+            Box::new(move || t.cleanup())
+        }
+        None => Box::new(|| Ok(())),
+    };
+    let mut groups = groups(wirings, params);
+    let remote_groups: Vec<_> = groups.iter().filter(|(k, _)| remote[*k]).cloned().collect();
+    groups.retain(|(k, _)| !remote[*k]);
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut members: Vec<(usize, String, Member)> = Vec::new();
+    let result = (|| -> Result<Started> {
+        // Asked first: a remote worker makes its ports while those of this
+        // host make theirs.
+        let (asked, presence, handle_zenoh) = match &zenoh {
+            Some((session, tag)) => {
+                let t = Arc::new(Zenoh::new(session.clone(), tag, part.clone(), sizes.parts));
+                let (asked, presence) =
+                    ask_all(&t, session, network, remote_groups, sites, sizes, options)?;
+                (asked, Some(presence), Some(t))
+            }
+            None => (Vec::new(), None, None),
+        };
+        let (asked, names): (Vec<_>, Vec<_>) = asked
+            .into_iter()
+            .map(|(k, name, answer)| ((k, answer), (k, name)))
+            .unzip();
+        for (k, name) in names {
+            let endpoint = endpoint_of(&sites[k]);
+            members.push((k, name, Member::Remote { endpoint }));
+        }
+        let (threads, processes): (Vec<_>, Vec<_>) = groups
+            .into_iter()
+            .partition(|(k, _)| sites[*k] == Site::Thread);
+        if !threads.is_empty() {
+            let threads = threads
+                .into_iter()
+                .map(|(k, pcus)| {
+                    let actors = pcus
+                        .into_iter()
+                        .map(|(w, p)| Ok((w, p.build()?)))
+                        .collect::<Result<Vec<_>>>()?;
+                    Ok((k, actors))
+                })
+                .collect::<Result<Vec<_>>>()?;
+            members.extend(match &local {
+                Some(Local::Mixed(t)) => start_threads(t, network, threads, options, &stop)?,
+                Some(Local::Iceoryx2(t)) => start_threads(t, network, threads, options, &stop)?,
+                None => Vec::new(),
+            });
+        }
+        if !processes.is_empty() {
+            let specs = processes
+                .into_iter()
+                .map(|(k, pcus)| {
+                    let wirings: Vec<Wiring> = pcus.iter().map(|(w, _)| w.clone()).collect();
+                    WorkerSpec {
+                        tag: ice_tag.clone().unwrap_or_default(),
+                        sizes,
+                        part: k,
+                        deadline: options.deadline,
+                        zenoh: zenoh
+                            .as_ref()
+                            .filter(|_| remote_neighbours(&wirings, &remote))
+                            .map(|(_, tag)| ZenohSide {
+                                tag: tag.clone(),
+                                connect: connect.clone(),
+                                remote: remote.clone(),
+                            }),
+                        pcus,
+                    }
+                })
+                .collect();
+            members.extend(start_processes(network, specs, options)?);
+        }
+        for (k, answer) in asked {
+            answered(answer, k, &endpoint_of(&sites[k]))?;
+        }
+        let ports = |e: TransportError| Error::Ports {
+            pcu: "the handle".into(),
+            source: e,
+        };
+        let control: Box<dyn ControlPorts> = match (&local, &handle_zenoh) {
+            (Some(Local::Mixed(t)), _) => Box::new(t.control_ports().map_err(ports)?),
+            (Some(Local::Iceoryx2(t)), _) => Box::new(t.control_ports().map_err(ports)?),
+            (None, Some(t)) => Box::new(t.control_ports().map_err(ports)?),
+            (None, None) => unreachable!("a placement file names at least one worker"),
+        };
+        members.sort_by_key(|(k, _, _)| *k);
+        Ok((
+            Spawned {
+                control,
+                cleanup: Box::new(|| Ok(())),
+                members: std::mem::take(&mut members)
+                    .into_iter()
+                    .map(|(_, n, m)| (n, m))
+                    .collect(),
+                presence,
+            },
+            handle_zenoh,
+        ))
+    })();
+    match result {
+        Ok((mut spawned, z)) => {
+            spawned.cleanup = cleanup;
+            Ok((spawned, z))
+        }
+        Err(e) => {
+            abandon(members, &stop);
+            let _ = cleanup();
+            Err(e)
+        }
+    }
+}
+
+/// The transport of this host's workers.
+enum Local {
+    Iceoryx2(Arc<Iceoryx2>),
+    Mixed(Arc<Mixed>),
+}
+
+impl Local {
+    fn iceoryx2(&self) -> &Iceoryx2 {
+        match self {
+            Local::Iceoryx2(t) => t,
+            Local::Mixed(t) => t.iceoryx2(),
+        }
+    }
+}
+
+fn endpoint_of(site: &Site) -> String {
+    match site {
+        Site::Zenoh(e) => e.clone(),
+        _ => String::new(),
+    }
+}
+
+/// An answer still to come from a remote worker.
+type Answer = zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>;
+
+/// The remote workers asked (part, name, answer to come) and the handle's
+/// liveliness token.
+type Asked = (
+    Vec<(usize, String, Answer)>,
+    zenoh::liveliness::LivelinessToken,
+);
+
+/// Gives each remote worker its part; returns the answers to wait for and
+/// the handle's liveliness token (a worker leaves the runtime when it
+/// goes).
+fn ask_all(
+    t: &Zenoh,
+    session: &zenoh::Session,
+    network: &Network,
+    remote: Vec<(usize, Vec<(Wiring, Params)>)>,
+    sites: &[Site],
+    sizes: Sizes,
+    options: &Options,
+) -> Result<Asked> {
     let handle = session
         .liveliness()
         .declare_token(t.handle_key())
@@ -163,78 +411,64 @@ pub(super) fn spawn_remote(
             key: t.handle_key(),
             message: e.to_string(),
         })?;
-    let mut mine: Vec<Vec<(Wiring, Params)>> = (0..sizes.parts).map(|_| Vec::new()).collect();
-    for (w, p) in wirings.into_iter().zip(params) {
-        mine[w.part].push((w, p));
-    }
-    let members = mine
-        .iter()
-        .enumerate()
-        .map(|(k, pcus)| {
-            let name = pcus
-                .first()
-                .map_or_else(String::new, |(w, _)| network.nodes[w.pcu].name.clone());
-            (
-                name,
-                Member::Remote {
-                    endpoint: endpoints[k].clone(),
-                },
-            )
-        })
-        .collect();
-    let mut asked = Vec::with_capacity(sizes.parts);
-    for (part, pcus) in mine.into_iter().enumerate() {
-        let endpoint = &endpoints[part];
+    let mut asked = Vec::with_capacity(remote.len());
+    for (part, pcus) in remote {
+        let endpoint = endpoint_of(&sites[part]);
         let fail = |reason: String| Error::Worker {
             worker: part,
             program: format!("zenoh {endpoint}"),
             reason,
         };
+        let name = name_of(network, &pcus);
         let spec = WorkerSpec {
             tag: t.tag().to_string(),
             sizes,
             part,
-            deadline,
+            deadline: options.deadline,
             pcus,
+            zenoh: None,
         };
         let bytes =
             postcard::to_stdvec(&spec).map_err(|e| fail(format!("cannot encode its part: {e}")))?;
         asked.push((
             part,
-            ask(session, &worker_key(endpoint), bytes).map_err(fail)?,
+            name,
+            ask(session, &worker_key(&endpoint), bytes).map_err(fail)?,
         ));
     }
-    for (part, answer) in asked {
-        let fail = |reason: String| Error::Worker {
-            worker: part,
-            program: format!("zenoh {}", endpoints[part]),
-            reason,
-        };
-        match answer.recv_timeout(START) {
-            Ok(Some(r)) => match r.into_result() {
-                Ok(s) if s.payload().to_bytes().as_ref() == READY.as_bytes() => {}
-                Ok(s) => {
-                    return Err(fail(format!(
-                        "it answered '{}'",
-                        String::from_utf8_lossy(&s.payload().to_bytes())
-                    )))
-                }
-                Err(e) => {
-                    return Err(fail(
-                        String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
-                    ))
-                }
-            },
-            _ => return Err(fail(format!("no answer within {} s", START.as_secs()))),
-        }
+    Ok((asked, handle))
+}
+
+/// Waits for a remote worker's answer: ready, or why not.
+fn answered(answer: Answer, part: usize, endpoint: &str) -> Result<()> {
+    let fail = |reason: String| Error::Worker {
+        worker: part,
+        program: format!("zenoh {endpoint}"),
+        reason,
+    };
+    match answer.recv_timeout(START) {
+        Ok(Some(r)) => match r.into_result() {
+            Ok(s) if s.payload().to_bytes().as_ref() == READY.as_bytes() => Ok(()),
+            Ok(s) => Err(fail(format!(
+                "it answered '{}'",
+                String::from_utf8_lossy(&s.payload().to_bytes())
+            ))),
+            Err(e) => Err(fail(
+                String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
+            )),
+        },
+        _ => Err(fail(format!("no answer within {} s", START.as_secs()))),
     }
-    let control = t.control_with(reports)?;
-    Ok(Spawned {
-        control: Box::new(control),
-        cleanup: Box::new(|| Ok(())),
-        members,
-        presence: Some(handle),
-    })
+}
+
+/// A tag no other runtime has, on any host: this process, a count, the time.
+fn unique_tag() -> String {
+    static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    format!("{}-{n}-{nanos}", std::process::id())
 }
 
 /// Sends `part` to the worker at `key` as the payload of a query, until the

@@ -19,7 +19,7 @@ mod worker;
 
 pub use dpik_core::Injection;
 pub use handle::Runtime;
-pub use hosts::{serve, HostPlan, HostWorker};
+pub use hosts::{serve, HostPlan, HostWorker, Site};
 pub use placement::{Parts, Placement};
 pub use process::worker_main;
 
@@ -125,15 +125,19 @@ pub struct Stats {
     pub down_bytes: usize,
     /// Where the PCUs ran.
     pub placement: Placement,
-    /// Workers (threads, or processes for `processes:N`).
+    /// Workers (threads, processes, workers on other hosts).
     pub workers: usize,
-    /// The transport between workers.
+    /// The transport between the workers of the handle's host (Zenoh when
+    /// every worker is on another host).
     pub transport: TransportKind,
     /// Edges of the structure whose two PCUs share a worker: their messages
     /// are handed over in memory.
     pub edges_in_memory: usize,
-    /// Edges between two workers: their messages take the transport.
+    /// Edges between two workers: their messages take a transport.
     pub edges_transported: usize,
+    /// Those of them with an end on another host: Zenoh carries them (the
+    /// others take `transport`).
+    pub edges_over_zenoh: usize,
     /// Ticks with a period (dt > 0) whose latency exceeded it.
     pub missed_periods: u64,
 }

@@ -20,9 +20,9 @@ pub enum Placement {
     Threads(NonZeroUsize),
     /// The parts of `threads:N`, each in a worker process of its own.
     Processes(NonZeroUsize),
-    /// The parts a placement file names (`FILE.toml`), each on a worker it
-    /// names, on this host or another, over Zenoh (see
-    /// [`HostPlan`](super::HostPlan)).
+    /// The parts a placement file names (`FILE.toml`), each on a thread, a
+    /// worker process or a worker on another host, over iceoryx2 on this
+    /// host and Zenoh to the others (see [`HostPlan`](super::HostPlan)).
     Hosts(std::path::PathBuf),
 }
 

@@ -7,12 +7,14 @@
 //! handle's thread if that dies first.
 
 use super::actor::Actor;
-use super::spawn::{Cleanup, Member, Spawned};
+use super::spawn::{abandon, groups, name_of, Cleanup, Member, Spawned};
 use super::worker::Worker;
 use super::Options;
 use crate::error::{Error, Result};
 use crate::structure::Network;
 use crate::transport::iceoryx2::Iceoryx2;
+use crate::transport::mixed::Mixed;
+use crate::transport::zenoh::Zenoh;
 use crate::transport::{Sizes, Transport, Wiring};
 use crate::units::Params;
 use std::ffi::OsString;
@@ -35,6 +37,20 @@ pub(super) struct WorkerSpec {
     pub deadline: Duration,
     /// Its PCUs: wiring and local parameters.
     pub pcus: Vec<(Wiring, Params)>,
+    /// For a worker of the handle's host with neighbours on other hosts:
+    /// how it reaches them over Zenoh.
+    pub zenoh: Option<ZenohSide>,
+}
+
+/// How a worker of the handle's host reaches the workers on other hosts.
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub(super) struct ZenohSide {
+    /// The runtime's Zenoh tag.
+    pub tag: String,
+    /// The endpoints its session connects to.
+    pub connect: Vec<String>,
+    /// Per part: whether its worker is on another host.
+    pub remote: Vec<bool>,
 }
 
 /// The line a worker process writes once its ports are made.
@@ -63,7 +79,20 @@ pub fn worker_main(input: &mut impl Read, ready: &mut impl Write) -> Result<()> 
             bytes.len()
         ),
     })?;
-    let t = Iceoryx2::join(&spec.tag, spec.sizes)?;
+    let ice = Iceoryx2::join(&spec.tag, spec.sizes)?;
+    match spec.zenoh.clone() {
+        None => run_part(&ice, spec, ready),
+        Some(z) => {
+            let session = crate::transport::zenoh::open(&[], &z.connect)?;
+            let zenoh = Zenoh::new(session, &z.tag, Vec::new(), z.remote.len());
+            run_part(&Mixed::new(ice, zenoh, z.remote, Vec::new()), spec, ready)
+        }
+    }
+}
+
+/// Makes the ports of the worker `spec` describes on `t`, says `ready`,
+/// and runs its PCUs.
+fn run_part<T: Transport>(t: &T, spec: WorkerSpec, ready: &mut impl Write) -> Result<()> {
     let wirings: Vec<Wiring> = spec.pcus.iter().map(|(w, _)| w.clone()).collect();
     let ports = t.worker_ports(spec.part, &wirings)?;
     let actors = spec
@@ -73,7 +102,9 @@ pub fn worker_main(input: &mut impl Read, ready: &mut impl Write) -> Result<()> 
         .collect::<Result<Vec<_>>>()?;
     writeln!(ready, "{READY}")
         .and_then(|_| ready.flush())
-        .map_err(io("saying it is ready"))?;
+        .map_err(|e| Error::WorkerInput {
+            reason: format!("saying it is ready: {e}"),
+        })?;
     let stop = Arc::new(AtomicBool::new(false));
     Worker::new(spec.part, actors, ports, spec.deadline, stop).run()?;
     Ok(())
@@ -94,8 +125,9 @@ fn program(options: &Options) -> Result<Vec<OsString>> {
 }
 
 /// Starts one worker process per part of `wirings`, each given its part;
-/// waits until every one is ready. On a failure, kills and reaps what
-/// started, cleans up and says which worker failed and why.
+/// waits until every one is ready, then makes the handle's ports. On a
+/// failure, kills and reaps what started, cleans up and says which worker
+/// failed and why.
 pub(super) fn spawn_processes(
     t: Arc<Iceoryx2>,
     network: &Network,
@@ -103,31 +135,64 @@ pub(super) fn spawn_processes(
     params: Vec<Params>,
     options: &Options,
 ) -> Result<Spawned> {
+    let specs = groups(wirings, params)
+        .into_iter()
+        .map(|(part, pcus)| WorkerSpec {
+            tag: t.tag().to_string(),
+            sizes: t.sizes(),
+            part,
+            deadline: options.deadline,
+            pcus,
+            zenoh: None,
+        })
+        .collect();
+    let cleanup_t = t.clone();
+    let cleanup: Cleanup = Box::new(move || cleanup_t.cleanup());
+    let members = match start_processes(network, specs, options) {
+        Ok(m) => m,
+        Err(e) => {
+            let _ = cleanup();
+            return Err(e);
+        }
+    };
+    match t.control_ports() {
+        Ok(c) => Ok(Spawned {
+            control: Box::new(c),
+            cleanup,
+            members: members.into_iter().map(|(_, n, m)| (n, m)).collect(),
+            presence: None,
+        }),
+        Err(source) => {
+            abandon(members, &AtomicBool::new(false));
+            let _ = cleanup();
+            Err(Error::Ports {
+                pcu: "the handle".into(),
+                source,
+            })
+        }
+    }
+}
+
+/// Starts one worker process per spec and waits until every one is ready;
+/// returns them by part. On a failure kills and reaps what started and
+/// says which worker failed and why.
+pub(super) fn start_processes(
+    network: &Network,
+    specs: Vec<WorkerSpec>,
+    options: &Options,
+) -> Result<Vec<(usize, String, Member)>> {
     let program = program(options)?;
     let shown = program
         .iter()
         .map(|a| a.to_string_lossy())
         .collect::<Vec<_>>()
         .join(" ");
-    let parts = t.sizes().parts;
-    let mut mine: Vec<Vec<(Wiring, Params)>> = (0..parts).map(|_| Vec::new()).collect();
-    for (w, p) in wirings.into_iter().zip(params) {
-        mine[w.part].push((w, p));
-    }
     let (ready_tx, ready_rx) = std::sync::mpsc::channel::<(usize, std::io::Result<String>)>();
-    let mut members: Vec<(String, Member)> = Vec::with_capacity(parts);
+    let mut members: Vec<(usize, String, Member)> = Vec::with_capacity(specs.len());
     let mut failure = None;
-    for (part, pcus) in mine.into_iter().enumerate() {
-        let name = pcus
-            .first()
-            .map_or_else(String::new, |(w, _)| network.nodes[w.pcu].name.clone());
-        let spec = WorkerSpec {
-            tag: t.tag().to_string(),
-            sizes: t.sizes(),
-            part,
-            deadline: options.deadline,
-            pcus,
-        };
+    for spec in specs {
+        let part = spec.part;
+        let name = name_of(network, &spec.pcus);
         let fail = |reason: String| Error::Worker {
             worker: part,
             program: shown.clone(),
@@ -146,7 +211,7 @@ pub(super) fn spawn_processes(
                         let _ = tx.send((part, r.map(|_| line)));
                     });
                 }
-                members.push((name, Member::Process(child)));
+                members.push((part, name, Member::Process(child)));
             }
             Err(e) => {
                 failure = Some(e);
@@ -177,37 +242,20 @@ pub(super) fn spawn_processes(
             }
             Err(_) => {
                 failure = Some(Error::Worker {
-                    worker: members.len().min(up),
+                    worker: members.get(up).map_or(up, |m| m.0),
                     program: shown.clone(),
                     reason: format!("not ready within {} s", START.as_secs()),
                 })
             }
         }
     }
-    let cleanup_t = t.clone();
-    let cleanup: Cleanup = Box::new(move || cleanup_t.cleanup());
-    let failure = match failure {
-        None => match t.control_ports() {
-            Ok(c) => {
-                return Ok(Spawned {
-                    control: Box::new(c),
-                    cleanup,
-                    members,
-                    presence: None,
-                })
-            }
-            Err(source) => Error::Ports {
-                pcu: "the handle".into(),
-                source,
-            },
-        },
-        Some(e) => e,
-    };
-    for (_, m) in &mut members {
-        m.kill();
+    match failure {
+        None => Ok(members),
+        Some(e) => {
+            abandon(members, &AtomicBool::new(false));
+            Err(e)
+        }
     }
-    let _ = cleanup();
-    Err(failure)
 }
 
 /// Starts `program` with `part` on its standard input (then closed), its

@@ -68,9 +68,29 @@ impl Member {
     }
 }
 
+/// The PCUs of one worker, by part.
+pub(super) type Group<P> = (usize, Vec<(Wiring, P)>);
+
+/// The PCUs of `wirings` (with `with`, in the same order), grouped by part.
+pub(super) fn groups<P>(wirings: Vec<Wiring>, with: Vec<P>) -> Vec<Group<P>> {
+    let parts = Wiring::parts(&wirings);
+    let mut mine: Vec<Vec<(Wiring, P)>> = (0..parts).map(|_| Vec::new()).collect();
+    for (w, p) in wirings.into_iter().zip(with) {
+        mine[w.part].push((w, p));
+    }
+    mine.into_iter().enumerate().collect()
+}
+
+/// A worker's name: its first PCU's.
+pub(super) fn name_of<P>(network: &Network, pcus: &[(Wiring, P)]) -> String {
+    pcus.first()
+        .map_or_else(String::new, |(w, _)| network.nodes[w.pcu].name.clone())
+}
+
 /// Starts one worker thread per part of `wirings` on transport `t`, each
-/// running the actors of its part. If any worker's ports cannot be made,
-/// stops what started, cleans up and names the worker's first PCU.
+/// running the actors of its part, then the handle's ports. If any
+/// worker's ports cannot be made, stops what started, cleans up and names
+/// the worker's first PCU.
 pub(super) fn spawn<T: Transport>(
     t: Arc<T>,
     network: &Network,
@@ -78,22 +98,66 @@ pub(super) fn spawn<T: Transport>(
     pcus: Vec<ActorPcu>,
     options: &Options,
 ) -> Result<Spawned> {
-    let parts = Wiring::parts(&wirings);
-    let mut members: Vec<Vec<(Wiring, ActorPcu)>> = (0..parts).map(|_| Vec::new()).collect();
-    for (w, unit) in wirings.into_iter().zip(pcus) {
-        members[w.part].push((w, unit));
+    let stop = Arc::new(AtomicBool::new(false));
+    let cleanup_t = t.clone();
+    let cleanup: Cleanup = Box::new(move || cleanup_t.cleanup());
+    let started = start_threads(&t, network, groups(wirings, pcus), options, &stop);
+    let mut members = match started {
+        Ok(m) => m,
+        Err(e) => {
+            let _ = cleanup();
+            return Err(e);
+        }
+    };
+    match t.control_ports() {
+        Ok(c) => Ok(Spawned {
+            control: Box::new(c),
+            cleanup,
+            members: members.drain(..).map(|(_, n, m)| (n, m)).collect(),
+            presence: None,
+        }),
+        Err(source) => {
+            abandon(members, &stop);
+            let _ = cleanup();
+            Err(Error::Ports {
+                pcu: "the handle".into(),
+                source,
+            })
+        }
     }
+}
+
+/// Stops started workers: threads see `stop` at their next wake-up (within
+/// their idle period), processes are killed and reaped.
+pub(super) fn abandon(members: Vec<(usize, String, Member)>, stop: &AtomicBool) {
+    stop.store(true, Ordering::Relaxed);
+    for (_, _, mut m) in members {
+        m.kill();
+        if let Member::Thread(h) = m {
+            let _ = h.join();
+        }
+    }
+}
+
+/// Starts one worker thread per group on transport `t` and waits until
+/// each has made its ports; returns them by part. On a failure stops the
+/// ones that started and names the first PCU of the worker that failed.
+pub(super) fn start_threads<T: Transport>(
+    t: &Arc<T>,
+    network: &Network,
+    groups: Vec<Group<ActorPcu>>,
+    options: &Options,
+    stop: &Arc<AtomicBool>,
+) -> Result<Vec<(usize, String, Member)>> {
     // Each worker says whether its ports were made; the handle sends nothing
     // before every worker has.
     let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Option<(String, TransportError)>>();
-    let mut threads: Vec<(String, JoinHandle<()>)> = Vec::with_capacity(parts);
+    let mut threads: Vec<(usize, String, Member)> = Vec::with_capacity(groups.len());
     let mut spawn_error = None;
-    let stop = Arc::new(AtomicBool::new(false));
-    for (part, mine) in members.into_iter().enumerate() {
+    for (part, mine) in groups {
         let (t, ready) = (t.clone(), ready_tx.clone());
         let stop = stop.clone();
-        let first = mine.first().map_or(0, |(w, _)| w.pcu);
-        let name = network.nodes[first].name.clone();
+        let name = name_of(network, &mine);
         let deadline = options.deadline;
         let cpu = options
             .cpus
@@ -128,7 +192,7 @@ pub(super) fn spawn<T: Transport>(
                 let _ = Worker::new(part, actors, ports, deadline, stop).run();
             });
         match handle {
-            Ok(h) => threads.push((name, h)),
+            Ok(h) => threads.push((part, name, Member::Thread(h))),
             Err(source) => {
                 spawn_error = Some(Error::Spawn { pcu: name, source });
                 break;
@@ -144,35 +208,12 @@ pub(super) fn spawn<T: Transport>(
             Err(_) => break,
         }
     }
-    let control = t.control_ports();
-    let cleanup_t = t.clone();
-    let cleanup: Cleanup = Box::new(move || cleanup_t.cleanup());
-    let error = match (spawn_error, control, failed) {
-        (Some(e), _, _) => e,
-        (None, Ok(c), None) => {
-            return Ok(Spawned {
-                control: Box::new(c),
-                cleanup,
-                members: threads
-                    .into_iter()
-                    .map(|(n, h)| (n, Member::Thread(h)))
-                    .collect(),
-                presence: None,
-            })
-        }
-        (None, _, Some((pcu, source))) => Error::Ports { pcu, source },
-        (None, Err(source), None) => Error::Ports {
-            pcu: "the handle".into(),
-            source,
-        },
+    let error = match (spawn_error, failed) {
+        (None, None) => return Ok(threads),
+        (Some(e), _) => e,
+        (None, Some((pcu, source))) => Error::Ports { pcu, source },
     };
-    // Stop what started (the workers see `stop` at their next wake-up,
-    // within their idle period), then report.
-    stop.store(true, Ordering::Relaxed);
-    for (_, h) in threads {
-        let _ = h.join();
-    }
-    let _ = cleanup();
+    abandon(threads, stop);
     Err(error)
 }
 

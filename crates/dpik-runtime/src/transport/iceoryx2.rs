@@ -652,10 +652,31 @@ impl WorkerPorts for Iceoryx2Worker {
             }
         };
         interruptible(self.listener.0.timed_wait(mark, timeout), &self.listener.1)?;
-        // Commands are read at every wake-up: the handle posts some without
-        // a notification (`ControlPorts::post`). Other data is sent before
-        // its notification: a service that was not named holds nothing that
-        // an earlier wake-up did not read.
+        self.take(into)
+    }
+}
+
+impl Iceoryx2Worker {
+    /// The descriptor that is readable while a notification waits.
+    pub fn fd(&self) -> std::os::fd::RawFd {
+        // SAFETY: only polled; the listener keeps owning it.
+        unsafe { self.listener.0.file_descriptor().native_handle() }
+    }
+
+    /// Appends what arrived, without waiting.
+    pub fn collect(&mut self, into: &mut Vec<(usize, Inbound)>) -> TResult<()> {
+        let (fed, by_event) = (&mut self.fed, &self.by_event);
+        let mark = |e: iceoryx2::port::EventActivation| {
+            if let Some(&k) = by_event.get(&e.id.as_value()) {
+                fed[k] = true;
+            }
+        };
+        interruptible(self.listener.0.try_wait(mark), &self.listener.1)?;
+        self.take(into)
+    }
+
+    /// Takes the commands and what the notifications named.
+    fn take(&mut self, into: &mut Vec<(usize, Inbound)>) -> TResult<()> {
         let commands = &self.commands.1;
         self.commands.drain(into, |f| {
             let c = Command::decode(&f.0.frame).map_err(|source| TransportError::Decode {
@@ -706,6 +727,29 @@ fn interruptible(
 }
 
 impl Iceoryx2Control {
+    /// Takes the queued reports.
+    fn take(&mut self, into: &mut Vec<FromPcu>) -> TResult<()> {
+        let service = &self.reports.1;
+        self.reports.drain(into, |f| {
+            FromPcu::decode(&f.0).map_err(|source| TransportError::Decode {
+                service: service.clone(),
+                source,
+            })
+        })
+    }
+
+    /// The descriptor that is readable while a notification waits.
+    pub fn fd(&self) -> std::os::fd::RawFd {
+        // SAFETY: only polled; the listener keeps owning it.
+        unsafe { self.listener.0.file_descriptor().native_handle() }
+    }
+
+    /// Appends the reports that arrived, without waiting.
+    pub fn collect(&mut self, into: &mut Vec<FromPcu>) -> TResult<()> {
+        interruptible(self.listener.0.try_wait(|_| {}), &self.listener.1)?;
+        self.take(into)
+    }
+
     fn send(&self, pcu: usize, cmd: &Command, wake: bool) -> TResult<()> {
         let (publisher, bell) = &self.commands[self.part[pcu]];
         let frame = Addressed {
@@ -738,12 +782,6 @@ impl ControlPorts for Iceoryx2Control {
             self.listener.0.timed_wait(|_| {}, timeout),
             &self.listener.1,
         )?;
-        let service = &self.reports.1;
-        self.reports.drain(into, |f| {
-            FromPcu::decode(&f.0).map_err(|source| TransportError::Decode {
-                service: service.clone(),
-                source,
-            })
-        })
+        self.take(into)
     }
 }

@@ -5,9 +5,13 @@
 //! - [`inproc`]: plain in-process channels, the baseline that shows what
 //!   shared memory costs.
 //! - [`zenoh`]: Zenoh between hosts.
+//! - [`mixed`]: iceoryx2 between the workers of the handle's host, Zenoh to
+//!   those on other hosts (a placement file that names both).
 
 pub mod iceoryx2;
 pub mod inproc;
+pub mod mixed;
+pub(crate) mod poll;
 pub mod zenoh;
 
 use dpik_core::message::control::DecodeError;

@@ -12,14 +12,15 @@
 //! liveliness token. Every host runs the same build of dpik (the messages'
 //! bytes are their in-memory layout).
 
+use super::poll::{wait_any, Inbox};
 use super::{ControlPorts, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
 use dpik_core::message::control::{CommandFrame, ReportFrame};
 use dpik_core::{Command, Down, FromPcu, Up};
 use std::collections::HashMap;
+use std::os::fd::RawFd;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
-use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
-use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
 /// A Zenoh call that failed: what, on which key, and Zenoh's error.
@@ -149,11 +150,26 @@ impl Zenoh {
             .map_err(failed("declare publisher", &key))
     }
 
-    fn subscriber(&self, key: String) -> TResult<Subscriber<FifoChannelHandler<Sample>>> {
-        self.session
+    /// A subscription whose samples' bytes the receiving callback queues in
+    /// an inbox, ringing its bell.
+    fn subscriber(&self, key: String) -> TResult<Received> {
+        let inbox = Arc::new(Inbox::new().map_err(|e| TransportError::Zenoh {
+            op: "make an eventfd",
+            key: key.clone(),
+            message: e.to_string(),
+        })?);
+        let queued = inbox.clone();
+        let sub = self
+            .session
             .declare_subscriber(key.clone())
+            .callback(move |s| queued.put(s.payload().to_bytes().into_owned()))
             .wait()
-            .map_err(failed("declare subscriber", &key))
+            .map_err(failed("declare subscriber", &key))?;
+        Ok(Received {
+            inbox,
+            key,
+            _sub: sub,
+        })
     }
 
     /// The workers alive now (their liveliness tokens), by part.
@@ -179,8 +195,48 @@ impl Zenoh {
     }
 }
 
-/// Waits until every publisher has a subscriber (Zenoh drops what it sends
-/// before the other end's subscription has reached it).
+/// A subscription and what its callback queued.
+pub struct Received {
+    inbox: Arc<Inbox>,
+    key: String,
+    _sub: Subscriber<()>,
+}
+
+impl Received {
+    /// Blocks until something is queued or `timeout` passes; takes it.
+    fn wait(&self, timeout: Duration) -> TResult<std::collections::VecDeque<Vec<u8>>> {
+        wait_any(&[self.inbox.bell.fd()], timeout).map_err(|e| TransportError::Zenoh {
+            op: "wait",
+            key: self.key.clone(),
+            message: e.to_string(),
+        })?;
+        Ok(self.inbox.take())
+    }
+}
+
+/// A publisher that waits, before its first put, until it has a subscriber
+/// (Zenoh drops what it sends before the other end's subscription has
+/// reached it). The ports of every end of a runtime are made before its
+/// first message, so the wait is short; it ends in an error after `MATCH`.
+struct Outlet {
+    publisher: Publisher<'static>,
+    matched: bool,
+}
+
+impl Outlet {
+    fn put(&mut self, bytes: Vec<u8>) -> TResult<()> {
+        if !self.matched {
+            matched(&[&self.publisher], MATCH)?;
+            self.matched = true;
+        }
+        self.publisher
+            .put(bytes)
+            .wait()
+            .map_err(failed("put", self.publisher.key_expr().as_str()))
+    }
+}
+
+/// Waits until every publisher has a subscriber.
 fn matched(publishers: &[&Publisher<'static>], within: Duration) -> TResult<()> {
     let until = Instant::now() + within;
     for p in publishers {
@@ -210,11 +266,10 @@ const MATCH: Duration = Duration::from_secs(20);
 
 /// One worker's Zenoh ports.
 pub struct ZenohWorker {
-    inbox: Subscriber<FifoChannelHandler<Sample>>,
-    inbox_key: String,
+    inbox: Received,
     /// To each neighbouring worker, by part.
-    to: HashMap<usize, Publisher<'static>>,
-    reports: Publisher<'static>,
+    to: HashMap<usize, Outlet>,
+    reports: Outlet,
     /// This round's reports, sent at its end.
     batch: Vec<u8>,
     batched: u32,
@@ -228,32 +283,37 @@ pub struct ZenohWorker {
 /// The handle's Zenoh ports.
 pub struct ZenohControl {
     part: Vec<usize>,
-    to: Vec<Publisher<'static>>,
-    reports: Subscriber<FifoChannelHandler<Sample>>,
-    reports_key: String,
+    /// Per part, if the handle commands it over Zenoh.
+    to: Vec<Option<Publisher<'static>>>,
+    reports: Received,
 }
 
 impl Zenoh {
     /// The handle's subscription to the reports, made before any worker
     /// starts (a worker waits for it).
-    pub fn reports(&self) -> TResult<Subscriber<FifoChannelHandler<Sample>>> {
+    pub fn reports(&self) -> TResult<Received> {
         self.subscriber(self.key("r"))
     }
 
-    /// The handle's ports, on the reports subscription made first.
+    /// The handle's ports to the workers of the parts `addressed` takes, on
+    /// the reports subscription made first.
     pub fn control_with(
         &self,
-        reports: Subscriber<FifoChannelHandler<Sample>>,
+        reports: Received,
+        addressed: impl Fn(usize) -> bool,
     ) -> TResult<ZenohControl> {
         let to = (0..self.parts)
-            .map(|k| self.publisher(self.key(&format!("w/{k}"))))
+            .map(|k| {
+                addressed(k)
+                    .then(|| self.publisher(self.key(&format!("w/{k}"))))
+                    .transpose()
+            })
             .collect::<TResult<Vec<_>>>()?;
-        matched(&to.iter().collect::<Vec<_>>(), MATCH)?;
+        matched(&to.iter().flatten().collect::<Vec<_>>(), MATCH)?;
         Ok(ZenohControl {
             part: self.part.clone(),
             to,
             reports,
-            reports_key: self.key("r"),
         })
     }
 }
@@ -263,24 +323,30 @@ impl Transport for Zenoh {
     type Control = ZenohControl;
 
     fn worker_ports(&self, part: usize, pcus: &[Wiring]) -> TResult<ZenohWorker> {
-        let inbox_key = self.key(&format!("w/{part}"));
-        let inbox = self.subscriber(inbox_key.clone())?;
+        let inbox = self.subscriber(self.key(&format!("w/{part}")))?;
         let mut to = HashMap::new();
         let mut children_of: HashMap<usize, Vec<usize>> = HashMap::new();
         for w in pcus {
             for &k in w.parent_part.iter().chain(&w.child_parts) {
                 if k != part && !to.contains_key(&k) {
-                    to.insert(k, self.publisher(self.key(&format!("w/{k}")))?);
+                    let publisher = self.publisher(self.key(&format!("w/{k}")))?;
+                    to.insert(
+                        k,
+                        Outlet {
+                            publisher,
+                            matched: false,
+                        },
+                    );
                 }
             }
             if let (true, Some(p)) = (w.remote_parent(), w.parent) {
                 children_of.entry(p).or_default().push(w.pcu);
             }
         }
-        let reports = self.publisher(self.key("r"))?;
-        let mut all: Vec<&Publisher<'static>> = to.values().collect();
-        all.push(&reports);
-        matched(&all, MATCH)?;
+        let reports = Outlet {
+            publisher: self.publisher(self.key("r"))?,
+            matched: false,
+        };
         let alive_key = self.alive_key(part);
         let alive = self
             .session
@@ -290,7 +356,6 @@ impl Transport for Zenoh {
             .map_err(failed("declare liveliness token", &alive_key))?;
         Ok(ZenohWorker {
             inbox,
-            inbox_key,
             to,
             reports,
             batch: Vec::new(),
@@ -302,7 +367,7 @@ impl Transport for Zenoh {
     }
 
     fn control_ports(&self) -> TResult<ZenohControl> {
-        self.control_with(self.reports()?)
+        self.control_with(self.reports()?, |_| true)
     }
 
     fn cleanup(&self) -> TResult<()> {
@@ -311,21 +376,28 @@ impl Transport for Zenoh {
 }
 
 impl ZenohWorker {
-    fn put(&self, part: usize, bytes: Vec<u8>) -> TResult<()> {
-        match self.to.get(&part) {
-            Some(p) => p
-                .put(bytes)
-                .wait()
-                .map_err(failed("put", p.key_expr().as_str())),
+    fn put(&mut self, part: usize, bytes: Vec<u8>) -> TResult<()> {
+        match self.to.get_mut(&part) {
+            Some(p) => p.put(bytes),
             None => Ok(()),
         }
+    }
+
+    /// The descriptor that is readable while something waits to be taken.
+    pub fn fd(&self) -> RawFd {
+        self.inbox.inbox.bell.fd()
+    }
+
+    /// Appends what arrived, without waiting.
+    pub fn collect(&mut self, into: &mut Vec<(usize, Inbound)>) -> TResult<()> {
+        self.wait(Duration::ZERO, into)
     }
 
     /// What one sample carries, for which PCUs.
     fn decode(&self, raw: &[u8], into: &mut Vec<(usize, Inbound)>) -> TResult<()> {
         let bad = |what: &str| TransportError::Zenoh {
             op: "decode",
-            key: self.inbox_key.clone(),
+            key: self.inbox.key.clone(),
             message: format!("{what} ({} bytes)", raw.len()),
         };
         let [kind, pcu, port] = header(raw).ok_or_else(|| bad("no header"))?;
@@ -335,7 +407,7 @@ impl ZenohWorker {
             COMMAND => {
                 let frame: CommandFrame = from_bytes(body).ok_or_else(|| bad("a short command"))?;
                 let c = Command::decode(&frame).map_err(|source| TransportError::Decode {
-                    service: self.inbox_key.clone(),
+                    service: self.inbox.key.clone(),
                     source,
                 })?;
                 into.push((pcu, Inbound::Command(Box::new(c))));
@@ -378,7 +450,9 @@ impl WorkerPorts for ZenohWorker {
         for &k in &w.child_parts {
             if k != w.part && !sent.contains(&k) {
                 sent.push(k);
-                self.put(k, bytes_of([DOWN, from as u32, 0], msg))?;
+                if let Some(o) = self.to.get_mut(&k) {
+                    o.put(bytes_of([DOWN, from as u32, 0], msg))?;
+                }
             }
         }
         Ok(())
@@ -408,24 +482,13 @@ impl WorkerPorts for ZenohWorker {
         let mut batch = std::mem::take(&mut self.batch);
         batch[4..8].copy_from_slice(&self.batched.to_le_bytes());
         self.batched = 0;
-        self.reports
-            .put(batch)
-            .wait()
-            .map_err(failed("put", self.reports.key_expr().as_str()))
+        self.reports.put(batch)
     }
 
     fn wait(&mut self, timeout: Duration, into: &mut Vec<(usize, Inbound)>) -> TResult<()> {
         let start = into.len();
-        let first = self
-            .inbox
-            .recv_timeout(timeout)
-            .map_err(failed("receive", &self.inbox_key))?;
-        let Some(first) = first else {
-            return Ok(());
-        };
-        self.decode(&first.payload().to_bytes(), into)?;
-        while let Ok(Some(s)) = self.inbox.try_recv() {
-            self.decode(&s.payload().to_bytes(), into)?;
+        for raw in self.inbox.wait(timeout)? {
+            self.decode(&raw, into)?;
         }
         // Commands first, as over any transport.
         into[start..].sort_by_key(|(_, m)| !matches!(m, Inbound::Command(_)));
@@ -433,9 +496,22 @@ impl WorkerPorts for ZenohWorker {
     }
 }
 
+impl ZenohControl {
+    /// The descriptor that is readable while reports wait to be taken.
+    pub fn fd(&self) -> RawFd {
+        self.reports.inbox.bell.fd()
+    }
+}
+
 impl ControlPorts for ZenohControl {
     fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
-        let p = &self.to[self.part[pcu]];
+        let Some(p) = self.part.get(pcu).and_then(|&k| self.to.get(k)?.as_ref()) else {
+            return Err(TransportError::Zenoh {
+                op: "command",
+                key: format!("PCU {pcu}"),
+                message: "its worker is not reached over Zenoh".into(),
+            });
+        };
         p.put(bytes_of([COMMAND, pcu as u32, 0], &cmd.encode()))
             .wait()
             .map_err(failed("put", p.key_expr().as_str()))
@@ -451,10 +527,9 @@ impl ControlPorts for ZenohControl {
     }
 
     fn wait(&mut self, timeout: Duration, into: &mut Vec<FromPcu>) -> TResult<()> {
-        let key = &self.reports_key;
+        let key = &self.reports.key;
         // One worker's round: a header with the count, then the frames.
-        let decode = |s: Sample, into: &mut Vec<FromPcu>| -> TResult<()> {
-            let raw = s.payload().to_bytes();
+        let decode = |raw: Vec<u8>, into: &mut Vec<FromPcu>| -> TResult<()> {
             let size = std::mem::size_of::<ReportFrame>();
             let count = header(&raw).map_or(0, |h| h[1] as usize);
             if count == 0 || raw.len() != HEADER + count * size {
@@ -478,15 +553,8 @@ impl ControlPorts for ZenohControl {
             }
             Ok(())
         };
-        let first = self
-            .reports
-            .recv_timeout(timeout)
-            .map_err(failed("receive", key))?;
-        if let Some(s) = first {
-            decode(s, into)?;
-            while let Ok(Some(s)) = self.reports.try_recv() {
-                decode(s, into)?;
-            }
+        for raw in self.reports.wait(timeout)? {
+            decode(raw, into)?;
         }
         Ok(())
     }
