@@ -7,7 +7,7 @@
 //! handle's thread if that dies first.
 
 use super::actor::Actor;
-use super::spawn::{abandon, groups, name_of, Cleanup, Member, Spawned};
+use super::spawn::{abandon, groups, name_of, with_control, Member, Spawned};
 use super::worker::Worker;
 use super::Options;
 use crate::error::{Error, Result};
@@ -146,31 +146,11 @@ pub(super) fn spawn_processes(
             zenoh: None,
         })
         .collect();
-    let cleanup_t = t.clone();
-    let cleanup: Cleanup = Box::new(move || cleanup_t.cleanup());
-    let members = match start_processes(network, specs, options) {
-        Ok(m) => m,
-        Err(e) => {
-            let _ = cleanup();
-            return Err(e);
-        }
-    };
-    match t.control_ports() {
-        Ok(c) => Ok(Spawned {
-            control: Box::new(c),
-            cleanup,
-            members: members.into_iter().map(|(_, n, m)| (n, m)).collect(),
-            presence: None,
-        }),
-        Err(source) => {
-            abandon(members, &AtomicBool::new(false));
-            let _ = cleanup();
-            Err(Error::Ports {
-                pcu: "the handle".into(),
-                source,
-            })
-        }
-    }
+    with_control(
+        &t,
+        start_processes(network, specs, options),
+        &AtomicBool::new(false),
+    )
 }
 
 /// Starts one worker process per spec and waits until every one is ready;

@@ -99,10 +99,21 @@ pub(super) fn spawn<T: Transport>(
     options: &Options,
 ) -> Result<Spawned> {
     let stop = Arc::new(AtomicBool::new(false));
+    let started = start_threads(&t, network, groups(wirings, pcus), options, &stop);
+    with_control(&t, started, &stop)
+}
+
+/// The workers that `started`, and the handle's ports on `t`. On a
+/// failure (of a worker, or of the handle's ports) stops what started,
+/// cleans up and says why.
+pub(super) fn with_control<T: Transport>(
+    t: &Arc<T>,
+    started: Result<Vec<(usize, String, Member)>>,
+    stop: &AtomicBool,
+) -> Result<Spawned> {
     let cleanup_t = t.clone();
     let cleanup: Cleanup = Box::new(move || cleanup_t.cleanup());
-    let started = start_threads(&t, network, groups(wirings, pcus), options, &stop);
-    let mut members = match started {
+    let members = match started {
         Ok(m) => m,
         Err(e) => {
             let _ = cleanup();
@@ -113,11 +124,11 @@ pub(super) fn spawn<T: Transport>(
         Ok(c) => Ok(Spawned {
             control: Box::new(c),
             cleanup,
-            members: members.drain(..).map(|(_, n, m)| (n, m)).collect(),
+            members: members.into_iter().map(|(_, n, m)| (n, m)).collect(),
             presence: None,
         }),
         Err(source) => {
-            abandon(members, &stop);
+            abandon(members, stop);
             let _ = cleanup();
             Err(Error::Ports {
                 pcu: "the handle".into(),
