@@ -29,6 +29,7 @@ EXAMPLES:
     dpik run panda.urdf --task panda_hand_tcp:position:0.4,0.2,0.5 --mcap run.mcap
     dpik run panda.urdf --task panda_hand_tcp:pose --track panda_hand_tcp:circle:0.1,0.5
     dpik inspect talos.urdf --task gripper_left_base_link:pose
+    dpik modules split panda.urdf panda/ && dpik run panda/ --task panda_hand_tcp:pose
     dpik completions bash > /etc/bash_completion.d/dpik";
 
 /// dpik — distributed DP kinematic inversion for modular robots.
@@ -74,6 +75,60 @@ pub enum Sub {
     /// --zenoh-listen, for placement files' runtimes on any host, one after
     /// another, each giving it its part over Zenoh.
     Worker(WorkerArgs),
+    /// Module files: a robot as the modules a designer plugs together.
+    #[command(subcommand)]
+    Modules(ModulesSub),
+}
+
+/// `dpik modules …`.
+#[derive(Subcommand, Debug)]
+pub enum ModulesSub {
+    /// Cuts a URDF into module files (one per movable joint with the links
+    /// fixed to it, and the base: the root link), and writes DIR/plugs.toml
+    /// (which module plugs into which connector). `dpik run DIR` and
+    /// `dpik inspect DIR` take the folder as the robot.
+    Split(SplitArgs),
+    /// Runs one module: announces it (its file, its plug) over Zenoh and
+    /// runs its PCU for the runtimes of the robot it is part of (`dpik run
+    /// --modules BASE`), one after another.
+    Run(ModuleRunArgs),
+}
+
+/// `dpik modules run`.
+#[derive(Args, Clone, Debug)]
+pub struct ModuleRunArgs {
+    /// The module file.
+    #[arg(value_name = "FILE")]
+    pub file: PathBuf,
+    /// Where it is plugged: its parent module and that module's connector
+    /// (none for the base module).
+    #[arg(long, value_name = "PARENT:CONNECTOR", value_parser = plug)]
+    pub plug: Option<dpik::runtime::modules::Plug>,
+    /// Zenoh endpoints it listens on (the base's, for the others to reach).
+    #[arg(long = "zenoh-listen", value_name = "ENDPOINT")]
+    pub zenoh_listen: Vec<String>,
+    /// Zenoh endpoints it connects to (another module's, such as the base's).
+    #[arg(long = "zenoh-connect", value_name = "ENDPOINT")]
+    pub zenoh_connect: Vec<String>,
+}
+
+fn plug(text: &str) -> Result<dpik::runtime::modules::Plug, String> {
+    text.parse()
+}
+
+/// `dpik modules split`.
+#[derive(Args, Clone, Debug)]
+pub struct SplitArgs {
+    /// The robot.
+    #[arg(value_name = "ROBOT.urdf")]
+    pub urdf: PathBuf,
+    /// The folder to write the module files and plugs.toml into.
+    #[arg(value_name = "DIR")]
+    pub dir: PathBuf,
+    /// Prefix every link and joint name (and so every module's) with P, so
+    /// that a second robot's modules do not clash with the first's.
+    #[arg(long, value_name = "P", default_value = "")]
+    pub prefix: String,
 }
 
 /// `dpik worker`.
@@ -192,9 +247,14 @@ impl RunOptions {
 /// `dpik run`.
 #[derive(Args, Clone, Debug)]
 pub struct RunArgs {
-    /// The robot.
-    #[arg(value_name = "ROBOT.urdf")]
-    pub urdf: PathBuf,
+    /// The robot: a URDF, or a folder of module files and its plugs.toml.
+    #[arg(value_name = "ROBOT.urdf|DIR", required_unless_present = "modules")]
+    pub urdf: Option<PathBuf>,
+    /// The robot that running module processes (`dpik modules run`) form,
+    /// found from its base module of this name over Zenoh (reached through
+    /// --zenoh-connect), each PCU on its module (placement modules:BASE).
+    #[arg(long, value_name = "BASE", conflicts_with_all = ["urdf", "placement"])]
+    pub modules: Option<String>,
     /// A task and its target (see below).
     #[arg(long = "task", value_name = "LINK:KIND[:VALUES]", value_parser = task)]
     pub tasks: Vec<TaskArg>,
@@ -208,8 +268,8 @@ pub struct RunArgs {
 /// `dpik inspect`.
 #[derive(Args, Clone, Debug)]
 pub struct InspectArgs {
-    /// The robot.
-    #[arg(value_name = "ROBOT.urdf")]
+    /// The robot: a URDF, or a folder of module files and its plugs.toml.
+    #[arg(value_name = "ROBOT.urdf|DIR")]
     pub urdf: PathBuf,
     /// A task, to show which PCU owns it.
     #[arg(long = "task", value_name = "LINK:KIND[:VALUES]", value_parser = task)]
@@ -509,7 +569,7 @@ mod tests {
         else {
             panic!("not a run")
         };
-        assert_eq!(a.urdf, PathBuf::from("r.urdf"));
+        assert_eq!(a.urdf, Some(PathBuf::from("r.urdf")));
         assert_eq!(a.tasks[0].position, Some([0.1, 0.2, 0.3]));
         assert_eq!(a.tasks[0].orientation, Some([0.0, 0.0, 0.0, 1.0]));
         assert_eq!(a.tasks[1].kind, TaskKind::Position);

@@ -58,6 +58,16 @@ fn main() -> ExitCode {
             ),
         }
         .map(|()| Outcome::Done),
+        Some(Sub::Modules(args::ModulesSub::Split(a))) => split(&a).map(|()| Outcome::Done),
+        Some(Sub::Modules(args::ModulesSub::Run(m))) => {
+            dpik::runtime::runtime::discovery::run_module(
+                &m.file,
+                m.plug,
+                &m.zenoh_listen,
+                &m.zenoh_connect,
+            )
+            .map(|()| Outcome::Done)
+        }
         Some(Sub::Completions { shell }) => {
             clap_complete::generate(shell, &mut Cli::command(), "dpik", &mut std::io::stdout());
             return ExitCode::SUCCESS;
@@ -89,8 +99,35 @@ fn describe(robot: &Structure) {
     );
 }
 
-fn run(a: args::RunArgs) -> dpik::Result<Outcome> {
-    let robot = Structure::from_urdf_file(&a.urdf)?;
+/// A robot from a URDF file, or from a folder of module files.
+fn load(path: &std::path::Path) -> dpik::Result<Structure> {
+    if path.is_dir() {
+        dpik::runtime::modules::load_dir(path)
+    } else {
+        Structure::from_urdf_file(path)
+    }
+}
+
+fn run(mut a: args::RunArgs) -> dpik::Result<Outcome> {
+    let robot = match (&a.modules, &a.urdf) {
+        (Some(base), _) => {
+            let o = &a.options;
+            let found = dpik::runtime::runtime::discovery::connect(
+                base,
+                &o.zenoh_listen,
+                &o.zenoh_connect,
+                std::time::Duration::from_secs(10),
+            )?;
+            if !o.quiet {
+                println!("modules: {} found from base '{base}'", found.modules.len());
+            }
+            a.options.placement = dpik::Placement::Modules(base.clone());
+            found.structure
+        }
+        (None, Some(path)) => load(path)?,
+        // clap requires one of them.
+        (None, None) => Structure::default_robot(),
+    };
     let quiet = a.options.quiet;
     let plan = Plan::from_args(robot, &a.tasks, &a.tracks, a.options)?;
     if !quiet {
@@ -144,8 +181,27 @@ fn demo(a: RunOptions) -> dpik::Result<Outcome> {
     session::execute(&plan)
 }
 
+/// `dpik modules split`: the module files and plugs.toml of a URDF.
+fn split(a: &args::SplitArgs) -> dpik::Result<()> {
+    use dpik::runtime::modules;
+    let xml = std::fs::read_to_string(&a.urdf).map_err(|source| dpik::Error::Io {
+        path: a.urdf.clone(),
+        source,
+    })?;
+    let (ms, plugs) = modules::split(&xml, &a.urdf.display().to_string(), &a.prefix)?;
+    modules::write_dir(&a.dir, &ms, &plugs)?;
+    println!(
+        "{} module(s) in {} (base '{}'), plugs in {}",
+        ms.len(),
+        a.dir.display(),
+        plugs.base,
+        a.dir.join("plugs.toml").display()
+    );
+    Ok(())
+}
+
 fn inspect(a: &InspectArgs) -> dpik::Result<()> {
-    let s = Structure::from_urdf_file(&a.urdf)?;
+    let s = load(&a.urdf)?;
     let net = s.network();
     describe(&s);
     let mut owned: Vec<Vec<String>> = vec![Vec::new(); net.nodes.len()];

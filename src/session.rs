@@ -259,6 +259,7 @@ pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
                     match stats.placement {
                         dpik::Placement::Processes(_) => "worker process(es)",
                         dpik::Placement::Hosts(_) => "worker(s)",
+                        dpik::Placement::Modules(_) => "module(s)",
                         _ => "worker thread(s)",
                     },
                     stats.edges_in_memory,

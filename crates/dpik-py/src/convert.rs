@@ -25,7 +25,8 @@ fn class_of(e: &Error) -> &'static str {
         | Error::UnsupportedJoint { .. }
         | Error::ZeroAxis { .. }
         | Error::NonFinite { .. }
-        | Error::DuplicateName { .. } => "UrdfError",
+        | Error::DuplicateName { .. }
+        | Error::Module { .. } => "UrdfError",
         Error::NoSuchLink { .. } | Error::NoSuchJoint { .. } | Error::NoSuchTask { .. } => {
             "UnknownNameError"
         }

@@ -60,6 +60,16 @@ impl PyRobot {
         Ok(PyRobot::of(s))
     }
 
+    /// The robot that a folder of module files (`*.module.urdf`, as
+    /// `dpik modules split` writes them) and its `plugs.toml` form.
+    #[staticmethod]
+    fn from_modules(py: Python<'_>, path: PathBuf) -> PyResult<PyRobot> {
+        let s = py
+            .detach(|| dpik_runtime::modules::load_dir(&path))
+            .map_err(to_py)?;
+        Ok(PyRobot::of(s))
+    }
+
     /// Loads a URDF document from a string.
     #[staticmethod]
     fn from_urdf_string(py: Python<'_>, xml: &str) -> PyResult<PyRobot> {

@@ -214,6 +214,24 @@ pub enum Error {
         /// Why not.
         reason: String,
     },
+    /// A module file, a plug or a set of modules that cannot form a robot.
+    #[error("{}: {reason}", module_at(module, file))]
+    Module {
+        /// The module ('' where the problem is not one module's).
+        module: String,
+        /// Its file (or the `plugs.toml`; '' if none).
+        file: String,
+        /// What is wrong, naming the connector and the other module.
+        reason: String,
+    },
+    /// Modules of a running robot are gone, and the policy is to stop.
+    #[error("tick {tick}: module(s) {} gone; every joint commands zero velocity until recover()", modules.join(", "))]
+    ModulesLost {
+        /// The tick that did not run.
+        tick: u64,
+        /// The modules gone (lost, or below one lost).
+        modules: Vec<String>,
+    },
     /// A worker process could not be started, or did not come up.
     #[error("worker {worker} ({program}): {reason}")]
     Worker {
@@ -288,3 +306,13 @@ pub enum Error {
 
 /// `Result` with [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
+
+/// How an error names a module and its file.
+fn module_at(module: &str, file: &str) -> String {
+    match (module.is_empty(), file.is_empty()) {
+        (false, false) => format!("module '{module}' ({file})"),
+        (false, true) => format!("module '{module}'"),
+        (true, false) => file.to_string(),
+        (true, true) => "modules".to_string(),
+    }
+}

@@ -13,6 +13,7 @@
 
 mod error;
 pub mod log;
+pub mod modules;
 pub mod motion;
 pub mod oracle;
 pub mod runtime;

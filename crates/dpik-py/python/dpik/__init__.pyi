@@ -53,6 +53,12 @@ class Robot:
         """Loads a URDF file. Raises ``UrdfError`` naming the file, line,
         joint or link at fault."""
     @staticmethod
+    def from_modules(path: Union[str, os.PathLike[str]]) -> Robot:
+        """The robot that a folder of module files (``*.module.urdf``, as
+        ``dpik modules split`` writes them) and its ``plugs.toml`` form.
+        Raises ``UrdfError`` naming the module, its file and the connector
+        at fault."""
+    @staticmethod
     def from_urdf_string(xml: str) -> Robot:
         """Loads a URDF document from a string."""
     @staticmethod

@@ -76,6 +76,41 @@ impl Runtime {
         damping: &Damping,
         options: Options,
     ) -> Result<Runtime> {
+        Runtime::build(structure, tasks, damping, options, None)
+    }
+
+    /// A runtime on the robot that running modules form (`found`, from
+    /// [`discovery::connect`](super::discovery::connect)): each PCU on the
+    /// module that carries it (placement `modules:BASE`).
+    pub fn on_modules(
+        found: &super::discovery::Inventory,
+        tasks: &[TaskSpec],
+        damping: &Damping,
+        options: Options,
+    ) -> Result<Runtime> {
+        let network = found.structure.network();
+        let (part, sites) = super::discovery::parts_of(found, &network);
+        let options = Options {
+            placement: Placement::Modules(found.base().to_string()),
+            ..options
+        };
+        let count = sites.len();
+        Runtime::build(
+            &found.structure,
+            tasks,
+            damping,
+            options,
+            Some((Parts { part, count }, sites)),
+        )
+    }
+
+    fn build(
+        structure: &Structure,
+        tasks: &[TaskSpec],
+        damping: &Damping,
+        options: Options,
+        placed: Option<(Parts, Vec<Site>)>,
+    ) -> Result<Runtime> {
         if options.deadline.is_zero() || options.deadline > Options::MAX_DEADLINE {
             return Err(Error::Value {
                 what: "deadline (s), > 0 and at most 3600",
@@ -84,14 +119,26 @@ impl Runtime {
         }
         let network = structure.network();
         let n = network.nodes.len();
-        let (parts, sites) = match &options.placement {
-            Placement::Hosts(file) => {
+        let (parts, sites) = match (&options.placement, placed) {
+            (_, Some(placed)) => placed,
+            (Placement::Hosts(file), None) => {
                 let (part, sites) =
                     HostPlan::read(file)?.parts(&network, &file.display().to_string())?;
                 let count = sites.len();
                 (Parts { part, count }, sites)
             }
-            p => (Parts::of(&network, p), Vec::new()),
+            (Placement::Modules(base), None) => {
+                let (part, sites) = super::discovery::parts(
+                    base,
+                    structure,
+                    &network,
+                    &options.zenoh_listen,
+                    &options.zenoh_connect,
+                )?;
+                let count = sites.len();
+                (Parts { part, count }, sites)
+            }
+            (p, None) => (Parts::of(&network, p), Vec::new()),
         };
         let wirings = Wiring::of(&network, &parts.part);
         let params = Params::of(structure, tasks, damping, &network)?;
@@ -103,7 +150,7 @@ impl Runtime {
             members,
             presence,
         } = match (&options.placement, options.transport) {
-            (Placement::Hosts(_), _) => {
+            (Placement::Hosts(_) | Placement::Modules(_), _) => {
                 let (spawned, z) = spawn_plan(&network, wirings, params, &sites, &options)?;
                 zenoh = z;
                 spawned
@@ -138,10 +185,12 @@ impl Runtime {
                 spawn(t, &network, wirings, actors(params)?, &options)?
             }
         };
-        let remote_parts: Vec<bool> = sites.iter().map(|s| matches!(s, Site::Zenoh(_))).collect();
+        let remote_parts: Vec<bool> = sites.iter().map(Site::remote).collect();
         let transport = match options.placement {
-            Placement::Hosts(_) if remote_parts.iter().all(|&r| r) => TransportKind::Zenoh,
-            Placement::Hosts(_) => TransportKind::Iceoryx2,
+            Placement::Hosts(_) | Placement::Modules(_) if remote_parts.iter().all(|&r| r) => {
+                TransportKind::Zenoh
+            }
+            Placement::Hosts(_) | Placement::Modules(_) => TransportKind::Iceoryx2,
             _ => options.transport,
         };
         let tips: Vec<usize> = (0..n)

@@ -81,6 +81,33 @@ pub enum Site {
     Process,
     /// The worker listening on this Zenoh endpoint.
     Zenoh(String),
+    /// The module process of this name, found by discovery (over Zenoh).
+    Module(String),
+}
+
+impl Site {
+    /// Whether it runs on another host (reached over Zenoh).
+    pub fn remote(&self) -> bool {
+        matches!(self, Site::Zenoh(_) | Site::Module(_))
+    }
+
+    /// The key its worker takes its parts on.
+    fn key(&self) -> String {
+        match self {
+            Site::Zenoh(e) => worker_key(e),
+            Site::Module(m) => super::discovery::key("part", m),
+            _ => String::new(),
+        }
+    }
+
+    /// Where it runs, as errors name it.
+    fn shown(&self) -> String {
+        match self {
+            Site::Zenoh(e) => e.clone(),
+            Site::Module(m) => format!("module {m}"),
+            _ => String::new(),
+        }
+    }
 }
 
 impl HostWorker {
@@ -206,7 +233,7 @@ pub(super) fn spawn_plan(
     sites: &[Site],
     options: &Options,
 ) -> Result<Started> {
-    let remote: Vec<bool> = sites.iter().map(|s| matches!(s, Site::Zenoh(_))).collect();
+    let remote: Vec<bool> = sites.iter().map(Site::remote).collect();
     let part: Vec<usize> = wirings.iter().map(|w| w.part).collect();
     let sizes = Sizes::of(&wirings);
     let endpoints: Vec<String> = sites
@@ -218,7 +245,7 @@ pub(super) fn spawn_plan(
         .collect();
     let mut connect = endpoints.clone();
     connect.extend(options.zenoh_connect.iter().cloned());
-    let zenoh = if endpoints.is_empty() {
+    let zenoh = if !remote.iter().any(|&r| r) {
         None
     } else {
         Some((z::open(&options.zenoh_listen, &connect)?, unique_tag()))
@@ -271,7 +298,7 @@ pub(super) fn spawn_plan(
             .map(|(k, name, answer)| ((k, answer), (k, name)))
             .unzip();
         for (k, name) in names {
-            let endpoint = endpoint_of(&sites[k]);
+            let endpoint = sites[k].shown();
             members.push((k, name, Member::Remote { endpoint }));
         }
         let (threads, processes): (Vec<_>, Vec<_>) = groups
@@ -319,7 +346,7 @@ pub(super) fn spawn_plan(
             members.extend(start_processes(network, specs, options)?);
         }
         for (k, answer) in asked {
-            answered(answer, k, &endpoint_of(&sites[k]))?;
+            answered(answer, k, &sites[k].shown())?;
         }
         let ports = |e: TransportError| Error::Ports {
             pcu: "the handle".into(),
@@ -373,13 +400,6 @@ impl Local {
     }
 }
 
-fn endpoint_of(site: &Site) -> String {
-    match site {
-        Site::Zenoh(e) => e.clone(),
-        _ => String::new(),
-    }
-}
-
 /// An answer still to come from a remote worker.
 type Answer = zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>;
 
@@ -413,7 +433,7 @@ fn ask_all(
         })?;
     let mut asked = Vec::with_capacity(remote.len());
     for (part, pcus) in remote {
-        let endpoint = endpoint_of(&sites[part]);
+        let endpoint = sites[part].shown();
         let fail = |reason: String| Error::Worker {
             worker: part,
             program: format!("zenoh {endpoint}"),
@@ -433,7 +453,7 @@ fn ask_all(
         asked.push((
             part,
             name,
-            ask(session, &worker_key(&endpoint), bytes).map_err(fail)?,
+            ask(session, &sites[part].key(), bytes).map_err(fail)?,
         ));
     }
     Ok((asked, handle))
@@ -514,7 +534,16 @@ fn ask(
 /// another, each giving it a part; returns only on an error.
 pub fn serve(listen: &[String], connect: &[String]) -> Result<()> {
     let session = z::open(listen, connect)?;
-    let key = worker_key(listen.first().map_or("", String::as_str));
+    serve_on(
+        &session,
+        &worker_key(listen.first().map_or("", String::as_str)),
+    )
+}
+
+/// Serves runtimes on `session`, each giving its part as a query on `key`,
+/// one after another; returns only on an error.
+pub(super) fn serve_on(session: &zenoh::Session, key: &str) -> Result<()> {
+    let key = key.to_string();
     let queryable =
         session
             .declare_queryable(key.clone())

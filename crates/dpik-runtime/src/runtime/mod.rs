@@ -10,8 +10,10 @@
 
 mod actor;
 mod blame;
+pub mod discovery;
 mod handle;
 mod hosts;
+pub mod modular;
 mod placement;
 mod process;
 mod spawn;

@@ -24,11 +24,16 @@ pub enum Placement {
     /// worker process or a worker on another host, over iceoryx2 on this
     /// host and Zenoh to the others (see [`HostPlan`](super::HostPlan)).
     Hosts(std::path::PathBuf),
+    /// Each PCU on the module process that carries it (`dpik modules run`),
+    /// the modules found by discovery from the base module of this name
+    /// (`modules:BASE`).
+    Modules(String),
 }
 
 impl Placement {
     /// The grammar, for messages.
-    pub const GRAMMAR: &'static str = "pcu, threads:N, threads:auto, processes:N or FILE.toml";
+    pub const GRAMMAR: &'static str =
+        "pcu, threads:N, threads:auto, processes:N, FILE.toml or modules:BASE";
 
     /// How many workers this placement asks for on `pcus` PCUs (never more
     /// than there are PCUs).
@@ -37,8 +42,8 @@ impl Placement {
             Placement::Pcu => pcus,
             Placement::ThreadsAuto => std::thread::available_parallelism().map_or(1, |n| n.get()),
             Placement::Threads(n) | Placement::Processes(n) => n.get(),
-            // The file says; see HostPlan::parts.
-            Placement::Hosts(_) => 1,
+            // The file or the modules say; see HostPlan::parts.
+            Placement::Hosts(_) | Placement::Modules(_) => 1,
         };
         asked.clamp(1, pcus.max(1))
     }
@@ -52,6 +57,7 @@ impl std::fmt::Display for Placement {
             Placement::Threads(n) => write!(f, "threads:{n}"),
             Placement::Processes(n) => write!(f, "processes:{n}"),
             Placement::Hosts(file) => write!(f, "{}", file.display()),
+            Placement::Modules(base) => write!(f, "modules:{base}"),
         }
     }
 }
@@ -62,6 +68,9 @@ impl std::str::FromStr for Placement {
         let bad = || format!("unknown placement '{s}': use {}", Placement::GRAMMAR);
         if s.ends_with(".toml") {
             return Ok(Placement::Hosts(s.into()));
+        }
+        if let Some(base) = s.strip_prefix("modules:").filter(|b| !b.is_empty()) {
+            return Ok(Placement::Modules(base.to_string()));
         }
         match s.split_once(':') {
             None if s == "pcu" => Ok(Placement::Pcu),
@@ -184,7 +193,18 @@ mod tests {
             "robot/hosts.toml".parse(),
             Ok(Placement::Hosts("robot/hosts.toml".into()))
         );
-        for p in ["pcu", "threads:auto", "threads:7", "processes:3", "a.toml"] {
+        assert_eq!(
+            "modules:right/panda_link0".parse(),
+            Ok(Placement::Modules("right/panda_link0".into()))
+        );
+        for p in [
+            "pcu",
+            "threads:auto",
+            "threads:7",
+            "processes:3",
+            "a.toml",
+            "modules:b:x",
+        ] {
             assert_eq!(p.parse::<Placement>().unwrap().to_string(), p);
         }
     }

@@ -1,0 +1,393 @@
+//! Modules that find each other over Zenoh (ALGORITHM.md §8). A module
+//! process (`dpik modules run FILE [--plug PARENT:CONNECTOR]`) knows only
+//! its module file and its plug. It announces itself — a liveliness token
+//! `dpik/modules/alive/<name>`, and a queryable `dpik/modules/describe/<name>`
+//! that answers its file and its plug — and serves the runtimes that place
+//! its PCUs on it, each giving them as a query on `dpik/modules/part/<name>`
+//! (the same as a `dpik worker --zenoh-listen`).
+//!
+//! The operator's handle ([`connect`]) finds the modules alive, asks each
+//! for its description, keeps those that hang from the base it names and
+//! assembles the robot they form ([`crate::modules::assemble`]); a runtime
+//! placed `modules:BASE` then runs each PCU on the module that carries it.
+
+use super::hosts::{serve_on, Site};
+use crate::error::{Error, Result};
+use crate::modules::{assemble, Module, Plug};
+use crate::structure::{Network, PcuKind, Structure};
+use crate::transport::zenoh as z;
+use crate::transport::TransportError;
+use std::collections::HashMap;
+use std::path::Path;
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+/// A module's key for `what` (alive, describe, part): its name with every
+/// character but a letter, a digit and `-` written as `_` and two hex
+/// digits of each of its bytes (a Zenoh key's chunk holds no `/`, `*`, `$`,
+/// `?` or `#`).
+pub(super) fn key(what: &str, module: &str) -> String {
+    format!("dpik/modules/{what}/{}", encode(module))
+}
+
+fn encode(name: &str) -> String {
+    let mut out = String::with_capacity(name.len());
+    for b in name.bytes() {
+        if b.is_ascii_alphanumeric() || b == b'-' {
+            out.push(b as char);
+        } else {
+            out.push_str(&format!("_{b:02x}"));
+        }
+    }
+    out
+}
+
+fn decode(chunk: &str) -> Option<String> {
+    let mut bytes = Vec::with_capacity(chunk.len());
+    let raw = chunk.as_bytes();
+    let mut i = 0;
+    while i < raw.len() {
+        if raw[i] == b'_' {
+            let hex = chunk.get(i + 1..i + 3)?;
+            bytes.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            bytes.push(raw[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(bytes).ok()
+}
+
+/// What a module answers when asked to describe itself.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Described {
+    /// Its module file.
+    xml: String,
+    /// Where it is plugged (`PARENT:CONNECTOR`), none for a base.
+    plug: Option<String>,
+}
+
+fn zenoh_error<'a>(op: &'static str, key: &'a str) -> impl FnOnce(zenoh::Error) -> Error + 'a {
+    move |e| {
+        Error::Transport(TransportError::Zenoh {
+            op,
+            key: key.to_string(),
+            message: e.to_string(),
+        })
+    }
+}
+
+/// `dpik modules run FILE [--plug PARENT:CONNECTOR]`: announces the module
+/// of `file` plugged at `plug`, and serves the runtimes that place its PCUs
+/// on it; returns only on an error. It listens on `listen` (default: a
+/// free TCP port on every interface) and connects to `connect`.
+pub fn run_module(
+    file: &Path,
+    plug: Option<Plug>,
+    listen: &[String],
+    connect: &[String],
+) -> Result<()> {
+    let module = Module::from_file(file)?;
+    let shown = file.display().to_string();
+    match (&module.joint, &plug) {
+        (Some(j), None) => {
+            return Err(Error::Module {
+                module: module.name.clone(),
+                file: shown,
+                reason: format!("it has a joint of its own ('{j}'): give --plug PARENT:CONNECTOR"),
+            })
+        }
+        (None, Some(p)) => {
+            return Err(Error::Module {
+                module: module.name.clone(),
+                file: shown,
+                reason: format!("it is a base (no joint of its own) and cannot plug into {p}"),
+            })
+        }
+        _ => {}
+    }
+    // Every module listens (on a port of the system's choosing unless told):
+    // Zenoh peers reach each other directly, learning the endpoints by gossip.
+    let any = ["tcp/0.0.0.0:0".to_string()];
+    let listen = if listen.is_empty() { &any[..] } else { listen };
+    let session = z::open(listen, connect)?;
+    let alive = key("alive", &module.name);
+    let _token = session
+        .liveliness()
+        .declare_token(alive.clone())
+        .wait()
+        .map_err(zenoh_error("declare liveliness token", &alive))?;
+    let described = postcard::to_stdvec(&Described {
+        xml: module.to_xml(),
+        plug: plug.as_ref().map(Plug::to_string),
+    })
+    .map_err(|e| Error::Module {
+        module: module.name.clone(),
+        file: file.display().to_string(),
+        reason: format!("cannot encode its description: {e}"),
+    })?;
+    let describe = key("describe", &module.name);
+    let _describe = session
+        .declare_queryable(describe.clone())
+        .callback(move |q| {
+            let _ = q.reply(q.key_expr().clone(), described.clone()).wait();
+        })
+        .wait()
+        .map_err(zenoh_error("declare queryable", &describe))?;
+    serve_on(&session, &key("part", &module.name))
+}
+
+/// The robot that the running modules hanging from a base form.
+#[derive(Clone, Debug)]
+pub struct Inventory {
+    /// The robot.
+    pub structure: Structure,
+    /// Its URDF, as the modules formed it.
+    pub urdf: String,
+    /// The modules, in the order they were joined (depth first from the
+    /// base), each with its plug (none for the base).
+    pub modules: Vec<(Module, Option<Plug>)>,
+}
+
+impl Inventory {
+    /// The base module's name.
+    pub fn base(&self) -> &str {
+        self.modules.first().map_or("", |(m, _)| m.name.as_str())
+    }
+}
+
+/// Polls (100 ms apart) that must find the same modules alive before they
+/// are taken as the robot: a module that starts with the others announces
+/// itself within a second.
+const STABLE: u32 = 10;
+
+/// How long the modules alive may take to answer.
+const ASK: Duration = Duration::from_secs(5);
+
+/// Finds the modules alive on the Zenoh network that `listen`/`connect`
+/// reach, and assembles those that hang from the module `base`. Waits up
+/// to `within` for the base to appear, then until the modules alive stay
+/// the same for a second (modules that start together announce themselves
+/// within it).
+pub fn connect(
+    base: &str,
+    listen: &[String],
+    connect: &[String],
+    within: Duration,
+) -> Result<Inventory> {
+    let session = z::open(listen, connect)?;
+    inventory(&session, base, within)
+}
+
+fn alive(session: &zenoh::Session) -> Result<Vec<String>> {
+    let pattern = "dpik/modules/alive/*";
+    let replies = session
+        .liveliness()
+        .get(pattern)
+        .timeout(ASK)
+        .wait()
+        .map_err(zenoh_error("liveliness get", pattern))?;
+    let mut names = Vec::new();
+    while let Ok(r) = replies.recv() {
+        if let Ok(s) = r.into_result() {
+            if let Some(n) = s.key_expr().as_str().rsplit('/').next().and_then(decode) {
+                names.push(n);
+            }
+        }
+    }
+    names.sort();
+    names.dedup();
+    Ok(names)
+}
+
+pub(super) fn inventory(
+    session: &zenoh::Session,
+    base: &str,
+    within: Duration,
+) -> Result<Inventory> {
+    let until = Instant::now() + within;
+    let (mut names, mut same) = (Vec::new(), 0);
+    loop {
+        let now = alive(session)?;
+        same = if now == names { same + 1 } else { 0 };
+        names = now;
+        if names.iter().any(|n| n == base) && same >= STABLE {
+            break;
+        }
+        if Instant::now() >= until {
+            if names.iter().any(|n| n == base) {
+                break;
+            }
+            return Err(Error::Module {
+                module: base.to_string(),
+                file: String::new(),
+                reason: format!(
+                    "no such module is running (within {:.1} s); the modules alive are: {}",
+                    within.as_secs_f64(),
+                    if names.is_empty() {
+                        "none".to_string()
+                    } else {
+                        names.join(", ")
+                    }
+                ),
+            });
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let mut modules: Vec<Module> = Vec::new();
+    let mut plugs: HashMap<String, Plug> = HashMap::new();
+    for name in &names {
+        let k = key("describe", name);
+        let replies = session
+            .get(k.clone())
+            .timeout(ASK)
+            .wait()
+            .map_err(zenoh_error("get", &k))?;
+        // A module that left since it was seen alive does not answer.
+        let Ok(reply) = replies.recv() else { continue };
+        let Ok(sample) = reply.into_result() else {
+            continue;
+        };
+        let bytes = sample.payload().to_bytes();
+        let d: Described = postcard::from_bytes(&bytes).map_err(|e| Error::Module {
+            module: name.clone(),
+            file: String::new(),
+            reason: format!("its description does not decode: {e}"),
+        })?;
+        let m = Module::from_str(&d.xml, &format!("module {name}"))?;
+        if let Some(p) = d.plug {
+            let plug = p.parse::<Plug>().map_err(|reason| Error::Module {
+                module: name.clone(),
+                file: String::new(),
+                reason,
+            })?;
+            plugs.insert(m.name.clone(), plug);
+        }
+        modules.push(m);
+    }
+    // Those that hang from the base: the others are another robot's.
+    let mut ours: Vec<String> = vec![base.to_string()];
+    loop {
+        let more: Vec<String> = plugs
+            .iter()
+            .filter(|(m, p)| ours.contains(&p.parent) && !ours.contains(m))
+            .map(|(m, _)| m.clone())
+            .collect();
+        if more.is_empty() {
+            break;
+        }
+        ours.extend(more);
+    }
+    modules.retain(|m| ours.contains(&m.name));
+    plugs.retain(|m, _| ours.contains(m));
+    let (urdf, order) = assemble(base, &modules, &plugs)?;
+    let structure = Structure::from_urdf_str(&urdf).map_err(|e| Error::Module {
+        module: base.to_string(),
+        file: String::new(),
+        reason: format!(
+            "the robot its modules form: {}",
+            e.to_string().replace("<string>: ", "")
+        ),
+    })?;
+    let by_name: HashMap<String, Module> =
+        modules.into_iter().map(|m| (m.name.clone(), m)).collect();
+    let modules = order
+        .iter()
+        .filter_map(|n| {
+            let m = by_name.get(n)?.clone();
+            Some((m, plugs.get(n).cloned()))
+        })
+        .collect();
+    Ok(Inventory {
+        structure,
+        urdf,
+        modules,
+    })
+}
+
+/// The parts of a runtime placed `modules:BASE`: each PCU on the module
+/// that carries it (a joint's on its module, a Y node's on the module that
+/// carries its body, the root's on the base), found again by discovery;
+/// `structure` must be the robot they form.
+pub(super) fn parts(
+    base: &str,
+    structure: &Structure,
+    network: &Network,
+    listen: &[String],
+    connect: &[String],
+) -> Result<(Vec<usize>, Vec<Site>)> {
+    let session = z::open(listen, connect)?;
+    let inv = inventory(&session, base, ASK)?;
+    if inv.structure.joint_names() != structure.joint_names() {
+        return Err(Error::Placement {
+            placement: format!("modules:{base}"),
+            reason: format!(
+                "the modules running form another robot (joints {}) than the one given ({})",
+                inv.structure.joint_names().join(", "),
+                structure.joint_names().join(", ")
+            ),
+        });
+    }
+    Ok(parts_of(&inv, network))
+}
+
+/// Each PCU of `network` (the robot `inv` forms) on the module that carries
+/// it, and each part's site.
+pub(super) fn parts_of(inv: &Inventory, network: &Network) -> (Vec<usize>, Vec<Site>) {
+    let structure = &inv.structure;
+    let module_of_joint: HashMap<&str, usize> = inv
+        .modules
+        .iter()
+        .enumerate()
+        .filter_map(|(k, (m, _))| Some((m.joint.as_deref()?, k)))
+        .collect();
+    let joints = structure.joints();
+    let module_of_body = |b: usize| -> usize {
+        b.checked_sub(1)
+            .and_then(|j| module_of_joint.get(joints[j].name.as_str()).copied())
+            .unwrap_or(0)
+    };
+    let part: Vec<usize> = network
+        .nodes
+        .iter()
+        .map(|n| match n.kind {
+            PcuKind::Joint { joint } => module_of_body(joint + 1),
+            PcuKind::YNode { body } => module_of_body(body),
+            _ => 0,
+        })
+        .collect();
+    // Parts numbered in network order of the modules that run PCUs.
+    let mut number: HashMap<usize, usize> = HashMap::new();
+    let mut sites = Vec::new();
+    let part = part
+        .into_iter()
+        .map(|m| {
+            *number.entry(m).or_insert_with(|| {
+                sites.push(Site::Module(inv.modules[m].0.name.clone()));
+                sites.len() - 1
+            })
+        })
+        .collect();
+    (part, sites)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn module_names_round_trip_through_their_keys() {
+        for name in ["panda_joint1", "right/panda_link0", "a:b*c$d?e#f", "ünï"] {
+            let k = key("alive", name);
+            let chunk = k.rsplit('/').next().unwrap();
+            assert!(
+                chunk
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_".contains(c)),
+                "{k}"
+            );
+            assert_eq!(decode(chunk).as_deref(), Some(name));
+        }
+    }
+}

@@ -1,0 +1,551 @@
+//! Module files: robots of example-robot-data cut into modules by
+//! `dpik modules split`, and the robot their folder forms — the same robot,
+//! ticking bit for bit as from its URDF; bad plugs named by module and
+//! connector.
+
+mod common;
+use common::*;
+use dpik::prelude::*;
+use dpik::runtime::runtime::discovery::{self, Inventory};
+use dpik::runtime::runtime::modular::{Modular, ModuleEvent, OnLoss};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// A folder in the temp folder, removed when dropped.
+struct Dir(PathBuf);
+
+impl Dir {
+    fn new(name: &str) -> Dir {
+        let d = std::env::temp_dir().join(format!("dpik-modules-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        Dir(d)
+    }
+}
+
+impl Drop for Dir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn dpik(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_dpik"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn split(urdf: &Path, dir: &Path, prefix: &str) -> String {
+    let o = dpik(&[
+        "modules",
+        "split",
+        urdf.to_str().unwrap(),
+        dir.to_str().unwrap(),
+        "--prefix",
+        prefix,
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    out
+}
+
+/// `ticks` closed-loop ticks of the sequential executor on `a` and `b`:
+/// q̇ and γ equal to the bit, every tick.
+fn same_ticks(a: &Structure, b: &Structure, links: &[&str]) {
+    let (tasks, refs) = pose_tasks(a, links, 4);
+    let damping = Damping::Uniform(1e-3);
+    let mut ea = Sequential::new(a, &tasks, &damping).unwrap();
+    let mut eb = Sequential::new(b, &tasks, &damping).unwrap();
+    let q0: Vec<f64> = a.neutral().iter().map(|x| x + 0.1).collect();
+    ea.set_positions(&q0).unwrap();
+    eb.set_positions(&q0).unwrap();
+    for (i, r) in refs.iter().enumerate() {
+        ea.set_reference(i, *r).unwrap();
+        eb.set_reference(i, *r).unwrap();
+    }
+    let mut moved = 0.0f64;
+    for k in 0..300 {
+        let (ga, gb) = (ea.tick(1e-3).unwrap().gamma, eb.tick(1e-3).unwrap().gamma);
+        assert_eq!(ga.to_bits(), gb.to_bits(), "{} tick {k}: γ", a.name());
+        let (va, vb) = (ea.velocities(), eb.velocities());
+        assert!(
+            va.iter().zip(&vb).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "{} tick {k}: q̇ differs",
+            a.name()
+        );
+        moved = moved.max(va.iter().fold(0.0, |m: f64, x| m.max(x.abs())));
+    }
+    assert!(moved > 1e-3, "the test moved nothing");
+}
+
+#[test]
+fn panda_and_talos_from_their_module_files_tick_as_from_their_urdfs() {
+    let talos_tips = [
+        "gripper_left_base_link",
+        "gripper_right_base_link",
+        "left_sole_link",
+        "right_sole_link",
+    ];
+    for (rel, links) in [
+        ("panda_description/urdf/panda.urdf", &["panda_hand_tcp"][..]),
+        ("talos_data/robots/talos_reduced.urdf", &talos_tips[..]),
+    ] {
+        let urdf = robots_dir().join(rel);
+        let from_urdf = Structure::from_urdf_file(&urdf).unwrap();
+        let dir = Dir::new(from_urdf.name());
+        let said = split(&urdf, &dir.0, "");
+        let count = from_urdf.dof() + 1;
+        assert!(said.starts_with(&format!("{count} module(s)")), "{said}");
+        let files = std::fs::read_dir(&dir.0)
+            .unwrap()
+            .filter(|e| {
+                let name = e.as_ref().unwrap().file_name();
+                name.to_string_lossy().ends_with(".module.urdf")
+            })
+            .count();
+        assert_eq!(files, count);
+        let from_modules = dpik::runtime::modules::load_dir(&dir.0).unwrap();
+        assert_eq!(from_urdf.joint_names(), from_modules.joint_names());
+        assert_eq!(from_urdf.root_link(), from_modules.root_link());
+        same_ticks(&from_urdf, &from_modules, links);
+        // The CLI takes the folder as the robot.
+        let o = dpik(&["inspect", dir.0.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            out.contains(&format!("{} joints", from_urdf.dof())),
+            "{out}"
+        );
+    }
+}
+
+#[test]
+fn a_prefixed_split_renames_every_module() {
+    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
+    let dir = Dir::new("prefixed");
+    split(&urdf, &dir.0, "right/");
+    let s = dpik::runtime::modules::load_dir(&dir.0).unwrap();
+    assert!(s.joint_names().iter().all(|j| j.starts_with("right/")));
+    assert!(s.link_names().iter().all(|l| l.starts_with("right/")));
+    let plugs = std::fs::read_to_string(dir.0.join("plugs.toml")).unwrap();
+    assert!(plugs.contains("base = \"right/panda_link0\""), "{plugs}");
+}
+
+#[test]
+fn a_bad_plug_is_one_line_naming_the_module_and_the_connector() {
+    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
+    let dir = Dir::new("bad");
+    split(&urdf, &dir.0, "");
+    let plugs = dir.0.join("plugs.toml");
+    let good = std::fs::read_to_string(&plugs).unwrap();
+    for (text, says) in [
+        (
+            good.replace("\"panda_joint2:c0\"", "\"panda_joint2:c9\""),
+            "module 'panda_joint3' (",
+        ),
+        (
+            good.replace("\"panda_joint2:c0\"", "\"panda_joint1:c0\""),
+            "both plug into panda_joint1:c0",
+        ),
+        (
+            // joint3 and joint4 on each other, joint5 where joint3 was.
+            good.replace(
+                "panda_joint3 = \"panda_joint2:c0\"",
+                "panda_joint3 = \"panda_joint4:c0\"",
+            )
+            .replace(
+                "panda_joint5 = \"panda_joint4:c0\"",
+                "panda_joint5 = \"panda_joint2:c0\"",
+            ),
+            "does not hang from the base 'panda_link0' (a cycle",
+        ),
+        (good.replace("base =", "bass ="), "plugs.toml"),
+    ] {
+        std::fs::write(&plugs, &text).unwrap();
+        let o = dpik(&["inspect", dir.0.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(says), "{err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    }
+    std::fs::write(
+        &plugs,
+        good.replace("\"panda_joint2:c0\"", "\"panda_joint2:c9\""),
+    )
+    .unwrap();
+    let e = dpik::runtime::modules::load_dir(&dir.0)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("it plugs into panda_joint2:c9, but module 'panda_joint2' has no connector 'c9'; its connectors are: c0"),
+        "{e}"
+    );
+}
+
+/// `dpik modules run` processes, killed when dropped.
+struct Modules(Vec<std::process::Child>);
+
+impl Drop for Modules {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// One module process per file of `dir`, each with its plug from
+/// plugs.toml; the base listens on `endpoint`, the others connect to it.
+fn launch(dir: &Path, endpoint: &str) -> Modules {
+    launch_some(dir, endpoint, &[], &[])
+}
+
+/// [`launch`], but without the modules of `skip` and with the plugs of
+/// `plug` instead of plugs.toml's.
+fn launch_some(dir: &Path, endpoint: &str, skip: &[&str], plug: &[(&str, &str)]) -> Modules {
+    let plugs = dpik::runtime::modules::Plugs::read(&dir.join("plugs.toml")).unwrap();
+    let (modules, _) = dpik::runtime::modules::read_dir(dir).unwrap();
+    Modules(
+        modules
+            .iter()
+            .filter(|m| !skip.contains(&m.name.as_str()))
+            .map(|m| {
+                let given = plug
+                    .iter()
+                    .find(|(n, _)| *n == m.name)
+                    .map(|(_, p)| p.to_string());
+                start_module(
+                    dir,
+                    &m.name,
+                    given.or(plugs.plugs.get(&m.name).cloned()),
+                    endpoint,
+                )
+            })
+            .collect(),
+    )
+}
+
+/// `dpik modules run` of module `name` of `dir`: plugged at `plug` and
+/// connecting to `endpoint`, or the base listening there.
+fn start_module(
+    dir: &Path,
+    name: &str,
+    plug: Option<String>,
+    endpoint: &str,
+) -> std::process::Child {
+    let file = dir.join(dpik::runtime::modules::file_name(name));
+    let mut c = Command::new(env!("CARGO_BIN_EXE_dpik"));
+    c.args(["modules", "run"]).arg(&file);
+    match plug {
+        Some(p) => c.args(["--plug", &p, "--zenoh-connect", endpoint]),
+        None => c.args(["--zenoh-listen", endpoint]),
+    };
+    c.stdin(std::process::Stdio::null()).spawn().unwrap()
+}
+
+/// The robot the modules hanging from `base` form, once all `count` are
+/// found (module processes started together may take a few seconds to
+/// reach each other).
+fn connect_all(base: &str, connect: &[String], count: usize) -> Inventory {
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    loop {
+        let found =
+            discovery::connect(base, &[], connect, std::time::Duration::from_secs(20)).unwrap();
+        if found.modules.len() == count || std::time::Instant::now() > until {
+            assert_eq!(found.modules.len(), count);
+            return found;
+        }
+    }
+}
+
+fn free_endpoint() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
+#[test]
+fn panda_assembled_from_module_processes_ticks_bit_for_bit() {
+    let _serial = serial();
+    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
+    let from_urdf = Structure::from_urdf_file(&urdf).unwrap();
+    let dir = Dir::new("processes");
+    split(&urdf, &dir.0, "");
+    let endpoint = free_endpoint();
+    let _modules = launch(&dir.0, &endpoint);
+    let connect = vec![endpoint.clone()];
+    let found = connect_all("panda_link0", &connect, from_urdf.dof() + 1);
+    assert_eq!(found.structure.joint_names(), from_urdf.joint_names());
+    let (tasks, refs) = pose_tasks(&found.structure, &["panda_hand_tcp"], 6);
+    let options = Options {
+        placement: Placement::Modules("panda_link0".into()),
+        zenoh_connect: connect,
+        deadline: std::time::Duration::from_secs(5),
+        ..Options::default()
+    };
+    lockstep(&found.structure, &tasks, &refs, 300, options);
+    // The CLI: the robot the modules form, each PCU on its module.
+    let o = dpik(&[
+        "run",
+        "--modules",
+        "panda_link0",
+        "--zenoh-connect",
+        &endpoint,
+        "--task",
+        "panda_hand_tcp:position:0.4,0.2,0.5",
+        "--ticks",
+        "50",
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        matches!(o.status.code(), Some(0 | 3)),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        out.contains("modules: 10 found from base 'panda_link0'"),
+        "{out}"
+    );
+    assert!(
+        out.contains("placement modules:panda_link0: 10 module(s)"),
+        "{out}"
+    );
+}
+
+/// The position error (m) of `link` to `target` in the structure now.
+fn error_of(m: &mut Modular, link: &str, target: &Pose) -> f64 {
+    let q = m.runtime().unwrap().positions().to_vec();
+    let at = m.structure().link_pose(&q, link).unwrap();
+    (at.translation.vector - target.translation.vector).norm()
+}
+
+/// Ticks until an event comes (at most 30 s); returns it.
+fn tick_until_event(m: &mut Modular) -> ModuleEvent {
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    loop {
+        let _ = m.tick(1e-3);
+        if let Some(e) = m.events().into_iter().next() {
+            return e;
+        }
+        assert!(std::time::Instant::now() < until, "no event within 30 s");
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+}
+
+fn pose_reference(target: Pose) -> Reference {
+    Reference::Pose {
+        target,
+        feedforward: Twist::zeros(),
+        gains: Gains::uniform(20.0).unwrap(),
+    }
+}
+
+#[test]
+fn a_second_arm_plugged_mid_run_joins_and_its_hand_converges() {
+    let _serial = serial();
+    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
+    let (left, right) = (Dir::new("left"), Dir::new("right"));
+    split(&urdf, &left.0, "");
+    split(&urdf, &right.0, "right/");
+    // A spare connector on the base, half a metre to the side.
+    let base_file = left.0.join("panda_link0.module.urdf");
+    let base = std::fs::read_to_string(&base_file).unwrap().replace(
+        "</module>",
+        "  <connector name=\"spare\" link=\"panda_link0\"><origin xyz=\"0 0.5 0\" rpy=\"0 0 0\"/></connector>\n</module>",
+    );
+    std::fs::write(&base_file, base).unwrap();
+    let endpoint = free_endpoint();
+    let connect = vec![endpoint.clone()];
+    let _first = launch(&left.0, &endpoint);
+    connect_all("panda_link0", &connect, 10);
+    let options = Options {
+        zenoh_connect: connect.clone(),
+        deadline: std::time::Duration::from_secs(5),
+        ..Options::default()
+    };
+    let tasks = [TaskSpec::new("panda_hand_tcp", Task::of(TaskKind::Pose))];
+    let damping = Damping::Uniform(1e-3);
+    let mut m = Modular::connect("panda_link0", &tasks, &damping, options, OnLoss::Stop).unwrap();
+    // Targets where the links are at another configuration: reachable.
+    let q = m.runtime().unwrap().positions().to_vec();
+    let goal: Vec<f64> = q.iter().map(|x| x + 0.1).collect();
+    let left_target = m.structure().link_pose(&goal, "panda_hand_tcp").unwrap();
+    m.set_reference(0, pose_reference(left_target)).unwrap();
+    for _ in 0..50 {
+        m.tick(1e-3).unwrap();
+    }
+    // The second arm, without its base, on the spare connector.
+    let _second = launch_some(
+        &right.0,
+        &endpoint,
+        &["right/panda_link0"],
+        &[("right/panda_joint1", "panda_link0:spare")],
+    );
+    match tick_until_event(&mut m) {
+        ModuleEvent::Joined { tick, modules } => {
+            assert!(tick >= 50, "{tick}");
+            assert_eq!(modules.len(), 9, "{modules:?}");
+            assert!(
+                modules.iter().all(|n| n.starts_with("right/")),
+                "{modules:?}"
+            );
+        }
+        other => panic!("expected a join, got {other:?}"),
+    }
+    assert_eq!(m.structure().dof(), 18);
+    // Its joints start at their neutral positions, at zero velocity.
+    let q = m.runtime().unwrap().positions().to_vec();
+    let names = m.structure().joint_names();
+    let neutral = m.structure().neutral();
+    for (i, n) in names.iter().enumerate() {
+        if n.starts_with("right/") {
+            assert_eq!(q[i], neutral[i], "{n}");
+        }
+    }
+    // A task on its hand converges; the first hand's keeps converging.
+    let goal: Vec<f64> = q.iter().map(|x| x - 0.1).collect();
+    let right_target = m
+        .structure()
+        .link_pose(&goal, "right/panda_hand_tcp")
+        .unwrap();
+    let spec = TaskSpec::new("right/panda_hand_tcp", Task::of(TaskKind::Pose));
+    m.add_task(spec, Some(pose_reference(right_target)))
+        .unwrap();
+    // From this boundary the ticks are the sequential executor's, bit for bit.
+    let mut seq = Sequential::new(
+        m.structure(),
+        &m.tasks().into_iter().cloned().collect::<Vec<_>>(),
+        &damping,
+    )
+    .unwrap();
+    seq.set_positions(m.runtime().unwrap().positions()).unwrap();
+    seq.set_reference(0, pose_reference(left_target)).unwrap();
+    seq.set_reference(1, pose_reference(right_target)).unwrap();
+    for k in 0..1500 {
+        m.tick(1e-3).unwrap();
+        seq.tick(1e-3).unwrap();
+        let same = seq
+            .velocities()
+            .iter()
+            .zip(m.runtime().unwrap().velocities())
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        assert!(same, "tick {k} after the join: q̇ differs");
+    }
+    assert!(error_of(&mut m, "right/panda_hand_tcp", &right_target) < 1e-4);
+    assert!(error_of(&mut m, "panda_hand_tcp", &left_target) < 1e-4);
+    m.close().unwrap();
+}
+
+#[test]
+fn a_middle_module_killed_is_lost_under_both_policies_and_rejoins_when_restarted() {
+    let _serial = serial();
+    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
+    let dir = Dir::new("loss");
+    split(&urdf, &dir.0, "");
+    let endpoint = free_endpoint();
+    let connect = vec![endpoint.clone()];
+    let mut modules = launch_some(&dir.0, &endpoint, &["panda_joint4"], &[]);
+    modules.0.push(start_module(
+        &dir.0,
+        "panda_joint4",
+        Some("panda_joint3:c0".into()),
+        &endpoint,
+    ));
+    connect_all("panda_link0", &connect, 10);
+    let options = Options {
+        zenoh_connect: connect.clone(),
+        deadline: std::time::Duration::from_millis(500),
+        ..Options::default()
+    };
+    let tasks = [
+        TaskSpec::new("panda_hand_tcp", Task::of(TaskKind::Pose)),
+        TaskSpec::new("panda_link3", Task::of(TaskKind::Position)),
+    ];
+    let damping = Damping::Uniform(1e-3);
+    for policy in [OnLoss::Continue, OnLoss::Stop] {
+        let mut m =
+            Modular::connect("panda_link0", &tasks, &damping, options.clone(), policy).unwrap();
+        // Where panda_link3 is at another configuration of joints 1–3.
+        let q = m.runtime().unwrap().positions().to_vec();
+        let goal: Vec<f64> = q.iter().map(|x| x + 0.1).collect();
+        let elbow = m.structure().link_pose(&goal, "panda_link3").unwrap();
+        m.set_reference(1, pose_reference(elbow)).unwrap();
+        for _ in 0..20 {
+            m.tick(1e-3).unwrap();
+        }
+        // panda_joint4's process: the last one started.
+        let victim = modules.0.last_mut().unwrap();
+        victim.kill().unwrap();
+        victim.wait().unwrap();
+        // Lost during a tick (the tick fails, naming it), or seen gone at the
+        // tick boundary before it (the structure changes there).
+        let t0 = std::time::Instant::now();
+        let ticked = m.tick(1e-3);
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(5),
+            "{:?}",
+            t0.elapsed()
+        );
+        match ticked {
+            Err(e @ dpik::Error::WorkerLost { .. }) => {
+                assert!(e.to_string().contains("module panda_joint4"), "{e}")
+            }
+            Err(e @ dpik::Error::ModulesLost { .. }) => {
+                assert_eq!(policy, OnLoss::Stop);
+                assert!(e.to_string().contains("panda_joint4"), "{e}")
+            }
+            Err(e) => panic!("{e}"),
+            Ok(()) => assert_eq!(policy, OnLoss::Continue),
+        }
+        if policy == OnLoss::Stop {
+            assert!(m.runtime().unwrap().velocities().iter().all(|&v| v == 0.0));
+        }
+        if policy == OnLoss::Stop {
+            // Every tick fails until recover().
+            for _ in 0..3 {
+                let e = m.tick(1e-3).unwrap_err().to_string();
+                assert!(e.contains("until recover()"), "{e}");
+            }
+            m.recover().unwrap();
+        }
+        m.tick(1e-3).unwrap();
+        match m.events().as_slice() {
+            [ModuleEvent::Left {
+                modules: gone,
+                lost_tasks,
+                ..
+            }] => {
+                assert_eq!(gone.len(), 6, "{gone:?}");
+                assert!(gone.contains(&"panda_joint4".to_string()));
+                assert_eq!(lost_tasks, &vec!["panda_hand_tcp".to_string()]);
+            }
+            other => panic!("expected a leave, got {other:?}"),
+        }
+        assert_eq!(m.structure().dof(), 3);
+        // The task that remains converges.
+        for _ in 0..1500 {
+            m.tick(1e-3).unwrap();
+        }
+        assert!(error_of(&mut m, "panda_link3", &elbow) < 1e-4);
+        // The killed module, started again, re-joins with the modules below it.
+        *modules.0.last_mut().unwrap() = start_module(
+            &dir.0,
+            "panda_joint4",
+            Some("panda_joint3:c0".into()),
+            &endpoint,
+        );
+        match tick_until_event(&mut m) {
+            ModuleEvent::Joined { modules: back, .. } => assert_eq!(back.len(), 6, "{back:?}"),
+            other => panic!("expected a join, got {other:?}"),
+        }
+        assert_eq!(m.structure().dof(), 9);
+        m.close().unwrap();
+    }
+}
