@@ -88,10 +88,47 @@ pub enum ModulesSub {
     /// (which module plugs into which connector). `dpik run DIR` and
     /// `dpik inspect DIR` take the folder as the robot.
     Split(SplitArgs),
+    /// Starts one module process (`dpik modules run`) per module file of
+    /// DIR, each with its plug from DIR/plugs.toml — the base listening on
+    /// ENDPOINT, the others connecting to it — and stops them all on Ctrl-C.
+    Launch(LaunchArgs),
+    /// Writes the URDF of the robot that running modules form (found from
+    /// its base module over Zenoh) to standard output or FILE.
+    Urdf(ModuleUrdfArgs),
     /// Runs one module: announces it (its file, its plug) over Zenoh and
     /// runs its PCU for the runtimes of the robot it is part of (`dpik run
     /// --modules BASE`), one after another.
     Run(ModuleRunArgs),
+}
+
+/// `dpik modules urdf`.
+#[derive(Args, Clone, Debug)]
+pub struct ModuleUrdfArgs {
+    /// The base module's name.
+    #[arg(value_name = "BASE")]
+    pub base: String,
+    /// Zenoh endpoints to reach the modules through (such as the base's).
+    #[arg(long = "zenoh-connect", value_name = "ENDPOINT")]
+    pub zenoh_connect: Vec<String>,
+    /// Write it here instead of standard output.
+    #[arg(short, long, value_name = "FILE")]
+    pub output: Option<PathBuf>,
+}
+
+/// `dpik modules launch`.
+#[derive(Args, Clone, Debug)]
+pub struct LaunchArgs {
+    /// The folder of module files and plugs.toml (`dpik modules split`).
+    #[arg(value_name = "DIR")]
+    pub dir: PathBuf,
+    /// The base module's Zenoh endpoint (the others connect to it; so does
+    /// `dpik run --modules BASE --zenoh-connect ENDPOINT`).
+    #[arg(
+        long = "zenoh-listen",
+        value_name = "ENDPOINT",
+        default_value = "tcp/127.0.0.1:7447"
+    )]
+    pub zenoh_listen: String,
 }
 
 /// `dpik modules run`.

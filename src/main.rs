@@ -59,6 +59,8 @@ fn main() -> ExitCode {
         }
         .map(|()| Outcome::Done),
         Some(Sub::Modules(args::ModulesSub::Split(a))) => split(&a).map(|()| Outcome::Done),
+        Some(Sub::Modules(args::ModulesSub::Launch(a))) => launch(&a),
+        Some(Sub::Modules(args::ModulesSub::Urdf(a))) => assembled_urdf(&a).map(|()| Outcome::Done),
         Some(Sub::Modules(args::ModulesSub::Run(m))) => {
             dpik::runtime::runtime::discovery::run_module(
                 &m.file,
@@ -112,6 +114,7 @@ fn run(mut a: args::RunArgs) -> dpik::Result<Outcome> {
     let robot = match (&a.modules, &a.urdf) {
         (Some(base), _) => {
             let o = &a.options;
+            let t0 = std::time::Instant::now();
             let found = dpik::runtime::runtime::discovery::connect(
                 base,
                 &o.zenoh_listen,
@@ -119,7 +122,11 @@ fn run(mut a: args::RunArgs) -> dpik::Result<Outcome> {
                 std::time::Duration::from_secs(10),
             )?;
             if !o.quiet {
-                println!("modules: {} found from base '{base}'", found.modules.len());
+                println!(
+                    "modules: {} found from base '{base}' and assembled in {:.2} s",
+                    found.modules.len(),
+                    t0.elapsed().as_secs_f64()
+                );
             }
             a.options.placement = dpik::Placement::Modules(base.clone());
             found.structure
@@ -179,6 +186,105 @@ fn demo(a: RunOptions) -> dpik::Result<Outcome> {
         options: a,
     };
     session::execute(&plan)
+}
+
+/// `dpik modules urdf`: the URDF the running modules form.
+fn assembled_urdf(a: &args::ModuleUrdfArgs) -> dpik::Result<()> {
+    let found = dpik::runtime::runtime::discovery::connect(
+        &a.base,
+        &[],
+        &a.zenoh_connect,
+        std::time::Duration::from_secs(10),
+    )?;
+    match &a.output {
+        Some(path) => std::fs::write(path, &found.urdf).map_err(|source| dpik::Error::Io {
+            path: path.clone(),
+            source,
+        }),
+        None => {
+            print!("{}", found.urdf);
+            Ok(())
+        }
+    }
+}
+
+/// `dpik modules launch`: one module process per module file, stopped
+/// together on Ctrl-C (or SIGTERM).
+fn launch(a: &args::LaunchArgs) -> dpik::Result<Outcome> {
+    use dpik::runtime::modules;
+    let (found, plugs) = modules::read_dir(&a.dir)?;
+    let exe = std::env::current_exe().map_err(|source| dpik::Error::Io {
+        path: "this executable".into(),
+        source,
+    })?;
+    let mut children: Vec<(String, std::process::Child)> = Vec::new();
+    let stop = |children: &mut Vec<(String, std::process::Child)>| {
+        for (_, c) in children {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    };
+    let interrupted = session::interrupt_flag();
+    // The base first: the others connect to it.
+    let mut order: Vec<&modules::Module> = found.iter().collect();
+    order.sort_by_key(|m| m.name != plugs.base);
+    for m in order {
+        if interrupted.load(std::sync::atomic::Ordering::SeqCst) {
+            stop(&mut children);
+            return Ok(Outcome::Interrupted);
+        }
+        let file = a.dir.join(modules::file_name(&m.name));
+        let mut c = std::process::Command::new(&exe);
+        c.args(["modules", "run"]).arg(&file);
+        match plugs.plugs.get(&m.name) {
+            Some(p) => c.args(["--plug", p, "--zenoh-connect", &a.zenoh_listen]),
+            None => c.args(["--zenoh-listen", &a.zenoh_listen]),
+        };
+        // A module process ends with this one, even if it is killed.
+        // SAFETY: prctl is async-signal-safe; nothing is allocated between
+        // fork and exec.
+        unsafe {
+            use std::os::unix::process::CommandExt;
+            c.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+                Ok(())
+            });
+        }
+        match c.stdin(std::process::Stdio::null()).spawn() {
+            Ok(child) => children.push((m.name.clone(), child)),
+            Err(e) => {
+                stop(&mut children);
+                return Err(dpik::Error::Module {
+                    module: m.name.clone(),
+                    file: file.display().to_string(),
+                    reason: format!("cannot start its process: {e}"),
+                });
+            }
+        }
+    }
+    println!(
+        "{} module process(es) from {}; the base '{}' listens on {} (Ctrl-C stops them)",
+        children.len(),
+        a.dir.display(),
+        plugs.base,
+        a.zenoh_listen
+    );
+    while !children.is_empty() {
+        if interrupted.load(std::sync::atomic::Ordering::SeqCst) {
+            stop(&mut children);
+            return Ok(Outcome::Interrupted);
+        }
+        children.retain_mut(|(name, c)| match c.try_wait() {
+            Ok(None) => true,
+            Ok(Some(status)) => {
+                eprintln!("dpik: module '{name}' ended ({status})");
+                false
+            }
+            Err(_) => false,
+        });
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    Ok(Outcome::Done)
 }
 
 /// `dpik modules split`: the module files and plugs.toml of a URDF.

@@ -310,7 +310,7 @@ fn panda_assembled_from_module_processes_ticks_bit_for_bit() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(
-        out.contains("modules: 10 found from base 'panda_link0'"),
+        out.contains("modules: 10 found from base 'panda_link0' and assembled in "),
         "{out}"
     );
     assert!(
@@ -548,4 +548,59 @@ fn a_middle_module_killed_is_lost_under_both_policies_and_rejoins_when_restarted
         assert_eq!(m.structure().dof(), 9);
         m.close().unwrap();
     }
+}
+
+#[test]
+fn launch_starts_every_module_and_ctrl_c_stops_them_all() {
+    let _serial = serial();
+    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
+    let dir = Dir::new("launch");
+    split(&urdf, &dir.0, "");
+    let endpoint = free_endpoint();
+    let mut launch = Command::new(env!("CARGO_BIN_EXE_dpik"))
+        .args(["modules", "launch"])
+        .arg(&dir.0)
+        .args(["--zenoh-listen", &endpoint])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let found = connect_all("panda_link0", std::slice::from_ref(&endpoint), 10);
+    assert_eq!(found.structure.dof(), 9);
+    // The module processes are the launcher's children.
+    let children = || {
+        let out = Command::new("pgrep")
+            .args(["-P", &launch.id().to_string()])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout).lines().count()
+    };
+    assert_eq!(children(), 10);
+    // The robot the modules formed, written out as a URDF.
+    let o = dpik(&[
+        "modules",
+        "urdf",
+        "panda_link0",
+        "--zenoh-connect",
+        &endpoint,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let written = Structure::from_urdf_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+    assert_eq!(written.joint_names(), found.structure.joint_names());
+    // SAFETY: a signal to the process this test started.
+    unsafe { libc::kill(launch.id() as i32, libc::SIGINT) };
+    let status = launch.wait().unwrap();
+    assert_eq!(status.code(), Some(130));
+    let mut out = String::new();
+    std::io::Read::read_to_string(&mut launch.stdout.take().unwrap(), &mut out).unwrap();
+    assert!(out.contains("10 module process(es)"), "{out}");
+    // Nothing is left: every module process was the launcher's and is gone.
+    let left = Command::new("pgrep")
+        .args(["-f", dir.0.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        left.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&left.stdout)
+    );
 }

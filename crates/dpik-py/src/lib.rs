@@ -26,6 +26,8 @@ fn _dpik(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(solve::solve_velocity_reference, m)?)?;
     m.add_function(wrap_pyfunction!(runtime::worker_main, m)?)?;
     m.add_function(wrap_pyfunction!(runtime::serve, m)?)?;
+    m.add_function(wrap_pyfunction!(runtime::module_run, m)?)?;
+    m.add_function(wrap_pyfunction!(runtime::split_modules, m)?)?;
     m.add("DEFAULT_DAMPING", dpik_runtime::Damping::DEFAULT_MU)?;
     m.add("UP_MESSAGE_BYTES", dpik_core::Up::SIZE)?;
     m.add("DOWN_MESSAGE_BYTES", dpik_core::Down::SIZE)?;

@@ -22,7 +22,7 @@ pub struct PyRobot {
 }
 
 impl PyRobot {
-    fn of(structure: Structure) -> PyRobot {
+    pub(crate) fn of(structure: Structure) -> PyRobot {
         PyRobot {
             structure: Arc::new(structure),
             solvers: Mutex::new(Solvers::default()),

@@ -64,9 +64,52 @@ pub struct PyRuntime {
     recorder: Option<Recorder>,
     tasks: Vec<Py<PyTask>>,
     dof: usize,
+    structure: dpik_runtime::Structure,
 }
 
 impl PyRuntime {
+    /// Starts the runtime of `structure` (on the modules `found`, if given).
+    #[allow(clippy::too_many_arguments)]
+    fn start(
+        py: Python<'_>,
+        structure: &dpik_runtime::Structure,
+        tasks: Vec<Py<PyTask>>,
+        damping: dpik_runtime::Damping,
+        options: Options,
+        mcap: Option<std::path::PathBuf>,
+        live: Option<String>,
+        found: Option<dpik_runtime::runtime::discovery::Inventory>,
+    ) -> PyResult<PyRuntime> {
+        let specs: Vec<_> = tasks.iter().map(|t| t.get().spec.clone()).collect();
+        let recorder = match (&mcap, &live) {
+            (None, None) => None,
+            _ => {
+                let t = Telemetry::new(structure, mcap.as_deref(), live.as_deref());
+                Some(Recorder::new(t.map_err(to_py)?, &specs))
+            }
+        };
+        // The runtime is built on this thread (its ports stay here); only the
+        // wait for the PCU threads to connect runs without the GIL.
+        let rt = SameThread((structure.clone(), specs, damping, options, found));
+        let rt = py
+            .detach(move || {
+                let (s, specs, damping, options, found) = rt.take();
+                match found {
+                    Some(f) => Runtime::on_modules(&f, &specs, &damping, options),
+                    None => Runtime::new(&s, &specs, &damping, options),
+                }
+                .map(SameThread)
+            })
+            .map_err(to_py)?;
+        Ok(PyRuntime {
+            inner: Some(rt.0),
+            recorder,
+            tasks,
+            dof: structure.dof(),
+            structure: structure.clone(),
+        })
+    }
+
     fn handle(&mut self) -> PyResult<&mut Runtime> {
         self.inner.as_mut().ok_or_else(|| to_py(Error::Closed))
     }
@@ -274,6 +317,69 @@ pub fn serve(py: Python<'_>, listen: String, connect: Vec<String>) -> i32 {
     }
 }
 
+/// `python -m dpik modules run FILE [--plug PARENT:CONNECTOR]`: announces
+/// the module and serves the runtimes that place its PCUs on it; returns
+/// only on an error (exit status 1, the error on standard error; 2 for a
+/// bad module or plug).
+#[pyfunction]
+#[pyo3(name = "_module_run")]
+pub fn module_run(
+    py: Python<'_>,
+    file: std::path::PathBuf,
+    plug: Option<String>,
+    listen: Vec<String>,
+    connect: Vec<String>,
+) -> i32 {
+    let plug = match plug
+        .map(|p| p.parse::<dpik_runtime::modules::Plug>())
+        .transpose()
+    {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("dpik modules run: error: --plug {e}");
+            return 2;
+        }
+    };
+    match py.detach(|| dpik_runtime::runtime::discovery::run_module(&file, plug, &listen, &connect))
+    {
+        Ok(()) => 0,
+        Err(e @ Error::Module { .. }) => {
+            eprintln!("dpik modules run: error: {e}");
+            2
+        }
+        Err(e) => {
+            eprintln!("dpik modules run: error: {e}");
+            1
+        }
+    }
+}
+
+/// Cuts the URDF file `urdf` into module files in `dir` (one per movable
+/// joint with the links fixed to it, and the base: the root link), every
+/// name prefixed with `prefix`, and writes `dir/plugs.toml`. Returns the
+/// modules' names, the base first.
+#[pyfunction]
+#[pyo3(signature = (urdf, dir, prefix = ""))]
+pub fn split_modules(
+    py: Python<'_>,
+    urdf: std::path::PathBuf,
+    dir: std::path::PathBuf,
+    prefix: &str,
+) -> PyResult<Vec<String>> {
+    let prefix = prefix.to_string();
+    py.detach(move || {
+        use dpik_runtime::modules;
+        let xml = std::fs::read_to_string(&urdf).map_err(|source| Error::Io {
+            path: urdf.clone(),
+            source,
+        })?;
+        let (ms, plugs) = modules::split(&xml, &urdf.display().to_string(), &prefix)?;
+        modules::write_dir(&dir, &ms, &plugs)?;
+        Ok(ms.into_iter().map(|m| m.name).collect())
+    })
+    .map_err(to_py)
+}
+
 #[pymethods]
 impl PyRuntime {
     #[new]
@@ -339,30 +445,75 @@ impl PyRuntime {
             zenoh_listen,
             zenoh_connect,
         };
-        let specs: Vec<_> = tasks.iter().map(|t| t.get().spec.clone()).collect();
-        let recorder = match (&mcap, &live) {
-            (None, None) => None,
-            _ => {
-                let t = Telemetry::new(&r.structure, mcap.as_deref(), live.as_deref());
-                Some(Recorder::new(t.map_err(to_py)?, &specs))
-            }
-        };
-        let structure = r.structure.clone();
-        // The runtime is built on this thread (its ports stay here); only the
-        // wait for the PCU threads to connect runs without the GIL.
-        let rt = SameThread((structure, specs, damping, options));
-        let rt = py
-            .detach(move || {
-                let (s, specs, damping, options) = rt.take();
-                Runtime::new(&s, &specs, &damping, options).map(SameThread)
-            })
+        PyRuntime::start(py, &r.structure, tasks, damping, options, mcap, live, None)
+    }
+
+    /// The runtime of the robot that running module processes (`dpik
+    /// modules run`, `dpik modules launch`) form: finds the modules alive on
+    /// the Zenoh network that `zenoh_connect` reaches, keeps those that hang
+    /// from the module `base`, assembles them and runs each PCU on its
+    /// module (placement `"modules:BASE"`). Waits up to `within` seconds for
+    /// the base. Its robot is `Runtime.robot`.
+    #[staticmethod]
+    #[pyo3(signature = (
+        base,
+        tasks,
+        damping = None,
+        deadline = Options::DEFAULT_DEADLINE.as_secs_f64(),
+        zenoh_listen = Vec::new(),
+        zenoh_connect = Vec::new(),
+        within = 10.0,
+    ))]
+    #[allow(clippy::too_many_arguments)] // Python keyword arguments
+    fn connect(
+        py: Python<'_>,
+        base: &str,
+        tasks: &Bound<'_, PyAny>,
+        damping: Option<&Bound<'_, PyAny>>,
+        deadline: f64,
+        zenoh_listen: Vec<String>,
+        zenoh_connect: Vec<String>,
+        within: f64,
+    ) -> PyResult<PyRuntime> {
+        let deadline = Duration::try_from_secs_f64(deadline)
+            .ok()
+            .filter(|d| !d.is_zero())
+            .ok_or_else(|| invalid("deadline", format!("expected seconds > 0, got {deadline}")))?;
+        let within = Duration::try_from_secs_f64(within)
+            .map_err(|_| invalid("within", format!("expected seconds >= 0, got {within}")))?;
+        let (b, l, c) = (
+            base.to_string(),
+            zenoh_listen.clone(),
+            zenoh_connect.clone(),
+        );
+        let found = py
+            .detach(move || dpik_runtime::runtime::discovery::connect(&b, &l, &c, within))
             .map_err(to_py)?;
-        Ok(PyRuntime {
-            inner: Some(rt.0),
-            recorder,
+        let tasks = task_list(tasks)?;
+        let damping = damping_of(damping, found.structure.dof())?;
+        let options = Options {
+            deadline,
+            zenoh_listen,
+            zenoh_connect,
+            ..Options::default()
+        };
+        let structure = found.structure.clone();
+        PyRuntime::start(
+            py,
+            &structure,
             tasks,
-            dof,
-        })
+            damping,
+            options,
+            None,
+            None,
+            Some(found),
+        )
+    }
+
+    /// The robot it runs.
+    #[getter]
+    fn robot(&self) -> crate::robot::PyRobot {
+        crate::robot::PyRobot::of(self.structure.clone())
     }
 
     /// The port the live view listens on (None without one).

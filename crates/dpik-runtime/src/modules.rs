@@ -128,9 +128,10 @@ fn keep(_: &str, _: &str, v: &str) -> String {
 impl Module {
     /// Reads a module file.
     pub fn from_file(path: &Path) -> Result<Module> {
-        let xml = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
+        let xml = std::fs::read_to_string(path).map_err(|e| Error::Module {
+            module: String::new(),
+            file: path.display().to_string(),
+            reason: format!("cannot read the module file: {e}"),
         })?;
         Module::from_str(&xml, &path.display().to_string())
     }
@@ -395,9 +396,10 @@ impl Plugs {
     /// Reads a `plugs.toml`.
     pub fn read(path: &Path) -> Result<Plugs> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Module {
+            module: String::new(),
+            file: shown.clone(),
+            reason: format!("cannot read it: {e}"),
         })?;
         toml::from_str(&text).map_err(|e| Error::Module {
             module: String::new(),
@@ -412,9 +414,10 @@ impl Plugs {
 pub fn read_dir(dir: &Path) -> Result<(Vec<Module>, Plugs)> {
     let plugs = Plugs::read(&dir.join("plugs.toml"))?;
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|source| Error::Io {
-            path: dir.to_path_buf(),
-            source,
+        .map_err(|e| Error::Module {
+            module: String::new(),
+            file: dir.display().to_string(),
+            reason: format!("cannot read the folder: {e}"),
         })?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.to_string_lossy().ends_with(MODULE_SUFFIX))

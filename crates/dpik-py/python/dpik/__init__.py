@@ -30,6 +30,7 @@ from ._dpik import (
     __version__,
     solve_velocity,
     solve_velocity_reference,
+    split_modules,
 )
 from .errors import *  # noqa: F401,F403  (the exception classes)
 
@@ -40,6 +41,7 @@ __all__ = [
     "Trajectory",
     "solve_velocity",
     "solve_velocity_reference",
+    "split_modules",
     "DEFAULT_DAMPING",
     "UP_MESSAGE_BYTES",
     "DOWN_MESSAGE_BYTES",

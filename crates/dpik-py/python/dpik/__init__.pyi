@@ -133,6 +133,16 @@ class Task:
     def weight(self) -> Vector:
         """(m,) per-row weights."""
 
+def split_modules(
+    urdf: Union[str, os.PathLike[str]],
+    dir: Union[str, os.PathLike[str]],
+    prefix: str = "",
+) -> list[str]:
+    """Cuts a URDF into module files in ``dir`` (one per movable joint with
+    the links fixed to it, and the base: the root link; every name prefixed
+    with ``prefix``) and writes ``dir/plugs.toml``. Returns the modules'
+    names, the base first."""
+
 @overload
 def solve_velocity(
     robot: Robot,
@@ -296,6 +306,26 @@ class Runtime:
         ``live``: serve a live view at ``"HOST:PORT"`` (the Foxglove WebSocket
         protocol; ``"127.0.0.1:8765"`` is Foxglove's default), the closed
         loops then keeping to the wall clock."""
+    @staticmethod
+    def connect(
+        base: str,
+        tasks: Sequence[Task],
+        damping: Union[float, ArrayLike, None] = None,
+        deadline: float = 0.5,
+        zenoh_listen: Sequence[str] = (),
+        zenoh_connect: Sequence[str] = (),
+        within: float = 10.0,
+    ) -> Runtime:
+        """The runtime of the robot that running module processes
+        (``dpik modules run``, ``python -m dpik modules run``) form: the
+        modules alive on the Zenoh network ``zenoh_connect`` reaches that
+        hang from the module ``base``, each PCU on its module (placement
+        ``"modules:BASE"``). Waits up to ``within`` s for the base. Raises
+        ``UrdfError`` naming the module and connector of a bad plug."""
+    @property
+    def robot(self) -> Robot:
+        """The robot it runs (for ``Runtime.connect``: the one the modules
+        formed)."""
     @property
     def dof(self) -> int: ...
     @property
