@@ -121,6 +121,9 @@ fn run(mut a: args::RunArgs) -> dpik::Result<Outcome> {
                 &o.zenoh_connect,
                 std::time::Duration::from_secs(10),
             )?;
+            for (module, reason) in &found.refused {
+                eprintln!("dpik: module '{module}' left out: {reason}");
+            }
             if !o.quiet {
                 println!(
                     "modules: {} found from base '{base}' and assembled in {:.2} s",

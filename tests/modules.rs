@@ -604,3 +604,61 @@ fn launch_starts_every_module_and_ctrl_c_stops_them_all() {
         String::from_utf8_lossy(&left.stdout)
     );
 }
+
+#[test]
+fn a_module_that_plugs_in_wrong_is_refused_and_the_robot_runs_on() {
+    let _serial = serial();
+    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
+    let (dir, other) = (Dir::new("refused"), Dir::new("refused-other"));
+    split(&urdf, &dir.0, "");
+    split(&urdf, &other.0, "x/");
+    let endpoint = free_endpoint();
+    let connect = vec![endpoint.clone()];
+    let _modules = launch(&dir.0, &endpoint);
+    connect_all("panda_link0", &connect, 10);
+    let options = Options {
+        zenoh_connect: connect.clone(),
+        deadline: std::time::Duration::from_secs(5),
+        ..Options::default()
+    };
+    let tasks = [TaskSpec::new("panda_hand_tcp", Task::of(TaskKind::Pose))];
+    let damping = Damping::Uniform(1e-3);
+    let mut m = Modular::connect("panda_link0", &tasks, &damping, options, OnLoss::Stop).unwrap();
+    for (module, plug, says) in [
+        (
+            "x/panda_joint1",
+            "panda_link0:nowhere",
+            "has no connector 'nowhere'; its connectors are: c0",
+        ),
+        (
+            "x/panda_joint2",
+            "panda_joint1:c0",
+            "it and module 'panda_joint2' both plug into panda_joint1:c0",
+        ),
+    ] {
+        let mut stray = Modules(vec![start_module(
+            &other.0,
+            module,
+            Some(plug.into()),
+            &endpoint,
+        )]);
+        match tick_until_event(&mut m) {
+            ModuleEvent::Refused {
+                module: who,
+                reason,
+                ..
+            } => {
+                assert_eq!(who, module);
+                assert!(reason.contains(says), "{reason}");
+            }
+            other => panic!("expected a refusal, got {other:?}"),
+        }
+        // The robot runs on, as it was.
+        assert_eq!(m.structure().dof(), 9);
+        for _ in 0..20 {
+            m.tick(1e-3).unwrap();
+        }
+        stray.0[0].kill().unwrap();
+    }
+    m.close().unwrap();
+}

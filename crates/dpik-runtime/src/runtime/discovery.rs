@@ -148,6 +148,10 @@ pub struct Inventory {
     /// The modules, in the order they were joined (depth first from the
     /// base), each with its plug (none for the base).
     pub modules: Vec<(Module, Option<Plug>)>,
+    /// Modules alive that were left out, and why (a bad description, a
+    /// missing connector, two on one connector, a cycle, a name clash): the
+    /// robot runs without them (and what hangs from them).
+    pub refused: Vec<(String, String)>,
 }
 
 impl Inventory {
@@ -237,6 +241,8 @@ pub(super) fn inventory(
     }
     let mut modules: Vec<Module> = Vec::new();
     let mut plugs: HashMap<String, Plug> = HashMap::new();
+    // Modules left out, and why: the rest of the robot runs without them.
+    let mut refused: Vec<(String, String)> = Vec::new();
     for name in &names {
         let k = key("describe", name);
         let replies = session
@@ -250,38 +256,50 @@ pub(super) fn inventory(
             continue;
         };
         let bytes = sample.payload().to_bytes();
-        let d: Described = postcard::from_bytes(&bytes).map_err(|e| Error::Module {
-            module: name.clone(),
-            file: String::new(),
-            reason: format!("its description does not decode: {e}"),
-        })?;
-        let m = Module::from_str(&d.xml, &format!("module {name}"))?;
-        if let Some(p) = d.plug {
-            let plug = p.parse::<Plug>().map_err(|reason| Error::Module {
-                module: name.clone(),
-                file: String::new(),
-                reason,
-            })?;
-            plugs.insert(m.name.clone(), plug);
+        let described = postcard::from_bytes::<Described>(&bytes)
+            .map_err(|e| format!("its description does not decode: {e}"))
+            .and_then(|d| {
+                let m = Module::from_str(&d.xml, &format!("module {name}"))
+                    .map_err(|e| e.to_string())?;
+                let plug = d.plug.map(|p| p.parse::<Plug>()).transpose()?;
+                Ok((m, plug))
+            });
+        match described {
+            Ok((m, plug)) => {
+                if let Some(p) = plug {
+                    plugs.insert(m.name.clone(), p);
+                }
+                modules.push(m);
+            }
+            Err(reason) if name == base => {
+                return Err(Error::Module {
+                    module: name.clone(),
+                    file: String::new(),
+                    reason,
+                })
+            }
+            Err(reason) => refused.push((name.clone(), reason)),
         }
-        modules.push(m);
     }
-    // Those that hang from the base: the others are another robot's.
-    let mut ours: Vec<String> = vec![base.to_string()];
-    loop {
-        let more: Vec<String> = plugs
-            .iter()
-            .filter(|(m, p)| ours.contains(&p.parent) && !ours.contains(m))
-            .map(|(m, _)| m.clone())
-            .collect();
-        if more.is_empty() {
-            break;
+    let (urdf, order) = loop {
+        hanging_from(base, &mut modules, &mut plugs, &mut refused);
+        match assemble(base, &modules, &plugs) {
+            Ok(r) => break r,
+            // A module that does not fit is left out, with what hangs from it.
+            Err(e @ Error::Module { .. }) => match &e {
+                Error::Module { module, .. } if !module.is_empty() && module != base => {
+                    let m = module.clone();
+                    refused.push((m.clone(), e.to_string()));
+                    modules.retain(|x| x.name != m);
+                    plugs.remove(&m);
+                }
+                _ => return Err(e),
+            },
+            Err(e) => return Err(e),
         }
-        ours.extend(more);
-    }
-    modules.retain(|m| ours.contains(&m.name));
-    plugs.retain(|m, _| ours.contains(m));
-    let (urdf, order) = assemble(base, &modules, &plugs)?;
+    };
+    refused.sort();
+    refused.dedup();
     let structure = Structure::from_urdf_str(&urdf).map_err(|e| Error::Module {
         module: base.to_string(),
         file: String::new(),
@@ -303,7 +321,51 @@ pub(super) fn inventory(
         structure,
         urdf,
         modules,
+        refused,
     })
+}
+
+/// Keeps the modules that hang from `base` (the others are another
+/// robot's), refusing those whose plugs go round in a cycle.
+fn hanging_from(
+    base: &str,
+    modules: &mut Vec<Module>,
+    plugs: &mut HashMap<String, Plug>,
+    refused: &mut Vec<(String, String)>,
+) {
+    let mut ours: Vec<String> = vec![base.to_string()];
+    loop {
+        let more: Vec<String> = plugs
+            .iter()
+            .filter(|(m, p)| ours.contains(&p.parent) && !ours.contains(m))
+            .map(|(m, _)| m.clone())
+            .collect();
+        if more.is_empty() {
+            break;
+        }
+        ours.extend(more);
+    }
+    for m in modules.iter().filter(|m| !ours.contains(&m.name)) {
+        // Up its plugs: a module seen twice is a cycle.
+        let mut seen = vec![m.name.clone()];
+        let mut at = plugs.get(&m.name);
+        while let Some(p) = at {
+            if seen.contains(&p.parent) {
+                refused.push((
+                    m.name.clone(),
+                    format!(
+                        "module '{}': its plugs go round in a cycle through '{}'",
+                        m.name, p.parent
+                    ),
+                ));
+                break;
+            }
+            seen.push(p.parent.clone());
+            at = plugs.get(&p.parent);
+        }
+    }
+    modules.retain(|m| ours.contains(&m.name));
+    plugs.retain(|m, _| ours.contains(m));
 }
 
 /// The parts of a runtime placed `modules:BASE`: each PCU on the module

@@ -56,6 +56,16 @@ pub enum ModuleEvent {
         /// The links of the tasks that were dropped.
         lost_tasks: Vec<String>,
     },
+    /// A module alive was left out (its description, or where it plugs, is
+    /// wrong); the rest runs without it and what hangs from it.
+    Refused {
+        /// The first tick of the structure without it.
+        tick: u64,
+        /// The module.
+        module: String,
+        /// Why, naming the module and the connector.
+        reason: String,
+    },
 }
 
 /// A running robot of modules.
@@ -73,9 +83,25 @@ pub struct Modular {
     _watch: zenoh::pubsub::Subscriber<()>,
     /// Ticks completed, over every structure.
     ticks: u64,
+    /// Set when a tick failed: the runtime starts again at the boundary.
+    faulted: bool,
     /// The modules lost, after a loss under [`OnLoss::Stop`].
     stopped: Option<Vec<String>>,
     events: Vec<ModuleEvent>,
+}
+
+/// The modules `found` refused that `before` did not.
+fn refusals(tick: u64, found: &Inventory, before: &[(String, String)]) -> Vec<ModuleEvent> {
+    found
+        .refused
+        .iter()
+        .filter(|r| !before.contains(r))
+        .map(|(module, reason)| ModuleEvent::Refused {
+            tick,
+            module: module.clone(),
+            reason: reason.clone(),
+        })
+        .collect()
 }
 
 /// How long modules starting together may take to announce themselves.
@@ -111,6 +137,7 @@ impl Modular {
         let found = inventory(&session, base, SETTLE)?;
         let runtime = Runtime::on_modules(&found, tasks, damping, options.clone())?;
         changed.store(false, Ordering::Relaxed);
+        let events = refusals(0, &found, &[]);
         Ok(Modular {
             session,
             base: base.to_string(),
@@ -123,8 +150,9 @@ impl Modular {
             changed,
             _watch: watch,
             ticks: 0,
+            faulted: false,
             stopped: None,
-            events: Vec::new(),
+            events,
         })
     }
 
@@ -164,7 +192,7 @@ impl Modular {
     pub fn add_task(&mut self, spec: TaskSpec, reference: Option<Reference>) -> Result<usize> {
         self.found.structure.link(&spec.link)?;
         self.tasks.push((spec, reference));
-        self.reassemble()?;
+        self.reassemble(true)?;
         Ok(self.tasks.len() - 1)
     }
 
@@ -180,7 +208,8 @@ impl Modular {
     /// [`OnLoss::Continue`] the next tick runs on what remains.
     pub fn tick(&mut self, dt: f64) -> Result<()> {
         if self.stopped.is_none() && self.changed.swap(false, Ordering::Relaxed) {
-            let left = self.reassemble()?;
+            let force = std::mem::take(&mut self.faulted);
+            let left = self.reassemble(force)?;
             if !left.is_empty() && self.on_loss == OnLoss::Stop {
                 self.stopped = Some(left);
             }
@@ -199,6 +228,7 @@ impl Modular {
             Err(e @ Error::WorkerLost { .. }) => {
                 // The next tick starts on what remains (and, under stop,
                 // fails until recover()).
+                self.faulted = true;
                 self.changed.store(true, Ordering::Relaxed);
                 Err(e)
             }
@@ -210,7 +240,8 @@ impl Modular {
     /// from the next tick.
     pub fn recover(&mut self) -> Result<()> {
         if self.stopped.is_none() && self.changed.swap(false, Ordering::Relaxed) {
-            self.reassemble()?;
+            let force = std::mem::take(&mut self.faulted);
+            self.reassemble(force)?;
         }
         self.stopped = None;
         Ok(())
@@ -218,7 +249,18 @@ impl Modular {
 
     /// Ends the runtime of the structure now and starts that of the modules
     /// hanging from the base now; returns the modules that left.
-    fn reassemble(&mut self) -> Result<Vec<String>> {
+    fn reassemble(&mut self, force: bool) -> Result<Vec<String>> {
+        let found = inventory(&self.session, &self.base, SETTLE)?;
+        let names = |i: &Inventory| -> Vec<String> {
+            i.modules.iter().map(|(m, _)| m.name.clone()).collect()
+        };
+        if !force && names(&found) == names(&self.found) {
+            // Only modules left out came or went: the runtime goes on.
+            self.events
+                .extend(refusals(self.ticks, &found, &self.found.refused));
+            self.found.refused = found.refused;
+            return Ok(Vec::new());
+        }
         let old = self.runtime.take().ok_or(Error::Closed)?;
         let q: HashMap<String, f64> = self
             .found
@@ -242,7 +284,6 @@ impl Modular {
         // A lost module's runtime fails to close cleanly; its modules are
         // serving again either way.
         let _ = old.close();
-        let found = inventory(&self.session, &self.base, SETTLE)?;
         let before: Vec<String> = self
             .found
             .modules
@@ -292,6 +333,8 @@ impl Modular {
             }
         }
         let tick = self.ticks;
+        self.events
+            .extend(refusals(tick, &found, &self.found.refused));
         if !left.is_empty() {
             self.events.push(ModuleEvent::Left {
                 tick,
