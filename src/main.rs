@@ -67,6 +67,7 @@ fn main() -> ExitCode {
                 m.plug,
                 &m.zenoh_listen,
                 &m.zenoh_connect,
+                session::interrupt_flag(),
             )
             .map(|()| Outcome::Done)
         }

@@ -662,3 +662,70 @@ fn a_module_that_plugs_in_wrong_is_refused_and_the_robot_runs_on() {
     }
     m.close().unwrap();
 }
+
+#[test]
+fn a_module_asked_to_leave_leaves_at_a_boundary_and_the_rest_runs_on() {
+    let _serial = serial();
+    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
+    let dir = Dir::new("leave");
+    split(&urdf, &dir.0, "");
+    let endpoint = free_endpoint();
+    let connect = vec![endpoint.clone()];
+    let _modules = launch_some(&dir.0, &endpoint, &["panda_joint6"], &[]);
+    let mut leaver = start_module(
+        &dir.0,
+        "panda_joint6",
+        Some("panda_joint5:c0".into()),
+        &endpoint,
+    );
+    connect_all("panda_link0", &connect, 10);
+    let options = Options {
+        zenoh_connect: connect,
+        deadline: std::time::Duration::from_secs(5),
+        ..Options::default()
+    };
+    let tasks = [
+        TaskSpec::new("panda_link3", Task::of(TaskKind::Position)),
+        TaskSpec::new("panda_hand_tcp", Task::of(TaskKind::Pose)),
+    ];
+    let damping = Damping::Uniform(1e-3);
+    // Under stop: a module that asks to leave is no loss.
+    let mut m = Modular::connect("panda_link0", &tasks, &damping, options, OnLoss::Stop).unwrap();
+    for _ in 0..20 {
+        m.tick(1e-3).unwrap();
+    }
+    // SAFETY: a signal to a process this test started.
+    unsafe { libc::kill(leaver.id() as i32, libc::SIGTERM) };
+    match tick_until_event(&mut m) {
+        ModuleEvent::Left {
+            modules,
+            lost_tasks,
+            asked,
+            ..
+        } => {
+            assert!(asked);
+            assert_eq!(modules.len(), 4, "{modules:?}");
+            assert!(modules.contains(&"panda_joint6".to_string()), "{modules:?}");
+            assert_eq!(lost_tasks, vec!["panda_hand_tcp".to_string()]);
+        }
+        other => panic!("expected a leave, got {other:?}"),
+    }
+    assert_eq!(m.structure().dof(), 5);
+    for _ in 0..100 {
+        m.tick(1e-3).unwrap();
+    }
+    // The module ended by itself once its runtime was over.
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(15);
+    let status = loop {
+        if let Some(s) = leaver.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            std::time::Instant::now() < until,
+            "the leaving module did not end"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert!(status.success(), "{status}");
+    m.close().unwrap();
+}

@@ -340,8 +340,13 @@ pub fn module_run(
             return 2;
         }
     };
-    match py.detach(|| dpik_runtime::runtime::discovery::run_module(&file, plug, &listen, &connect))
-    {
+    // This process only runs the module: Ctrl-C and SIGTERM ask it to leave.
+    let leave = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = leave.clone();
+    let _ = ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::SeqCst));
+    match py.detach(|| {
+        dpik_runtime::runtime::discovery::run_module(&file, plug, &listen, &connect, leave)
+    }) {
         Ok(()) => 0,
         Err(e @ Error::Module { .. }) => {
             eprintln!("dpik modules run: error: {e}");

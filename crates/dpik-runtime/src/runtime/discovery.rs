@@ -19,6 +19,8 @@ use crate::transport::zenoh as z;
 use crate::transport::TransportError;
 use std::collections::HashMap;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
@@ -82,11 +84,18 @@ fn zenoh_error<'a>(op: &'static str, key: &'a str) -> impl FnOnce(zenoh::Error) 
 /// of `file` plugged at `plug`, and serves the runtimes that place its PCUs
 /// on it; returns only on an error. It listens on `listen` (default: a
 /// free TCP port on every interface) and connects to `connect`.
+///
+/// When `leave` is set (Ctrl-C, SIGTERM) the module asks to leave: it
+/// withdraws its announcement and says it is leaving (a liveliness token
+/// `dpik/modules/leaving/<name>`); the handle then ends its runtime at the
+/// next tick boundary and starts one without it, and the module returns
+/// once its runtime has ended.
 pub fn run_module(
     file: &Path,
     plug: Option<Plug>,
     listen: &[String],
     connect: &[String],
+    leave: Arc<AtomicBool>,
 ) -> Result<()> {
     let module = Module::from_file(file)?;
     let shown = file.display().to_string();
@@ -113,7 +122,7 @@ pub fn run_module(
     let listen = if listen.is_empty() { &any[..] } else { listen };
     let session = z::open(listen, connect)?;
     let alive = key("alive", &module.name);
-    let _token = session
+    let token = session
         .liveliness()
         .declare_token(alive.clone())
         .wait()
@@ -135,8 +144,30 @@ pub fn run_module(
         })
         .wait()
         .map_err(zenoh_error("declare queryable", &describe))?;
-    serve_on(&session, &key("part", &module.name))
+    // Asked to leave: no longer alive, leaving; served runtimes end at the
+    // handle's next boundary, then the serving ends.
+    let done = Arc::new(AtomicBool::new(false));
+    let (flag, watcher, name) = (done.clone(), session.clone(), module.name.clone());
+    std::thread::spawn(move || {
+        while !leave.load(Ordering::SeqCst) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let leaving = watcher
+            .liveliness()
+            .declare_token(key("leaving", &name))
+            .wait();
+        drop(token);
+        // Until the handle has seen it (it looks for a second at least).
+        std::thread::sleep(LINGER);
+        flag.store(true, Ordering::Relaxed);
+        std::thread::sleep(LINGER);
+        drop(leaving);
+    });
+    serve_on(&session, &key("part", &module.name), &done)
 }
+
+/// How long a leaving module stays to be seen leaving.
+const LINGER: Duration = Duration::from_secs(2);
 
 /// The robot that the running modules hanging from a base form.
 #[derive(Clone, Debug)]
@@ -152,6 +183,8 @@ pub struct Inventory {
     /// missing connector, two on one connector, a cycle, a name clash): the
     /// robot runs without them (and what hangs from them).
     pub refused: Vec<(String, String)>,
+    /// Modules that asked to leave (and are still there to say so).
+    pub leaving: Vec<String>,
 }
 
 impl Inventory {
@@ -185,7 +218,11 @@ pub fn connect(
 }
 
 fn alive(session: &zenoh::Session) -> Result<Vec<String>> {
-    let pattern = "dpik/modules/alive/*";
+    tokens(session, "dpik/modules/alive/*")
+}
+
+/// The modules of the liveliness tokens matching `pattern`.
+fn tokens(session: &zenoh::Session, pattern: &str) -> Result<Vec<String>> {
     let replies = session
         .liveliness()
         .get(pattern)
@@ -322,6 +359,7 @@ pub(super) fn inventory(
         urdf,
         modules,
         refused,
+        leaving: tokens(session, "dpik/modules/leaving/*")?,
     })
 }
 

@@ -534,15 +534,14 @@ fn ask(
 /// another, each giving it a part; returns only on an error.
 pub fn serve(listen: &[String], connect: &[String]) -> Result<()> {
     let session = z::open(listen, connect)?;
-    serve_on(
-        &session,
-        &worker_key(listen.first().map_or("", String::as_str)),
-    )
+    let key = worker_key(listen.first().map_or("", String::as_str));
+    serve_on(&session, &key, &AtomicBool::new(false))
 }
 
 /// Serves runtimes on `session`, each giving its part as a query on `key`,
-/// one after another; returns only on an error.
-pub(super) fn serve_on(session: &zenoh::Session, key: &str) -> Result<()> {
+/// one after another, until `done` is set (looked at between runtimes);
+/// returns then, or on an error.
+pub(super) fn serve_on(session: &zenoh::Session, key: &str, done: &AtomicBool) -> Result<()> {
     let key = key.to_string();
     let queryable =
         session
@@ -553,7 +552,12 @@ pub(super) fn serve_on(session: &zenoh::Session, key: &str) -> Result<()> {
                 key: key.clone(),
                 message: e.to_string(),
             })?;
-    while let Ok(query) = queryable.recv() {
+    while !done.load(Ordering::Relaxed) {
+        let query = match queryable.recv_timeout(Duration::from_millis(100)) {
+            Ok(Some(q)) => q,
+            Ok(None) => continue,
+            Err(_) => break,
+        };
         let bytes = query
             .payload()
             .map(|p| p.to_bytes().into_owned())

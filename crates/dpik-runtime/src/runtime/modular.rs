@@ -27,7 +27,8 @@ use zenoh::Wait;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum OnLoss {
     /// Every joint commands zero velocity until [`Modular::recover`] (the
-    /// default, as a safe controller would).
+    /// default, as a safe controller would). A module that asks to leave
+    /// is not a loss: the rest runs on.
     #[default]
     Stop,
     /// The remaining structure serves its remaining tasks from the next
@@ -46,8 +47,8 @@ pub enum ModuleEvent {
         /// The modules that joined.
         modules: Vec<String>,
     },
-    /// These modules left (lost, or no longer hanging from the base); the
-    /// tasks on their links are dropped.
+    /// These modules left (asked to, or were lost, or hung from one that
+    /// did); the tasks on their links are dropped.
     Left {
         /// The first tick of the new structure.
         tick: u64,
@@ -55,6 +56,9 @@ pub enum ModuleEvent {
         modules: Vec<String>,
         /// The links of the tasks that were dropped.
         lost_tasks: Vec<String>,
+        /// Whether they asked to leave (a module process stopped by Ctrl-C
+        /// or SIGTERM, and those below it); otherwise they were lost.
+        asked: bool,
     },
     /// A module alive was left out (its description, or where it plugs, is
     /// wrong); the rest runs without it and what hangs from it.
@@ -248,7 +252,8 @@ impl Modular {
     }
 
     /// Ends the runtime of the structure now and starts that of the modules
-    /// hanging from the base now; returns the modules that left.
+    /// hanging from the base now; returns the modules lost (gone without
+    /// asking to leave, and those below them).
     fn reassemble(&mut self, force: bool) -> Result<Vec<String>> {
         let found = inventory(&self.session, &self.base, SETTLE)?;
         let names = |i: &Inventory| -> Vec<String> {
@@ -335,11 +340,46 @@ impl Modular {
         let tick = self.ticks;
         self.events
             .extend(refusals(tick, &found, &self.found.refused));
-        if !left.is_empty() {
+        // Those that asked to leave, or hung from one that did; the others
+        // were lost.
+        let asked_by = |m: &str| -> bool {
+            let mut at = Some(m.to_string());
+            while let Some(name) = at {
+                if found.leaving.contains(&name) {
+                    return true;
+                }
+                at = self
+                    .found
+                    .modules
+                    .iter()
+                    .find(|(x, _)| x.name == name)
+                    .and_then(|(_, p)| p.as_ref().map(|p| p.parent.clone()));
+            }
+            false
+        };
+        let (asked, gone): (Vec<String>, Vec<String>) = left.into_iter().partition(|m| asked_by(m));
+        let links_of = |names: &[String]| -> Vec<String> {
+            self.found
+                .modules
+                .iter()
+                .filter(|(m, _)| names.contains(&m.name))
+                .flat_map(|(m, _)| m.links.clone())
+                .collect()
+        };
+        for (modules, asked) in [(asked, true), (gone.clone(), false)] {
+            if modules.is_empty() {
+                continue;
+            }
+            let links = links_of(&modules);
             self.events.push(ModuleEvent::Left {
                 tick,
-                modules: left.clone(),
-                lost_tasks: lost.into_iter().map(|(t, _)| t.link).collect(),
+                lost_tasks: lost
+                    .iter()
+                    .filter(|(t, _)| links.contains(&t.link))
+                    .map(|(t, _)| t.link.clone())
+                    .collect(),
+                modules,
+                asked,
             });
         }
         if !joined.is_empty() {
@@ -352,7 +392,7 @@ impl Modular {
         self.found = found;
         self.damping = damping;
         self.runtime = Some(runtime);
-        Ok(left)
+        Ok(gone)
     }
 
     /// Ends the runtime; the modules go back to serving.
