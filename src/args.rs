@@ -147,6 +147,12 @@ pub struct ModuleRunArgs {
     /// Zenoh endpoints it connects to (another module's, such as the base's).
     #[arg(long = "zenoh-connect", value_name = "ENDPOINT")]
     pub zenoh_connect: Vec<String>,
+    /// The host it says it runs on (default: this machine's id). Modules of
+    /// one host talk iceoryx2 among themselves and to a handle there; a
+    /// name of your own stands a module on a host of that name (to try two
+    /// hosts on one machine).
+    #[arg(long, value_name = "NAME")]
+    pub host: Option<String>,
 }
 
 fn plug(text: &str) -> Result<dpik::runtime::modules::Plug, String> {

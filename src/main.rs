@@ -62,12 +62,14 @@ fn main() -> ExitCode {
         Some(Sub::Modules(args::ModulesSub::Launch(a))) => launch(&a),
         Some(Sub::Modules(args::ModulesSub::Urdf(a))) => assembled_urdf(&a).map(|()| Outcome::Done),
         Some(Sub::Modules(args::ModulesSub::Run(m))) => {
-            dpik::runtime::runtime::discovery::run_module(
+            dpik::runtime::runtime::discovery::run_module_on(
                 &m.file,
                 m.plug,
                 &m.zenoh_listen,
                 &m.zenoh_connect,
                 session::interrupt_flag(),
+                m.host
+                    .unwrap_or_else(dpik::runtime::runtime::discovery::host_id),
             )
             .map(|()| Outcome::Done)
         }

@@ -207,6 +207,18 @@ fn launch(dir: &Path, endpoint: &str) -> Modules {
 /// [`launch`], but without the modules of `skip` and with the plugs of
 /// `plug` instead of plugs.toml's.
 fn launch_some(dir: &Path, endpoint: &str, skip: &[&str], plug: &[(&str, &str)]) -> Modules {
+    launch_on(dir, endpoint, skip, plug, |_| None)
+}
+
+/// [`launch_some`], each module saying it runs on the host `host` gives it
+/// (None: this one).
+fn launch_on(
+    dir: &Path,
+    endpoint: &str,
+    skip: &[&str],
+    plug: &[(&str, &str)],
+    host: impl Fn(&str) -> Option<&'static str>,
+) -> Modules {
     let plugs = dpik::runtime::modules::Plugs::read(&dir.join("plugs.toml")).unwrap();
     let (modules, _) = dpik::runtime::modules::read_dir(dir).unwrap();
     Modules(
@@ -218,12 +230,8 @@ fn launch_some(dir: &Path, endpoint: &str, skip: &[&str], plug: &[(&str, &str)])
                     .iter()
                     .find(|(n, _)| *n == m.name)
                     .map(|(_, p)| p.to_string());
-                start_module(
-                    dir,
-                    &m.name,
-                    given.or(plugs.plugs.get(&m.name).cloned()),
-                    endpoint,
-                )
+                let plug = given.or(plugs.plugs.get(&m.name).cloned());
+                start_module_on(dir, &m.name, plug, endpoint, host(&m.name))
             })
             .collect(),
     )
@@ -237,9 +245,23 @@ fn start_module(
     plug: Option<String>,
     endpoint: &str,
 ) -> std::process::Child {
+    start_module_on(dir, name, plug, endpoint, None)
+}
+
+/// [`start_module`], saying it runs on `host` (None: this one).
+fn start_module_on(
+    dir: &Path,
+    name: &str,
+    plug: Option<String>,
+    endpoint: &str,
+    host: Option<&str>,
+) -> std::process::Child {
     let file = dir.join(dpik::runtime::modules::file_name(name));
     let mut c = Command::new(env!("CARGO_BIN_EXE_dpik"));
     c.args(["modules", "run"]).arg(&file);
+    if let Some(h) = host {
+        c.args(["--host", h]);
+    }
     match plug {
         Some(p) => c.args(["--plug", &p, "--zenoh-connect", endpoint]),
         None => c.args(["--zenoh-listen", endpoint]),
@@ -290,6 +312,12 @@ fn panda_assembled_from_module_processes_ticks_bit_for_bit() {
         deadline: std::time::Duration::from_secs(5),
         ..Options::default()
     };
+    // Modules of one host: every edge between them over iceoryx2.
+    let rt = Runtime::on_modules(&found, &tasks, &Damping::Uniform(1e-3), options.clone()).unwrap();
+    let stats = rt.stats();
+    assert_eq!(stats.transport, TransportKind::Iceoryx2);
+    assert_eq!((stats.edges_transported, stats.edges_over_zenoh), (9, 0));
+    rt.close().unwrap();
     lockstep(&found.structure, &tasks, &refs, 300, options);
     // The CLI: the robot the modules form, each PCU on its module.
     let o = dpik(&[
@@ -728,4 +756,48 @@ fn a_module_asked_to_leave_leaves_at_a_boundary_and_the_rest_runs_on() {
     };
     assert!(status.success(), "{status}");
     m.close().unwrap();
+}
+
+#[test]
+fn modules_on_two_hosts_talk_iceoryx2_on_each_and_zenoh_between() {
+    let _serial = serial();
+    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
+    let dir = Dir::new("two-hosts");
+    split(&urdf, &dir.0, "");
+    let endpoint = free_endpoint();
+    let connect = vec![endpoint.clone()];
+    // The wrist and the hand stand on another host.
+    let far = [
+        "panda_joint5",
+        "panda_joint6",
+        "panda_joint7",
+        "panda_finger_joint1",
+        "panda_finger_joint2",
+    ];
+    let _modules = launch_on(&dir.0, &endpoint, &[], &[], |m| {
+        far.contains(&m).then_some("far")
+    });
+    let found = connect_all("panda_link0", &connect, 10);
+    let (tasks, refs) = pose_tasks(&found.structure, &["panda_hand_tcp"], 9);
+    let options = Options {
+        placement: Placement::Modules("panda_link0".into()),
+        zenoh_connect: connect,
+        deadline: std::time::Duration::from_secs(5),
+        ..Options::default()
+    };
+    let rt = Runtime::on_modules(&found, &tasks, &Damping::Uniform(1e-3), options.clone()).unwrap();
+    let stats = rt.stats();
+    // Base–1–2–3–4 over iceoryx2; 4–5, 5–6, 6–7 and the hand's Y node to
+    // both fingers over Zenoh; joint 7 to its Y node in memory.
+    assert_eq!(stats.transport, TransportKind::Iceoryx2);
+    assert_eq!(
+        (
+            stats.edges_in_memory,
+            stats.edges_transported,
+            stats.edges_over_zenoh
+        ),
+        (1, 9, 5)
+    );
+    rt.close().unwrap();
+    lockstep(&found.structure, &tasks, &refs, 300, options);
 }

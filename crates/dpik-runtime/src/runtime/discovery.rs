@@ -68,6 +68,23 @@ struct Described {
     xml: String,
     /// Where it is plugged (`PARENT:CONNECTOR`), none for a base.
     plug: Option<String>,
+    /// The host it runs on ([`host_id`]).
+    host: String,
+}
+
+/// This host, as modules and handles compare it: the machine id and the
+/// boot id (two hosts, or one booted twice, never share both).
+pub fn host_id() -> String {
+    let read = |p: &str| std::fs::read_to_string(p).map(|s| s.trim().to_string());
+    match (
+        read("/etc/machine-id"),
+        read("/proc/sys/kernel/random/boot_id"),
+    ) {
+        (Ok(m), Ok(b)) => format!("{m}:{b}"),
+        (Ok(m), Err(_)) => m,
+        (Err(_), Ok(b)) => b,
+        (Err(_), Err(_)) => read("/proc/sys/kernel/hostname").unwrap_or_default(),
+    }
 }
 
 fn zenoh_error<'a>(op: &'static str, key: &'a str) -> impl FnOnce(zenoh::Error) -> Error + 'a {
@@ -96,6 +113,19 @@ pub fn run_module(
     listen: &[String],
     connect: &[String],
     leave: Arc<AtomicBool>,
+) -> Result<()> {
+    run_module_on(file, plug, listen, connect, leave, host_id())
+}
+
+/// [`run_module`], saying it runs on `host` (a test stands modules of one
+/// machine on two hosts so).
+pub fn run_module_on(
+    file: &Path,
+    plug: Option<Plug>,
+    listen: &[String],
+    connect: &[String],
+    leave: Arc<AtomicBool>,
+    host: String,
 ) -> Result<()> {
     let module = Module::from_file(file)?;
     let shown = file.display().to_string();
@@ -130,6 +160,7 @@ pub fn run_module(
     let described = postcard::to_stdvec(&Described {
         xml: module.to_xml(),
         plug: plug.as_ref().map(Plug::to_string),
+        host: host.clone(),
     })
     .map_err(|e| Error::Module {
         module: module.name.clone(),
@@ -185,6 +216,8 @@ pub struct Inventory {
     pub refused: Vec<(String, String)>,
     /// Modules that asked to leave (and are still there to say so).
     pub leaving: Vec<String>,
+    /// The host of each module.
+    pub hosts: HashMap<String, String>,
 }
 
 impl Inventory {
@@ -280,6 +313,7 @@ pub(super) fn inventory(
     let mut plugs: HashMap<String, Plug> = HashMap::new();
     // Modules left out, and why: the rest of the robot runs without them.
     let mut refused: Vec<(String, String)> = Vec::new();
+    let mut hosts: HashMap<String, String> = HashMap::new();
     for name in &names {
         let k = key("describe", name);
         let replies = session
@@ -299,13 +333,14 @@ pub(super) fn inventory(
                 let m = Module::from_str(&d.xml, &format!("module {name}"))
                     .map_err(|e| e.to_string())?;
                 let plug = d.plug.map(|p| p.parse::<Plug>()).transpose()?;
-                Ok((m, plug))
+                Ok((m, plug, d.host))
             });
         match described {
-            Ok((m, plug)) => {
+            Ok((m, plug, host)) => {
                 if let Some(p) = plug {
                     plugs.insert(m.name.clone(), p);
                 }
+                hosts.insert(m.name.clone(), host);
                 modules.push(m);
             }
             Err(reason) if name == base => {
@@ -360,6 +395,7 @@ pub(super) fn inventory(
         modules,
         refused,
         leaving: tokens(session, "dpik/modules/leaving/*")?,
+        hosts,
     })
 }
 
@@ -457,14 +493,20 @@ pub(super) fn parts_of(inv: &Inventory, network: &Network) -> (Vec<usize>, Vec<S
             _ => 0,
         })
         .collect();
-    // Parts numbered in network order of the modules that run PCUs.
+    // Parts numbered in network order of the modules that run PCUs; those
+    // of this host talk iceoryx2 among themselves.
+    let here = host_id();
     let mut number: HashMap<usize, usize> = HashMap::new();
     let mut sites = Vec::new();
     let part = part
         .into_iter()
         .map(|m| {
             *number.entry(m).or_insert_with(|| {
-                sites.push(Site::Module(inv.modules[m].0.name.clone()));
+                let name = inv.modules[m].0.name.clone();
+                sites.push(match inv.hosts.get(&name) {
+                    Some(h) if *h == here => Site::LocalModule(name),
+                    _ => Site::Module(name),
+                });
                 sites.len() - 1
             })
         })

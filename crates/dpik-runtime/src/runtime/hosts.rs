@@ -81,8 +81,13 @@ pub enum Site {
     Process,
     /// The worker listening on this Zenoh endpoint.
     Zenoh(String),
-    /// The module process of this name, found by discovery (over Zenoh).
+    /// The module process of this name, found by discovery (over Zenoh),
+    /// on another host.
     Module(String),
+    /// The module process of this name, found by discovery, on the
+    /// handle's host: given its part over Zenoh, it talks iceoryx2 to the
+    /// workers of this host.
+    LocalModule(String),
 }
 
 impl Site {
@@ -91,11 +96,20 @@ impl Site {
         matches!(self, Site::Zenoh(_) | Site::Module(_))
     }
 
+    /// Whether its worker is given its part over Zenoh (and serves runtime
+    /// after runtime).
+    fn asked(&self) -> bool {
+        matches!(
+            self,
+            Site::Zenoh(_) | Site::Module(_) | Site::LocalModule(_)
+        )
+    }
+
     /// The key its worker takes its parts on.
     fn key(&self) -> String {
         match self {
             Site::Zenoh(e) => worker_key(e),
-            Site::Module(m) => super::discovery::key("part", m),
+            Site::Module(m) | Site::LocalModule(m) => super::discovery::key("part", m),
             _ => String::new(),
         }
     }
@@ -104,7 +118,7 @@ impl Site {
     fn shown(&self) -> String {
         match self {
             Site::Zenoh(e) => e.clone(),
-            Site::Module(m) => format!("module {m}"),
+            Site::Module(m) | Site::LocalModule(m) => format!("module {m}"),
             _ => String::new(),
         }
     }
@@ -245,7 +259,7 @@ pub(super) fn spawn_plan(
         .collect();
     let mut connect = endpoints.clone();
     connect.extend(options.zenoh_connect.iter().cloned());
-    let zenoh = if !remote.iter().any(|&r| r) {
+    let zenoh = if !sites.iter().any(Site::asked) {
         None
     } else {
         Some((z::open(&options.zenoh_listen, &connect)?, unique_tag()))
@@ -277,8 +291,12 @@ pub(super) fn spawn_plan(
         None => Box::new(|| Ok(())),
     };
     let mut groups = groups(wirings, params);
-    let remote_groups: Vec<_> = groups.iter().filter(|(k, _)| remote[*k]).cloned().collect();
-    groups.retain(|(k, _)| !remote[*k]);
+    let asked_groups: Vec<_> = groups
+        .iter()
+        .filter(|(k, _)| sites[*k].asked())
+        .cloned()
+        .collect();
+    groups.retain(|(k, _)| !sites[*k].asked());
     let stop = Arc::new(AtomicBool::new(false));
     let mut members: Vec<(usize, String, Member)> = Vec::new();
     let result = (|| -> Result<Started> {
@@ -287,8 +305,26 @@ pub(super) fn spawn_plan(
         let (asked, presence, handle_zenoh) = match &zenoh {
             Some((session, tag)) => {
                 let t = Arc::new(Zenoh::new(session.clone(), tag, part.clone(), sizes.parts));
-                let (asked, presence) =
-                    ask_all(&t, session, network, remote_groups, sites, sizes, options)?;
+                // A module of this host joins the iceoryx2 services.
+                let local_side = ice_tag.as_ref().map(|ice| {
+                    (
+                        ice.clone(),
+                        ZenohSide {
+                            tag: tag.clone(),
+                            connect: connect.clone(),
+                            remote: remote.clone(),
+                        },
+                    )
+                });
+                let (asked, presence) = ask_all(
+                    &t,
+                    session,
+                    network,
+                    asked_groups,
+                    sites,
+                    (sizes, local_side),
+                    options,
+                )?;
                 (asked, Some(presence), Some(t))
             }
             None => (Vec::new(), None, None),
@@ -419,7 +455,7 @@ fn ask_all(
     network: &Network,
     remote: Vec<(usize, Vec<(Wiring, Params)>)>,
     sites: &[Site],
-    sizes: Sizes,
+    (sizes, local): (Sizes, Option<(String, ZenohSide)>),
     options: &Options,
 ) -> Result<Asked> {
     let handle = session
@@ -440,13 +476,17 @@ fn ask_all(
             reason,
         };
         let name = name_of(network, &pcus);
+        let (tag, zenoh) = match (&sites[part], &local) {
+            (Site::LocalModule(_), Some((ice, side))) => (ice.clone(), Some(side.clone())),
+            _ => (t.tag().to_string(), None),
+        };
         let spec = WorkerSpec {
-            tag: t.tag().to_string(),
+            tag,
             sizes,
             part,
             deadline: options.deadline,
             pcus,
-            zenoh: None,
+            zenoh,
         };
         let bytes =
             postcard::to_stdvec(&spec).map_err(|e| fail(format!("cannot encode its part: {e}")))?;
@@ -574,44 +614,89 @@ pub(super) fn serve_on(session: &zenoh::Session, key: &str, done: &AtomicBool) -
                 continue;
             }
         };
-        let t = Zenoh::new(session.clone(), &spec.tag, Vec::new(), spec.sizes.parts);
-        let wirings: Vec<Wiring> = spec.pcus.iter().map(|(w, _)| w.clone()).collect();
-        let made = t
-            .worker_ports(spec.part, &wirings)
-            .map_err(Error::from)
-            .and_then(|ports| {
-                let actors = spec
-                    .pcus
-                    .into_iter()
-                    .map(|(w, p)| Ok(Actor::new(p.build()?, w, spec.deadline)))
-                    .collect::<Result<Vec<_>>>()?;
-                Ok((ports, actors))
-            });
-        let (ports, actors) = match made {
-            Ok(m) => m,
-            Err(e) => {
-                let _ = query.reply_err(e.to_string()).wait();
-                continue;
+        let served = match spec.zenoh.clone() {
+            // A worker of the handle's host: iceoryx2, and Zenoh to the
+            // workers of other hosts.
+            Some(side) => {
+                let t = Zenoh::new(session.clone(), &side.tag, Vec::new(), spec.sizes.parts);
+                let alive = session
+                    .liveliness()
+                    .declare_token(t.alive_key(spec.part))
+                    .wait();
+                let served = match Iceoryx2::join(&spec.tag, spec.sizes) {
+                    Ok(ice) => {
+                        let mixed = Mixed::new(ice, t, side.remote, Vec::new());
+                        let handle = mixed.zenoh().handle_key();
+                        serve_one(session, &key, query, spec, &mixed, handle)
+                    }
+                    Err(e) => {
+                        let _ = query.reply_err(e.to_string()).wait();
+                        Ok(())
+                    }
+                };
+                drop(alive);
+                served
+            }
+            None => {
+                let t = Zenoh::new(session.clone(), &spec.tag, Vec::new(), spec.sizes.parts);
+                let handle = t.handle_key();
+                serve_one(session, &key, query, spec, &t, handle)
             }
         };
-        // Leave the runtime when its handle goes (it ended, or its link was cut).
-        let stop = Arc::new(AtomicBool::new(false));
-        let flag = stop.clone();
-        let gone = session
-            .liveliness()
-            .declare_subscriber(t.handle_key())
-            .callback(move |s| {
-                if s.kind() == zenoh::sample::SampleKind::Delete {
-                    flag.store(true, Ordering::Relaxed);
-                }
-            })
-            .wait();
-        if query.reply(key.clone(), READY).wait().is_err() {
-            continue;
+        if let Err(e) = served {
+            eprintln!("dpik worker: {e}");
         }
-        drop(query);
-        let _ = Worker::new(spec.part, actors, ports, spec.deadline, stop).run();
-        drop(gone);
     }
+    Ok(())
+}
+
+/// Makes the ports of the worker `spec` describes on `t`, answers `query`
+/// (ready, or why not) and runs the worker until the handle shuts it down
+/// or its liveliness token `handle` goes.
+fn serve_one<T: Transport>(
+    session: &zenoh::Session,
+    key: &str,
+    query: zenoh::query::Query,
+    spec: WorkerSpec,
+    t: &T,
+    handle: String,
+) -> Result<()> {
+    let wirings: Vec<Wiring> = spec.pcus.iter().map(|(w, _)| w.clone()).collect();
+    let made = t
+        .worker_ports(spec.part, &wirings)
+        .map_err(Error::from)
+        .and_then(|ports| {
+            let actors = spec
+                .pcus
+                .into_iter()
+                .map(|(w, p)| Ok(Actor::new(p.build()?, w, spec.deadline)))
+                .collect::<Result<Vec<_>>>()?;
+            Ok((ports, actors))
+        });
+    let (ports, actors) = match made {
+        Ok(m) => m,
+        Err(e) => {
+            let _ = query.reply_err(e.to_string()).wait();
+            return Ok(());
+        }
+    };
+    // Leave the runtime when its handle goes (it ended, or its link was cut).
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let gone = session
+        .liveliness()
+        .declare_subscriber(handle)
+        .callback(move |s| {
+            if s.kind() == zenoh::sample::SampleKind::Delete {
+                flag.store(true, Ordering::Relaxed);
+            }
+        })
+        .wait();
+    if query.reply(key.to_string(), READY).wait().is_err() {
+        return Ok(());
+    }
+    drop(query);
+    let _ = Worker::new(spec.part, actors, ports, spec.deadline, stop).run();
+    drop(gone);
     Ok(())
 }
