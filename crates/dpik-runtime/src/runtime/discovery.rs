@@ -99,8 +99,9 @@ fn zenoh_error<'a>(op: &'static str, key: &'a str) -> impl FnOnce(zenoh::Error) 
 
 /// `dpik modules run FILE [--plug PARENT:CONNECTOR]`: announces the module
 /// of `file` plugged at `plug`, and serves the runtimes that place its PCUs
-/// on it; returns only on an error. It listens on `listen` (default: a
-/// free TCP port on every interface) and connects to `connect`.
+/// on it; returns only on an error. The base module is a Zenoh router
+/// listening on `listen`; every other module a client of the router at
+/// `connect` (the base's).
 ///
 /// When `leave` is set (Ctrl-C, SIGTERM) the module asks to leave: it
 /// withdraws its announcement and says it is leaving (a liveliness token
@@ -146,11 +147,40 @@ pub fn run_module_on(
         }
         _ => {}
     }
-    // Every module listens (on a port of the system's choosing unless told):
-    // Zenoh peers reach each other directly, learning the endpoints by gossip.
-    let any = ["tcp/0.0.0.0:0".to_string()];
-    let listen = if listen.is_empty() { &any[..] } else { listen };
-    let session = z::open(listen, connect)?;
+    // The base routes for the others (Zenoh clients of it): a module has
+    // one link to the base, not one to every other module.
+    let session = match &plug {
+        None => z::open_as(z::Mode::Router, listen, connect)?,
+        Some(_) if connect.is_empty() => {
+            return Err(Error::Module {
+                module: module.name.clone(),
+                file: shown,
+                reason: "give --zenoh-connect ENDPOINT: the base module's (or a router's)".into(),
+            })
+        }
+        // Until the base is up (modules may start before it), or asked to
+        // leave.
+        Some(_) => {
+            let mut said = false;
+            loop {
+                match z::open_as(z::Mode::Client, &[], connect) {
+                    Ok(s) => break s,
+                    Err(e) if leave.load(Ordering::SeqCst) => return Err(e.into()),
+                    Err(_) => {
+                        if !said {
+                            eprintln!(
+                                "dpik modules run: module '{}' waits for the base at {}",
+                                module.name,
+                                connect.join(", ")
+                            );
+                            said = true;
+                        }
+                        std::thread::sleep(Duration::from_millis(200));
+                    }
+                }
+            }
+        }
+    };
     let alive = key("alive", &module.name);
     let token = session
         .liveliness()

@@ -36,10 +36,31 @@ fn failed<'a>(op: &'static str, key: &'a str) -> impl FnOnce(zenoh::Error) -> Tr
 /// multicast scouting (peers learn each other's endpoints by gossip through
 /// those they connect to).
 pub fn config(listen: &[String], connect: &[String]) -> TResult<zenoh::Config> {
+    config_as(Mode::Peer, listen, connect)
+}
+
+/// What a Zenoh session is to the others.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Talks to the peers it learns of directly.
+    Peer,
+    /// Routes for the clients connected to it (and talks to peers).
+    Router,
+    /// Talks through the router it connects to.
+    Client,
+}
+
+/// [`config`] in `mode`.
+pub fn config_as(mode: Mode, listen: &[String], connect: &[String]) -> TResult<zenoh::Config> {
     let mut c = zenoh::Config::default();
     let json = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
+    let mode = match mode {
+        Mode::Peer => "\"peer\"",
+        Mode::Router => "\"router\"",
+        Mode::Client => "\"client\"",
+    };
     for (key, value) in [
-        ("mode", "\"peer\"".to_string()),
+        ("mode", mode.to_string()),
         ("scouting/multicast/enabled", "false".to_string()),
         ("listen/endpoints", json(listen)),
         ("connect/endpoints", json(connect)),
@@ -54,10 +75,15 @@ pub fn config(listen: &[String], connect: &[String]) -> TResult<zenoh::Config> {
     Ok(c)
 }
 
-/// Opens a Zenoh session on these endpoints.
+/// Opens a Zenoh session (a peer) on these endpoints.
 pub fn open(listen: &[String], connect: &[String]) -> TResult<Session> {
-    let what = format!("listen {listen:?}, connect {connect:?}");
-    zenoh::open(config(listen, connect)?)
+    open_as(Mode::Peer, listen, connect)
+}
+
+/// Opens a Zenoh session in `mode` on these endpoints.
+pub fn open_as(mode: Mode, listen: &[String], connect: &[String]) -> TResult<Session> {
+    let what = format!("{mode:?}: listen {listen:?}, connect {connect:?}");
+    zenoh::open(config_as(mode, listen, connect)?)
         .wait()
         .map_err(|e| TransportError::Zenoh {
             op: "open session",
