@@ -141,7 +141,8 @@ pub struct ModuleRunArgs {
     /// (none for the base module).
     #[arg(long, value_name = "PARENT:CONNECTOR", value_parser = plug)]
     pub plug: Option<dpik::runtime::modules::Plug>,
-    /// Zenoh endpoints it listens on (the base's, for the others to reach).
+    /// Zenoh endpoints it listens on: the base module's, where the others
+    /// (its Zenoh clients) connect.
     #[arg(long = "zenoh-listen", value_name = "ENDPOINT")]
     pub zenoh_listen: Vec<String>,
     /// Zenoh endpoints it connects to (another module's, such as the base's).
