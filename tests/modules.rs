@@ -53,6 +53,26 @@ fn split(urdf: &Path, dir: &Path, prefix: &str) -> String {
     out
 }
 
+/// Panda's module files in a folder of their own, every name prefixed.
+fn panda_modules(name: &str, prefix: &str) -> Dir {
+    let dir = Dir::new(name);
+    split(
+        &robots_dir().join("panda_description/urdf/panda.urdf"),
+        &dir.0,
+        prefix,
+    );
+    dir
+}
+
+/// The options of a runtime on modules reached through `connect`.
+fn modular_options(connect: &[String], deadline: std::time::Duration) -> Options {
+    Options {
+        zenoh_connect: connect.to_vec(),
+        deadline,
+        ..Options::default()
+    }
+}
+
 /// `ticks` closed-loop ticks of the sequential executor on `a` and `b`:
 /// q̇ and γ equal to the bit, every tick.
 fn same_ticks(a: &Structure, b: &Structure, links: &[&str]) {
@@ -137,9 +157,7 @@ fn a_prefixed_split_renames_every_module() {
 
 #[test]
 fn a_bad_plug_is_one_line_naming_the_module_and_the_connector() {
-    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
-    let dir = Dir::new("bad");
-    split(&urdf, &dir.0, "");
+    let dir = panda_modules("bad", "");
     let plugs = dir.0.join("plugs.toml");
     let good = std::fs::read_to_string(&plugs).unwrap();
     for (text, says) in [
@@ -393,11 +411,7 @@ fn a_second_arm_plugged_mid_run_joins_and_its_hand_converges() {
     let connect = vec![endpoint.clone()];
     let _first = launch(&left.0, &endpoint);
     connect_all("panda_link0", &connect, 10);
-    let options = Options {
-        zenoh_connect: connect.clone(),
-        deadline: std::time::Duration::from_secs(5),
-        ..Options::default()
-    };
+    let options = modular_options(&connect, std::time::Duration::from_secs(5));
     let tasks = [TaskSpec::new("panda_hand_tcp", Task::of(TaskKind::Pose))];
     let damping = Damping::Uniform(1e-3);
     let mut m = Modular::connect("panda_link0", &tasks, &damping, options, OnLoss::Stop).unwrap();
@@ -474,9 +488,7 @@ fn a_second_arm_plugged_mid_run_joins_and_its_hand_converges() {
 #[test]
 fn a_middle_module_killed_is_lost_under_both_policies_and_rejoins_when_restarted() {
     let _serial = serial();
-    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
-    let dir = Dir::new("loss");
-    split(&urdf, &dir.0, "");
+    let dir = panda_modules("loss", "");
     let endpoint = free_endpoint();
     let connect = vec![endpoint.clone()];
     let mut modules = launch_some(&dir.0, &endpoint, &["panda_joint4"], &[]);
@@ -487,11 +499,7 @@ fn a_middle_module_killed_is_lost_under_both_policies_and_rejoins_when_restarted
         &endpoint,
     ));
     connect_all("panda_link0", &connect, 10);
-    let options = Options {
-        zenoh_connect: connect.clone(),
-        deadline: std::time::Duration::from_millis(500),
-        ..Options::default()
-    };
+    let options = modular_options(&connect, std::time::Duration::from_millis(500));
     let tasks = [
         TaskSpec::new("panda_hand_tcp", Task::of(TaskKind::Pose)),
         TaskSpec::new("panda_link3", Task::of(TaskKind::Position)),
@@ -581,9 +589,7 @@ fn a_middle_module_killed_is_lost_under_both_policies_and_rejoins_when_restarted
 #[test]
 fn launch_starts_every_module_and_ctrl_c_stops_them_all() {
     let _serial = serial();
-    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
-    let dir = Dir::new("launch");
-    split(&urdf, &dir.0, "");
+    let dir = panda_modules("launch", "");
     let endpoint = free_endpoint();
     let mut launch = Command::new(env!("CARGO_BIN_EXE_dpik"))
         .args(["modules", "launch"])
@@ -644,11 +650,7 @@ fn a_module_that_plugs_in_wrong_is_refused_and_the_robot_runs_on() {
     let connect = vec![endpoint.clone()];
     let _modules = launch(&dir.0, &endpoint);
     connect_all("panda_link0", &connect, 10);
-    let options = Options {
-        zenoh_connect: connect.clone(),
-        deadline: std::time::Duration::from_secs(5),
-        ..Options::default()
-    };
+    let options = modular_options(&connect, std::time::Duration::from_secs(5));
     let tasks = [TaskSpec::new("panda_hand_tcp", Task::of(TaskKind::Pose))];
     let damping = Damping::Uniform(1e-3);
     let mut m = Modular::connect("panda_link0", &tasks, &damping, options, OnLoss::Stop).unwrap();
@@ -694,9 +696,7 @@ fn a_module_that_plugs_in_wrong_is_refused_and_the_robot_runs_on() {
 #[test]
 fn a_module_asked_to_leave_leaves_at_a_boundary_and_the_rest_runs_on() {
     let _serial = serial();
-    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
-    let dir = Dir::new("leave");
-    split(&urdf, &dir.0, "");
+    let dir = panda_modules("leave", "");
     let endpoint = free_endpoint();
     let connect = vec![endpoint.clone()];
     let _modules = launch_some(&dir.0, &endpoint, &["panda_joint6"], &[]);
@@ -707,11 +707,7 @@ fn a_module_asked_to_leave_leaves_at_a_boundary_and_the_rest_runs_on() {
         &endpoint,
     );
     connect_all("panda_link0", &connect, 10);
-    let options = Options {
-        zenoh_connect: connect,
-        deadline: std::time::Duration::from_secs(5),
-        ..Options::default()
-    };
+    let options = modular_options(&connect, std::time::Duration::from_secs(5));
     let tasks = [
         TaskSpec::new("panda_link3", Task::of(TaskKind::Position)),
         TaskSpec::new("panda_hand_tcp", Task::of(TaskKind::Pose)),
@@ -761,9 +757,7 @@ fn a_module_asked_to_leave_leaves_at_a_boundary_and_the_rest_runs_on() {
 #[test]
 fn modules_on_two_hosts_talk_iceoryx2_on_each_and_zenoh_between() {
     let _serial = serial();
-    let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
-    let dir = Dir::new("two-hosts");
-    split(&urdf, &dir.0, "");
+    let dir = panda_modules("two-hosts", "");
     let endpoint = free_endpoint();
     let connect = vec![endpoint.clone()];
     // The wrist and the hand stand on another host.

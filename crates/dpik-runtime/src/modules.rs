@@ -87,10 +87,12 @@ fn escape(s: &str) -> String {
 }
 
 /// Writes an element back as XML, with the attributes `rename` maps (the
-/// element's tag and the attribute's name, its value → the new value).
+/// element's tag and the attribute's name, its value → the new value),
+/// leaving out its children of tag `leave_out`.
 fn write(
     node: roxmltree::Node<'_, '_>,
     rename: &dyn Fn(&str, &str, &str) -> String,
+    leave_out: &str,
     out: &mut String,
 ) {
     if node.is_text() {
@@ -110,13 +112,17 @@ fn write(
             escape(&rename(tag, a.name(), a.value()))
         ));
     }
-    if node.children().next().is_none() {
+    let mut children = node
+        .children()
+        .filter(|c| !c.has_tag_name(leave_out))
+        .peekable();
+    if children.peek().is_none() {
         out.push_str("/>");
         return;
     }
     out.push('>');
-    for c in node.children() {
-        write(c, rename, out);
+    for c in children {
+        write(c, rename, "", out);
     }
     out.push_str(&format!("</{tag}>"));
 }
@@ -168,7 +174,7 @@ impl Module {
                 "link" => {
                     links.push(n.attribute("name").unwrap_or("").to_string());
                     let mut s = String::new();
-                    write(n, &keep, &mut s);
+                    write(n, &keep, "", &mut s);
                     elements.push(s);
                 }
                 "joint" => {
@@ -196,7 +202,7 @@ impl Module {
                             .map(str::to_string);
                     }
                     let mut s = String::new();
-                    write(n, &keep, &mut s);
+                    write(n, &keep, "", &mut s);
                     elements.push(s);
                 }
                 "connector" => {
@@ -731,16 +737,15 @@ pub fn split(xml: &str, file: &str, prefix: &str) -> Result<(Vec<Module>, Plugs)
         };
         let mut s = String::new();
         if fixed(j) {
-            write(*j, &rename, &mut s);
+            write(*j, &rename, "", &mut s);
             if let Some(m) = modules.get_mut(&pm) {
                 m.elements.push(s);
             }
             continue;
         }
         // The module's own joint, without its parent.
-        let strip = |tag: &str, a: &str, v: &str| rename(tag, a, v);
         let mut without = String::new();
-        write_without_parent(*j, &strip, &mut without);
+        write(*j, &rename, "parent", &mut without);
         let parent_module = modules.get_mut(&pm).ok_or_else(|| bad(&pm, file, "lost"))?;
         let connector = format!("c{}", parent_module.connectors.len());
         parent_module.connectors.push(Connector {
@@ -768,7 +773,7 @@ pub fn split(xml: &str, file: &str, prefix: &str) -> Result<(Vec<Module>, Plugs)
             let original = &l[prefix.len()..];
             if let Some(n) = link_nodes.get(original) {
                 let mut s = String::new();
-                write(*n, &rename, &mut s);
+                write(*n, &rename, "", &mut s);
                 links.push(s);
             }
         }
@@ -778,29 +783,6 @@ pub fn split(xml: &str, file: &str, prefix: &str) -> Result<(Vec<Module>, Plugs)
     }
     let modules = order.iter().filter_map(|n| modules.remove(n)).collect();
     Ok((modules, plugs))
-}
-
-/// [`write`] for a joint, leaving out its `<parent>`.
-fn write_without_parent(
-    node: roxmltree::Node<'_, '_>,
-    rename: &dyn Fn(&str, &str, &str) -> String,
-    out: &mut String,
-) {
-    let tag = node.tag_name().name();
-    out.push('<');
-    out.push_str(tag);
-    for a in node.attributes() {
-        out.push_str(&format!(
-            " {}=\"{}\"",
-            a.name(),
-            escape(&rename(tag, a.name(), a.value()))
-        ));
-    }
-    out.push('>');
-    for c in node.children().filter(|c| !c.has_tag_name("parent")) {
-        write(c, rename, out);
-    }
-    out.push_str(&format!("</{tag}>"));
 }
 
 /// Writes `modules` into `dir` (one file each) and `dir/plugs.toml`.
