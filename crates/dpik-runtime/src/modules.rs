@@ -127,6 +127,16 @@ fn write(
     out.push_str(&format!("</{tag}>"));
 }
 
+/// The XML document of `xml` (read from `file`).
+fn parsed<'a>(xml: &'a str, file: &str) -> Result<roxmltree::Document<'a>> {
+    roxmltree::Document::parse(xml).map_err(|e| Error::Xml {
+        file: file.to_string(),
+        line: e.pos().row,
+        column: e.pos().col,
+        message: e.to_string(),
+    })
+}
+
 fn keep(_: &str, _: &str, v: &str) -> String {
     v.to_string()
 }
@@ -144,12 +154,7 @@ impl Module {
 
     /// Reads a module's description from text (`file`: where it came from).
     pub fn from_str(xml: &str, file: &str) -> Result<Module> {
-        let doc = roxmltree::Document::parse(xml).map_err(|e| Error::Xml {
-            file: file.to_string(),
-            line: e.pos().row,
-            column: e.pos().col,
-            message: e.to_string(),
-        })?;
+        let doc = parsed(xml, file)?;
         let root = doc.root_element();
         let name = root.attribute("name").unwrap_or("").to_string();
         if root.tag_name().name() != "module" || name.is_empty() {
@@ -634,12 +639,7 @@ pub fn split(xml: &str, file: &str, prefix: &str) -> Result<(Vec<Module>, Plugs)
             reason: other.to_string().replace("<string>: ", ""),
         },
     })?;
-    let doc = roxmltree::Document::parse(xml).map_err(|e| Error::Xml {
-        file: file.to_string(),
-        line: e.pos().row,
-        column: e.pos().col,
-        message: e.to_string(),
-    })?;
+    let doc = parsed(xml, file)?;
     let robot = doc.root_element();
     let p = |n: &str| format!("{prefix}{n}");
     let rename = |tag: &str, attr: &str, v: &str| -> String {

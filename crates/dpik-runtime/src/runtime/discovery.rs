@@ -151,14 +151,16 @@ pub fn run_module_on(
     // one link to the base, not one to every other module.
     let session = match &plug {
         None => z::open_as(z::Mode::Router, listen, connect)?,
-        Some(_) if !listen.is_empty() => return Err(Error::Module {
-            module: module.name.clone(),
-            file: shown,
-            reason: format!(
+        Some(_) if !listen.is_empty() => {
+            return Err(Error::Module {
+                module: module.name.clone(),
+                file: shown,
+                reason: format!(
                 "only the base module listens (the others connect to it); drop --zenoh-listen {}",
                 listen.join(" ")
             ),
-        }),
+            })
+        }
         Some(_) if connect.is_empty() => {
             return Err(Error::Module {
                 module: module.name.clone(),
