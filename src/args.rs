@@ -126,7 +126,7 @@ pub struct LaunchArgs {
     #[arg(
         long = "zenoh-listen",
         value_name = "ENDPOINT",
-        default_value = "tcp/127.0.0.1:7447"
+        default_value = dpik::runtime::runtime::discovery::BASE
     )]
     pub zenoh_listen: String,
 }
@@ -142,7 +142,7 @@ pub struct ModuleRunArgs {
     #[arg(long, value_name = "PARENT:CONNECTOR", value_parser = plug)]
     pub plug: Option<dpik::runtime::modules::Plug>,
     /// Zenoh endpoints it listens on: the base module's, where the others
-    /// (its Zenoh clients) connect.
+    /// (its Zenoh clients) connect (default tcp/127.0.0.1:7447).
     #[arg(long = "zenoh-listen", value_name = "ENDPOINT")]
     pub zenoh_listen: Vec<String>,
     /// Zenoh endpoints it connects to (another module's, such as the base's).

@@ -100,8 +100,8 @@ fn zenoh_error<'a>(op: &'static str, key: &'a str) -> impl FnOnce(zenoh::Error) 
 /// `dpik modules run FILE [--plug PARENT:CONNECTOR]`: announces the module
 /// of `file` plugged at `plug`, and serves the runtimes that place its PCUs
 /// on it; returns only on an error. The base module is a Zenoh router
-/// listening on `listen`; every other module a client of the router at
-/// `connect` (the base's).
+/// listening on `listen` (default [`BASE`]); every other module a client of
+/// the router at `connect` (the base's).
 ///
 /// When `leave` is set (Ctrl-C, SIGTERM) the module asks to leave: it
 /// withdraws its announcement and says it is leaving (a liveliness token
@@ -150,6 +150,7 @@ pub fn run_module_on(
     // The base routes for the others (Zenoh clients of it): a module has
     // one link to the base, not one to every other module.
     let session = match &plug {
+        None if listen.is_empty() => z::open_as(z::Mode::Router, &[BASE.to_string()], connect)?,
         None => z::open_as(z::Mode::Router, listen, connect)?,
         Some(_) if !listen.is_empty() => {
             return Err(Error::Module {
@@ -236,6 +237,10 @@ pub fn run_module_on(
     });
     serve_on(&session, &key("part", &module.name), &done)
 }
+
+/// Where the base module listens unless told (what `dpik modules launch`
+/// gives it unless told).
+pub const BASE: &str = "tcp/127.0.0.1:7447";
 
 /// How long a leaving module stays to be seen leaving.
 const LINGER: Duration = Duration::from_secs(2);
