@@ -21,7 +21,9 @@ TASKS AND TRAJECTORIES (positions in m in the root link's frame, quaternions x,y
 
 EXIT CODES:
     0 done · 1 the run failed (a PCU fault, the transport, the log) · 2 bad arguments
-    or input (URDF, link names) · 3 a target was not reached · 130 interrupted (Ctrl-C)
+    or input (URDF, link names) · 3 a target was not reached (or its task was lost
+    with its module) · 130 interrupted by Ctrl-C, 143 by SIGTERM (the robot stopped,
+    the log complete)
 
 EXAMPLES:
     cargo run --release
@@ -203,6 +205,24 @@ pub enum Exec {
     Sequential,
 }
 
+/// What the rest of a robot of modules does when a module is lost.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum OnLoss {
+    /// Every joint commands zero velocity; the run ends with the fault.
+    Stop,
+    /// The modules that remain serve their remaining tasks.
+    Continue,
+}
+
+impl From<OnLoss> for dpik::runtime::runtime::modular::OnLoss {
+    fn from(o: OnLoss) -> Self {
+        match o {
+            OnLoss::Stop => Self::Stop,
+            OnLoss::Continue => Self::Continue,
+        }
+    }
+}
+
 /// The options of a control session (`demo` and `run`).
 #[derive(Args, Clone, Debug)]
 pub struct RunOptions {
@@ -299,6 +319,13 @@ pub struct RunArgs {
     /// --zenoh-connect), each PCU on its module (placement modules:BASE).
     #[arg(long, value_name = "BASE", conflicts_with_all = ["urdf", "placement"])]
     pub modules: Option<String>,
+    /// With --modules, what the rest of the robot does when a module is lost
+    /// (killed, or its link cut) while the robot runs: stop (every joint
+    /// zero velocity; the run ends with the fault) or continue (the modules
+    /// that remain serve their remaining tasks from the next tick). Modules
+    /// that join are part of the robot from the next tick either way.
+    #[arg(long, value_enum, default_value_t = OnLoss::Stop, requires = "modules")]
+    pub on_loss: OnLoss,
     /// A task and its target (see below).
     #[arg(long = "task", value_name = "LINK:KIND[:VALUES]", value_parser = task)]
     pub tasks: Vec<TaskArg>,
@@ -452,6 +479,11 @@ fn track(text: &str) -> Result<TrackArg, String> {
             };
             if radius <= 0.0 {
                 return Err(format!("the radius must be > 0 m, got {radius}"));
+            }
+            if frequency == 0.0 {
+                return Err(
+                    "the frequency must be nonzero Hz (negative turns the other way)".into(),
+                );
             }
             if axis.iter().all(|x| *x == 0.0) {
                 return Err("the axis has zero length".into());
@@ -687,6 +719,10 @@ mod tests {
                 "unknown trajectory 'square'",
             ),
             ("run r.urdf --track h:circle:-1,1", "radius must be > 0"),
+            (
+                "run r.urdf --track h:circle:0.1,0",
+                "frequency must be nonzero",
+            ),
             (
                 "run r.urdf --track h:circle:0.1,1,0,0,0",
                 "axis has zero length",

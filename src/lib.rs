@@ -33,12 +33,12 @@ pub use dpik_runtime as runtime;
 pub use dpik_core::{
     pose_error, Down, FaultKind, Gains, Injection, JointKind, JointModel, JointPcu, Limits, PcuId,
     Policy, Pose, PoseError, Quadratic, Reference, Root, Screw, Selection, Status, Task, TaskKind,
-    Trajectory, Twist, Up, Waypoint, YNode,
+    Trajectory, Twist, Up, Waypoint, YNode, MAX_MAGNITUDE,
 };
 pub use dpik_runtime::{
-    motion, oracle, transport, ControlLoop, Damping, Drive, Error, Goal, Network, Options, Parts,
-    PcuKind, PcuNode, Placement, Reached, Result, Runtime, Sequential, Stats, Structure, TaskSpec,
-    TickReport, Traffic, TransportKind, DEFAULT_ROBOT_URDF,
+    motion, oracle, read_text, transport, ControlLoop, Damping, Drive, Error, Goal, Network,
+    Options, Parts, PcuKind, PcuNode, Placement, Reached, Result, Runtime, Sequential, Stats,
+    Structure, TaskSpec, TickReport, Traffic, TransportKind, DEFAULT_ROBOT_URDF,
 };
 pub use nalgebra;
 

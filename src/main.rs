@@ -19,6 +19,7 @@ fn is_input_error(e: &dpik::Error) -> bool {
     !matches!(
         e,
         dpik::Error::Fault { .. }
+            | dpik::Error::Faulted { .. }
             | dpik::Error::Transport(_)
             | dpik::Error::Ports { .. }
             | dpik::Error::Spawn { .. }
@@ -45,6 +46,17 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    // The commands that stop the robot on Ctrl-C or SIGTERM take the signal
+    // from the start: one that comes while the PCUs start ends the run at
+    // its first tick (log complete, nothing left in /dev/shm) instead of
+    // killing the process.
+    if matches!(
+        cli.command,
+        None | Some(Sub::Demo(_) | Sub::Run(_) | Sub::Modules(args::ModulesSub::Launch(_)))
+            | Some(Sub::Modules(args::ModulesSub::Run(_)))
+    ) {
+        let _ = session::interrupt_flag();
+    }
     let result = match cli.command {
         None => demo(cli.options),
         Some(Sub::Demo(o)) => demo(o),
@@ -81,7 +93,7 @@ fn main() -> ExitCode {
     match result {
         Ok(Outcome::Done) => ExitCode::SUCCESS,
         Ok(Outcome::NotReached) => ExitCode::from(3),
-        Ok(Outcome::Interrupted) => ExitCode::from(130),
+        Ok(Outcome::Interrupted) => ExitCode::from(session::interrupted_exit_code()),
         Err(e) => {
             eprintln!("dpik: error: {e}");
             ExitCode::from(if is_input_error(&e) { 2 } else { 1 })
@@ -102,6 +114,9 @@ fn describe(robot: &Structure) {
         dpik::Up::SIZE,
         dpik::Down::SIZE
     );
+    for (joint, names) in robot.broken_mimics() {
+        println!("warning: mimic joint '{joint}' names '{names}', which is no other movable joint of the robot");
+    }
 }
 
 /// A robot from a URDF file, or from a folder of module files.
@@ -113,30 +128,9 @@ fn load(path: &std::path::Path) -> dpik::Result<Structure> {
     }
 }
 
-fn run(mut a: args::RunArgs) -> dpik::Result<Outcome> {
+fn run(a: args::RunArgs) -> dpik::Result<Outcome> {
     let robot = match (&a.modules, &a.urdf) {
-        (Some(base), _) => {
-            let o = &a.options;
-            let t0 = std::time::Instant::now();
-            let found = dpik::runtime::runtime::discovery::connect(
-                base,
-                &o.zenoh_listen,
-                &o.zenoh_connect,
-                std::time::Duration::from_secs(10),
-            )?;
-            for (module, reason) in &found.refused {
-                eprintln!("dpik: module '{module}' left out: {reason}");
-            }
-            if !o.quiet {
-                println!(
-                    "modules: {} found from base '{base}' and assembled in {:.2} s",
-                    found.modules.len(),
-                    t0.elapsed().as_secs_f64()
-                );
-            }
-            a.options.placement = dpik::Placement::Modules(base.clone());
-            found.structure
-        }
+        (Some(base), _) => return run_on_modules(base, a.clone()),
         (None, Some(path)) => load(path)?,
         // clap requires one of them.
         (None, None) => Structure::default_robot(),
@@ -147,6 +141,38 @@ fn run(mut a: args::RunArgs) -> dpik::Result<Outcome> {
         describe(&plan.robot);
     }
     session::execute(&plan)
+}
+
+/// `dpik run --modules BASE`: the robot the running modules form, followed
+/// as modules join and leave.
+fn run_on_modules(base: &str, mut a: args::RunArgs) -> dpik::Result<Outcome> {
+    a.options.placement = dpik::Placement::Modules(base.to_string());
+    let t0 = std::time::Instant::now();
+    let damping = dpik::Damping::Uniform(a.options.damping);
+    let (m, plan) = dpik::runtime::runtime::modular::Modular::connect_then(
+        base,
+        session::runtime_options(&a.options),
+        a.on_loss.into(),
+        std::time::Duration::from_secs(10),
+        |found| {
+            let p = Plan::from_args(
+                found.structure.clone(),
+                &a.tasks,
+                &a.tracks,
+                a.options.clone(),
+            )?;
+            Ok((p.tasks.clone(), damping, p))
+        },
+    )?;
+    if !plan.options.quiet {
+        println!(
+            "modules: {} found from base '{base}' and assembled in {:.2} s",
+            m.inventory().modules.len(),
+            t0.elapsed().as_secs_f64()
+        );
+        describe(&plan.robot);
+    }
+    session::execute_on_modules(&plan, m)
 }
 
 /// The built-in robot: both hands reach poses it can reach (the hands' poses
@@ -296,7 +322,7 @@ fn launch(a: &args::LaunchArgs) -> dpik::Result<Outcome> {
 /// `dpik modules split`: the module files and plugs.toml of a URDF.
 fn split(a: &args::SplitArgs) -> dpik::Result<()> {
     use dpik::runtime::modules;
-    let xml = std::fs::read_to_string(&a.urdf).map_err(|source| dpik::Error::Io {
+    let xml = dpik::read_text(&a.urdf).map_err(|source| dpik::Error::Io {
         path: a.urdf.clone(),
         source,
     })?;
@@ -343,6 +369,18 @@ fn inspect(a: &InspectArgs) -> dpik::Result<()> {
         println!(
             "mimic joints, driven as independent joints: {}",
             s.mimic_joints().join(", ")
+        );
+    }
+    let unlimited: Vec<&str> = s
+        .joints()
+        .iter()
+        .filter(|j| j.limits.velocity == f64::INFINITY)
+        .map(|j| j.name.as_str())
+        .collect();
+    if !unlimited.is_empty() {
+        println!(
+            "joints without a velocity limit (velocity=\"0\" or none in the URDF): {}",
+            unlimited.join(", ")
         );
     }
     Ok(())

@@ -6,6 +6,7 @@
 use crate::args::{Exec, RunOptions, TaskArg, TrackArg};
 use dpik::motion::{self, Drive, Goal, TickState};
 use dpik::prelude::*;
+use dpik::runtime::runtime::modular::Modular;
 use dpik::runtime::{EventKind, Recorded, Recorder, Telemetry};
 use dpik::Trajectory;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -85,23 +86,57 @@ impl Plan {
     }
 }
 
-/// Ctrl-C sets this; the loop stops the robot at the next tick.
+/// The signal that asked the run to end (0: none yet).
+static SIGNAL: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+
+/// Ctrl-C, SIGTERM or SIGHUP sets this (from the first call on); the loop
+/// stops the robot at the next tick.
 pub fn interrupt_flag() -> Arc<AtomicBool> {
     static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
     FLAG.get_or_init(|| {
         let flag = Arc::new(AtomicBool::new(false));
-        let f = flag.clone();
-        // If a handler cannot be set, Ctrl-C keeps its default (ends the process).
-        let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
+        for signal in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+            let f = flag.clone();
+            // SAFETY: the action only stores to atomics, which is
+            // async-signal-safe. If it cannot be registered, the signal
+            // keeps its default (it ends the process).
+            let _ = unsafe {
+                signal_hook_registry::register(signal, move || {
+                    SIGNAL.store(signal, Ordering::SeqCst);
+                    f.store(true, Ordering::SeqCst);
+                })
+            };
+        }
         flag
     })
     .clone()
 }
 
-/// The tool pose of task `i` at `q`.
-fn tool_pose(plan: &Plan, q: &[f64], i: usize) -> dpik::Result<Pose> {
+/// The exit code of a run the flag ended: 128 + the signal's number, as a
+/// shell reports a process the signal ended (130 for Ctrl-C, 143 for
+/// SIGTERM).
+pub fn interrupted_exit_code() -> u8 {
+    match SIGNAL.load(Ordering::SeqCst) {
+        s @ 1..=127 => 128 + s as u8,
+        _ => 130,
+    }
+}
+
+/// The tool pose of task `i` at `q`, on the robot the driver drives now;
+/// `None` if the task's link is gone (its module left).
+fn tool_pose(plan: &Plan, d: &dyn Drive, q: &[f64], i: usize) -> dpik::Result<Option<Pose>> {
     let t = &plan.tasks[i];
-    Ok(plan.robot.link_pose(q, &t.link)? * t.task.tool())
+    let robot = d.structure().unwrap_or(&plan.robot);
+    if robot.link(&t.link).is_err() {
+        return Ok(None);
+    }
+    Ok(Some(robot.link_pose(q, &t.link)? * t.task.tool()))
+}
+
+/// Whether task `i`'s link is gone from the robot the driver drives now.
+fn gone(plan: &Plan, d: &dyn Drive, i: usize) -> bool {
+    d.structure()
+        .is_some_and(|s| s.link(&plan.tasks[i].link).is_err())
 }
 
 /// The trajectory of `track` (for task `index`) from the tool pose `now`.
@@ -164,6 +199,16 @@ impl Ctx<'_> {
     fn on_tick(&mut self, s: &TickState<'_>) -> bool {
         let time = self.time + s.time;
         let tick = self.ticks + s.tick;
+        if !self.plan.options.quiet {
+            for c in s.changes {
+                let line = format!("  {c}");
+                if self.plain {
+                    println!("{line}");
+                } else {
+                    self.bar.println(line);
+                }
+            }
+        }
         if s.tick.is_multiple_of(20) {
             let worst = s
                 .errors
@@ -174,7 +219,7 @@ impl Ctx<'_> {
             self.bar.set_position(s.tick);
             self.bar
                 .set_message(format!("position error {p:.2e} m, orientation {r:.2e} rad"));
-            if self.plain && s.tick.is_multiple_of(1000) {
+            if self.plain && !self.plan.options.quiet && s.tick.is_multiple_of(1000) {
                 println!("  tick {tick:>6}  t = {time:7.3} s  position error {p:.3e} m  orientation error {r:.3e} rad");
             }
         }
@@ -239,55 +284,79 @@ pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
                 &plan.tasks,
                 &damping,
                 Options {
-                    placement: plan.options.placement.clone(),
                     transport,
-                    zenoh_listen: plan.options.zenoh_listen.clone(),
-                    zenoh_connect: plan.options.zenoh_connect.clone(),
-                    ..Options::default()
+                    ..runtime_options(&plan.options)
                 },
             )?;
             rt.set_positions(&plan.start)?;
             let outcome = session(plan, &mut rt);
             let stats = rt.stats();
             rt.close()?;
-            if !plan.options.quiet && stats.ticks > 0 {
-                let (between, zenoh) = (stats.edges_transported, stats.edges_over_zenoh);
-                println!(
-                    "placement {}: {} {}; {} edge(s) in memory, {}",
-                    stats.placement,
-                    stats.workers,
-                    match stats.placement {
-                        dpik::Placement::Processes(_) => "worker process(es)",
-                        dpik::Placement::Hosts(_) => "worker(s)",
-                        dpik::Placement::Modules(_) => "module(s)",
-                        _ => "worker thread(s)",
-                    },
-                    stats.edges_in_memory,
-                    if zenoh == 0 || zenoh == between {
-                        let over = if zenoh == 0 {
-                            stats.transport.to_string()
-                        } else {
-                            "zenoh".into()
-                        };
-                        format!("{between} over {over}")
-                    } else {
-                        format!(
-                            "{} over {}, {zenoh} over zenoh",
-                            between - zenoh,
-                            stats.transport
-                        )
-                    }
-                );
-                println!(
+            summary(&plan.options, &stats);
+            outcome
+        }
+    }
+}
+
+/// The runtime options of the arguments (placement and Zenoh endpoints).
+pub fn runtime_options(o: &RunOptions) -> Options {
+    Options {
+        placement: o.placement.clone(),
+        zenoh_listen: o.zenoh_listen.clone(),
+        zenoh_connect: o.zenoh_connect.clone(),
+        ..Options::default()
+    }
+}
+
+/// Runs the plan on the robot that running modules form, as it changes:
+/// the runtime of the structure there is at each tick.
+pub fn execute_on_modules(plan: &Plan, mut m: Modular) -> dpik::Result<Outcome> {
+    m.runtime()?.set_positions(&plan.start)?;
+    let outcome = session(plan, &mut m);
+    let stats = m.runtime()?.stats();
+    m.close()?;
+    summary(&plan.options, &stats);
+    outcome
+}
+
+/// The placement, its edges and the tick latency of a run, unless quiet.
+fn summary(o: &RunOptions, stats: &dpik::runtime::Stats) {
+    if o.quiet || stats.ticks == 0 {
+        return;
+    }
+    let (between, zenoh) = (stats.edges_transported, stats.edges_over_zenoh);
+    println!(
+        "placement {}: {} {}; {} edge(s) in memory, {}",
+        stats.placement,
+        stats.workers,
+        match stats.placement {
+            dpik::Placement::Processes(_) => "worker process(es)",
+            dpik::Placement::Hosts(_) => "worker(s)",
+            dpik::Placement::Modules(_) => "module(s)",
+            _ => "worker thread(s)",
+        },
+        stats.edges_in_memory,
+        if zenoh == 0 || zenoh == between {
+            let over = if zenoh == 0 {
+                stats.transport.to_string()
+            } else {
+                "zenoh".into()
+            };
+            format!("{between} over {over}")
+        } else {
+            format!(
+                "{} over {}, {zenoh} over zenoh",
+                between - zenoh,
+                stats.transport
+            )
+        }
+    );
+    println!(
                     "tick latency: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; {} of {} ticks over their period; per tick {} messages, {} bytes (up {} B, down {} B each)",
                     stats.latency_p50_us, stats.latency_p99_us, stats.latency_max_us,
                     stats.missed_periods, stats.ticks,
                     stats.messages_per_tick, stats.bytes_per_tick, stats.up_bytes, stats.down_bytes
                 );
-            }
-            outcome
-        }
-    }
 }
 
 /// The MCAP log and the live view the options ask for, if any.
@@ -368,21 +437,20 @@ fn phases<D: Drive>(
     let mut outcome = Outcome::Done;
     if plan.targets.iter().any(Option::is_some) {
         let q = d.positions();
-        let refs: Vec<Reference> = (0..plan.tasks.len())
-            .map(|i| {
-                let target = match plan.targets[i] {
-                    Some(t) => t,
-                    None => tool_pose(plan, &q, i)?, // hold still
-                };
-                Ok(Reference::Pose {
+        for i in 0..plan.tasks.len() {
+            // A task whose link is gone takes no reference.
+            let Some(now) = tool_pose(plan, d, &q, i)? else {
+                continue;
+            };
+            let target = plan.targets[i].unwrap_or(now); // or hold still
+            d.set_reference(
+                i,
+                Reference::Pose {
                     target,
                     feedforward: Twist::zeros(),
                     gains,
-                })
-            })
-            .collect::<dpik::Result<_>>()?;
-        for (i, r) in refs.iter().enumerate() {
-            d.set_reference(i, *r)?;
+                },
+            )?;
         }
         let max = args.ticks.unwrap_or(Goal::DEFAULT_MAX_TICKS);
         if !args.quiet {
@@ -412,7 +480,11 @@ fn phases<D: Drive>(
                 r.ticks as f64 * dt,
                 r.clamps
             );
-            for (t, o) in plan.tasks.iter().zip(&r.tasks) {
+            for (i, (t, o)) in plan.tasks.iter().zip(&r.tasks).enumerate() {
+                if gone(plan, &*d, i) {
+                    println!("  {:<28} lost with its module", t.link);
+                    continue;
+                }
                 println!(
                     "  {:<28} position error {:.2e} m, orientation error {:.2e} rad, {}",
                     t.link,
@@ -440,10 +512,12 @@ fn phases<D: Drive>(
     if plan.tracks.iter().any(Option::is_some) {
         let q = d.positions();
         let mut longest = 0.0f64;
-        let refs: Vec<Reference> = (0..plan.tasks.len())
+        let refs: Vec<Option<Reference>> = (0..plan.tasks.len())
             .map(|i| {
-                let now = tool_pose(plan, &q, i)?;
-                Ok(match &plan.tracks[i] {
+                let Some(now) = tool_pose(plan, d, &q, i)? else {
+                    return Ok(None);
+                };
+                Ok(Some(match &plan.tracks[i] {
                     Some(tr) => {
                         let trajectory = trajectory(i, tr, &now)?;
                         longest = longest.max(match tr {
@@ -457,11 +531,13 @@ fn phases<D: Drive>(
                         feedforward: Twist::zeros(),
                         gains,
                     },
-                })
+                }))
             })
             .collect::<dpik::Result<_>>()?;
         for (i, r) in refs.iter().enumerate() {
-            d.set_reference(i, *r)?;
+            if let Some(r) = r {
+                d.set_reference(i, *r)?;
+            }
         }
         let ticks = args.ticks.unwrap_or((longest / dt).ceil() as u64);
         let settle = (ticks as f64 * dt / 2.0).min(1.0);
@@ -479,7 +555,17 @@ fn phases<D: Drive>(
         }
         if !args.quiet {
             println!("tracked {} ticks; {} joint clamp(s)", r.ticks, r.clamps);
-            for ((t, e), tr) in plan.tasks.iter().zip(&r.tasks).zip(&plan.tracks) {
+            for (i, ((t, e), tr)) in plan
+                .tasks
+                .iter()
+                .zip(&r.tasks)
+                .zip(&plan.tracks)
+                .enumerate()
+            {
+                if gone(plan, &*d, i) {
+                    println!("  {:<28} lost with its module", t.link);
+                    continue;
+                }
                 println!(
                     "  {:<28} {} max position error {:.3} mm (RMS {:.3} mm), max orientation error {:.2e} rad",
                     t.link,
@@ -490,6 +576,17 @@ fn phases<D: Drive>(
                 );
             }
         }
+    }
+    // A task lost with its module did not get where it was asked to.
+    let lost: Vec<&str> = (0..plan.tasks.len())
+        .filter(|&i| gone(plan, &*d, i))
+        .map(|i| plan.tasks[i].link.as_str())
+        .collect();
+    if !lost.is_empty() {
+        if !args.quiet {
+            println!("task(s) lost with their modules: {}", lost.join(", "));
+        }
+        outcome = Outcome::NotReached;
     }
     Ok(outcome)
 }

@@ -102,7 +102,8 @@ fn the_default_command_runs_the_demo_over_iceoryx2() {
     let o = dpik(&["--quiet"]);
     let (out, err) = text(&o);
     assert!(o.status.success(), "{out}\n{err}");
-    assert!(err.is_empty(), "{err}");
+    // Quiet also when the output is not a terminal (here, a pipe).
+    assert!(out.is_empty() && err.is_empty(), "{out}\n{err}");
 }
 
 #[test]
@@ -361,5 +362,115 @@ fn ctrl_c_stops_the_robot_and_leaves_a_complete_log() {
         let l = Log::read(&log);
         assert!(l.check_ticks() > 50);
         assert_eq!(l.events("interrupted").len(), 1);
+    }
+}
+
+/// How many iceoryx2 files (its folder under the temp dir, /dev/shm) the
+/// process `pid` has.
+fn iceoryx2_files_of(pid: u32) -> usize {
+    let count = |dir: PathBuf, prefix: String| {
+        std::fs::read_dir(dir)
+            .map(|d| {
+                d.flatten()
+                    .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+                    .count()
+            })
+            .unwrap_or(0)
+    };
+    count(
+        std::env::temp_dir().join("dpik-iceoryx2"),
+        format!("{pid}-"),
+    ) + count("/dev/shm".into(), format!("dpik_{pid}_"))
+}
+
+/// SIGTERM (or Ctrl-C) while the PCUs start, before the first tick, ends
+/// the run at its first tick like one mid-run: exit 143, a complete log,
+/// no file left; not the signal's default (killed, files left).
+#[test]
+fn a_signal_during_the_start_ends_the_run_cleanly() {
+    let _serial = serial();
+    for after_ms in [5, 30] {
+        let log = scratch(&format!("early-{after_ms}.mcap"));
+        let _ = std::fs::remove_file(&log);
+        let child = Command::new(env!("CARGO_BIN_EXE_dpik"))
+            .args([
+                "demo",
+                "--ticks",
+                "10000000",
+                "--mcap",
+                log.to_str().unwrap(),
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(after_ms));
+        unsafe {
+            libc::kill(child.id() as i32, libc::SIGTERM);
+        }
+        let pid = child.id();
+        let o = child.wait_with_output().unwrap();
+        let (out, err) = text(&o);
+        assert_eq!(
+            o.status.code(),
+            Some(143),
+            "after {after_ms} ms: {out}{err}"
+        );
+        let l = Log::read(&log);
+        assert!(l.check_ticks() >= 1);
+        assert_eq!(l.events("interrupted").len(), 1);
+        assert_eq!(iceoryx2_files_of(pid), 0, "after {after_ms} ms");
+    }
+}
+
+/// A chain of `n` revolute joints, links `l0` to `l{n}`.
+fn chain_urdf(n: usize) -> String {
+    let mut s = String::from(r#"<robot name="chain"><link name="l0"/>"#);
+    for i in 0..n {
+        s += &format!(
+            r#"<link name="l{}"/><joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{}"/><origin xyz="0 0 0.01"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>"#,
+            i + 1,
+            i + 1
+        );
+    }
+    s + "</robot>"
+}
+
+/// A placement this process cannot host is refused before any worker
+/// starts, naming the limit: file descriptors for threads over iceoryx2
+/// (here `ulimit -n 600`), memory mappings for 20,000 threads; no hang,
+/// no file left.
+#[test]
+fn a_placement_beyond_the_process_limits_is_refused_before_it_starts() {
+    let _serial = serial();
+    let small = scratch("chain40.urdf");
+    std::fs::write(&small, chain_urdf(40)).unwrap();
+    let huge = scratch("chain20000.urdf");
+    std::fs::write(&huge, chain_urdf(20_000)).unwrap();
+    for (urdf, tip, transport, limit, want) in [
+        (&small, "l40", "iceoryx2", "ulimit -n 600;", "ulimit -n"),
+        (&huge, "l20000", "inproc", "", "vm.max_map_count"),
+    ] {
+        let child = Command::new("sh")
+            .arg("-c")
+            .arg(format!("{limit} exec \"$0\" \"$@\""))
+            .arg(env!("CARGO_BIN_EXE_dpik"))
+            .args(["run", urdf.to_str().unwrap(), "--placement", "pcu"])
+            .args([
+                "--transport",
+                transport,
+                "--task",
+                &format!("{tip}:position"),
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let pid = child.id();
+        let o = child.wait_with_output().unwrap();
+        let (out, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{out}{err}");
+        assert!(err.contains(want) && err.contains("threads:auto"), "{err}");
+        assert_eq!(iceoryx2_files_of(pid), 0);
     }
 }

@@ -341,3 +341,19 @@ fn tracking_on_the_runtime_equals_the_sequential_executor_bit_for_bit() {
     }
     rt.close().unwrap();
 }
+
+#[test]
+fn a_settle_time_that_is_not_a_time_is_refused_before_any_tick() {
+    let s = Structure::default_robot();
+    let tasks = common::pose_specs(&["left_hand"]);
+    let mut exec = Sequential::new(&s, &tasks, &Damping::default()).unwrap();
+    for settle in [f64::NAN, -1.0, f64::INFINITY] {
+        let e = exec.track(DT, 10, settle).unwrap_err();
+        assert!(
+            matches!(e, dpik::Error::Value { value, .. } if value.to_bits() == settle.to_bits()),
+            "{e}"
+        );
+        assert!(e.to_string().contains("settle time"), "{e}");
+    }
+    assert_eq!(exec.track(DT, 10, 0.0).unwrap().ticks, 10);
+}

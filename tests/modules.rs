@@ -326,7 +326,7 @@ fn panda_assembled_from_module_processes_ticks_bit_for_bit() {
     let (tasks, refs) = pose_tasks(&found.structure, &["panda_hand_tcp"], 6);
     let options = Options {
         placement: Placement::Modules("panda_link0".into()),
-        zenoh_connect: connect,
+        zenoh_connect: connect.clone(),
         deadline: std::time::Duration::from_secs(5),
         ..Options::default()
     };
@@ -433,6 +433,9 @@ fn a_second_arm_plugged_mid_run_joins_and_its_hand_converges() {
     match tick_until_event(&mut m) {
         ModuleEvent::Joined { tick, modules } => {
             assert!(tick >= 50, "{tick}");
+            // The tick the event names is the first the new structure's
+            // PCUs ran (its number is in their messages).
+            assert_eq!(m.runtime().unwrap().last_tick(), tick);
             assert_eq!(modules.len(), 9, "{modules:?}");
             assert!(
                 modules.iter().all(|n| n.starts_with("right/")),
@@ -768,21 +771,22 @@ fn modules_on_two_hosts_talk_iceoryx2_on_each_and_zenoh_between() {
         "panda_finger_joint1",
         "panda_finger_joint2",
     ];
-    let _modules = launch_on(&dir.0, &endpoint, &[], &[], |m| {
+    let mut modules = launch_on(&dir.0, &endpoint, &[], &[], |m| {
         far.contains(&m).then_some("far")
     });
     let found = connect_all("panda_link0", &connect, 10);
     let (tasks, refs) = pose_tasks(&found.structure, &["panda_hand_tcp"], 9);
     let options = Options {
         placement: Placement::Modules("panda_link0".into()),
-        zenoh_connect: connect,
+        zenoh_connect: connect.clone(),
         deadline: std::time::Duration::from_secs(5),
         ..Options::default()
     };
     let rt = Runtime::on_modules(&found, &tasks, &Damping::Uniform(1e-3), options.clone()).unwrap();
     let stats = rt.stats();
-    // Base–1–2–3–4 over iceoryx2; 4–5, 5–6, 6–7 and the hand's Y node to
-    // both fingers over Zenoh; joint 7 to its Y node in memory.
+    // Base–1–2–3–4 over this host's iceoryx2; 4–5 over Zenoh; 5–6, 6–7 and
+    // the hand's Y node to both fingers over the other host's iceoryx2;
+    // joint 7 to its Y node in memory.
     assert_eq!(stats.transport, TransportKind::Iceoryx2);
     assert_eq!(
         (
@@ -790,8 +794,229 @@ fn modules_on_two_hosts_talk_iceoryx2_on_each_and_zenoh_between() {
             stats.edges_transported,
             stats.edges_over_zenoh
         ),
-        (1, 9, 5)
+        (1, 9, 1)
     );
+    // The other host's services are its own.
+    let far_files = || {
+        let dir = std::env::temp_dir().join("dpik-iceoryx2");
+        std::fs::read_dir(dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().starts_with('f'))
+            .count()
+            + std::fs::read_dir("/dev/shm")
+                .into_iter()
+                .flatten()
+                .flatten()
+                .filter(|e| e.file_name().to_string_lossy().starts_with("dpik_f"))
+                .count()
+    };
+    assert!(far_files() > 0);
     rt.close().unwrap();
     lockstep(&found.structure, &tasks, &refs, 300, options);
+    // Its modules removed them when the runtimes ended.
+    let no_far_files = || {
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        while far_files() > 0 {
+            assert!(
+                std::time::Instant::now() < until,
+                "files of the other host left: {:?} {:?}",
+                std::fs::read_dir(std::env::temp_dir().join("dpik-iceoryx2"))
+                    .map(|d| d.flatten().map(|e| e.file_name()).collect::<Vec<_>>()),
+                std::fs::read_dir("/dev/shm").map(|d| d
+                    .flatten()
+                    .map(|e| e.file_name())
+                    .filter(|n| n.to_string_lossy().starts_with("dpik_f"))
+                    .collect::<Vec<_>>())
+            );
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+    };
+    no_far_files();
+    // A module of the other host killed: it and those below it leave, the
+    // rest goes on; started again, it re-joins with them.
+    let (all, _) = dpik::runtime::modules::read_dir(&dir.0).unwrap();
+    let six = all.iter().position(|m| m.name == "panda_joint6").unwrap();
+    let hold = [TaskSpec::new("panda_link4", Task::of(TaskKind::Pose))];
+    let options = modular_options(&connect, std::time::Duration::from_millis(500));
+    let mut m = Modular::connect(
+        "panda_link0",
+        &hold,
+        &Damping::Uniform(1e-3),
+        options,
+        OnLoss::Continue,
+    )
+    .unwrap();
+    for _ in 0..20 {
+        m.tick(1e-3).unwrap();
+    }
+    modules.0[six].kill().unwrap();
+    modules.0[six].wait().unwrap();
+    match tick_until_event(&mut m) {
+        ModuleEvent::Left {
+            modules: gone,
+            asked: false,
+            ..
+        } => assert_eq!(gone.len(), 4, "{gone:?}"),
+        other => panic!("expected a loss, got {other:?}"),
+    }
+    assert_eq!(m.structure().dof(), 5);
+    for _ in 0..20 {
+        m.tick(1e-3).unwrap();
+    }
+    modules.0[six] = start_module_on(
+        &dir.0,
+        "panda_joint6",
+        Some("panda_joint5:c0".into()),
+        &endpoint,
+        Some("far"),
+    );
+    match tick_until_event(&mut m) {
+        ModuleEvent::Joined { modules: back, .. } => assert_eq!(back.len(), 4, "{back:?}"),
+        other => panic!("expected a join, got {other:?}"),
+    }
+    assert_eq!(m.structure().dof(), 9);
+    for _ in 0..100 {
+        m.tick(1e-3).unwrap();
+    }
+    m.close().unwrap();
+    no_far_files();
+}
+
+/// `dpik run --modules` on Panda's first three modules, tracking a circle
+/// with panda_link3: the rest of the arm plugged in mid-run joins, then its
+/// panda_joint4 is killed and (under `--on-loss continue`) it and the
+/// modules below it leave while the circle goes on; the output names both
+/// changes, and the MCAP log has them as events and shows the robot of
+/// each structure (3, 9, then 3 joints). Ctrl-C then ends the run with a
+/// complete log.
+#[test]
+fn dpik_run_on_modules_follows_a_join_and_a_loss_into_its_log() {
+    use std::io::BufRead;
+    let _serial = serial();
+    let dir = panda_modules("cli-follow", "");
+    let first = [
+        "panda_link0",
+        "panda_joint1",
+        "panda_joint2",
+        "panda_joint3",
+    ];
+    let (all, _) = dpik::runtime::modules::read_dir(&dir.0).unwrap();
+    let rest: Vec<&str> = all
+        .iter()
+        .map(|m| m.name.as_str())
+        .filter(|n| !first.contains(n))
+        .collect();
+    let endpoint = free_endpoint();
+    let connect = vec![endpoint.clone()];
+    let mut modules = launch_some(&dir.0, &endpoint, &rest, &[]);
+    connect_all("panda_link0", &connect, first.len());
+    let log = dir.0.join("run.mcap");
+    let mut run = Command::new(env!("CARGO_BIN_EXE_dpik"))
+        .args([
+            "run",
+            "--modules",
+            "panda_link0",
+            "--zenoh-connect",
+            &endpoint,
+        ])
+        .args(["--on-loss", "continue", "--ticks", "100000000"])
+        .args(["--track", "panda_link3:circle:0.02,0.5", "--mcap"])
+        .arg(&log)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Its output, line by line, as it comes.
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let stdout = run.stdout.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            let _ = tx.send(line);
+        }
+    });
+    let mut out = String::new();
+    let mut wait_for = |what: &str| {
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        while !out.contains(what) {
+            let left = until.saturating_duration_since(std::time::Instant::now());
+            match rx.recv_timeout(left) {
+                Ok(line) => out.push_str(&(line + "\n")),
+                Err(_) => panic!("no '{what}' within 60 s in:\n{out}"),
+            }
+        }
+    };
+    wait_for("track:");
+    let plugs = dpik::runtime::modules::Plugs::read(&dir.0.join("plugs.toml")).unwrap();
+    for name in &rest {
+        let plug = plugs.plugs.get(*name).cloned();
+        modules.0.push(start_module(&dir.0, name, plug, &endpoint));
+    }
+    wait_for("module(s) joined");
+    // The whole arm tracks for a while.
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let victim = rest.iter().position(|n| *n == "panda_joint4").unwrap();
+    let child = &mut modules.0[first.len() + victim];
+    child.kill().unwrap();
+    child.wait().unwrap();
+    wait_for("module(s) lost");
+    // A few more ticks on what remains, then Ctrl-C.
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    unsafe {
+        libc::kill(run.id() as i32, libc::SIGINT);
+    }
+    let status = run.wait().unwrap();
+    reader.join().unwrap();
+    out.extend(rx.try_iter().map(|l| l + "\n"));
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut run.stderr.take().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(130), "{out}{err}");
+    let joined = out.lines().find(|l| l.contains("joined")).unwrap();
+    for name in &rest {
+        assert!(joined.contains(name), "{joined}");
+    }
+    let lost = out.lines().find(|l| l.contains("lost")).unwrap();
+    assert!(
+        lost.contains("panda_joint4") && !lost.contains("panda_joint3"),
+        "{lost}"
+    );
+    let l = common::mcap_log::Log::read(&log);
+    let ticks = l.check_ticks();
+    assert!(ticks > 100, "{ticks} ticks: {out}");
+    assert_eq!(l.events("joined").len(), 1, "{out}");
+    assert_eq!(l.events("left").len(), 1, "{out}");
+    assert!(l.events("left")[0]["message"]
+        .as_str()
+        .unwrap()
+        .contains("panda_joint4"));
+    // The robot the log shows, structure after structure.
+    let mut dofs: Vec<usize> = l.topics["/joint_states"]
+        .iter()
+        .map(|(_, b)| b["joints"].as_array().map_or(0, Vec::len))
+        .collect();
+    dofs.dedup();
+    assert_eq!(dofs, vec![3, 9, 3]);
+    // The circle went on while the arm was whole: its joints moved.
+    let moving = l.topics["/joint_states"]
+        .iter()
+        .filter(|(_, b)| {
+            let joints = b["joints"].as_array().unwrap();
+            joints.len() == 9
+                && joints
+                    .iter()
+                    .any(|j| j["velocity"].as_f64().is_some_and(|v| v.abs() > 1e-6))
+        })
+        .count();
+    assert!(moving > 10, "{moving} ticks of the whole arm moved");
+    let mut described: Vec<usize> = l.topics["/robot_description"]
+        .iter()
+        .map(|(_, b)| b["data"].as_str().unwrap().matches("<joint ").count())
+        .collect();
+    described.dedup();
+    assert_eq!(described.len(), 3, "{described:?}");
+    assert!(described[1] > described[0] && described[2] == described[0]);
 }

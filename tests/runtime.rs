@@ -203,7 +203,7 @@ fn expect_fault(rt: &mut Runtime, pcu: &str, kinds: &[FaultKind], deadline: Dura
     );
     // Every joint commanded zero velocity, and the runtime stays faulted.
     assert!(rt.velocities().iter().all(|&v| v == 0.0));
-    assert!(matches!(rt.tick(1e-3), Err(Error::Fault { .. })));
+    assert!(matches!(rt.tick(1e-3), Err(Error::Faulted { .. })));
 }
 
 #[test]
@@ -284,6 +284,60 @@ fn a_non_finite_message_is_rejected_by_its_receiver() {
         // left_wrist_pitch's parent, left_wrist_yaw, receives the NaN and faults.
         expect_fault(&mut rt, "left_wrist_yaw", &[FaultKind::NonFinite], deadline);
         assert_eq!(rt.positions(), &q[..], "nothing moved");
+        rt.close().unwrap();
+    }
+}
+
+/// After a fault every call says the runtime faulted, until recover();
+/// a call that is wrong in itself says so even then; recovered, the runtime
+/// ticks as the sequential executor does, bit for bit.
+#[test]
+fn a_faulted_runtime_says_so_until_recovered_then_ticks_as_before() {
+    let _serial = serial();
+    for t in fault_routes() {
+        let deadline = Duration::from_secs(1);
+        let (s, mut rt) = faulty(t.clone(), deadline);
+        rt.inject("left_wrist_pitch", Injection::NonFinite).unwrap();
+        assert!(matches!(rt.tick(1e-3), Err(Error::Fault { .. })));
+        for e in [
+            rt.tick(1e-3).unwrap_err(),
+            rt.set_positions(&vec![0.0; s.dof()]).unwrap_err(),
+            rt.set_locked("left_elbow", true).unwrap_err(),
+        ] {
+            assert!(matches!(e, Error::Faulted { .. }), "{t:?}: {e}");
+            assert!(
+                e.to_string().contains("left_wrist_yaw")
+                    && e.to_string().contains("until recover()"),
+                "{e}"
+            );
+        }
+        assert!(matches!(
+            rt.set_locked("ghost", true),
+            Err(Error::NoSuchJoint { .. })
+        ));
+        assert!(matches!(
+            rt.set_positions(&[0.0]),
+            Err(Error::Dimension { .. })
+        ));
+        rt.recover().unwrap();
+        rt.recover().unwrap(); // nothing to do
+        assert!(rt.velocities().iter().all(|&v| v == 0.0));
+        let (tasks, refs) = pose_tasks(&s, &["left_hand", "right_hand"], 9);
+        let mut seq = Sequential::new(&s, &tasks, &Damping::Uniform(1e-3)).unwrap();
+        seq.set_positions(rt.positions()).unwrap();
+        for (i, r) in refs.iter().enumerate() {
+            seq.set_reference(i, *r).unwrap();
+        }
+        for k in 0..50 {
+            rt.tick(1e-3).unwrap();
+            seq.tick(1e-3).unwrap();
+            let same = seq
+                .velocities()
+                .iter()
+                .zip(rt.velocities())
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "{t:?}: tick {k} after recover() differs");
+        }
         rt.close().unwrap();
     }
 }

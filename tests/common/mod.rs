@@ -306,5 +306,5 @@ pub fn lose_worker(
     }
     assert!(took < 2 * deadline + slack, "took {took:?}");
     assert!(rt.velocities().iter().all(|&v| v == 0.0));
-    assert!(matches!(rt.tick(1e-3), Err(dpik::Error::Fault { .. })));
+    assert!(matches!(rt.tick(1e-3), Err(dpik::Error::Faulted { .. })));
 }

@@ -17,6 +17,13 @@ pub enum Error {
         /// Which input.
         what: Input,
     },
+    /// A finite number beyond ±[`MAX_MAGNITUDE`].
+    TooLarge {
+        /// Which input.
+        what: Input,
+        /// The value given.
+        value: f64,
+    },
     /// A task weight must be ≥ 0 (W is positive semi-definite).
     NegativeWeight {
         /// Row of `H` the weight belongs to.
@@ -67,6 +74,32 @@ pub enum Error {
         /// Tasks the PCU owns.
         count: usize,
     },
+}
+
+/// The largest magnitude of any number dpik takes as input (lengths in m,
+/// velocities, gains, weights, selection entries, damping, positions,
+/// trajectories). A tick multiplies a handful of inputs (a weight, two
+/// selection entries, lever arms, a gain and an error) and squares some
+/// products: from inputs within ±1e12 no intermediate comes near f64's
+/// 1.8e308, so a tick of accepted inputs is finite. Physical robots sit
+/// many orders of magnitude inside it.
+pub const MAX_MAGNITUDE: f64 = 1e12;
+
+/// Checks that every number of `values` is finite and within
+/// ±[`MAX_MAGNITUDE`]; else the error naming `what` (and the value).
+pub fn check_numbers<'a>(
+    what: Input,
+    values: impl IntoIterator<Item = &'a f64>,
+) -> Result<(), Error> {
+    for &value in values {
+        if !value.is_finite() {
+            return Err(Error::NonFinite { what });
+        }
+        if value.abs() > MAX_MAGNITUDE {
+            return Err(Error::TooLarge { what, value });
+        }
+    }
+    Ok(())
 }
 
 /// The inputs a PCU checks, as named in [`Error::NonFinite`]. A wire code
@@ -161,11 +194,13 @@ pub enum TrajectoryFault {
     WaypointTimes = 7,
     /// An orientation quaternion is not of unit norm.
     NotUnitQuaternion = 8,
+    /// A circle's frequency is zero (it would never turn).
+    Frequency = 9,
 }
 
 impl TrajectoryFault {
     /// Every fault, in code order.
-    pub const ALL: [TrajectoryFault; 8] = [
+    pub const ALL: [TrajectoryFault; 9] = [
         TrajectoryFault::Radius,
         TrajectoryFault::ZeroAxis,
         TrajectoryFault::StartAlongAxis,
@@ -174,6 +209,7 @@ impl TrajectoryFault {
         TrajectoryFault::WaypointCount,
         TrajectoryFault::WaypointTimes,
         TrajectoryFault::NotUnitQuaternion,
+        TrajectoryFault::Frequency,
     ];
 
     /// The fault of a wire code.
@@ -195,6 +231,9 @@ impl fmt::Display for TrajectoryFault {
             TrajectoryFault::WaypointCount => "waypoint count must be 1 to 16",
             TrajectoryFault::WaypointTimes => "waypoint times must increase",
             TrajectoryFault::NotUnitQuaternion => "an orientation quaternion must have norm 1",
+            TrajectoryFault::Frequency => {
+                "circle frequency must be nonzero (negative turns the other way)"
+            }
         })
     }
 }
@@ -206,6 +245,10 @@ impl fmt::Display for Error {
                 write!(f, "a selection H needs 1 to 6 rows, got {rows}")
             }
             Error::NonFinite { what } => write!(f, "{what} contains a non-finite number"),
+            Error::TooLarge { what, value } => write!(
+                f,
+                "{what} contains {value:e}, beyond the ±{MAX_MAGNITUDE:e} dpik accepts"
+            ),
             Error::NegativeWeight { row, value } => {
                 write!(f, "weight of row {row} is {value}, must be >= 0")
             }

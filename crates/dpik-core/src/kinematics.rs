@@ -152,19 +152,12 @@ impl JointModel {
     /// A joint of `kind` moving along or about `axis` (joint frame, normalized
     /// here), whose frame sits at `origin` in the parent link frame.
     pub fn new(kind: JointKind, axis: Vector3<f64>, origin: Pose) -> Result<JointModel, Error> {
-        if !axis.iter().all(|x| x.is_finite()) {
-            return Err(Error::NonFinite { what: Input::Axis });
-        }
+        crate::check_numbers(Input::Axis, axis.iter())?;
         let m = origin.rotation.matrix();
-        if !m
-            .iter()
-            .chain(origin.translation.vector.iter())
-            .all(|x| x.is_finite())
-        {
-            return Err(Error::NonFinite {
-                what: Input::Origin,
-            });
-        }
+        crate::check_numbers(
+            Input::Origin,
+            m.iter().chain(origin.translation.vector.iter()),
+        )?;
         let n = axis.norm();
         if n == 0.0 || !n.is_finite() {
             return Err(Error::ZeroAxis);

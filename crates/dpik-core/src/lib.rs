@@ -30,7 +30,7 @@ mod screw;
 mod task;
 pub mod trajectory;
 
-pub use error::{Error, Input, TrajectoryFault};
+pub use error::{check_numbers, Error, Input, TrajectoryFault, MAX_MAGNITUDE};
 pub use kinematics::{pose_error, JointKind, JointModel, Limits, Pose};
 pub use message::{
     Command, Down, FaultKind, FromPcu, Injection, PcuId, Report, Status, TickDone, Up,

@@ -2,7 +2,7 @@
 //! and its desired value (ALGORITHM.md §2), the task's quadratic (§3) and the
 //! closed-loop IK reference (§6).
 
-use crate::error::{Error, Input, TrajectoryFault};
+use crate::error::{check_numbers, Error, Input, TrajectoryFault};
 use crate::kinematics::{pose_error, Pose};
 use crate::quadratic::Quadratic;
 use crate::screw::{twist_at, Twist};
@@ -71,11 +71,7 @@ impl Selection {
         if m == 0 || m > 6 {
             return Err(Error::SelectionRows { rows: m });
         }
-        if !rows.iter().flatten().all(|x| x.is_finite()) {
-            return Err(Error::NonFinite {
-                what: Input::Selection,
-            });
-        }
+        check_numbers(Input::Selection, rows.iter().flatten())?;
         let mut out = [Vector6::zeros(); 6];
         for (o, r) in out.iter_mut().zip(rows) {
             *o = Vector6::from(*r);
@@ -153,9 +149,7 @@ impl Gains {
     /// Checked gains, unbounded feedback.
     pub fn new(orientation: f64, position: f64) -> Result<Gains, Error> {
         for g in [orientation, position] {
-            if !g.is_finite() {
-                return Err(Error::NonFinite { what: Input::Gain });
-            }
+            check_numbers(Input::Gain, [&g])?;
             if g < 0.0 {
                 return Err(Error::NegativeGain { value: g });
             }
@@ -289,13 +283,7 @@ impl Task {
     /// weight 1 on every row, reference `θ̄ = 0`.
     pub fn new(selection: Selection, tool: Pose) -> Result<Task, Error> {
         let m = tool.rotation.matrix();
-        if !m
-            .iter()
-            .chain(tool.translation.vector.iter())
-            .all(|x| x.is_finite())
-        {
-            return Err(Error::NonFinite { what: Input::Tool });
-        }
+        check_numbers(Input::Tool, m.iter().chain(tool.translation.vector.iter()))?;
         Ok(Task {
             selection,
             weights: [1.0; 6],
@@ -335,11 +323,7 @@ impl Task {
             });
         }
         for (row, &value) in w.iter().enumerate() {
-            if !value.is_finite() {
-                return Err(Error::NonFinite {
-                    what: Input::Weight,
-                });
-            }
+            check_numbers(Input::Weight, [&value])?;
             if value < 0.0 {
                 return Err(Error::NegativeWeight { row, value });
             }
@@ -398,41 +382,38 @@ impl Task {
                 got: rows,
             });
         }
-        if !theta.iter().take(m).all(|x| x.is_finite()) {
-            return Err(Error::NonFinite {
-                what: Input::Target,
-            });
-        }
+        check_numbers(Input::Target, theta.iter().take(m))?;
         let mut v = *theta;
         v.as_mut_slice()[m..].fill(0.0);
         self.reference = Reference::Velocity(v);
         Ok(())
     }
 
-    /// Sets a reference (checked for finite numbers).
+    /// Sets a reference (checked: finite numbers within
+    /// ±[`MAX_MAGNITUDE`](crate::MAX_MAGNITUDE)).
     pub fn set_reference(&mut self, reference: Reference) -> Result<(), Error> {
-        let finite = match &reference {
-            Reference::Velocity(v) => v.iter().all(|x| x.is_finite()),
+        match &reference {
+            Reference::Velocity(v) => check_numbers(Input::Target, v.iter())?,
             Reference::Pose {
                 target,
                 feedforward,
                 gains,
             } => {
                 gains.check()?;
-                target.rotation.matrix().iter().all(|x| x.is_finite())
-                    && target.translation.vector.iter().all(|x| x.is_finite())
-                    && feedforward.iter().all(|x| x.is_finite())
+                check_numbers(
+                    Input::Target,
+                    target
+                        .rotation
+                        .matrix()
+                        .iter()
+                        .chain(target.translation.vector.iter())
+                        .chain(feedforward.iter()),
+                )?;
             }
             Reference::Track { trajectory, gains } => {
                 gains.check()?;
                 trajectory.check()?;
-                true
             }
-        };
-        if !finite {
-            return Err(Error::NonFinite {
-                what: Input::Target,
-            });
         }
         self.reference = reference;
         self.elapsed = 0.0;

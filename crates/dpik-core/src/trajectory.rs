@@ -6,7 +6,7 @@
 //!
 //! Fixed-size, `Copy`, no heap: a PCU on a microcontroller holds one as is.
 
-use crate::error::{Error, Input, TrajectoryFault};
+use crate::error::{check_numbers, Error, Input, TrajectoryFault};
 use crate::kinematics::Pose;
 use crate::screw::Twist;
 use core::f64::consts::PI;
@@ -120,22 +120,24 @@ impl Trajectory {
         frequency: f64,
         orientation: UnitQuaternion<f64>,
     ) -> Result<Trajectory, Error> {
-        let finite = center
-            .iter()
-            .chain(axis.iter())
-            .chain(start.iter())
-            .all(|x| x.is_finite())
-            && radius.is_finite()
-            && frequency.is_finite();
-        if !finite {
-            return Err(Error::NonFinite {
-                what: Input::Trajectory,
-            });
-        }
+        check_numbers(
+            Input::Trajectory,
+            center
+                .iter()
+                .chain(axis.iter())
+                .chain(start.iter())
+                .chain([&radius, &frequency]),
+        )?;
         if radius <= 0.0 {
             return Err(Error::Trajectory {
                 what: TrajectoryFault::Radius,
                 value: radius,
+            });
+        }
+        if frequency == 0.0 {
+            return Err(Error::Trajectory {
+                what: TrajectoryFault::Frequency,
+                value: frequency,
             });
         }
         let n = Unit::try_new(axis, 1e-12).ok_or(Error::Trajectory {
@@ -174,14 +176,13 @@ impl Trajectory {
         }
         for w in points {
             let q = w.orientation.as_ref().coords;
-            if !(w.time.is_finite()
-                && w.position.iter().all(|x| x.is_finite())
-                && q.iter().all(|x| x.is_finite()))
-            {
-                return Err(Error::NonFinite {
-                    what: Input::Trajectory,
-                });
-            }
+            check_numbers(
+                Input::Trajectory,
+                [&w.time]
+                    .into_iter()
+                    .chain(w.position.iter())
+                    .chain(q.iter()),
+            )?;
         }
         if let Some(w) = points.windows(2).find(|w| w[1].time <= w[0].time) {
             return Err(Error::Trajectory {
@@ -423,5 +424,13 @@ mod tests {
         assert!(Trajectory::circle(z, z, x, 0.1, 1.0, id).is_err());
         assert!(Trajectory::circle(z, Vector3::z(), x, -0.1, 1.0, id).is_err());
         assert!(Trajectory::circle(z, Vector3::z(), x, 0.1, f64::NAN, id).is_err());
+        assert!(matches!(
+            Trajectory::circle(z, Vector3::z(), x, 0.1, 0.0, id),
+            Err(Error::Trajectory {
+                what: TrajectoryFault::Frequency,
+                ..
+            })
+        ));
+        assert!(Trajectory::circle(z, Vector3::z(), x, 0.1, -1.0, id).is_ok());
     }
 }

@@ -19,6 +19,7 @@ fn class_of(e: &Error) -> &'static str {
         Error::Io { .. }
         | Error::Xml { .. }
         | Error::Urdf { .. }
+        | Error::UrdfJoint { .. }
         | Error::UnknownLink { .. }
         | Error::SeveralRoots { .. }
         | Error::Cycle { .. }
@@ -26,11 +27,16 @@ fn class_of(e: &Error) -> &'static str {
         | Error::ZeroAxis { .. }
         | Error::NonFinite { .. }
         | Error::DuplicateName { .. }
+        | Error::BadLimits { .. }
         | Error::Module { .. } => "UrdfError",
         Error::NoSuchLink { .. } | Error::NoSuchJoint { .. } | Error::NoSuchTask { .. } => {
             "UnknownNameError"
         }
-        Error::Fault { .. } | Error::WorkerLost { .. } => "FaultError",
+        Error::Fault { .. }
+        | Error::WorkerLost { .. }
+        | Error::ModulesLost { .. }
+        | Error::Faulted { .. }
+        | Error::TaskLost { .. } => "FaultError",
         Error::Transport(_)
         | Error::Ports { .. }
         | Error::Spawn { .. }
@@ -95,12 +101,28 @@ fn shape_text(shape: &[usize]) -> String {
     }
 }
 
+/// Whether `obj` is one number: a Python int or float, or a numpy scalar
+/// (`np.float32(…)`, a 0-d array).
+pub fn is_number(obj: &Bound<'_, PyAny>) -> bool {
+    obj.is_instance_of::<pyo3::types::PyFloat>()
+        || obj.is_instance_of::<pyo3::types::PyInt>()
+        || obj
+            .getattr("ndim")
+            .and_then(|n| n.extract::<usize>())
+            .is_ok_and(|n| n == 0)
+}
+
 /// `obj` as a float64 numpy array (no copy if it already is one).
 fn as_f64_array<'py>(obj: &Bound<'py, PyAny>, what: impl Display) -> PyResult<Bound<'py, PyAny>> {
     static ASARRAY: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
     let py = obj.py();
     let asarray = ASARRAY.import(py, "numpy", "asarray")?;
-    let float64 = py.import("numpy")?.getattr("float64")?;
+    let numpy = py.import("numpy")?;
+    // numpy would drop the imaginary parts (with a warning only).
+    if numpy.call_method1("iscomplexobj", (obj,))?.is_truthy()? {
+        return Err(invalid(what, "expected real numbers, got complex ones"));
+    }
+    let float64 = numpy.getattr("float64")?;
     asarray
         .call1((obj, float64))
         .map_err(|e| invalid(what, format!("not an array of numbers: {e}")))

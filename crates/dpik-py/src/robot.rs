@@ -142,6 +142,14 @@ impl PyRobot {
         self.structure.mimic_joints()
     }
 
+    /// Mimic relations that name no other movable joint (mimic joint, the
+    /// name it gives): a URDF mistake, reported (dpik does not enforce
+    /// mimics).
+    #[getter]
+    fn broken_mimics(&self) -> Vec<(&str, &str)> {
+        self.structure.broken_mimics()
+    }
+
     /// A configuration inside the limits: 0 where allowed, else mid-range.
     fn neutral<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         PyArray1::from_vec(py, self.structure.neutral())

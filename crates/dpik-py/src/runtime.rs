@@ -1,16 +1,17 @@
 //! `dpik.Runtime`: the actor runtime (one thread per PCU) from Python.
 //!
 //! The runtime's handle holds shared-memory ports that must stay in the thread
-//! that made them, so the Python object is `unsendable` (used from another
-//! thread it raises instead of touching the ports). Every call releases the
-//! GIL while the PCUs work; the PCU threads never call Python.
+//! that made them: every call checks that it comes from that thread and
+//! raises `WrongThreadError` otherwise, before touching the ports. Every call
+//! releases the GIL while the PCUs work; the PCU threads never call Python.
 
-use crate::convert::{invalid, pose, to_py, vector};
+use crate::convert::{invalid, is_number, pose, to_py, vector};
 use crate::robot::PyRobot;
 use crate::solve::{damping_of, target_list, task_list};
 use crate::task::PyTask;
 use crate::trajectory::PyTrajectory;
 use dpik_core::{Gains, Reference, Twist};
+use dpik_runtime::runtime::modular::{Modular, ModuleEvent, OnLoss};
 use dpik_runtime::{
     motion, ControlLoop, Drive, Error, Goal, Options, Placement, Recorded, Recorder, Runtime,
     Telemetry, TransportKind,
@@ -24,9 +25,57 @@ use std::time::Duration;
 /// thread: what the handle's ports require (they never leave this thread).
 struct SameThread<T>(T);
 // SAFETY: `detach` runs the closure synchronously on the current thread, and
-// `PyRuntime` is `unsendable`, so the runtime is only ever used on the thread
+// a `PyRuntime`'s runtime is only reached through `Owned`, on the thread
 // that built it; nothing is sent anywhere.
 unsafe impl<T> Send for SameThread<T> {}
+
+/// A value that is used only on the thread that made it: [`Owned::get_mut`]
+/// from any other thread raises `WrongThreadError` (pyo3's `unsendable`
+/// would panic instead).
+struct Owned<T> {
+    owner: std::thread::ThreadId,
+    value: T,
+}
+// SAFETY: the value is only used through `get`/`get_mut`, which refuse every
+// thread but its owner. It is dropped wherever the last reference to the
+// Python object goes; it is then no longer reachable from anywhere else
+// (the ports' reference counts are all within the value), so ending the
+// runtime there (its PCU threads shut down, its files removed) is a use by
+// one thread at a time, as the ports require.
+unsafe impl<T> Send for Owned<T> {}
+// SAFETY: as above; `&Owned` gives no access but through `get`.
+unsafe impl<T> Sync for Owned<T> {}
+
+impl<T> Owned<T> {
+    fn new(value: T) -> Owned<T> {
+        Owned {
+            owner: std::thread::current().id(),
+            value,
+        }
+    }
+
+    fn check(&self) -> PyResult<()> {
+        if std::thread::current().id() == self.owner {
+            return Ok(());
+        }
+        Err(crate::convert::raise(
+            "WrongThreadError",
+            "this Runtime belongs to the thread that made it (its shared-memory ports \
+             cannot move); make and use each Runtime in one thread"
+                .into(),
+        ))
+    }
+
+    fn get(&self) -> PyResult<&T> {
+        self.check()?;
+        Ok(&self.value)
+    }
+
+    fn get_mut(&mut self) -> PyResult<&mut T> {
+        self.check()?;
+        Ok(&mut self.value)
+    }
+}
 
 impl<T> SameThread<T> {
     /// The value (a method, so that a closure captures the whole wrapper).
@@ -58,13 +107,44 @@ const CHUNK: u64 = 200;
 /// it raises a timeout fault. `mcap`: log every tick to this MCAP file;
 /// `live`: serve a live view at `"HOST:PORT"` (the Foxglove WebSocket
 /// protocol), the closed loops then keeping to the wall clock.
-#[pyclass(unsendable, module = "dpik", name = "Runtime")]
+#[pyclass(module = "dpik", name = "Runtime")]
 pub struct PyRuntime {
-    inner: Option<Runtime>,
-    recorder: Option<Recorder>,
+    inner: Owned<Option<Inner>>,
+    recorder: Owned<Option<Recorder>>,
     tasks: Vec<Py<PyTask>>,
-    dof: usize,
     structure: dpik_runtime::Structure,
+    /// Changes of a robot of modules, until `events()`.
+    events: Vec<ModuleEvent>,
+}
+
+/// What a `Runtime` drives: the runtime of a robot, or the robot that
+/// running modules form, followed as they join and leave.
+enum Inner {
+    Fixed(Box<Runtime>),
+    Modules(Box<Modular>),
+}
+
+impl Inner {
+    fn runtime(&mut self) -> Result<&mut Runtime, Error> {
+        match self {
+            Inner::Fixed(r) => Ok(r.as_mut()),
+            Inner::Modules(m) => m.runtime(),
+        }
+    }
+
+    fn drive(&mut self) -> &mut (dyn Drive + 'static) {
+        match self {
+            Inner::Fixed(r) => r.as_mut(),
+            Inner::Modules(m) => m.as_mut(),
+        }
+    }
+
+    fn close(self) -> Result<(), Error> {
+        match self {
+            Inner::Fixed(r) => (*r).close(),
+            Inner::Modules(m) => (*m).close(),
+        }
+    }
 }
 
 impl PyRuntime {
@@ -102,33 +182,52 @@ impl PyRuntime {
             })
             .map_err(to_py)?;
         Ok(PyRuntime {
-            inner: Some(rt.0),
-            recorder,
+            inner: Owned::new(Some(Inner::Fixed(Box::new(rt.0)))),
+            recorder: Owned::new(recorder),
             tasks,
-            dof: structure.dof(),
             structure: structure.clone(),
+            events: Vec::new(),
         })
     }
 
     fn handle(&mut self) -> PyResult<&mut Runtime> {
-        self.inner.as_mut().ok_or_else(|| to_py(Error::Closed))
+        let inner = self.inner.get_mut()?.as_mut();
+        inner
+            .ok_or_else(|| to_py(Error::Closed))?
+            .runtime()
+            .map_err(to_py)
     }
 
-    /// Runs `f` on the runtime, recorded if there is a log or a live view,
-    /// with the GIL released.
+    /// The robot now (for a robot of modules, the one they form now).
+    fn structure(&self) -> PyResult<&dpik_runtime::Structure> {
+        Ok(match self.inner.get()? {
+            Some(Inner::Modules(m)) => m.structure(),
+            _ => &self.structure,
+        })
+    }
+
+    /// Runs `f` on what the runtime drives, recorded if there is a log or a
+    /// live view, with the GIL released; keeps the changes of the robot
+    /// that `f` did not take.
     fn run_recorded<T: Send>(
         &mut self,
         py: Python<'_>,
-        f: impl FnOnce(&mut Recorded<'_, Runtime>) -> Result<T, Error>,
+        f: impl FnOnce(&mut Recorded<'_, dyn Drive>) -> Result<T, Error>,
     ) -> PyResult<T> {
-        let rt = self.inner.as_mut().ok_or_else(|| to_py(Error::Closed))?;
-        let both = SameThread((rt, self.recorder.as_mut()));
+        let inner = self.inner.get_mut()?.as_mut();
+        let inner = inner.ok_or_else(|| to_py(Error::Closed))?;
+        let both = SameThread((inner.drive(), self.recorder.get_mut()?.as_mut()));
         let f = SameThread(f);
-        py.detach(move || {
-            let (rt, recorder) = both.take();
-            f.take()(&mut Recorded::new(rt, recorder))
-        })
-        .map_err(to_py)
+        let (done, changes) = py
+            .detach(move || {
+                let (drive, recorder) = both.take();
+                let mut d = Recorded::new(drive, recorder);
+                let done = f.take()(&mut d);
+                SameThread((done, d.changes()))
+            })
+            .take();
+        self.events.extend(changes);
+        done.map_err(to_py)
     }
 
     /// Runs `f` on the runtime with the GIL released.
@@ -251,7 +350,10 @@ impl PyRuntime {
             .zip(&self.tasks)
             .map(|(item, task)| {
                 let d = PyDict::new(py);
-                d.set_item("link", &task.get().spec.link)?;
+                let link = &task.get().spec.link;
+                d.set_item("link", link)?;
+                // Its link left with its module.
+                d.set_item("lost", self.structure()?.link(link).is_err())?;
                 fill(&d, item)?;
                 Ok(d)
             })
@@ -273,7 +375,7 @@ impl PyRuntime {
     fn after_signal(&mut self, py: Python<'_>, signal: Option<PyErr>) -> PyResult<()> {
         match signal {
             Some(e) => {
-                let _ = self.run(py, Runtime::stop);
+                let _ = self.run_recorded(py, |d| d.stop());
                 Err(e)
             }
             None => Ok(()),
@@ -374,7 +476,7 @@ pub fn split_modules(
     let prefix = prefix.to_string();
     py.detach(move || {
         use dpik_runtime::modules;
-        let xml = std::fs::read_to_string(&urdf).map_err(|source| Error::Io {
+        let xml = dpik_runtime::read_text(&urdf).map_err(|source| Error::Io {
             path: urdf.clone(),
             source,
         })?;
@@ -408,7 +510,7 @@ impl PyRuntime {
         tasks: &Bound<'_, PyAny>,
         damping: Option<&Bound<'_, PyAny>>,
         transport: &str,
-        cpus: Option<Vec<usize>>,
+        cpus: Option<Vec<i64>>,
         deadline: f64,
         mcap: Option<std::path::PathBuf>,
         live: Option<String>,
@@ -430,6 +532,17 @@ impl PyRuntime {
         if cpus.as_ref().is_some_and(|c| c.is_empty()) {
             return Err(invalid("cpus", "expected at least one CPU, or None"));
         }
+        let cpus = cpus
+            .map(|c| {
+                c.into_iter()
+                    .map(|k| {
+                        usize::try_from(k).map_err(|_| {
+                            invalid("cpus", format!("expected CPU numbers >= 0, got {k}"))
+                        })
+                    })
+                    .collect::<PyResult<Vec<usize>>>()
+            })
+            .transpose()?;
         let placement: Placement = placement
             .parse()
             .map_err(|e: String| invalid("placement", e))?;
@@ -458,7 +571,14 @@ impl PyRuntime {
     /// the Zenoh network that `zenoh_connect` reaches, keeps those that hang
     /// from the module `base`, assembles them and runs each PCU on its
     /// module (placement `"modules:BASE"`). Waits up to `within` seconds for
-    /// the base. Its robot is `Runtime.robot`.
+    /// the base. It follows the modules as they join and leave, at tick
+    /// boundaries: `Runtime.robot` is the robot they form now, `events()`
+    /// says what changed. A module lost while the robot runs fails that
+    /// tick (`FaultError`, every joint at zero velocity); then with
+    /// `on_loss="stop"` (the default) every tick fails until `recover()`,
+    /// with `"continue"` the modules that remain serve their remaining tasks
+    /// from the next tick. A task on a link that left is lost: it keeps its
+    /// index and has no error (`"lost": True` in the results).
     #[staticmethod]
     #[pyo3(signature = (
         base,
@@ -468,6 +588,7 @@ impl PyRuntime {
         zenoh_listen = Vec::new(),
         zenoh_connect = Vec::new(),
         within = 10.0,
+        on_loss = "stop",
     ))]
     #[allow(clippy::too_many_arguments)] // Python keyword arguments
     fn connect(
@@ -479,6 +600,7 @@ impl PyRuntime {
         zenoh_listen: Vec<String>,
         zenoh_connect: Vec<String>,
         within: f64,
+        on_loss: &str,
     ) -> PyResult<PyRuntime> {
         let deadline = Duration::try_from_secs_f64(deadline)
             .ok()
@@ -486,64 +608,159 @@ impl PyRuntime {
             .ok_or_else(|| invalid("deadline", format!("expected seconds > 0, got {deadline}")))?;
         let within = Duration::try_from_secs_f64(within)
             .map_err(|_| invalid("within", format!("expected seconds >= 0, got {within}")))?;
-        let (b, l, c) = (
-            base.to_string(),
-            zenoh_listen.clone(),
-            zenoh_connect.clone(),
-        );
-        let found = py
-            .detach(move || dpik_runtime::runtime::discovery::connect(&b, &l, &c, within))
-            .map_err(to_py)?;
+        let on_loss = match on_loss {
+            "stop" => OnLoss::Stop,
+            "continue" => OnLoss::Continue,
+            other => {
+                return Err(invalid(
+                    "on_loss",
+                    format!("expected 'stop' or 'continue', got '{other}'"),
+                ))
+            }
+        };
         let tasks = task_list(tasks)?;
-        let damping = damping_of(damping, found.structure.dof())?;
+        let specs: Vec<_> = tasks.iter().map(|t| t.get().spec.clone()).collect();
+        // Per joint: its length is checked against the robot found.
+        let damping = match damping {
+            Some(d) if !is_number(d) => {
+                dpik_runtime::Damping::PerJoint(vector(d, "damping", None)?)
+            }
+            d => damping_of(d, 1)?,
+        };
         let options = Options {
             deadline,
             zenoh_listen,
             zenoh_connect,
             ..Options::default()
         };
-        let structure = found.structure.clone();
-        PyRuntime::start(
-            py,
-            &structure,
+        let base = base.to_string();
+        // Built on this thread (its ports stay here).
+        let m = SameThread((damping, specs));
+        let m = py
+            .detach(move || {
+                let (damping, specs) = m.take();
+                Modular::connect_then(&base, options, on_loss, within, |found| {
+                    let dof = found.structure.dof();
+                    match &damping {
+                        dpik_runtime::Damping::PerJoint(mu) if mu.len() != dof => {
+                            Err(Error::Dimension {
+                                what: "damping (one per joint of the robot found)",
+                                expected: dof,
+                                got: mu.len(),
+                            })
+                        }
+                        _ => Ok((specs, damping, ())),
+                    }
+                })
+                .map(|(m, ())| SameThread(m))
+            })
+            .map_err(to_py)?
+            .take();
+        let structure = m.structure().clone();
+        Ok(PyRuntime {
+            inner: Owned::new(Some(Inner::Modules(Box::new(m)))),
+            recorder: Owned::new(None),
             tasks,
-            damping,
-            options,
-            None,
-            None,
-            Some(found),
-        )
+            structure,
+            events: Vec::new(),
+        })
+    }
+
+    /// The changes of a robot of modules (`Runtime.connect`) since the
+    /// last call, each a dict: `kind` (`"joined"`, `"left"`, `"refused"`),
+    /// `tick` (the first tick of the new structure), `message` (one line),
+    /// and `modules` (joined, left), `lost_tasks` (the links of the tasks
+    /// lost), `asked` (they asked to leave, rather than were lost), or
+    /// `module` and `reason` (refused). Always empty for a runtime of a
+    /// robot.
+    fn events<'py>(&mut self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        if let Some(Inner::Modules(m)) = self.inner.get_mut()? {
+            self.events.extend(m.events());
+        }
+        std::mem::take(&mut self.events)
+            .into_iter()
+            .map(|e| {
+                let d = PyDict::new(py);
+                d.set_item("message", e.to_string())?;
+                match e {
+                    ModuleEvent::Joined { tick, modules } => {
+                        d.set_item("kind", "joined")?;
+                        d.set_item("tick", tick)?;
+                        d.set_item("modules", modules)?;
+                    }
+                    ModuleEvent::Left {
+                        tick,
+                        modules,
+                        lost_tasks,
+                        asked,
+                    } => {
+                        d.set_item("kind", "left")?;
+                        d.set_item("tick", tick)?;
+                        d.set_item("modules", modules)?;
+                        d.set_item("lost_tasks", lost_tasks)?;
+                        d.set_item("asked", asked)?;
+                    }
+                    ModuleEvent::Refused {
+                        tick,
+                        module,
+                        reason,
+                    } => {
+                        d.set_item("kind", "refused")?;
+                        d.set_item("tick", tick)?;
+                        d.set_item("module", module)?;
+                        d.set_item("reason", reason)?;
+                    }
+                }
+                Ok(d)
+            })
+            .collect()
+    }
+
+    /// After a `FaultError`: every PCU commands zero velocity, takes the
+    /// poses again, and the runtime runs on (until then every call but
+    /// `close()` raises `FaultError` saying the runtime faulted). For a
+    /// robot of modules after a module was lost with `on_loss="stop"`: the
+    /// modules that remain run from the next tick. Raises if it cannot (a
+    /// worker that is gone: close the runtime).
+    fn recover(&mut self, py: Python<'_>) -> PyResult<()> {
+        let inner = self.inner.get_mut()?.as_mut();
+        let inner = inner.ok_or_else(|| to_py(Error::Closed))?;
+        let inner = SameThread(inner);
+        py.detach(move || match inner.take() {
+            Inner::Fixed(r) => r.recover(),
+            Inner::Modules(m) => m.recover(),
+        })
+        .map_err(to_py)
     }
 
     /// The robot it runs.
     #[getter]
-    fn robot(&self) -> crate::robot::PyRobot {
-        crate::robot::PyRobot::of(self.structure.clone())
+    fn robot(&self) -> PyResult<crate::robot::PyRobot> {
+        Ok(crate::robot::PyRobot::of(self.structure()?.clone()))
     }
 
     /// The port the live view listens on (None without one).
     #[getter]
-    fn live_port(&self) -> Option<u16> {
-        self.recorder
-            .as_ref()
-            .and_then(|r| r.telemetry().live_port())
+    fn live_port(&self) -> PyResult<Option<u16>> {
+        let recorder = self.recorder.get()?.as_ref();
+        Ok(recorder.and_then(|r| r.telemetry().live_port()))
     }
 
     /// Degrees of freedom.
     #[getter]
-    fn dof(&self) -> usize {
-        self.dof
+    fn dof(&self) -> PyResult<usize> {
+        Ok(self.structure()?.dof())
     }
 
     /// True once `close()` ran (or the `with` block ended).
     #[getter]
-    fn closed(&self) -> bool {
-        self.inner.is_none()
+    fn closed(&self) -> PyResult<bool> {
+        Ok(self.inner.get()?.is_none())
     }
 
     /// Sets every joint's position `(dof,)` and sends the poses down.
     fn set_positions(&mut self, py: Python<'_>, q: &Bound<'_, PyAny>) -> PyResult<()> {
-        let q = vector(q, "q", Some(self.dof))?;
+        let q = vector(q, "q", Some(self.structure()?.dof()))?;
         self.run(py, |rt| rt.set_positions(&q))
     }
 
@@ -600,7 +817,7 @@ impl PyRuntime {
         poses,
         dt = ControlLoop::DEFAULT.period,
         gain = ControlLoop::DEFAULT.gain,
-        max_ticks = Goal::DEFAULT_MAX_TICKS,
+        max_ticks = Goal::DEFAULT_MAX_TICKS as i64,
         tol = Goal::DEFAULT_TOL_POSITION,
         tol_orientation = Goal::DEFAULT_TOL_ORIENTATION,
         max_speed = Some(ControlLoop::DEFAULT.max_speed),
@@ -613,7 +830,7 @@ impl PyRuntime {
         poses: &Bound<'py, PyAny>,
         dt: f64,
         gain: f64,
-        max_ticks: u64,
+        max_ticks: i64,
         tol: f64,
         tol_orientation: f64,
         max_speed: Option<f64>,
@@ -633,11 +850,23 @@ impl PyRuntime {
         let gains = gains(gain, max_speed, max_rate)?;
         let refs = references(&poses, "poses", gains, false)?;
         self.set_references(py, refs)?;
+        let max_ticks = u64::try_from(max_ticks).map_err(|_| {
+            invalid(
+                "max_ticks",
+                format!("expected a count >= 0, got {max_ticks}"),
+            )
+        })?;
         let goal = Goal::new(tol, tol_o, max_ticks);
         let mut signal = None;
+        let mut changes = Vec::new();
         let r = self.run_recorded(py, |rt| {
-            motion::reach(rt, dt, &goal, |s, _| interruptible(s.tick, &mut signal))
-        })?;
+            motion::reach(rt, dt, &goal, |s, _| {
+                changes.extend_from_slice(s.changes);
+                interruptible(s.tick, &mut signal)
+            })
+        });
+        self.events.extend(changes);
+        let r = r?;
         self.after_signal(py, signal)?;
         let d = PyDict::new(py);
         d.set_item("ticks", r.ticks)?;
@@ -692,16 +921,26 @@ impl PyRuntime {
                 format!("expected seconds >= 0, got {duration}"),
             ));
         }
+        if !(settle.is_finite() && settle >= 0.0) {
+            return Err(invalid(
+                "settle",
+                format!("expected seconds >= 0, got {settle}"),
+            ));
+        }
         let gains = gains(gain, max_speed, max_rate)?;
         let refs = references(&items, "trajectories", gains, true)?;
         self.set_references(py, refs)?;
         let ticks = (duration / dt).round() as u64;
         let mut signal = None;
+        let mut changes = Vec::new();
         let r = self.run_recorded(py, |rt| {
             motion::track(rt, dt, ticks, settle, |s, _| {
+                changes.extend_from_slice(s.changes);
                 interruptible(s.tick, &mut signal)
             })
-        })?;
+        });
+        self.events.extend(changes);
+        let r = r?;
         self.after_signal(py, signal)?;
         let d = PyDict::new(py);
         d.set_item("ticks", r.ticks)?;
@@ -717,7 +956,25 @@ impl PyRuntime {
 
     /// Every joint commands zero velocity.
     fn stop(&mut self, py: Python<'_>) -> PyResult<()> {
-        self.run(py, Runtime::stop)
+        self.run_recorded(py, |d| d.stop())
+    }
+
+    /// Fault injection, to test how a controller handles a fault: the PCU
+    /// named `pcu` (as in the network) sends NaN in its next up message
+    /// (`"non_finite"`), panics (`"panic"`) or falls silent (`"silence"`).
+    fn _inject(&mut self, py: Python<'_>, pcu: &str, what: &str) -> PyResult<()> {
+        let what = match what {
+            "non_finite" => dpik_core::Injection::NonFinite,
+            "panic" => dpik_core::Injection::Panic,
+            "silence" => dpik_core::Injection::Silence,
+            other => {
+                return Err(invalid(
+                    "what",
+                    format!("unknown fault '{other}': use non_finite, panic or silence"),
+                ))
+            }
+        };
+        self.run(py, |rt| rt.inject(pcu, what))
     }
 
     /// Locks (`True`) or frees a joint by name.
@@ -757,7 +1014,7 @@ impl PyRuntime {
     /// resource. Closing twice is allowed; any other call after it raises
     /// `ClosedError`.
     fn close(&mut self, py: Python<'_>) -> PyResult<()> {
-        let closed = match self.inner.take() {
+        let closed = match self.inner.get_mut()?.take() {
             Some(rt) => {
                 let rt = SameThread(rt);
                 py.detach(move || rt.take().close()).map_err(to_py)
@@ -765,7 +1022,7 @@ impl PyRuntime {
             None => Ok(()),
         };
         // The log is finished even if the runtime could not be cleaned.
-        let finished = match self.recorder.take() {
+        let finished = match self.recorder.get_mut()?.take() {
             Some(r) => r.finish().map_err(to_py),
             None => Ok(()),
         };
@@ -787,15 +1044,12 @@ impl PyRuntime {
     }
 
     fn __repr__(&self) -> String {
-        format!(
-            "Runtime(dof={}, tasks={}, {})",
-            self.dof,
-            self.tasks.len(),
-            if self.inner.is_some() {
-                "running"
-            } else {
-                "closed"
-            }
-        )
+        let state = match self.inner.get() {
+            Ok(Some(_)) => "running",
+            Ok(None) => "closed",
+            Err(_) => "of another thread",
+        };
+        let dof = self.structure().map_or(self.structure.dof(), |s| s.dof());
+        format!("Runtime(dof={dof}, tasks={}, {state})", self.tasks.len())
     }
 }

@@ -6,13 +6,13 @@
 //! identities and the damping: a control loop that calls `solve_velocity` with
 //! the same tasks pays one tick (and the argument conversion) per call.
 
-use crate::convert::{invalid, to_py, vector, vector_with, Item};
+use crate::convert::{invalid, is_number, to_py, vector, vector_with, Item};
 use crate::robot::PyRobot;
 use crate::task::PyTask;
 use dpik_runtime::{oracle, Damping, Error, Sequential, TaskSpec};
 use numpy::PyArray1;
 use pyo3::prelude::*;
-use pyo3::types::{PyFloat, PyInt, PyTuple};
+use pyo3::types::{PyFloat, PyTuple};
 use std::sync::PoisonError;
 
 /// How many task sets a robot keeps an executor for.
@@ -157,8 +157,11 @@ pub fn damping_of(damping: Option<&Bound<'_, PyAny>>, dof: usize) -> PyResult<Da
     let Some(damping) = damping else {
         return Ok(Damping::default());
     };
-    if damping.is_instance_of::<PyFloat>() || damping.is_instance_of::<PyInt>() {
-        return Ok(Damping::Uniform(damping.extract()?));
+    if is_number(damping) {
+        let mu: f64 = damping
+            .extract()
+            .map_err(|e| invalid("damping", format!("not a number: {e}")))?;
+        return Ok(Damping::Uniform(mu));
     }
     Ok(Damping::PerJoint(vector(damping, "damping", Some(dof))?))
 }

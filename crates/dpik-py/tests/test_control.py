@@ -96,6 +96,7 @@ def test_reach_reports_each_task(robots):
     [
         (lambda: dpik.Trajectory.circle([0, 0, 0], -0.1, 1.0), "radius must be > 0"),
         (lambda: dpik.Trajectory.circle([0, 0, 0], 0.1, 1.0, axis=[0, 0, 0]), "axis has zero length"),
+        (lambda: dpik.Trajectory.circle([0, 0, 0], 0.1, 0.0), "circle frequency must be nonzero"),
         (lambda: dpik.Trajectory.circle([0, 0], 0.1, 1.0), r"center: expected shape \(3,\)"),
         (lambda: dpik.Trajectory.waypoints([0.0, 0.0], [np.eye(4), np.eye(4)]), "times must increase"),
         (lambda: dpik.Trajectory.waypoints([0.0], [np.eye(4), np.eye(4)]), "expected one per time"),

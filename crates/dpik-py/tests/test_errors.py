@@ -55,6 +55,10 @@ def test_the_hierarchy():
         (lambda: dpik.Runtime(ROBOT, [TASK], deadline=1e300), r"deadline"),
         (lambda: dpik.Runtime(ROBOT, [TASK], deadline=1e9), r"deadline"),
         (lambda: dpik.Runtime(ROBOT, [TASK], live="localhost"), r"HOST:PORT"),
+        (lambda: dpik.Runtime(ROBOT, [TASK], cpus=[-1]), r"cpus: expected CPU numbers >= 0, got -1"),
+        (lambda: dpik.Runtime(ROBOT, [TASK], cpus=[999]), r"CPU 999 is not one this process may run on"),
+        (lambda: solve(q=Q + 1j), r"q: expected real numbers, got complex ones"),
+        (lambda: solve(damping="a"), r"damping"),
     ],
 )
 def test_invalid_input(call, match):
@@ -79,6 +83,11 @@ def test_bad_urdfs(tmp_path):
         dpik.Robot.from_urdf(tmp_path / "missing.urdf")
     with pytest.raises(dpik.UrdfError, match="malformed XML"):
         dpik.Robot.from_urdf_string("<robot name='x'><link name='a'></robot>")
+    # Nested deeper than any robot: an error, not a crash of the interpreter.
+    for deep in ["<robot name='x'>" + "<a>" * 20000 + "</a>" * 20000 + "</robot>",
+                 "<robot name='x'><link name='l'>" + "<a>" * 20000]:
+        with pytest.raises(dpik.UrdfError, match="nested more than 256 deep"):
+            dpik.Robot.from_urdf_string(deep)
     bad = tmp_path / "bad.urdf"
     bad.write_text(
         "<robot name='r'><link name='a'/><link name='b'/>"
@@ -121,15 +130,122 @@ def test_a_runtime_used_from_another_thread_raises_instead_of_crashing():
     import threading
 
     errors = []
-    with dpik.Runtime(ROBOT, [TASK], transport="inproc") as rt:
+    reprs = []
+    with dpik.Runtime(ROBOT, [TASK]) as rt:
         def other():
-            try:
-                rt.step_velocity([np.zeros(6)])
-            except BaseException as e:  # pyo3 raises a RuntimeError-like panic exception
-                errors.append(e)
+            reprs.append(repr(rt))
+            for call in [lambda: rt.step_velocity([np.zeros(6)]), lambda: rt.positions, lambda: rt.dof,
+                         lambda: rt.close()]:
+                try:
+                    call()
+                except Exception as e:
+                    errors.append(e)
 
         t = threading.Thread(target=other)
         t.start()
         t.join()
         assert rt.step_velocity([np.zeros(6)]).shape == (15,)
-    assert len(errors) == 1 and "thread" in str(errors[0]).lower()
+    assert len(errors) == 4, errors
+    for e in errors:
+        assert isinstance(e, dpik.WrongThreadError), repr(e)
+        assert "belongs to the thread that made it" in str(e)
+    assert reprs == ["Runtime(dof=15, tasks=1, of another thread)"]
+
+
+def _own_files():
+    import os
+    import pathlib
+    import tempfile
+
+    pid = os.getpid()
+    folder = pathlib.Path(tempfile.gettempdir()) / "dpik-iceoryx2"
+    ours = [p for p in folder.glob(f"{pid}-*")] if folder.exists() else []
+    return len(ours) + len([p for p in pathlib.Path("/dev/shm").glob(f"dpik_{pid}_*")])
+
+
+def _threads():
+    import os
+
+    return len(os.listdir("/proc/self/task"))
+
+
+def test_a_runtime_dropped_on_another_thread_shuts_down_and_leaves_no_file():
+    import gc
+    import threading
+
+    files, threads = _own_files(), _threads()
+    holder = [dpik.Runtime(ROBOT, [TASK], placement="pcu")]
+    holder[0].step_velocity([np.zeros(6)])
+    assert _own_files() > files and _threads() > threads
+
+    def drop():
+        holder.clear()
+        gc.collect()
+
+    t = threading.Thread(target=drop)
+    t.start()
+    t.join()
+    assert _own_files() == files
+    assert _threads() == threads
+
+
+def test_a_numpy_scalar_damping_is_uniform():
+    a = solve(damping=np.float32(0.01))
+    assert np.array_equal(a, solve(damping=float(np.float32(0.01))))
+    assert np.array_equal(solve(damping=np.array(0.5)), solve(damping=0.5))
+
+
+def test_a_negative_tick_budget_or_settle_time_is_refused():
+    with dpik.Runtime(ROBOT, [TASK], transport="inproc") as rt:
+        for settle in [float("nan"), -1.0]:
+            with pytest.raises(dpik.InvalidInputError, match="settle: expected seconds >= 0"):
+                rt.track([None], duration=0.1, settle=settle)
+        with pytest.raises(dpik.InvalidInputError, match="max_ticks: expected a count >= 0, got -1"):
+            rt.reach([np.eye(4)], max_ticks=-1)
+
+
+def test_a_faulted_runtime_says_so_until_recovered():
+    with dpik.Runtime(ROBOT, [TASK], transport="inproc") as rt:
+        rt.set_positions(Q)
+        rt._inject("left_wrist_pitch", "non_finite")
+        with pytest.raises(dpik.FaultError, match="raised a fault"):
+            rt.step_velocity([np.zeros(6)])
+        for call in [lambda: rt.step_velocity([np.zeros(6)]), lambda: rt.set_positions(Q),
+                     lambda: rt.set_locked("left_elbow", True)]:
+            with pytest.raises(dpik.FaultError, match=r"faulted at tick .* until recover\(\)"):
+                call()
+        # A call wrong in itself says so, faulted or not.
+        with pytest.raises(dpik.UnknownNameError):
+            rt.set_locked("ghost", True)
+        with pytest.raises(dpik.InvalidInputError):
+            rt.set_positions(Q[:2])
+        rt.recover()
+        assert np.all(rt.velocities == 0.0)
+        expected = solve(targets=[np.full(6, 0.1)])
+        assert np.allclose(rt.step_velocity([np.full(6, 0.1)]), expected, atol=1e-9)
+
+
+def test_a_mimic_of_no_joint_is_reported():
+    xml = """<robot name="m"><link name="a"/><link name="b"/><link name="c"/>
+    <joint name="j1" type="continuous"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/></joint>
+    <joint name="j2" type="continuous"><parent link="b"/><child link="c"/><axis xyz="0 0 1"/>
+    <mimic joint="ghost"/></joint></robot>"""
+    robot = dpik.Robot.from_urdf_string(xml)
+    assert robot.mimic_joints == ["j2"]
+    assert robot.broken_mimics == [("j2", "ghost")]
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: solve(targets=[np.full(6, 1e200)]),
+        lambda: dpik.solve_velocity_reference(ROBOT, Q, [TASK], [np.full(6, 1e200)]),
+        lambda: dpik.solve_velocity_reference(ROBOT, np.full(15, 1e200), [TASK], [np.zeros(6)]),
+        lambda: dpik.Task("left_hand", weight=1e308),
+        lambda: dpik.Task("left_hand", selection=np.full((1, 6), 1e200)),
+        lambda: solve(damping=1e300),
+    ],
+)
+def test_numbers_too_large_for_a_tick_are_refused(call):
+    with pytest.raises(dpik.InvalidInputError, match=r"beyond the ±1e12 dpik accepts"):
+        call()

@@ -33,6 +33,18 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
+    /// A joint element that is not valid URDF (urdf-rs's reason).
+    #[error("{file}:{line}: joint '{joint}': invalid URDF: {message}")]
+    UrdfJoint {
+        /// The file.
+        file: String,
+        /// The joint.
+        joint: String,
+        /// What is wrong.
+        message: String,
+        /// Line of the joint.
+        line: u32,
+    },
     /// A joint names a link that does not exist.
     #[error("{file}:{line}: joint '{joint}' refers to unknown {role} link '{link}'")]
     UnknownLink {
@@ -101,6 +113,18 @@ pub enum Error {
         /// Line of the joint.
         line: u32,
     },
+    /// A joint's limits that no joint can have.
+    #[error("{file}:{line}: joint '{joint}': {reason}")]
+    BadLimits {
+        /// The file.
+        file: String,
+        /// The joint.
+        joint: String,
+        /// What is wrong, with the values.
+        reason: String,
+        /// Line of the joint.
+        line: u32,
+    },
     /// Two links or two joints share a name.
     #[error("{file}:{line}: duplicate {element} name '{name}' (first at line {first})")]
     DuplicateName {
@@ -139,6 +163,14 @@ pub enum Error {
         /// Tasks there are.
         count: usize,
     },
+    /// A task whose link left with its module.
+    #[error("task {index} on link '{link}' was lost with its module (the link is gone)")]
+    TaskLost {
+        /// Index of the task, as given.
+        index: usize,
+        /// Its link.
+        link: String,
+    },
     /// A task the core refuses.
     #[error("task {index} on link '{link}': {source}")]
     Task {
@@ -166,6 +198,18 @@ pub enum Error {
         expected: usize,
         /// Length given.
         got: usize,
+    },
+    /// A call on a runtime that faulted and was not recovered.
+    #[error(
+        "the runtime faulted at tick {tick} (PCU '{pcu}': {kind}); every joint is at zero velocity until recover() (or close())"
+    )]
+    Faulted {
+        /// The tick of the fault.
+        tick: u64,
+        /// The PCU that raised it.
+        pcu: String,
+        /// What happened.
+        kind: FaultKind,
     },
     /// A PCU raised a fault during a tick; every joint commanded zero velocity.
     #[error(

@@ -10,7 +10,7 @@
 //! | `/targets` | `foxglove.PosesInFrame` | the target pose of every task that has one (root frame) |
 //! | `/tasks` | `taskstates.TaskStates` | per task: link, position and orientation error |
 //! | `/tick` | `tick.Tick` | tick number, root γ, latency, joints clamped |
-//! | `/events` | `foxglove.Log` | clamps, faults, interruptions (only when they happen) |
+//! | `/events` | `foxglove.Log` | clamps, faults, interruptions, modules that join or leave (only when they happen) |
 //! | `/scene` | `foxglove.SceneUpdate` | the robot's links as shapes attached to the `/tf` frames |
 //! | `/robot_description` | `robotdescription.RobotDescription` | the URDF text (`data`) |
 //!
@@ -18,7 +18,8 @@
 //! whose log time and `timestamp` field are the tick's time: the run's
 //! start plus the ticks' periods. `/scene` and `/robot_description` are
 //! sent at the start and every [`SCENE_EVERY`] ticks, for a viewer that
-//! connects later. The MCAP file is flushed every [`FLUSH_EVERY`] ticks;
+//! connects later, and again when the structure changes (modules join or
+//! leave: the scene's update first deletes every entity before it). The MCAP file is flushed every [`FLUSH_EVERY`] ticks;
 //! [`Telemetry::finish`] writes its summary, and dropping it does too, so
 //! the log is complete after a normal end, a fault or Ctrl-C. A live viewer
 //! never holds the tick up: each has a bounded queue whose oldest messages
@@ -27,14 +28,15 @@
 
 use crate::error::{Error, Result};
 use crate::motion::Drive;
+use crate::runtime::modular::ModuleEvent;
 use crate::structure::{Shape, Structure};
 use crate::tasks::TaskSpec;
 use dpik_core::{Pose, PoseError, Reference};
 use foxglove::schemas::log::Level as LogLevel;
 use foxglove::schemas::{
-    Color, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms, JointState,
-    JointStates, Log, PosesInFrame, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive,
-    Timestamp, Vector3,
+    scene_entity_deletion, Color, CubePrimitive, CylinderPrimitive, FrameTransform,
+    FrameTransforms, JointState, JointStates, Log, PosesInFrame, Quaternion, SceneEntity,
+    SceneEntityDeletion, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
 };
 use foxglove::{Channel, Context, McapWriterHandle, WebSocketServerHandle};
 use nalgebra::UnitQuaternion;
@@ -95,6 +97,12 @@ pub enum EventKind {
     Interrupted,
     /// The targets are out of reach.
     Unreachable,
+    /// Modules joined the structure.
+    Joined,
+    /// Modules left the structure (asked to, or were lost).
+    Left,
+    /// A module alive was left out of the structure.
+    Refused,
     /// Anything else worth a line.
     Note,
 }
@@ -106,6 +114,9 @@ impl EventKind {
             EventKind::Fault => "fault",
             EventKind::Interrupted => "interrupted",
             EventKind::Unreachable => "unreachable",
+            EventKind::Joined => "joined",
+            EventKind::Left => "left",
+            EventKind::Refused => "refused",
             EventKind::Note => "note",
         }
     }
@@ -113,7 +124,7 @@ impl EventKind {
     fn level(self) -> LogLevel {
         match self {
             EventKind::Fault => LogLevel::Error,
-            EventKind::Note => LogLevel::Info,
+            EventKind::Note | EventKind::Joined => LogLevel::Info,
             _ => LogLevel::Warning,
         }
     }
@@ -431,6 +442,28 @@ impl Telemetry {
         self.start_ns + (time.max(0.0) * 1e9).round() as u64
     }
 
+    /// From `time` s of the run on, the robot is `structure` (modules
+    /// joined or left): the scene is replaced and the robot description sent
+    /// again; later ticks give its joints.
+    pub fn set_structure(&mut self, time: f64, structure: &Structure) {
+        let ns = self.ns(time);
+        self.structure = structure.clone();
+        self.joint_names = structure
+            .joint_names()
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        self.root = structure.root_link().to_string();
+        self.scene = scene(structure);
+        self.scene.deletions = vec![SceneEntityDeletion {
+            timestamp: Some(timestamp(ns)),
+            r#type: scene_entity_deletion::Type::All as i32,
+            id: String::new(),
+        }];
+        self.send_scene(ns);
+        self.scene.deletions.clear();
+    }
+
     fn send_scene(&mut self, ns: u64) {
         let stamp = Some(timestamp(ns));
         for e in &mut self.scene.entities {
@@ -672,7 +705,7 @@ impl Recorder {
         }
     }
 
-    fn after_tick(&mut self, d: &dyn Drive, dt: f64) -> Result<()> {
+    fn after_tick<D: Drive + ?Sized>(&mut self, d: &D, dt: f64) -> Result<()> {
         self.tick += 1;
         let start = *self.started.get_or_insert_with(Instant::now);
         if dt > 0.0 {
@@ -717,16 +750,48 @@ impl Recorder {
 }
 
 /// A driver whose ticks a [`Recorder`] records, if there is one; a plain
-/// driver otherwise.
-pub struct Recorded<'a, D: Drive> {
+/// driver otherwise. The driver's changes of the robot (modules that join
+/// or leave) are logged as events, and the robot the log shows changes with
+/// them.
+pub struct Recorded<'a, D: Drive + ?Sized> {
     drive: &'a mut D,
     recorder: Option<&'a mut Recorder>,
+    /// The driver's changes at the last tick, until [`Drive::changes`].
+    changes: Vec<ModuleEvent>,
 }
 
-impl<'a, D: Drive> Recorded<'a, D> {
+impl<'a, D: Drive + ?Sized> Recorded<'a, D> {
     /// `drive`, recorded by `recorder` if given.
     pub fn new(drive: &'a mut D, recorder: Option<&'a mut Recorder>) -> Recorded<'a, D> {
-        Recorded { drive, recorder }
+        Recorded {
+            drive,
+            recorder,
+            changes: Vec::new(),
+        }
+    }
+
+    /// Takes the driver's changes of the robot and logs them (also when the
+    /// tick they came with failed).
+    fn take_changes(&mut self) -> Result<()> {
+        let changes = self.drive.changes();
+        if let Some(r) = self.recorder.as_deref_mut() {
+            for c in &changes {
+                let kind = match c {
+                    ModuleEvent::Joined { .. } => EventKind::Joined,
+                    ModuleEvent::Left { .. } => EventKind::Left,
+                    ModuleEvent::Refused { .. } => EventKind::Refused,
+                };
+                r.event(kind, &c.to_string())?;
+            }
+            let moved = changes
+                .iter()
+                .any(|c| !matches!(c, ModuleEvent::Refused { .. }));
+            if let (true, Some(s)) = (moved, self.drive.structure()) {
+                r.telemetry.set_structure(r.time, s);
+            }
+        }
+        self.changes.extend(changes);
+        Ok(())
     }
 
     /// Logs an event, if recording.
@@ -738,21 +803,11 @@ impl<'a, D: Drive> Recorded<'a, D> {
     }
 }
 
-impl Recorded<'_, crate::Runtime> {
-    /// [`Runtime::set_velocity_target`](crate::Runtime::set_velocity_target):
-    /// the task has no target pose to show from now on.
-    pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
-        self.drive.set_velocity_target(index, theta)?;
-        if let Some(r) = self.recorder.as_deref_mut() {
-            r.set(index, None);
-        }
-        Ok(())
-    }
-}
-
-impl<D: Drive> Drive for Recorded<'_, D> {
+impl<D: Drive + ?Sized> Drive for Recorded<'_, D> {
     fn tick(&mut self, dt: f64) -> Result<()> {
-        self.drive.tick(dt)?;
+        let ticked = self.drive.tick(dt);
+        self.take_changes()?;
+        ticked?;
         match &mut self.recorder {
             Some(r) => r.after_tick(&*self.drive, dt),
             None => Ok(()),
@@ -787,11 +842,28 @@ impl<D: Drive> Drive for Recorded<'_, D> {
         Ok(())
     }
 
+    /// The task has no target pose to show from now on.
+    fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
+        self.drive.set_velocity_target(index, theta)?;
+        if let Some(r) = self.recorder.as_deref_mut() {
+            r.set(index, None);
+        }
+        Ok(())
+    }
+
     fn stop(&mut self) -> Result<()> {
         self.drive.stop()
     }
 
     fn latency_us(&self) -> Option<f64> {
         self.drive.latency_us()
+    }
+
+    fn changes(&mut self) -> Vec<ModuleEvent> {
+        std::mem::take(&mut self.changes)
+    }
+
+    fn structure(&self) -> Option<&Structure> {
+        self.drive.structure()
     }
 }

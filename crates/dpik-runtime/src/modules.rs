@@ -129,12 +129,7 @@ fn write(
 
 /// The XML document of `xml` (read from `file`).
 fn parsed<'a>(xml: &'a str, file: &str) -> Result<roxmltree::Document<'a>> {
-    roxmltree::Document::parse(xml).map_err(|e| Error::Xml {
-        file: file.to_string(),
-        line: e.pos().row,
-        column: e.pos().col,
-        message: e.to_string(),
-    })
+    crate::xml::document(xml, file)
 }
 
 fn keep(_: &str, _: &str, v: &str) -> String {
@@ -144,7 +139,7 @@ fn keep(_: &str, _: &str, v: &str) -> String {
 impl Module {
     /// Reads a module file.
     pub fn from_file(path: &Path) -> Result<Module> {
-        let xml = std::fs::read_to_string(path).map_err(|e| Error::Module {
+        let xml = crate::read_text(path).map_err(|e| Error::Module {
             module: String::new(),
             file: path.display().to_string(),
             reason: format!("cannot read the module file: {e}"),
@@ -407,7 +402,7 @@ impl Plugs {
     /// Reads a `plugs.toml`.
     pub fn read(path: &Path) -> Result<Plugs> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Module {
+        let text = crate::read_text(path).map_err(|e| Error::Module {
             module: String::new(),
             file: shown.clone(),
             reason: format!("cannot read it: {e}"),

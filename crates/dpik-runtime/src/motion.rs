@@ -6,7 +6,9 @@
 //! the tasks; this loop only starts ticks of period `dt` and reads what the
 //! PCUs report after each.
 
-use crate::error::Result;
+use crate::error::{Error, Result};
+use crate::runtime::modular::ModuleEvent;
+use crate::structure::Structure;
 use dpik_core::{Gains, PoseError, Reference};
 
 /// What runs closed-loop ticks: the [`Sequential`](crate::Sequential)
@@ -28,10 +30,24 @@ pub trait Drive {
     fn clamped(&self) -> Vec<usize>;
     /// Gives task `index` its reference (a velocity, a pose, a trajectory).
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()>;
+    /// Gives task `index` the desired velocity `θ̄` (its rows; angular
+    /// first, world axes) for the next tick.
+    fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()>;
     /// Every joint commands zero velocity.
     fn stop(&mut self) -> Result<()>;
     /// Latency of the last tick (µs), where the driver measures it.
     fn latency_us(&self) -> Option<f64> {
+        None
+    }
+    /// Changes of the robot since the last call: modules that joined, left
+    /// or were left out, each at a tick boundary. A driver of a fixed robot
+    /// has none.
+    fn changes(&mut self) -> Vec<ModuleEvent> {
+        Vec::new()
+    }
+    /// The robot now, for a driver whose robot changes while it runs
+    /// (`None`: the robot it was built for).
+    fn structure(&self) -> Option<&Structure> {
         None
     }
 
@@ -259,6 +275,8 @@ pub struct TickState<'a> {
     pub errors: &'a [Option<PoseError>],
     /// Joints that clamped in this tick.
     pub clamped: &'a [usize],
+    /// Changes of the robot at this tick's boundary (see [`Drive::changes`]).
+    pub changes: &'a [ModuleEvent],
 }
 
 /// Closed-loop ticks of period `dt` (s) until every task is within `goal`'s
@@ -299,6 +317,7 @@ pub fn reach(
             time: ticks as f64 * dt,
             errors: &errors,
             clamped: &clamped,
+            changes: &drive.changes(),
         };
         if !on_tick(&state, drive) {
             interrupted = true;
@@ -349,6 +368,12 @@ pub fn track(
     settle: f64,
     mut on_tick: impl FnMut(&TickState<'_>, &dyn Drive) -> bool,
 ) -> Result<Tracked> {
+    if !settle.is_finite() || settle < 0.0 {
+        return Err(Error::Value {
+            what: "settle time (s), finite and >= 0",
+            value: settle,
+        });
+    }
     let mut errors = Vec::new();
     drive.task_errors(&mut errors)?;
     let mut stats = vec![TrackError::default(); errors.len()];
@@ -376,6 +401,7 @@ pub fn track(
             time,
             errors: &errors,
             clamped: &clamped,
+            changes: &drive.changes(),
         };
         if !on_tick(&state, drive) {
             interrupted = true;

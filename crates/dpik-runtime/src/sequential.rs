@@ -253,7 +253,8 @@ impl Sequential {
 
     /// The pose-only down pass (before the first tick, after new positions).
     fn pose_pass(&mut self) {
-        let first = self.pcus.root.pose_pass();
+        let tick = self.pcus.root.tick();
+        let first = self.pcus.root.pose_pass(tick);
         self.down_pass(first);
     }
 
@@ -361,6 +362,10 @@ impl Drive for Sequential {
 
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
         Sequential::set_reference(self, index, reference)
+    }
+
+    fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
+        Sequential::set_velocity_target(self, index, theta)
     }
 
     fn stop(&mut self) -> Result<()> {

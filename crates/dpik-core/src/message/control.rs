@@ -60,8 +60,13 @@ pub enum Command {
         /// Its period (s; 0 for a velocity-only tick).
         dt: f64,
     },
-    /// The root starts a pose-only down pass.
-    PosePass,
+    /// The root starts a pose-only down pass, numbered `tick`: every PCU
+    /// counts its ticks on from there (a runtime that takes a robot over
+    /// from another announces the tick it goes on from this way).
+    PosePass {
+        /// The number of the last tick (0 before the first).
+        tick: u64,
+    },
     /// Every joint commands zero velocity.
     Halt,
     /// The actor returns.
@@ -269,6 +274,7 @@ impl Writer<'_> {
             Error::Trajectory { what, value } => (9, what as u32 as f64, value),
             Error::NoSuchTask { index, count } => (10, index as f64, count as f64),
             Error::WrongPcu => (11, 0.0, 0.0),
+            Error::TooLarge { what, value } => (12, what as u32 as f64, value),
         };
         self.put_all(&[code as f64, a, b]);
     }
@@ -375,6 +381,10 @@ impl Reader<'_> {
                 count: int(b),
             },
             11 => Error::WrongPcu,
+            12 => Error::TooLarge {
+                what: Input::from_code(a as u32).ok_or(self.bad("input code"))?,
+                value: b,
+            },
             _ => return Err(self.bad("error code")),
         })
     }
@@ -494,7 +504,10 @@ impl Command {
                 w.put(*dt);
                 tag::BEGIN
             }
-            Command::PosePass => tag::POSE_PASS,
+            Command::PosePass { tick } => {
+                f.tick = *tick;
+                tag::POSE_PASS
+            }
             Command::Halt => tag::HALT,
             Command::Shutdown => tag::SHUTDOWN,
             Command::Inject(i) => {
@@ -586,7 +599,7 @@ impl Command {
                 tick: f.tick,
                 dt: r.take(),
             },
-            tag::POSE_PASS => Command::PosePass,
+            tag::POSE_PASS => Command::PosePass { tick: f.tick },
             tag::HALT => Command::Halt,
             tag::SHUTDOWN => Command::Shutdown,
             tag::INJECT => Command::Inject(match f.word {
@@ -766,7 +779,8 @@ mod tests {
                 tick: u64::MAX - 3,
                 dt: 1e-3,
             },
-            Command::PosePass,
+            Command::PosePass { tick: 0 },
+            Command::PosePass { tick: u64::MAX - 7 },
             Command::Halt,
             Command::Shutdown,
             Command::Inject(Injection::Panic),
@@ -851,6 +865,7 @@ mod tests {
         reports.extend(errors.iter().map(|e| Report::Refused(*e)));
         for what in Input::ALL {
             reports.push(Report::Refused(Error::NonFinite { what }));
+            reports.push(Report::Refused(Error::TooLarge { what, value: -2e15 }));
         }
         for what in TrajectoryFault::ALL {
             reports.push(Report::Refused(Error::Trajectory { what, value: 0.5 }));

@@ -340,11 +340,7 @@ impl JointPcu {
     /// Sets the position (an encoder reading); the pose follows with the next
     /// down message.
     pub fn set_position(&mut self, q: f64) -> Result<(), Error> {
-        if !q.is_finite() {
-            return Err(Error::NonFinite {
-                what: Input::Position,
-            });
-        }
+        crate::check_numbers(Input::Position, [&q])?;
         self.q = q;
         Ok(())
     }
@@ -384,11 +380,7 @@ impl JointPcu {
 
     /// Sets the damping μ ≥ 0.
     pub fn set_damping(&mut self, mu: f64) -> Result<(), Error> {
-        if !mu.is_finite() {
-            return Err(Error::NonFinite {
-                what: Input::Damping,
-            });
-        }
+        crate::check_numbers(Input::Damping, [&mu])?;
         if mu < 0.0 {
             return Err(Error::NegativeDamping { value: mu });
         }

@@ -34,9 +34,11 @@ impl Root {
     }
 
     /// The pose-only down message that precedes the first tick (or follows new
-    /// joint positions).
-    pub fn pose_pass(&self) -> Down {
-        let mut d = Down::pose_only(self.tick, &Pose::identity());
+    /// joint positions), numbered `tick`, the last tick's number (0 before
+    /// the first): every PCU it reaches counts its ticks on from there.
+    pub fn pose_pass(&mut self, tick: u64) -> Down {
+        self.tick = tick;
+        let mut d = Down::pose_only(tick, &Pose::identity());
         // The base never moves.
         d.status = d.status.with_pose_unchanged(true);
         d

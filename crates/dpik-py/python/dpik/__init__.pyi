@@ -7,7 +7,7 @@ rows are angular-first ``[ω; v]`` (rad/s, m/s), world axes.
 
 import os
 from types import TracebackType
-from typing import Literal, Optional, Sequence, Tuple, TypedDict, Union, overload
+from typing import Any, Dict, List, Literal, Optional, Sequence, Tuple, TypedDict, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -21,6 +21,7 @@ from .errors import (
     TransportError as TransportError,
     UnknownNameError as UnknownNameError,
     UrdfError as UrdfError,
+    WrongThreadError as WrongThreadError,
 )
 
 __version__: str
@@ -89,6 +90,10 @@ class Robot:
     @property
     def mimic_joints(self) -> list[str]:
         """Joints the URDF declares as mimic; dpik drives them independently."""
+    @property
+    def broken_mimics(self) -> list[tuple[str, str]]:
+        """Mimic relations naming no other movable joint: (mimic joint, the
+        name it gives). Reported, not refused (mimics are not enforced)."""
     def neutral(self) -> Vector:
         """(dof,) a configuration inside the limits (0 where allowed)."""
     def forward_kinematics(self, q: ArrayLike, link: str) -> Matrix:
@@ -237,6 +242,7 @@ class Trajectory:
 
 class TaskOutcome(TypedDict):
     link: str
+    lost: bool
     position_error: float
     orientation_error: float
     reached: bool
@@ -253,6 +259,7 @@ class Reached(TypedDict):
 
 class TrackError(TypedDict):
     link: str
+    lost: bool
     max_position_error: float
     rms_position_error: float
     max_orientation_error: float
@@ -315,17 +322,37 @@ class Runtime:
         zenoh_listen: Sequence[str] = (),
         zenoh_connect: Sequence[str] = (),
         within: float = 10.0,
+        on_loss: Literal["stop", "continue"] = "stop",
     ) -> Runtime:
         """The runtime of the robot that running module processes
         (``dpik modules run``, ``python -m dpik modules run``) form: the
         modules alive on the Zenoh network ``zenoh_connect`` reaches that
         hang from the module ``base``, each PCU on its module (placement
         ``"modules:BASE"``). Waits up to ``within`` s for the base. Raises
-        ``UrdfError`` naming the module and connector of a bad plug."""
+        ``UrdfError`` naming the module and connector of a bad plug. It
+        follows the modules as they join and leave, at tick boundaries
+        (``events()`` says what changed, ``robot`` is the robot now). A
+        module lost while the robot runs fails that tick (``FaultError``,
+        every joint at zero velocity); then with ``on_loss="stop"`` every
+        tick fails until ``recover()``, with ``"continue"`` the modules that
+        remain serve their remaining tasks. A task on a link that left keeps
+        its index, has no error and is ``"lost"`` in the results."""
+    def events(self) -> List[Dict[str, Any]]:
+        """The changes of a robot of modules since the last call, each a
+        dict: ``kind`` (``"joined"``, ``"left"``, ``"refused"``), ``tick`` (the
+        first tick of the new structure), ``message``, and ``modules``,
+        ``lost_tasks``, ``asked`` (joined, left) or ``module``, ``reason``
+        (refused). Always empty for a runtime of a robot."""
+    def recover(self) -> None:
+        """After a ``FaultError``: every PCU commands zero velocity, takes
+        the poses again and the runtime runs on (until then every call but
+        ``close()`` raises ``FaultError`` saying it faulted). For a robot of
+        modules after a module was lost with ``on_loss="stop"``: the modules
+        that remain run from the next tick."""
     @property
     def robot(self) -> Robot:
         """The robot it runs (for ``Runtime.connect``: the one the modules
-        formed)."""
+        form now)."""
     @property
     def dof(self) -> int: ...
     @property

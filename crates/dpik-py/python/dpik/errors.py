@@ -33,6 +33,11 @@ class ClosedError(DpikError):
     """The runtime was closed."""
 
 
+class WrongThreadError(DpikError):
+    """A `Runtime` used from a thread other than the one that made it (its
+    shared-memory ports cannot move between threads)."""
+
+
 __all__ = [
     "DpikError",
     "UrdfError",
@@ -41,4 +46,5 @@ __all__ = [
     "FaultError",
     "TransportError",
     "ClosedError",
+    "WrongThreadError",
 ]

@@ -111,8 +111,8 @@ impl Actor {
                 self.dt = Some(*dt);
                 return self.try_up(out);
             }
-            (Command::PosePass, ActorPcu::Root(r)) => {
-                let msg = r.pose_pass();
+            (Command::PosePass { tick }, ActorPcu::Root(r)) => {
+                let msg = r.pose_pass(*tick);
                 let tip = self.wiring.children.is_empty();
                 self.report(Report::Pose { tick: msg.tick }, tip, out)?;
                 return out.down(&self.wiring, &msg);

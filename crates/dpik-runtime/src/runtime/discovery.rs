@@ -539,7 +539,7 @@ pub(super) fn parts_of(inv: &Inventory, network: &Network) -> (Vec<usize>, Vec<S
         })
         .collect();
     // Parts numbered in network order of the modules that run PCUs; those
-    // of this host talk iceoryx2 among themselves.
+    // of one host talk iceoryx2 among themselves.
     let here = host_id();
     let mut number: HashMap<usize, usize> = HashMap::new();
     let mut sites = Vec::new();
@@ -550,7 +550,7 @@ pub(super) fn parts_of(inv: &Inventory, network: &Network) -> (Vec<usize>, Vec<S
                 let name = inv.modules[m].0.name.clone();
                 sites.push(match inv.hosts.get(&name) {
                     Some(h) if *h == here => Site::LocalModule(name),
-                    _ => Site::Module(name),
+                    h => Site::Module(name, h.cloned().unwrap_or_default()),
                 });
                 sites.len() - 1
             })

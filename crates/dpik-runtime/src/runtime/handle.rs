@@ -36,8 +36,8 @@ pub struct Runtime {
     transport: TransportKind,
     /// The Zenoh transport of a placement file's workers on other hosts.
     zenoh: Option<Arc<Zenoh>>,
-    /// Per part: whether its worker is on another host.
-    remote_parts: Vec<bool>,
+    /// Per part: the other host its worker is on (`None`: this one).
+    part_hosts: Vec<Option<String>>,
     /// The handle's liveliness token there.
     _presence: Option<zenoh::liveliness::LivelinessToken>,
     /// Ticks whose latency exceeded their period.
@@ -117,6 +117,17 @@ impl Runtime {
                 value: options.deadline.as_secs_f64(),
             });
         }
+        if let Some(cpus) = &options.cpus {
+            let allowed = super::spawn::allowed_cpus();
+            if let Some(c) = cpus.iter().find(|c| !allowed.contains(c)) {
+                return Err(Error::Placement {
+                    placement: format!("cpus {cpus:?}"),
+                    reason: format!(
+                        "CPU {c} is not one this process may run on (it may run on {allowed:?})"
+                    ),
+                });
+            }
+        }
         let network = structure.network();
         let n = network.nodes.len();
         let (parts, sites) = match (&options.placement, placed) {
@@ -165,13 +176,17 @@ impl Runtime {
                     reason: "worker processes talk over iceoryx2 (--transport iceoryx2)".into(),
                 })
             }
-            (_, TransportKind::InProcess) => spawn(
-                Arc::new(InProcess::new(&wirings)),
-                &network,
-                wirings,
-                actors(params)?,
-                &options,
-            )?,
+            (_, TransportKind::InProcess) => {
+                let placement = options.placement.to_string();
+                super::spawn::check_capacity(parts.count, false, &placement)?;
+                spawn(
+                    Arc::new(InProcess::new(&wirings)),
+                    &network,
+                    wirings,
+                    actors(params)?,
+                    &options,
+                )?
+            }
             (_, TransportKind::Zenoh) => {
                 return Err(Error::Placement {
                     placement: options.placement.to_string(),
@@ -181,13 +196,20 @@ impl Runtime {
                 })
             }
             (_, TransportKind::Iceoryx2) => {
+                let placement = options.placement.to_string();
+                super::spawn::check_capacity(parts.count, true, &placement)?;
                 let t = Arc::new(Iceoryx2::new(&wirings)?);
                 spawn(t, &network, wirings, actors(params)?, &options)?
             }
         };
-        let remote_parts: Vec<bool> = sites.iter().map(Site::remote).collect();
+        let part_hosts: Vec<Option<String>> =
+            sites.iter().map(|s| s.host().map(String::from)).collect();
+        // Over Zenoh only: every worker on another host, no two on one.
+        let alone = |h: &Option<String>| part_hosts.iter().filter(|x| *x == h).count() == 1;
         let transport = match options.placement {
-            Placement::Hosts(_) | Placement::Modules(_) if remote_parts.iter().all(|&r| r) => {
+            Placement::Hosts(_) | Placement::Modules(_)
+                if part_hosts.iter().all(|h| h.is_some() && alone(h)) =>
+            {
                 TransportKind::Zenoh
             }
             Placement::Hosts(_) | Placement::Modules(_) => TransportKind::Iceoryx2,
@@ -207,7 +229,7 @@ impl Runtime {
             placement: options.placement.clone(),
             transport,
             zenoh,
-            remote_parts,
+            part_hosts,
             _presence: presence,
             missed: 0,
             tip_workers,
@@ -283,13 +305,36 @@ impl Runtime {
             return Err(Error::Closed);
         }
         if let Some((tick, pcu, kind)) = &self.fault {
-            return Err(Error::Fault {
+            return Err(Error::Faulted {
                 tick: *tick,
                 pcu: pcu.clone(),
                 kind: *kind,
             });
         }
         Ok(())
+    }
+
+    /// After a fault: every PCU commands zero velocity, takes the handle's
+    /// tick number and the poses again (a pose pass), and the runtime runs
+    /// on. Fails, naming the cause, if that pass faults again (a worker that
+    /// is gone stays gone: close the runtime). Nothing to do on a runtime
+    /// that did not fault.
+    pub fn recover(&mut self) -> Result<()> {
+        if self.closed {
+            return Err(Error::Closed);
+        }
+        let Some(fault) = self.fault.take() else {
+            return Ok(());
+        };
+        // Reports of the failed tick that came late are not this pass's.
+        let mut late = Vec::new();
+        let _ = self.control.wait(Duration::ZERO, &mut late);
+        let recovered = self.stop().and_then(|()| self.pose_pass());
+        if recovered.is_err() && self.fault.is_none() {
+            // Not recovered: still faulted, as before.
+            self.fault = Some(fault);
+        }
+        recovered
     }
 
     /// Waits until reports accepted by `want` came from `expected` PCUs, or
@@ -448,7 +493,7 @@ impl Runtime {
     }
 
     fn pose_pass(&mut self) -> Result<()> {
-        self.command(0, &Command::PosePass)?;
+        self.command(0, &Command::PosePass { tick: self.tick })?;
         let n = self.network.nodes.len();
         let got = self.collect(n, 2 * self.deadline, |r| {
             matches!(r.report, Report::Pose { .. })
@@ -461,11 +506,11 @@ impl Runtime {
 
     /// Sets every joint's position (the order of `q`) and sends the poses down.
     pub fn set_positions(&mut self, q: &[f64]) -> Result<()> {
-        self.check_usable()?;
         // Checked whole before any PCU takes its value, so that a bad one
         // changes no joint.
         let names = &self.layout.joint_names;
         crate::structure::check_positions(self.dof(), |j| names[j].clone(), q)?;
+        self.check_usable()?;
         let cmds: Vec<(usize, Command)> = q
             .iter()
             .enumerate()
@@ -485,8 +530,8 @@ impl Runtime {
     /// Delivers task `index`'s reference to the PCU that owns the task, which
     /// checks it; a refusal names the task and its link.
     pub fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
-        self.check_usable()?;
         let (node, slot) = self.layout.task(index)?;
+        self.check_usable()?;
         let cmd = Command::SetReference {
             slot: slot as u32,
             reference,
@@ -499,25 +544,38 @@ impl Runtime {
     /// Task `index`'s desired velocity `θ̄` (its rows; angular-first, world
     /// axes), checked by the task's PCU.
     pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
-        self.check_usable()?;
         let (node, slot) = self.layout.task(index)?;
+        self.check_usable()?;
         let cmd = Command::velocity(slot as u32, theta);
         self.command_and_ack(&[(node, cmd)], |rt, _, source| {
             rt.layout.task_error(index, source)
         })
     }
 
+    /// The number of the last tick begun (0 before the first); every PCU's
+    /// messages of that tick carry it.
+    pub fn last_tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Numbers the next tick `last + 1` (and on from there): a runtime that
+    /// takes over a robot from another goes on with its tick numbers. Its
+    /// PCUs learn the number from the next pose pass (`set_positions`).
+    pub(crate) fn number_ticks_after(&mut self, last: u64) {
+        self.tick = last;
+    }
+
     /// One distributed tick of period `dt` (s; 0: velocity only, no
     /// integration). Returns after every PCU reported, or with the fault that
     /// one raised (every joint then commands zero velocity).
     pub fn tick(&mut self, dt: f64) -> Result<()> {
-        self.check_usable()?;
         if !dt.is_finite() || dt < 0.0 {
             return Err(Error::Value {
                 what: "tick period dt (s), finite and >= 0",
                 value: dt,
             });
         }
+        self.check_usable()?;
         self.tick += 1;
         let tick = self.tick;
         let started = Instant::now();
@@ -622,8 +680,8 @@ impl Runtime {
     /// Locks or frees the joint named `joint` (see
     /// [`dpik_core::JointPcu::set_locked`]).
     pub fn set_locked(&mut self, joint: &str, locked: bool) -> Result<()> {
-        self.check_usable()?;
         let node = self.layout.joint_node[self.layout.joint(joint)?];
+        self.check_usable()?;
         self.command_and_ack(&[(node, Command::SetLocked(locked))], Self::refused_by)
     }
 
@@ -663,12 +721,13 @@ impl Runtime {
                     .is_some_and(|p| part[p] == part[i])
             })
             .count();
-        let remote = |k: usize| self.remote_parts.get(k).copied().unwrap_or(false);
+        // Between two hosts: the workers of one host share its iceoryx2.
+        let host = |k: usize| self.part_hosts.get(k).cloned().flatten();
         let over_zenoh = (1..part.len())
             .filter(|&i| {
                 self.network.nodes[i]
                     .parent
-                    .is_some_and(|p| part[p] != part[i] && (remote(part[p]) || remote(part[i])))
+                    .is_some_and(|p| part[p] != part[i] && host(part[p]) != host(part[i]))
             })
             .count();
         let bytes: u64 = self
@@ -783,6 +842,10 @@ impl Drive for Runtime {
 
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
         Runtime::set_reference(self, index, reference)
+    }
+
+    fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
+        Runtime::set_velocity_target(self, index, theta)
     }
 
     fn stop(&mut self) -> Result<()> {

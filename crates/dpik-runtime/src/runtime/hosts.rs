@@ -38,6 +38,7 @@ use crate::transport::mixed::{remote_neighbours, Mixed};
 use crate::transport::zenoh::{self as z, Zenoh};
 use crate::transport::{ControlPorts, Sizes, Transport, TransportError, Wiring};
 use crate::units::Params;
+use std::collections::HashMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -82,8 +83,9 @@ pub enum Site {
     /// The worker listening on this Zenoh endpoint.
     Zenoh(String),
     /// The module process of this name, found by discovery (over Zenoh),
-    /// on another host.
-    Module(String),
+    /// on another host (the second string names it): it talks iceoryx2 to
+    /// the modules of its host, Zenoh to the others and to the handle.
+    Module(String, String),
     /// The module process of this name, found by discovery, on the
     /// handle's host: given its part over Zenoh, it talks iceoryx2 to the
     /// workers of this host.
@@ -93,7 +95,17 @@ pub enum Site {
 impl Site {
     /// Whether it runs on another host (reached over Zenoh).
     pub fn remote(&self) -> bool {
-        matches!(self, Site::Zenoh(_) | Site::Module(_))
+        self.host().is_some()
+    }
+
+    /// The other host it runs on (`None`: the handle's). A Zenoh worker is
+    /// a host of its own; the modules of one host share it.
+    pub fn host(&self) -> Option<&str> {
+        match self {
+            Site::Zenoh(e) => Some(e),
+            Site::Module(_, h) => Some(h),
+            _ => None,
+        }
     }
 
     /// Whether its worker is given its part over Zenoh (and serves runtime
@@ -101,7 +113,7 @@ impl Site {
     fn asked(&self) -> bool {
         matches!(
             self,
-            Site::Zenoh(_) | Site::Module(_) | Site::LocalModule(_)
+            Site::Zenoh(_) | Site::Module(..) | Site::LocalModule(_)
         )
     }
 
@@ -109,7 +121,7 @@ impl Site {
     fn key(&self) -> String {
         match self {
             Site::Zenoh(e) => worker_key(e),
-            Site::Module(m) | Site::LocalModule(m) => super::discovery::key("part", m),
+            Site::Module(m, _) | Site::LocalModule(m) => super::discovery::key("part", m),
             _ => String::new(),
         }
     }
@@ -118,7 +130,7 @@ impl Site {
     fn shown(&self) -> String {
         match self {
             Site::Zenoh(e) => e.clone(),
-            Site::Module(m) | Site::LocalModule(m) => format!("module {m}"),
+            Site::Module(m, _) | Site::LocalModule(m) => format!("module {m}"),
             _ => String::new(),
         }
     }
@@ -139,7 +151,7 @@ impl HostPlan {
     /// Reads a placement file.
     pub fn read(path: &Path) -> Result<HostPlan> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Placement {
+        let text = crate::read_text(path).map_err(|e| Error::Placement {
             placement: shown.clone(),
             reason: format!("cannot read it: {e}"),
         })?;
@@ -313,6 +325,7 @@ pub(super) fn spawn_plan(
                             tag: tag.clone(),
                             connect: connect.clone(),
                             remote: remote.clone(),
+                            over_zenoh: false,
                         },
                     )
                 });
@@ -322,7 +335,7 @@ pub(super) fn spawn_plan(
                     network,
                     asked_groups,
                     sites,
-                    (sizes, local_side),
+                    (sizes, local_side, &connect),
                     options,
                 )?;
                 (asked, Some(presence), Some(t))
@@ -374,6 +387,7 @@ pub(super) fn spawn_plan(
                                 tag: tag.clone(),
                                 connect: connect.clone(),
                                 remote: remote.clone(),
+                                over_zenoh: false,
                             }),
                         pcus,
                     }
@@ -446,16 +460,17 @@ type Asked = (
     zenoh::liveliness::LivelinessToken,
 );
 
-/// Gives each remote worker its part; returns the answers to wait for and
-/// the handle's liveliness token (a worker leaves the runtime when it
-/// goes).
+/// Gives each remote worker its part (a module of another host with others
+/// there: with the tag of that host's iceoryx2 services and the Zenoh
+/// endpoints `connect`); returns the answers to wait for and the handle's
+/// liveliness token (a worker leaves the runtime when it goes).
 fn ask_all(
     t: &Zenoh,
     session: &zenoh::Session,
     network: &Network,
     remote: Vec<(usize, Vec<(Wiring, Params)>)>,
     sites: &[Site],
-    (sizes, local): (Sizes, Option<(String, ZenohSide)>),
+    (sizes, local, connect): (Sizes, Option<(String, ZenohSide)>, &[String]),
     options: &Options,
 ) -> Result<Asked> {
     let handle = session
@@ -467,6 +482,18 @@ fn ask_all(
             key: t.handle_key(),
             message: e.to_string(),
         })?;
+    // Per other host with several modules: the tag of its iceoryx2
+    // services, and which parts are not on it.
+    let mut far: HashMap<&str, (String, Vec<bool>)> = HashMap::new();
+    for s in sites {
+        let Site::Module(_, host) = s else { continue };
+        let on = |s: &Site| matches!(s, Site::Module(_, h) if h == host);
+        if far.contains_key(host.as_str()) || sites.iter().filter(|s| on(s)).count() < 2 {
+            continue;
+        }
+        let tag = format!("f{}h{}", t.tag(), far.len());
+        far.insert(host, (tag, sites.iter().map(|s| !on(s)).collect()));
+    }
     let mut asked = Vec::with_capacity(remote.len());
     for (part, pcus) in remote {
         let endpoint = sites[part].shown();
@@ -478,6 +505,19 @@ fn ask_all(
         let name = name_of(network, &pcus);
         let (tag, zenoh) = match (&sites[part], &local) {
             (Site::LocalModule(_), Some((ice, side))) => (ice.clone(), Some(side.clone())),
+            // A module of another host with others: iceoryx2 to the modules
+            // of its host (services of that host's own tag), Zenoh to the
+            // rest and to the handle.
+            (Site::Module(_, host), _) if far.contains_key(host.as_str()) => {
+                let (ice, remote) = &far[host.as_str()];
+                let side = ZenohSide {
+                    tag: t.tag().to_string(),
+                    connect: connect.to_vec(),
+                    remote: remote.clone(),
+                    over_zenoh: true,
+                };
+                (ice.clone(), Some(side))
+            }
             _ => (t.tag().to_string(), None),
         };
         let spec = WorkerSpec {
@@ -616,18 +656,32 @@ pub(super) fn serve_on(session: &zenoh::Session, key: &str, done: &AtomicBool) -
         };
         let served = match spec.zenoh.clone() {
             // A worker of the handle's host: iceoryx2, and Zenoh to the
-            // workers of other hosts.
+            // workers of other hosts; or one of another host, iceoryx2 to
+            // the workers of its host, Zenoh to the rest and the handle.
             Some(side) => {
                 let t = Zenoh::new(session.clone(), &side.tag, Vec::new(), spec.sizes.parts);
                 let alive = session
                     .liveliness()
                     .declare_token(t.alive_key(spec.part))
                     .wait();
-                let served = match Iceoryx2::join(&spec.tag, spec.sizes) {
+                let joined = match side.over_zenoh {
+                    true => Iceoryx2::join_far(&spec.tag, spec.sizes),
+                    false => Iceoryx2::join(&spec.tag, spec.sizes),
+                };
+                let tag = spec.tag.clone();
+                let served = match joined {
                     Ok(ice) => {
-                        let mixed = Mixed::new(ice, t, side.remote, Vec::new());
+                        let mixed = match side.over_zenoh {
+                            true => Mixed::far(ice, t, side.remote),
+                            false => Mixed::new(ice, t, side.remote, Vec::new()),
+                        };
                         let handle = mixed.zenoh().handle_key();
-                        serve_one(session, &key, query, spec, &mixed, handle)
+                        let served = serve_one(session, &key, query, spec, &mixed, handle);
+                        drop(mixed);
+                        if side.over_zenoh {
+                            Iceoryx2::leave(&tag);
+                        }
+                        served
                     }
                     Err(e) => {
                         let _ = query.reply_err(e.to_string()).wait();

@@ -1,25 +1,29 @@
 //! A robot of running modules that join and leave while it runs. The
 //! handle starts every tick, so the tick boundary at which the structure
 //! changes is the tick it starts on the new structure: when a module
-//! appears (its liveliness token) or one is lost, the handle ends the
-//! runtime of the old structure after its last tick (every module goes
-//! back to serving), finds the modules that now hang from the base,
-//! assembles the robot they form and starts the runtime of that one (the
-//! events name the tick it starts on, counted over every structure). Joints keep their
+//! appears or goes (its liveliness token), a scout thread takes an
+//! inventory of the modules that hang from the base while the ticks go on;
+//! at the next boundary (or at once, when a module is lost in a tick) the
+//! handle ends the runtime of the old structure after its last tick (every
+//! module goes back to serving), assembles the robot the modules now form
+//! and starts the runtime of that one (the events name the tick it starts
+//! on, counted over every structure). Joints keep their
 //! positions by name; a joint that joins starts at its neutral position,
 //! at zero velocity; tasks on links that are gone are reported lost and
-//! dropped, never silently.
+//! dropped, never silently (a task keeps the index it was given; a lost
+//! one has no error and takes no reference).
 
 use super::discovery::{inventory, Inventory};
 use super::{Options, Runtime};
 use crate::error::{Error, Result};
+use crate::motion::Drive;
 use crate::structure::Structure;
 use crate::tasks::TaskSpec;
 use crate::units::Damping;
-use dpik_core::Reference;
+use dpik_core::{PoseError, Reference};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{mpsc, Arc};
 use std::time::Duration;
 use zenoh::Wait;
 
@@ -42,7 +46,9 @@ pub enum ModuleEvent {
     /// These modules joined: from tick `tick` their PCUs are part of every
     /// pass.
     Joined {
-        /// The first tick of the new structure.
+        /// The number of the first tick of the new structure (ticks are
+        /// numbered from 1 over every structure, and every PCU's messages
+        /// carry the number).
         tick: u64,
         /// The modules that joined.
         modules: Vec<String>,
@@ -72,18 +78,58 @@ pub enum ModuleEvent {
     },
 }
 
+impl std::fmt::Display for ModuleEvent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ModuleEvent::Joined { tick, modules } => {
+                write!(f, "tick {tick}: module(s) joined: {}", modules.join(", "))
+            }
+            ModuleEvent::Left {
+                tick,
+                modules,
+                lost_tasks,
+                asked,
+            } => {
+                write!(
+                    f,
+                    "tick {tick}: module(s) {}: {}",
+                    if *asked { "left as asked" } else { "lost" },
+                    modules.join(", ")
+                )?;
+                if !lost_tasks.is_empty() {
+                    write!(f, "; task(s) lost on {}", lost_tasks.join(", "))?;
+                }
+                Ok(())
+            }
+            ModuleEvent::Refused {
+                tick,
+                module,
+                reason,
+            } => write!(f, "tick {tick}: module '{module}' left out: {reason}"),
+        }
+    }
+}
+
+/// A task as given, and whether its link is gone.
+struct Slot {
+    spec: TaskSpec,
+    reference: Option<Reference>,
+    lost: bool,
+}
+
 /// A running robot of modules.
 pub struct Modular {
     session: zenoh::Session,
     base: String,
     found: Inventory,
     runtime: Option<Runtime>,
-    tasks: Vec<(TaskSpec, Option<Reference>)>,
+    /// Every task given, in the order given.
+    tasks: Vec<Slot>,
     damping: Damping,
     options: Options,
     on_loss: OnLoss,
-    /// Set by the liveliness subscriber when a module appears or goes.
-    changed: Arc<AtomicBool>,
+    /// Inventories taken whenever a module appears or goes.
+    scout: Scout,
     _watch: zenoh::pubsub::Subscriber<()>,
     /// Ticks completed, over every structure.
     ticks: u64,
@@ -92,6 +138,50 @@ pub struct Modular {
     /// The modules lost, after a loss under [`OnLoss::Stop`].
     stopped: Option<Vec<String>>,
     events: Vec<ModuleEvent>,
+}
+
+/// Takes an inventory in a thread of its own whenever a module appears or
+/// goes (the liveliness subscriber sets `changed`), so that ticks never wait
+/// for the modules to settle: a tick boundary adopts the latest one.
+struct Scout {
+    found: mpsc::Receiver<Result<Inventory>>,
+    quit: Arc<AtomicBool>,
+}
+
+impl Scout {
+    fn start(session: zenoh::Session, base: String, changed: Arc<AtomicBool>) -> Result<Scout> {
+        let (tx, found) = mpsc::channel();
+        let quit = Arc::new(AtomicBool::new(false));
+        let stop = quit.clone();
+        std::thread::Builder::new()
+            .name("dpik-scout".into())
+            .spawn(move || {
+                while !stop.load(Ordering::Relaxed) {
+                    if !changed.swap(false, Ordering::Relaxed) {
+                        std::thread::sleep(Duration::from_millis(10));
+                    } else if tx.send(inventory(&session, &base, SETTLE)).is_err() {
+                        break;
+                    }
+                }
+            })
+            .map_err(|source| Error::Spawn {
+                pcu: "the modules' scout".into(),
+                source,
+            })?;
+        Ok(Scout { found, quit })
+    }
+
+    /// The latest inventory taken since the last call, if any.
+    fn latest(&self) -> Option<Result<Inventory>> {
+        self.found.try_iter().last()
+    }
+}
+
+impl Drop for Scout {
+    fn drop(&mut self) {
+        // It ends after the inventory it may be taking.
+        self.quit.store(true, Ordering::Relaxed);
+    }
 }
 
 /// The modules `found` refused that `before` did not.
@@ -122,6 +212,23 @@ impl Modular {
         options: Options,
         on_loss: OnLoss,
     ) -> Result<Modular> {
+        let (m, ()) = Modular::connect_then(base, options, on_loss, SETTLE, |_| {
+            Ok((tasks.to_vec(), damping.clone(), ()))
+        })?;
+        Ok(m)
+    }
+
+    /// [`Modular::connect`], waiting up to `within` for the base, with the
+    /// tasks and the damping (and whatever else `plan` returns beside them)
+    /// made from the modules found, so that task arguments are checked
+    /// against the robot they form.
+    pub fn connect_then<T>(
+        base: &str,
+        options: Options,
+        on_loss: OnLoss,
+        within: Duration,
+        plan: impl FnOnce(&Inventory) -> Result<(Vec<TaskSpec>, Damping, T)>,
+    ) -> Result<(Modular, T)> {
         let session = crate::transport::zenoh::open(&options.zenoh_listen, &options.zenoh_connect)?;
         let changed = Arc::new(AtomicBool::new(false));
         let flag = changed.clone();
@@ -138,26 +245,36 @@ impl Modular {
                     message: e.to_string(),
                 })
             })?;
-        let found = inventory(&session, base, SETTLE)?;
-        let runtime = Runtime::on_modules(&found, tasks, damping, options.clone())?;
+        let found = inventory(&session, base, within)?;
+        let (tasks, damping, planned) = plan(&found)?;
+        let runtime = Runtime::on_modules(&found, &tasks, &damping, options.clone())?;
         changed.store(false, Ordering::Relaxed);
-        let events = refusals(0, &found, &[]);
-        Ok(Modular {
+        let scout = Scout::start(session.clone(), base.to_string(), changed)?;
+        let events = refusals(1, &found, &[]);
+        let m = Modular {
             session,
             base: base.to_string(),
             found,
             runtime: Some(runtime),
-            tasks: tasks.iter().map(|t| (t.clone(), None)).collect(),
-            damping: damping.clone(),
+            tasks: tasks
+                .iter()
+                .map(|t| Slot {
+                    spec: t.clone(),
+                    reference: None,
+                    lost: false,
+                })
+                .collect(),
+            damping,
             options,
             on_loss,
-            changed,
+            scout,
             _watch: watch,
             ticks: 0,
             faulted: false,
             stopped: None,
             events,
-        })
+        };
+        Ok((m, planned))
     }
 
     /// The robot the modules form now.
@@ -175,18 +292,52 @@ impl Modular {
         self.runtime.as_mut().ok_or(Error::Closed)
     }
 
-    /// The tasks now (those on links that are gone were dropped), in the
-    /// order of the runtime's task indices.
+    /// The tasks the runtime serves now (those on links that are gone were
+    /// dropped), in the order of the runtime's task indices.
     pub fn tasks(&self) -> Vec<&TaskSpec> {
-        self.tasks.iter().map(|(t, _)| t).collect()
+        self.tasks
+            .iter()
+            .filter(|t| !t.lost)
+            .map(|t| &t.spec)
+            .collect()
+    }
+
+    /// Whether task `index` (as given) was lost with the links it was on.
+    pub fn is_lost(&self, index: usize) -> bool {
+        self.tasks.get(index).is_some_and(|t| t.lost)
+    }
+
+    /// The runtime's index of task `index` (as given to [`Modular::connect`]
+    /// and [`Modular::add_task`]); an error for a task that was lost.
+    fn served(&self, index: usize) -> Result<usize> {
+        match self.tasks.get(index) {
+            None => Err(Error::NoSuchTask {
+                index,
+                count: self.tasks.len(),
+            }),
+            Some(t) if t.lost => Err(Error::TaskLost {
+                index,
+                link: t.spec.link.clone(),
+            }),
+            Some(_) => Ok(self.tasks[..index].iter().filter(|t| !t.lost).count()),
+        }
     }
 
     /// Sets task `index`'s reference (kept across changes of the structure).
     pub fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
-        self.runtime()?.set_reference(index, reference)?;
-        if let Some(t) = self.tasks.get_mut(index) {
-            t.1 = Some(reference);
-        }
+        let at = self.served(index)?;
+        self.runtime()?.set_reference(at, reference)?;
+        self.tasks[index].reference = Some(reference);
+        Ok(())
+    }
+
+    /// Gives task `index` the desired velocity `θ̄` for the next tick (see
+    /// [`Runtime::set_velocity_target`]); a velocity reference is not kept
+    /// across changes of the structure (set it before every tick).
+    pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
+        let at = self.served(index)?;
+        self.runtime()?.set_velocity_target(at, theta)?;
+        self.tasks[index].reference = None;
         Ok(())
     }
 
@@ -195,7 +346,11 @@ impl Modular {
     /// its index.
     pub fn add_task(&mut self, spec: TaskSpec, reference: Option<Reference>) -> Result<usize> {
         self.found.structure.link(&spec.link)?;
-        self.tasks.push((spec, reference));
+        self.tasks.push(Slot {
+            spec,
+            reference,
+            lost: false,
+        });
         self.reassemble(true)?;
         Ok(self.tasks.len() - 1)
     }
@@ -211,16 +366,15 @@ impl Modular {
     /// every later tick fails until [`Modular::recover`], under
     /// [`OnLoss::Continue`] the next tick runs on what remains.
     pub fn tick(&mut self, dt: f64) -> Result<()> {
-        if self.stopped.is_none() && self.changed.swap(false, Ordering::Relaxed) {
-            let force = std::mem::take(&mut self.faulted);
-            let left = self.reassemble(force)?;
+        if self.stopped.is_none() {
+            let left = self.boundary()?;
             if !left.is_empty() && self.on_loss == OnLoss::Stop {
                 self.stopped = Some(left);
             }
         }
         if let Some(modules) = &self.stopped {
             return Err(Error::ModulesLost {
-                tick: self.ticks,
+                tick: self.ticks + 1,
                 modules: modules.clone(),
             });
         }
@@ -233,7 +387,6 @@ impl Modular {
                 // The next tick starts on what remains (and, under stop,
                 // fails until recover()).
                 self.faulted = true;
-                self.changed.store(true, Ordering::Relaxed);
                 Err(e)
             }
             Err(e) => Err(e),
@@ -243,12 +396,25 @@ impl Modular {
     /// After a loss under [`OnLoss::Stop`]: the structure that remains runs
     /// from the next tick.
     pub fn recover(&mut self) -> Result<()> {
-        if self.stopped.is_none() && self.changed.swap(false, Ordering::Relaxed) {
-            let force = std::mem::take(&mut self.faulted);
-            self.reassemble(force)?;
+        if self.stopped.is_none() {
+            self.boundary()?;
         }
         self.stopped = None;
-        Ok(())
+        // A fault of the runtime itself (see Runtime::recover).
+        self.runtime()?.recover()
+    }
+
+    /// At a tick boundary: after a failed tick, the structure of the modules
+    /// that answer now; otherwise the latest inventory the scout took, if it
+    /// took one. Returns the modules lost.
+    fn boundary(&mut self) -> Result<Vec<String>> {
+        if std::mem::take(&mut self.faulted) {
+            return self.reassemble(true);
+        }
+        match self.scout.latest() {
+            Some(found) => self.adopt(found?, false),
+            None => Ok(Vec::new()),
+        }
     }
 
     /// Ends the runtime of the structure now and starts that of the modules
@@ -256,13 +422,19 @@ impl Modular {
     /// asking to leave, and those below them).
     fn reassemble(&mut self, force: bool) -> Result<Vec<String>> {
         let found = inventory(&self.session, &self.base, SETTLE)?;
+        self.adopt(found, force)
+    }
+
+    /// [`Modular::reassemble`] with the modules `found`: the runtime starts
+    /// again if they are not those it runs on, or if `force`.
+    fn adopt(&mut self, found: Inventory, force: bool) -> Result<Vec<String>> {
         let names = |i: &Inventory| -> Vec<String> {
             i.modules.iter().map(|(m, _)| m.name.clone()).collect()
         };
         if !force && names(&found) == names(&self.found) {
             // Only modules left out came or went: the runtime goes on.
             self.events
-                .extend(refusals(self.ticks, &found, &self.found.refused));
+                .extend(refusals(self.ticks + 1, &found, &self.found.refused));
             self.found.refused = found.refused;
             return Ok(Vec::new());
         }
@@ -307,9 +479,15 @@ impl Modular {
             .cloned()
             .collect();
         let links: Vec<&str> = found.structure.link_names();
-        let (kept, lost): (Vec<_>, Vec<_>) = std::mem::take(&mut self.tasks)
-            .into_iter()
-            .partition(|(t, _)| links.contains(&t.link.as_str()));
+        // The tasks lost now: served until this boundary, their link gone.
+        let mut lost = Vec::new();
+        for t in self.tasks.iter_mut().filter(|t| !t.lost) {
+            if !links.contains(&t.spec.link.as_str()) {
+                t.lost = true;
+                lost.push(t.spec.link.clone());
+            }
+        }
+        let kept: Vec<&Slot> = self.tasks.iter().filter(|t| !t.lost).collect();
         let damping = match &self.damping {
             Damping::Uniform(m) => Damping::Uniform(*m),
             Damping::PerJoint(_) => Damping::PerJoint(
@@ -321,7 +499,7 @@ impl Modular {
                     .collect(),
             ),
         };
-        let specs: Vec<TaskSpec> = kept.iter().map(|(t, _)| t.clone()).collect();
+        let specs: Vec<TaskSpec> = kept.iter().map(|t| t.spec.clone()).collect();
         let mut runtime = Runtime::on_modules(&found, &specs, &damping, self.options.clone())?;
         let neutral = found.structure.neutral();
         let q0: Vec<f64> = found
@@ -331,13 +509,16 @@ impl Modular {
             .zip(neutral)
             .map(|(j, n)| q.get(*j).copied().unwrap_or(n))
             .collect();
+        // Its ticks are numbered on from the last one's: the pose pass of the
+        // positions announces the boundary down the tree to every PCU.
+        runtime.number_ticks_after(self.ticks);
         runtime.set_positions(&q0)?;
-        for (i, (_, r)) in kept.iter().enumerate() {
-            if let Some(r) = r {
-                runtime.set_reference(i, *r)?;
+        for (i, t) in kept.iter().enumerate() {
+            if let Some(r) = t.reference {
+                runtime.set_reference(i, r)?;
             }
         }
-        let tick = self.ticks;
+        let tick = self.ticks + 1;
         self.events
             .extend(refusals(tick, &found, &self.found.refused));
         // Those that asked to leave, or hung from one that did; the others
@@ -373,11 +554,7 @@ impl Modular {
             let links = links_of(&modules);
             self.events.push(ModuleEvent::Left {
                 tick,
-                lost_tasks: lost
-                    .iter()
-                    .filter(|(t, _)| links.contains(&t.link))
-                    .map(|(t, _)| t.link.clone())
-                    .collect(),
+                lost_tasks: lost.iter().filter(|t| links.contains(t)).cloned().collect(),
                 modules,
                 asked,
             });
@@ -388,7 +565,6 @@ impl Modular {
                 modules: joined,
             });
         }
-        self.tasks = kept;
         self.found = found;
         self.damping = damping;
         self.runtime = Some(runtime);
@@ -401,5 +577,91 @@ impl Modular {
             Some(r) => r.close(),
             None => Ok(()),
         }
+    }
+}
+
+/// The closed loop of [`motion`](crate::motion) on a robot of modules. Task
+/// indices are those given; a lost task has no error (`None`), and its
+/// reference is not set again (its loss is a [`ModuleEvent::Left`]). Under
+/// [`OnLoss::Continue`], a tick in which a module is lost commands zero
+/// velocity everywhere and counts as run; the structure that remains runs
+/// from the next (a worker that fell silent while every module is still
+/// there fails the tick). Under [`OnLoss::Stop`] it fails the tick, and so every
+/// later tick (the loop ends there).
+impl Drive for Modular {
+    fn tick(&mut self, dt: f64) -> Result<()> {
+        match Modular::tick(self, dt) {
+            Err(e @ Error::WorkerLost { .. }) if self.on_loss == OnLoss::Continue => {
+                self.ticks += 1;
+                self.faulted = false;
+                // Unless no module is gone: then the fault stands.
+                match self.reassemble(true)?.is_empty() {
+                    true => Err(e),
+                    false => Ok(()),
+                }
+            }
+            r => r,
+        }
+    }
+
+    fn task_errors(&self, out: &mut Vec<Option<PoseError>>) -> Result<()> {
+        let served = self.runtime.as_ref().ok_or(Error::Closed)?.task_errors();
+        let mut next = served.iter();
+        out.clear();
+        out.extend(self.tasks.iter().map(|t| match t.lost {
+            true => None,
+            false => next.next().copied().flatten(),
+        }));
+        Ok(())
+    }
+
+    fn positions(&self) -> Vec<f64> {
+        self.runtime
+            .as_ref()
+            .map_or_else(Vec::new, |r| r.positions().to_vec())
+    }
+
+    fn velocities(&self) -> Vec<f64> {
+        self.runtime
+            .as_ref()
+            .map_or_else(Vec::new, |r| r.velocities().to_vec())
+    }
+
+    fn gamma(&self) -> f64 {
+        self.runtime.as_ref().map_or(0.0, Runtime::gamma)
+    }
+
+    fn clamped(&self) -> Vec<usize> {
+        self.runtime.as_ref().map_or_else(Vec::new, Drive::clamped)
+    }
+
+    fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
+        if self.is_lost(index) {
+            return Ok(());
+        }
+        Modular::set_reference(self, index, reference)
+    }
+
+    fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
+        if self.is_lost(index) {
+            return Ok(());
+        }
+        Modular::set_velocity_target(self, index, theta)
+    }
+
+    fn stop(&mut self) -> Result<()> {
+        self.runtime()?.stop()
+    }
+
+    fn latency_us(&self) -> Option<f64> {
+        self.runtime.as_ref().and_then(Drive::latency_us)
+    }
+
+    fn changes(&mut self) -> Vec<ModuleEvent> {
+        self.events()
+    }
+
+    fn structure(&self) -> Option<&Structure> {
+        Some(&self.found.structure)
     }
 }

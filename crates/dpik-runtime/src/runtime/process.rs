@@ -42,7 +42,8 @@ pub(super) struct WorkerSpec {
     pub zenoh: Option<ZenohSide>,
 }
 
-/// How a worker of the handle's host reaches the workers on other hosts.
+/// How a worker reaches the workers of other hosts (and, on another host
+/// than the handle's, the handle).
 #[derive(Clone, serde::Serialize, serde::Deserialize)]
 pub(super) struct ZenohSide {
     /// The runtime's Zenoh tag.
@@ -51,6 +52,10 @@ pub(super) struct ZenohSide {
     pub connect: Vec<String>,
     /// Per part: whether its worker is on another host.
     pub remote: Vec<bool>,
+    /// The worker is on another host than the handle's: its iceoryx2 is
+    /// that of its host's workers only, and the handle's commands and its
+    /// reports go over Zenoh.
+    pub over_zenoh: bool,
 }
 
 /// The line a worker process writes once its ports are made.

@@ -228,6 +228,20 @@ pub(super) fn start_threads<T: Transport>(
     Err(error)
 }
 
+/// The CPUs this process may run on (its affinity mask).
+pub(super) fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t is valid; sched_getaffinity fills it.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
+    }
+}
+
 fn pin_to(cpu: usize) {
     // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes within it.
     unsafe {
@@ -235,4 +249,73 @@ fn pin_to(cpu: usize) {
         libc::CPU_SET(cpu, &mut set);
         libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
     }
+}
+
+/// File descriptors one worker thread takes in this process with its
+/// iceoryx2 ports and its share of the handle's (measured: 61 per worker on
+/// chains of 17 to 81 PCUs, `threads:2` to `pcu`).
+const FDS_PER_ICEORYX2_WORKER: u64 = 64;
+/// Memory mappings one worker thread takes: its stack and guard page, its
+/// signal stack and guard page.
+const MAPS_PER_THREAD: u64 = 4;
+/// Memory mappings of one worker's iceoryx2 shared memory (measured: 34).
+const MAPS_PER_ICEORYX2_WORKER: u64 = 36;
+
+/// Whether this process can host `workers` more worker threads (over
+/// iceoryx2 if `iceoryx2`), counted before any starts: file descriptors
+/// (against the hard limit), threads and memory mappings. A start beyond them would fail part-way inside a
+/// thread, or abort the process.
+pub(super) fn check_capacity(workers: usize, iceoryx2: bool, placement: &str) -> Result<()> {
+    let workers = workers as u64;
+    let refuse = |reason: String| Error::Placement {
+        placement: placement.to_string(),
+        reason: format!(
+            "{reason}; use threads:auto (one worker per core) or threads:N with fewer workers"
+        ),
+    };
+    let entries = |path: &str| std::fs::read_dir(path).map_or(0, |d| d.count() as u64);
+    let number = |path: &str| {
+        std::fs::read_to_string(path)
+            .ok()
+            .and_then(|s| s.trim().parse::<u64>().ok())
+    };
+    if iceoryx2 {
+        let need = entries("/proc/self/fd") + workers * FDS_PER_ICEORYX2_WORKER;
+        let mut limit = libc::rlimit {
+            rlim_cur: 0,
+            rlim_max: 0,
+        };
+        // SAFETY: getrlimit with a valid rlimit. (The transport raises
+        // the soft limit to the hard one when it starts.)
+        let got = unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut limit) } == 0;
+        if got && need > limit.rlim_max {
+            return Err(refuse(format!(
+                "{workers} worker threads over iceoryx2 need about {need} file descriptors \
+                 ({FDS_PER_ICEORYX2_WORKER} each); the limit (ulimit -n) is {}",
+                limit.rlim_max
+            )));
+        }
+    }
+    let threads = entries("/proc/self/task") + workers;
+    if let Some(max) = number("/proc/sys/kernel/threads-max").filter(|&m| threads > m) {
+        return Err(refuse(format!(
+            "{workers} worker threads would make {threads} threads; the kernel allows {max} \
+             (kernel.threads-max)"
+        )));
+    }
+    let per = MAPS_PER_THREAD
+        + if iceoryx2 {
+            MAPS_PER_ICEORYX2_WORKER
+        } else {
+            0
+        };
+    let maps = std::fs::read_to_string("/proc/self/maps").map_or(0, |m| m.lines().count() as u64)
+        + workers * per;
+    if let Some(max) = number("/proc/sys/vm/max_map_count").filter(|&m| maps > m) {
+        return Err(refuse(format!(
+            "{workers} worker threads need about {maps} memory mappings ({per} each); the kernel \
+             allows {max} per process (vm.max_map_count)"
+        )));
+    }
+    Ok(())
 }

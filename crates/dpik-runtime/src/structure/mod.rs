@@ -103,7 +103,7 @@ impl Structure {
     /// Loads a URDF file.
     pub fn from_urdf_file(path: impl AsRef<std::path::Path>) -> Result<Structure> {
         let path = path.as_ref();
-        let xml = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        let xml = crate::read_text(path).map_err(|source| Error::Io {
             path: path.to_path_buf(),
             source,
         })?;
@@ -200,6 +200,21 @@ impl Structure {
             .iter()
             .filter(|j| j.mimic.is_some())
             .map(|j| j.name.as_str())
+            .collect()
+    }
+
+    /// The mimic relations that name no other movable joint of the
+    /// structure (a typo in the URDF, a fixed joint, the joint itself):
+    /// `(mimic joint, the name it gives)`. dpik drives mimic joints
+    /// independently either way; these are reported, not refused.
+    pub fn broken_mimics(&self) -> Vec<(&str, &str)> {
+        self.joints
+            .iter()
+            .filter_map(|j| {
+                let m = j.mimic.as_ref()?;
+                let known = m.joint != j.name && self.joints.iter().any(|k| k.name == m.joint);
+                (!known).then_some((j.name.as_str(), m.joint.as_str()))
+            })
             .collect()
     }
 
@@ -350,13 +365,13 @@ pub(crate) fn check_positions(dof: usize, name: impl Fn(usize) -> String, q: &[f
             got: q.len(),
         });
     }
-    if let Some(j) = q.iter().position(|x| !x.is_finite()) {
-        return Err(Error::Joint {
-            joint: name(j),
-            source: dpik_core::Error::NonFinite {
-                what: dpik_core::Input::Position,
-            },
-        });
+    for (j, x) in q.iter().enumerate() {
+        dpik_core::check_numbers(dpik_core::Input::Position, [x]).map_err(|source| {
+            Error::Joint {
+                joint: name(j),
+                source,
+            }
+        })?;
     }
     Ok(())
 }

@@ -31,15 +31,7 @@ impl Element<'_> {
 
 pub(super) fn parse(xml: &str, file: &str) -> Result<Structure> {
     let file_s = file.to_string();
-    let doc = roxmltree::Document::parse(xml).map_err(|e| {
-        let pos = e.pos();
-        Error::Xml {
-            file: file_s.clone(),
-            line: pos.row,
-            column: pos.col,
-            message: e.to_string(),
-        }
-    })?;
+    let doc = crate::xml::document(xml, file)?;
     let robot = doc.root_element();
     if robot.tag_name().name() != "robot" {
         return Err(Error::Urdf {
@@ -99,17 +91,32 @@ pub(super) fn parse(xml: &str, file: &str) -> Result<Structure> {
         None => "<robot name=\"r\">".to_string(),
     };
     let mut parsed: Vec<urdf_rs::Joint> = Vec::with_capacity(joints.len());
-    for chunk in joints.chunks(512) {
+    let read = |chunk: &[Element<'_>]| {
         let mut lean = head.clone();
         for j in chunk {
             lean.push_str(&xml[j.node.range()]);
         }
         lean.push_str("</robot>");
-        let part = urdf_rs::read_from_string(&lean).map_err(|e| Error::Urdf {
-            file: file.to_string(),
-            message: e.to_string(),
-        })?;
-        parsed.extend(part.joints);
+        urdf_rs::read_from_string(&lean)
+    };
+    for chunk in joints.chunks(512) {
+        match read(chunk) {
+            Ok(part) => parsed.extend(part.joints),
+            // urdf-rs's messages name neither line nor joint: find the
+            // joint, one at a time.
+            Err(e) => {
+                let (el, e) = chunk
+                    .iter()
+                    .find_map(|j| read(std::slice::from_ref(j)).err().map(|e| (j, e)))
+                    .unwrap_or((&chunk[0], e));
+                return Err(Error::UrdfJoint {
+                    file: file.to_string(),
+                    joint: el.name.clone(),
+                    message: e.to_string(),
+                    line: el.line,
+                });
+            }
+        }
     }
     let name = robot.attribute("name").unwrap_or("robot").to_string();
 
@@ -288,11 +295,10 @@ fn build(
                     },
                 })?;
                 let limits = limits(file, el, kind, &j.limit)?;
-                let mimic = j.mimic.as_ref().map(|m| Mimic {
-                    joint: m.joint.clone(),
-                    multiplier: m.multiplier.unwrap_or(1.0),
-                    offset: m.offset.unwrap_or(0.0),
-                });
+                let mimic = match &j.mimic {
+                    Some(m) => Some(mimic(file, el, m)?),
+                    None => None,
+                };
                 movable.push(Joint {
                     name: el.name.clone(),
                     model,
@@ -327,6 +333,24 @@ fn build(
         out_links,
         movable,
     ))
+}
+
+/// A joint's `<mimic>`, with finite multiplier and offset. (Which joint it
+/// names is checked by [`Structure::broken_mimics`]: real URDFs name joints
+/// that are not there, and dpik does not enforce mimics.)
+fn mimic(file: &str, el: &Element<'_>, m: &urdf_rs::Mimic) -> Result<Mimic> {
+    let (multiplier, offset) = (m.multiplier.unwrap_or(1.0), m.offset.unwrap_or(0.0));
+    if !multiplier.is_finite() {
+        return Err(el.non_finite(file, "mimic multiplier", multiplier));
+    }
+    if !offset.is_finite() {
+        return Err(el.non_finite(file, "mimic offset", offset));
+    }
+    Ok(Mimic {
+        joint: m.joint.clone(),
+        multiplier,
+        offset,
+    })
 }
 
 fn finite3(
@@ -365,6 +389,25 @@ fn limits(
             return Err(el.non_finite(file, field, value));
         }
     }
+    let bad = |reason: String| Error::BadLimits {
+        file: file.to_string(),
+        joint: el.name.clone(),
+        reason,
+        line: el.line,
+    };
+    if l.velocity < 0.0 {
+        return Err(bad(format!(
+            "limit velocity is negative ({}); a speed limit is >= 0 (0: none)",
+            l.velocity
+        )));
+    }
+    if kind != JointKind::Continuous && l.lower > l.upper {
+        return Err(bad(format!(
+            "limit lower ({}) is above limit upper ({})",
+            l.lower, l.upper
+        )));
+    }
+    // velocity="0" (or none given): real URDFs use it for "no limit".
     let velocity = if l.velocity > 0.0 {
         l.velocity
     } else {

@@ -77,6 +77,26 @@ pub struct Iceoryx2 {
     sizes: Sizes,
     /// Each PCU's part (the handle's side knows every PCU's).
     part: Vec<usize>,
+    /// On a host other than the handle's: a shared lock on the runtime's
+    /// `member.lock`, held while this worker is in the runtime (the kernel
+    /// lets it go when the process dies).
+    member: Option<std::fs::File>,
+}
+
+/// The lock file of a runtime's folder on a host other than the handle's.
+const MEMBER_LOCK: &str = "member.lock";
+
+/// `flock(2)` on `file`, without waiting; false if another holds a lock
+/// that excludes it.
+fn try_lock(file: &std::fs::File, exclusive: bool) -> bool {
+    use std::os::fd::AsRawFd;
+    let how = if exclusive {
+        libc::LOCK_EX
+    } else {
+        libc::LOCK_SH
+    };
+    // SAFETY: flock on a file descriptor this File owns.
+    unsafe { libc::flock(file.as_raw_fd(), how | libc::LOCK_NB) == 0 }
 }
 
 impl Iceoryx2 {
@@ -103,6 +123,7 @@ impl Iceoryx2 {
             root,
             sizes: Sizes::of(wirings),
             part: wirings.iter().map(|w| w.part).collect(),
+            member: None,
         })
     }
 
@@ -127,7 +148,51 @@ impl Iceoryx2 {
             root,
             sizes,
             part: Vec::new(),
+            member: None,
         })
+    }
+
+    /// The transport that the workers of a runtime on a host other than
+    /// the handle's share among themselves (its tag, from the handle): the
+    /// first of them makes its folder. The handle's own folders are named
+    /// after its process, and such a folder is not (a tag starting with
+    /// `f`): a sweep for dead processes leaves it to [`Iceoryx2::leave`].
+    pub fn join_far(tag: &str, sizes: Sizes) -> TResult<Iceoryx2> {
+        let root = base_dir().join(tag);
+        let io = |source| TransportError::Io {
+            path: root.join(MEMBER_LOCK),
+            source,
+        };
+        std::fs::create_dir_all(&root).map_err(io)?;
+        let member = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(root.join(MEMBER_LOCK))
+            .map_err(io)?;
+        if !try_lock(&member, false) {
+            return Err(io(std::io::Error::new(
+                std::io::ErrorKind::WouldBlock,
+                "the runtime is ending on this host",
+            )));
+        }
+        let mut t = Iceoryx2::join(tag, sizes)?;
+        t.member = Some(member);
+        Ok(t)
+    }
+
+    /// After a worker of another host than the handle's left its runtime
+    /// (its ports and its [`Iceoryx2`] dropped): the last to leave (the
+    /// only one that can lock `member.lock` alone; workers that died hold
+    /// no lock) removes the runtime's files there.
+    pub fn leave(tag: &str) {
+        let root = base_dir().join(tag);
+        let Ok(lock) = std::fs::File::open(root.join(MEMBER_LOCK)) else {
+            return;
+        };
+        if try_lock(&lock, true) {
+            remove_files(tag, &root);
+        }
     }
 
     /// The runtime's tag (`<pid>-<n>`): its services' prefix and folder.
@@ -336,8 +401,10 @@ fn process_alive(pid: u32) -> bool {
     std::path::Path::new(&format!("/proc/{pid}")).exists()
 }
 
-/// Removes the files of runtimes whose process is gone: iceoryx2's own
-/// dead-node cleanup first, then whatever is left under their prefix.
+/// Removes the files of runtimes whose process is gone. Each runtime's
+/// files are its root folder and its prefix in /dev/shm, and nothing of a
+/// dead process uses them: removing them is the whole cleanup (iceoryx2's
+/// per-node stale-resource walk would take about 15 ms a file).
 fn sweep_dead() {
     let Ok(dirs) = std::fs::read_dir(base_dir()) else {
         return;
@@ -349,14 +416,6 @@ fn sweep_dead() {
         };
         if pid == std::process::id() || process_alive(pid) {
             continue;
-        }
-        if let Ok(cfg) = config_for(&name, &d.path()) {
-            let _ = Node::<ipc::Service>::list(&cfg, |state| {
-                if let NodeState::Dead(view) = state {
-                    let _ = view.try_remove_stale_resources();
-                }
-                CallbackProgression::Continue
-            });
         }
         remove_files(&name, &d.path());
     }
@@ -651,7 +710,10 @@ impl WorkerPorts for Iceoryx2Worker {
                 fed[k] = true;
             }
         };
-        interruptible(self.listener.0.timed_wait(mark, timeout), &self.listener.1)?;
+        interruptible(
+            timed_wait(&self.listener.0, mark, timeout),
+            &self.listener.1,
+        )?;
         self.take(into)
     }
 }
@@ -716,6 +778,20 @@ impl Iceoryx2Worker {
 
 /// A wait that a signal (Ctrl-C, which the program handles) cut short is a
 /// wake-up with nothing new: the caller waits again until its deadline.
+/// Waits up to `timeout` for notifications; a zero timeout only polls
+/// (iceoryx2's timed wait would take it as "no timeout" on its socket).
+fn timed_wait<F: FnMut(iceoryx2::port::EventActivation)>(
+    listener: &Listener<ipc::Service>,
+    callback: F,
+    timeout: Duration,
+) -> Result<u64, iceoryx2::port::listener::ListenerWaitError> {
+    if timeout.is_zero() {
+        listener.try_wait(callback)
+    } else {
+        listener.timed_wait(callback, timeout)
+    }
+}
+
 fn interruptible(
     r: Result<u64, iceoryx2::port::listener::ListenerWaitError>,
     service: &str,
@@ -779,7 +855,7 @@ impl ControlPorts for Iceoryx2Control {
 
     fn wait(&mut self, timeout: Duration, into: &mut Vec<FromPcu>) -> TResult<()> {
         interruptible(
-            self.listener.0.timed_wait(|_| {}, timeout),
+            timed_wait(&self.listener.0, |_| {}, timeout),
             &self.listener.1,
         )?;
         self.take(into)

@@ -1,8 +1,9 @@
-//! Two transports in one runtime: iceoryx2 between the workers of the
-//! handle's host (its threads and its worker processes), Zenoh to the
-//! workers on other hosts. Each edge between workers takes the one its two
-//! ends share; the handle commands a worker of its host over iceoryx2 and
-//! a remote one over Zenoh, and takes reports from both.
+//! Two transports in one runtime: iceoryx2 between the workers of one host
+//! (the handle's threads and worker processes, or the modules of another
+//! host, among themselves), Zenoh between hosts. Each edge between workers
+//! takes the one its two ends share; the handle commands a worker of its
+//! host over iceoryx2 and a remote one over Zenoh, and takes reports from
+//! both.
 //!
 //! Each half is given the wirings with the other half's edges shown as
 //! edges inside the worker: it makes no ports for them. A worker (and the
@@ -23,6 +24,9 @@ pub struct Mixed {
     remote: Vec<bool>,
     /// Each PCU's part (the handle's side).
     part: Vec<usize>,
+    /// A worker's side on another host than the handle's: the handle is
+    /// reached over Zenoh.
+    far: bool,
 }
 
 impl Mixed {
@@ -35,6 +39,18 @@ impl Mixed {
             zenoh,
             remote,
             part,
+            far: false,
+        }
+    }
+
+    /// The side of a worker on another host than the handle's: iceoryx2
+    /// (`ice`, that host's own) between the parts of its host, Zenoh to
+    /// those whose `remote` is true and to the handle (its commands, the
+    /// worker's reports).
+    pub fn far(ice: Iceoryx2, zenoh: Zenoh, remote: Vec<bool>) -> Mixed {
+        Mixed {
+            far: true,
+            ..Mixed::new(ice, zenoh, remote, Vec::new())
         }
     }
 
@@ -82,8 +98,11 @@ fn carried(pcus: &[Wiring], carried: impl Fn(usize) -> bool) -> Vec<Wiring> {
 /// hosts.
 pub struct MixedWorker {
     ice: Iceoryx2Worker,
-    /// None for a worker all of whose neighbours are on this host.
+    /// None for a worker of the handle's host all of whose neighbours are
+    /// on it.
     zenoh: Option<ZenohWorker>,
+    /// The handle is on another host: reports go over Zenoh.
+    far: bool,
 }
 
 /// The handle's ports to the workers of its host and of the others.
@@ -99,7 +118,7 @@ impl Transport for Mixed {
     type Control = MixedControl;
 
     fn worker_ports(&self, part: usize, pcus: &[Wiring]) -> TResult<MixedWorker> {
-        let zenoh = if remote_neighbours(pcus, &self.remote) {
+        let zenoh = if self.far || remote_neighbours(pcus, &self.remote) {
             let only = carried(pcus, |k| self.is_remote(k));
             Some(self.zenoh.worker_ports(part, &only)?)
         } else {
@@ -110,6 +129,7 @@ impl Transport for Mixed {
                 .ice
                 .worker_ports(part, &carried(pcus, |k| !self.is_remote(k)))?,
             zenoh,
+            far: self.far,
         })
     }
 
@@ -157,11 +177,24 @@ impl WorkerPorts for MixedWorker {
     }
 
     fn report(&mut self, report: &FromPcu) -> TResult<()> {
-        self.ice.report(report)
+        match (&mut self.zenoh, self.far) {
+            (Some(z), true) => z.report(report),
+            _ => self.ice.report(report),
+        }
     }
 
     fn wake_handle(&mut self) -> TResult<()> {
-        self.ice.wake_handle()
+        match (&mut self.zenoh, self.far) {
+            (Some(z), true) => z.wake_handle(),
+            _ => self.ice.wake_handle(),
+        }
+    }
+
+    fn flush(&mut self) -> TResult<()> {
+        match (&mut self.zenoh, self.far) {
+            (Some(z), true) => z.flush(),
+            _ => self.ice.flush(),
+        }
     }
 
     fn wait(&mut self, timeout: Duration, into: &mut Vec<(usize, Inbound)>) -> TResult<()> {

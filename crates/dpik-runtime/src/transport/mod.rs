@@ -251,7 +251,8 @@ pub trait WorkerPorts {
         Ok(())
     }
     /// Blocks until something arrives or `timeout` passes; appends what
-    /// arrived, each with the PCU it is for, commands first.
+    /// arrived, each with the PCU it is for, commands first. A zero
+    /// `timeout` only takes what is there.
     fn wait(&mut self, timeout: Duration, into: &mut Vec<(usize, Inbound)>) -> TResult<()>;
 }
 
@@ -265,6 +266,7 @@ pub trait ControlPorts {
     fn post(&mut self, pcu: usize, cmd: &Command) -> TResult<()>;
     /// Wakes the worker of PCU `pcu` (to take what was posted).
     fn wake(&mut self, pcu: usize) -> TResult<()>;
-    /// Blocks until reports arrive or `timeout` passes; appends them.
+    /// Blocks until reports arrive or `timeout` passes; appends them. A
+    /// zero `timeout` only takes what is there.
     fn wait(&mut self, timeout: Duration, into: &mut Vec<FromPcu>) -> TResult<()>;
 }
