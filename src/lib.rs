@@ -36,9 +36,9 @@ pub use dpik_core::{
     Trajectory, Twist, Up, Waypoint, YNode, MAX_MAGNITUDE,
 };
 pub use dpik_runtime::{
-    motion, oracle, read_text, transport, ControlLoop, Damping, Drive, Error, Goal, Network,
-    Options, Parts, PcuKind, PcuNode, Placement, Reached, Result, Runtime, Sequential, Stats,
-    Structure, TaskSpec, TickReport, Traffic, TransportKind, DEFAULT_ROBOT_URDF,
+    motion, oracle, read_text, transport, ControlLoop, Damping, Drive, Error, Goal, Interrupt,
+    Network, Options, Parts, PcuKind, PcuNode, Placement, Reached, Result, Runtime, Sequential,
+    Stats, Structure, TaskSpec, TickReport, Traffic, TransportKind, DEFAULT_ROBOT_URDF,
 };
 pub use nalgebra;
 

@@ -416,6 +416,75 @@ fn twenty_runtimes_in_a_loop_leave_no_threads_and_no_resources() {
 }
 
 #[test]
+fn an_interrupt_ends_the_start_at_every_stage_and_leaves_nothing_running() {
+    // The interrupt says "stop" on its k-th question: k = 1 in the workers'
+    // start (threads or processes), a larger k in the first pose pass. An
+    // interrupt that never says so lets the same start finish.
+    let _serial = serial();
+    let s = Structure::from_urdf_str(&chain_urdf(12, 5)).unwrap();
+    let tasks = [TaskSpec::new("l12", Task::of(TaskKind::Pose))];
+    let before = threads();
+    let mut stages = std::collections::BTreeSet::new();
+    for route in [
+        Route(Placement::Pcu, TransportKind::InProcess),
+        Route(threads_n(2), TransportKind::Iceoryx2),
+        Route(
+            Placement::Processes(std::num::NonZeroUsize::new(2).unwrap()),
+            TransportKind::Iceoryx2,
+        ),
+    ] {
+        for k in [1usize, 2, 3, 5, 8, 13, 1000000] {
+            let asked = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+            let a = asked.clone();
+            let o = Options {
+                interrupt: Some(dpik::Interrupt::new(move || {
+                    a.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1 >= k
+                })),
+                ..options(route.clone())
+            };
+            match Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), o) {
+                Ok(mut rt) => {
+                    assert!(
+                        asked.load(std::sync::atomic::Ordering::SeqCst) < k,
+                        "{route:?}, k = {k}: the start went on after its interrupt said stop"
+                    );
+                    rt.tick(0.0).unwrap();
+                    rt.close().unwrap();
+                }
+                Err(Error::Interrupted { during }) => {
+                    stages.insert(during);
+                }
+                Err(e) => panic!("{route:?}, k = {k}: {e}"),
+            }
+        }
+    }
+    // Each stage was interrupted at least once.
+    for stage in [
+        "started its worker threads",
+        "started its worker processes",
+        "made its pose pass",
+    ] {
+        assert!(
+            stages.contains(stage),
+            "{stage} never interrupted: {stages:?}"
+        );
+    }
+    assert!(
+        threads() <= before + 2,
+        "threads: {before} before, {} after",
+        threads()
+    );
+    let left: Vec<_> = dpik::transport::iceoryx2::resources_of_this_process()
+        .into_iter()
+        .filter(|p| !p.to_string_lossy().contains("keep"))
+        .collect();
+    assert!(
+        left.is_empty() || std::env::var("RUST_TEST_THREADS").is_err(),
+        "left behind: {left:?}"
+    );
+}
+
+#[test]
 fn two_runtimes_at_once_do_not_see_each_other() {
     let _serial = serial();
     let s = Structure::default_robot();

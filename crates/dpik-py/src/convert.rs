@@ -45,7 +45,7 @@ fn class_of(e: &Error) -> &'static str {
         | Error::Panicked { .. }
         | Error::Refused { .. } => "TransportError",
         Error::Closed => "ClosedError",
-        Error::Log { .. } | Error::Live { .. } => "DpikError",
+        Error::Log { .. } | Error::Live { .. } | Error::Interrupted { .. } => "DpikError",
         _ => "InvalidInputError",
     }
 }
@@ -66,9 +66,55 @@ pub fn raise(name: &'static str, message: String) -> PyErr {
     })
 }
 
-/// A Rust error as its Python exception, with the Rust message.
+/// A Rust error as its Python exception, with the Rust message; a wait
+/// that [`python_interrupt`] ended raises what the signal's handler raised
+/// (`KeyboardInterrupt` for Ctrl-C).
 pub fn to_py(e: Error) -> PyErr {
+    if let Error::Interrupted { .. } = e {
+        return SIGNALLED
+            .take()
+            .unwrap_or_else(|| pyo3::exceptions::PyKeyboardInterrupt::new_err(e.to_string()));
+    }
     raise(class_of(&e), e.to_string())
+}
+
+thread_local! {
+    /// The exception a signal handler raised during a wait, until the
+    /// wait's error takes it.
+    static SIGNALLED: std::cell::Cell<Option<PyErr>> = const { std::cell::Cell::new(None) };
+}
+
+/// The interrupt of a runtime started from Python: its waits (the start,
+/// a recovery, a structure change) ask Python whether a signal came, and
+/// end when its handler raised (Ctrl-C: `KeyboardInterrupt`), which the
+/// call then raises.
+pub fn python_interrupt() -> dpik_runtime::runtime::Interrupt {
+    dpik_runtime::runtime::Interrupt::new(|| match Python::attach(|py| py.check_signals()) {
+        Ok(()) => false,
+        Err(e) => {
+            SIGNALLED.set(Some(e));
+            true
+        }
+    })
+}
+
+/// `InternalError` for a Rust panic that `#[guarded]` caught at an entry
+/// point: a bug in dpik, never the caller's input. The panic's message
+/// (its payload, when it is text) is kept; the panic hook has already
+/// printed where it happened on stderr.
+pub fn panicked(payload: Box<dyn std::any::Any + Send>) -> PyErr {
+    let message = match (
+        payload.downcast_ref::<&str>(),
+        payload.downcast_ref::<String>(),
+    ) {
+        (Some(s), _) => s.to_string(),
+        (_, Some(s)) => s.clone(),
+        _ => "(no message)".to_string(),
+    };
+    raise(
+        "InternalError",
+        format!("dpik panicked, a bug in dpik (please report it): {message}"),
+    )
 }
 
 /// `InvalidInputError` (a `ValueError`) for argument `what`.

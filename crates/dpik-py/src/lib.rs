@@ -16,6 +16,15 @@ mod trajectory;
 
 use pyo3::prelude::*;
 
+/// Panics with `message`, inside `#[guarded]` as every entry point is: the
+/// tests' way to see a panic arrive as `dpik.InternalError`. Private (not in
+/// the stub).
+#[dpik_py_macros::guarded]
+#[pyfunction]
+fn _panic(message: &str) {
+    panic!("{message}")
+}
+
 #[pymodule]
 fn _dpik(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<robot::PyRobot>()?;
@@ -28,6 +37,7 @@ fn _dpik(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(runtime::serve, m)?)?;
     m.add_function(wrap_pyfunction!(runtime::module_run, m)?)?;
     m.add_function(wrap_pyfunction!(runtime::split_modules, m)?)?;
+    m.add_function(wrap_pyfunction!(_panic, m)?)?;
     m.add("DEFAULT_DAMPING", dpik_runtime::Damping::DEFAULT_MU)?;
     m.add("UP_MESSAGE_BYTES", dpik_core::Up::SIZE)?;
     m.add("DOWN_MESSAGE_BYTES", dpik_core::Down::SIZE)?;

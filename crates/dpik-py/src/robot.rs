@@ -3,6 +3,7 @@
 use crate::convert::{pose, pose_array, to_py, vector};
 use crate::solve::Solvers;
 use dpik_core::Pose;
+use dpik_py_macros::guarded;
 use dpik_runtime::{PcuKind, Structure};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
@@ -49,6 +50,7 @@ impl PyRobot {
     }
 }
 
+#[guarded]
 #[pymethods]
 impl PyRobot {
     /// Loads a URDF file (`str` or `os.PathLike`).

@@ -5,12 +5,13 @@
 //! raises `WrongThreadError` otherwise, before touching the ports. Every call
 //! releases the GIL while the PCUs work; the PCU threads never call Python.
 
-use crate::convert::{invalid, is_number, pose, to_py, vector};
+use crate::convert::{invalid, is_number, pose, python_interrupt, to_py, vector};
 use crate::robot::PyRobot;
 use crate::solve::{damping_of, target_list, task_list};
 use crate::task::PyTask;
 use crate::trajectory::PyTrajectory;
 use dpik_core::{Gains, Reference, Twist};
+use dpik_py_macros::guarded;
 use dpik_runtime::runtime::modular::{Modular, ModuleEvent, OnLoss};
 use dpik_runtime::{
     motion, ControlLoop, Drive, Error, Goal, Options, Placement, Recorded, Recorder, Runtime,
@@ -386,6 +387,7 @@ impl PyRuntime {
 /// `python -m dpik worker`: runs one worker process of a runtime placed on
 /// processes, its part read from standard input; returns the exit status
 /// (0, or 1 with the error on standard error).
+#[guarded]
 #[pyfunction]
 #[pyo3(name = "_worker_main")]
 pub fn worker_main(py: Python<'_>) -> i32 {
@@ -407,6 +409,7 @@ pub fn worker_main(py: Python<'_>) -> i32 {
 /// `python -m dpik worker --zenoh-listen …`: serves runtimes over Zenoh, one
 /// after another; returns only on an error (exit status 1, the error on
 /// standard error).
+#[guarded]
 #[pyfunction]
 #[pyo3(name = "_serve")]
 pub fn serve(py: Python<'_>, listen: String, connect: Vec<String>) -> i32 {
@@ -423,6 +426,7 @@ pub fn serve(py: Python<'_>, listen: String, connect: Vec<String>) -> i32 {
 /// the module and serves the runtimes that place its PCUs on it; returns
 /// only on an error (exit status 1, the error on standard error; 2 for a
 /// bad module or plug).
+#[guarded]
 #[pyfunction]
 #[pyo3(name = "_module_run")]
 pub fn module_run(
@@ -465,6 +469,7 @@ pub fn module_run(
 /// joint with the links fixed to it, and the base: the root link), every
 /// name prefixed with `prefix`, and writes `dir/plugs.toml`. Returns the
 /// modules' names, the base first.
+#[guarded]
 #[pyfunction]
 #[pyo3(signature = (urdf, dir, prefix = ""))]
 pub fn split_modules(
@@ -487,6 +492,7 @@ pub fn split_modules(
     .map_err(to_py)
 }
 
+#[guarded]
 #[pymethods]
 impl PyRuntime {
     #[new]
@@ -562,6 +568,7 @@ impl PyRuntime {
             ]),
             zenoh_listen,
             zenoh_connect,
+            interrupt: Some(python_interrupt()),
         };
         PyRuntime::start(py, &r.structure, tasks, damping, options, mcap, live, None)
     }
@@ -631,6 +638,7 @@ impl PyRuntime {
             deadline,
             zenoh_listen,
             zenoh_connect,
+            interrupt: Some(python_interrupt()),
             ..Options::default()
         };
         let base = base.to_string();

@@ -9,6 +9,7 @@
 use crate::convert::{invalid, is_number, to_py, vector, vector_with, Item};
 use crate::robot::PyRobot;
 use crate::task::PyTask;
+use dpik_py_macros::guarded;
 use dpik_runtime::{oracle, Damping, Error, Sequential, TaskSpec};
 use numpy::PyArray1;
 use pyo3::prelude::*;
@@ -211,6 +212,7 @@ fn answer<'py>(
 /// `(task.rows,)` (rad/s and m/s, world axes, `[ω; v]` rows of `H`);
 /// `damping`: μ ≥ 0, one float or `(dof,)`. Returns `q̇` `(dof,)`, and with
 /// `return_cost=True` also the optimal cost `Σ‖θ̄ − H J q̇‖²_W + Σ μ q̇²`.
+#[guarded]
 #[pyfunction]
 #[pyo3(signature = (robot, q, tasks, targets, damping = None, return_cost = false))]
 pub fn solve_velocity<'py>(
@@ -253,6 +255,7 @@ pub fn solve_velocity<'py>(
 /// Jacobians, weighted damped least squares by QR; where some μ = 0, the
 /// minimum-norm minimizer by column-pivoted QR):
 /// for users who want to compare. Arguments and results as `solve_velocity`.
+#[guarded]
 #[pyfunction]
 #[pyo3(signature = (robot, q, tasks, targets, damping = None, return_cost = false))]
 pub fn solve_velocity_reference<'py>(

@@ -2,8 +2,9 @@
 
 use crate::convert::{invalid, matrix, pose, pose_array, vector};
 use dpik_core::{Pose, Selection, Task as CoreTask, TaskKind};
+use dpik_py_macros::guarded;
 use dpik_runtime::TaskSpec;
-use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -26,6 +27,7 @@ pub struct PyTask {
     kind: String,
 }
 
+#[guarded]
 #[pymethods]
 impl PyTask {
     #[new]
@@ -128,8 +130,8 @@ impl PyTask {
         PyArray1::from_slice(py, self.spec.task.weights())
     }
 
-    fn __repr__(&self, py: Python<'_>) -> String {
-        let w = self.weight(py).to_vec().unwrap_or_default();
+    fn __repr__(&self) -> String {
+        let w = self.spec.task.weights().to_vec();
         let uniform = w.iter().all(|x| *x == w[0]);
         let weight = if uniform {
             format!("{}", w[0])
@@ -140,7 +142,7 @@ impl PyTask {
             "Task(link={:?}, kind={:?}, rows={}, weight={weight})",
             self.spec.link,
             self.kind,
-            self.rows()
+            self.spec.task.rows()
         )
     }
 }

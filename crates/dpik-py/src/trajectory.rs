@@ -2,6 +2,7 @@
 
 use crate::convert::{invalid, matrix, pose, pose_array, vector};
 use dpik_core::{Trajectory as CoreTrajectory, Waypoint};
+use dpik_py_macros::guarded;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use numpy::PyArray1;
 use pyo3::prelude::*;
@@ -38,6 +39,7 @@ fn orientation(obj: &Bound<'_, PyAny>) -> PyResult<UnitQuaternion<f64>> {
     ))
 }
 
+#[guarded]
 #[pymethods]
 impl PyTrajectory {
     /// A circle of `radius` m at `frequency` Hz about `axis` (default z)

@@ -16,7 +16,7 @@ def solve(q=Q, tasks=(TASK,), targets=(np.zeros(6),), **kw):
 
 def test_the_hierarchy():
     for cls in [dpik.UrdfError, dpik.UnknownNameError, dpik.InvalidInputError, dpik.FaultError,
-                dpik.TransportError, dpik.ClosedError]:
+                dpik.TransportError, dpik.ClosedError, dpik.WrongThreadError, dpik.InternalError]:
         assert issubclass(cls, dpik.DpikError)
     assert issubclass(dpik.InvalidInputError, ValueError)
     assert issubclass(dpik.UnknownNameError, LookupError)
@@ -150,6 +150,81 @@ def test_a_runtime_used_from_another_thread_raises_instead_of_crashing():
         assert isinstance(e, dpik.WrongThreadError), repr(e)
         assert "belongs to the thread that made it" in str(e)
     assert reprs == ["Runtime(dof=15, tasks=1, of another thread)"]
+
+
+def test_a_rust_panic_arrives_as_an_internal_error_not_a_base_exception():
+    from dpik import _dpik
+
+    with pytest.raises(dpik.InternalError, match="dpik panicked, a bug in dpik .*: boom 42"):
+        _dpik._panic("boom 42")
+    try:
+        _dpik._panic("caught by except Exception")
+    except Exception as e:  # a PanicException would pass through this
+        assert isinstance(e, dpik.DpikError)
+
+
+def test_every_entry_point_is_guarded_against_panics():
+    import pathlib
+    import re
+
+    src = pathlib.Path(__file__).resolve().parent.parent / "src"
+    if not src.is_dir():
+        pytest.skip("the crate's sources are not beside its tests")
+    unguarded = []
+    for path in sorted(src.glob("*.rs")):
+        lines = path.read_text().splitlines()
+        for i, line in enumerate(lines):
+            if re.fullmatch(r"#\[(pymethods|pyfunction)\]", line.strip()):
+                if i == 0 or lines[i - 1].strip() not in ("#[guarded]", "#[dpik_py_macros::guarded]"):
+                    unguarded.append(f"{path.name}:{i + 1}")
+    assert unguarded == [], "entry points without #[guarded] above them: " + ", ".join(unguarded)
+
+
+def _sigint_in(seconds):
+    import os
+    import signal
+    import threading
+
+    timer = threading.Timer(seconds, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    return timer
+
+
+def test_ctrl_c_while_connect_waits_for_its_base_raises_keyboard_interrupt_then():
+    import time
+
+    files, threads = _own_files(), _threads()
+    timer = _sigint_in(0.5)
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        dpik.Runtime.connect("no_such_base", [dpik.Task("x")], within=120.0)
+    elapsed = time.monotonic() - t0
+    timer.join()
+    # Not a speed claim: without the interrupt the wait would last its 120 s
+    # and end in an error; half of it tells the two apart on any machine.
+    assert elapsed < 60.0, elapsed
+    assert _own_files() == files
+
+
+def test_ctrl_c_while_a_runtime_starts_raises_keyboard_interrupt_and_leaves_nothing():
+    links = "".join(f'<link name="l{i}"/>' for i in range(121))
+    joints = "".join(
+        f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/>'
+        f'<origin xyz="0 0 0.1"/><axis xyz="{i % 2} {1 - i % 2} 0"/>'
+        f'<limit lower="-3" upper="3" velocity="2" effort="1"/></joint>'
+        for i in range(120)
+    )
+    robot = dpik.Robot.from_urdf_string(f'<robot name="long">{links}{joints}</robot>')
+    files, threads = _own_files(), _threads()
+    timer = _sigint_in(0.05)
+    with pytest.raises(KeyboardInterrupt):
+        with dpik.Runtime(robot, [dpik.Task("l120")], placement="pcu") as rt:
+            # A start faster than the signal: it comes at the next call.
+            while True:
+                rt.step_velocity([np.zeros(6)])
+    timer.join()
+    assert _own_files() == files
+    assert _threads() == threads
 
 
 def _own_files():

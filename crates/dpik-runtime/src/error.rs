@@ -338,6 +338,13 @@ pub enum Error {
     /// The runtime was closed.
     #[error("the runtime is closed")]
     Closed,
+    /// The start (or a recovery) was interrupted by its
+    /// [`Interrupt`](crate::runtime::Interrupt); what had started is shut down.
+    #[error("interrupted while the runtime {during}; what had started is shut down")]
+    Interrupted {
+        /// "started its workers", "made its first pose pass", …
+        during: &'static str,
+    },
     /// A PCU refused a command, and why.
     #[error("PCU '{pcu}' refused the command: {source}")]
     Refused {

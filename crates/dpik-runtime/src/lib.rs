@@ -27,7 +27,7 @@ pub mod xml;
 pub use error::{Error, Result};
 pub use log::{EventKind, Recorded, Recorder, TaskLog, Telemetry, TickLog};
 pub use motion::{ControlLoop, Drive, Goal, Reached, TaskOutcome, TickState, TrackError, Tracked};
-pub use runtime::{Injection, Options, Parts, Placement, Runtime, Stats, TransportKind};
+pub use runtime::{Injection, Interrupt, Options, Parts, Placement, Runtime, Stats, TransportKind};
 pub use sequential::{Sequential, TickReport, Traffic};
 pub use structure::{Network, PcuKind, PcuNode, Structure};
 pub use tasks::TaskSpec;

@@ -17,6 +17,7 @@ from .errors import (
     ClosedError as ClosedError,
     DpikError as DpikError,
     FaultError as FaultError,
+    InternalError as InternalError,
     InvalidInputError as InvalidInputError,
     TransportError as TransportError,
     UnknownNameError as UnknownNameError,

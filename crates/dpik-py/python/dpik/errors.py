@@ -38,6 +38,11 @@ class WrongThreadError(DpikError):
     shared-memory ports cannot move between threads)."""
 
 
+class InternalError(DpikError):
+    """A bug in dpik: its Rust code panicked. The message is the panic's;
+    the call did nothing more (a runtime it happened in is faulted)."""
+
+
 __all__ = [
     "DpikError",
     "UrdfError",
@@ -47,4 +52,5 @@ __all__ = [
     "TransportError",
     "ClosedError",
     "WrongThreadError",
+    "InternalError",
 ]

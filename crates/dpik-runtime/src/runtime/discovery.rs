@@ -72,6 +72,21 @@ struct Described {
     host: String,
 }
 
+/// What module `name` answered when asked to describe itself (postcard
+/// of its file, plug and host): its module, plug and host, or why they do
+/// not decode. Any bytes give one or the other, never a panic (the fuzz
+/// target `description` holds it).
+pub fn decode_description(
+    bytes: &[u8],
+    name: &str,
+) -> std::result::Result<(Module, Option<Plug>, String), String> {
+    let d = postcard::from_bytes::<Described>(bytes)
+        .map_err(|e| format!("its description does not decode: {e}"))?;
+    let m = Module::from_str(&d.xml, &format!("module {name}")).map_err(|e| e.to_string())?;
+    let plug = d.plug.map(|p| p.parse::<Plug>()).transpose()?;
+    Ok((m, plug, d.host))
+}
+
 /// This host, as modules and handles compare it: the machine id and the
 /// boot id (two hosts, or one booted twice, never share both).
 pub fn host_id() -> String {
@@ -292,7 +307,7 @@ pub fn connect(
     within: Duration,
 ) -> Result<Inventory> {
     let session = z::open(listen, connect)?;
-    inventory(&session, base, within)
+    inventory(&session, base, within, None)
 }
 
 fn alive(session: &zenoh::Session) -> Result<Vec<String>> {
@@ -320,14 +335,22 @@ fn tokens(session: &zenoh::Session, pattern: &str) -> Result<Vec<String>> {
     Ok(names)
 }
 
+/// [`connect`] on an open session; `interrupt`, asked between looks, ends
+/// the wait with [`Error::Interrupted`].
 pub(super) fn inventory(
     session: &zenoh::Session,
     base: &str,
     within: Duration,
+    interrupt: Option<&super::Interrupt>,
 ) -> Result<Inventory> {
     let until = Instant::now() + within;
     let (mut names, mut same) = (Vec::new(), 0);
     loop {
+        if super::Interrupt::asked_of(interrupt) {
+            return Err(Error::Interrupted {
+                during: "looked for its modules",
+            });
+        }
         let now = alive(session)?;
         same = if now == names { same + 1 } else { 0 };
         names = now;
@@ -372,15 +395,7 @@ pub(super) fn inventory(
             continue;
         };
         let bytes = sample.payload().to_bytes();
-        let described = postcard::from_bytes::<Described>(&bytes)
-            .map_err(|e| format!("its description does not decode: {e}"))
-            .and_then(|d| {
-                let m = Module::from_str(&d.xml, &format!("module {name}"))
-                    .map_err(|e| e.to_string())?;
-                let plug = d.plug.map(|p| p.parse::<Plug>()).transpose()?;
-                Ok((m, plug, d.host))
-            });
-        match described {
+        match decode_description(&bytes, name) {
             Ok((m, plug, host)) => {
                 if let Some(p) = plug {
                     plugs.insert(m.name.clone(), p);
@@ -499,7 +514,7 @@ pub(super) fn parts(
     connect: &[String],
 ) -> Result<(Vec<usize>, Vec<Site>)> {
     let session = z::open(listen, connect)?;
-    let inv = inventory(&session, base, ASK)?;
+    let inv = inventory(&session, base, ASK, None)?;
     if inv.structure.joint_names() != structure.joint_names() {
         return Err(Error::Placement {
             placement: format!("modules:{base}"),

@@ -6,7 +6,7 @@ use super::hosts::{spawn_plan, HostPlan, Site};
 use super::placement::{Parts, Placement};
 use super::process::{lost, spawn_processes};
 use super::spawn::{spawn, Cleanup, Member, Spawned};
-use super::{Options, Stats, TransportKind};
+use super::{Interrupt, Options, Stats, TransportKind};
 use crate::error::{Error, Result};
 use crate::motion::Drive;
 use crate::structure::{Network, PcuKind, Structure};
@@ -46,6 +46,8 @@ pub struct Runtime {
     /// One tip of each worker that has tips: waking it wakes the worker.
     tip_workers: Vec<usize>,
     deadline: Duration,
+    /// Asked while a pose pass waits (the start's and `recover`'s).
+    interrupt: Option<Interrupt>,
     q: Vec<f64>,
     qdot: Vec<f64>,
     gamma: f64,
@@ -238,6 +240,7 @@ impl Runtime {
             members,
             tips,
             deadline: options.deadline,
+            interrupt: options.interrupt.clone(),
             q: structure.neutral(),
             qdot: vec![0.0; structure.dof()],
             gamma: 0.0,
@@ -340,10 +343,14 @@ impl Runtime {
     /// Waits until reports accepted by `want` came from `expected` PCUs, or
     /// `timeout` passed; returns those that came. (A PCU may report twice in
     /// a failed tick: its own timeout, then the fault its neighbour passed.)
+    /// The reports `want` picks, until `expected` PCUs have sent one or
+    /// `timeout` passes; with `interrupt`, asked every [`Interrupt::POLL`],
+    /// ends with [`Error::Interrupted`] (`during`) when it says so.
     fn collect(
         &mut self,
         expected: usize,
         timeout: Duration,
+        interrupt: Option<(&Interrupt, &'static str)>,
         want: impl Fn(&FromPcu) -> bool,
     ) -> Result<Vec<FromPcu>> {
         let until = Instant::now() + timeout;
@@ -356,6 +363,11 @@ impl Runtime {
             if left.is_zero() {
                 break;
             }
+            let left = match interrupt {
+                Some((i, during)) if i.asked() => return Err(Error::Interrupted { during }),
+                Some(_) => left.min(Interrupt::POLL),
+                None => left,
+            };
             self.reports.clear();
             let mut buf = std::mem::take(&mut self.reports);
             self.control.wait(left, &mut buf)?;
@@ -393,7 +405,7 @@ impl Runtime {
             for (pcu, c) in chunk {
                 self.command(*pcu, c)?;
             }
-            let acks = self.collect(chunk.len(), 2 * self.deadline, |r| {
+            let acks = self.collect(chunk.len(), 2 * self.deadline, None, |r| {
                 matches!(r.report, Report::Ack { .. } | Report::Refused(_))
             })?;
             let short = acks.len() < chunk.len();
@@ -495,7 +507,9 @@ impl Runtime {
     fn pose_pass(&mut self) -> Result<()> {
         self.command(0, &Command::PosePass { tick: self.tick })?;
         let n = self.network.nodes.len();
-        let got = self.collect(n, 2 * self.deadline, |r| {
+        let interrupt = self.interrupt.clone();
+        let during = interrupt.as_ref().map(|i| (i, "made its pose pass"));
+        let got = self.collect(n, 2 * self.deadline, during, |r| {
             matches!(r.report, Report::Pose { .. })
         })?;
         match blame(&got, &self.network) {
@@ -602,7 +616,7 @@ impl Runtime {
             }
         }
         let n = self.network.nodes.len();
-        let got = self.collect(n, 2 * self.deadline, |r| {
+        let got = self.collect(n, 2 * self.deadline, None, |r| {
             matches!(r.report, Report::Tick(_) | Report::Fault { .. })
                 && r.report.tick() == Some(tick)
         })?;

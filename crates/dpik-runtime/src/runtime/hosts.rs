@@ -642,15 +642,10 @@ pub(super) fn serve_on(session: &zenoh::Session, key: &str, done: &AtomicBool) -
             .payload()
             .map(|p| p.to_bytes().into_owned())
             .unwrap_or_default();
-        let spec: WorkerSpec = match postcard::from_bytes(&bytes) {
+        let spec = match WorkerSpec::decode(&bytes) {
             Ok(s) => s,
             Err(e) => {
-                let _ = query
-                    .reply_err(format!(
-                        "its part does not decode ({} bytes): {e}",
-                        bytes.len()
-                    ))
-                    .wait();
+                let _ = query.reply_err(e).wait();
                 continue;
             }
         };

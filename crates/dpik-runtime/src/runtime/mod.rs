@@ -23,7 +23,7 @@ pub use dpik_core::Injection;
 pub use handle::Runtime;
 pub use hosts::{serve, HostPlan, HostWorker, Site};
 pub use placement::{Parts, Placement};
-pub use process::worker_main;
+pub use process::{check_worker_part, worker_main};
 
 use std::time::Duration;
 
@@ -77,6 +77,48 @@ pub struct Options {
     pub zenoh_listen: Vec<String>,
     /// Zenoh endpoints the handle connects to, beside its workers'.
     pub zenoh_connect: Vec<String>,
+    /// Asked every [`Interrupt::POLL`] while the runtime starts (its workers
+    /// coming up, its first pose pass) and while [`Runtime::recover`] waits:
+    /// when it says so, the start ends with [`Error::Interrupted`](crate::Error::Interrupted)
+    /// and what had started is shut down. `None`: a start is bounded by its
+    /// timeouts only.
+    pub interrupt: Option<Interrupt>,
+}
+
+/// A question a long wait asks now and then: "should I give up?" (Python
+/// asks whether Ctrl-C was pressed; a program may read a signal's flag).
+#[derive(Clone)]
+pub struct Interrupt(std::sync::Arc<dyn Fn() -> bool + Send + Sync>);
+
+impl Interrupt {
+    /// How often a wait asks.
+    pub const POLL: Duration = Duration::from_millis(50);
+
+    /// The interrupt that asks `asked`.
+    pub fn new(asked: impl Fn() -> bool + Send + Sync + 'static) -> Interrupt {
+        Interrupt(std::sync::Arc::new(asked))
+    }
+
+    /// The interrupt that says so once `flag` is set.
+    pub fn flag(flag: std::sync::Arc<std::sync::atomic::AtomicBool>) -> Interrupt {
+        Interrupt::new(move || flag.load(std::sync::atomic::Ordering::SeqCst))
+    }
+
+    /// Whether to give up now.
+    pub fn asked(&self) -> bool {
+        (self.0)()
+    }
+
+    /// [`Interrupt::asked`] of an optional interrupt (never, without one).
+    pub(crate) fn asked_of(i: Option<&Interrupt>) -> bool {
+        i.is_some_and(Interrupt::asked)
+    }
+}
+
+impl std::fmt::Debug for Interrupt {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Interrupt")
+    }
 }
 
 impl Options {
@@ -99,6 +141,7 @@ impl Default for Options {
             worker_program: None,
             zenoh_listen: Vec::new(),
             zenoh_connect: Vec::new(),
+            interrupt: None,
         }
     }
 }

@@ -159,7 +159,7 @@ impl Scout {
                 while !stop.load(Ordering::Relaxed) {
                     if !changed.swap(false, Ordering::Relaxed) {
                         std::thread::sleep(Duration::from_millis(10));
-                    } else if tx.send(inventory(&session, &base, SETTLE)).is_err() {
+                    } else if tx.send(inventory(&session, &base, SETTLE, None)).is_err() {
                         break;
                     }
                 }
@@ -245,7 +245,7 @@ impl Modular {
                     message: e.to_string(),
                 })
             })?;
-        let found = inventory(&session, base, within)?;
+        let found = inventory(&session, base, within, options.interrupt.as_ref())?;
         let (tasks, damping, planned) = plan(&found)?;
         let runtime = Runtime::on_modules(&found, &tasks, &damping, options.clone())?;
         changed.store(false, Ordering::Relaxed);
@@ -421,7 +421,7 @@ impl Modular {
     /// hanging from the base now; returns the modules lost (gone without
     /// asking to leave, and those below them).
     fn reassemble(&mut self, force: bool) -> Result<Vec<String>> {
-        let found = inventory(&self.session, &self.base, SETTLE)?;
+        let found = inventory(&self.session, &self.base, SETTLE, None)?;
         self.adopt(found, force)
     }
 

@@ -42,6 +42,27 @@ pub(super) struct WorkerSpec {
     pub zenoh: Option<ZenohSide>,
 }
 
+impl WorkerSpec {
+    /// The part a worker is given, from its bytes (postcard): why not, if
+    /// they do not decode.
+    pub(super) fn decode(bytes: &[u8]) -> std::result::Result<WorkerSpec, String> {
+        postcard::from_bytes(bytes)
+            .map_err(|e| format!("its part does not decode ({} bytes): {e}", bytes.len()))
+    }
+}
+
+/// Checks `bytes` as a worker checks the part it is given, short of
+/// making its ports: decoded, and each of its PCUs built from its
+/// parameters. Gives the number of its PCUs. Any bytes give a count or an
+/// error, never a panic (the fuzz target `worker_part` holds it).
+pub fn check_worker_part(bytes: &[u8]) -> Result<usize> {
+    let spec = WorkerSpec::decode(bytes).map_err(|reason| Error::WorkerInput { reason })?;
+    for (_, p) in spec.pcus.iter() {
+        p.clone().build()?;
+    }
+    Ok(spec.pcus.len())
+}
+
 /// How a worker reaches the workers of other hosts (and, on another host
 /// than the handle's, the handle).
 #[derive(Clone, serde::Serialize, serde::Deserialize)]
@@ -78,11 +99,8 @@ pub fn worker_main(input: &mut impl Read, ready: &mut impl Write) -> Result<()> 
     input
         .read_to_end(&mut bytes)
         .map_err(io("reading its part from standard input"))?;
-    let spec: WorkerSpec = postcard::from_bytes(&bytes).map_err(|e| Error::WorkerInput {
-        reason: format!(
-            "its part on standard input does not decode ({} bytes): {e}",
-            bytes.len()
-        ),
+    let spec = WorkerSpec::decode(&bytes).map_err(|e| Error::WorkerInput {
+        reason: format!("on standard input: {e}"),
     })?;
     let ice = Iceoryx2::join(&spec.tag, spec.sizes)?;
     match spec.zenoh.clone() {
@@ -208,8 +226,15 @@ pub(super) fn start_processes(
     let until = std::time::Instant::now() + START;
     let mut up = 0;
     while failure.is_none() && up < members.len() {
+        if super::Interrupt::asked_of(options.interrupt.as_ref()) {
+            failure = Some(Error::Interrupted {
+                during: "started its worker processes",
+            });
+            break;
+        }
         let left = until.saturating_duration_since(std::time::Instant::now());
-        match ready_rx.recv_timeout(left) {
+        match ready_rx.recv_timeout(left.min(super::Interrupt::POLL)) {
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) if !left.is_zero() => {}
             Ok((_, Ok(line))) if line.trim() == READY => up += 1,
             Ok((part, got)) => {
                 let said = match got {

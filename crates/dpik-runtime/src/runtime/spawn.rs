@@ -162,7 +162,7 @@ pub(super) fn start_threads<T: Transport>(
 ) -> Result<Vec<(usize, String, Member)>> {
     // Each worker says whether its ports were made; the handle sends nothing
     // before every worker has.
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Option<(String, TransportError)>>();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<(usize, Option<TransportError>)>();
     let mut threads: Vec<(usize, String, Member)> = Vec::with_capacity(groups.len());
     let mut spawn_error = None;
     for (part, mine) in groups {
@@ -175,7 +175,6 @@ pub(super) fn start_threads<T: Transport>(
             .as_ref()
             .filter(|c| !c.is_empty())
             .map(|c| c[part % c.len()]);
-        let thread_name = name.clone();
         let handle = std::thread::Builder::new()
             .name(format!("dpik-worker-{part}"))
             .stack_size(1 << 20)
@@ -186,11 +185,11 @@ pub(super) fn start_threads<T: Transport>(
                 let wirings: Vec<Wiring> = mine.iter().map(|(w, _)| w.clone()).collect();
                 let ports = match t.worker_ports(part, &wirings) {
                     Ok(p) => {
-                        let _ = ready.send(None);
+                        let _ = ready.send((part, None));
                         p
                     }
                     Err(e) => {
-                        let _ = ready.send(Some((thread_name, e)));
+                        let _ = ready.send((part, Some(e)));
                         return;
                     }
                 };
@@ -211,22 +210,69 @@ pub(super) fn start_threads<T: Transport>(
         }
     }
     drop(ready_tx);
-    let mut failed = None;
-    for _ in 0..threads.len() {
-        match ready_rx.recv() {
-            Ok(Some(f)) => failed = failed.or(Some(f)),
-            Ok(None) => {}
-            Err(_) => break,
+    // Each worker's ports within START (iceoryx2 makes a service in
+    // milliseconds; one that takes longer is stuck), the interrupt asked
+    // meanwhile.
+    let name = |part: usize| {
+        threads
+            .iter()
+            .find(|t| t.0 == part)
+            .map_or_else(String::new, |t| t.1.clone())
+    };
+    use std::sync::mpsc::RecvTimeoutError;
+    let until = std::time::Instant::now() + START;
+    let mut heard = vec![false; threads.len()];
+    let mut failure = None;
+    while failure.is_none() && heard.iter().any(|h| !h) {
+        if super::Interrupt::asked_of(options.interrupt.as_ref()) {
+            failure = Some(Error::Interrupted {
+                during: "started its worker threads",
+            });
+            break;
+        }
+        match ready_rx.recv_timeout(super::Interrupt::POLL) {
+            Ok((part, None)) => {
+                if let Some(k) = threads.iter().position(|t| t.0 == part) {
+                    heard[k] = true;
+                }
+            }
+            Ok((part, Some(source))) => {
+                failure = Some(Error::Ports {
+                    pcu: name(part),
+                    source,
+                })
+            }
+            Err(RecvTimeoutError::Timeout) if std::time::Instant::now() < until => {}
+            Err(e) => {
+                let k = heard.iter().position(|h| !h).unwrap_or(0);
+                let (kind, why) = match e {
+                    RecvTimeoutError::Timeout => (
+                        std::io::ErrorKind::TimedOut,
+                        format!("its worker made no ports within {} s", START.as_secs()),
+                    ),
+                    RecvTimeoutError::Disconnected => (
+                        std::io::ErrorKind::Other,
+                        "its worker ended before it made its ports".to_string(),
+                    ),
+                };
+                failure = Some(Error::Spawn {
+                    pcu: threads.get(k).map_or_else(String::new, |t| t.1.clone()),
+                    source: std::io::Error::new(kind, why),
+                })
+            }
         }
     }
-    let error = match (spawn_error, failed) {
+    let error = match (spawn_error, failure) {
         (None, None) => return Ok(threads),
         (Some(e), _) => e,
-        (None, Some((pcu, source))) => Error::Ports { pcu, source },
+        (None, Some(e)) => e,
     };
     abandon(threads, stop);
     Err(error)
 }
+
+/// How long a worker thread may take to make its ports.
+const START: std::time::Duration = std::time::Duration::from_secs(30);
 
 /// The CPUs this process may run on (its affinity mask).
 pub(super) fn allowed_cpus() -> Vec<usize> {

@@ -123,6 +123,79 @@ fn from_bytes<T: Copy>(raw: &[u8]) -> Option<T> {
     })
 }
 
+/// Why bytes that came over Zenoh are not a sample between workers or a
+/// worker's round of reports.
+#[derive(Debug)]
+pub enum Undecodable {
+    /// The framing is wrong (what, with the length).
+    Frame(String),
+    /// A command frame whose content is not a command.
+    Command(dpik_core::message::control::DecodeError),
+}
+
+/// A sample between workers: a header `[kind, pcu, port]` (little-endian
+/// u32), then one fixed-size frame. Gives the PCU it is for (for a down
+/// message: the PCU that sent it, whose children take it) and what it
+/// carries. Any bytes give a sample or an error, never a panic.
+pub fn decode_sample(raw: &[u8]) -> Result<(usize, Inbound), Undecodable> {
+    let bad = |what: &str| Undecodable::Frame(format!("{what} ({} bytes)", raw.len()));
+    let [kind, pcu, port] = header(raw).ok_or_else(|| bad("no header"))?;
+    let body = &raw[HEADER..];
+    let (pcu, port) = (pcu as usize, port as usize);
+    let inbound = match kind {
+        COMMAND => {
+            let frame: CommandFrame = from_bytes(body).ok_or_else(|| bad("a short command"))?;
+            Inbound::Command(Box::new(
+                Command::decode(&frame).map_err(Undecodable::Command)?,
+            ))
+        }
+        UP => Inbound::Up {
+            port,
+            msg: from_bytes(body).ok_or_else(|| bad("a short up message"))?,
+        },
+        DOWN => Inbound::Down(from_bytes(body).ok_or_else(|| bad("a short down message"))?),
+        _ => return Err(bad("an unknown kind")),
+    };
+    Ok((pcu, inbound))
+}
+
+/// A worker's round of reports to the handle: a header whose second word
+/// is the count, then that many report frames.
+pub fn decode_reports(raw: &[u8], into: &mut Vec<FromPcu>) -> Result<(), Undecodable> {
+    let size = std::mem::size_of::<ReportFrame>();
+    let count = header(raw).map_or(0, |h| h[1] as usize);
+    if count == 0 || Some(raw.len()) != count.checked_mul(size).and_then(|n| n.checked_add(HEADER))
+    {
+        return Err(Undecodable::Frame(format!(
+            "{count} reports in {} bytes",
+            raw.len()
+        )));
+    }
+    for chunk in raw[HEADER..].chunks_exact(size) {
+        // Each chunk is a frame's size: it decodes.
+        let Some(frame) = from_bytes::<ReportFrame>(chunk) else {
+            continue;
+        };
+        into.push(FromPcu::decode(&frame).map_err(Undecodable::Command)?);
+    }
+    Ok(())
+}
+
+/// The transport error of bytes that came on `key` and do not decode.
+fn undecodable(e: Undecodable, key: &str) -> TransportError {
+    match e {
+        Undecodable::Frame(message) => TransportError::Zenoh {
+            op: "decode",
+            key: key.to_string(),
+            message,
+        },
+        Undecodable::Command(source) => TransportError::Decode {
+            service: key.to_string(),
+            source,
+        },
+    }
+}
+
 fn header(raw: &[u8]) -> Option<[u32; 3]> {
     let h = raw.get(..HEADER)?;
     let word = |i: usize| u32::from_le_bytes([h[i], h[i + 1], h[i + 2], h[i + 3]]);
@@ -421,34 +494,13 @@ impl ZenohWorker {
 
     /// What one sample carries, for which PCUs.
     fn decode(&self, raw: &[u8], into: &mut Vec<(usize, Inbound)>) -> TResult<()> {
-        let bad = |what: &str| TransportError::Zenoh {
-            op: "decode",
-            key: self.inbox.key.clone(),
-            message: format!("{what} ({} bytes)", raw.len()),
-        };
-        let [kind, pcu, port] = header(raw).ok_or_else(|| bad("no header"))?;
-        let body = &raw[HEADER..];
-        let (pcu, port) = (pcu as usize, port as usize);
-        match kind {
-            COMMAND => {
-                let frame: CommandFrame = from_bytes(body).ok_or_else(|| bad("a short command"))?;
-                let c = Command::decode(&frame).map_err(|source| TransportError::Decode {
-                    service: self.inbox.key.clone(),
-                    source,
-                })?;
-                into.push((pcu, Inbound::Command(Box::new(c))));
-            }
-            UP => {
-                let msg: Up = from_bytes(body).ok_or_else(|| bad("a short up message"))?;
-                into.push((pcu, Inbound::Up { port, msg }));
-            }
-            DOWN => {
-                let msg: Down = from_bytes(body).ok_or_else(|| bad("a short down message"))?;
+        match decode_sample(raw).map_err(|e| undecodable(e, &self.inbox.key))? {
+            (pcu, Inbound::Down(msg)) => {
                 for &c in self.children_of.get(&pcu).into_iter().flatten() {
                     into.push((c, Inbound::Down(msg)));
                 }
             }
-            _ => return Err(bad("an unknown kind")),
+            sample => into.push(sample),
         }
         Ok(())
     }
@@ -553,34 +605,8 @@ impl ControlPorts for ZenohControl {
     }
 
     fn wait(&mut self, timeout: Duration, into: &mut Vec<FromPcu>) -> TResult<()> {
-        let key = &self.reports.key;
-        // One worker's round: a header with the count, then the frames.
-        let decode = |raw: Vec<u8>, into: &mut Vec<FromPcu>| -> TResult<()> {
-            let size = std::mem::size_of::<ReportFrame>();
-            let count = header(&raw).map_or(0, |h| h[1] as usize);
-            if count == 0 || raw.len() != HEADER + count * size {
-                return Err(TransportError::Zenoh {
-                    op: "decode",
-                    key: key.clone(),
-                    message: format!("{count} reports in {} bytes", raw.len()),
-                });
-            }
-            for chunk in raw[HEADER..].chunks_exact(size) {
-                // Each chunk is a frame's size: it decodes.
-                let Some(frame) = from_bytes::<ReportFrame>(chunk) else {
-                    continue;
-                };
-                into.push(
-                    FromPcu::decode(&frame).map_err(|source| TransportError::Decode {
-                        service: key.clone(),
-                        source,
-                    })?,
-                );
-            }
-            Ok(())
-        };
         for raw in self.reports.wait(timeout)? {
-            decode(raw, into)?;
+            decode_reports(&raw, into).map_err(|e| undecodable(e, &self.reports.key))?;
         }
         Ok(())
     }
