@@ -58,7 +58,7 @@ pub struct Runtime {
     /// Joints that clamped in the last tick.
     clamped: Vec<usize>,
     tick: u64,
-    latencies: Vec<f64>,
+    latencies: super::latency::Latencies,
     per_pcu: Vec<(u32, u32)>,
     fault: Option<(u64, String, FaultKind)>,
     closed: bool,
@@ -248,7 +248,7 @@ impl Runtime {
             reported_errors: vec![[None; REPORTED_TASKS]; n],
             clamped: Vec::new(),
             tick: 0,
-            latencies: Vec::new(),
+            latencies: super::latency::Latencies::new(),
             per_pcu: vec![(0, 0); n],
             fault: None,
             closed: false,
@@ -717,15 +717,6 @@ impl Runtime {
 
     /// Statistics of the run so far.
     pub fn stats(&self) -> Stats {
-        let mut l = self.latencies.clone();
-        l.sort_by(f64::total_cmp);
-        let pct = |p: f64| {
-            if l.is_empty() {
-                0.0
-            } else {
-                l[((l.len() - 1) as f64 * p).round() as usize]
-            }
-        };
         let messages: u64 = self.per_pcu.iter().map(|&(u, d)| u64::from(u + d)).sum();
         let part = &self.parts.part;
         let local = (1..part.len())
@@ -750,10 +741,10 @@ impl Runtime {
             .map(|&(u, d)| u64::from(u) * Up::SIZE as u64 + u64::from(d) * Down::SIZE as u64)
             .sum();
         Stats {
-            ticks: self.latencies.len() as u64,
-            latency_p50_us: pct(0.5),
-            latency_p99_us: pct(0.99),
-            latency_max_us: l.last().copied().unwrap_or(0.0),
+            ticks: self.latencies.count(),
+            latency_p50_us: self.latencies.percentile(0.5),
+            latency_p99_us: self.latencies.percentile(0.99),
+            latency_max_us: self.latencies.max(),
             messages_per_tick: messages,
             bytes_per_tick: bytes,
             messages_per_pcu: self.per_pcu.clone(),
@@ -867,7 +858,7 @@ impl Drive for Runtime {
     }
 
     fn latency_us(&self) -> Option<f64> {
-        self.latencies.last().copied()
+        self.latencies.last()
     }
 }
 

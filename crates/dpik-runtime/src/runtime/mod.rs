@@ -13,6 +13,7 @@ mod blame;
 pub mod discovery;
 mod handle;
 mod hosts;
+mod latency;
 pub mod modular;
 mod placement;
 mod process;
@@ -151,8 +152,9 @@ impl Default for Options {
 pub struct Stats {
     /// Ticks completed.
     pub ticks: u64,
-    /// Tick latency percentiles over the run (µs): from the handle's start of
-    /// the tick to the last PCU's report.
+    /// Tick latency percentiles over the run (µs, to within 1%: counted in
+    /// a histogram of constant size): from the handle's start of the tick
+    /// to the last PCU's report.
     pub latency_p50_us: f64,
     /// 99th percentile (µs).
     pub latency_p99_us: f64,
