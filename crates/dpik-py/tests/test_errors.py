@@ -193,7 +193,7 @@ def _sigint_in(seconds):
 def test_ctrl_c_while_connect_waits_for_its_base_raises_keyboard_interrupt_then():
     import time
 
-    files, threads = _own_files(), _threads()
+    files = _own_files()
     timer = _sigint_in(0.5)
     t0 = time.monotonic()
     with pytest.raises(KeyboardInterrupt):
@@ -239,9 +239,18 @@ def _own_files():
 
 
 def _threads():
-    import os
+    """The PCU worker threads of this process (named dpik-worker-N): other
+    libraries' pools (Zenoh's tokio threads, which linger after a session
+    closes) come and go on their own."""
+    import pathlib
 
-    return len(os.listdir("/proc/self/task"))
+    names = []
+    for comm in pathlib.Path("/proc/self/task").glob("*/comm"):
+        try:
+            names.append(comm.read_text().strip())
+        except OSError:  # the thread ended meanwhile
+            pass
+    return sum(1 for n in names if n.startswith("dpik-worker"))
 
 
 def test_a_runtime_dropped_on_another_thread_shuts_down_and_leaves_no_file():
