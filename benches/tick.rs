@@ -2,18 +2,22 @@
 //! kinematics + up pass + down pass) and the best centralized route from the
 //! same state (forward kinematics + stacked Jacobian + Cholesky of the smaller
 //! normal system), and the forward kinematics alone, which both pay.
-//! `scripts/bench` runs this and prints the README table.
+//! `scripts/bench` runs this and prints the README table. Each case is also
+//! written to `target/bench-cases/NAME.case` (its URDF, tasks, θ̄, q, μ and
+//! the q̇ dpik computes), which `benches/pinocchio` times Pinocchio's C++
+//! step on.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dpik::oracle::Centralized;
 mod common;
 
-use common::{chain, pose, robot};
+use common::{chain, chain_urdf, pose, robot, robot_path};
 use dpik::prelude::*;
 use std::hint::black_box;
 use std::time::Duration;
 
-fn cases() -> Vec<(String, Structure, Vec<TaskSpec>)> {
+/// Each case: its name, robot, tasks and the URDF file it comes from.
+fn cases() -> Vec<(String, Structure, Vec<TaskSpec>, std::path::PathBuf)> {
     let load = robot;
     let position = |links: &[&str]| {
         links
@@ -21,20 +25,20 @@ fn cases() -> Vec<(String, Structure, Vec<TaskSpec>)> {
             .map(|l| TaskSpec::new(*l, Task::of(TaskKind::Position)))
             .collect::<Vec<_>>()
     };
-    let mut out = vec![
+    let robots = [
         (
-            "panda".to_string(),
-            load("panda_description/urdf/panda.urdf"),
+            "panda",
+            "panda_description/urdf/panda.urdf",
             pose(&["panda_hand_tcp"]),
         ),
         (
-            "ur5".into(),
-            load("ur_description/urdf/ur5_robot.urdf"),
+            "ur5",
+            "ur_description/urdf/ur5_robot.urdf",
             pose(&["tool0"]),
         ),
         (
-            "talos_4ee".into(),
-            load("talos_data/robots/talos_reduced.urdf"),
+            "talos_4ee",
+            "talos_data/robots/talos_reduced.urdf",
             pose(&[
                 "gripper_left_base_link",
                 "gripper_right_base_link",
@@ -43,8 +47,8 @@ fn cases() -> Vec<(String, Structure, Vec<TaskSpec>)> {
             ]),
         ),
         (
-            "allegro_4tips".into(),
-            load("allegro_hand_description/urdf/allegro_right_hand.urdf"),
+            "allegro_4tips",
+            "allegro_hand_description/urdf/allegro_right_hand.urdf",
             position(&[
                 "link_3.0_tip",
                 "link_7.0_tip",
@@ -53,21 +57,73 @@ fn cases() -> Vec<(String, Structure, Vec<TaskSpec>)> {
             ]),
         ),
     ];
+    let mut out: Vec<_> = robots
+        .into_iter()
+        .map(|(name, path, tasks)| (name.to_string(), load(path), tasks, robot_path(path)))
+        .collect();
+    let dir = case_dir();
     for n in [7usize, 100, 1000, 100_000] {
         let s = chain(n);
         let tip = format!("l{n}");
-        out.push((format!("chain_{n}"), s, pose(&[tip.as_str()])));
+        let file = dir.join(format!("chain_{n}.urdf"));
+        std::fs::write(&file, chain_urdf(n)).expect("the chain's URDF is written");
+        out.push((format!("chain_{n}"), s, pose(&[tip.as_str()]), file));
     }
     out
 }
 
+/// Where the cases are written for `benches/pinocchio`.
+fn case_dir() -> std::path::PathBuf {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench-cases");
+    std::fs::create_dir_all(&dir).expect("target/bench-cases is made");
+    dir
+}
+
+/// Writes case `name` for `benches/pinocchio`: its URDF, each task's link,
+/// kind and θ̄, each joint's name, q and μ, and the q̇ dpik computes there.
+fn write_case(
+    name: &str,
+    urdf: &std::path::Path,
+    s: &Structure,
+    tasks: &[TaskSpec],
+    thetas: &[Vec<f64>],
+    q: &[f64],
+    mu: &[f64],
+) {
+    let mut exec = Sequential::new(s, tasks, &Damping::PerJoint(mu.to_vec())).expect("executor");
+    exec.set_positions(q).expect("q");
+    exec.tick(0.0).expect("tick");
+    let numbers = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:e}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let mut text = format!("urdf {}\n", urdf.display());
+    for (t, theta) in tasks.iter().zip(thetas) {
+        let kind = match t.task.rows() {
+            6 => "pose",
+            _ if t.task.selection().row(0)[3] != 0.0 => "position",
+            _ => "orientation",
+        };
+        text += &format!("task {} {kind}\ntheta {}\n", t.link, numbers(theta));
+    }
+    for (j, joint) in s.joints().iter().enumerate() {
+        text += &format!("joint {} {:e} {:e}\n", joint.name, q[j], mu[j]);
+    }
+    text += &format!("qdot {}\n", numbers(&exec.velocities()));
+    std::fs::write(case_dir().join(format!("{name}.case")), text).expect("the case is written");
+}
+
 fn tick(c: &mut Criterion) {
-    for (name, s, mut tasks) in cases() {
+    for (name, s, mut tasks, urdf) in cases() {
+        let mut thetas = Vec::new();
         for (i, t) in tasks.iter_mut().enumerate() {
             let theta: Vec<f64> = (0..t.task.rows())
                 .map(|r| 0.1 * (r as f64 + 1.0) * if i % 2 == 0 { 1.0 } else { -1.0 })
                 .collect();
             t.task.set_velocity(&theta).expect("θ̄");
+            thetas.push(theta);
         }
         let q: Vec<f64> = s
             .neutral()
@@ -76,6 +132,11 @@ fn tick(c: &mut Criterion) {
             .map(|(i, x)| x + 0.1 * ((i % 5) as f64 - 2.0))
             .collect();
         let mu = vec![1e-4; s.dof()];
+        // Pinocchio's model data for the 1000-joint chain took more than the
+        // VM's 24 GiB (the OOM killer ended it): its side stops at 100.
+        if s.dof() <= 100 {
+            write_case(&name, &urdf, &s, &tasks, &thetas, &q, &mu);
+        }
         let mut exec =
             Sequential::new(&s, &tasks, &Damping::PerJoint(mu.clone())).expect("executor");
         exec.set_positions(&q).expect("q");

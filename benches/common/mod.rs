@@ -5,6 +5,12 @@ use dpik::prelude::*;
 
 /// A chain of `n` revolute joints, axes z, y, x in turn, 10 cm apart.
 pub fn chain(n: usize) -> Structure {
+    Structure::from_urdf_str(&chain_urdf(n)).expect("the chain loads")
+}
+
+/// The URDF of [`chain`].
+#[allow(dead_code)] // not every bench writes it out
+pub fn chain_urdf(n: usize) -> String {
     let mut s = String::from("<robot name=\"chain\"><link name=\"l0\"/>");
     for i in 0..n {
         let axis = ["0 0 1", "0 1 0", "1 0 0"][i % 3];
@@ -15,15 +21,20 @@ pub fn chain(n: usize) -> Structure {
             i + 1
         );
     }
-    Structure::from_urdf_str(&(s + "</robot>")).expect("the chain loads")
+    s + "</robot>"
 }
 
 /// A robot of `example-robot-data` by its path under `robots/`.
 pub fn robot(path: &str) -> Structure {
+    Structure::from_urdf_file(robot_path(path)).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The file of a robot of `example-robot-data` by its path under `robots/`.
+pub fn robot_path(path: &str) -> std::path::PathBuf {
     let dir: std::path::PathBuf = std::env::var("DPIK_ROBOTS")
         .expect("set DPIK_ROBOTS (scripts/bench does)")
         .into();
-    Structure::from_urdf_file(dir.join(path)).unwrap_or_else(|e| panic!("{e}"))
+    dir.join(path)
 }
 
 /// Pose tasks on `links`.
