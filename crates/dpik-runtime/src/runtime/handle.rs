@@ -343,9 +343,8 @@ impl Runtime {
     /// Waits until reports accepted by `want` came from `expected` PCUs, or
     /// `timeout` passed; returns those that came. (A PCU may report twice in
     /// a failed tick: its own timeout, then the fault its neighbour passed.)
-    /// The reports `want` picks, until `expected` PCUs have sent one or
-    /// `timeout` passes; with `interrupt`, asked every [`Interrupt::POLL`],
-    /// ends with [`Error::Interrupted`] (`during`) when it says so.
+    /// With `interrupt`, asked every [`Interrupt::POLL`], it ends with
+    /// [`Error::Interrupted`] (`during`) when that says so.
     fn collect(
         &mut self,
         expected: usize,

@@ -79,10 +79,11 @@ pub struct Options {
     /// Zenoh endpoints the handle connects to, beside its workers'.
     pub zenoh_connect: Vec<String>,
     /// Asked every [`Interrupt::POLL`] while the runtime starts (its workers
-    /// coming up, its first pose pass) and while [`Runtime::recover`] waits:
-    /// when it says so, the start ends with [`Error::Interrupted`](crate::Error::Interrupted)
-    /// and what had started is shut down. `None`: a start is bounded by its
-    /// timeouts only.
+    /// coming up, its first pose pass), while [`Runtime::recover`] waits and
+    /// while [`Modular`](modular::Modular) looks for its modules: when it
+    /// says so, the wait ends with
+    /// [`Error::Interrupted`](crate::Error::Interrupted) and what had started
+    /// is shut down. `None`: those waits are bounded by their timeouts only.
     pub interrupt: Option<Interrupt>,
 }
 
