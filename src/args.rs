@@ -565,13 +565,40 @@ where
     I: IntoIterator<Item = T>,
     T: Into<std::ffi::OsString> + Clone,
 {
-    match Cli::try_parse_from(args) {
+    let args: Vec<std::ffi::OsString> = args.into_iter().map(Into::into).collect();
+    match Cli::try_parse_from(&args) {
         Ok(cli) => check(cli).map(|c| Parsed::Run(Box::new(c))),
         Err(e) if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) => {
             Ok(Parsed::Print(e.render().to_string()))
         }
-        Err(e) => Err(one_line(&e)),
+        Err(e) => {
+            // The message quotes arguments: it is made from the arguments
+            // with their control characters escaped, so that it stays one
+            // whole line whatever they hold (the same mistake, shown).
+            let shown: Vec<String> = args
+                .iter()
+                .map(|a| printable(&a.to_string_lossy()))
+                .collect();
+            match Cli::try_parse_from(&shown) {
+                Err(s) if s.kind() == e.kind() => Err(printable(&one_line(&s))),
+                _ => Err(printable(&one_line(&e))),
+            }
+        }
     }
+}
+
+/// `text` with its control characters escaped (`\n`, `\u{c}`): a message
+/// that quotes an argument stays one line, whatever the argument holds.
+fn printable(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        if c.is_control() {
+            out.extend(c.escape_debug());
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }
 
 /// What clap cannot say: a run needs something to do.
@@ -632,6 +659,35 @@ mod tests {
         match parse(std::iter::once("dpik").chain(s.split_whitespace())) {
             Err(e) => e,
             Ok(_) => panic!("{s}: accepted"),
+        }
+    }
+
+    #[test]
+    fn a_mistake_quoting_control_characters_stays_one_line() {
+        // Found by the fuzz target `cli`: an argument with a newline.
+        for (args, shown) in [
+            (vec!["dpik", "\n\u{c}m--mcap"], "'\\n\\u{c}m--mcap'"),
+            (
+                vec!["dpik", "run", "r.urdf", "--task", "hand:po\nse"],
+                "unknown task kind 'po\\nse'",
+            ),
+            (
+                vec![
+                    "dpik",
+                    "run",
+                    "r.urdf",
+                    "--task",
+                    "hand:position:1,2\u{7},3",
+                ],
+                "'2\\u{7}' is not a number",
+            ),
+        ] {
+            let e = match parse(args.clone()) {
+                Err(e) => e,
+                Ok(_) => panic!("{args:?}: accepted"),
+            };
+            assert!(!e.chars().any(char::is_control), "{args:?}: {e:?}");
+            assert!(e.contains(shown), "{args:?}: {e}");
         }
     }
 
