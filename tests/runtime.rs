@@ -398,8 +398,13 @@ fn twenty_runtimes_in_a_loop_leave_no_threads_and_no_resources() {
         rt.tick(0.0).unwrap();
         rt.close().unwrap();
     }
-    // Other tests of this binary run in parallel threads; the runtime's 17
-    // PCU threads each would show.
+    nothing_left(before);
+}
+
+/// No more threads than `before` (give or take the other tests' of this
+/// binary, which run in parallel threads; a runtime's PCU threads each
+/// would show) and no iceoryx2 resource of this process left.
+fn nothing_left(before: usize) {
     assert!(
         threads() <= before + 2,
         "threads: {before} before, {} after",
@@ -469,19 +474,7 @@ fn an_interrupt_ends_the_start_at_every_stage_and_leaves_nothing_running() {
             "{stage} never interrupted: {stages:?}"
         );
     }
-    assert!(
-        threads() <= before + 2,
-        "threads: {before} before, {} after",
-        threads()
-    );
-    let left: Vec<_> = dpik::transport::iceoryx2::resources_of_this_process()
-        .into_iter()
-        .filter(|p| !p.to_string_lossy().contains("keep"))
-        .collect();
-    assert!(
-        left.is_empty() || std::env::var("RUST_TEST_THREADS").is_err(),
-        "left behind: {left:?}"
-    );
+    nothing_left(before);
 }
 
 #[test]
