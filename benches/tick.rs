@@ -9,6 +9,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dpik::oracle::Centralized;
+use dpik::Form;
 mod common;
 
 use common::{chain, chain_urdf, pose, robot, robot_path};
@@ -140,6 +141,13 @@ fn tick(c: &mut Criterion) {
         let mut exec =
             Sequential::new(&s, &tasks, &Damping::PerJoint(mu.clone())).expect("executor");
         exec.set_positions(&q).expect("q");
+        // The same tick with its messages in square-root form (ALGORITHM.md
+        // §3a), the form a network takes where some μ_i is below
+        // Form::SQUARE_ROOT_BELOW.
+        let mut root_form =
+            Sequential::with_form(&s, &tasks, &Damping::PerJoint(mu.clone()), Form::SquareRoot)
+                .expect("executor");
+        root_form.set_positions(&q).expect("q");
         let mut central = Centralized::new(&s, &tasks, &mu).expect("centralized");
         let mut g = c.benchmark_group(format!("tick/{name}"));
         if s.dof() >= 1000 {
@@ -153,6 +161,9 @@ fn tick(c: &mut Criterion) {
         // configuration where it is (it drifts by about 1e-3 over a run).
         g.bench_function(BenchmarkId::new("dp_sequential", s.dof()), |b| {
             b.iter(|| black_box(exec.tick(1e-9).expect("tick").gamma))
+        });
+        g.bench_function(BenchmarkId::new("dp_square_root", s.dof()), |b| {
+            b.iter(|| black_box(root_form.tick(1e-9).expect("tick").gamma))
         });
         g.bench_function(BenchmarkId::new("centralized_cholesky", s.dof()), |b| {
             b.iter(|| black_box(central.step(black_box(&q)).expect("positive definite")[0]))

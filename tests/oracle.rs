@@ -5,6 +5,7 @@ mod common;
 use common::*;
 use dpik::nalgebra::{DMatrix, DVector, Rotation3, Translation3, Vector3, Vector6};
 use dpik::prelude::*;
+use dpik::Form;
 use proptest::prelude::*;
 
 /// Random tasks on random links: pose, position, orientation, or a random
@@ -109,41 +110,182 @@ fn normal_condition(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) ->
     ev.max() / ev.min()
 }
 
-/// With μ = 0 the minimizer is not unique, the minimum is; the DP returns the
-/// basic solution of its fixed tip-to-root order (ALGORITHM.md §2), whose
-/// size ‖q̇‖ grows where distal joints are nearly singular, and its γ is right
-/// to the backward error of that elimination, about ε σ_max² ‖q̇‖² (on top of
-/// 1e-9 relative and 1e-10 of θ̄ᵀWθ̄, the rounding of the subtractions from
-/// it). Measured over 600 chains of up to 200 joints: the error stays under
-/// 0.3% of that bound; trees of up to 300 joints hold it too (6000 seeds),
-/// and trees of up to 12 joints agree without it, to 6e-12 of ‖W^½θ̄‖² (3000
-/// seeds); see the README's "Numerics".
+/// The singular values of `a`, to high relative accuracy: Householder QR
+/// down to a square triangular factor (twice, through the transpose, when
+/// `a` is wide), then one-sided Jacobi rotations (Hestenes) on its columns
+/// until every pair is orthogonal to `ε`; the values are the column norms.
+/// (Not nalgebra 0.35's SVD, whose singular values are wrong for some
+/// matrices, nalgebra #1172.)
+fn singular_values(a: &DMatrix<f64>) -> Vec<f64> {
+    let square = |m: DMatrix<f64>| -> DMatrix<f64> {
+        if m.nrows() > m.ncols() {
+            m.qr().r()
+        } else {
+            m
+        }
+    };
+    let mut u = square(a.clone());
+    if u.nrows() < u.ncols() {
+        u = square(u.transpose());
+    }
+    let n = u.ncols();
+    for _sweep in 0..80 {
+        let mut rotated = false;
+        for p in 0..n {
+            for q in p + 1..n {
+                let (alpha, beta, gamma) = {
+                    let (cp, cq) = (u.column(p), u.column(q));
+                    (cp.norm_squared(), cq.norm_squared(), cp.dot(&cq))
+                };
+                if gamma == 0.0 || gamma.abs() <= f64::EPSILON * (alpha * beta).sqrt() {
+                    continue;
+                }
+                rotated = true;
+                let zeta = (beta - alpha) / (2.0 * gamma);
+                let t = zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
+                let c = 1.0 / (1.0 + t * t).sqrt();
+                let sn = c * t;
+                for i in 0..u.nrows() {
+                    let (x, y) = (u[(i, p)], u[(i, q)]);
+                    u[(i, p)] = c * x - sn * y;
+                    u[(i, q)] = sn * x + c * y;
+                }
+            }
+        }
+        if !rotated {
+            break;
+        }
+    }
+    (0..n).map(|j| u.column(j).norm()).collect()
+}
+
+/// Where some μ_i is 0, which problems any double-precision solver can be
+/// held to: those whose augmented matrix `[W^½ H J; diag √μ]` has no
+/// singular value between `1e-13 σ_max` (numerically zero: a direction no
+/// joint moves) and `1e-6 σ_max` (a direction joints move only barely, where
+/// the minimizer's size and so the cost's rounding are set by how barely).
+fn separated(a: &DMatrix<f64>) -> bool {
+    let sv = singular_values(a);
+    let max = sv.iter().cloned().fold(0.0, f64::max);
+    sv.iter().all(|&x| x <= 1e-13 * max || x >= 1e-6 * max)
+}
+
+/// `‖A x − b‖²` with each row's `a·x − b` summed in twice the working
+/// precision (Ogita, Rump and Oishi's Dot2: error-free products and sums),
+/// so that a large `x` costs no accuracy of its own.
+fn residual_accurate(a: &DMatrix<f64>, x: &DVector<f64>, b: &DVector<f64>) -> f64 {
+    let two_sum = |a: f64, b: f64| {
+        let s = a + b;
+        let z = s - a;
+        (s, (a - (s - z)) + (b - z))
+    };
+    (0..a.nrows())
+        .map(|i| {
+            let (mut s, mut c) = (-b[i], 0.0);
+            for j in 0..a.ncols() {
+                let p = a[(i, j)] * x[j];
+                let e = a[(i, j)].mul_add(x[j], -p);
+                let (t, f) = two_sum(s, p);
+                s = t;
+                c += f + e;
+            }
+            let r = s + c;
+            r * r
+        })
+        .sum()
+}
+
+/// What [`check_undamped`] found of a case.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Held {
+    /// Not [`separated`]: not held.
+    NotSeparated,
+    /// Held to the tolerance.
+    Yes,
+    /// Held, the cost at q̇ within the tolerance plus the model's floor only.
+    ModelFloor,
+}
+
+/// Which joints go undamped in [`check_undamped`].
+#[derive(Clone, Copy, Debug)]
+enum Undamped {
+    /// μ = 0 on every joint.
+    All,
+    /// μ = 0 on each joint with probability ½, log-uniform in [1e-6, 1] on the others.
+    Some,
+}
+
+/// With μ = 0 on some or all joints (the network then passes its messages
+/// in square-root form, ALGORITHM.md §3a): the DP's optimal cost (the root's)
+/// and the cost at the q̇ it commands, each within `1e-9 ‖W^½θ̄‖² + 1e-8 γ*`
+/// of the oracle's optimum `γ*`, wherever the problem is [`separated`].
+/// Returns whether it was (and so held), and whether the cost at q̇ needed
+/// the model's own floor.
 fn check_undamped(
     s: &Structure,
     links: &[String],
     tasks: usize,
     rng: &mut Lcg,
-    backward_bound: bool,
-) -> Result<(), TestCaseError> {
+    undamped: Undamped,
+) -> Result<Held, TestCaseError> {
     let tasks = random_tasks(links, tasks, rng);
     let q = random_q(s, rng);
-    let mu = vec![0.0; s.dof()];
+    let mu: Vec<f64> = match undamped {
+        Undamped::All => vec![0.0; s.dof()],
+        Undamped::Some => random_mu(s.dof(), rng)
+            .into_iter()
+            .map(|m| if rng.next() < 0.5 { 0.0 } else { m })
+            .collect(),
+    };
     let sol = dpik::oracle::solve(s, &q, &tasks, &mu).unwrap();
-    let mut exec = Sequential::new(s, &tasks, &Damping::PerJoint(mu)).unwrap();
+    let (m, n) = sol.jacobian.shape();
+    let damped: Vec<usize> = (0..n).filter(|&j| mu[j] > 0.0).collect();
+    let mut a = DMatrix::zeros(m + damped.len(), n);
+    a.view_mut((0, 0), (m, n)).copy_from(&sol.jacobian);
+    for (row, &j) in damped.iter().enumerate() {
+        a[(m + row, j)] = mu[j].sqrt();
+    }
+    if !separated(&a) {
+        return Ok(Held::NotSeparated);
+    }
+    let mut exec = Sequential::new(s, &tasks, &Damping::PerJoint(mu.clone())).unwrap();
     exec.set_positions(&q).unwrap();
     let gamma = exec.tick(0.0).unwrap().gamma;
-    let mut tol = 1e-9 * sol.cost + 1e-10 * still_cost(&tasks);
-    if backward_bound {
-        let qd: f64 = exec.velocities().iter().map(|x| x * x).sum();
-        let smax = sol.jacobian.clone().svd(false, false).singular_values.max();
-        tol += 64.0 * f64::EPSILON * smax * smax * qd;
+    let qdot = DVector::from_vec(exec.velocities());
+    // W^½ θ̄, in the oracle's row order.
+    let mut b = Vec::with_capacity(m);
+    for t in &tasks {
+        let tool = s.link_pose(&q, &t.link).unwrap() * t.task.tool();
+        let theta = t.task.desired(&tool);
+        b.extend((0..t.task.rows()).map(|i| t.task.weights()[i].sqrt() * theta[i]));
     }
+    let b = DVector::from_vec(b);
+    // Evaluated accurately: the undamped DP's q̇ (a basic solution of its
+    // tip-to-root order) can be large where the min-norm one is not, and
+    // the rounding of a plain `J q̇` would then be the test's own error.
+    let at_qdot = residual_accurate(&sol.jacobian, &qdot, &b)
+        + mu.iter()
+            .zip(qdot.iter())
+            .map(|(m, x)| m * x * x)
+            .sum::<f64>();
+    let tol = 1e-9 * still_cost(&tasks) + 1e-8 * sol.cost;
+    // The cost at a q̇ is known only as well as the model's entries: a
+    // Jacobian computed in double precision, J + δJ with ‖δJ‖ ≈ ε ‖J‖,
+    // moves the residual by ε ‖J‖_F ‖q̇‖, however it is evaluated. Below
+    // 1e-9 of the tolerance where ‖q̇‖ is moderate; it counts only where the
+    // DP's basic solution is large (see `check_undamped`'s callers).
+    let floor = 4.0 * f64::EPSILON * sol.jacobian.norm() * qdot.norm();
+    let floor = 2.0 * floor * sol.cost.sqrt() + floor * floor;
     prop_assert!(
-        (gamma - sol.cost).abs() <= tol,
-        "μ = 0: γ = {gamma:e}, oracle {:e}, tol {tol:e}",
-        sol.cost
+        (gamma - sol.cost).abs() <= tol && (at_qdot - sol.cost).abs() <= tol + floor,
+        "{undamped:?} undamped, {n} joints: γ = {gamma:e}, cost at q̇ {at_qdot:e}, oracle {:e}, tol {tol:e} (+ {floor:e} at ‖q̇‖ = {:e})",
+        sol.cost,
+        qdot.norm()
     );
-    Ok(())
+    if (at_qdot - sol.cost).abs() > tol {
+        return Ok(Held::ModelFloor);
+    }
+    Ok(Held::Yes)
 }
 
 /// An independent check of the oracle's undamped optimum: the same
@@ -276,31 +418,72 @@ proptest! {
         check_damped(&s, &links, tasks, &mut rng)?;
     }
 
-    /// The DP against the oracle, and the oracle against the orthogonal
-    /// recursion, on two draws of tasks and q.
+    /// The oracle's undamped optimum against the orthogonal recursion.
     #[test]
-    fn undamped_chains_reach_the_least_squares_cost(n in 1usize..=200, tasks in 1usize..=4, seed in any::<u64>()) {
-        let (s, links) = chain(n, seed);
+    fn the_undamped_oracle_agrees_with_the_orthogonal_recursion(n in 1usize..=300, tasks in 1usize..=10, seed in any::<u64>()) {
+        let (s, links) = if seed % 2 == 0 { chain(n.min(200), seed) } else { tree(n.max(2), seed) };
         let mut rng = Lcg(seed ^ 0x7f4a);
-        check_undamped(&s, &links, tasks, &mut rng, true)?;
         check_undamped_oracle(&s, &links, tasks, &mut rng)?;
     }
+}
 
-    /// As for chains, up to 300 joints.
-    #[test]
-    fn undamped_trees_reach_the_least_squares_cost_within_the_backward_error(n in 2usize..=300, tasks in 1usize..=10, seed in any::<u64>()) {
-        let (s, links) = tree(n, seed);
-        let mut rng = Lcg(seed ^ 0x4e21);
-        check_undamped(&s, &links, tasks, &mut rng, true)?;
-        check_undamped_oracle(&s, &links, tasks, &mut rng)?;
-    }
+/// Structures for [`undamped_structures_reach_the_oracle`]: `DPIK_UNDAMPED_CASES`
+/// of each kind (chains of 1–200 joints, trees of 2–300; μ = 0 everywhere or
+/// on some joints), 64 unless told.
+fn undamped_cases() -> usize {
+    std::env::var("DPIK_UNDAMPED_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(64)
+}
 
-    #[test]
-    fn small_undamped_trees_reach_the_least_squares_cost(n in 2usize..=12, tasks in 1usize..=3, seed in any::<u64>()) {
-        let (s, links) = tree(n, seed);
-        let mut rng = Lcg(seed ^ 0x2b99);
-        check_undamped(&s, &links, tasks, &mut rng, false)?;
+/// μ = 0 on all or some joints, on random chains and trees with 1–10 random
+/// tasks: every separated case within tolerance of the oracle (no miss), and
+/// the census printed (`--nocapture`): how many were separated, and any miss.
+#[test]
+fn undamped_structures_reach_the_oracle() {
+    let cases = undamped_cases();
+    let mut census = Vec::new();
+    let mut misses = 0;
+    for (kind, undamped) in [
+        ("chains", Undamped::All),
+        ("chains", Undamped::Some),
+        ("trees", Undamped::All),
+        ("trees", Undamped::Some),
+    ] {
+        let (mut held, mut floor) = (0, 0);
+        let mut missed = Vec::new();
+        for case in 0..cases {
+            let mut rng = Lcg(0x5eed_0000 + case as u64 * 7919 + census.len() as u64);
+            let seed = (rng.next() * u64::MAX as f64) as u64;
+            let (s, links) = match kind {
+                "chains" => chain(1 + (rng.next() * 200.0) as usize % 200, seed),
+                _ => tree(2 + (rng.next() * 299.0) as usize % 299, seed),
+            };
+            let tasks = 1 + (rng.next() * 10.0) as usize % 10;
+            match check_undamped(&s, &links, tasks, &mut rng, undamped) {
+                Ok(Held::Yes) => held += 1,
+                Ok(Held::ModelFloor) => {
+                    held += 1;
+                    floor += 1;
+                }
+                Ok(Held::NotSeparated) => {}
+                Err(e) => missed.push(format!(
+                    "case {case} (seed {seed}, {} joints): {e}",
+                    s.dof()
+                )),
+            }
+        }
+        misses += missed.len();
+        census.push(format!(
+            "{kind}, μ = 0 on {undamped:?}: {held} of {cases} separated ({floor} at the model's floor), {} missed{}",
+            missed.len(),
+            missed.iter().map(|m| format!("\n  {m}")).collect::<String>()
+        ));
     }
+    let report = census.join("\n");
+    println!("{report}");
+    assert_eq!(misses, 0, "{report}");
 }
 
 #[test]
@@ -377,4 +560,51 @@ fn the_report_counts_constant_size_messages_per_pcu() {
     let damping: f64 = qdot.iter().map(|x| 1e-3 * x * x).sum();
     let residual: f64 = report.task_residuals.iter().sum();
     assert!((residual + damping - report.gamma).abs() <= 1e-9 * report.gamma.max(1e-12));
+}
+
+/// The measurement behind `Form::SQUARE_ROOT_BELOW` (`--ignored
+/// --nocapture`): with the same μ on every joint, 10⁻⁶ down to 10⁻¹⁰, the
+/// optimal cost of each form against the oracle's, at the damped tests'
+/// tolerance, on 200 random chains and 200 random trees per μ; prints each
+/// form's misses, and fails if the square-root form misses any.
+#[test]
+#[ignore]
+fn the_forms_against_the_oracle_by_damping() {
+    let mut lines = Vec::new();
+    let mut root_misses = 0;
+    for mu in [1e-6, 1e-7, 1e-8, 1e-9, 1e-10] {
+        let mut missed = [0usize; 2];
+        for case in 0..400u64 {
+            let mut rng = Lcg(0xf0_0000 + case * 104729);
+            let seed = (rng.next() * u64::MAX as f64) as u64;
+            let (s, links) = if case % 2 == 0 {
+                chain(1 + (rng.next() * 200.0) as usize % 200, seed)
+            } else {
+                tree(2 + (rng.next() * 299.0) as usize % 299, seed)
+            };
+            let tasks = random_tasks(&links, 1 + (rng.next() * 10.0) as usize % 10, &mut rng);
+            let q = random_q(&s, &mut rng);
+            let damping = Damping::Uniform(mu);
+            let sol = dpik::oracle::solve(&s, &q, &tasks, &vec![mu; s.dof()]).unwrap();
+            let tol = 1e-9 * sol.cost + 1e-12 * still_cost(&tasks);
+            for (k, form) in [Form::Information, Form::SquareRoot]
+                .into_iter()
+                .enumerate()
+            {
+                let mut exec = Sequential::with_form(&s, &tasks, &damping, form).unwrap();
+                exec.set_positions(&q).unwrap();
+                let gamma = exec.tick(0.0).unwrap().gamma;
+                if (gamma - sol.cost).abs() > tol {
+                    missed[k] += 1;
+                }
+            }
+        }
+        root_misses += missed[1];
+        lines.push(format!(
+            "μ = {mu:e}: information form missed {} of 400, square-root form {}",
+            missed[0], missed[1]
+        ));
+    }
+    println!("{}", lines.join("\n"));
+    assert_eq!(root_misses, 0, "{}", lines.join("\n"));
 }

@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use dpik::prelude::*;
 use dpik::runtime::Injection;
-use dpik::{Error, FaultKind};
+use dpik::{Error, FaultKind, Form};
 use std::time::{Duration, Instant};
 
 /// Where the PCUs run and what carries their messages between workers.
@@ -128,6 +128,57 @@ fn a_random_tree_of_60_pcus_with_6_tasks_matches_bit_for_bit() {
     let (tasks, refs) = pose_tasks(&s, &picks, 2);
     for t in routes() {
         lockstep(&s, &tasks, &refs, 1000, options(t));
+    }
+}
+
+/// Without damping on some or all joints the messages are in square-root
+/// form (ALGORITHM.md §3a); the runtime still equals the sequential executor
+/// bit for bit, on every placement.
+#[test]
+fn undamped_structures_in_square_root_form_match_bit_for_bit() {
+    let _serial = serial();
+    let chain = Structure::from_urdf_str(&chain_urdf(100, 3)).unwrap();
+    let (tree, links) = tree_of(60);
+    let talos = robot("talos_data/robots/talos_reduced.urdf");
+    let some = |s: &Structure| {
+        Damping::PerJoint(
+            (0..s.dof())
+                .map(|j| if j % 2 == 0 { 0.0 } else { 1e-3 })
+                .collect(),
+        )
+    };
+    let cases = [
+        (&chain, vec!["l100"], Damping::Uniform(0.0)),
+        (
+            &tree,
+            links
+                .iter()
+                .skip(3)
+                .step_by(links.len() / 4)
+                .take(4)
+                .map(String::as_str)
+                .collect(),
+            some(&tree),
+        ),
+        (
+            &talos,
+            vec![
+                "gripper_left_base_link",
+                "gripper_right_base_link",
+                "left_sole_link",
+                "right_sole_link",
+            ],
+            Damping::Uniform(0.0),
+        ),
+    ];
+    for (s, picks, damping) in cases {
+        let (tasks, refs) = pose_tasks(s, &picks, 2);
+        let mut rng = Lcg(s.dof() as u64);
+        let q0: Vec<f64> = s.neutral().iter().map(|x| x + 0.2 * rng.sym()).collect();
+        for t in routes() {
+            let seq = lockstep_damped(s, &tasks, &refs, &q0, 300, options(t), &damping);
+            assert_eq!(seq.form(), Form::SquareRoot);
+        }
     }
 }
 

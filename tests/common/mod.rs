@@ -197,7 +197,20 @@ pub fn lockstep_from(
     ticks: u64,
     options: Options,
 ) -> Sequential {
-    let damping = Damping::Uniform(1e-3);
+    lockstep_damped(s, tasks, refs, q0, ticks, options, &Damping::Uniform(1e-3))
+}
+
+/// [`lockstep_from`] with `damping`.
+pub fn lockstep_damped(
+    s: &Structure,
+    tasks: &[TaskSpec],
+    refs: &[Reference],
+    q0: &[f64],
+    ticks: u64,
+    options: Options,
+    damping: &Damping,
+) -> Sequential {
+    let damping = damping.clone();
     let mut seq = Sequential::new(s, tasks, &damping).unwrap();
     let route = format!("{} over {}", options.placement, options.transport);
     let mut rt = Runtime::new(s, tasks, &damping, options).unwrap();

@@ -4,7 +4,7 @@
 //! "atomic manipulator" with its own processing and communication unit (PCU).
 //! This crate holds what one PCU computes, and nothing else: the PCUs
 //! ([`JointPcu`], [`YNode`], [`Root`]), the constant-size value function they
-//! pass up ([`Quadratic`]), the tasks they own ([`Task`]), the joint screws
+//! pass up ([`Quadratic`], or [`Factor`] in square-root form), the tasks they own ([`Task`]), the joint screws
 //! ([`Screw`]) and the two messages ([`Up`], [`Down`]). No PCU can see the
 //! structure: each constructor takes local parameters only.
 //!
@@ -22,6 +22,7 @@ extern crate alloc;
 extern crate std;
 
 mod error;
+mod factor;
 pub mod kinematics;
 pub mod message;
 pub mod pcu;
@@ -31,12 +32,13 @@ mod task;
 pub mod trajectory;
 
 pub use error::{check_numbers, Error, Input, TrajectoryFault, MAX_MAGNITUDE};
+pub use factor::{Factor, Row, Tri6};
 pub use kinematics::{pose_error, JointKind, JointModel, Limits, Pose};
 pub use message::{
     Command, Down, FaultKind, FromPcu, Injection, PcuId, Report, Status, TickDone, Up,
 };
 pub use pcu::{JointPcu, Root, YNode};
-pub use quadratic::{Policy, Quadratic, Sym6, RANK_TOLERANCE};
+pub use quadratic::{Form, Policy, Quadratic, Sym6, RANK_TOLERANCE};
 pub use screw::{twist_at, Screw, Twist};
 pub use task::{Gains, PoseError, Reference, Selection, Task, TaskKind};
 pub use trajectory::{Trajectory, Waypoint, MAX_WAYPOINTS};

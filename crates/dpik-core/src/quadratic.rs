@@ -6,7 +6,7 @@ use nalgebra::{Matrix6, Vector3, Vector6};
 
 /// A symmetric 6×6 matrix stored as its 21-number upper triangle, row by row:
 /// `(0,0) (0,1) … (0,5) (1,1) … (5,5)`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(transparent)]
 pub struct Sym6(pub [f64; 21]);
 
@@ -86,6 +86,40 @@ impl Sym6 {
     }
 }
 
+/// Which form of the value function a network's up messages carry: the
+/// information form `(P, r, γ)` of ALGORITHM.md §3 ([`Quadratic`]) or the
+/// square-root form `(R, z, ρ)` of §3a ([`crate::Factor`]). One network uses
+/// one form for all its PCUs; the up message's status says which.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum Form {
+    /// `(P, r, γ)`: the cheaper tick, exact where every joint is damped
+    /// ([`Form::SQUARE_ROOT_BELOW`]).
+    #[default]
+    Information,
+    /// `(R, z, ρ)`: exact without damping too.
+    SquareRoot,
+}
+
+impl Form {
+    /// The smallest μ at which the information form is used: below it, on
+    /// any joint, a network passes its messages in square-root form. The
+    /// information form squares the conditioning of the tick's least-squares
+    /// problem (ALGORITHM.md §3a); with every μ_i at least this, the tests
+    /// hold it to the oracle at 1e-9 (README, "Numerics").
+    pub const SQUARE_ROOT_BELOW: f64 = 1e-6;
+
+    /// The form for a network whose joints have the dampings `mu`:
+    /// square-root if some μ_i is below [`Form::SQUARE_ROOT_BELOW`].
+    pub fn for_damping(mu: impl IntoIterator<Item = f64>) -> Form {
+        if mu.into_iter().any(|m| m < Form::SQUARE_ROOT_BELOW) {
+            Form::SquareRoot
+        } else {
+            Form::Information
+        }
+    }
+}
+
 /// Below this fraction of `‖s‖² · scale`, an undamped joint's `sᵀ P s` is taken
 /// as zero: the joint cannot move the downstream cost (ALGORITHM.md §3, the
 /// `den = 0` case). `scale` is the sum of the traces of the task quadratics
@@ -96,7 +130,7 @@ pub const RANK_TOLERANCE: f64 = 1e-12;
 /// The cost of everything downstream of a body as a function of that body's
 /// spatial twist `V` (angular-first, world-aligned):
 /// `C(V) = Vᵀ P V − 2 rᵀ V + γ` (ALGORITHM.md §3).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct Quadratic {
     /// `P`, symmetric PSD.

@@ -3,6 +3,7 @@
 //! closed-loop IK reference (§6).
 
 use crate::error::{check_numbers, Error, Input, TrajectoryFault};
+use crate::factor::{Factor, Row};
 use crate::kinematics::{pose_error, Pose};
 use crate::quadratic::Quadratic;
 use crate::screw::{twist_at, Twist};
@@ -486,6 +487,26 @@ impl Task {
             let b = Vector6::new(h[0] + top.x, h[1] + top.y, h[2] + top.z, h[3], h[4], h[5]);
             acc.add_row(&b, self.weights[i], self.theta[i]);
         }
+    }
+
+    /// The task's rows at the body's current pose, folded into a factor
+    /// (ALGORITHM.md §3a): `[W^½ B | W^½ θ̄]` with `B = H X(p)`, row
+    /// `h = [h_ω; h_v]` of `H` giving row `[h_ω + p × h_v; h_v]` of `B`.
+    #[inline]
+    pub fn add_factor(&mut self, body: &Pose, acc: &mut Factor) {
+        let tool_pose = self.tool_pose(body);
+        self.point = tool_pose.translation.vector;
+        self.theta = self.desired(&tool_pose);
+        let mut rows: [Row; 6] = [[0.0; 7]; 6];
+        let m = self.selection.m;
+        for (i, row) in rows[..m].iter_mut().enumerate() {
+            let h = &self.selection.rows[i];
+            let hv = Vector3::new(h[3], h[4], h[5]);
+            let top = self.point.cross(&hv);
+            let b = Vector6::new(h[0] + top.x, h[1] + top.y, h[2] + top.z, h[3], h[4], h[5]);
+            *row = Factor::row(&b, self.weights[i], self.theta[i]);
+        }
+        acc.add_rows(&mut rows[..m]);
     }
 
     /// For a pose or trajectory reference, the (orientation, position) error

@@ -4,8 +4,9 @@
 //!
 //! It runs only the PCUs that can matter: a branch with no task on any of its
 //! bodies and every joint within its range is *idle*. Its up message would be
-//! the zero quadratic, exactly (every quadratic is a sum that starts from +0,
-//! so adding it changes no bit), and its joints would command `q̇ = 0`
+//! the zero cost, exactly, and would change no bit where it is combined
+//! (every quadratic is a sum that starts from +0; a factor folds nothing
+//! from zero rows and is copied into an empty one), and its joints would command `q̇ = 0`
 //! exactly (their policy is `k = 0, k0 = 0`), so the executor skips it and
 //! its joints hold still. A joint outside its range is not idle: it moves
 //! back (see [`dpik_core::Limits::velocity_bounds`]). The actor runtime runs
@@ -16,7 +17,7 @@ use crate::motion::Drive;
 use crate::structure::{Network, Structure};
 use crate::tasks::TaskSpec;
 use crate::units::{Damping, Layout, Pcus, Unit};
-use dpik_core::{Down, JointPcu, Pose, PoseError, Reference, Status, Task, Twist, Up};
+use dpik_core::{Down, Form, JointPcu, Pose, PoseError, Reference, Status, Task, Twist, Up};
 
 /// What one PCU sent in a tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -64,10 +65,32 @@ pub struct Sequential {
 impl Sequential {
     /// Builds every PCU from its local parameters, wires the ports, places
     /// each task on the PCU that owns its body, and runs the pose-only pass
-    /// from the neutral configuration.
+    /// from the neutral configuration. The messages take the form the
+    /// dampings ask for ([`Form::for_damping`]: square-root if some μ_i is
+    /// below [`Form::SQUARE_ROOT_BELOW`]).
     pub fn new(structure: &Structure, tasks: &[TaskSpec], damping: &Damping) -> Result<Sequential> {
+        Sequential::build(structure, tasks, damping, None)
+    }
+
+    /// As [`Sequential::new`], with the messages in `form` whatever the
+    /// dampings (ALGORITHM.md §3, §3a).
+    pub fn with_form(
+        structure: &Structure,
+        tasks: &[TaskSpec],
+        damping: &Damping,
+        form: Form,
+    ) -> Result<Sequential> {
+        Sequential::build(structure, tasks, damping, Some(form))
+    }
+
+    fn build(
+        structure: &Structure,
+        tasks: &[TaskSpec],
+        damping: &Damping,
+        form: Option<Form>,
+    ) -> Result<Sequential> {
         let network = structure.network();
-        let pcus = Pcus::build(structure, tasks, damping, &network)?;
+        let pcus = Pcus::build(structure, tasks, damping, form, &network)?;
         let layout = Layout::new(structure, tasks, &network)?;
         let n = network.nodes.len();
         let mut exec = Sequential {
@@ -90,6 +113,11 @@ impl Sequential {
         exec.plan();
         exec.pose_pass();
         Ok(exec)
+    }
+
+    /// The form of the up messages (ALGORITHM.md §3, §3a).
+    pub fn form(&self) -> Form {
+        self.pcus.root.form()
     }
 
     /// The PCU network.
@@ -290,10 +318,10 @@ impl Sequential {
                 Some(Unit::Joint(p)) => p.up(&mut up[slot], !children.is_empty()),
                 Some(Unit::Y(y)) => {
                     // With every child idle, the message it would get is the
-                    // zero quadratic of this tick.
+                    // zero cost of this tick.
                     let mut msg = match children.first() {
                         Some(_) => up[slot],
-                        None => Up::fault(y.tick() + 1, Status::OK),
+                        None => Up::empty(y.tick() + 1, y.form()),
                     };
                     let others = children.iter().skip(1);
                     y.up(

@@ -6,7 +6,7 @@
 use crate::error::{Error, Result};
 use crate::structure::{Network, PcuKind, Structure};
 use crate::tasks::TaskSpec;
-use dpik_core::{JointModel, JointPcu, Limits, PcuId, Pose, Root, Task, Twist, YNode};
+use dpik_core::{Form, JointModel, JointPcu, Limits, PcuId, Pose, Root, Task, Twist, YNode};
 
 /// Per-joint damping μ (ALGORITHM.md §2).
 #[derive(Clone, Debug, PartialEq)]
@@ -136,9 +136,10 @@ impl Pcus {
         structure: &Structure,
         tasks: &[TaskSpec],
         damping: &Damping,
+        form: Option<Form>,
         network: &Network,
     ) -> Result<Pcus> {
-        Pcus::from_params(Params::of(structure, tasks, damping, network)?)
+        Pcus::from_params(Params::of(structure, tasks, damping, form, network)?)
     }
 
     /// The PCUs of `params` (network order: the root is the first).
@@ -200,12 +201,22 @@ impl Pcus {
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub(crate) enum Params {
     /// The root, with the tasks on the base link.
-    Root { id: PcuId, tasks: Vec<Task> },
+    Root {
+        id: PcuId,
+        form: Form,
+        tasks: Vec<Task>,
+    },
     /// A Y node, with the tasks on its link.
-    Y { id: PcuId, tasks: Vec<Task> },
+    Y {
+        id: PcuId,
+        form: Form,
+        tasks: Vec<Task>,
+    },
     /// A joint PCU.
     Joint {
         id: PcuId,
+        /// The network's form (ALGORITHM.md §3a).
+        form: Form,
         /// Its joint's name (for errors).
         name: String,
         model: JointModel,
@@ -220,12 +231,14 @@ pub(crate) enum Params {
 
 impl Params {
     /// The local parameters of every PCU of `network` (network order), each
-    /// task on the PCU that owns its body, from the neutral configuration.
-    /// Each joint's are checked by building it.
+    /// task on the PCU that owns its body, from the neutral configuration,
+    /// all in `form`, or unless told in the form the dampings ask for
+    /// ([`Form::for_damping`]). Each joint's are checked by building it.
     pub fn of(
         structure: &Structure,
         tasks: &[TaskSpec],
         damping: &Damping,
+        form: Option<Form>,
         network: &Network,
     ) -> Result<Vec<Params>> {
         let mu = damping.resolve(structure.dof())?;
@@ -235,6 +248,7 @@ impl Params {
             per_node[network.owner[body]].push(task);
         }
         let q0 = structure.neutral();
+        let form = form.unwrap_or_else(|| Form::for_damping(mu.iter().copied()));
         let params: Vec<Params> = network
             .nodes
             .iter()
@@ -242,16 +256,19 @@ impl Params {
             .map(|(node, mine)| match node.kind {
                 PcuKind::Root => Params::Root {
                     id: node.id,
+                    form,
                     tasks: mine,
                 },
                 PcuKind::YNode { .. } => Params::Y {
                     id: node.id,
+                    form,
                     tasks: mine,
                 },
                 PcuKind::Joint { joint } => {
                     let j = &structure.joints()[joint];
                     Params::Joint {
                         id: node.id,
+                        form,
                         name: j.name.clone(),
                         model: j.model,
                         limits: j.limits,
@@ -271,10 +288,15 @@ impl Params {
     /// The PCU.
     pub fn build(self) -> Result<ActorPcu> {
         Ok(match self {
-            Params::Root { id, tasks } => ActorPcu::Root(Root::new(id, tasks)),
-            Params::Y { id, tasks } => ActorPcu::Unit(Unit::Y(YNode::new(id, tasks))),
+            Params::Root { id, form, tasks } => {
+                ActorPcu::Root(Root::new(id, tasks).with_form(form))
+            }
+            Params::Y { id, form, tasks } => {
+                ActorPcu::Unit(Unit::Y(YNode::new(id, tasks).with_form(form)))
+            }
             Params::Joint {
                 id,
+                form,
                 name,
                 model,
                 limits,
@@ -282,12 +304,12 @@ impl Params {
                 q,
                 tasks,
             } => ActorPcu::Unit(Unit::Joint(
-                JointPcu::new(id, model, limits, damping, q, tasks).map_err(|source| {
-                    Error::Joint {
+                JointPcu::new(id, model, limits, damping, q, tasks)
+                    .map_err(|source| Error::Joint {
                         joint: name,
                         source,
-                    }
-                })?,
+                    })?
+                    .with_form(form),
             )),
         })
     }

@@ -12,6 +12,8 @@ pub use control::{Command, FromPcu, Injection, Report, TickDone};
 pub use down::Down;
 pub use up::Up;
 
+use crate::quadratic::Form;
+
 /// A PCU's address on the network, given by whoever wires the structure
 /// (a bus address on a real modular robot).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -36,6 +38,9 @@ pub enum FaultKind {
     Timeout = 4,
     /// A PCU's thread panicked (runtime).
     Panicked = 5,
+    /// A received up message carried its cost in another form than the
+    /// receiver's (ALGORITHM.md §3a: one network, one form).
+    WrongForm = 6,
     /// A code this build does not know.
     Unknown = u32::MAX,
 }
@@ -50,6 +55,7 @@ impl FaultKind {
             3 => FaultKind::NoPose,
             4 => FaultKind::Timeout,
             5 => FaultKind::Panicked,
+            6 => FaultKind::WrongForm,
             _ => FaultKind::Unknown,
         }
     }
@@ -64,6 +70,7 @@ impl core::fmt::Display for FaultKind {
             FaultKind::NoPose => "no pose received yet",
             FaultKind::Timeout => "a neighbour's message did not come in time",
             FaultKind::Panicked => "the PCU's thread panicked",
+            FaultKind::WrongForm => "an up message in another form than the receiver's",
             FaultKind::Unknown => "an unknown fault",
         })
     }
@@ -91,6 +98,9 @@ impl Status {
     /// down message: a receiver whose own position did not change either
     /// need not recompute its frame (the result would be the same).
     pub const POSE_UNCHANGED: u32 = 2;
+    /// An up message whose cost is in square-root form `(R, z, ρ)`
+    /// (ALGORITHM.md §3a); without it, in the information form `(P, r, γ)`.
+    pub const SQUARE_ROOT: u32 = 4;
     /// Nothing to report.
     pub const OK: Status = Status {
         flags: 0,
@@ -129,6 +139,24 @@ impl Status {
     /// ([`Status::POSE_UNCHANGED`]).
     pub fn is_pose_unchanged(&self) -> bool {
         self.flags & Status::POSE_UNCHANGED != 0
+    }
+
+    /// The form of an up message's cost ([`Status::SQUARE_ROOT`]).
+    pub fn form(&self) -> Form {
+        if self.flags & Status::SQUARE_ROOT != 0 {
+            Form::SquareRoot
+        } else {
+            Form::Information
+        }
+    }
+
+    /// This status with [`Status::SQUARE_ROOT`] set for `form`.
+    pub fn with_form(mut self, form: Form) -> Status {
+        match form {
+            Form::SquareRoot => self.flags |= Status::SQUARE_ROOT,
+            Form::Information => self.flags &= !Status::SQUARE_ROOT,
+        }
+        self
     }
 
     /// This status with [`Status::POSE_UNCHANGED`] set or cleared.
@@ -177,6 +205,7 @@ mod tests {
             FaultKind::NoPose,
             FaultKind::Timeout,
             FaultKind::Panicked,
+            FaultKind::WrongForm,
         ] {
             assert_eq!(FaultKind::from_code(k as u32), k);
         }

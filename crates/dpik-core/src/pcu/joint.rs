@@ -1,10 +1,10 @@
 //! The joint PCU: one joint and the link it carries.
 
-use super::{accept, advance, gather, task_mut};
+use super::{accept, accept_up, advance, gather, task_mut};
 use crate::error::{Error, Input};
 use crate::kinematics::{JointModel, Limits, Pose};
 use crate::message::{Down, FaultKind, PcuId, Status, Up};
-use crate::quadratic::Policy;
+use crate::quadratic::{Form, Policy};
 use crate::screw::{Screw, Twist};
 use crate::task::Task;
 use alloc::vec::Vec;
@@ -15,6 +15,7 @@ use alloc::vec::Vec;
 #[derive(Clone, Debug)]
 pub struct JointPcu {
     id: PcuId,
+    form: Form,
     model: JointModel,
     limits: Limits,
     damping: f64,
@@ -69,6 +70,7 @@ impl JointPcu {
     ) -> Result<JointPcu, Error> {
         let mut pcu = JointPcu {
             id,
+            form: Form::Information,
             model,
             limits,
             damping: 0.0,
@@ -94,7 +96,13 @@ impl JointPcu {
         Ok(pcu)
     }
 
-    /// **Up** pass (ALGORITHM.md §3), in place. On entry `msg` is the
+    /// The form of the costs it passes up (the network's; information unless set).
+    pub fn with_form(mut self, form: Form) -> JointPcu {
+        self.form = form;
+        self
+    }
+
+    /// **Up** pass (ALGORITHM.md §3, §3a), in place. On entry `msg` is the
     /// message from the child port (`from_child`), or anything at a tip; on
     /// exit it is the message for the parent: the child's quadratic plus the
     /// link's tasks at the last received pose, with this joint eliminated.
@@ -103,19 +111,20 @@ impl JointPcu {
     pub fn up(&mut self, msg: &mut Up, from_child: bool) {
         let tick = self.tick + 1;
         let mut status = if from_child {
-            accept(self.id, tick, msg)
+            accept_up(self.id, tick, self.form, msg)
         } else {
-            *msg = Up::fault(tick, Status::OK);
+            *msg = Up::empty(tick, self.form);
             Status::OK
         };
         if !status.is_fault() {
             status = gather(
                 self.id,
                 tick,
+                self.form,
                 &mut self.tasks,
                 &self.pose,
                 [],
-                &mut msg.quadratic,
+                msg,
             );
         }
         if !self.posed && !status.is_fault() {
@@ -138,12 +147,24 @@ impl JointPcu {
             // Held by a position limit it pushes into: as locked (the cost
             // passes up unchanged), but the policy it would follow if free is
             // kept, to see when it would leave the limit.
-            let mut free = msg.quadratic;
-            free.eliminate(&self.screw, self.effective_damping())
+            let mut free = *msg;
+            self.eliminate(&mut free)
         } else {
-            msg.quadratic
-                .eliminate(&self.screw, self.effective_damping())
+            self.eliminate(msg)
         };
+    }
+
+    /// Eliminates the joint from the cost in `msg` (in the form `gather`
+    /// checked it is in): ALGORITHM.md §3 or §3a.
+    #[inline]
+    fn eliminate(&self, msg: &mut Up) -> Policy {
+        let mu = self.effective_damping();
+        match msg.quadratic_mut() {
+            Some(q) => q.eliminate(&self.screw, mu),
+            None => msg
+                .factor_mut()
+                .map_or(Policy::STILL, |f| f.eliminate(&self.screw, mu)),
+        }
     }
 
     /// **Down** pass (ALGORITHM.md §4–5), in place. On entry `msg` is the

@@ -20,7 +20,7 @@ pub use ynode::YNode;
 
 use crate::kinematics::Pose;
 use crate::message::{Down, FaultKind, PcuId, Status, Up};
-use crate::quadratic::Quadratic;
+use crate::quadratic::Form;
 use crate::task::Task;
 use crate::Error;
 
@@ -70,28 +70,59 @@ fn accept(id: PcuId, tick: u64, msg: &impl Received) -> Status {
     }
 }
 
-/// The Y-node combine at one body (ALGORITHM.md §3), in place: `acc` holds
-/// the first child's message (checked by the caller); adds the other
-/// children's quadratics in the order given, then the body's own tasks at
-/// `pose`. Returns the first fault among them.
+/// Checks a received up message for `tick` as [`accept`] does, and that its
+/// cost is in the receiver's `form` (ALGORITHM.md §3a: one network, one form).
+#[inline]
+fn accept_up(id: PcuId, tick: u64, form: Form, msg: &Up) -> Status {
+    let status = accept(id, tick, msg);
+    if !status.is_fault() && msg.form() != form {
+        Status::fault(FaultKind::WrongForm, id)
+    } else {
+        status
+    }
+}
+
+/// The Y-node combine at one body (ALGORITHM.md §3, §3a), in place: `acc`
+/// holds the first child's message (checked by the caller) or an empty one,
+/// in `form`; adds the other children's costs in the order given, then the
+/// body's own tasks at `pose`. Returns the first fault among them.
 #[inline]
 fn gather<'a>(
     id: PcuId,
     tick: u64,
+    form: Form,
     tasks: &mut [Task],
     pose: &Pose,
     others: impl IntoIterator<Item = &'a Up>,
-    acc: &mut Quadratic,
+    acc: &mut Up,
 ) -> Status {
-    for c in others {
-        let status = accept(id, tick, c);
-        if status.is_fault() {
-            return status;
+    match (acc.quadratic_mut(), form) {
+        (Some(acc), Form::Information) => {
+            for c in others {
+                match (accept_up(id, tick, form, c), c.quadratic()) {
+                    (status, Some(q)) if !status.is_fault() => acc.add(q),
+                    (status, _) => return status,
+                }
+            }
+            for t in tasks.iter_mut() {
+                t.add_quadratic(pose, acc);
+            }
         }
-        acc.add(&c.quadratic);
-    }
-    for t in tasks.iter_mut() {
-        t.add_quadratic(pose, acc);
+        (None, Form::SquareRoot) => {
+            let Some(acc) = acc.factor_mut() else {
+                return Status::fault(FaultKind::WrongForm, id);
+            };
+            for c in others {
+                match (accept_up(id, tick, form, c), c.factor()) {
+                    (status, Some(f)) if !status.is_fault() => acc.add(f),
+                    (status, _) => return status,
+                }
+            }
+            for t in tasks.iter_mut() {
+                t.add_factor(pose, acc);
+            }
+        }
+        _ => return Status::fault(FaultKind::WrongForm, id),
     }
     Status::OK
 }

@@ -4,7 +4,7 @@ use super::{gather, task_mut};
 use crate::error::Error;
 use crate::kinematics::Pose;
 use crate::message::{Down, PcuId, Status, Up};
-use crate::quadratic::Quadratic;
+use crate::quadratic::Form;
 use crate::screw::Twist;
 use crate::task::Task;
 use alloc::vec::Vec;
@@ -15,6 +15,7 @@ use alloc::vec::Vec;
 #[derive(Clone, Debug)]
 pub struct Root {
     id: PcuId,
+    form: Form,
     tasks: Vec<Task>,
     tick: u64,
     gamma: f64,
@@ -26,11 +27,18 @@ impl Root {
     pub fn new(id: PcuId, tasks: Vec<Task>) -> Root {
         Root {
             id,
+            form: Form::Information,
             tasks,
             tick: 0,
             gamma: 0.0,
             status: Status::OK,
         }
+    }
+
+    /// The form of the costs it receives (the network's; information unless set).
+    pub fn with_form(mut self, form: Form) -> Root {
+        self.form = form;
+        self
     }
 
     /// The pose-only down message that precedes the first tick (or follows new
@@ -44,15 +52,17 @@ impl Root {
         d
     }
 
-    /// **Up** pass, closing: the children's quadratics and the base's tasks,
-    /// summed in the order given. Returns the optimal cost of the tick, `γ` at
-    /// `V = 0` (ALGORITHM.md §3), or the fault that came up.
+    /// **Up** pass, closing: the children's costs and the base's tasks,
+    /// combined in the order given. Keeps the optimal cost of the tick, the
+    /// cost at `V = 0` (`γ`, ALGORITHM.md §3, or `‖z‖² + ρ`, §3a); returns the
+    /// fault that came up, if any.
     #[inline]
     pub fn up<'a>(&mut self, children: impl IntoIterator<Item = &'a Up>) -> Status {
-        let mut acc = Quadratic::ZERO;
+        let mut acc = Up::empty(self.tick + 1, self.form);
         let status = gather(
             self.id,
             self.tick + 1,
+            self.form,
             &mut self.tasks,
             &Pose::identity(),
             children,
@@ -61,7 +71,7 @@ impl Root {
         self.gamma = if status.is_fault() {
             f64::NAN
         } else {
-            acc.gamma
+            acc.at_rest()
         };
         self.status = status;
         status
@@ -92,6 +102,11 @@ impl Root {
     /// The optimal cost of the last up pass: residual task error plus damping.
     pub fn gamma(&self) -> f64 {
         self.gamma
+    }
+
+    /// The form of the costs it receives.
+    pub fn form(&self) -> Form {
+        self.form
     }
 
     /// The last completed tick.

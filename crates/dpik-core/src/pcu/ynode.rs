@@ -1,9 +1,10 @@
 //! The Y node: a link with two or more child joints.
 
-use super::{accept, advance, gather, task_mut};
+use super::{accept, accept_up, advance, gather, task_mut};
 use crate::error::Error;
 use crate::kinematics::Pose;
 use crate::message::{Down, PcuId, Up};
+use crate::quadratic::Form;
 use crate::screw::Twist;
 use crate::task::Task;
 use alloc::vec::Vec;
@@ -14,6 +15,7 @@ use alloc::vec::Vec;
 #[derive(Clone, Debug)]
 pub struct YNode {
     id: PcuId,
+    form: Form,
     tasks: Vec<Task>,
     tick: u64,
     pose: Pose,
@@ -25,6 +27,7 @@ impl YNode {
     pub fn new(id: PcuId, tasks: Vec<Task>) -> YNode {
         YNode {
             id,
+            form: Form::Information,
             tasks,
             tick: 0,
             pose: Pose::identity(),
@@ -32,22 +35,30 @@ impl YNode {
         }
     }
 
+    /// The form of the costs it passes up (the network's; information unless set).
+    pub fn with_form(mut self, form: Form) -> YNode {
+        self.form = form;
+        self
+    }
+
     /// **Up** pass, in place: on entry `msg` is the first child's message;
-    /// the other children's quadratics, in the order given, and the link's
+    /// the other children's costs, in the order given, and the link's
     /// tasks are added to it: `P = Σ P_k, r = Σ r_k, γ = Σ γ_k`
-    /// (ALGORITHM.md §3). On exit it is the message for the parent.
+    /// (ALGORITHM.md §3), or the factors merged (§3a). On exit it is the
+    /// message for the parent.
     #[inline]
     pub fn up<'a>(&mut self, msg: &mut Up, others: impl IntoIterator<Item = &'a Up>) {
         let tick = self.tick + 1;
-        let mut status = accept(self.id, tick, msg);
+        let mut status = accept_up(self.id, tick, self.form, msg);
         if !status.is_fault() {
             status = gather(
                 self.id,
                 tick,
+                self.form,
                 &mut self.tasks,
                 &self.pose,
                 others,
-                &mut msg.quadratic,
+                msg,
             );
         }
         if status.is_fault() {
@@ -75,6 +86,11 @@ impl YNode {
         self.twist = msg.twist;
         self.pose = msg.pose();
         advance(&mut self.tasks, msg.dt);
+    }
+
+    /// The form of the costs it passes up.
+    pub fn form(&self) -> Form {
+        self.form
     }
 
     /// The last tick whose down pass reached the PCU.

@@ -195,7 +195,7 @@ impl Actor {
             }
         }
         if self.injected == Some(Injection::NonFinite) {
-            up.quadratic.gamma = f64::NAN;
+            up.poison();
             self.injected = None;
         }
         out.up(&self.wiring, &up)?;

@@ -154,7 +154,7 @@ impl Runtime {
             (p, None) => (Parts::of(&network, p), Vec::new()),
         };
         let wirings = Wiring::of(&network, &parts.part);
-        let params = Params::of(structure, tasks, damping, &network)?;
+        let params = Params::of(structure, tasks, damping, None, &network)?;
         let layout = Layout::new(structure, tasks, &network)?;
         let mut zenoh = None;
         let Spawned {

@@ -1,0 +1,398 @@
+//! The value function in square-root form (ALGORITHM.md §3a): the cost
+//! downstream of a body as `‖R V − z‖² + ρ`, kept and updated by orthogonal
+//! transformations only, so that no direction of the cost is lost to the
+//! cancellation that `P − Ps Psᵀ/den` suffers (§3).
+
+use crate::quadratic::{Policy, RANK_TOLERANCE};
+use crate::screw::{Screw, Twist};
+use nalgebra::{Matrix6, Vector3, Vector6};
+
+/// A 6×6 upper triangular matrix stored as its 21-number upper triangle, row
+/// by row: `(0,0) (0,1) … (0,5) (1,1) … (5,5)` (the layout of
+/// [`crate::Sym6`]).
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(transparent)]
+pub struct Tri6(pub [f64; 21]);
+
+/// Start of each row of the packed upper triangle.
+const ROW: [usize; 6] = [0, 6, 11, 15, 18, 20];
+
+impl Tri6 {
+    /// The zero matrix.
+    pub const ZERO: Tri6 = Tri6([0.0; 21]);
+
+    /// Entry `(i, j)`: 0 below the diagonal.
+    #[inline]
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        if i <= j {
+            self.0[ROW[i] + j - i]
+        } else {
+            0.0
+        }
+    }
+
+    /// Row `i` from its diagonal on: `(i,i) … (i,5)`.
+    #[inline]
+    fn row(&self, i: usize) -> &[f64] {
+        &self.0[ROW[i]..ROW[i] + 6 - i]
+    }
+
+    /// `R x`.
+    #[inline]
+    pub fn mul_vec(&self, x: &Vector6<f64>) -> Vector6<f64> {
+        Vector6::from_fn(|i, _| {
+            self.row(i)
+                .iter()
+                .zip(&x.as_slice()[i..])
+                .map(|(a, b)| a * b)
+                .sum()
+        })
+    }
+
+    /// The full matrix.
+    pub fn to_matrix(&self) -> Matrix6<f64> {
+        Matrix6::from_fn(|i, j| self.get(i, j))
+    }
+}
+
+/// The cost of everything downstream of a body as a function of that body's
+/// spatial twist `V` (angular-first, world-aligned), in square-root form:
+/// `C(V) = ‖R V − z‖² + ρ` with `R` upper triangular (ALGORITHM.md §3a;
+/// `P = RᵀR`, `r = Rᵀz`, `γ = zᵀz + ρ` of [`crate::Quadratic`]). The same
+/// numbers in the same places as a `Quadratic`: the up message carries
+/// either, and its status says which.
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+pub struct Factor {
+    /// `R`, upper triangular.
+    pub r: Tri6,
+    /// `z`.
+    pub z: Vector6<f64>,
+    /// `ρ`: what no twist can remove.
+    pub rho: f64,
+    /// Size of the task terms folded in (sum of `‖W^½ H X(p)‖²_F`, the
+    /// `trace P_t` of the information form), for rank decisions relative to
+    /// the tasks; not part of `C`.
+    pub scale: f64,
+}
+
+impl Default for Factor {
+    fn default() -> Self {
+        Factor::ZERO
+    }
+}
+
+/// One row `[a | b]` of a least-squares system `‖A V − b‖²`: six
+/// coefficients on `V` and the right-hand side.
+pub type Row = [f64; 7];
+
+impl Factor {
+    /// No cost at all.
+    pub const ZERO: Factor = Factor {
+        r: Tri6::ZERO,
+        z: Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        rho: 0.0,
+        scale: 0.0,
+    };
+
+    /// `C(V) = ‖R V − z‖² + ρ`.
+    pub fn cost(&self, v: &Twist) -> f64 {
+        (self.r.mul_vec(v) - self.z).norm_squared() + self.rho
+    }
+
+    /// `C(0) = ‖z‖² + ρ`: at the root (`V = 0`), the optimal cost of the tick
+    /// (ALGORITHM.md §3a).
+    #[inline]
+    pub fn at_rest(&self) -> f64 {
+        self.z.norm_squared() + self.rho
+    }
+
+    /// Folds the rows `[a | b]` of `‖A V − b‖²` into the factor: the system
+    /// `[R z; A b]` is made upper triangular again by one Householder
+    /// reflection per column (ALGORITHM.md §3a: a task's rows, a Y node's
+    /// other factors); what is left of the rows' right-hand sides, which
+    /// no `V` can reach, adds its square to `ρ`. `rows` is consumed as
+    /// scratch. `triangular`: row `k` is zero left of column `k` (the rows
+    /// of another factor), so that columns of zeros cost nothing.
+    #[inline]
+    fn fold(&mut self, rows: &mut [Row], triangular: bool) {
+        for j in 0..6 {
+            // The rows that can be non-zero in column j.
+            let live = if triangular {
+                rows.len().min(j + 1)
+            } else {
+                rows.len()
+            };
+            let live = &mut rows[..live];
+            let sigma: f64 = live.iter().map(|row| row[j] * row[j]).sum();
+            if sigma == 0.0 {
+                continue;
+            }
+            let d = ROW[j];
+            let alpha = self.r.0[d];
+            let norm = libm::sqrt(alpha * alpha + sigma);
+            // R(j,j) becomes β = −sign(α) ‖·‖: no cancellation in α − β.
+            let beta = if alpha > 0.0 { -norm } else { norm };
+            let v0 = alpha - beta;
+            // The reflection I − 2 v vᵀ / vᵀv with v = (v0, rows' column j).
+            let f = 2.0 / (v0 * v0 + sigma);
+            for c in j + 1..7 {
+                let top = if c < 6 {
+                    self.r.0[d + c - j]
+                } else {
+                    self.z[j]
+                };
+                let dot = v0 * top + live.iter().map(|row| row[c] * row[j]).sum::<f64>();
+                let g = f * dot;
+                let top = top - g * v0;
+                if c < 6 {
+                    self.r.0[d + c - j] = top;
+                } else {
+                    self.z[j] = top;
+                }
+                for row in live.iter_mut() {
+                    row[c] -= g * row[j];
+                }
+            }
+            self.r.0[d] = beta;
+            for row in live.iter_mut() {
+                row[j] = 0.0;
+            }
+        }
+        self.rho += rows.iter().map(|row| row[6] * row[6]).sum::<f64>();
+    }
+
+    /// Adds a task's rows (ALGORITHM.md §3a): `rows[k] = [√w_k b_k | √w_k θ_k]`
+    /// with `b_k` a row of `B = H X(p)`; `scale` grows by `Σ w_k ‖b_k‖²`.
+    #[inline]
+    pub fn add_rows(&mut self, rows: &mut [Row]) {
+        self.scale += rows
+            .iter()
+            .map(|row| row[..6].iter().map(|x| x * x).sum::<f64>())
+            .sum::<f64>();
+        self.fold(rows, false);
+    }
+
+    /// The rows of one task row `b` (of `B = H X(p)`), weight `w` and desired
+    /// value `theta`, ready for [`Factor::add_rows`]: `[√w b | √w θ]`.
+    #[inline]
+    pub fn row(b: &Vector6<f64>, w: f64, theta: f64) -> Row {
+        let s = libm::sqrt(w);
+        [
+            s * b[0],
+            s * b[1],
+            s * b[2],
+            s * b[3],
+            s * b[4],
+            s * b[5],
+            s * theta,
+        ]
+    }
+
+    /// The rows of a task's three angular rows `h = [e_i; 0]` (`B` rows
+    /// `[e_i; 0]` whatever the tool point) and its three linear rows
+    /// `h = [0; e_i]` at tool point `p` (`B` rows `[p × e_i; e_i]`), for
+    /// the weights `w` and desired values `theta` of each (ALGORITHM.md §1,
+    /// §3a; θ in rad/s and m/s).
+    #[inline]
+    pub fn angular_row(i: usize, w: f64, theta: f64) -> Row {
+        let mut b = Vector6::zeros();
+        b[i] = 1.0;
+        Factor::row(&b, w, theta)
+    }
+
+    /// See [`Factor::angular_row`]: the linear row `i` at tool point `p`.
+    #[inline]
+    pub fn linear_row(p: &Vector3<f64>, i: usize, w: f64, theta: f64) -> Row {
+        let mut e = Vector3::zeros();
+        e[i] = 1.0;
+        let u = p.cross(&e);
+        let mut b = Vector6::zeros();
+        b[i + 3] = 1.0;
+        b[0] = u.x;
+        b[1] = u.y;
+        b[2] = u.z;
+        Factor::row(&b, w, theta)
+    }
+
+    /// The Y-node combine in square-root form (ALGORITHM.md §3a): folds
+    /// `other`'s rows `[R_k z_k]` into this factor; the ρ's and scales add.
+    /// A factor with no task rows in it yet (scale 0: `R = 0, z = 0`) takes
+    /// `other`'s numbers as they are, so that a branch with no task changes
+    /// no bit of its sibling's factor, whichever comes first (the
+    /// sequential executor skips such branches, the runtime does not).
+    #[inline]
+    pub fn add(&mut self, other: &Factor) {
+        if self.scale == 0.0 {
+            *self = Factor {
+                rho: self.rho + other.rho,
+                ..*other
+            };
+            return;
+        }
+        let mut rows = [[0.0; 7]; 6];
+        for (i, row) in rows.iter_mut().enumerate() {
+            row[i..6].copy_from_slice(other.r.row(i));
+            row[6] = other.z[i];
+        }
+        self.rho += other.rho;
+        self.scale += other.scale;
+        self.fold(&mut rows, true);
+    }
+
+    /// Joint elimination in square-root form (ALGORITHM.md §3a), in place:
+    /// minimizes over `q̇` the cost `‖R (V + s q̇) − z‖² + μ q̇² + ρ`, leaving
+    /// in `self` the cost as a function of `V` and returning the policy that
+    /// attains it.
+    ///
+    /// With `a = R s`, the 7-row system `[√μ | 0ᵀ | 0; a | R | z]` (columns
+    /// `q̇ | V | rhs`) is rotated so that its first column becomes
+    /// `(d, 0, …, 0)`: Givens rotations of row 0 with the rows of `R` from
+    /// the last up, which keep `R` upper triangular. Row 0 then reads
+    /// `[d | gᵀ | η]`: `d² = μ + sᵀPs` (the `den` of §3), `k = g/d`,
+    /// `k0 = η/d`; the other rows are the new `[R | z]`; `ρ` is unchanged.
+    /// The rotations' radii `r_i = (μ + Σ_{j≥i} a_j²)^½` are taken from
+    /// partial sums, so the six square roots do not wait on each other.
+    /// Where `μ = 0` and `d²` is negligible against the tasks
+    /// ([`RANK_TOLERANCE`], as in §3), the joint cannot move the cost: it
+    /// keeps [`Policy::STILL`] and leaves `self` as is.
+    #[inline]
+    pub fn eliminate(&mut self, s: &Screw, mu: f64) -> Policy {
+        if self.scale == 0.0 {
+            return Policy::STILL;
+        }
+        let s = s.twist();
+        let a = self.r.mul_vec(s);
+        // Partial sums from the last row up: sums[i] = μ + Σ_{j≥i} a_j².
+        let mut sums = [0.0; 7];
+        sums[6] = mu;
+        for i in (0..6).rev() {
+            sums[i] = sums[i + 1] + a[i] * a[i];
+        }
+        if mu == 0.0 && sums[0] <= RANK_TOLERANCE * s.norm_squared() * self.scale {
+            return Policy::STILL;
+        }
+        let radius = sums.map(libm::sqrt);
+        // Row 0: g (its V part) and η.
+        let mut g = [0.0; 6];
+        let mut eta = 0.0;
+        for i in (0..6).rev() {
+            if radius[i] == 0.0 {
+                continue;
+            }
+            let inv = 1.0 / radius[i];
+            let (c, sn) = (radius[i + 1] * inv, a[i] * inv);
+            let row = &mut self.r.0[ROW[i]..ROW[i] + 6 - i];
+            for (gj, rj) in g[i..].iter_mut().zip(row.iter_mut()) {
+                let (top, low) = (*gj, *rj);
+                *gj = c * top + sn * low;
+                *rj = c * low - sn * top;
+            }
+            let (top, low) = (eta, self.z[i]);
+            eta = c * top + sn * low;
+            self.z[i] = c * low - sn * top;
+        }
+        let inv = 1.0 / radius[0];
+        Policy {
+            k: Vector6::from(g) * inv,
+            k0: eta * inv,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::quadratic::Quadratic;
+
+    fn rows() -> [(Vector6<f64>, f64, f64); 4] {
+        [
+            (Vector6::new(1.0, 0.2, -0.3, 0.5, 0.0, 1.0), 1.0, 0.5),
+            (Vector6::new(0.0, 1.0, 0.4, -0.2, 0.7, 0.1), 2.0, -0.5),
+            (Vector6::new(0.3, -0.1, 1.0, 0.0, 0.2, -0.6), 3.0, -1.5),
+            (Vector6::new(0.1, 0.1, 0.0, 1.0, -0.2, 0.3), 0.5, 0.25),
+        ]
+    }
+
+    /// The same rows in both forms.
+    fn both() -> (Quadratic, Factor) {
+        let mut q = Quadratic::ZERO;
+        let mut f = Factor::ZERO;
+        for (b, w, th) in rows() {
+            q.add_row(&b, w, th);
+            f.add_rows(&mut [Factor::row(&b, w, th)]);
+        }
+        (q, f)
+    }
+
+    fn close(a: f64, b: f64) -> bool {
+        (a - b).abs() <= 1e-13 * (1.0 + b.abs())
+    }
+
+    #[test]
+    fn a_factor_holds_the_quadratic_of_its_rows() {
+        let (q, f) = both();
+        let r = f.r.to_matrix();
+        assert!(((r.transpose() * r) - q.p.to_matrix()).norm() < 1e-13);
+        assert!((r.transpose() * f.z - q.r).norm() < 1e-13);
+        assert!(close(f.z.norm_squared() + f.rho, q.gamma));
+        assert!(close(f.scale, q.scale));
+        let v = Vector6::new(0.3, -1.0, 2.0, 0.1, 0.0, -0.4);
+        assert!(close(f.cost(&v), q.cost(&v)));
+        // Six dense rows fold as one call and as six.
+        let mut one = Factor::ZERO;
+        let mut many: [Row; 4] = rows().map(|(b, w, th)| Factor::row(&b, w, th));
+        one.add_rows(&mut many);
+        assert!(close(one.cost(&v), f.cost(&v)));
+    }
+
+    #[test]
+    fn merging_factors_adds_their_costs() {
+        let (_, f) = both();
+        let mut g = Factor::ZERO;
+        g.add_rows(&mut [Factor::linear_row(
+            &Vector3::new(0.2, 0.5, -1.0),
+            1,
+            2.0,
+            0.3,
+        )]);
+        g.add_rows(&mut [Factor::angular_row(2, 0.7, -0.1)]);
+        let mut sum = f;
+        sum.add(&g);
+        for v in [
+            Vector6::zeros(),
+            Vector6::new(0.3, -1.0, 2.0, 0.1, 0.0, -0.4),
+            Vector6::new(-0.7, 0.1, 0.0, 1.0, 0.5, 0.2),
+        ] {
+            assert!(close(sum.cost(&v), f.cost(&v) + g.cost(&v)));
+        }
+        assert!((0..6).all(|i| (0..i).all(|j| sum.r.get(i, j) == 0.0)));
+    }
+
+    #[test]
+    fn elimination_gives_the_policy_and_cost_of_the_information_form() {
+        let (q, f) = both();
+        let s = Screw::revolute(&Vector3::new(0.0, 0.6, 0.8), &Vector3::new(0.2, -0.1, 0.3));
+        for mu in [0.0, 1e-3, 0.5] {
+            let (mut qa, mut fa) = (q, f);
+            let pq = qa.eliminate(&s, mu);
+            let pf = fa.eliminate(&s, mu);
+            assert!(
+                (pq.k - pf.k).norm() < 1e-12 && close(pq.k0, pf.k0),
+                "{pq:?} {pf:?}"
+            );
+            let v = Vector6::new(0.1, 0.2, -0.3, 0.4, -0.5, 0.6);
+            assert!(close(fa.cost(&v), qa.cost(&v)));
+            assert!(close(fa.at_rest(), qa.gamma));
+        }
+    }
+
+    #[test]
+    fn an_undamped_joint_that_cannot_move_the_cost_passes_it_on() {
+        let mut f = Factor::ZERO;
+        f.add_rows(&mut [Factor::angular_row(0, 1.0, 2.0)]);
+        let before = f;
+        let pol = f.eliminate(&Screw::prismatic(&Vector3::new(1.0, 0.0, 0.0)), 0.0);
+        assert_eq!((f, pol), (before, Policy::STILL));
+    }
+}
