@@ -259,7 +259,8 @@ pub struct RunOptions {
     #[arg(long, value_name = "ADDR", num_args = 0..=1,
           default_missing_value = dpik::runtime::log::DEFAULT_LIVE)]
     pub live: Option<String>,
-    /// Joint damping μ, >= 0.
+    /// Joint damping μ, >= 0 (below 1e-6, μ = 0 included, the tick runs in
+    /// square-root form, exact without damping too).
     #[arg(long, value_name = "MU", value_parser = non_negative,
           default_value_t = Damping::DEFAULT_MU, allow_hyphen_values = true)]
     pub damping: f64,

@@ -3,6 +3,7 @@
 //! transformations only, so that no direction of the cost is lost to the
 //! cancellation that `P − Ps Psᵀ/den` suffers (§3).
 
+use crate::message::all_finite;
 use crate::quadratic::{Policy, RANK_TOLERANCE};
 use crate::screw::{Screw, Twist};
 use nalgebra::{Matrix6, Vector3, Vector6};
@@ -256,10 +257,16 @@ impl Factor {
     /// Where `μ = 0` and `d²` is negligible against the tasks
     /// ([`RANK_TOLERANCE`], as in §3), the joint cannot move the cost: it
     /// keeps [`Policy::STILL`] and leaves `self` as is.
+    ///
+    /// `None` if the factor held a NaN or ±∞ (a received message's fault;
+    /// every number is checked first).
     #[inline]
-    pub fn eliminate(&mut self, s: &Screw, mu: f64) -> Policy {
+    pub fn eliminate(&mut self, s: &Screw, mu: f64) -> Option<Policy> {
+        if !self.is_finite() {
+            return None;
+        }
         if self.scale == 0.0 {
-            return Policy::STILL;
+            return Some(Policy::STILL);
         }
         let s = s.twist();
         let a = self.r.mul_vec(s);
@@ -270,7 +277,7 @@ impl Factor {
             sums[i] = sums[i + 1] + a[i] * a[i];
         }
         if mu == 0.0 && sums[0] <= RANK_TOLERANCE * s.norm_squared() * self.scale {
-            return Policy::STILL;
+            return Some(Policy::STILL);
         }
         let radius = sums.map(libm::sqrt);
         // Row 0: g (its V part) and η.
@@ -293,10 +300,18 @@ impl Factor {
             self.z[i] = c * low - sn * top;
         }
         let inv = 1.0 / radius[0];
-        Policy {
+        Some(Policy {
             k: Vector6::from(g) * inv,
             k0: eta * inv,
-        }
+        })
+    }
+
+    /// True if every number is finite.
+    #[inline]
+    pub fn is_finite(&self) -> bool {
+        all_finite(&self.r.0)
+            && all_finite(self.z.as_slice())
+            && (self.rho + self.scale).is_finite()
     }
 }
 
@@ -375,8 +390,8 @@ mod tests {
         let s = Screw::revolute(&Vector3::new(0.0, 0.6, 0.8), &Vector3::new(0.2, -0.1, 0.3));
         for mu in [0.0, 1e-3, 0.5] {
             let (mut qa, mut fa) = (q, f);
-            let pq = qa.eliminate(&s, mu);
-            let pf = fa.eliminate(&s, mu);
+            let pq = qa.eliminate(&s, mu).unwrap();
+            let pf = fa.eliminate(&s, mu).unwrap();
             assert!(
                 (pq.k - pf.k).norm() < 1e-12 && close(pq.k0, pf.k0),
                 "{pq:?} {pf:?}"
@@ -393,6 +408,6 @@ mod tests {
         f.add_rows(&mut [Factor::angular_row(0, 1.0, 2.0)]);
         let before = f;
         let pol = f.eliminate(&Screw::prismatic(&Vector3::new(1.0, 0.0, 0.0)), 0.0);
-        assert_eq!((f, pol), (before, Policy::STILL));
+        assert_eq!((f, pol), (before, Some(Policy::STILL)));
     }
 }

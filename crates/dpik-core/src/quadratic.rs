@@ -1,6 +1,7 @@
 //! The value function each PCU passes up (ALGORITHM.md §3) and the policy it
 //! keeps for the way down (§4).
 
+use crate::message::all_finite;
 use crate::screw::{Screw, Twist};
 use nalgebra::{Matrix6, Vector3, Vector6};
 
@@ -267,18 +268,24 @@ impl Quadratic {
     /// leaves `P − Ps Psᵀ/den, r − Ps σ/den, γ − σ²/den`. Where `μ = 0` and
     /// `sᵀPs` is negligible against the tasks ([`RANK_TOLERANCE`]), the joint
     /// cannot move the cost: it keeps [`Policy::STILL`] and leaves `self` as is.
+    ///
+    /// `None` if the cost held a NaN or ±∞ (a received message's fault): the
+    /// check rides on what the elimination computes, since `P s` multiplies
+    /// every entry of `P` (NaN·0 and ∞·0 are NaN), `sᵀr` every entry of `r`,
+    /// and `k`, `k0`, `γ'` and the scale are summed once; where the
+    /// elimination stops early, every number is checked.
     #[inline]
-    pub fn eliminate(&mut self, s: &Screw, mu: f64) -> Policy {
+    pub fn eliminate(&mut self, s: &Screw, mu: f64) -> Option<Policy> {
         // No task downstream (scale 0: every row had w ‖b‖² = 0, so P = 0 and
         // r = 0): the elimination would change nothing and give k = 0, k0 = 0.
         if self.scale == 0.0 {
-            return Policy::STILL;
+            return self.is_finite().then_some(Policy::STILL);
         }
         let s = s.twist();
         let ps = self.p.mul_vec(s);
         let sps = s.dot(&ps);
         if mu == 0.0 && sps <= RANK_TOLERANCE * s.norm_squared() * self.scale {
-            return Policy::STILL;
+            return self.is_finite().then_some(Policy::STILL);
         }
         let inv = 1.0 / (mu + sps);
         let sigma = s.dot(&self.r);
@@ -286,7 +293,18 @@ impl Quadratic {
         self.p.add_outer(-inv, &ps);
         self.r -= ps * k0;
         self.gamma -= sigma * k0;
-        Policy { k: ps * inv, k0 }
+        let policy = Policy { k: ps * inv, k0 };
+        (policy.k.sum() + k0 + self.gamma + self.scale)
+            .is_finite()
+            .then_some(policy)
+    }
+
+    /// True if every number is finite.
+    #[inline]
+    pub fn is_finite(&self) -> bool {
+        all_finite(&self.p.0)
+            && all_finite(self.r.as_slice())
+            && (self.gamma + self.scale).is_finite()
     }
 }
 
@@ -359,7 +377,7 @@ mod tests {
         let s = Screw::revolute(&Vector3::new(0.0, 0.0, 1.0), &Vector3::new(0.2, -0.1, 0.0));
         let mu = 0.01;
         let mut after = q;
-        let pol = after.eliminate(&s, mu);
+        let pol = after.eliminate(&s, mu).unwrap();
         let v = Vector6::new(0.1, 0.2, -0.3, 0.4, -0.5, 0.6);
         let qd = pol.apply(&v);
         let at = |x: f64| q.cost(&(v + s.twist() * x)) + mu * x * x;
@@ -374,14 +392,33 @@ mod tests {
         q.gamma = 0.7; // a task row with b = 0 adds only to γ
         let s = Screw::revolute(&Vector3::new(0.0, 0.0, 1.0), &Vector3::new(0.2, -0.1, 0.0));
         let mut skipped = q;
-        assert_eq!(skipped.eliminate(&s, 1e-3), Policy::STILL);
+        assert_eq!(skipped.eliminate(&s, 1e-3), Some(Policy::STILL));
         assert_eq!(skipped, q);
         // The general formulas give the same numbers.
         q.scale = f64::MIN_POSITIVE;
         let mut full = q;
-        let pol = full.eliminate(&s, 1e-3);
+        let pol = full.eliminate(&s, 1e-3).unwrap();
         assert_eq!((pol.k, pol.k0), (Policy::STILL.k, Policy::STILL.k0));
         assert_eq!((full.p, full.r, full.gamma), (q.p, q.r, q.gamma));
+    }
+
+    #[test]
+    fn a_non_finite_number_anywhere_fails_the_elimination() {
+        let s = Screw::revolute(&Vector3::new(0.0, 0.0, 1.0), &Vector3::zeros());
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for at in 0..29 {
+                for mu in [0.0, 1e-3] {
+                    let mut q = spd();
+                    match at {
+                        0..=20 => q.p.0[at] = bad,
+                        21..=26 => q.r[at - 21] = bad,
+                        27 => q.gamma = bad,
+                        _ => q.scale = bad,
+                    }
+                    assert_eq!(q.eliminate(&s, mu), None, "{bad} at {at}, μ = {mu}");
+                }
+            }
+        }
     }
 
     #[test]
@@ -393,6 +430,6 @@ mod tests {
         let mut after = q;
         let pol = after.eliminate(&s, 0.0);
         assert_eq!(after, q);
-        assert_eq!(pol, Policy::STILL);
+        assert_eq!(pol, Some(Policy::STILL));
     }
 }

@@ -1,6 +1,6 @@
 //! Child → parent: the downstream cost as a function of the parent's twist.
 
-use super::{all_finite, Status};
+use super::Status;
 use crate::factor::Factor;
 use crate::quadratic::{Form, Quadratic};
 
@@ -90,7 +90,6 @@ impl Up {
     /// True if every number is finite.
     #[inline]
     pub fn is_finite(&self) -> bool {
-        let q = &self.cost;
-        all_finite(&q.p.0) && all_finite(q.r.as_slice()) && (q.gamma + q.scale).is_finite()
+        self.cost.is_finite()
     }
 }

@@ -106,12 +106,16 @@ impl JointPcu {
     /// message from the child port (`from_child`), or anything at a tip; on
     /// exit it is the message for the parent: the child's quadratic plus the
     /// link's tasks at the last received pose, with this joint eliminated.
-    /// Keeps the policy.
+    /// Keeps the policy. A non-finite number in the child's message is
+    /// found by the elimination ([`Quadratic::eliminate`]), or by a check of
+    /// every number where the joint does not eliminate itself (locked).
+    ///
+    /// [`Quadratic::eliminate`]: crate::Quadratic::eliminate
     #[inline]
     pub fn up(&mut self, msg: &mut Up, from_child: bool) {
         let tick = self.tick + 1;
         let mut status = if from_child {
-            accept_up(self.id, tick, self.form, msg)
+            accept_up(self.id, tick, self.form, msg, false)
         } else {
             *msg = Up::empty(tick, self.form);
             Status::OK
@@ -140,9 +144,9 @@ impl JointPcu {
         if self.lock == Lock::Locking {
             self.lock = Lock::Locked;
         }
-        self.policy = if held {
+        let policy = if held {
             // As if μ = ∞: the cost passes up unchanged, upstream joints take over.
-            Policy::STILL
+            msg.is_finite().then_some(Policy::STILL)
         } else if self.blocked {
             // Held by a position limit it pushes into: as locked (the cost
             // passes up unchanged), but the policy it would follow if free is
@@ -152,18 +156,24 @@ impl JointPcu {
         } else {
             self.eliminate(msg)
         };
+        match policy {
+            Some(p) => self.policy = p,
+            None => {
+                self.policy = Policy::STILL;
+                *msg = Up::fault(tick, Status::fault(FaultKind::NonFinite, self.id));
+            }
+        }
     }
 
     /// Eliminates the joint from the cost in `msg` (in the form `gather`
-    /// checked it is in): ALGORITHM.md §3 or §3a.
+    /// checked it is in): ALGORITHM.md §3 or §3a; `None` if the cost held a
+    /// non-finite number.
     #[inline]
-    fn eliminate(&self, msg: &mut Up) -> Policy {
+    fn eliminate(&self, msg: &mut Up) -> Option<Policy> {
         let mu = self.effective_damping();
         match msg.quadratic_mut() {
             Some(q) => q.eliminate(&self.screw, mu),
-            None => msg
-                .factor_mut()
-                .map_or(Policy::STILL, |f| f.eliminate(&self.screw, mu)),
+            None => msg.factor_mut().and_then(|f| f.eliminate(&self.screw, mu)),
         }
     }
 
@@ -264,6 +274,7 @@ impl JointPcu {
     /// [`Limits::damping_near`] a position limit it was heading for in the
     /// last tick, while the robot moves (a velocity-only tick, dt = 0, is
     /// the exact optimum with the joint's μ).
+    #[inline]
     fn effective_damping(&self) -> f64 {
         if self.moving {
             self.damping + self.limits.damping_near(self.q, self.intent)

@@ -59,22 +59,39 @@ impl Received for Down {
 /// raises for a wrong tick or non-finite numbers.
 #[inline]
 fn accept(id: PcuId, tick: u64, msg: &impl Received) -> Status {
+    let status = accept_header(id, tick, msg);
+    if !status.is_fault() && !msg.is_finite() {
+        Status::fault(FaultKind::NonFinite, id)
+    } else {
+        status
+    }
+}
+
+/// [`accept`] without the numbers: for a receiver that checks them on what
+/// it computes from them (a joint's elimination, [`Quadratic::eliminate`]).
+///
+/// [`Quadratic::eliminate`]: crate::Quadratic::eliminate
+#[inline]
+fn accept_header(id: PcuId, tick: u64, msg: &impl Received) -> Status {
     if msg.status().is_fault() {
         msg.status()
     } else if msg.tick() != tick {
         Status::fault(FaultKind::TickMismatch, id)
-    } else if !msg.is_finite() {
-        Status::fault(FaultKind::NonFinite, id)
     } else {
         Status::OK
     }
 }
 
-/// Checks a received up message for `tick` as [`accept`] does, and that its
-/// cost is in the receiver's `form` (ALGORITHM.md §3a: one network, one form).
+/// Checks a received up message for `tick` as [`accept`] does (its numbers
+/// only if `numbers`), and that its cost is in the receiver's `form`
+/// (ALGORITHM.md §3a: one network, one form).
 #[inline]
-fn accept_up(id: PcuId, tick: u64, form: Form, msg: &Up) -> Status {
-    let status = accept(id, tick, msg);
+fn accept_up(id: PcuId, tick: u64, form: Form, msg: &Up, numbers: bool) -> Status {
+    let status = if numbers {
+        accept(id, tick, msg)
+    } else {
+        accept_header(id, tick, msg)
+    };
     if !status.is_fault() && msg.form() != form {
         Status::fault(FaultKind::WrongForm, id)
     } else {
@@ -99,7 +116,7 @@ fn gather<'a>(
     match (acc.quadratic_mut(), form) {
         (Some(acc), Form::Information) => {
             for c in others {
-                match (accept_up(id, tick, form, c), c.quadratic()) {
+                match (accept_up(id, tick, form, c, true), c.quadratic()) {
                     (status, Some(q)) if !status.is_fault() => acc.add(q),
                     (status, _) => return status,
                 }
@@ -113,7 +130,7 @@ fn gather<'a>(
                 return Status::fault(FaultKind::WrongForm, id);
             };
             for c in others {
-                match (accept_up(id, tick, form, c), c.factor()) {
+                match (accept_up(id, tick, form, c, true), c.factor()) {
                     (status, Some(f)) if !status.is_fault() => acc.add(f),
                     (status, _) => return status,
                 }

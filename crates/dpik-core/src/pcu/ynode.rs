@@ -49,7 +49,7 @@ impl YNode {
     #[inline]
     pub fn up<'a>(&mut self, msg: &mut Up, others: impl IntoIterator<Item = &'a Up>) {
         let tick = self.tick + 1;
-        let mut status = accept_up(self.id, tick, self.form, msg);
+        let mut status = accept_up(self.id, tick, self.form, msg, true);
         if !status.is_fault() {
             status = gather(
                 self.id,

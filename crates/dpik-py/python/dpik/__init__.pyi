@@ -179,7 +179,9 @@ def solve_velocity(
     """One DP tick by the sequential executor: ``q̇`` (dof,) minimizing
     ``Σ‖θ̄_t − H_t J_t q̇‖²_W + Σ μ_i q̇_i²``; with ``return_cost=True`` also
     that minimum. ``targets``: per task its ``θ̄`` (task.rows,), rad/s and
-    m/s. ``damping``: μ ≥ 0, one float or (dof,); default 1e-6."""
+    m/s. ``damping``: μ ≥ 0, one float or (dof,); default 1e-6 (below 1e-6
+    on any joint, μ = 0 included, the tick runs in square-root form, exact
+    without damping too)."""
 
 @overload
 def solve_velocity_reference(
