@@ -1,7 +1,9 @@
 //! One tick, side by side in one run: the sequential DP tick (forward
 //! kinematics + up pass + down pass) and the best centralized route from the
 //! same state (forward kinematics + stacked Jacobian + Cholesky of the smaller
-//! normal system), and the forward kinematics alone, which both pay.
+//! normal system), the forward kinematics alone, which both pay, and the
+//! DP's floor: its forward kinematics, eliminations and policies alone
+//! ([`Floor`]).
 //! `scripts/bench` runs this and prints the README table. Each case is also
 //! written to `target/bench-cases/NAME.case` (its URDF, tasks, θ̄, q, μ and
 //! the q̇ dpik computes), which `benches/pinocchio` times Pinocchio's C++
@@ -16,6 +18,80 @@ use common::{chain, chain_urdf, pose, robot, robot_path};
 use dpik::prelude::*;
 use std::hint::black_box;
 use std::time::Duration;
+
+/// The floor under the DP tick: the same forward kinematics, task
+/// quadratics, eliminations (ALGORITHM.md §3) and policies (§4), from the
+/// same `dpik-core` functions, in flat loops over the joints with nothing
+/// else — no messages, no PCUs, no limits, no checks, no executor. What the
+/// product tick costs beyond this is what its structure adds.
+struct Floor {
+    joints: Vec<(dpik::JointModel, usize)>,
+    /// Per task: its body, the link's offset in it, the task.
+    tasks: Vec<(usize, Pose, Task)>,
+    mu: Vec<f64>,
+    q: Vec<f64>,
+    poses: Vec<Pose>,
+    screws: Vec<dpik::Screw>,
+    costs: Vec<dpik::Quadratic>,
+    policies: Vec<dpik::Policy>,
+    twists: Vec<Twist>,
+    qdot: Vec<f64>,
+}
+
+impl Floor {
+    fn new(s: &Structure, tasks: &[TaskSpec], mu: &[f64], q: &[f64]) -> Floor {
+        let n = s.dof();
+        Floor {
+            joints: s
+                .joints()
+                .iter()
+                .map(|j| (j.model, j.parent_body))
+                .collect(),
+            tasks: tasks
+                .iter()
+                .map(|t| {
+                    let link = s.link(&t.link).expect("link");
+                    (link.body, link.offset, t.task)
+                })
+                .collect(),
+            mu: mu.to_vec(),
+            q: q.to_vec(),
+            poses: vec![Pose::identity(); n + 1],
+            screws: vec![dpik::Screw::ZERO; n],
+            costs: vec![dpik::Quadratic::ZERO; n + 1],
+            policies: vec![dpik::Policy::STILL; n],
+            twists: vec![Twist::zeros(); n + 1],
+            qdot: vec![0.0; n],
+        }
+    }
+
+    /// One closed-loop tick of `dt` s; returns the optimal cost.
+    fn tick(&mut self, dt: f64) -> f64 {
+        for (j, (model, parent)) in self.joints.iter().enumerate() {
+            let frame = model.joint_frame(&self.poses[*parent]);
+            self.screws[j] = model.screw(&frame);
+            self.poses[j + 1] = model.link_pose(&frame, self.q[j]);
+        }
+        self.costs.fill(dpik::Quadratic::ZERO);
+        for (body, offset, task) in &mut self.tasks {
+            let pose = self.poses[*body] * *offset;
+            task.add_quadratic(&pose, &mut self.costs[*body]);
+        }
+        for (j, (_, parent)) in self.joints.iter().enumerate().rev() {
+            let mut cost = self.costs[j + 1];
+            self.policies[j] = cost.eliminate(&self.screws[j], self.mu[j]).expect("finite");
+            self.costs[*parent].add(&cost);
+        }
+        for (j, (_, parent)) in self.joints.iter().enumerate() {
+            let v = self.twists[*parent];
+            let qdot = self.policies[j].apply(&v);
+            self.twists[j + 1] = v + self.screws[j].twist() * qdot;
+            self.q[j] += qdot * dt;
+            self.qdot[j] = qdot;
+        }
+        self.costs[0].gamma
+    }
+}
 
 /// Each case: its name, robot, tasks and the URDF file it comes from.
 fn cases() -> Vec<(String, Structure, Vec<TaskSpec>, std::path::PathBuf)> {
@@ -149,6 +225,18 @@ fn tick(c: &mut Criterion) {
                 .expect("executor");
         root_form.set_positions(&q).expect("q");
         let mut central = Centralized::new(&s, &tasks, &mu).expect("centralized");
+        let mut floor = Floor::new(&s, &tasks, &mu, &q);
+        // The floor computes the tick's q̇ (within its limits, the same).
+        let (a, b) = (floor.tick(0.0), exec.tick(0.0).expect("tick").gamma);
+        let dq = exec
+            .velocities()
+            .iter()
+            .zip(&floor.qdot)
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        assert!(
+            (a - b).abs() <= 1e-9 * b.abs() && dq <= 1e-9,
+            "{name}: the floor's γ {a} and q̇ differ from the tick's ({b}, {dq:e})"
+        );
         let mut g = c.benchmark_group(format!("tick/{name}"));
         if s.dof() >= 1000 {
             g.sample_size(20);
@@ -167,6 +255,9 @@ fn tick(c: &mut Criterion) {
         });
         g.bench_function(BenchmarkId::new("centralized_cholesky", s.dof()), |b| {
             b.iter(|| black_box(central.step(black_box(&q)).expect("positive definite")[0]))
+        });
+        g.bench_function(BenchmarkId::new("dp_floor", s.dof()), |b| {
+            b.iter(|| black_box(floor.tick(1e-9)))
         });
         // The floor both routes share: the frames alone.
         g.bench_function(BenchmarkId::new("forward_kinematics", s.dof()), |b| {
