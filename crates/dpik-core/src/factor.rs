@@ -4,7 +4,7 @@
 //! cancellation that `P − Ps Psᵀ/den` suffers (§3).
 
 use crate::message::all_finite;
-use crate::quadratic::{Policy, RANK_TOLERANCE};
+use crate::quadratic::{Policy, RANK_TOLERANCE, ROW};
 use crate::screw::{Screw, Twist};
 use nalgebra::{Matrix6, Vector3, Vector6};
 
@@ -14,9 +14,6 @@ use nalgebra::{Matrix6, Vector3, Vector6};
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(transparent)]
 pub struct Tri6(pub [f64; 21]);
-
-/// Start of each row of the packed upper triangle.
-const ROW: [usize; 6] = [0, 6, 11, 15, 18, 20];
 
 impl Tri6 {
     /// The zero matrix.

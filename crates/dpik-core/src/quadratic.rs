@@ -11,8 +11,9 @@ use nalgebra::{Matrix6, Vector3, Vector6};
 #[repr(transparent)]
 pub struct Sym6(pub [f64; 21]);
 
-/// Start of each row of the packed upper triangle.
-const ROW: [usize; 6] = [0, 6, 11, 15, 18, 20];
+/// Start of each row of a packed 6×6 upper triangle (of a [`Sym6`] or a
+/// [`crate::Tri6`]).
+pub(crate) const ROW: [usize; 6] = [0, 6, 11, 15, 18, 20];
 
 impl Sym6 {
     /// The zero matrix.

@@ -18,9 +18,10 @@ pub use joint::JointPcu;
 pub use root::Root;
 pub use ynode::YNode;
 
+use crate::factor::Factor;
 use crate::kinematics::Pose;
 use crate::message::{Down, FaultKind, PcuId, Status, Up};
-use crate::quadratic::Form;
+use crate::quadratic::{Form, Quadratic};
 use crate::task::Task;
 use crate::Error;
 
@@ -113,33 +114,72 @@ fn gather<'a>(
     others: impl IntoIterator<Item = &'a Up>,
     acc: &mut Up,
 ) -> Status {
-    match (acc.quadratic_mut(), form) {
-        (Some(acc), Form::Information) => {
-            for c in others {
-                match (accept_up(id, tick, form, c, true), c.quadratic()) {
-                    (status, Some(q)) if !status.is_fault() => acc.add(q),
-                    (status, _) => return status,
-                }
-            }
-            for t in tasks.iter_mut() {
-                t.add_quadratic(pose, acc);
-            }
+    if acc.form() != form {
+        return Status::fault(FaultKind::WrongForm, id);
+    }
+    match form {
+        Form::Information => combine(id, tick, form, tasks, pose, others, acc.quadratic_mut()),
+        Form::SquareRoot => combine(id, tick, form, tasks, pose, others, acc.factor_mut()),
+    }
+}
+
+/// The cost of one form, as [`gather`] combines it.
+trait Cost: Sized {
+    /// The cost an up message carries, if it is in this form.
+    fn of(msg: &Up) -> Option<&Self>;
+    /// A Y node's combine (ALGORITHM.md §3 or §3a).
+    fn add(&mut self, other: &Self);
+    /// A task's terms at its body's pose `pose`.
+    fn add_task(&mut self, task: &mut Task, pose: &Pose);
+}
+
+impl Cost for Quadratic {
+    fn of(msg: &Up) -> Option<&Self> {
+        msg.quadratic()
+    }
+    fn add(&mut self, other: &Self) {
+        Quadratic::add(self, other)
+    }
+    fn add_task(&mut self, task: &mut Task, pose: &Pose) {
+        task.add_quadratic(pose, self)
+    }
+}
+
+impl Cost for Factor {
+    fn of(msg: &Up) -> Option<&Self> {
+        msg.factor()
+    }
+    fn add(&mut self, other: &Self) {
+        Factor::add(self, other)
+    }
+    fn add_task(&mut self, task: &mut Task, pose: &Pose) {
+        task.add_factor(pose, self)
+    }
+}
+
+/// [`gather`] in one form: the other children's costs, each checked, then
+/// the body's tasks.
+#[inline]
+fn combine<'a, C: Cost>(
+    id: PcuId,
+    tick: u64,
+    form: Form,
+    tasks: &mut [Task],
+    pose: &Pose,
+    others: impl IntoIterator<Item = &'a Up>,
+    acc: Option<&mut C>,
+) -> Status {
+    let Some(acc) = acc else {
+        return Status::fault(FaultKind::WrongForm, id);
+    };
+    for c in others {
+        match (accept_up(id, tick, form, c, true), C::of(c)) {
+            (status, Some(cost)) if !status.is_fault() => acc.add(cost),
+            (status, _) => return status,
         }
-        (None, Form::SquareRoot) => {
-            let Some(acc) = acc.factor_mut() else {
-                return Status::fault(FaultKind::WrongForm, id);
-            };
-            for c in others {
-                match (accept_up(id, tick, form, c, true), c.factor()) {
-                    (status, Some(f)) if !status.is_fault() => acc.add(f),
-                    (status, _) => return status,
-                }
-            }
-            for t in tasks.iter_mut() {
-                t.add_factor(pose, acc);
-            }
-        }
-        _ => return Status::fault(FaultKind::WrongForm, id),
+    }
+    for t in tasks.iter_mut() {
+        acc.add_task(t, pose);
     }
     Status::OK
 }
