@@ -33,6 +33,9 @@ struct Floor {
     poses: Vec<Pose>,
     screws: Vec<dpik::Screw>,
     costs: Vec<dpik::Quadratic>,
+    /// Per body: whether its cost holds anything yet this tick (a body's
+    /// first child moves its cost in, the others add; nothing is zeroed).
+    held: Vec<bool>,
     policies: Vec<dpik::Policy>,
     twists: Vec<Twist>,
     qdot: Vec<f64>,
@@ -59,6 +62,7 @@ impl Floor {
             poses: vec![Pose::identity(); n + 1],
             screws: vec![dpik::Screw::ZERO; n],
             costs: vec![dpik::Quadratic::ZERO; n + 1],
+            held: vec![false; n + 1],
             policies: vec![dpik::Policy::STILL; n],
             twists: vec![Twist::zeros(); n + 1],
             qdot: vec![0.0; n],
@@ -72,15 +76,30 @@ impl Floor {
             self.screws[j] = model.screw(&frame);
             self.poses[j + 1] = model.link_pose(&frame, self.q[j]);
         }
-        self.costs.fill(dpik::Quadratic::ZERO);
+        self.held.fill(false);
         for (body, offset, task) in &mut self.tasks {
+            if !self.held[*body] {
+                self.costs[*body] = dpik::Quadratic::ZERO;
+                self.held[*body] = true;
+            }
             let pose = self.poses[*body] * *offset;
             task.add_quadratic(&pose, &mut self.costs[*body]);
         }
         for (j, (_, parent)) in self.joints.iter().enumerate().rev() {
-            let mut cost = self.costs[j + 1];
+            if !self.held[j + 1] {
+                // Nothing downstream: the policy is k = 0, k0 = 0.
+                self.policies[j] = dpik::Policy::STILL;
+                continue;
+            }
+            let (up, down) = self.costs.split_at_mut(j + 1);
+            let cost = &mut down[0];
             self.policies[j] = cost.eliminate(&self.screws[j], self.mu[j]).expect("finite");
-            self.costs[*parent].add(&cost);
+            if self.held[*parent] {
+                up[*parent].add(cost);
+            } else {
+                up[*parent] = *cost;
+                self.held[*parent] = true;
+            }
         }
         for (j, (_, parent)) in self.joints.iter().enumerate() {
             let v = self.twists[*parent];
@@ -89,7 +108,11 @@ impl Floor {
             self.q[j] += qdot * dt;
             self.qdot[j] = qdot;
         }
-        self.costs[0].gamma
+        if self.held[0] {
+            self.costs[0].gamma
+        } else {
+            0.0
+        }
     }
 }
 
