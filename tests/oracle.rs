@@ -562,19 +562,23 @@ fn the_report_counts_constant_size_messages_per_pcu() {
     assert!((residual + damping - report.gamma).abs() <= 1e-9 * report.gamma.max(1e-12));
 }
 
-/// The measurement behind `Form::SQUARE_ROOT_BELOW` (`--ignored
-/// --nocapture`): with the same μ on every joint, 10⁻⁶ down to 10⁻¹⁰, the
-/// optimal cost of each form against the oracle's, at the damped tests'
-/// tolerance, on 200 random chains and 200 random trees per μ; prints each
-/// form's misses, and fails if the square-root form misses any.
+/// The measurement behind `Form::SQUARE_ROOT_BELOW` (`DPIK_FORM_CASES=400
+/// … -- --nocapture`): with the same μ on every joint, 10⁻⁶ down to 10⁻¹⁰,
+/// the optimal cost of each form against the oracle's, at the damped tests'
+/// tolerance, on `DPIK_FORM_CASES` random structures per μ (half chains,
+/// half trees; 40 unless told); prints each form's misses, and fails if the
+/// square-root form misses any, or the information form at μ = 1e-6.
 #[test]
-#[ignore]
 fn the_forms_against_the_oracle_by_damping() {
+    let cases: u64 = std::env::var("DPIK_FORM_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(40);
     let mut lines = Vec::new();
-    let mut root_misses = 0;
+    let mut must_hold = 0;
     for mu in [1e-6, 1e-7, 1e-8, 1e-9, 1e-10] {
         let mut missed = [0usize; 2];
-        for case in 0..400u64 {
+        for case in 0..cases {
             let mut rng = Lcg(0xf0_0000 + case * 104729);
             let seed = (rng.next() * u64::MAX as f64) as u64;
             let (s, links) = if case % 2 == 0 {
@@ -599,12 +603,17 @@ fn the_forms_against_the_oracle_by_damping() {
                 }
             }
         }
-        root_misses += missed[1];
+        must_hold += missed[1]
+            + if mu >= Form::SQUARE_ROOT_BELOW {
+                missed[0]
+            } else {
+                0
+            };
         lines.push(format!(
-            "μ = {mu:e}: information form missed {} of 400, square-root form {}",
+            "μ = {mu:e}: information form missed {} of {cases}, square-root form {}",
             missed[0], missed[1]
         ));
     }
     println!("{}", lines.join("\n"));
-    assert_eq!(root_misses, 0, "{}", lines.join("\n"));
+    assert_eq!(must_hold, 0, "{}", lines.join("\n"));
 }
