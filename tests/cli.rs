@@ -383,9 +383,34 @@ fn iceoryx2_files_of(pid: u32) -> usize {
     ) + count("/dev/shm".into(), format!("dpik_{pid}_"))
 }
 
+/// Waits until process `pid` catches SIGTERM (bit 15 of `SigCgt` in
+/// /proc/PID/status): the program's first line has run. Before it no program
+/// can take a signal (the loader is still mapping the binary, which on a
+/// loaded machine takes longer than the delays below).
+fn wait_until_it_catches_sigterm(pid: u32) {
+    let start = Instant::now();
+    loop {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+        let caught = status
+            .lines()
+            .find_map(|l| l.strip_prefix("SigCgt:"))
+            .and_then(|hex| u64::from_str_radix(hex.trim(), 16).ok())
+            .is_some_and(|mask| mask & (1 << (libc::SIGTERM - 1)) != 0);
+        if caught {
+            return;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "pid {pid} never caught SIGTERM"
+        );
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
 /// SIGTERM (or Ctrl-C) while the PCUs start, before the first tick, ends
 /// the run at its first tick like one mid-run: exit 143, a complete log,
-/// no file left; not the signal's default (killed, files left).
+/// no file left; not the signal's default (killed, files left). The delays
+/// count from the program's first line.
 #[test]
 fn a_signal_during_the_start_ends_the_run_cleanly() {
     let _serial = serial();
@@ -404,6 +429,7 @@ fn a_signal_during_the_start_ends_the_run_cleanly() {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
+        wait_until_it_catches_sigterm(child.id());
         std::thread::sleep(Duration::from_millis(after_ms));
         unsafe {
             libc::kill(child.id() as i32, libc::SIGTERM);
