@@ -6,7 +6,7 @@
 use crate::message::all_finite;
 use crate::quadratic::{Policy, RANK_TOLERANCE, ROW};
 use crate::screw::{Screw, Twist};
-use nalgebra::{Matrix6, Vector3, Vector6};
+use nalgebra::{Matrix6, Vector6};
 
 /// A 6×6 upper triangular matrix stored as its 21-number upper triangle, row
 /// by row: `(0,0) (0,1) … (0,5) (1,1) … (5,5)` (the layout of
@@ -187,32 +187,6 @@ impl Factor {
         ]
     }
 
-    /// The rows of a task's three angular rows `h = [e_i; 0]` (`B` rows
-    /// `[e_i; 0]` whatever the tool point) and its three linear rows
-    /// `h = [0; e_i]` at tool point `p` (`B` rows `[p × e_i; e_i]`), for
-    /// the weights `w` and desired values `theta` of each (ALGORITHM.md §1,
-    /// §3a; θ in rad/s and m/s).
-    #[inline]
-    pub fn angular_row(i: usize, w: f64, theta: f64) -> Row {
-        let mut b = Vector6::zeros();
-        b[i] = 1.0;
-        Factor::row(&b, w, theta)
-    }
-
-    /// See [`Factor::angular_row`]: the linear row `i` at tool point `p`.
-    #[inline]
-    pub fn linear_row(p: &Vector3<f64>, i: usize, w: f64, theta: f64) -> Row {
-        let mut e = Vector3::zeros();
-        e[i] = 1.0;
-        let u = p.cross(&e);
-        let mut b = Vector6::zeros();
-        b[i + 3] = 1.0;
-        b[0] = u.x;
-        b[1] = u.y;
-        b[2] = u.z;
-        Factor::row(&b, w, theta)
-    }
-
     /// The Y-node combine in square-root form (ALGORITHM.md §3a): folds
     /// `other`'s rows `[R_k z_k]` into this factor; the ρ's and scales add.
     /// A factor with no task rows in it yet (scale 0: `R = 0, z = 0`) takes
@@ -316,6 +290,7 @@ impl Factor {
 mod tests {
     use super::*;
     use crate::quadratic::Quadratic;
+    use nalgebra::Vector3;
 
     fn rows() -> [(Vector6<f64>, f64, f64); 4] {
         [
@@ -362,13 +337,11 @@ mod tests {
     fn merging_factors_adds_their_costs() {
         let (_, f) = both();
         let mut g = Factor::ZERO;
-        g.add_rows(&mut [Factor::linear_row(
-            &Vector3::new(0.2, 0.5, -1.0),
-            1,
-            2.0,
-            0.3,
-        )]);
-        g.add_rows(&mut [Factor::angular_row(2, 0.7, -0.1)]);
+        // A linear row at p = (0.2, 0.5, -1): b = [p × e_y; e_y]; an angular row [e_z; 0].
+        let linear = Vector6::new(1.0, 0.0, 0.2, 0.0, 1.0, 0.0);
+        g.add_rows(&mut [Factor::row(&linear, 2.0, 0.3)]);
+        let angular = Vector6::new(0.0, 0.0, 1.0, 0.0, 0.0, 0.0);
+        g.add_rows(&mut [Factor::row(&angular, 0.7, -0.1)]);
         let mut sum = f;
         sum.add(&g);
         for v in [
@@ -402,7 +375,8 @@ mod tests {
     #[test]
     fn an_undamped_joint_that_cannot_move_the_cost_passes_it_on() {
         let mut f = Factor::ZERO;
-        f.add_rows(&mut [Factor::angular_row(0, 1.0, 2.0)]);
+        let angular = Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        f.add_rows(&mut [Factor::row(&angular, 1.0, 2.0)]);
         let before = f;
         let pol = f.eliminate(&Screw::prismatic(&Vector3::new(1.0, 0.0, 0.0)), 0.0);
         assert_eq!((f, pol), (before, Some(Policy::STILL)));
