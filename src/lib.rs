@@ -31,9 +31,9 @@ pub use dpik_core as core;
 pub use dpik_runtime as runtime;
 
 pub use dpik_core::{
-    pose_error, Down, Factor, FaultKind, Form, Gains, Injection, JointKind, JointModel, JointPcu,
-    Limits, PcuId, Policy, Pose, PoseError, Quadratic, Reference, Root, Screw, Selection, Status,
-    Task, TaskKind, Trajectory, Twist, Up, Waypoint, YNode, MAX_MAGNITUDE,
+    pose_error, Coupled, Down, Factor, FaultKind, Form, Gains, Injection, JointKind, JointModel,
+    JointPcu, Limits, PathEnd, PcuId, Policy, Pose, PoseError, Quadratic, Reference, Root, Screw,
+    Selection, Status, Task, TaskKind, Trajectory, Twist, Up, Waypoint, Wide, YNode, MAX_MAGNITUDE,
 };
 pub use dpik_runtime::{
     motion, oracle, read_text, transport, ControlLoop, Damping, Drive, Error, Goal, Interrupt,

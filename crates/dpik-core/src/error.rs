@@ -74,6 +74,8 @@ pub enum Error {
         /// Tasks the PCU owns.
         count: usize,
     },
+    /// A hold (a closed chain) asked of a task that is not relative.
+    NotRelative,
 }
 
 /// The largest magnitude of any number dpik takes as input (lengths in m,
@@ -266,6 +268,7 @@ impl fmt::Display for Error {
                 write!(f, "task slot {index} does not exist, the PCU owns {count}")
             }
             Error::WrongPcu => write!(f, "the command is for another kind of PCU"),
+            Error::NotRelative => write!(f, "only a relative task can hold a relative pose"),
         }
     }
 }

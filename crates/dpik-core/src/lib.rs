@@ -30,15 +30,17 @@ mod quadratic;
 mod screw;
 mod task;
 pub mod trajectory;
+mod wide;
 
 pub use error::{check_numbers, Error, Input, TrajectoryFault, MAX_MAGNITUDE};
 pub use factor::{Factor, Row, Tri6};
 pub use kinematics::{pose_error, JointKind, JointModel, Limits, Pose};
 pub use message::{
-    Command, Down, FaultKind, FromPcu, Injection, PcuId, Report, Status, TickDone, Up,
+    Command, Coupled, Down, FaultKind, FromPcu, Injection, PcuId, Report, Status, TickDone, Up,
 };
-pub use pcu::{JointPcu, Root, YNode};
+pub use pcu::{JointPcu, PathEnd, Root, YNode};
 pub use quadratic::{Form, Policy, Quadratic, Sym6, RANK_TOLERANCE};
 pub use screw::{twist_at, Screw, Twist};
 pub use task::{Gains, PoseError, Reference, Selection, Task, TaskKind};
 pub use trajectory::{Trajectory, Waypoint, MAX_WAYPOINTS};
+pub use wide::{Map, Mat12, SixCost, Vec12, Wide, WIDE};

@@ -277,6 +277,22 @@ pub struct Task {
     /// From the last up pass: the tool point (world, m) and `θ̄`.
     point: Vector3<f64>,
     theta: Vector6<f64>,
+    /// For a relative task (ALGORITHM.md §9), the other body.
+    partner: Option<Partner>,
+}
+
+/// The other body `b` of a relative task, as the task's PCU (on `a`) knows it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+struct Partner {
+    /// The frame a relative pose is measured in, in `b`'s body frame.
+    frame: Pose,
+    /// That frame's world pose, and this task's tool pose, of one tick: the
+    /// last that reached the PCU (`None` before the first).
+    poses: Option<(Pose, Pose)>,
+    /// A rigid hold waiting for its first poses: then its target becomes
+    /// the relative pose they show, with these gains.
+    hold: Option<Gains>,
 }
 
 impl Task {
@@ -293,6 +309,7 @@ impl Task {
             elapsed: 0.0,
             point: Vector3::zeros(),
             theta: Vector6::zeros(),
+            partner: None,
         })
     }
 
@@ -306,7 +323,110 @@ impl Task {
             elapsed: 0.0,
             point: Vector3::zeros(),
             theta: Vector6::zeros(),
+            partner: None,
         }
+    }
+
+    /// This task made relative (ALGORITHM.md §9): its rows act on the twist
+    /// of its tool point relative to another body `b`, `H X(p) (V_a − V_b)`
+    /// (world axes), and a pose reference is the tool's pose in `frame`
+    /// (a frame fixed to `b`, given in `b`'s body frame). A velocity
+    /// reference is that relative twist, world axes, angular-first.
+    pub fn relative_to(mut self, frame: Pose) -> Result<Task, Error> {
+        let m = frame.rotation.matrix();
+        check_numbers(Input::Tool, m.iter().chain(frame.translation.vector.iter()))?;
+        self.partner = Some(Partner {
+            frame,
+            poses: None,
+            hold: None,
+        });
+        Ok(self)
+    }
+
+    /// A relative task that holds the relative pose it first sees (a closed
+    /// chain: both hands on one rigid object), with gains `gains`: until
+    /// then its reference is the relative twist 0.
+    pub fn holding(mut self, gains: Gains) -> Result<Task, Error> {
+        gains.check()?;
+        match &mut self.partner {
+            Some(p) => p.hold = Some(gains),
+            None => return Err(Error::NotRelative),
+        }
+        self.reference = Reference::Velocity(Vector6::zeros());
+        Ok(self)
+    }
+
+    /// True for a relative task ([`Task::relative_to`]).
+    pub fn is_relative(&self) -> bool {
+        self.partner.is_some()
+    }
+
+    /// True for a relative task still waiting for the pose it holds.
+    pub fn is_holding(&self) -> bool {
+        self.partner.is_some_and(|p| p.hold.is_some())
+    }
+
+    /// A relative task's frame on `b`, in `b`'s body frame.
+    pub fn partner_frame(&self) -> Option<&Pose> {
+        self.partner.as_ref().map(|p| &p.frame)
+    }
+
+    /// A relative task learns the world pose of `b`'s body and, of the same
+    /// tick, its own body's (ALGORITHM.md §9: `b`'s pose rides up the
+    /// b-path and down the a-path); a hold takes them as its target.
+    pub fn set_partner(&mut self, body_b: &Pose, body_a: &Pose) {
+        let tool = self.tool_pose(body_a);
+        let Some(p) = &mut self.partner else { return };
+        let frame = body_b * p.frame;
+        p.poses = Some((frame, tool));
+        if let Some(gains) = p.hold.take() {
+            self.reference = Reference::Pose {
+                target: frame.inverse() * tool,
+                feedforward: Twist::zeros(),
+                gains,
+            };
+            self.elapsed = 0.0;
+        }
+    }
+
+    /// `θ̄` of a relative task (ALGORITHM.md §9, §6 applied to `b⁻¹ a`) for
+    /// the world pose `frame` of its frame on `b` and its tool's `tool`:
+    /// the velocity given, or `H R (ẋ_d + K e)` with `e` the error of the
+    /// relative pose `frame⁻¹ tool` toward the target and `ẋ_d` the
+    /// feed-forward, both in `frame`'s axes, and `R = diag(R_f, R_f)` the
+    /// frame's rotation to world axes.
+    pub fn relative_desired(&self, frame: &Pose, tool: &Pose) -> Vector6<f64> {
+        match self.reference.target_at(self.elapsed) {
+            None => self.velocity(),
+            Some((target, feedforward, gains)) => {
+                let e = pose_error(&(frame.inverse() * tool), &target);
+                let local = feedforward + gains.feedback(&e);
+                let r = frame.rotation;
+                let w = r * Vector3::new(local[0], local[1], local[2]);
+                let v = r * Vector3::new(local[3], local[4], local[5]);
+                self.selection
+                    .apply(&Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z))
+            }
+        }
+    }
+
+    /// The velocity reference's `θ̄` (zero for another reference).
+    fn velocity(&self) -> Vector6<f64> {
+        match &self.reference {
+            Reference::Velocity(v) => *v,
+            _ => Vector6::zeros(),
+        }
+    }
+
+    /// For a relative task with a pose or trajectory reference: the
+    /// (orientation, position) error norms (rad, m) of its tool relative to
+    /// `b` now, from both bodies' world poses; `None` for a velocity
+    /// reference or an absolute task.
+    pub fn relative_error_norms(&self, body_a: &Pose, body_b: &Pose) -> Option<PoseError> {
+        let p = self.partner.as_ref()?;
+        let (target, _, _) = self.reference.target_at(self.elapsed)?;
+        let rel = (body_b * p.frame).inverse() * self.tool_pose(body_a);
+        Some(self.error_norms(&pose_error(&rel, &target)))
     }
 
     /// The same weight on every row.
@@ -441,7 +561,16 @@ impl Task {
 
     /// `θ̄` for the current tool pose (ALGORITHM.md §6): the given velocity, or
     /// `H (ẋ_d + K e)` with `e` the [`pose_error`] toward the target.
+    /// For a relative task, [`Task::relative_desired`] at the poses it last
+    /// learnt ([`Task::set_partner`]), and the relative twist 0 before any.
     pub fn desired(&self, tool_pose: &Pose) -> Vector6<f64> {
+        if let Some(p) = &self.partner {
+            return match &p.poses {
+                Some((frame, tool)) => self.relative_desired(frame, tool),
+                None if p.hold.is_some() => Vector6::zeros(),
+                None => self.velocity(),
+            };
+        }
         match self.reference.target_at(self.elapsed) {
             None => match &self.reference {
                 Reference::Velocity(v) => *v,
@@ -494,6 +623,14 @@ impl Task {
     /// `h = [h_ω; h_v]` of `H` giving row `[h_ω + p × h_v; h_v]` of `B`.
     #[inline]
     pub fn add_factor(&mut self, body: &Pose, acc: &mut Factor) {
+        let (mut rows, m) = self.factor_rows(body);
+        acc.add_rows(&mut rows[..m]);
+    }
+
+    /// The task's rows `[W^½ B | W^½ θ̄]` at the body's current pose (as
+    /// [`Task::add_factor`] folds them), and how many there are.
+    #[inline]
+    pub fn factor_rows(&mut self, body: &Pose) -> ([Row; 6], usize) {
         let tool_pose = self.tool_pose(body);
         self.point = tool_pose.translation.vector;
         self.theta = self.desired(&tool_pose);
@@ -506,7 +643,7 @@ impl Task {
             let b = Vector6::new(h[0] + top.x, h[1] + top.y, h[2] + top.z, h[3], h[4], h[5]);
             *row = Factor::row(&b, self.weights[i], self.theta[i]);
         }
-        acc.add_rows(&mut rows[..m]);
+        (rows, m)
     }
 
     /// For a pose or trajectory reference, the (orientation, position) error
@@ -515,6 +652,11 @@ impl Task {
     pub fn pose_error_norms(&self, body: &Pose) -> Option<PoseError> {
         let (target, _, _) = self.reference.target_at(self.elapsed)?;
         let e = pose_error(&self.tool_pose(body), &target);
+        Some(self.error_norms(&e))
+    }
+
+    /// The norms of the parts of a pose error `e` the selection acts on.
+    fn error_norms(&self, e: &Vector6<f64>) -> PoseError {
         // Only the parts the selection acts on: a position task has no
         // orientation error to report, an orientation task no position error.
         let (mut angular, mut linear) = (false, false);
@@ -524,10 +666,10 @@ impl Task {
             linear |= h.fixed_rows::<3>(3).iter().any(|x| *x != 0.0);
         }
         let (r, p) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
-        Some(PoseError {
+        PoseError {
             orientation: if angular { r } else { 0.0 },
             position: if linear { p } else { 0.0 },
-        })
+        }
     }
 
     /// `θ̄` of the last up pass.

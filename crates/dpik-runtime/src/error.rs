@@ -171,6 +171,40 @@ pub enum Error {
         /// Its link.
         link: String,
     },
+    /// A relative task between a body and itself.
+    #[error("task {index} on link '{link}' is relative to '{other}', which is on the same body (the relative twist is always 0)")]
+    RelativeToItself {
+        /// Index of the task.
+        index: usize,
+        /// Its link.
+        link: String,
+        /// The other link.
+        other: String,
+    },
+    /// Two relative tasks whose coupled paths share a PCU.
+    #[error("relative tasks {first} ('{first_links}') and {second} ('{second_links}') share PCU '{pcu}' on their coupled paths; dpik solves relative tasks whose paths (from the deepest common ancestor to both bodies) share no PCU")]
+    RelativeOverlap {
+        /// Index of the first task.
+        first: usize,
+        /// Its links, `a ↔ b`.
+        first_links: String,
+        /// Index of the second task.
+        second: usize,
+        /// Its links.
+        second_links: String,
+        /// A PCU on both tasks' paths.
+        pcu: String,
+    },
+    /// Relative tasks where the executor does not run them.
+    #[error("task {index} ('{links}') is relative: {reason}")]
+    RelativeUnsupported {
+        /// Index of the task.
+        index: usize,
+        /// Its links, `a ↔ b`.
+        links: String,
+        /// Where, and what runs them instead.
+        reason: &'static str,
+    },
     /// A task the core refuses.
     #[error("task {index} on link '{link}': {source}")]
     Task {

@@ -11,6 +11,7 @@
 //! = the root link's frame.
 #![warn(missing_docs)]
 
+mod coupling;
 mod error;
 pub mod log;
 pub mod modules;

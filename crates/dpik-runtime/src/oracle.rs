@@ -39,8 +39,21 @@ fn stack(s: &Structure, q: &[f64], tasks: &[TaskSpec]) -> Result<(DMatrix<f64>, 
     for spec in tasks {
         let task = &spec.task;
         let tool_pose = s.link_pose(q, &spec.link)? * task.tool();
-        let jac = s.jacobian(q, &spec.link, task.tool())?;
-        let theta = task.desired(&tool_pose);
+        let mut jac = s.jacobian(q, &spec.link, task.tool())?;
+        let theta = match &spec.relative_to {
+            None => task.desired(&tool_pose),
+            // ALGORITHM.md §9: the rows H X(p) (J_a − J_b), both at a's
+            // tool point; a hold asks for the relative twist 0.
+            Some(b) => {
+                let p = tool_pose.translation.vector;
+                jac -= s.jacobian_at_point(q, b, &p)?;
+                if spec.hold {
+                    Vector6::zeros()
+                } else {
+                    task.relative_desired(&s.link_pose(q, b)?, &tool_pose)
+                }
+            }
+        };
         for i in 0..task.rows() {
             let w = task.weights()[i].sqrt();
             let h = task.selection().row(i);

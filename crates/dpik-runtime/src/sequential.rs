@@ -12,12 +12,15 @@
 //! back (see [`dpik_core::Limits::velocity_bounds`]). The actor runtime runs
 //! every PCU, and the two agree bit for bit.
 
+use crate::coupling::{self, Coupling};
 use crate::error::{Error, Result};
 use crate::motion::Drive;
 use crate::structure::{Network, Structure};
 use crate::tasks::TaskSpec;
 use crate::units::{Damping, Layout, Pcus, Unit};
-use dpik_core::{Down, Form, JointPcu, Pose, PoseError, Reference, Status, Task, Twist, Up};
+use dpik_core::{
+    Coupled, Down, Form, JointPcu, PathEnd, Pose, PoseError, Reference, Status, Task, Twist, Up,
+};
 
 /// What one PCU sent in a tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -59,7 +62,36 @@ pub struct Sequential {
     outside: Vec<bool>,
     up: Vec<Up>,
     down: Vec<Down>,
+    /// The relative tasks' coupled paths (ALGORITHM.md §9), each PCU's part
+    /// in them, and per relative task its coupled message going up (and
+    /// through the coupling pass) and down each path.
+    couplings: Vec<Coupling>,
+    roles: Vec<Role>,
+    wide: Vec<Coupled>,
+    sides: Vec<(Coupled, Coupled)>,
+    /// Per task: the PCU of a relative task's other body.
+    partner: Vec<Option<usize>>,
     report: TickReport,
+}
+
+/// A PCU's part in a relative task's coupled paths: none, the `k`-th PCU
+/// from `a` (or `b`) of task `t`'s a-path (b-path), or its common ancestor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Role {
+    Plain,
+    A { t: usize, k: usize },
+    B { t: usize, k: usize },
+    Meet { t: usize },
+}
+
+impl Role {
+    fn end(k: usize, end: PathEnd) -> PathEnd {
+        if k == 0 {
+            end
+        } else {
+            PathEnd::Through
+        }
+    }
 }
 
 impl Sequential {
@@ -93,6 +125,22 @@ impl Sequential {
         let pcus = Pcus::build(structure, tasks, damping, form, &network)?;
         let layout = Layout::new(structure, tasks, &network)?;
         let n = network.nodes.len();
+        let couplings = coupling::find(structure, tasks, &network)?;
+        let mut roles = vec![Role::Plain; n];
+        for (t, c) in couplings.iter().enumerate() {
+            roles[c.meet] = Role::Meet { t };
+            for (k, &i) in c.a.iter().enumerate() {
+                roles[i] = Role::A { t, k };
+            }
+            for (k, &i) in c.b.iter().enumerate() {
+                roles[i] = Role::B { t, k };
+            }
+        }
+        let partner = tasks
+            .iter()
+            .map(|t| Ok(t.partner_body(structure)?.map(|b| network.owner[b])))
+            .collect::<Result<Vec<_>>>()?;
+        let form = pcus.root.form();
         let mut exec = Sequential {
             network,
             pcus,
@@ -103,6 +151,11 @@ impl Sequential {
             outside: Vec::new(),
             up: vec![Up::fault(0, Status::OK); n],
             down: vec![Down::pose_only(0, &Pose::identity()); n],
+            wide: vec![Coupled::empty(0, form); couplings.len()],
+            sides: vec![(Coupled::empty(0, form), Coupled::empty(0, form)); couplings.len()],
+            couplings,
+            roles,
+            partner,
             report: TickReport {
                 task_residuals: vec![0.0; tasks.len()],
                 traffic: vec![Traffic::default(); n],
@@ -174,6 +227,10 @@ impl Sequential {
                 .iter()
                 .map(|u| !u.tasks().is_empty() || u.joint().is_some_and(outside_range)),
         );
+        // Every PCU of a coupled path runs: `b` may carry no task of its own.
+        for i in self.couplings.iter().flat_map(Coupling::pcus) {
+            busy[i] = true;
+        }
         for i in (1..nodes.len()).rev() {
             if busy[i] {
                 busy[nodes[i].parent.unwrap_or(0)] = true;
@@ -192,12 +249,15 @@ impl Sequential {
         }
         self.wiring = Wiring::of(&self.network, &busy);
         for (i, t) in self.report.traffic.iter_mut().enumerate() {
+            let (up_c, down_c) = coupled_traffic(&self.couplings, self.roles[i]);
             let up = u32::from(busy[i] && i != 0);
             let down = self.wiring.children[i].len() as u32;
             *t = Traffic {
-                up_messages: up,
-                down_messages: down,
-                bytes: up * Up::SIZE as u32 + down * Down::SIZE as u32,
+                up_messages: up + up_c,
+                down_messages: down + down_c,
+                bytes: up * Up::SIZE as u32
+                    + down * Down::SIZE as u32
+                    + (up_c + down_c) * Coupled::SIZE as u32,
             };
         }
         self.scratch = core::mem::replace(&mut self.busy, busy);
@@ -273,10 +333,23 @@ impl Sequential {
     }
 
     /// For a pose reference: (orientation error in rad, position error in m)
-    /// of task `index` now; `None` for a velocity reference.
+    /// of task `index` now (of a relative task, relative to its other
+    /// link); `None` for a velocity reference.
     pub fn pose_error(&self, index: usize) -> Result<Option<PoseError>> {
         let (task, body, _) = self.task_and_owner(index)?;
-        Ok(task.pose_error_norms(&body))
+        Ok(match self.partner_pose(index) {
+            Some((other, _)) => task.relative_error_norms(&body, &other),
+            None => task.pose_error_norms(&body),
+        })
+    }
+
+    /// For a relative task, the world pose and twist of its other body now.
+    fn partner_pose(&self, index: usize) -> Option<(Pose, Twist)> {
+        let node = (*self.partner.get(index)?)?;
+        Some(match self.pcus.unit(node) {
+            Some(u) => (*u.pose(), *u.twist()),
+            None => (Pose::identity(), Twist::zeros()),
+        })
     }
 
     /// The pose-only down pass (before the first tick, after new positions).
@@ -290,6 +363,9 @@ impl Sequential {
     /// transforms its parent's message in place (a fan-out copies it first).
     fn down_pass(&mut self, first: Down) {
         let w = &self.wiring;
+        if let Role::Meet { t } = self.roles[0] {
+            self.sides[t] = self.pcus.root.meet_sides(&first);
+        }
         self.down[0] = first;
         for &i in &w.order {
             let i = i as usize;
@@ -297,8 +373,18 @@ impl Sequential {
             if slot == i {
                 self.down[i] = self.down[w.down_slot[w.parent[i] as usize] as usize];
             }
-            if let Some(u) = self.pcus.unit_mut(i) {
-                u.down(&mut self.down[slot]);
+            let Some(u) = self.pcus.unit_mut(i) else {
+                continue;
+            };
+            let msg = &mut self.down[slot];
+            match self.roles[i] {
+                Role::Plain => u.down(msg),
+                Role::A { t, k } => u.down_path(msg, &self.sides[t].0, Role::end(k, PathEnd::A)),
+                Role::B { t, k } => u.down_path(msg, &self.sides[t].1, Role::end(k, PathEnd::B)),
+                Role::Meet { t } => {
+                    u.down(msg);
+                    self.sides[t] = u.meet_sides(msg);
+                }
             }
         }
     }
@@ -309,35 +395,43 @@ impl Sequential {
     /// the error names the PCU that raised it.
     pub fn tick(&mut self, dt: f64) -> Result<&TickReport> {
         let w = &self.wiring;
-        let up = &mut self.up;
+        let mut pass = UpPass {
+            pcus: &mut self.pcus,
+            w,
+            up: &mut self.up,
+        };
         for &i in w.order.iter().rev() {
             let i = i as usize;
-            let slot = w.up_slot[i] as usize;
-            let children = &w.children[i];
-            match self.pcus.unit_mut(i) {
-                Some(Unit::Joint(p)) => p.up(&mut up[slot], !children.is_empty()),
-                Some(Unit::Y(y)) => {
-                    // With every child idle, the message it would get is the
-                    // zero cost of this tick.
-                    let mut msg = match children.first() {
-                        Some(_) => up[slot],
-                        None => Up::empty(y.tick() + 1, y.form()),
-                    };
-                    let others = children.iter().skip(1);
-                    y.up(
-                        &mut msg,
-                        others.map(|&c| &up[w.up_slot[c as usize] as usize]),
-                    );
-                    up[slot] = msg;
+            match self.roles[i] {
+                Role::Plain => pass.plain(i),
+                Role::A { t, k } => {
+                    let c = &self.couplings[t];
+                    let child = k.checked_sub(1).map(|j| c.a[j]);
+                    pass.path(i, Role::end(k, PathEnd::A), child, &mut self.wide[t]);
                 }
-                // `order` holds every running PCU but the root.
-                None => {}
+                // Run from their common ancestor's turn, below.
+                Role::B { .. } => {}
+                Role::Meet { t } => pass.meet(i, &self.couplings[t], &mut self.wide[t]),
             }
         }
+        let root_status = match self.roles[0] {
+            Role::Meet { t } => {
+                let c = &self.couplings[t];
+                pass.open(0, c, &mut self.wide[t]);
+                let off = pass.off_path(0, c);
+                let wide = &self.wide[t];
+                let up = &*pass.up;
+                let children = off.iter().map(|&k| &up[w.up_slot[k] as usize]);
+                pass.pcus.root.meet_close(children, wide, c.meet_is_b())
+            }
+            _ => {
+                let up = &*pass.up;
+                pass.pcus.root.up(w.children[0]
+                    .iter()
+                    .map(|&c| &up[w.up_slot[c as usize] as usize]))
+            }
+        };
         let root = &mut self.pcus.root;
-        let root_status = root.up(w.children[0]
-            .iter()
-            .map(|&c| &up[w.up_slot[c as usize] as usize]));
         let first = root.down(dt);
         self.down_pass(first);
         let root = &self.pcus.root;
@@ -352,7 +446,8 @@ impl Sequential {
         }
         for t in 0..self.layout.task_slot.len() {
             let (task, _, twist) = self.task_and_owner(t)?;
-            self.report.task_residuals[t] = task.residual(&twist);
+            let relative = self.partner_pose(t).map_or(Twist::zeros(), |(_, v)| v);
+            self.report.task_residuals[t] = task.residual(&(twist - relative));
         }
         Ok(&self.report)
     }
@@ -407,6 +502,129 @@ impl Drive for Sequential {
             .filter(|(_, j)| j.clamped())
             .map(|(i, _)| i)
             .collect()
+    }
+}
+
+/// The up pass's view of the PCUs and their buffers.
+struct UpPass<'a> {
+    pcus: &'a mut Pcus,
+    w: &'a Wiring,
+    up: &'a mut [Up],
+}
+
+impl UpPass<'_> {
+    /// A PCU on no coupled path: ALGORITHM.md §3 as usual.
+    fn plain(&mut self, i: usize) {
+        let w = self.w;
+        let up = &mut *self.up;
+        let slot = w.up_slot[i] as usize;
+        let children = &w.children[i];
+        match self.pcus.unit_mut(i) {
+            Some(Unit::Joint(p)) => p.up(&mut up[slot], !children.is_empty()),
+            Some(Unit::Y(y)) => {
+                // With every child idle, the message it would get is the
+                // zero cost of this tick.
+                let mut msg = match children.first() {
+                    Some(_) => up[slot],
+                    None => Up::empty(y.tick() + 1, y.form()),
+                };
+                let others = children.iter().skip(1);
+                y.up(
+                    &mut msg,
+                    others.map(|&c| &up[w.up_slot[c as usize] as usize]),
+                );
+                up[slot] = msg;
+            }
+            // `order` holds every running PCU but the root.
+            None => {}
+        }
+    }
+
+    /// A PCU of a coupled path (ALGORITHM.md §9 steps 1, 3), whose on-path
+    /// child is `child` (none at an end).
+    fn path(&mut self, i: usize, end: PathEnd, child: Option<usize>, wide: &mut Coupled) {
+        let w = self.w;
+        let up = &*self.up;
+        let off = w.children[i]
+            .iter()
+            .map(|&c| c as usize)
+            .filter(move |&c| Some(c) != child);
+        let mut msgs = off.map(|c| &up[w.up_slot[c] as usize]);
+        match self.pcus.unit_mut(i) {
+            Some(Unit::Joint(p)) => p.up_path(wide, end, msgs.next()),
+            Some(Unit::Y(y)) => y.up_path(wide, end, msgs),
+            None => {}
+        }
+    }
+
+    /// The running children of the common ancestor `c.meet` off both paths.
+    fn off_path(&self, i: usize, c: &Coupling) -> Vec<usize> {
+        let on = [c.a.last().copied(), c.b.last().copied()];
+        self.w.children[i]
+            .iter()
+            .map(|&k| k as usize)
+            .filter(|k| !on.contains(&Some(*k)))
+            .collect()
+    }
+
+    /// The common ancestor's opening, then the coupling pass down the b-path
+    /// and the b-path's up pass (ALGORITHM.md §9 steps 2, 3).
+    fn open(&mut self, i: usize, c: &Coupling, wide: &mut Coupled) {
+        match self.pcus.unit_mut(i) {
+            Some(u) => u.meet_open(wide, c.meet_is_a()),
+            None => self.pcus.root.meet_open(wide, c.meet_is_a()),
+        }
+        for &k in c.b.iter().skip(1).rev() {
+            if let Some(u) = self.pcus.unit_mut(k) {
+                u.pass_coupling(wide);
+            }
+        }
+        for (k, &node) in c.b.iter().enumerate() {
+            let child = k.checked_sub(1).map(|j| c.b[j]);
+            self.path(node, Role::end(k, PathEnd::B), child, wide);
+        }
+    }
+
+    /// A relative task's common ancestor other than the root (ALGORITHM.md
+    /// §9 steps 2, 3): opening, the b-path, closing.
+    fn meet(&mut self, i: usize, c: &Coupling, wide: &mut Coupled) {
+        self.open(i, c, wide);
+        let off = self.off_path(i, c);
+        let w = self.w;
+        let up = &mut *self.up;
+        let slot = w.up_slot[i] as usize;
+        match self.pcus.unit_mut(i) {
+            Some(Unit::Joint(p)) => {
+                let from_child = !off.is_empty();
+                p.meet_close(&mut up[slot], from_child, wide, c.meet_is_b());
+            }
+            Some(Unit::Y(y)) => {
+                let mut msg = match off.first() {
+                    Some(&f) => up[w.up_slot[f] as usize],
+                    None => Up::empty(y.tick() + 1, y.form()),
+                };
+                let others = off.iter().skip(1).map(|&k| &up[w.up_slot[k] as usize]);
+                y.meet_close(&mut msg, others, wide, c.meet_is_b());
+                up[slot] = msg;
+            }
+            None => {}
+        }
+    }
+}
+
+/// The coupled messages PCU of role `role` sends per tick: (up, down),
+/// the coupling pass counted as down.
+fn coupled_traffic(couplings: &[Coupling], role: Role) -> (u32, u32) {
+    match role {
+        Role::Plain => (0, 0),
+        Role::A { k, .. } => (1, u32::from(k > 0)),
+        // Down the coupling pass (not from b) and down the tick.
+        Role::B { k, .. } => (1, 2 * u32::from(k > 0)),
+        Role::Meet { t } => {
+            let c = &couplings[t];
+            let b = u32::from(!c.meet_is_b());
+            (0, b + u32::from(!c.meet_is_a()) + b)
+        }
     }
 }
 

@@ -6,7 +6,10 @@
 use crate::error::{Error, Result};
 use crate::structure::{Network, PcuKind, Structure};
 use crate::tasks::TaskSpec;
-use dpik_core::{Form, JointModel, JointPcu, Limits, PcuId, Pose, Root, Task, Twist, YNode};
+use dpik_core::{
+    Coupled, Down, Form, JointModel, JointPcu, Limits, PathEnd, PcuId, Pose, Root, Task, Twist,
+    YNode,
+};
 
 /// Per-joint damping μ (ALGORITHM.md §2).
 #[derive(Clone, Debug, PartialEq)]
@@ -113,10 +116,43 @@ impl Unit {
 
     /// The down pass through it: the policy, the joint's motion, the new
     /// pose; `msg` becomes what it sends its children.
-    pub fn down(&mut self, msg: &mut dpik_core::Down) {
+    pub fn down(&mut self, msg: &mut Down) {
         match self {
             Unit::Joint(j) => j.down(msg),
             Unit::Y(y) => y.down(msg),
+        }
+    }
+
+    /// The down pass on a relative task's coupled path (ALGORITHM.md §9).
+    pub fn down_path(&mut self, msg: &mut Down, side: &Coupled, end: PathEnd) {
+        match self {
+            Unit::Joint(j) => j.down_path(msg, side, end),
+            Unit::Y(y) => y.down_path(msg, side, end),
+        }
+    }
+
+    /// The coupling pass through a b-path PCU (ALGORITHM.md §9 step 2).
+    pub fn pass_coupling(&mut self, wide: &mut Coupled) {
+        match self {
+            Unit::Joint(j) => j.pass_coupling(wide),
+            Unit::Y(y) => y.pass_coupling(wide),
+        }
+    }
+
+    /// As a relative task's common ancestor, opening (ALGORITHM.md §9 step 2).
+    pub fn meet_open(&mut self, wide: &mut Coupled, is_a: bool) {
+        match self {
+            Unit::Joint(j) => j.meet_open(wide, is_a),
+            Unit::Y(y) => y.meet_open(wide, is_a),
+        }
+    }
+
+    /// As a relative task's common ancestor, after its down step: the
+    /// coupled messages for the a-path and the b-path.
+    pub fn meet_sides(&self, msg: &Down) -> (Coupled, Coupled) {
+        match self {
+            Unit::Joint(j) => j.meet_sides(msg),
+            Unit::Y(y) => y.meet_sides(msg),
         }
     }
 }

@@ -275,6 +275,7 @@ impl Writer<'_> {
             Error::NoSuchTask { index, count } => (10, index as f64, count as f64),
             Error::WrongPcu => (11, 0.0, 0.0),
             Error::TooLarge { what, value } => (12, what as u32 as f64, value),
+            Error::NotRelative => (13, 0.0, 0.0),
         };
         self.put_all(&[code as f64, a, b]);
     }
@@ -381,6 +382,7 @@ impl Reader<'_> {
                 count: int(b),
             },
             11 => Error::WrongPcu,
+            13 => Error::NotRelative,
             12 => Error::TooLarge {
                 what: Input::from_code(a as u32).ok_or(self.bad("input code"))?,
                 value: b,

@@ -5,10 +5,12 @@
 //! memory; commands and reports have one fixed-size wire form each.
 
 pub mod control;
+mod coupled;
 mod down;
 mod up;
 
 pub use control::{Command, FromPcu, Injection, Report, TickDone};
+pub use coupled::Coupled;
 pub use down::Down;
 pub use up::Up;
 

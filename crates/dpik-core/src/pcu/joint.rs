@@ -1,9 +1,10 @@
 //! The joint PCU: one joint and the link it carries.
 
+use super::coupled::{self, Meet, PathEnd, MAP};
 use super::{accept, accept_up, advance, gather, task_mut};
 use crate::error::{Error, Input};
 use crate::kinematics::{JointModel, Limits, Pose};
-use crate::message::{Down, FaultKind, PcuId, Status, Up};
+use crate::message::{Coupled, Down, FaultKind, PcuId, Status, Up};
 use crate::quadratic::{Form, Policy};
 use crate::screw::{Screw, Twist};
 use crate::task::Task;
@@ -31,6 +32,11 @@ pub struct JointPcu {
     posed_q: f64,
     screw: Screw,
     policy: Policy,
+    /// On a relative task's coupled path (ALGORITHM.md §9), the policy's
+    /// feedback on the other end's twist: `q̇ = k0 − kᵀ V_parent − k₂ᵀ V_o`.
+    k2: Twist,
+    /// As the common ancestor of a relative task: what the down pass needs.
+    meet: Meet,
     /// The link's spatial twist of the last tick.
     twist: Twist,
     lock: Lock,
@@ -83,6 +89,8 @@ impl JointPcu {
             posed_q: 0.0,
             screw: Screw::ZERO,
             policy: Policy::STILL,
+            k2: Twist::zeros(),
+            meet: Meet::default(),
             twist: Twist::zeros(),
             lock: Lock::Free,
             moving: false,
@@ -131,6 +139,15 @@ impl JointPcu {
                 msg,
             );
         }
+        self.finish(msg, tick, status);
+    }
+
+    /// The end of the up pass: unless `status` is a fault, the joint
+    /// eliminates itself from the cost gathered in `msg` (held, blocked or
+    /// free, as [`JointPcu::up`] says) and keeps its policy.
+    #[inline]
+    fn finish(&mut self, msg: &mut Up, tick: u64, mut status: Status) {
+        self.k2 = Twist::zeros();
         if !self.posed && !status.is_fault() {
             status = Status::fault(FaultKind::NoPose, self.id);
         }
@@ -140,10 +157,7 @@ impl JointPcu {
             return;
         }
         msg.tick = tick;
-        let held = self.lock == Lock::Locked;
-        if self.lock == Lock::Locking {
-            self.lock = Lock::Locked;
-        }
+        let held = self.hold();
         let policy = if held {
             // As if μ = ∞: the cost passes up unchanged, upstream joints take over.
             msg.is_finite().then_some(Policy::STILL)
@@ -163,6 +177,147 @@ impl JointPcu {
                 *msg = Up::fault(tick, Status::fault(FaultKind::NonFinite, self.id));
             }
         }
+    }
+
+    /// True if the joint is held locked in this up pass (a lock ordered
+    /// since the last one takes hold now).
+    #[inline]
+    fn hold(&mut self) -> bool {
+        let held = self.lock == Lock::Locked;
+        if self.lock == Lock::Locking {
+            self.lock = Lock::Locked;
+        }
+        held
+    }
+
+    /// **Up** on a relative task's coupled path (ALGORITHM.md §9 steps 1 and
+    /// 3), in place: `wide` is the coupled message from the child (`Through`),
+    /// the coupling message (at `b`), or anything (at `a`); `child`, at an
+    /// end, the child's up message, if there is a child. On exit `wide` is
+    /// the coupled message for the parent: the body's costs added (see
+    /// [`coupled::open_path`]), the joint eliminated with `s` padded to
+    /// `(s, 0)`, its policy `q̇ = k0 − kᵀ V_parent − k₂ᵀ V_o` kept, and on the
+    /// b-path the map `V_b = G V + F V_c + f` carried through the joint.
+    /// Held or blocked, the joint passes the cost up unchanged, as in
+    /// [`JointPcu::up`], and the map as for a still joint.
+    pub fn up_path(&mut self, wide: &mut Coupled, end: PathEnd, child: Option<&Up>) {
+        let tick = self.tick + 1;
+        let mut status = coupled::open_path(
+            self.id,
+            tick,
+            self.form,
+            &mut self.tasks,
+            &self.pose,
+            child,
+            wide,
+            end,
+        );
+        if !self.posed && !status.is_fault() {
+            status = Status::fault(FaultKind::NoPose, self.id);
+        }
+        let fault = |status| (Policy::STILL, Twist::zeros(), Coupled::fault(tick, status));
+        if status.is_fault() {
+            (self.policy, self.k2, *wide) = fault(status);
+            return;
+        }
+        wide.tick = tick;
+        let held = self.hold();
+        let mu = self.effective_damping();
+        let out = if held {
+            wide.is_finite().then_some((Policy::STILL, Twist::zeros()))
+        } else if self.blocked {
+            wide.cost.clone().eliminate(self.form, &self.screw, mu)
+        } else {
+            wide.cost.eliminate(self.form, &self.screw, mu)
+        };
+        let Some((policy, k2)) = out else {
+            (self.policy, self.k2, *wide) = fault(Status::fault(FaultKind::NonFinite, self.id));
+            return;
+        };
+        (self.policy, self.k2) = (policy, k2);
+        if wide.status.flags & MAP != 0 && !held && !self.blocked {
+            wide.map.through(self.screw.twist(), &policy, &k2);
+        }
+    }
+
+    /// The coupling pass through a b-path joint (ALGORITHM.md §9 step 2):
+    /// `wide` goes on to the child as it came (or with a fault).
+    pub fn pass_coupling(&mut self, wide: &mut Coupled) {
+        coupled::pass_coupling(self.id, self.tick + 1, self.form, wide);
+    }
+
+    /// As the common ancestor `c` of a relative task (ALGORITHM.md §9 step 2;
+    /// a joint is `c` only where `c` is `a` or `b`): `wide` becomes the
+    /// coupling message (see [`coupled::open`]).
+    pub fn meet_open(&mut self, wide: &mut Coupled, is_a: bool) {
+        let tick = self.tick + 1;
+        coupled::open(
+            self.id,
+            tick,
+            self.form,
+            &mut self.tasks,
+            &self.pose,
+            wide,
+            is_a,
+        );
+    }
+
+    /// As the common ancestor, closing (ALGORITHM.md §9 step 3): the cost
+    /// of `msg` (the child's up message, or anything at a tip: `from_child`)
+    /// and of the link's tasks, plus the collapse of `wide` (the b-path's
+    /// coupled message, or where `c` is `b` the a-path's), then the joint's
+    /// own elimination as in [`JointPcu::up`].
+    pub fn meet_close(&mut self, msg: &mut Up, from_child: bool, wide: &Coupled, is_b: bool) {
+        let tick = self.tick + 1;
+        let mut status = if from_child {
+            accept_up(self.id, tick, self.form, msg, true)
+        } else {
+            *msg = Up::empty(tick, self.form);
+            Status::OK
+        };
+        if !status.is_fault() {
+            status = coupled::close(
+                self.id,
+                tick,
+                self.form,
+                &mut self.tasks,
+                &self.pose,
+                [],
+                wide,
+                is_b,
+                msg,
+                &mut self.meet,
+            );
+        }
+        self.finish(msg, tick, status);
+    }
+
+    /// After its down step, the common ancestor's coupled messages for the
+    /// a-path and the b-path (ALGORITHM.md §9 step 4).
+    pub fn meet_sides(&self, msg: &Down) -> (Coupled, Coupled) {
+        coupled::sides(&self.meet, self.tick, msg.status, &self.twist)
+    }
+
+    /// **Down** on a coupled path (ALGORITHM.md §9 step 4): as
+    /// [`JointPcu::down`], with `q̇ = k0 − kᵀ V_parent − k₂ᵀ V_o`, `V_o` the
+    /// other end's twist in `side`; at `a`, the relative task learns `b`'s
+    /// pose from `side`. `side` goes on to the on-path child unchanged.
+    pub fn down_path(&mut self, msg: &mut Down, side: &Coupled, end: PathEnd) {
+        if msg.status.is_pose_only() {
+            return self.down(msg);
+        }
+        let status = coupled::receive_side(
+            self.id,
+            self.tick + 1,
+            side,
+            &mut self.tasks,
+            &self.pose,
+            end,
+        );
+        if status.is_fault() && !msg.status.is_fault() {
+            msg.status = status;
+        }
+        self.step_down(msg, Some(self.k2.dot(&side.twist)));
     }
 
     /// Eliminates the joint from the cost in `msg` (in the form `gather`
@@ -185,6 +340,13 @@ impl JointPcu {
     /// on. A pose-only message only updates the pose.
     #[inline]
     pub fn down(&mut self, msg: &mut Down) {
+        self.step_down(msg, None)
+    }
+
+    /// [`JointPcu::down`], with `feed` (`k₂ᵀ V_o` on a coupled path)
+    /// taken off the policy's `q̇`.
+    #[inline]
+    fn step_down(&mut self, msg: &mut Down, feed: Option<f64>) {
         if msg.status.is_pose_only() {
             self.tick = msg.tick;
             if msg.is_finite() {
@@ -214,7 +376,10 @@ impl JointPcu {
         // it really produces and compensate in this tick (ALGORITHM.md §4).
         let free = self.lock == Lock::Free;
         self.intent = if free {
-            self.policy.apply(&msg.twist)
+            match feed {
+                None => self.policy.apply(&msg.twist),
+                Some(f) => self.policy.apply(&msg.twist) - f,
+            }
         } else {
             0.0
         };

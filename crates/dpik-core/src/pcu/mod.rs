@@ -10,10 +10,12 @@
 //! a transport copies only where it must (into a shared-memory sample, or
 //! at a Y node's fan-out).
 
+mod coupled;
 mod joint;
 mod root;
 mod ynode;
 
+pub use coupled::PathEnd;
 pub use joint::JointPcu;
 pub use root::Root;
 pub use ynode::YNode;
@@ -178,7 +180,8 @@ fn combine<'a, C: Cost>(
             (status, _) => return status,
         }
     }
-    for t in tasks.iter_mut() {
+    // A relative task's terms go into its coupled message (ALGORITHM.md §9).
+    for t in tasks.iter_mut().filter(|t| !t.is_relative()) {
         acc.add_task(t, pose);
     }
     Status::OK

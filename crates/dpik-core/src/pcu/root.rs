@@ -1,9 +1,10 @@
 //! The root: the fixed base.
 
+use super::coupled::{self, Meet};
 use super::{gather, task_mut};
 use crate::error::Error;
 use crate::kinematics::Pose;
-use crate::message::{Down, PcuId, Status, Up};
+use crate::message::{Coupled, Down, PcuId, Status, Up};
 use crate::quadratic::Form;
 use crate::screw::Twist;
 use crate::task::Task;
@@ -20,6 +21,8 @@ pub struct Root {
     tick: u64,
     gamma: f64,
     status: Status,
+    /// As the common ancestor of a relative task: what the down pass needs.
+    meet: Meet,
 }
 
 impl Root {
@@ -32,6 +35,7 @@ impl Root {
             tick: 0,
             gamma: 0.0,
             status: Status::OK,
+            meet: Meet::default(),
         }
     }
 
@@ -68,6 +72,11 @@ impl Root {
             children,
             &mut acc,
         );
+        self.close(status, &acc)
+    }
+
+    /// Keeps the tick's optimal cost and status.
+    fn close(&mut self, status: Status, acc: &Up) -> Status {
         self.gamma = if status.is_fault() {
             f64::NAN
         } else {
@@ -75,6 +84,53 @@ impl Root {
         };
         self.status = status;
         status
+    }
+
+    /// As the common ancestor `c` of a relative task, opening (ALGORITHM.md
+    /// §9 step 2): `wide` becomes the coupling message.
+    pub fn meet_open(&mut self, wide: &mut Coupled, is_a: bool) {
+        let tick = self.tick + 1;
+        coupled::open(
+            self.id,
+            tick,
+            self.form,
+            &mut self.tasks,
+            &Pose::identity(),
+            wide,
+            is_a,
+        );
+    }
+
+    /// **Up** pass, closing, where the root is the common ancestor of a
+    /// relative task (ALGORITHM.md §9 step 3): as [`Root::up`] over the
+    /// off-path children, plus the collapse of `wide`.
+    pub fn meet_close<'a>(
+        &mut self,
+        children: impl IntoIterator<Item = &'a Up>,
+        wide: &Coupled,
+        is_b: bool,
+    ) -> Status {
+        let tick = self.tick + 1;
+        let mut acc = Up::empty(tick, self.form);
+        let status = coupled::close(
+            self.id,
+            tick,
+            self.form,
+            &mut self.tasks,
+            &Pose::identity(),
+            children,
+            wide,
+            is_b,
+            &mut acc,
+            &mut self.meet,
+        );
+        self.close(status, &acc)
+    }
+
+    /// After its down step, the root's coupled messages for the a-path and
+    /// the b-path (ALGORITHM.md §9 step 4; `V_c = 0`).
+    pub fn meet_sides(&self, msg: &Down) -> (Coupled, Coupled) {
+        coupled::sides(&self.meet, self.tick, msg.status, &Twist::zeros())
     }
 
     /// **Down** pass, opening: `V = 0` and the world pose to every child, with

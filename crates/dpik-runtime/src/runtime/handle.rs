@@ -130,6 +130,11 @@ impl Runtime {
                 });
             }
         }
+        crate::coupling::refuse(
+            tasks,
+            "the runtime's placements do not carry the coupled messages of ALGORITHM.md §9 yet; \
+             the sequential executor runs it (`--transport sequential`, dpik.Robot.solve_velocity)",
+        )?;
         let network = structure.network();
         let n = network.nodes.len();
         let (parts, sites) = match (&options.placement, placed) {

@@ -329,8 +329,34 @@ impl Structure {
         let p = (bodies[l.body] * to_quat_pose(&l.offset) * to_quat_pose(tool))
             .translation
             .vector;
+        Ok(self.jacobian_of(&bodies, l.body, &p))
+    }
+
+    /// The geometric Jacobian of the point of `link`'s body that is at world
+    /// point `p` (m) now: `[ω; v_p] = J q̇` (angular-first, world axes). The
+    /// rows of a relative task are `H (J_a(p) − J_b(p))` at `a`'s tool point.
+    pub fn jacobian_at_point(
+        &self,
+        q: &[f64],
+        link: &str,
+        p: &Vector3<f64>,
+    ) -> Result<DMatrix<f64>> {
+        let l = self.link(link)?;
+        self.check_positions(q)?;
+        let bodies = self.body_poses(q);
+        Ok(self.jacobian_of(&bodies, l.body, p))
+    }
+
+    fn jacobian_of(
+        &self,
+        bodies: &[Isometry3<f64>],
+        body: usize,
+        p: &Vector3<f64>,
+    ) -> DMatrix<f64> {
+        let p = *p;
+        let l_body = body;
         let mut jac = DMatrix::zeros(6, self.dof());
-        for j in self.path_to_root(l.body) {
+        for j in self.path_to_root(l_body) {
             let joint = &self.joints[j];
             let o = joint.model.origin();
             let frame = bodies[joint.parent_body]
@@ -346,7 +372,7 @@ impl Structure {
             jac.fixed_view_mut::<3, 1>(0, j).copy_from(&w);
             jac.fixed_view_mut::<3, 1>(3, j).copy_from(&v);
         }
-        Ok(jac)
+        jac
     }
 
     /// The PCU network of this structure (ALGORITHM.md §5).

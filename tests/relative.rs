@@ -1,0 +1,348 @@
+//! Relative tasks and closed chains (ALGORITHM.md §9): the distributed tick
+//! against the centralized oracle's rows `H X(p) (J_a − J_b)`, the refused
+//! cases, and a closed loop carrying a box.
+
+mod common;
+use common::*;
+use dpik::nalgebra::{Rotation3, Translation3, Vector3};
+use dpik::prelude::*;
+use dpik::{oracle, Error, Form};
+
+/// A random task of a random kind on `link` (relative to `other` if given):
+/// pose, position, orientation or a random `H` (sometimes rank-deficient),
+/// a random tool, weights and velocity target.
+fn random_task(link: &str, other: Option<&str>, rng: &mut Lcg) -> TaskSpec {
+    let selection = match (rng.next() * 4.0) as usize {
+        0 => Selection::of(TaskKind::Pose),
+        1 => Selection::of(TaskKind::Position),
+        2 => Selection::of(TaskKind::Orientation),
+        _ => {
+            let m = 1 + (rng.next() * 6.0) as usize % 6;
+            let mut rows: Vec<[f64; 6]> =
+                (0..m).map(|_| std::array::from_fn(|_| rng.sym())).collect();
+            if m >= 2 && rng.next() < 0.5 {
+                rows[m - 1] = rows[0].map(|x| 2.0 * x);
+            }
+            Selection::new(&rows).unwrap()
+        }
+    };
+    let tool = Pose::from_parts(
+        Translation3::new(rng.sym() * 0.2, rng.sym() * 0.2, rng.sym() * 0.2),
+        Rotation3::from_euler_angles(rng.sym(), rng.sym(), rng.sym()),
+    );
+    let m = selection.rows();
+    let weights: Vec<f64> = (0..m).map(|_| 0.1 + 3.0 * rng.next()).collect();
+    let mut task = Task::new(selection, tool)
+        .unwrap()
+        .with_weights(&weights)
+        .unwrap();
+    let theta: Vec<f64> = (0..m).map(|_| rng.sym()).collect();
+    task.set_velocity(&theta).unwrap();
+    match other {
+        Some(b) => TaskSpec::relative(link, b, task),
+        None => TaskSpec::new(link, task),
+    }
+}
+
+/// One velocity tick in `form` against the oracle at `q`: the relative q̇
+/// error and the cost's.
+fn against_oracle(
+    s: &Structure,
+    q: &[f64],
+    tasks: &[TaskSpec],
+    mu: &[f64],
+    form: Form,
+) -> (f64, f64) {
+    let damping = Damping::PerJoint(mu.to_vec());
+    let mut exec = Sequential::with_form(s, tasks, &damping, form).unwrap();
+    exec.set_positions(q).unwrap();
+    let gamma = exec.tick(0.0).unwrap().gamma;
+    let sol = oracle::solve(s, q, tasks, mu).unwrap();
+    let e_q = rel(&exec.velocities(), sol.qdot.as_slice(), 1e-3);
+    let e_c = (gamma - sol.cost).abs() / sol.cost.abs().max(1e-12);
+    (e_q, e_c)
+}
+
+/// 1–3 relative tasks whose coupled paths are disjoint (pairs drawn at
+/// random, those the executor refuses for sharing a PCU drawn again), plus
+/// 0–3 absolute tasks.
+fn random_relative_tasks(s: &Structure, links: &[String], rng: &mut Lcg) -> Vec<TaskSpec> {
+    let pick =
+        |rng: &mut Lcg| links[(rng.next() * links.len() as f64) as usize % links.len()].clone();
+    let want = 1 + (rng.next() * 3.0) as usize % 3;
+    let mut tasks: Vec<TaskSpec> = Vec::new();
+    for _ in 0..40 {
+        if tasks.len() == want {
+            break;
+        }
+        let (a, b) = (pick(rng), pick(rng));
+        let candidate = random_task(&a, Some(&b), rng);
+        let mut trial = tasks.clone();
+        trial.push(candidate);
+        if Sequential::new(s, &trial, &Damping::Uniform(1e-3)).is_ok() {
+            tasks = trial;
+        }
+    }
+    for _ in 0..(rng.next() * 4.0) as usize {
+        let a = pick(rng);
+        tasks.push(random_task(&a, None, rng));
+    }
+    tasks
+}
+
+#[test]
+fn relative_tasks_on_random_trees_equal_the_oracle() {
+    let mut relative = 0;
+    for seed in 0..60u64 {
+        let (xml, links) = tree_urdf(2 + (seed as usize * 7) % 60, seed);
+        let s = Structure::from_urdf_str(&xml).unwrap();
+        let mut rng = Lcg(seed ^ 0xa11ce);
+        let tasks = random_relative_tasks(&s, &links, &mut rng);
+        relative += tasks.iter().filter(|t| t.relative_to.is_some()).count();
+        let q: Vec<f64> = (0..s.dof()).map(|_| 2.5 * rng.sym()).collect();
+        // Damped (information form) and undamped on every other joint
+        // (square-root form).
+        let mu: Vec<f64> = (0..s.dof())
+            .map(|_| 10f64.powf(-3.0 * rng.next()))
+            .collect();
+        let (e_q, e_c) = against_oracle(&s, &q, &tasks, &mu, Form::Information);
+        assert!(
+            e_q < 1e-9 && e_c < 1e-9,
+            "seed {seed}, P form: q̇ {e_q:e}, cost {e_c:e}"
+        );
+        let (e_q, e_c) = against_oracle(&s, &q, &tasks, &mu, Form::SquareRoot);
+        assert!(
+            e_q < 1e-9 && e_c < 1e-9,
+            "seed {seed}, √ form: q̇ {e_q:e}, cost {e_c:e}"
+        );
+    }
+    assert!(relative >= 60, "only {relative} relative tasks drawn");
+}
+
+#[test]
+fn a_body_relative_to_its_ancestor_and_the_reverse_equal_the_oracle() {
+    let s = Structure::from_urdf_str(&chain_urdf(12, 3)).unwrap();
+    let links: Vec<String> = s.link_names().iter().map(|l| l.to_string()).collect();
+    let mut rng = Lcg(5);
+    // b an ancestor of a (a hand relative to the torso), a an ancestor of b,
+    // and either relative to the fixed base.
+    for (a, b) in [(11, 4), (4, 11), (12, 0), (0, 12), (7, 6)] {
+        let tasks = vec![
+            random_task(&links[a], Some(&links[b]), &mut rng),
+            random_task(&links[12], None, &mut rng),
+        ];
+        let q: Vec<f64> = (0..s.dof()).map(|_| 2.0 * rng.sym()).collect();
+        let mu = vec![1e-3; s.dof()];
+        for form in [Form::Information, Form::SquareRoot] {
+            let (e_q, e_c) = against_oracle(&s, &q, &tasks, &mu, form);
+            assert!(
+                e_q < 1e-9 && e_c < 1e-9,
+                "{a} rel {b}, {form:?}: q̇ {e_q:e}, cost {e_c:e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn talos_grippers_relative_to_each_other_while_both_feet_hold_equal_the_oracle() {
+    let s = robot("talos_data/robots/talos_reduced.urdf");
+    let mut rng = Lcg(17);
+    for k in 0..6 {
+        let mut tasks = vec![
+            random_task(
+                "gripper_left_base_link",
+                Some("gripper_right_base_link"),
+                &mut rng,
+            ),
+            TaskSpec::new("left_sole_link", Task::of(TaskKind::Pose)),
+            TaskSpec::new("right_sole_link", Task::of(TaskKind::Pose)),
+        ];
+        if k % 2 == 1 {
+            tasks.push(random_task("gripper_left_base_link", None, &mut rng));
+        }
+        let q: Vec<f64> = s.neutral().iter().map(|x| x + 0.3 * rng.sym()).collect();
+        let mu = vec![if k < 3 { 1e-4 } else { 0.0 }; s.dof()];
+        for form in [Form::Information, Form::SquareRoot] {
+            if mu[0] == 0.0 && form == Form::Information {
+                continue;
+            }
+            let (e_q, e_c) = against_oracle(&s, &q, &tasks, &mu, form);
+            // Undamped, the minimizer is not unique (more joints than rows):
+            // the minimum is (ALGORITHM.md §2).
+            let e_q = if mu[0] == 0.0 { 0.0 } else { e_q };
+            assert!(
+                e_q < 1e-9 && e_c < 1e-9,
+                "case {k}, {form:?}: q̇ {e_q:e}, cost {e_c:e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn two_arm_robots_hands_relative_to_each_other_equal_the_oracle() {
+    for (urdf, a, b) in [
+        (
+            "baxter_description/urdf/baxter.urdf",
+            "left_hand_link",
+            "right_hand_link",
+        ),
+        (
+            "pr2_description/urdf/pr2.urdf",
+            "l_gripper_tool_frame",
+            "r_gripper_tool_frame",
+        ),
+    ] {
+        let s = robot(urdf);
+        let mut rng = Lcg(23);
+        for _ in 0..4 {
+            let tasks = vec![
+                random_task(a, Some(b), &mut rng),
+                random_task(b, None, &mut rng),
+            ];
+            let q: Vec<f64> = s.neutral().iter().map(|x| x + 0.3 * rng.sym()).collect();
+            let mu = vec![1e-3; s.dof()];
+            for form in [Form::Information, Form::SquareRoot] {
+                let (e_q, e_c) = against_oracle(&s, &q, &tasks, &mu, form);
+                assert!(
+                    e_q < 1e-9 && e_c < 1e-9,
+                    "{urdf} {form:?}: q̇ {e_q:e}, cost {e_c:e}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn relative_tasks_sharing_a_path_are_refused_naming_both() {
+    let s = robot("talos_data/robots/talos_reduced.urdf");
+    let tasks = vec![
+        TaskSpec::rigid("gripper_left_base_link", "gripper_right_base_link"),
+        TaskSpec::new("left_sole_link", Task::of(TaskKind::Pose)),
+        TaskSpec::rigid("arm_left_7_link", "base_link"),
+    ];
+    let err = Sequential::new(&s, &tasks, &Damping::default())
+        .err()
+        .expect("refused");
+    let text = err.to_string();
+    assert!(
+        matches!(
+            err,
+            Error::RelativeOverlap {
+                first: 0,
+                second: 2,
+                ..
+            }
+        ),
+        "{text}"
+    );
+    assert!(
+        text.contains("gripper_left_base_link <-> gripper_right_base_link"),
+        "{text}"
+    );
+    assert!(text.contains("arm_left_7_link <-> base_link"), "{text}");
+    // A body relative to itself (two links of one body).
+    let err = Sequential::new(
+        &s,
+        &[TaskSpec::rigid(
+            "gripper_left_base_link",
+            "gripper_left_base_link",
+        )],
+        &Damping::default(),
+    )
+    .err()
+    .expect("refused");
+    assert!(
+        matches!(err, Error::RelativeToItself { index: 0, .. }),
+        "{err}"
+    );
+    // The actor runtime does not carry the coupled messages: it says so.
+    let err = Runtime::new(&s, &tasks[..2], &Damping::default(), Options::default())
+        .err()
+        .expect("refused");
+    assert!(
+        matches!(err, Error::RelativeUnsupported { index: 0, .. }),
+        "{err}"
+    );
+}
+
+/// Talos' two grippers carry a box 0.2 m along a line (the left one tracks
+/// the line, the right one holds its pose relative to the left: a closed
+/// chain) while both feet hold: the relative pose error stays below 1 mm and
+/// 1 mrad on every tick, and the box gets there.
+#[test]
+fn talos_carries_a_box_along_a_line_keeping_its_grip() {
+    let s = robot("talos_data/robots/talos_reduced.urdf");
+    let mut q0 = s.neutral();
+    for (name, q) in [
+        ("arm_left_4_joint", -1.5),
+        ("arm_right_4_joint", -1.5),
+        ("arm_left_2_joint", 0.3),
+        ("arm_right_2_joint", -0.3),
+    ] {
+        q0[s.joint_index(name).unwrap()] = q;
+    }
+    let tasks = vec![
+        TaskSpec::new("gripper_left_base_link", Task::of(TaskKind::Pose)),
+        TaskSpec::rigid("gripper_right_base_link", "gripper_left_base_link"),
+        TaskSpec::new("left_sole_link", Task::of(TaskKind::Pose)),
+        TaskSpec::new("right_sole_link", Task::of(TaskKind::Pose)),
+    ];
+    for form in [Form::Information, Form::SquareRoot] {
+        let mut exec = Sequential::with_form(&s, &tasks, &Damping::Uniform(1e-4), form).unwrap();
+        exec.set_positions(&q0).unwrap();
+        let start = s.link_pose(&q0, "gripper_left_base_link").unwrap();
+        let end = Pose::from_parts(
+            Translation3::from(start.translation.vector + Vector3::new(0.0, 0.2, 0.0)),
+            start.rotation,
+        );
+        let line = Trajectory::line(&start, &end, 2.0).unwrap();
+        let gains = Gains::uniform(50.0).unwrap();
+        exec.set_reference(
+            0,
+            Reference::Track {
+                trajectory: line,
+                gains,
+            },
+        )
+        .unwrap();
+        for (i, link) in ["left_sole_link", "right_sole_link"].iter().enumerate() {
+            let target = s.link_pose(&q0, link).unwrap();
+            let hold = Reference::Pose {
+                target,
+                feedforward: Twist::zeros(),
+                gains,
+            };
+            exec.set_reference(2 + i, hold).unwrap();
+        }
+        let (mut worst_p, mut worst_r) = (0.0f64, 0.0f64);
+        for _ in 0..2500 {
+            exec.tick(1e-3).unwrap();
+            // The hold's target is the relative pose it first saw; before
+            // that it has none (and reports none).
+            if let Some(e) = exec.pose_error(1).unwrap() {
+                worst_p = worst_p.max(e.position);
+                worst_r = worst_r.max(e.orientation);
+            }
+        }
+        eprintln!("{form:?}: the grip's worst error {worst_p:e} m, {worst_r:e} rad");
+        assert!(
+            worst_p < 1e-3 && worst_r < 1e-3,
+            "{form:?}: grip moved {worst_p} m, {worst_r} rad"
+        );
+        let reached = exec.pose_error(0).unwrap().unwrap();
+        assert!(
+            reached.position < 1e-3,
+            "{form:?}: the box is {} m from the line's end",
+            reached.position
+        );
+        let moved = s
+            .link_pose(&exec.positions(), "gripper_right_base_link")
+            .unwrap();
+        let before = s.link_pose(&q0, "gripper_right_base_link").unwrap();
+        let d = (moved.translation.vector - before.translation.vector).norm();
+        assert!(
+            (d - 0.2).abs() < 2e-3,
+            "{form:?}: the right gripper moved {d} m"
+        );
+    }
+}
