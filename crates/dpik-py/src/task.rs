@@ -39,55 +39,53 @@ impl PyTask {
         tool: Option<&Bound<'_, PyAny>>,
         weight: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyTask> {
-        let (sel, kind) = match selection {
-            Some(s) => {
-                let (m, flat) = matrix(s, "selection", None, 6)?;
-                if m == 0 || m > 6 {
-                    return Err(invalid(
-                        "selection",
-                        format!("expected 1 to 6 rows of 6, got {m} rows"),
-                    ));
-                }
-                let rows: Vec<[f64; 6]> = flat
-                    .chunks_exact(6)
-                    .map(|r| <[f64; 6]>::try_from(r).expect("chunks of 6")) // ok: chunks_exact(6)
-                    .collect();
-                let sel = Selection::new(&rows).map_err(|e| invalid("selection", e))?;
-                (sel, "selection".to_string())
-            }
-            None => {
-                let k = match kind {
-                    "pose" => TaskKind::Pose,
-                    "position" => TaskKind::Position,
-                    "orientation" => TaskKind::Orientation,
-                    other => {
-                        return Err(invalid(
-                            "kind",
-                            format!("unknown task kind '{other}': use \"pose\", \"position\" or \"orientation\", or give a selection"),
-                        ))
-                    }
-                };
-                (Selection::of(k), kind.to_string())
-            }
-        };
-        let tool = match tool {
-            Some(t) => pose(t, "tool")?,
-            None => Pose::identity(),
-        };
-        let mut task = CoreTask::new(sel, tool).map_err(|e| invalid("tool", e))?;
-        let m = task.rows();
-        if let Some(w) = weight {
-            task = match w.extract::<f64>() {
-                Ok(x) => task.with_weight(x),
-                Err(_) => task.with_weights(&vector(w, "weight", Some(m))?),
-            }
-            .map_err(|e| invalid("weight", e))?;
-        }
-        Ok(PyTask {
+        PyTask::build(link, kind, selection, tool, weight)
+    }
+
+    /// A relative task (ALGORITHM.md §9): the task's rows act on the twist of
+    /// `link_a`'s tool point relative to `link_b`, `H X(p) (V_a − V_b)`
+    /// (world axes, angular first); a pose reference is the tool's pose in
+    /// `link_b`'s frame. `kind`, `selection`, `tool` (on `link_a`) and
+    /// `weight` as for `Task`. Two relative tasks whose paths (from the
+    /// bodies' deepest common ancestor to each) share a joint are refused.
+    #[staticmethod]
+    #[pyo3(signature = (link_a, link_b, kind = "pose", selection = None, tool = None, weight = None))]
+    fn relative(
+        link_a: String,
+        link_b: String,
+        kind: &str,
+        selection: Option<&Bound<'_, PyAny>>,
+        tool: Option<&Bound<'_, PyAny>>,
+        weight: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<PyTask> {
+        let mut t = PyTask::build(link_a, kind, selection, tool, weight)?;
+        t.spec.relative_to = Some(link_b);
+        Ok(t)
+    }
+
+    /// A closed chain: `link_a` keeps the pose relative to `link_b` it has
+    /// at the first tick ("both hands hold the box"): a relative pose task
+    /// of weight 100 on its six rows, whose target is that pose, with gain
+    /// 50/s. Its target is not set by the caller.
+    #[staticmethod]
+    fn rigid(link_a: String, link_b: String) -> PyTask {
+        PyTask {
             id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
-            spec: TaskSpec::new(link, task),
-            kind,
-        })
+            spec: TaskSpec::rigid(link_a, link_b),
+            kind: "pose".to_string(),
+        }
+    }
+
+    /// For a relative task, the other link; `None` for an absolute task.
+    #[getter]
+    fn relative_to(&self) -> Option<&str> {
+        self.spec.relative_to.as_deref()
+    }
+
+    /// True for a closed chain (`Task.rigid`).
+    #[getter]
+    fn rigid_hold(&self) -> bool {
+        self.spec.hold
     }
 
     /// The link the task is on.
@@ -138,11 +136,78 @@ impl PyTask {
         } else {
             format!("{w:?}")
         };
+        let relative = match &self.spec.relative_to {
+            Some(b) => format!(
+                ", relative_to={b:?}{}",
+                if self.spec.hold { ", rigid" } else { "" }
+            ),
+            None => String::new(),
+        };
         format!(
-            "Task(link={:?}, kind={:?}, rows={}, weight={weight})",
+            "Task(link={:?}, kind={:?}, rows={}, weight={weight}{relative})",
             self.spec.link,
             self.kind,
             self.spec.task.rows()
         )
+    }
+}
+
+impl PyTask {
+    fn build(
+        link: String,
+        kind: &str,
+        selection: Option<&Bound<'_, PyAny>>,
+        tool: Option<&Bound<'_, PyAny>>,
+        weight: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<PyTask> {
+        let (sel, kind) = match selection {
+            Some(s) => {
+                let (m, flat) = matrix(s, "selection", None, 6)?;
+                if m == 0 || m > 6 {
+                    return Err(invalid(
+                        "selection",
+                        format!("expected 1 to 6 rows of 6, got {m} rows"),
+                    ));
+                }
+                let rows: Vec<[f64; 6]> = flat
+                    .chunks_exact(6)
+                    .map(|r| <[f64; 6]>::try_from(r).expect("chunks of 6")) // ok: chunks_exact(6)
+                    .collect();
+                let sel = Selection::new(&rows).map_err(|e| invalid("selection", e))?;
+                (sel, "selection".to_string())
+            }
+            None => {
+                let k = match kind {
+                    "pose" => TaskKind::Pose,
+                    "position" => TaskKind::Position,
+                    "orientation" => TaskKind::Orientation,
+                    other => {
+                        return Err(invalid(
+                            "kind",
+                            format!("unknown task kind '{other}': use \"pose\", \"position\" or \"orientation\", or give a selection"),
+                        ))
+                    }
+                };
+                (Selection::of(k), kind.to_string())
+            }
+        };
+        let tool = match tool {
+            Some(t) => pose(t, "tool")?,
+            None => Pose::identity(),
+        };
+        let mut task = CoreTask::new(sel, tool).map_err(|e| invalid("tool", e))?;
+        let m = task.rows();
+        if let Some(w) = weight {
+            task = match w.extract::<f64>() {
+                Ok(x) => task.with_weight(x),
+                Err(_) => task.with_weights(&vector(w, "weight", Some(m))?),
+            }
+            .map_err(|e| invalid("weight", e))?;
+        }
+        Ok(PyTask {
+            id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
+            spec: TaskSpec::new(link, task),
+            kind,
+        })
     }
 }

@@ -138,6 +138,31 @@ class Task:
     @property
     def weight(self) -> Vector:
         """(m,) per-row weights."""
+    @staticmethod
+    def relative(
+        link_a: str,
+        link_b: str,
+        kind: Literal["pose", "position", "orientation"] = "pose",
+        selection: Optional[ArrayLike] = None,
+        tool: Optional[ArrayLike] = None,
+        weight: Union[float, ArrayLike, None] = None,
+    ) -> "Task":
+        """A relative task: the rows act on the twist of ``link_a``'s tool
+        point relative to ``link_b``, ``H X(p) (V_a − V_b)`` (world axes,
+        angular first). Arguments as for ``Task``; ``tool`` is on ``link_a``.
+        Solved by ``solve_velocity`` (the sequential executor) and ``solve_velocity_reference``; the
+        actor runtime refuses it (``InvalidInputError``), as it does two
+        relative tasks whose coupled paths share a joint."""
+    @staticmethod
+    def rigid(link_a: str, link_b: str) -> "Task":
+        """A closed chain: ``link_a`` keeps the pose relative to ``link_b``
+        it has at the first tick (weight 100 on six rows, gain 50/s)."""
+    @property
+    def relative_to(self) -> Optional[str]:
+        """The other link of a relative task, else ``None``."""
+    @property
+    def rigid_hold(self) -> bool:
+        """True for ``Task.rigid``."""
 
 def split_modules(
     urdf: Union[str, os.PathLike[str]],
