@@ -15,33 +15,7 @@ fn random_tasks(links: &[String], count: usize, rng: &mut Lcg) -> Vec<TaskSpec> 
     (0..count)
         .map(|_| {
             let link = links[(rng.next() * links.len() as f64) as usize % links.len()].clone();
-            let selection = match (rng.next() * 4.0) as usize {
-                0 => Selection::of(TaskKind::Pose),
-                1 => Selection::of(TaskKind::Position),
-                2 => Selection::of(TaskKind::Orientation),
-                _ => {
-                    let m = 1 + (rng.next() * 6.0) as usize % 6;
-                    let mut rows: Vec<[f64; 6]> =
-                        (0..m).map(|_| std::array::from_fn(|_| rng.sym())).collect();
-                    if m >= 2 && rng.next() < 0.5 {
-                        rows[m - 1] = rows[0].map(|x| 2.0 * x);
-                    }
-                    Selection::new(&rows).unwrap()
-                }
-            };
-            let tool = Pose::from_parts(
-                Translation3::new(rng.sym() * 0.2, rng.sym() * 0.2, rng.sym() * 0.2),
-                Rotation3::from_euler_angles(rng.sym(), rng.sym(), rng.sym()),
-            );
-            let m = selection.rows();
-            let weights: Vec<f64> = (0..m).map(|_| 0.1 + 3.0 * rng.next()).collect();
-            let mut task = Task::new(selection, tool)
-                .unwrap()
-                .with_weights(&weights)
-                .unwrap();
-            let theta: Vec<f64> = (0..m).map(|_| rng.sym()).collect();
-            task.set_velocity(&theta).unwrap();
-            TaskSpec::new(link, task)
+            random_task(&link, None, rng)
         })
         .collect()
 }

@@ -4,45 +4,9 @@
 
 mod common;
 use common::*;
-use dpik::nalgebra::{Rotation3, Translation3, Vector3};
+use dpik::nalgebra::{Translation3, Vector3};
 use dpik::prelude::*;
 use dpik::{oracle, Error, Form};
-
-/// A random task of a random kind on `link` (relative to `other` if given):
-/// pose, position, orientation or a random `H` (sometimes rank-deficient),
-/// a random tool, weights and velocity target.
-fn random_task(link: &str, other: Option<&str>, rng: &mut Lcg) -> TaskSpec {
-    let selection = match (rng.next() * 4.0) as usize {
-        0 => Selection::of(TaskKind::Pose),
-        1 => Selection::of(TaskKind::Position),
-        2 => Selection::of(TaskKind::Orientation),
-        _ => {
-            let m = 1 + (rng.next() * 6.0) as usize % 6;
-            let mut rows: Vec<[f64; 6]> =
-                (0..m).map(|_| std::array::from_fn(|_| rng.sym())).collect();
-            if m >= 2 && rng.next() < 0.5 {
-                rows[m - 1] = rows[0].map(|x| 2.0 * x);
-            }
-            Selection::new(&rows).unwrap()
-        }
-    };
-    let tool = Pose::from_parts(
-        Translation3::new(rng.sym() * 0.2, rng.sym() * 0.2, rng.sym() * 0.2),
-        Rotation3::from_euler_angles(rng.sym(), rng.sym(), rng.sym()),
-    );
-    let m = selection.rows();
-    let weights: Vec<f64> = (0..m).map(|_| 0.1 + 3.0 * rng.next()).collect();
-    let mut task = Task::new(selection, tool)
-        .unwrap()
-        .with_weights(&weights)
-        .unwrap();
-    let theta: Vec<f64> = (0..m).map(|_| rng.sym()).collect();
-    task.set_velocity(&theta).unwrap();
-    match other {
-        Some(b) => TaskSpec::relative(link, b, task),
-        None => TaskSpec::new(link, task),
-    }
-}
 
 /// One velocity tick in `form` against the oracle at `q`: the relative q̇
 /// error and the cost's.
