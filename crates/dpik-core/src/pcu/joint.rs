@@ -195,7 +195,7 @@ impl JointPcu {
     /// the coupling message (at `b`), or anything (at `a`); `child`, at an
     /// end, the child's up message, if there is a child. On exit `wide` is
     /// the coupled message for the parent: the body's costs added (see
-    /// [`coupled::open_path`]), the joint eliminated with `s` padded to
+    /// `open_path` of `pcu/coupled.rs`), the joint eliminated with `s` padded to
     /// `(s, 0)`, its policy `q̇ = k0 − kᵀ V_parent − k₂ᵀ V_o` kept, and on the
     /// b-path the map `V_b = G V + F V_c + f` carried through the joint.
     /// Held or blocked, the joint passes the cost up unchanged, as in
@@ -248,7 +248,7 @@ impl JointPcu {
 
     /// As the common ancestor `c` of a relative task (ALGORITHM.md §9 step 2;
     /// a joint is `c` only where `c` is `a` or `b`): `wide` becomes the
-    /// coupling message (see [`coupled::open`]).
+    /// coupling message (see `open` of `pcu/coupled.rs`).
     pub fn meet_open(&mut self, wide: &mut Coupled, is_a: bool) {
         let tick = self.tick + 1;
         coupled::open(

@@ -75,7 +75,7 @@ impl YNode {
     /// (`Through`), the coupling message (at `b`) or anything (at `a`);
     /// `others` the other children's up messages. On exit `wide` is the
     /// coupled message for the parent, the body's costs added in its first
-    /// slot (see [`coupled::open_path`]).
+    /// slot (see `open_path` of `pcu/coupled.rs`).
     pub fn up_path<'a>(
         &mut self,
         wide: &mut Coupled,
