@@ -496,10 +496,6 @@ mod tests {
         let v = x.fixed_rows::<6>(0).into_owned();
         let vo = x.fixed_rows::<6>(6).into_owned();
         let qd = policy.apply(&v) - k2.dot(&vo);
-        let mut moved = x;
-        for i in 0..6 {
-            moved[i] += s.twist()[i] * qd;
-        }
         let at = |qd: f64| {
             let mut m = x;
             for i in 0..6 {
@@ -510,7 +506,6 @@ mod tests {
         let best = at(qd);
         assert!((best - w.cost(Form::Information, &x)).abs() < 1e-9 * (1.0 + best));
         assert!(at(qd + 1e-3) > best && at(qd - 1e-3) > best);
-        let _ = moved;
     }
 
     #[test]
