@@ -105,6 +105,8 @@ fn relay_actor<P: WorkerPorts>(mut p: P, w: Wiring) {
                     p.wake_handle().expect("wake");
                 }
                 Inbound::Down(d) => p.send_down(w.pcu, &d).expect("send"),
+                // The relay's structure has no relative task.
+                Inbound::Coupled { .. } => {}
             }
         }
     }
@@ -385,7 +387,7 @@ impl PingPong {
                             p.send_up(1, &Up::fault(d.tick, Status::OK)).expect("send")
                         }
                         Inbound::Command(_) => return,
-                        Inbound::Up { .. } => {}
+                        Inbound::Up { .. } | Inbound::Coupled { .. } => {}
                     }
                 }
             }

@@ -13,6 +13,11 @@ TASKS AND TRAJECTORIES (positions in m in the root link's frame, quaternions x,y
     --task LINK:pose:X,Y,Z,QX,QY,QZ,QW    reach a pose (LINK:pose alone: hold it)
     --task LINK:position:X,Y,Z            reach a position (orientation free)
     --task LINK:orientation:QX,QY,QZ,QW   reach an orientation (position free)
+    --relative A B KIND[:VALUES]          link A relative to link B (three arguments:
+                          link names may hold ':'): KIND pose, position or orientation
+                          as for --task, the values in B's frame (no values: hold the
+                          relative pose); KIND rigid: a closed chain, A keeps its pose
+                          relative to B (both hands holding a box)
     --track LINK:circle:RADIUS,FREQ[,AX,AY,AZ]
                           after reaching, a circle of RADIUS m at FREQ Hz about the
                           axis (default z) from where LINK is
@@ -51,16 +56,37 @@ pub struct Cli {
     pub command: Option<Sub>,
     /// The demo's options, when no command is given.
     #[command(flatten)]
+    pub demo: DemoArgs,
+}
+
+/// `dpik demo` (and `dpik` alone).
+#[derive(Args, Clone, Debug)]
+pub struct DemoArgs {
+    /// What the built-in robot does.
+    #[arg(long, value_enum, default_value_t = Scene::Circles)]
+    pub scene: Scene,
+    #[command(flatten)]
     pub options: RunOptions,
+}
+
+/// The demo's scenes.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scene {
+    /// Both hands reach a pose, then each tracks a circle.
+    Circles,
+    /// Both hands hold a box (the right keeps its pose relative to the
+    /// left: a closed chain) and carry it up, then along a circle.
+    Carry,
 }
 
 /// What `dpik` does.
 #[derive(Subcommand, Debug)]
 pub enum Sub {
     /// The built-in robot reaches a pose with each hand, then tracks a circle
-    /// with each (the default).
+    /// with each (the default); or, with --scene carry, carries a box in
+    /// both hands.
     #[command(after_help = AFTER_HELP)]
-    Demo(RunOptions),
+    Demo(DemoArgs),
     /// Reach targets, then track trajectories, on any robot.
     #[command(after_help = AFTER_HELP)]
     Run(RunArgs),
@@ -333,8 +359,51 @@ pub struct RunArgs {
     /// A trajectory to track after the reach (see below).
     #[arg(long = "track", value_name = "LINK:SHAPE:VALUES", value_parser = track)]
     pub tracks: Vec<TrackArg>,
+    /// A relative task: link A relative to link B (see below).
+    #[arg(long = "relative", num_args = 3, value_names = ["A", "B", "KIND[:VALUES]"])]
+    pub relative_words: Vec<String>,
+    /// The relative tasks of `--relative`, parsed.
+    #[arg(skip)]
+    pub relatives: Vec<RelativeArg>,
     #[command(flatten)]
     pub options: RunOptions,
+}
+
+/// A relative task as given by `--relative A B KIND[:VALUES]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RelativeArg {
+    /// Link `a`, whose tool the task moves.
+    pub a: String,
+    /// Link `b`, whose frame the target is in.
+    pub b: String,
+    /// `pose`, `position` or `orientation` with its target (in `b`'s
+    /// frame) as for `--task`; `None`: rigid.
+    pub task: Option<TaskArg>,
+}
+
+/// `--relative`'s three words.
+fn relative(words: &[String]) -> Result<RelativeArg, String> {
+    let [a, b, kind] = words else {
+        return Err("expected three arguments A B KIND[:VALUES]".into());
+    };
+    if a.is_empty() || b.is_empty() {
+        return Err("expected two link names A B before KIND[:VALUES]".into());
+    }
+    let task = match kind.as_str() {
+        "rigid" => None,
+        // The kind and values as --task takes them, on link A.
+        k => Some(
+            task_on(a.clone(), k).map_err(|e| match e.starts_with("unknown task kind") {
+                true => format!("{e}, or rigid"),
+                false => e,
+            })?,
+        ),
+    };
+    Ok(RelativeArg {
+        a: a.clone(),
+        b: b.clone(),
+        task,
+    })
 }
 
 /// `dpik inspect`.
@@ -418,12 +487,17 @@ fn fixed<const N: usize>(what: &str, v: &[f64]) -> Result<[f64; N], String> {
 
 /// `LINK:KIND[:VALUES]`.
 fn task(text: &str) -> Result<TaskArg, String> {
-    let mut parts = text.splitn(3, ':');
-    let link = parts.next().unwrap_or_default().to_string();
-    let kind = parts.next().unwrap_or("pose");
+    let (link, rest) = text.split_once(':').unwrap_or((text, "pose"));
     if link.is_empty() {
         return Err("expected LINK:KIND[:VALUES]".into());
     }
+    task_on(link.to_string(), rest)
+}
+
+/// `KIND[:VALUES]` of a task on `link`.
+fn task_on(link: String, text: &str) -> Result<TaskArg, String> {
+    let mut parts = text.splitn(2, ':');
+    let kind = parts.next().unwrap_or("pose");
     let kind = match kind {
         "pose" => TaskKind::Pose,
         "position" => TaskKind::Position,
@@ -603,10 +677,17 @@ fn printable(text: &str) -> String {
 }
 
 /// What clap cannot say: a run needs something to do.
-fn check(cli: Cli) -> Result<Cli, String> {
-    if let Some(Sub::Run(r)) = &cli.command {
-        if r.tasks.is_empty() && r.tracks.is_empty() {
-            return Err("run needs at least one --task with a target, or a --track".into());
+fn check(mut cli: Cli) -> Result<Cli, String> {
+    if let Some(Sub::Run(r)) = &mut cli.command {
+        r.relatives = (r.relative_words.chunks(3))
+            .map(|w| {
+                relative(w).map_err(|e| format!("--relative {}: {e}", printable(&w.join(" "))))
+            })
+            .collect::<Result<_, _>>()?;
+        if r.tasks.is_empty() && r.tracks.is_empty() && r.relatives.is_empty() {
+            return Err(
+                "run needs at least one --task with a target, a --track or a --relative".into(),
+            );
         }
     }
     Ok(cli)
@@ -714,10 +795,34 @@ mod tests {
     }
 
     #[test]
+    fn relative_tasks_take_link_names_with_colons_as_their_own_arguments() {
+        let c = cli(
+            "run r.urdf --relative ns:hand/a ns:hand/b position:0,-0.3,0 \
+                     --relative l r rigid",
+        );
+        let Some(Sub::Run(r)) = c.command else {
+            panic!("not a run")
+        };
+        let first = &r.relatives[0];
+        assert_eq!(
+            (first.a.as_str(), first.b.as_str()),
+            ("ns:hand/a", "ns:hand/b")
+        );
+        let t = first.task.as_ref().unwrap();
+        assert_eq!(
+            (t.kind, t.position),
+            (TaskKind::Position, Some([0.0, -0.3, 0.0]))
+        );
+        assert_eq!(t.link, "ns:hand/a");
+        assert_eq!(r.relatives[1].task, None);
+        assert!(r.tasks.is_empty());
+    }
+
+    #[test]
     fn defaults_come_from_the_library() {
         let c = cli("");
         assert!(c.command.is_none());
-        let o = &c.options;
+        let o = &c.demo.options;
         assert_eq!(o.control_loop(), ControlLoop::DEFAULT);
         assert_eq!(o.damping, Damping::DEFAULT_MU);
         assert_eq!(
@@ -726,9 +831,12 @@ mod tests {
         );
         assert_eq!(o.transport, Exec::Iceoryx2);
         assert_eq!(o.placement, Placement::ThreadsAuto);
-        assert_eq!(cli("--placement pcu").options.placement, Placement::Pcu);
-        assert!(cli("--quiet").options.quiet);
-        assert!(matches!(cli("demo -q").command, Some(Sub::Demo(d)) if d.quiet));
+        assert_eq!(
+            cli("--placement pcu").demo.options.placement,
+            Placement::Pcu
+        );
+        assert!(cli("--quiet").demo.options.quiet);
+        assert!(matches!(cli("demo -q").command, Some(Sub::Demo(d)) if d.options.quiet));
         assert!(matches!(
             cli("completions zsh").command,
             Some(Sub::Completions { .. })

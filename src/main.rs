@@ -58,8 +58,8 @@ fn main() -> ExitCode {
         let _ = session::interrupt_flag();
     }
     let result = match cli.command {
-        None => demo(cli.options),
-        Some(Sub::Demo(o)) => demo(o),
+        None => demo(cli.demo),
+        Some(Sub::Demo(d)) => demo(d),
         Some(Sub::Run(a)) => run(a),
         Some(Sub::Inspect(a)) => inspect(&a).map(|()| Outcome::Done),
         Some(Sub::Worker(w)) => match w.zenoh_listen {
@@ -136,7 +136,7 @@ fn run(a: args::RunArgs) -> dpik::Result<Outcome> {
         (None, None) => Structure::default_robot(),
     };
     let quiet = a.options.quiet;
-    let plan = Plan::from_args(robot, &a.tasks, &a.tracks, a.options)?;
+    let plan = Plan::from_args(robot, &a.tasks, &a.relatives, &a.tracks, a.options)?;
     if !quiet {
         describe(&plan.robot);
     }
@@ -158,6 +158,7 @@ fn run_on_modules(base: &str, mut a: args::RunArgs) -> dpik::Result<Outcome> {
             let p = Plan::from_args(
                 found.structure.clone(),
                 &a.tasks,
+                &a.relatives,
                 &a.tracks,
                 a.options.clone(),
             )?;
@@ -176,8 +177,13 @@ fn run_on_modules(base: &str, mut a: args::RunArgs) -> dpik::Result<Outcome> {
 }
 
 /// The built-in robot: both hands reach poses it can reach (the hands' poses
-/// at another configuration), then each tracks a circle of 5 cm at 0.5 Hz.
-fn demo(a: RunOptions) -> dpik::Result<Outcome> {
+/// at another configuration), then each tracks a circle of 5 cm at 0.5 Hz;
+/// or (scene carry) both hands hold a box and carry it.
+fn demo(d: args::DemoArgs) -> dpik::Result<Outcome> {
+    let a = d.options;
+    if d.scene == args::Scene::Carry {
+        return carry(a);
+    }
     let robot = Structure::default_robot();
     let hands = ["left_hand", "right_hand"];
     let goal: Vec<f64> = (0..robot.dof())
@@ -217,6 +223,49 @@ fn demo(a: RunOptions) -> dpik::Result<Outcome> {
         start,
         options: a,
     };
+    session::execute(&plan)
+}
+
+/// The built-in robot's two hands hold a virtual box (the right hand keeps
+/// its pose relative to the left: a closed chain, `TaskSpec::rigid`) and
+/// carry it 5 cm up, then along a circle of 5 cm at 0.5 Hz; the log and the
+/// live view draw the box between the hands.
+fn carry(a: RunOptions) -> dpik::Result<Outcome> {
+    let robot = Structure::default_robot();
+    let start: Vec<f64> = (0..robot.dof())
+        .map(|i| if i % 4 == 3 { 0.6 } else { 0.1 })
+        .collect();
+    let now = robot.link_pose(&start, "left_hand")?;
+    let up = Pose::from_parts(
+        (now.translation.vector + nalgebra::Vector3::new(0.0, 0.0, 0.05)).into(),
+        now.rotation,
+    );
+    let plan = Plan {
+        tasks: vec![
+            TaskSpec::new("left_hand", Task::of(TaskKind::Pose)),
+            TaskSpec::rigid("right_hand", "left_hand"),
+        ],
+        targets: vec![Some(up), None],
+        tracks: vec![
+            Some(TrackArg::Circle {
+                link: "left_hand".into(),
+                radius: 0.05,
+                frequency: 0.5,
+                axis: [1.0, 0.0, 0.0],
+            }),
+            None,
+        ],
+        start,
+        robot,
+        options: a,
+    };
+    if !plan.options.quiet {
+        describe(&plan.robot);
+        println!(
+            "demo: both hands hold a box (right_hand rigid to left_hand) and carry it 5 cm up, \
+             then along a circle of 5 cm at 0.5 Hz"
+        );
+    }
     session::execute(&plan)
 }
 

@@ -3,7 +3,7 @@
 //! runtime, with a progress bar, an MCAP log and a live view, and Ctrl-C
 //! stopping the robot.
 
-use crate::args::{Exec, RunOptions, TaskArg, TrackArg};
+use crate::args::{Exec, RelativeArg, RunOptions, TaskArg, TrackArg};
 use dpik::motion::{self, Drive, Goal, TickState};
 use dpik::prelude::*;
 use dpik::runtime::runtime::modular::Modular;
@@ -26,8 +26,9 @@ pub enum Outcome {
     Interrupted,
 }
 
-/// What to do: the robot, its tasks, per task a target to reach (or none)
-/// and a trajectory to track after (or none), where to start.
+/// What to do: the robot, its tasks, per task a target to reach (or none;
+/// a relative task's in its other link's frame) and a trajectory to track
+/// after (or none), where to start.
 pub struct Plan {
     pub robot: Structure,
     pub tasks: Vec<TaskSpec>,
@@ -38,11 +39,13 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// The plan of `dpik run`: the tasks and trajectories of the arguments
-    /// (a `--track` on a link without a `--task` adds a pose task there).
+    /// The plan of `dpik run`: the tasks, relative tasks and trajectories of
+    /// the arguments (a `--track` on a link without a `--task` adds a pose
+    /// task there).
     pub fn from_args(
         robot: Structure,
         task_args: &[TaskArg],
+        relative_args: &[RelativeArg],
         track_args: &[TrackArg],
         options: RunOptions,
     ) -> dpik::Result<Plan> {
@@ -50,23 +53,24 @@ impl Plan {
         let mut tasks = Vec::new();
         let mut targets = Vec::new();
         for t in task_args {
-            robot.link(&t.link)?;
-            let now = robot.link_pose(&start, &t.link)?;
-            let target = (t.position.is_some() || t.orientation.is_some()).then(|| {
-                let p = t.position.map_or(now.translation.vector, Vector3::from);
-                let r = t.orientation.map_or(now.rotation, |q| {
-                    UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2]))
-                        .to_rotation_matrix()
-                });
-                Pose::from_parts(Translation3::from(p), r)
-            });
-            tasks.push(TaskSpec::new(t.link.clone(), Task::of(t.kind)));
-            targets.push(target);
+            let spec = TaskSpec::new(t.link.clone(), Task::of(t.kind));
+            targets.push(target_of(t, &pose_of(&robot, &spec, &start)?));
+            tasks.push(spec);
+        }
+        for r in relative_args {
+            let spec = match &r.task {
+                Some(t) => TaskSpec::relative(&r.a, &r.b, Task::of(t.kind)),
+                None => TaskSpec::rigid(&r.a, &r.b),
+            };
+            let now = pose_of(&robot, &spec, &start)?;
+            targets.push(r.task.as_ref().and_then(|t| target_of(t, &now)));
+            tasks.push(spec);
         }
         let mut tracks = vec![None; tasks.len()];
         for tr in track_args {
             robot.link(tr.link())?;
-            match tasks.iter().position(|t| t.link == tr.link()) {
+            let absolute = |t: &TaskSpec| t.link == tr.link() && t.relative_to.is_none();
+            match tasks.iter().position(absolute) {
                 Some(i) => tracks[i] = Some(tr.clone()),
                 None => {
                     tasks.push(TaskSpec::new(tr.link(), Task::of(TaskKind::Pose)));
@@ -122,21 +126,43 @@ pub fn interrupted_exit_code() -> u8 {
     }
 }
 
-/// The tool pose of task `i` at `q`, on the robot the driver drives now;
-/// `None` if the task's link is gone (its module left).
-fn tool_pose(plan: &Plan, d: &dyn Drive, q: &[f64], i: usize) -> dpik::Result<Option<Pose>> {
-    let t = &plan.tasks[i];
-    let robot = d.structure().unwrap_or(&plan.robot);
-    if robot.link(&t.link).is_err() {
-        return Ok(None);
-    }
-    Ok(Some(robot.link_pose(q, &t.link)? * t.task.tool()))
+/// The target of `t` (position and orientation as given, the rest from
+/// `now`), if it gives one.
+fn target_of(t: &TaskArg, now: &Pose) -> Option<Pose> {
+    (t.position.is_some() || t.orientation.is_some()).then(|| {
+        let p = t.position.map_or(now.translation.vector, Vector3::from);
+        let r = t.orientation.map_or(now.rotation, |q| {
+            UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2]))
+                .to_rotation_matrix()
+        });
+        Pose::from_parts(Translation3::from(p), r)
+    })
 }
 
-/// Whether task `i`'s link is gone from the robot the driver drives now.
+/// The pose `spec` acts on at `q`: its tool's, in the world or, for a
+/// relative task, in its other link's frame.
+fn pose_of(robot: &Structure, spec: &TaskSpec, q: &[f64]) -> dpik::Result<Pose> {
+    let tool = robot.link_pose(q, &spec.link)? * spec.task.tool();
+    match &spec.relative_to {
+        Some(b) => Ok(robot.link_pose(q, b)?.inverse() * tool),
+        None => Ok(tool),
+    }
+}
+
+/// The pose task `i` acts on at `q` ([`pose_of`]), on the robot the driver
+/// drives now; `None` if a link of it is gone (its module left).
+fn tool_pose(plan: &Plan, d: &dyn Drive, q: &[f64], i: usize) -> dpik::Result<Option<Pose>> {
+    if gone(plan, d, i) {
+        return Ok(None);
+    }
+    let robot = d.structure().unwrap_or(&plan.robot);
+    pose_of(robot, &plan.tasks[i], q).map(Some)
+}
+
+/// Whether a link of task `i` is gone from the robot the driver drives now.
 fn gone(plan: &Plan, d: &dyn Drive, i: usize) -> bool {
-    d.structure()
-        .is_some_and(|s| s.link(&plan.tasks[i].link).is_err())
+    let robot = d.structure().unwrap_or(&plan.robot);
+    plan.tasks[i].links().any(|l| robot.link(l).is_err())
 }
 
 /// The trajectory of `track` (for task `index`) from the tool pose `now`.
@@ -351,12 +377,23 @@ fn summary(o: &RunOptions, stats: &dpik::runtime::Stats) {
             )
         }
     );
+    let coupled: u32 = stats.coupled_per_pcu.iter().map(|&(u, d)| u + d).sum();
+    let coupled = match coupled {
+        0 => String::new(),
+        n => format!("; of them {n} coupled, {} B each", stats.coupled_bytes),
+    };
     println!(
-                    "tick latency: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; {} of {} ticks over their period; per tick {} messages, {} bytes (up {} B, down {} B each)",
-                    stats.latency_p50_us, stats.latency_p99_us, stats.latency_max_us,
-                    stats.missed_periods, stats.ticks,
-                    stats.messages_per_tick, stats.bytes_per_tick, stats.up_bytes, stats.down_bytes
-                );
+        "tick latency: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; {} of {} ticks over their period; per tick {} messages, {} bytes (up {} B, down {} B each{coupled})",
+        stats.latency_p50_us,
+        stats.latency_p99_us,
+        stats.latency_max_us,
+        stats.missed_periods,
+        stats.ticks,
+        stats.messages_per_tick,
+        stats.bytes_per_tick,
+        stats.up_bytes,
+        stats.down_bytes
+    );
 }
 
 /// The MCAP log and the live view the options ask for, if any.
@@ -438,10 +475,14 @@ fn phases<D: Drive>(
     if plan.targets.iter().any(Option::is_some) {
         let q = d.positions();
         for i in 0..plan.tasks.len() {
-            // A task whose link is gone takes no reference.
+            // A task whose link is gone takes no reference; a rigid hold
+            // keeps its own.
             let Some(now) = tool_pose(plan, d, &q, i)? else {
                 continue;
             };
+            if plan.tasks[i].hold {
+                continue;
+            }
             let target = plan.targets[i].unwrap_or(now); // or hold still
             d.set_reference(
                 i,
@@ -482,12 +523,12 @@ fn phases<D: Drive>(
             );
             for (i, (t, o)) in plan.tasks.iter().zip(&r.tasks).enumerate() {
                 if gone(plan, &*d, i) {
-                    println!("  {:<28} lost with its module", t.link);
+                    println!("  {:<28} lost with its module", t.label());
                     continue;
                 }
                 println!(
                     "  {:<28} position error {:.2e} m, orientation error {:.2e} rad, {}",
-                    t.link,
+                    t.label(),
                     o.position_error,
                     o.orientation_error,
                     match o.ticks {
@@ -517,6 +558,9 @@ fn phases<D: Drive>(
                 let Some(now) = tool_pose(plan, d, &q, i)? else {
                     return Ok(None);
                 };
+                if plan.tasks[i].hold {
+                    return Ok(None);
+                }
                 Ok(Some(match &plan.tracks[i] {
                     Some(tr) => {
                         let trajectory = trajectory(i, tr, &now)?;
@@ -563,12 +607,12 @@ fn phases<D: Drive>(
                 .enumerate()
             {
                 if gone(plan, &*d, i) {
-                    println!("  {:<28} lost with its module", t.link);
+                    println!("  {:<28} lost with its module", t.label());
                     continue;
                 }
                 println!(
                     "  {:<28} {} max position error {:.3} mm (RMS {:.3} mm), max orientation error {:.2e} rad",
-                    t.link,
+                    t.label(),
                     if tr.is_some() { "tracking:" } else { "holding: " },
                     e.max_position * 1e3,
                     e.rms_position * 1e3,
@@ -578,9 +622,9 @@ fn phases<D: Drive>(
         }
     }
     // A task lost with its module did not get where it was asked to.
-    let lost: Vec<&str> = (0..plan.tasks.len())
+    let lost: Vec<String> = (0..plan.tasks.len())
         .filter(|&i| gone(plan, &*d, i))
-        .map(|i| plan.tasks[i].link.as_str())
+        .map(|i| plan.tasks[i].label())
         .collect();
     if !lost.is_empty() {
         if !args.quiet {

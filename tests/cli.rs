@@ -96,6 +96,72 @@ fn demo_reaches_then_tracks_and_logs_every_tick() {
     assert!(targets[0]["position"]["x"].is_number());
 }
 
+/// The demo's carry scene: the right hand rigid to the left (a closed
+/// chain) while the left carries the box; the grip holds within a tenth of
+/// a millimetre, and the log draws the box on the left hand's frame.
+#[test]
+fn the_carry_scene_holds_the_grip_and_draws_the_box() {
+    let _serial = serial();
+    let log = scratch("carry.mcap");
+    let o = dpik(&["demo", "--scene", "carry", "--mcap", log.to_str().unwrap()]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
+    assert!(out.contains("tracked 4000 ticks"), "{out}");
+    let grip = (out.lines())
+        .find(|l| l.contains("right_hand <-> left_hand") && l.contains("holding:"))
+        .unwrap_or_else(|| panic!("{out}"));
+    let mm: f64 = grip
+        .split("max position error ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|x| x.parse().ok())
+        .unwrap();
+    assert!(mm < 0.1, "{grip}");
+    assert!(out.contains("coupled"), "{out}");
+    let l = Log::read(&log);
+    assert!(l.check_ticks() > 4000);
+    let held = (l.topics["/scene"].iter())
+        .flat_map(|(_, m)| m["entities"].as_array().cloned().unwrap_or_default())
+        .filter(|e| e["id"] == "held/1")
+        .collect::<Vec<_>>();
+    assert!(held.len() > 4000, "{} box updates", held.len());
+    assert_eq!(held[0]["frame_id"], "left_hand");
+    let size = held[0]["cubes"][0]["size"]["x"].as_f64().unwrap();
+    let last = held.last().unwrap()["cubes"][0]["size"]["x"]
+        .as_f64()
+        .unwrap();
+    assert!(size > 0.05 && (size - last).abs() < 1e-3, "{size} {last}");
+}
+
+/// `--relative A B KIND[:VALUES]` on Talos (link names as their own
+/// arguments): the right gripper reaches a position 0.3 m from the left in
+/// the left's frame while both feet hold, on the runtime.
+#[test]
+fn run_reaches_a_relative_target_on_talos() {
+    let _serial = serial();
+    let talos = common::robots_dir().join("talos_data/robots/talos_reduced.urdf");
+    let o = dpik(&[
+        "run",
+        talos.to_str().unwrap(),
+        "--relative",
+        "gripper_right_base_link",
+        "gripper_left_base_link",
+        "position:0,-0.3,0",
+        "--task",
+        "left_sole_link:pose",
+        "--task",
+        "right_sole_link:pose",
+        "--placement",
+        "threads:2",
+    ]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
+    let line = (out.lines())
+        .find(|l| l.contains("gripper_right_base_link <-> gripper_left_base_link"))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(line.contains("reached at tick"), "{line}");
+}
+
 #[test]
 fn the_default_command_runs_the_demo_over_iceoryx2() {
     let _serial = serial();
@@ -286,6 +352,40 @@ fn bad_arguments_and_bad_files_are_one_line_errors() {
         &["run", &p, "--task", "nope:position:0,0,1"],
         2,
         "unknown link 'nope'",
+    );
+    fails(
+        &[
+            "run",
+            &p,
+            "--relative",
+            "panda_hand_tcp",
+            "panda_link0",
+            "speed",
+        ],
+        2,
+        "--relative panda_hand_tcp panda_link0 speed: unknown task kind 'speed'",
+    );
+    fails(
+        &["run", &p, "--relative", "panda_hand_tcp", "panda_link0"],
+        2,
+        "3 values required for '--relative",
+    );
+    fails(
+        &["run", &p, "--relative", "panda_hand_tcp", "nope", "rigid"],
+        2,
+        "unknown link 'nope'",
+    );
+    fails(
+        &[
+            "run",
+            &p,
+            "--relative",
+            "panda_hand",
+            "panda_hand_tcp",
+            "rigid",
+        ],
+        2,
+        "same body",
     );
     fails(
         &["run", "/no/such.urdf", "--task", "a:pose"],

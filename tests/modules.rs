@@ -393,20 +393,124 @@ fn pose_reference(target: Pose) -> Reference {
     }
 }
 
-#[test]
-fn a_second_arm_plugged_mid_run_joins_and_its_hand_converges() {
-    let _serial = serial();
+/// Panda's module files twice: a left arm whose base has a spare connector
+/// half a metre to the side, and a right arm (every name prefixed
+/// `right/`) for it.
+fn two_pandas(name: &str) -> (Dir, Dir) {
     let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
-    let (left, right) = (Dir::new("left"), Dir::new("right"));
+    let left = Dir::new(&format!("{name}left"));
+    let right = Dir::new(&format!("{name}right"));
     split(&urdf, &left.0, "");
     split(&urdf, &right.0, "right/");
-    // A spare connector on the base, half a metre to the side.
     let base_file = left.0.join("panda_link0.module.urdf");
     let base = std::fs::read_to_string(&base_file).unwrap().replace(
         "</module>",
         "  <connector name=\"spare\" link=\"panda_link0\"><origin xyz=\"0 0.5 0\" rpy=\"0 0 0\"/></connector>\n</module>",
     );
     std::fs::write(&base_file, base).unwrap();
+    (left, right)
+}
+
+/// `ticks` ticks of `m` and of a sequential executor of its structure and
+/// tasks now, from its positions, with `refs` (by the runtime's task
+/// index): q̇ equal to the bit every tick.
+fn same_as_sequential(m: &mut Modular, refs: &[(usize, Reference)], ticks: u64, damping: &Damping) {
+    let tasks: Vec<TaskSpec> = m.tasks().into_iter().cloned().collect();
+    let mut seq = Sequential::new(m.structure(), &tasks, damping).unwrap();
+    seq.set_positions(m.runtime().unwrap().positions()).unwrap();
+    for &(i, r) in refs {
+        seq.set_reference(i, r).unwrap();
+    }
+    for k in 0..ticks {
+        m.tick(1e-3).unwrap();
+        seq.tick(1e-3).unwrap();
+        let same = (seq
+            .velocities()
+            .iter()
+            .zip(m.runtime().unwrap().velocities()))
+        .all(|(a, b)| a.to_bits() == b.to_bits());
+        assert!(same, "tick {k}: q̇ differs");
+    }
+}
+
+/// Two Pandas on one base, each joint a module process: the right hand
+/// holds its grip on the left one (a relative task whose coupled paths run
+/// through every module of both arms) while the left hand reaches, bit for
+/// bit as the sequential executor. A right-arm module lost drops the
+/// relative task, named; the arm back, the task added again runs on the
+/// paths found anew.
+#[test]
+fn a_relative_task_across_modules_ticks_bit_for_bit_through_a_loss_and_a_join() {
+    let _serial = serial();
+    let (left, right) = two_pandas("rel-");
+    let endpoint = free_endpoint();
+    let connect = vec![endpoint.clone()];
+    let _left = launch(&left.0, &endpoint);
+    let mut modules = launch_some(
+        &right.0,
+        &endpoint,
+        &["right/panda_link0", "right/panda_joint4"],
+        &[("right/panda_joint1", "panda_link0:spare")],
+    );
+    let plug = || Some("right/panda_joint3:c0".to_string());
+    modules.0.push(start_module(
+        &right.0,
+        "right/panda_joint4",
+        plug(),
+        &endpoint,
+    ));
+    connect_all("panda_link0", &connect, 19);
+    let options = modular_options(&connect, std::time::Duration::from_secs(1));
+    let damping = Damping::Uniform(1e-3);
+    let grip = TaskSpec::rigid("right/panda_hand_tcp", "panda_hand_tcp");
+    let tasks = [
+        TaskSpec::new("panda_hand_tcp", Task::of(TaskKind::Pose)),
+        grip.clone(),
+    ];
+    let mut m =
+        Modular::connect("panda_link0", &tasks, &damping, options, OnLoss::Continue).unwrap();
+    let q = m.runtime().unwrap().positions().to_vec();
+    let goal: Vec<f64> = q.iter().map(|x| x + 0.1).collect();
+    let target = m.structure().link_pose(&goal, "panda_hand_tcp").unwrap();
+    m.set_reference(0, pose_reference(target)).unwrap();
+    let refs = [(0, pose_reference(target))];
+    same_as_sequential(&mut m, &refs, 300, &damping);
+    let err = m.runtime().unwrap().task_errors()[1].unwrap();
+    assert!(err.position < 1e-3 && err.orientation < 1e-3, "{err:?}");
+    // The right arm's fourth joint lost: the grip goes with it.
+    let victim = modules.0.last_mut().unwrap();
+    victim.kill().unwrap();
+    victim.wait().unwrap();
+    match m.tick(1e-3) {
+        Ok(()) | Err(dpik::Error::WorkerLost { .. }) => {}
+        Err(e) => panic!("{e}"),
+    }
+    m.tick(1e-3).unwrap();
+    match m.events().as_slice() {
+        [ModuleEvent::Left { lost_tasks, .. }] => assert_eq!(
+            lost_tasks,
+            &vec!["right/panda_hand_tcp <-> panda_hand_tcp".to_string()]
+        ),
+        other => panic!("expected a leave, got {other:?}"),
+    }
+    assert!(m.is_lost(1));
+    same_as_sequential(&mut m, &refs, 100, &damping);
+    // Back, and the grip asked for again.
+    *modules.0.last_mut().unwrap() =
+        start_module(&right.0, "right/panda_joint4", plug(), &endpoint);
+    match tick_until_event(&mut m) {
+        ModuleEvent::Joined { modules: back, .. } => assert_eq!(back.len(), 6, "{back:?}"),
+        other => panic!("expected a join, got {other:?}"),
+    }
+    m.add_task(grip, None).unwrap();
+    same_as_sequential(&mut m, &refs, 300, &damping);
+    m.close().unwrap();
+}
+
+#[test]
+fn a_second_arm_plugged_mid_run_joins_and_its_hand_converges() {
+    let _serial = serial();
+    let (left, right) = two_pandas("");
     let endpoint = free_endpoint();
     let connect = vec![endpoint.clone()];
     let _first = launch(&left.0, &endpoint);
@@ -464,25 +568,11 @@ fn a_second_arm_plugged_mid_run_joins_and_its_hand_converges() {
     m.add_task(spec, Some(pose_reference(right_target)))
         .unwrap();
     // From this boundary the ticks are the sequential executor's, bit for bit.
-    let mut seq = Sequential::new(
-        m.structure(),
-        &m.tasks().into_iter().cloned().collect::<Vec<_>>(),
-        &damping,
-    )
-    .unwrap();
-    seq.set_positions(m.runtime().unwrap().positions()).unwrap();
-    seq.set_reference(0, pose_reference(left_target)).unwrap();
-    seq.set_reference(1, pose_reference(right_target)).unwrap();
-    for k in 0..1500 {
-        m.tick(1e-3).unwrap();
-        seq.tick(1e-3).unwrap();
-        let same = seq
-            .velocities()
-            .iter()
-            .zip(m.runtime().unwrap().velocities())
-            .all(|(a, b)| a.to_bits() == b.to_bits());
-        assert!(same, "tick {k} after the join: q̇ differs");
-    }
+    let refs = [
+        (0, pose_reference(left_target)),
+        (1, pose_reference(right_target)),
+    ];
+    same_as_sequential(&mut m, &refs, 1500, &damping);
     assert!(error_of(&mut m, "right/panda_hand_tcp", &right_target) < 1e-4);
     assert!(error_of(&mut m, "panda_hand_tcp", &left_target) < 1e-4);
     m.close().unwrap();

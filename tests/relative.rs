@@ -1,12 +1,39 @@
 //! Relative tasks and closed chains (ALGORITHM.md §9): the distributed tick
 //! against the centralized oracle's rows `H X(p) (J_a − J_b)`, the refused
-//! cases, and a closed loop carrying a box.
+//! cases, a closed loop carrying a box, and the actor runtime's coupled
+//! messages on every placement against the sequential executor, bit for
+//! bit.
 
 mod common;
 use common::*;
 use dpik::nalgebra::{Translation3, Vector3};
 use dpik::prelude::*;
 use dpik::{oracle, Error, Form};
+use std::time::Duration;
+
+/// The runtime's routes for relative tasks: a thread per PCU over both
+/// transports, worker threads sharing PCUs (coupled edges inside a worker
+/// and between workers), and worker processes (spawned `dpik worker`).
+fn routes() -> Vec<Options> {
+    use TransportKind::*;
+    let n = |k| std::num::NonZeroUsize::new(k).unwrap();
+    [
+        (Placement::Pcu, InProcess),
+        (Placement::Pcu, Iceoryx2),
+        (Placement::Threads(n(2)), Iceoryx2),
+        (Placement::Threads(n(3)), InProcess),
+        (Placement::Processes(n(2)), Iceoryx2),
+    ]
+    .into_iter()
+    .map(|(placement, transport)| Options {
+        placement,
+        transport,
+        deadline: Duration::from_secs(5),
+        worker_program: Some(worker_program()),
+        ..Options::default()
+    })
+    .collect()
+}
 
 /// One velocity tick in `form` against the oracle at `q`: the relative q̇
 /// error and the cost's.
@@ -219,23 +246,27 @@ fn relative_tasks_sharing_a_path_are_refused_naming_both() {
         matches!(err, Error::RelativeToItself { index: 0, .. }),
         "{err}"
     );
-    // The actor runtime does not carry the coupled messages: it says so.
-    let err = Runtime::new(&s, &tasks[..2], &Damping::default(), Options::default())
+    // The actor runtime finds the same paths and refuses the same way.
+    let err = Runtime::new(&s, &tasks, &Damping::default(), Options::default())
         .err()
         .expect("refused");
     assert!(
-        matches!(err, Error::RelativeUnsupported { index: 0, .. }),
+        matches!(
+            err,
+            Error::RelativeOverlap {
+                first: 0,
+                second: 2,
+                ..
+            }
+        ),
         "{err}"
     );
 }
 
-/// Talos' two grippers carry a box 0.2 m along a line (the left one tracks
-/// the line, the right one holds its pose relative to the left: a closed
-/// chain) while both feet hold: the relative pose error stays below 1 mm and
-/// 1 mrad on every tick, and the box gets there.
-#[test]
-fn talos_carries_a_box_along_a_line_keeping_its_grip() {
-    let s = robot("talos_data/robots/talos_reduced.urdf");
+/// Talos' box scene: arms bent, the left gripper tracks a 0.2 m line in 2 s,
+/// the right one holds its grip (rigid), both feet hold their poses. The
+/// start, the tasks, and the references by task index.
+fn talos_box(s: &Structure) -> (Vec<f64>, Vec<TaskSpec>, Vec<(usize, Reference)>) {
     let mut q0 = s.neutral();
     for (name, q) in [
         ("arm_left_4_joint", -1.5),
@@ -251,32 +282,45 @@ fn talos_carries_a_box_along_a_line_keeping_its_grip() {
         TaskSpec::new("left_sole_link", Task::of(TaskKind::Pose)),
         TaskSpec::new("right_sole_link", Task::of(TaskKind::Pose)),
     ];
+    let start = s.link_pose(&q0, "gripper_left_base_link").unwrap();
+    let end = Pose::from_parts(
+        Translation3::from(start.translation.vector + Vector3::new(0.0, 0.2, 0.0)),
+        start.rotation,
+    );
+    let line = Trajectory::line(&start, &end, 2.0).unwrap();
+    let gains = Gains::uniform(50.0).unwrap();
+    let mut refs = vec![(
+        0,
+        Reference::Track {
+            trajectory: line,
+            gains,
+        },
+    )];
+    for (i, link) in ["left_sole_link", "right_sole_link"].iter().enumerate() {
+        let target = s.link_pose(&q0, link).unwrap();
+        let hold = Reference::Pose {
+            target,
+            feedforward: Twist::zeros(),
+            gains,
+        };
+        refs.push((2 + i, hold));
+    }
+    (q0, tasks, refs)
+}
+
+/// Talos' two grippers carry a box 0.2 m along a line (the left one tracks
+/// the line, the right one holds its pose relative to the left: a closed
+/// chain) while both feet hold: the relative pose error stays below 1 mm and
+/// 1 mrad on every tick, and the box gets there.
+#[test]
+fn talos_carries_a_box_along_a_line_keeping_its_grip() {
+    let s = robot("talos_data/robots/talos_reduced.urdf");
+    let (q0, tasks, refs) = talos_box(&s);
     for form in [Form::Information, Form::SquareRoot] {
         let mut exec = Sequential::with_form(&s, &tasks, &Damping::Uniform(1e-4), form).unwrap();
         exec.set_positions(&q0).unwrap();
-        let start = s.link_pose(&q0, "gripper_left_base_link").unwrap();
-        let end = Pose::from_parts(
-            Translation3::from(start.translation.vector + Vector3::new(0.0, 0.2, 0.0)),
-            start.rotation,
-        );
-        let line = Trajectory::line(&start, &end, 2.0).unwrap();
-        let gains = Gains::uniform(50.0).unwrap();
-        exec.set_reference(
-            0,
-            Reference::Track {
-                trajectory: line,
-                gains,
-            },
-        )
-        .unwrap();
-        for (i, link) in ["left_sole_link", "right_sole_link"].iter().enumerate() {
-            let target = s.link_pose(&q0, link).unwrap();
-            let hold = Reference::Pose {
-                target,
-                feedforward: Twist::zeros(),
-                gains,
-            };
-            exec.set_reference(2 + i, hold).unwrap();
+        for &(i, r) in &refs {
+            exec.set_reference(i, r).unwrap();
         }
         let (mut worst_p, mut worst_r) = (0.0f64, 0.0f64);
         for _ in 0..2500 {
@@ -308,5 +352,105 @@ fn talos_carries_a_box_along_a_line_keeping_its_grip() {
             (d - 0.2).abs() < 2e-3,
             "{form:?}: the right gripper moved {d} m"
         );
+    }
+}
+
+#[test]
+fn relative_tasks_on_every_placement_equal_the_sequential_executor_bit_for_bit() {
+    let _serial = serial();
+    let mut relative = 0;
+    for seed in [3u64, 8, 21, 34] {
+        let (xml, links) = tree_urdf(12 + seed as usize, seed);
+        let s = Structure::from_urdf_str(&xml).unwrap();
+        let mut rng = Lcg(seed ^ 0xbeef);
+        let tasks = random_relative_tasks(&s, &links, &mut rng);
+        relative += tasks.iter().filter(|t| t.relative_to.is_some()).count();
+        for options in routes() {
+            lockstep(&s, &tasks, &[], 200, options);
+        }
+        // Undamped on every other joint: the square-root form (ALGORITHM.md
+        // §3a) on the coupled paths too.
+        let mu = (0..s.dof()).map(|i| [0.0, 1e-3][i % 2]).collect();
+        let damping = Damping::PerJoint(mu);
+        let q0: Vec<f64> = s.neutral().iter().map(|x| x + 0.2 * rng.sym()).collect();
+        for options in routes().into_iter().skip(1).take(2) {
+            lockstep_damped(&s, &tasks, &[], &q0, 200, options, &damping);
+        }
+    }
+    assert!(relative >= 4, "only {relative} relative tasks drawn");
+    // b an ancestor of a, a an ancestor of b (the common ancestor opens
+    // the coupling pass itself), relative to the fixed base (the root is
+    // the common ancestor), neighbours.
+    let s = Structure::from_urdf_str(&chain_urdf(12, 3)).unwrap();
+    let links: Vec<String> = s.link_names().iter().map(|l| l.to_string()).collect();
+    let mut rng = Lcg(7);
+    for (a, b) in [(11, 4), (4, 11), (12, 0), (0, 12), (7, 6)] {
+        let tasks = vec![
+            random_task(&links[a], Some(&links[b]), &mut rng),
+            random_task(&links[12], None, &mut rng),
+        ];
+        for options in routes().into_iter().take(3) {
+            lockstep(&s, &tasks, &[], 200, options);
+        }
+    }
+}
+
+/// The box of [`talos_carries_a_box_along_a_line_keeping_its_grip`] on the
+/// runtime: every tick's q̇ and γ equal to the sequential executor's, bit
+/// for bit, and the grip the runtime reports held.
+#[test]
+fn talos_carries_the_box_on_the_runtime_bit_for_bit() {
+    let _serial = serial();
+    let s = robot("talos_data/robots/talos_reduced.urdf");
+    let (q0, tasks, refs) = talos_box(&s);
+    let damping = Damping::Uniform(1e-4);
+    let n = std::num::NonZeroUsize::new(2).unwrap();
+    for (placement, transport) in [
+        (Placement::Threads(n), TransportKind::Iceoryx2),
+        (Placement::Pcu, TransportKind::InProcess),
+    ] {
+        let route = format!("{placement} over {transport}");
+        let options = Options {
+            placement,
+            transport,
+            deadline: Duration::from_secs(5),
+            ..Options::default()
+        };
+        let mut seq = Sequential::new(&s, &tasks, &damping).unwrap();
+        let mut rt = Runtime::new(&s, &tasks, &damping, options).unwrap();
+        seq.set_positions(&q0).unwrap();
+        rt.set_positions(&q0).unwrap();
+        for &(i, r) in &refs {
+            seq.set_reference(i, r).unwrap();
+            rt.set_reference(i, r).unwrap();
+        }
+        let mut worst = 0.0f64;
+        for k in 0..2500 {
+            let gamma = seq.tick(1e-3).unwrap().gamma;
+            rt.tick(1e-3).unwrap();
+            let same = (seq.velocities().iter().zip(rt.velocities()))
+                .all(|(x, y)| x.to_bits() == y.to_bits());
+            assert!(same, "{route}, tick {k}: q̇ differs");
+            assert_eq!(
+                gamma.to_bits(),
+                rt.gamma().to_bits(),
+                "{route}, tick {k}: γ"
+            );
+            // As the PCU of the right gripper saw it, at the tick's start.
+            if let Some(e) = rt.task_errors()[1] {
+                worst = worst.max(e.position / 1e-3).max(e.orientation / 1e-3);
+            }
+        }
+        assert!(worst < 1.0, "{route}: the grip moved {worst} mm (mrad)");
+        let moved = s
+            .link_pose(rt.positions(), "gripper_right_base_link")
+            .unwrap();
+        let before = s.link_pose(&q0, "gripper_right_base_link").unwrap();
+        let d = (moved.translation.vector - before.translation.vector).norm();
+        assert!(
+            (d - 0.2).abs() < 2e-3,
+            "{route}: the right gripper moved {d} m"
+        );
+        rt.close().unwrap();
     }
 }

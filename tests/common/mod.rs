@@ -242,12 +242,24 @@ pub fn lockstep_damped(
     assert!(moved > 1e-3, "the test moved nothing");
     let stats = rt.stats();
     assert_eq!(stats.ticks, ticks);
-    // Constant-size traffic: one up per PCU but the root, one down per port.
+    // Constant-size traffic: one up per PCU but the root (on a relative
+    // task's coupled path, the coupled one), one down per port, and on the
+    // coupled paths the coupled messages the sequential executor counts.
     let net = rt.network();
-    for (node, &(up, down)) in net.nodes.iter().zip(&stats.messages_per_pcu) {
+    let counts = stats.messages_per_pcu.iter().zip(&stats.coupled_per_pcu);
+    for (i, (node, (&(up, down), &(cu, cd)))) in net.nodes.iter().zip(counts).enumerate() {
         assert_eq!(
-            (up as usize, down as usize),
-            (usize::from(node.parent.is_some()), node.children.len())
+            (up as usize, (down - cd) as usize),
+            (usize::from(node.parent.is_some()), node.children.len()),
+            "{route}: PCU {}",
+            node.name
+        );
+        let coupled = seq.report().traffic[i].coupled_messages;
+        assert_eq!(
+            cu + cd,
+            coupled,
+            "{route}: coupled messages of {}",
+            node.name
         );
     }
     rt.close().unwrap();

@@ -429,6 +429,20 @@ impl Task {
         Some(self.error_norms(&pose_error(&rel, &target)))
     }
 
+    /// The error norms a PCU reports after a tick (rad, m; `None` for a
+    /// velocity reference): an absolute task's of its body's pose `body`
+    /// now ([`Task::pose_error_norms`]); a relative task's of the two poses
+    /// that last reached its PCU, both of one tick — the start of the tick
+    /// just done (`b`'s pose after it reaches `a` with the next tick).
+    pub fn reported_error_norms(&self, body: &Pose) -> Option<PoseError> {
+        let Some(p) = &self.partner else {
+            return self.pose_error_norms(body);
+        };
+        let (frame, tool) = p.poses?;
+        let (target, _, _) = self.reference.target_at(self.elapsed)?;
+        Some(self.error_norms(&pose_error(&(frame.inverse() * tool), &target)))
+    }
+
     /// The same weight on every row.
     pub fn with_weight(self, w: f64) -> Result<Task, Error> {
         self.with_weights(&[w; 6][..self.selection.m])

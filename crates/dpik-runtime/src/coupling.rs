@@ -6,6 +6,7 @@
 use crate::error::{Error, Result};
 use crate::structure::{Network, Structure};
 use crate::tasks::TaskSpec;
+use crate::transport::{PathRole, Wiring};
 
 /// One relative task's coupled paths.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -38,15 +39,6 @@ impl Coupling {
             .chain(self.a.iter().copied())
             .chain(self.b.iter().copied())
     }
-}
-
-/// `a ↔ b` of task `spec`.
-pub(crate) fn links(spec: &TaskSpec) -> String {
-    format!(
-        "{} <-> {}",
-        spec.link,
-        spec.relative_to.as_deref().unwrap_or_default()
-    )
 }
 
 /// The coupled paths of every relative task of `tasks`, in their order;
@@ -83,9 +75,9 @@ pub(crate) fn find(s: &Structure, tasks: &[TaskSpec], network: &Network) -> Resu
             if let Some(pcu) = c.pcus().find(|n| other.pcus().any(|m| m == *n)) {
                 return Err(Error::RelativeOverlap {
                     first: other.task,
-                    first_links: links(&tasks[other.task]),
+                    first_links: tasks[other.task].label(),
                     second: i,
-                    second_links: links(spec),
+                    second_links: spec.label(),
                     pcu: network.nodes[pcu].name.clone(),
                 });
             }
@@ -95,14 +87,20 @@ pub(crate) fn find(s: &Structure, tasks: &[TaskSpec], network: &Network) -> Resu
     Ok(found)
 }
 
-/// Refuses the relative tasks of `tasks` where they do not run, for `reason`.
-pub(crate) fn refuse(tasks: &[TaskSpec], reason: &'static str) -> Result<()> {
-    match tasks.iter().position(|t| t.relative_to.is_some()) {
-        Some(index) => Err(Error::RelativeUnsupported {
-            index,
-            links: links(&tasks[index]),
-            reason,
-        }),
-        None => Ok(()),
+/// Tells each PCU's wiring its part in the coupled paths of `couplings`:
+/// which of its edges carry the coupled messages.
+pub(crate) fn wire(wirings: &mut [Wiring], couplings: &[Coupling]) {
+    let port = |w: &Wiring, child: usize| w.children.iter().position(|&c| c == child);
+    for c in couplings {
+        for (b, path) in [(false, &c.a), (true, &c.b)] {
+            for (k, &i) in path.iter().enumerate() {
+                let child = k.checked_sub(1).and_then(|j| port(&wirings[i], path[j]));
+                wirings[i].path = PathRole::Path { b, child };
+            }
+        }
+        let meet = &wirings[c.meet];
+        let a = c.a.last().and_then(|&i| port(meet, i));
+        let b = c.b.last().and_then(|&i| port(meet, i));
+        wirings[c.meet].path = PathRole::Meet { a, b };
     }
 }

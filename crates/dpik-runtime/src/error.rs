@@ -195,16 +195,6 @@ pub enum Error {
         /// A PCU on both tasks' paths.
         pcu: String,
     },
-    /// Relative tasks where the executor does not run them.
-    #[error("task {index} ('{links}') is relative: {reason}")]
-    RelativeUnsupported {
-        /// Index of the task.
-        index: usize,
-        /// Its links, `a ↔ b`.
-        links: String,
-        /// Where, and what runs them instead.
-        reason: &'static str,
-    },
     /// A task the core refuses.
     #[error("task {index} on link '{link}': {source}")]
     Task {

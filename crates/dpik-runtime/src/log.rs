@@ -11,7 +11,7 @@
 //! | `/tasks` | `taskstates.TaskStates` | per task: link, position and orientation error |
 //! | `/tick` | `tick.Tick` | tick number, root γ, latency, joints clamped |
 //! | `/events` | `foxglove.Log` | clamps, faults, interruptions, modules that join or leave (only when they happen) |
-//! | `/scene` | `foxglove.SceneUpdate` | the robot's links as shapes attached to the `/tf` frames |
+//! | `/scene` | `foxglove.SceneUpdate` | the robot's links as shapes attached to the `/tf` frames; per relative task, every tick, the object its two links hold (`held/<i>`: a box from `b`'s origin to `a`'s tool, attached to `b`'s frame) |
 //! | `/robot_description` | `robotdescription.RobotDescription` | the URDF text (`data`) |
 //!
 //! The per-tick channels (`/tf` to `/tick`) carry one message per tick,
@@ -58,7 +58,12 @@ pub const DEFAULT_LIVE: &str = "127.0.0.1:8765";
 pub struct TaskLog<'a> {
     /// The task's link.
     pub link: &'a str,
-    /// Its target pose now (world), if it has one.
+    /// A relative task's other link.
+    pub relative_to: Option<&'a str>,
+    /// Its tool frame, in its link's frame.
+    pub tool: Pose,
+    /// Its target pose now (world; a relative task's in its other link's
+    /// frame), if it has one.
     pub target: Option<Pose>,
     /// Its pose error, if it has a target.
     pub error: Option<PoseError>,
@@ -464,6 +469,48 @@ impl Telemetry {
         self.scene.deletions.clear();
     }
 
+    /// The objects the relative tasks' links hold, at the tick of `t`: per
+    /// task a box from its other link `b`'s origin to its tool, in `b`'s
+    /// frame (it moves with `b`, and stays put on it while the grip holds).
+    /// A task whose link is gone with its module holds nothing.
+    fn held(&self, t: &TickLog<'_>) -> SceneUpdate {
+        let brown = Some(Color {
+            r: 0.72,
+            g: 0.52,
+            b: 0.3,
+            a: 0.9,
+        });
+        let mut entities = Vec::new();
+        for (i, k) in t.tasks.iter().enumerate() {
+            let Some(b) = k.relative_to else { continue };
+            let at = |link| self.structure.link_pose(t.q, link);
+            let (Ok(a), Ok(frame)) = (at(k.link), at(b)) else {
+                continue;
+            };
+            let rel = frame.inverse() * a * k.tool;
+            let d = rel.translation.vector;
+            let along = UnitQuaternion::rotation_between(&nalgebra::Vector3::x(), &d)
+                .unwrap_or_else(UnitQuaternion::identity);
+            let at = Pose::from_parts((d / 2.0).into(), along.to_rotation_matrix());
+            entities.push(SceneEntity {
+                timestamp: Some(timestamp(self.ns(t.time))),
+                frame_id: b.to_string(),
+                id: format!("held/{i}"),
+                frame_locked: true,
+                cubes: vec![CubePrimitive {
+                    pose: Some(pose(&at)),
+                    size: Some(vector(&[d.norm().max(0.02), 0.06, 0.06].into())),
+                    color: brown,
+                }],
+                ..Default::default()
+            });
+        }
+        SceneUpdate {
+            deletions: Vec::new(),
+            entities,
+        }
+    }
+
     fn send_scene(&mut self, ns: u64) {
         let stamp = Some(timestamp(ns));
         for e in &mut self.scene.entities {
@@ -523,17 +570,27 @@ impl Telemetry {
             c.joints.log_with_time(&joints, ns);
         }
         if c.targets.has_sinks() {
+            let mut poses = Vec::with_capacity(t.tasks.len());
+            for k in t.tasks {
+                let Some(target) = &k.target else { continue };
+                // A relative task's target moves with its other link (none
+                // where that link is gone with its module).
+                match k.relative_to.map(|b| self.structure.link_pose(t.q, b)) {
+                    Some(Ok(b)) => poses.push(pose(&(b * target))),
+                    Some(Err(_)) => {}
+                    None => poses.push(pose(target)),
+                }
+            }
             let targets = PosesInFrame {
                 timestamp: stamp,
                 frame_id: self.root.clone(),
-                poses: t
-                    .tasks
-                    .iter()
-                    .filter_map(|k| k.target.as_ref())
-                    .map(pose)
-                    .collect(),
+                poses,
             };
             c.targets.log_with_time(&targets, ns);
+        }
+        if c.scene.has_sinks() && t.tasks.iter().any(|k| k.relative_to.is_some()) {
+            c.scene.log_with_time(&self.held(t), ns);
+            self.messages += 1;
         }
         if c.tasks.has_sinks() {
             let tasks = t.tasks.iter().map(|k| TaskState {
@@ -653,6 +710,9 @@ fn serve(ctx: &Arc<Context>, addr: &str) -> Result<WebSocketServerHandle> {
 pub struct Recorder {
     telemetry: Telemetry,
     links: Vec<String>,
+    /// Per task: a relative task's other link, and its tool.
+    partners: Vec<Option<String>>,
+    tools: Vec<Pose>,
     /// Per task, its reference and the run's time when it was set (s).
     refs: Vec<Option<(Reference, f64)>>,
     errors: Vec<Option<PoseError>>,
@@ -667,6 +727,8 @@ impl Recorder {
     pub fn new(telemetry: Telemetry, tasks: &[TaskSpec]) -> Recorder {
         Recorder {
             links: tasks.iter().map(|t| t.link.clone()).collect(),
+            partners: tasks.iter().map(|t| t.relative_to.clone()).collect(),
+            tools: tasks.iter().map(|t| *t.task.tool()).collect(),
             refs: vec![None; tasks.len()],
             errors: Vec::with_capacity(tasks.len()),
             tick: 0,
@@ -721,13 +783,13 @@ impl Recorder {
         }
         d.task_errors(&mut self.errors)?;
         let time = self.time;
-        let tasks: Vec<TaskLog<'_>> = self
-            .links
-            .iter()
+        let tasks: Vec<TaskLog<'_>> = (self.links.iter().zip(&self.partners).zip(&self.tools))
             .zip(&self.refs)
             .zip(&self.errors)
-            .map(|((link, r), e)| TaskLog {
+            .map(|((((link, b), tool), r), e)| TaskLog {
                 link,
+                relative_to: b.as_deref(),
+                tool: *tool,
                 target: r
                     .as_ref()
                     .and_then(|(r, set)| r.target_at(time - set))

@@ -29,6 +29,9 @@ pub struct Traffic {
     pub up_messages: u32,
     /// Down messages sent (one per downstream port).
     pub down_messages: u32,
+    /// Of the up and down messages, the coupled messages of relative tasks
+    /// (ALGORITHM.md §9).
+    pub coupled_messages: u32,
     /// Bytes sent.
     pub bytes: u32,
 }
@@ -250,11 +253,13 @@ impl Sequential {
         self.wiring = Wiring::of(&self.network, &busy);
         for (i, t) in self.report.traffic.iter_mut().enumerate() {
             let (up_c, down_c) = coupled_traffic(&self.couplings, self.roles[i]);
-            let up = u32::from(busy[i] && i != 0);
+            // A PCU of a path sends its coupled message up instead.
+            let up = u32::from(busy[i] && i != 0 && up_c == 0);
             let down = self.wiring.children[i].len() as u32;
             *t = Traffic {
                 up_messages: up + up_c,
                 down_messages: down + down_c,
+                coupled_messages: up_c + down_c,
                 bytes: up * Up::SIZE as u32
                     + down * Down::SIZE as u32
                     + (up_c + down_c) * Coupled::SIZE as u32,
@@ -549,11 +554,8 @@ impl UpPass<'_> {
             .iter()
             .map(|&c| c as usize)
             .filter(move |&c| Some(c) != child);
-        let mut msgs = off.map(|c| &up[w.up_slot[c] as usize]);
-        match self.pcus.unit_mut(i) {
-            Some(Unit::Joint(p)) => p.up_path(wide, end, msgs.next()),
-            Some(Unit::Y(y)) => y.up_path(wide, end, msgs),
-            None => {}
+        if let Some(u) = self.pcus.unit_mut(i) {
+            u.up_path(wide, end, off.map(|c| &up[w.up_slot[c] as usize]));
         }
     }
 
@@ -591,24 +593,13 @@ impl UpPass<'_> {
         self.open(i, c, wide);
         let off = self.off_path(i, c);
         let w = self.w;
+        let Some(u) = self.pcus.unit_mut(i) else {
+            return;
+        };
         let up = &mut *self.up;
-        let slot = w.up_slot[i] as usize;
-        match self.pcus.unit_mut(i) {
-            Some(Unit::Joint(p)) => {
-                let from_child = !off.is_empty();
-                p.meet_close(&mut up[slot], from_child, wide, c.meet_is_b());
-            }
-            Some(Unit::Y(y)) => {
-                let mut msg = match off.first() {
-                    Some(&f) => up[w.up_slot[f] as usize],
-                    None => Up::empty(y.tick() + 1, y.form()),
-                };
-                let others = off.iter().skip(1).map(|&k| &up[w.up_slot[k] as usize]);
-                y.meet_close(&mut msg, others, wide, c.meet_is_b());
-                up[slot] = msg;
-            }
-            None => {}
-        }
+        let msgs = off.iter().map(|&k| &up[w.up_slot[k] as usize]);
+        let msg = u.meet_close(msgs, wide, c.meet_is_b());
+        up[w.up_slot[i] as usize] = msg;
     }
 }
 

@@ -58,6 +58,16 @@ impl TaskSpec {
         }
     }
 
+    /// The links it names: its own and, for a relative task, the other.
+    pub fn links(&self) -> impl Iterator<Item = &str> {
+        core::iter::once(self.link.as_str()).chain(self.relative_to.as_deref())
+    }
+
+    /// Its link, or a relative task's two as `a <-> b`.
+    pub fn label(&self) -> String {
+        self.links().collect::<Vec<_>>().join(" <-> ")
+    }
+
     /// A closed chain: `link_a` keeps the pose relative to `link_b` it has at
     /// the first tick (`H = I₆`, `θ̄ = K e` on the relative pose error),
     /// with weight [`TaskSpec::RIGID_WEIGHT`] and gain

@@ -7,8 +7,8 @@ use crate::error::{Error, Result};
 use crate::structure::{Network, PcuKind, Structure};
 use crate::tasks::TaskSpec;
 use dpik_core::{
-    Coupled, Down, Form, JointModel, JointPcu, Limits, PathEnd, PcuId, Pose, Root, Task, Twist,
-    YNode,
+    Coupled, Down, Form, JointModel, JointPcu, Limits, PathEnd, PcuId, Pose, Root, Status, Task,
+    Twist, Up, YNode,
 };
 
 /// Per-joint damping μ (ALGORITHM.md §2).
@@ -128,6 +128,48 @@ impl Unit {
         match self {
             Unit::Joint(j) => j.down_path(msg, side, end),
             Unit::Y(y) => y.down_path(msg, side, end),
+        }
+    }
+
+    /// Up at a PCU of a coupled path (ALGORITHM.md §9 steps 1, 3): `wide`
+    /// holds what [`JointPcu::up_path`] takes at `end`; `off`: the off-path
+    /// children's up messages, in port order.
+    pub fn up_path<'a>(
+        &mut self,
+        wide: &mut Coupled,
+        end: PathEnd,
+        mut off: impl Iterator<Item = &'a Up>,
+    ) {
+        match self {
+            Unit::Joint(j) => j.up_path(wide, end, off.next()),
+            Unit::Y(y) => y.up_path(wide, end, off),
+        }
+    }
+
+    /// As a relative task's common ancestor, closing (ALGORITHM.md §9 step
+    /// 3): its up message, from the off-path children's (`off`, in port
+    /// order), its tasks and the collapse of `wide`.
+    pub fn meet_close<'a>(
+        &mut self,
+        mut off: impl Iterator<Item = &'a Up>,
+        wide: &Coupled,
+        is_b: bool,
+    ) -> Up {
+        let first = off.next();
+        match self {
+            Unit::Joint(j) => {
+                let mut up = first.copied().unwrap_or(Up::fault(0, Status::OK));
+                j.meet_close(&mut up, first.is_some(), wide, is_b);
+                up
+            }
+            Unit::Y(y) => {
+                // With no off-path child, the zero cost of this tick.
+                let mut up = first
+                    .copied()
+                    .unwrap_or_else(|| Up::empty(y.tick() + 1, y.form()));
+                y.meet_close(&mut up, off, wide, is_b);
+                up
+            }
         }
     }
 

@@ -95,8 +95,11 @@ pub struct TickDone {
     /// holds the largest of the rest): its pose error after the tick, `None`
     /// for a velocity reference.
     pub errors: [Option<PoseError>; REPORTED_TASKS],
-    /// Messages the PCU sent this tick: up, down.
+    /// Messages the PCU sent this tick: up, down (those of a relative
+    /// task's coupled paths counted by the way they went).
     pub sent: [u32; 2],
+    /// Of them, coupled messages (ALGORITHM.md §9): up, down.
+    pub coupled: [u32; 2],
     /// The joint clamped its q̇ to its limits in this tick.
     pub clamped: bool,
 }
@@ -112,6 +115,7 @@ impl TickDone {
             gamma: 0.0,
             errors: [None; REPORTED_TASKS],
             sent: [0, 0],
+            coupled: [0, 0],
             clamped: false,
         }
     }
@@ -196,7 +200,7 @@ pub struct Frame<const N: usize> {
 /// [`MAX_WAYPOINTS`] waypoints of 11 numbers each, its gains and its count.
 pub const COMMAND_VALUES: usize = 6 + 11 * MAX_WAYPOINTS;
 /// Numbers in a report's frame.
-pub const REPORT_VALUES: usize = 18;
+pub const REPORT_VALUES: usize = 20;
 
 /// A command on the wire.
 pub type CommandFrame = Frame<COMMAND_VALUES>;
@@ -652,6 +656,8 @@ impl FromPcu {
                 w.put_all(&[
                     f64::from(t.sent[0]),
                     f64::from(t.sent[1]),
+                    f64::from(t.coupled[0]),
+                    f64::from(t.coupled[1]),
                     f64::from(u8::from(t.clamped)),
                 ]);
                 tag::TICK
@@ -701,6 +707,7 @@ impl FromPcu {
                     *e = r.pose_error();
                 }
                 t.sent = [r.count("sent")? as u32, r.count("sent")? as u32];
+                t.coupled = [r.count("coupled")? as u32, r.count("coupled")? as u32];
                 t.clamped = r.take() != 0.0;
                 Report::Tick(t)
             }
@@ -833,6 +840,7 @@ mod tests {
             position: 2.5,
         });
         tick.sent = [1, 3];
+        tick.coupled = [1, 2];
         tick.clamped = true;
         let mut reports = alloc::vec![
             Report::Ack { q: 1.0, qdot: -2.0 },

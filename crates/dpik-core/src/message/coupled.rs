@@ -40,7 +40,15 @@ pub struct Coupled {
 impl Coupled {
     /// Bytes on the wire.
     pub const SIZE: usize = core::mem::size_of::<Coupled>();
+}
 
+// No padding (Wide and Map are Pod): every byte on the wire is a field's.
+const _: () = assert!(
+    Coupled::SIZE
+        == 8 + 16 + core::mem::size_of::<Wide>() + core::mem::size_of::<Map>() + 8 * (9 + 3 + 6)
+);
+
+impl Coupled {
     /// A message with a zero cost in `form`, the identity map, `b` at the
     /// world origin, no twist.
     pub fn empty(tick: u64, form: Form) -> Coupled {
@@ -75,6 +83,12 @@ impl Coupled {
     pub fn set_pose(&mut self, pose: &Pose) {
         self.rotation = *pose.rotation.matrix();
         self.translation = pose.translation.vector;
+    }
+
+    /// Makes the cost non-finite (a fault injected for tests of the fault
+    /// path).
+    pub fn poison(&mut self) {
+        self.cost.c = f64::NAN;
     }
 
     /// True if every number is finite.

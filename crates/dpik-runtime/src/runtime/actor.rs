@@ -3,11 +3,12 @@
 //! worker with other actors) is the worker's business: the actor hands what
 //! it sends to an [`Outbox`].
 
-use crate::transport::{Inbound, TResult, Wiring};
+use crate::transport::{Hop, Inbound, PathRole, TResult, Wiring};
 use crate::units::{ActorPcu, Unit};
 use dpik_core::message::control::REPORTED_TASKS;
 use dpik_core::{
-    Command, Down, FaultKind, FromPcu, Injection, PcuId, Report, Status, Task, TickDone, Up,
+    Command, Coupled, Down, FaultKind, Form, FromPcu, Injection, PathEnd, PcuId, Report, Status,
+    Task, TickDone, Up,
 };
 use std::time::{Duration, Instant};
 
@@ -18,8 +19,32 @@ pub(crate) trait Outbox {
     fn up(&mut self, from: &Wiring, msg: &Up) -> TResult<()>;
     /// The down message of the PCU of `from`, to every child.
     fn down(&mut self, from: &Wiring, msg: &Down) -> TResult<()>;
+    /// A coupled message of the PCU of `from`, to its neighbour `to`.
+    fn coupled(&mut self, from: &Wiring, to: usize, hop: Hop, msg: &Coupled) -> TResult<()>;
     /// A report to the handle; `wake`: it is one the handle waits for last.
     fn report(&mut self, report: &FromPcu, wake: bool) -> TResult<()>;
+}
+
+/// The coupled messages of the tick under way (ALGORITHM.md §9), kept
+/// until the step that takes them.
+#[derive(Default)]
+struct Held {
+    /// The on-path child's coupled message up; at the common ancestor, the
+    /// a-path's.
+    from_a: Option<Box<Coupled>>,
+    /// At the common ancestor: the b-path's.
+    from_b: Option<Box<Coupled>>,
+    /// At `b`: the coupling message, for its up step.
+    coupling: Option<Box<Coupled>>,
+    /// On the b-path: the coupling message came (and went on, above `b`).
+    passed: bool,
+    /// At the common ancestor, once opened: the coupling message (where
+    /// `c` is `b`, the a-path's cost it closes with).
+    opened: Option<Box<Coupled>>,
+    /// On a path: the parent's down message and side message, until both
+    /// came.
+    down: Option<Down>,
+    side: Option<Box<Coupled>>,
 }
 
 pub(crate) struct Actor {
@@ -31,6 +56,9 @@ pub(crate) struct Actor {
     dt: Option<f64>,
     since: Option<Instant>,
     sent: [u32; 2],
+    /// Of them, coupled: up, down.
+    coupled: [u32; 2],
+    held: Held,
     injected: Option<Injection>,
     /// Sent this tick, so that a fault is passed on only where not yet.
     up_sent: bool,
@@ -49,6 +77,8 @@ impl Actor {
             dt: None,
             since: None,
             sent: [0, 0],
+            coupled: [0, 0],
+            held: Held::default(),
             injected: None,
             up_sent: false,
             taken: Vec::with_capacity(n),
@@ -75,6 +105,7 @@ impl Actor {
             Inbound::Command(c) => self.command(&c, out),
             Inbound::Up { port, msg } => self.on_up(port, msg, out),
             Inbound::Down(msg) => self.on_down(msg, out),
+            Inbound::Coupled { from, hop, msg } => self.on_coupled(from, hop, msg, out),
         }
     }
 
@@ -93,6 +124,7 @@ impl Actor {
         if self.since.is_none() {
             self.since = Some(Instant::now());
             self.sent = [0, 0];
+            self.coupled = [0, 0];
             self.up_sent = false;
         }
     }
@@ -161,20 +193,56 @@ impl Actor {
         self.try_up(out)
     }
 
+    /// The handle begins its tick: a tip, the root, and a relative task's
+    /// common ancestor that is `a` (it opens the coupling pass).
+    fn needs_begin(&self) -> bool {
+        self.ups.is_empty()
+            || matches!(self.unit, ActorPcu::Root(_))
+            || matches!(self.wiring.path, PathRole::Meet { a: None, .. })
+    }
+
     /// The up pass, once every child has spoken (and, at a tip or the root,
-    /// once the handle began the tick).
+    /// once the handle began the tick); on a coupled path, once its coupled
+    /// messages came (ALGORITHM.md §9).
     fn try_up(&mut self, out: &mut impl Outbox) -> TResult<()> {
-        if self.ups.iter().any(Option::is_none) || self.since.is_none() {
+        if self.since.is_none() || self.up_sent || (self.needs_begin() && self.dt.is_none()) {
             return Ok(());
         }
-        let needs_begin = self.ups.is_empty() || matches!(self.unit, ActorPcu::Root(_));
-        if needs_begin && self.dt.is_none() {
+        let path = self.wiring.path;
+        if let PathRole::Meet { a, b } = path {
+            if self.held.opened.is_none() {
+                if a.is_some() && self.held.from_a.is_none() {
+                    return Ok(());
+                }
+                self.meet_open(a.is_none(), b, out)?;
+            }
+        }
+        let waiting = match path {
+            PathRole::Plain => false,
+            PathRole::Path { child: Some(_), .. } => self.held.from_a.is_none(),
+            PathRole::Path { b, child: None } => b && self.held.coupling.is_none(),
+            PathRole::Meet { b, .. } => b.is_some() && self.held.from_b.is_none(),
+        };
+        let off_path_missing =
+            (self.ups.iter().enumerate()).any(|(p, u)| u.is_none() && !path.is_coupled_port(p));
+        if waiting || off_path_missing {
             return Ok(());
         }
-        // Into a buffer kept across ticks: no allocation per tick.
+        // Into a buffer kept across ticks: no allocation per tick. The
+        // coupled ports hold no up message.
         self.taken.clear();
         self.taken
             .extend(self.ups.iter_mut().filter_map(Option::take));
+        match path {
+            PathRole::Plain => self.up_plain(out),
+            PathRole::Path { b, child } => self.up_on_path(end(b, child), out),
+            PathRole::Meet { b, .. } => self.meet_close(b.is_none(), out),
+        }
+    }
+
+    /// ALGORITHM.md §3 (§3a): the children's messages, in port order, in
+    /// `taken`.
+    fn up_plain(&mut self, out: &mut impl Outbox) -> TResult<()> {
         let ups = &self.taken;
         let mut up = ups.first().copied().unwrap_or(Up::fault(0, Status::OK));
         match &mut self.unit {
@@ -182,18 +250,13 @@ impl Actor {
             ActorPcu::Unit(Unit::Y(y)) => y.up(&mut up, ups[1..].iter()),
             ActorPcu::Root(r) => {
                 let status = r.up(ups.iter());
-                let msg = r.down(self.dt.unwrap_or(0.0));
-                self.sent[1] += self.wiring.children.len() as u32;
-                let mut done = TickDone::new(msg.tick, status);
-                done.gamma = r.gamma();
-                done.sent = self.sent;
-                self.finish();
-                // Report first: the tips' reports then come last, and wake the handle.
-                let wake = self.wiring.children.is_empty() || status.is_fault();
-                self.report(Report::Tick(done), wake, out)?;
-                return out.down(&self.wiring, &msg);
+                return self.root_done(status, out);
             }
         }
+        self.send_up(up, out)
+    }
+
+    fn send_up(&mut self, mut up: Up, out: &mut impl Outbox) -> TResult<()> {
         if self.injected == Some(Injection::NonFinite) {
             up.poison();
             self.injected = None;
@@ -204,23 +267,257 @@ impl Actor {
         Ok(())
     }
 
-    fn on_down(&mut self, mut msg: Down, out: &mut impl Outbox) -> TResult<()> {
+    /// Up a coupled path (ALGORITHM.md §9 steps 1, 3): the off-path
+    /// children's messages in `taken`; the coupled message goes to the
+    /// parent.
+    fn up_on_path(&mut self, end: PathEnd, out: &mut impl Outbox) -> TResult<()> {
+        let held = match end {
+            PathEnd::Through => self.held.from_a.take(),
+            PathEnd::B => self.held.coupling.take(),
+            PathEnd::A => None,
+        };
+        let mut wide = held.unwrap_or_else(|| Box::new(Coupled::empty(0, Form::Information)));
+        if let ActorPcu::Unit(u) = &mut self.unit {
+            u.up_path(&mut wide, end, self.taken.iter());
+        }
+        if self.injected == Some(Injection::NonFinite) {
+            wide.poison();
+            self.injected = None;
+        }
+        if let Some(parent) = self.wiring.parent {
+            out.coupled(&self.wiring, parent, Hop::Up, &wide)?;
+            self.sent[0] += 1;
+            self.coupled[0] += 1;
+        }
+        self.up_sent = true;
+        Ok(())
+    }
+
+    /// The common ancestor opens (ALGORITHM.md §9 step 2): the coupling
+    /// message goes down the b-path (where `c` is not `b`).
+    fn meet_open(&mut self, is_a: bool, b: Option<usize>, out: &mut impl Outbox) -> TResult<()> {
+        let held = self.held.from_a.take();
+        let mut wide = held.unwrap_or_else(|| Box::new(Coupled::empty(0, Form::Information)));
+        match &mut self.unit {
+            ActorPcu::Root(r) => r.meet_open(&mut wide, is_a),
+            ActorPcu::Unit(u) => u.meet_open(&mut wide, is_a),
+        }
+        if let Some(port) = b {
+            self.send_coupled(port, Hop::Coupling, &wide, out)?;
+            self.sent[1] += 1;
+            self.coupled[1] += 1;
+        }
+        self.held.opened = Some(wide);
+        Ok(())
+    }
+
+    /// The common ancestor closes (ALGORITHM.md §9 step 3) with the
+    /// off-path children's messages in `taken`.
+    fn meet_close(&mut self, is_b: bool, out: &mut impl Outbox) -> TResult<()> {
+        let opened = self.held.opened.take();
+        let wide = if is_b {
+            opened
+        } else {
+            self.held.from_b.take()
+        };
+        let wide = wide.unwrap_or_else(|| Box::new(Coupled::empty(0, Form::Information)));
+        match &mut self.unit {
+            ActorPcu::Root(r) => {
+                let status = r.meet_close(self.taken.iter(), &wide, is_b);
+                self.root_done(status, out)
+            }
+            ActorPcu::Unit(u) => {
+                let up = u.meet_close(self.taken.iter(), &wide, is_b);
+                self.send_up(up, out)
+            }
+        }
+    }
+
+    /// The root's up pass is done with `status`: its report, then its down
+    /// message (and, as a common ancestor, the side messages).
+    fn root_done(&mut self, status: Status, out: &mut impl Outbox) -> TResult<()> {
+        let ActorPcu::Root(r) = &mut self.unit else {
+            return Ok(());
+        };
+        let msg = r.down(self.dt.unwrap_or(0.0));
+        let gamma = r.gamma();
+        let sides = matches!(self.wiring.path, PathRole::Meet { .. }).then(|| r.meet_sides(&msg));
+        self.sent[1] += self.wiring.children.len() as u32;
+        self.count_sides();
+        let mut done = TickDone::new(msg.tick, status);
+        done.gamma = gamma;
+        done.sent = self.sent;
+        done.coupled = self.coupled;
+        self.finish();
+        // Report first: the tips' reports then come last, and wake the handle.
+        let wake = self.wiring.children.is_empty() || status.is_fault();
+        self.report(Report::Tick(done), wake, out)?;
+        out.down(&self.wiring, &msg)?;
+        match sides {
+            Some(sides) => self.send_sides(&sides, out),
+            None => Ok(()),
+        }
+    }
+
+    /// Counts the side messages it sends with its down message.
+    fn count_sides(&mut self) {
+        let n = self.wiring.path.coupled_ports().count() as u32;
+        self.sent[1] += n;
+        self.coupled[1] += n;
+    }
+
+    /// The side messages with the down message (ALGORITHM.md §9 step 4):
+    /// `(a-path's, b-path's)` at the common ancestor; on a path, the one it
+    /// took, to the on-path child.
+    fn send_sides(&mut self, sides: &(Coupled, Coupled), out: &mut impl Outbox) -> TResult<()> {
+        match self.wiring.path {
+            PathRole::Plain => Ok(()),
+            PathRole::Path { child, .. } => match child {
+                Some(port) => self.send_coupled(port, Hop::Side, &sides.0, out),
+                None => Ok(()),
+            },
+            PathRole::Meet { a, b } => {
+                if let Some(port) = a {
+                    self.send_coupled(port, Hop::Side, &sides.0, out)?;
+                }
+                match b {
+                    Some(port) => self.send_coupled(port, Hop::Side, &sides.1, out),
+                    None => Ok(()),
+                }
+            }
+        }
+    }
+
+    /// To the child on port `port`.
+    fn send_coupled(
+        &self,
+        port: usize,
+        hop: Hop,
+        msg: &Coupled,
+        out: &mut impl Outbox,
+    ) -> TResult<()> {
+        match self.wiring.children.get(port) {
+            Some(&to) => out.coupled(&self.wiring, to, hop, msg),
+            None => Ok(()),
+        }
+    }
+
+    /// A coupled message from the neighbour `from` (ALGORITHM.md §9). One
+    /// of a tick already done (after a fault) is dropped.
+    fn on_coupled(
+        &mut self,
+        from: usize,
+        hop: Hop,
+        mut msg: Box<Coupled>,
+        out: &mut impl Outbox,
+    ) -> TResult<()> {
+        if msg.tick < self.current_tick() {
+            return Ok(());
+        }
+        self.start();
+        let path = self.wiring.path;
+        match hop {
+            Hop::Up => {
+                let port = self.wiring.children.iter().position(|&c| c == from);
+                match (path, port) {
+                    (PathRole::Path { child: Some(p), .. }, Some(q))
+                    | (PathRole::Meet { a: Some(p), .. }, Some(q))
+                        if p == q =>
+                    {
+                        self.held.from_a = Some(msg)
+                    }
+                    (PathRole::Meet { b: Some(p), .. }, Some(q)) if p == q => {
+                        self.held.from_b = Some(msg)
+                    }
+                    // Not from an edge of its paths.
+                    _ => return Ok(()),
+                }
+                self.try_up(out)
+            }
+            Hop::Coupling => {
+                let PathRole::Path { b: true, child } = path else {
+                    return Ok(());
+                };
+                self.held.passed = true;
+                match (child, &mut self.unit) {
+                    (Some(port), ActorPcu::Unit(u)) => {
+                        u.pass_coupling(&mut msg);
+                        self.send_coupled(port, Hop::Coupling, &msg, out)?;
+                        self.sent[1] += 1;
+                        self.coupled[1] += 1;
+                        Ok(())
+                    }
+                    _ => {
+                        self.held.coupling = Some(msg);
+                        self.try_up(out)
+                    }
+                }
+            }
+            Hop::Side => {
+                if path.coupled_parent() {
+                    self.held.side = Some(msg);
+                    self.try_down(out)?;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    fn on_down(&mut self, msg: Down, out: &mut impl Outbox) -> TResult<()> {
+        if !msg.status.is_pose_only() && self.wiring.path.coupled_parent() {
+            // On a path: with the side message.
+            self.start();
+            self.held.down = Some(msg);
+            return self.try_down(out);
+        }
+        self.down_step(msg, None, out)
+    }
+
+    /// On a path: the down step, once the down and the side message came.
+    fn try_down(&mut self, out: &mut impl Outbox) -> TResult<()> {
+        if self.held.down.is_none() || self.held.side.is_none() {
+            return Ok(());
+        }
+        match (self.held.down.take(), self.held.side.take()) {
+            (Some(msg), Some(side)) => self.down_step(msg, Some(side), out),
+            _ => Ok(()),
+        }
+    }
+
+    /// The down step of a PCU other than the root: on a path with the side
+    /// message `side`.
+    fn down_step(
+        &mut self,
+        mut msg: Down,
+        side: Option<Box<Coupled>>,
+        out: &mut impl Outbox,
+    ) -> TResult<()> {
         let pose_only = msg.status.is_pose_only();
         if !pose_only {
             self.start();
         }
+        let path = self.wiring.path;
         let ActorPcu::Unit(unit) = &mut self.unit else {
             return Ok(());
         };
-        unit.down(&mut msg);
+        let mut sides = None;
+        match (path, &side) {
+            (PathRole::Path { b, child }, Some(side)) => {
+                unit.down_path(&mut msg, side, end(b, child));
+                sides = Some((**side, **side));
+            }
+            (PathRole::Meet { .. }, _) if !pose_only => {
+                unit.down(&mut msg);
+                sides = Some(unit.meet_sides(&msg));
+            }
+            _ => unit.down(&mut msg),
+        }
         let tip = self.wiring.children.is_empty();
         if pose_only {
             self.report(Report::Pose { tick: msg.tick }, tip, out)?;
             return out.down(&self.wiring, &msg);
         }
-        self.sent[1] += self.wiring.children.len() as u32;
         let mut done = TickDone::new(msg.tick, msg.status);
-        done.sent = self.sent;
         if let Some(j) = unit.joint() {
             done.q = j.q();
             done.qdot = j.qdot();
@@ -228,40 +525,86 @@ impl Actor {
         }
         let pose = *unit.pose();
         for (i, t) in unit.tasks().iter().enumerate() {
-            if let Some(e) = t.pose_error_norms(&pose) {
+            if let Some(e) = t.reported_error_norms(&pose) {
                 let slot = &mut done.errors[i.min(REPORTED_TASKS - 1)];
                 // The last slot holds the largest of the rest.
                 *slot = Some(slot.map_or(e, |s| s.max(e)));
             }
         }
+        self.sent[1] += self.wiring.children.len() as u32;
+        if sides.is_some() {
+            self.count_sides();
+        }
+        done.sent = self.sent;
+        done.coupled = self.coupled;
         self.finish();
         // Report first, then pass on: the tips' reports come last and wake the handle.
         self.report(Report::Tick(done), tip || msg.status.is_fault(), out)?;
-        out.down(&self.wiring, &msg)
+        out.down(&self.wiring, &msg)?;
+        match sides {
+            Some(sides) => self.send_sides(&sides, out),
+            None => Ok(()),
+        }
     }
 
     fn finish(&mut self) {
         self.since = None;
         self.dt = None;
+        self.held = Held::default();
     }
 
     /// A neighbour's message did not come within the deadline: name it, pass
     /// the fault both ways where not yet sent, command zero velocity.
     fn time_out(&mut self, out: &mut impl Outbox) -> TResult<()> {
-        let silent = match self.ups.iter().position(Option::is_none) {
-            Some(port) if !self.up_sent => self.wiring.children[port],
-            _ => self.wiring.parent.unwrap_or(self.wiring.pcu),
-        };
-        let status = Status::fault(FaultKind::Timeout, PcuId(silent as u32));
+        let status = Status::fault(FaultKind::Timeout, PcuId(self.awaited() as u32));
         self.fail(status, out)
+    }
+
+    /// The neighbour whose message it waits for (itself, where it waits
+    /// for the handle only).
+    fn awaited(&self) -> usize {
+        let w = &self.wiring;
+        let parent = w.parent.unwrap_or(w.pcu);
+        if self.up_sent {
+            return parent;
+        }
+        let child = |port: usize| w.children.get(port).copied().unwrap_or(parent);
+        let held = &self.held;
+        match w.path {
+            PathRole::Path { b: true, .. } if !held.passed => return parent,
+            PathRole::Path {
+                child: Some(port), ..
+            } if held.from_a.is_none() => return child(port),
+            PathRole::Meet { a: Some(port), .. }
+                if held.opened.is_none() && held.from_a.is_none() =>
+            {
+                return child(port)
+            }
+            PathRole::Meet { b: Some(port), .. }
+                if held.opened.is_some() && held.from_b.is_none() =>
+            {
+                return child(port)
+            }
+            _ => {}
+        }
+        match (self.ups.iter().enumerate())
+            .position(|(p, u)| u.is_none() && !w.path.is_coupled_port(p))
+        {
+            Some(port) => child(port),
+            None => parent,
+        }
     }
 
     /// Passes `status` on to the neighbours that still wait for this PCU, stops
     /// the joint, and reports.
     pub fn fail(&mut self, status: Status, out: &mut impl Outbox) -> TResult<()> {
         let tick = self.current_tick();
-        if !self.up_sent && self.wiring.parent.is_some() {
-            out.up(&self.wiring, &Up::fault(tick, status))?;
+        match self.wiring.parent {
+            Some(p) if !self.up_sent && self.wiring.path.coupled_parent() => {
+                out.coupled(&self.wiring, p, Hop::Up, &Coupled::fault(tick, status))?;
+            }
+            Some(_) if !self.up_sent => out.up(&self.wiring, &Up::fault(tick, status))?,
+            _ => {}
         }
         let mut pose = dpik_core::Pose::identity();
         if let ActorPcu::Unit(Unit::Joint(j)) = &mut self.unit {
@@ -270,6 +613,9 @@ impl Actor {
         }
         let down = Down::new(tick, status, 0.0, &pose, &dpik_core::Twist::zeros());
         out.down(&self.wiring, &down)?;
+        // The on-path children wait for a side message with it.
+        let side = Coupled::fault(tick, status);
+        self.send_sides(&(side, side), out)?;
         for u in &mut self.ups {
             *u = None;
         }
@@ -289,6 +635,16 @@ impl Actor {
     pub fn panicked(&mut self) -> Status {
         self.injected = Some(Injection::Silence);
         Status::fault(FaultKind::Panicked, self.id())
+    }
+}
+
+/// Where a PCU of a path sits: `b` for the b-path, `child` its on-path
+/// child's port (none at the path's end).
+fn end(b: bool, child: Option<usize>) -> PathEnd {
+    match (child, b) {
+        (Some(_), _) => PathEnd::Through,
+        (None, false) => PathEnd::A,
+        (None, true) => PathEnd::B,
     }
 }
 

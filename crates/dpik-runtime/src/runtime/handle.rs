@@ -14,10 +14,12 @@ use crate::tasks::TaskSpec;
 use crate::transport::iceoryx2::{Iceoryx2, COMMAND_BUFFER};
 use crate::transport::inproc::InProcess;
 use crate::transport::zenoh::Zenoh;
-use crate::transport::{ControlPorts, TResult, TransportError, Wiring};
+use crate::transport::{ControlPorts, PathRole, TResult, TransportError, Wiring};
 use crate::units::{ActorPcu, Damping, Layout, Params};
 use dpik_core::message::control::REPORTED_TASKS;
-use dpik_core::{Command, Down, FaultKind, FromPcu, Injection, PoseError, Reference, Report, Up};
+use dpik_core::{
+    Command, Coupled, Down, FaultKind, FromPcu, Injection, PoseError, Reference, Report, Up,
+};
 use std::marker::PhantomData;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -60,6 +62,8 @@ pub struct Runtime {
     tick: u64,
     latencies: super::latency::Latencies,
     per_pcu: Vec<(u32, u32)>,
+    /// Of them, coupled messages (ALGORITHM.md §9).
+    coupled_per_pcu: Vec<(u32, u32)>,
     fault: Option<(u64, String, FaultKind)>,
     closed: bool,
     reports: Vec<FromPcu>,
@@ -130,12 +134,8 @@ impl Runtime {
                 });
             }
         }
-        crate::coupling::refuse(
-            tasks,
-            "the runtime's placements do not carry the coupled messages of ALGORITHM.md §9 yet; \
-             the sequential executor runs it (`--transport sequential`, dpik.Robot.solve_velocity)",
-        )?;
         let network = structure.network();
+        let couplings = crate::coupling::find(structure, tasks, &network)?;
         let n = network.nodes.len();
         let (parts, sites) = match (&options.placement, placed) {
             (_, Some(placed)) => placed,
@@ -158,7 +158,17 @@ impl Runtime {
             }
             (p, None) => (Parts::of(&network, p), Vec::new()),
         };
-        let wirings = Wiring::of(&network, &parts.part);
+        let mut wirings = Wiring::of(&network, &parts.part);
+        crate::coupling::wire(&mut wirings, &couplings);
+        // The PCUs the handle begins each tick with: the tips, and the
+        // common ancestors that are their relative task's `a` (they open
+        // the coupling pass before any child speaks).
+        let tips: Vec<usize> = (0..n)
+            .filter(|&i| {
+                network.nodes[i].children.is_empty()
+                    || matches!(wirings[i].path, PathRole::Meet { a: None, .. })
+            })
+            .collect();
         let params = Params::of(structure, tasks, damping, None, &network)?;
         let layout = Layout::new(structure, tasks, &network)?;
         let mut zenoh = None;
@@ -222,9 +232,6 @@ impl Runtime {
             Placement::Hosts(_) | Placement::Modules(_) => TransportKind::Iceoryx2,
             _ => options.transport,
         };
-        let tips: Vec<usize> = (0..n)
-            .filter(|&i| network.nodes[i].children.is_empty())
-            .collect();
         let mut tip_workers: Vec<usize> = Vec::new();
         for &t in &tips {
             if !tip_workers.iter().any(|&w| parts.part[w] == parts.part[t]) {
@@ -255,6 +262,7 @@ impl Runtime {
             tick: 0,
             latencies: super::latency::Latencies::new(),
             per_pcu: vec![(0, 0); n],
+            coupled_per_pcu: vec![(0, 0); n],
             fault: None,
             closed: false,
             reports: Vec::with_capacity(2 * n),
@@ -600,8 +608,9 @@ impl Runtime {
         let begin = Command::Begin { tick, dt };
         // The root needs the period only when its children's messages have
         // come, and they wake it: posted first, without a wake-up of its own
-        // (a whole hop on one CPU). A root with no child is a tip.
-        if self.network.nodes[0].children.is_empty() {
+        // (a whole hop on one CPU). A root with no child is a tip, as is a
+        // root that opens a relative task's coupling pass.
+        if self.tips.first() == Some(&0) {
             self.command(0, &begin)?;
         } else {
             self.control.post(0, &begin)?;
@@ -637,6 +646,7 @@ impl Runtime {
             let Report::Tick(t) = &r.report else { continue };
             let i = r.pcu as usize;
             self.per_pcu[i] = (t.sent[0], t.sent[1]);
+            self.coupled_per_pcu[i] = (t.coupled[0], t.coupled[1]);
             self.reported_errors[i] = t.errors;
             match self.network.nodes[i].kind {
                 PcuKind::Joint { joint } => {
@@ -739,10 +749,11 @@ impl Runtime {
                     .is_some_and(|p| part[p] != part[i] && host(part[p]) != host(part[i]))
             })
             .count();
-        let bytes: u64 = self
-            .per_pcu
-            .iter()
-            .map(|&(u, d)| u64::from(u) * Up::SIZE as u64 + u64::from(d) * Down::SIZE as u64)
+        let bytes: u64 = (self.per_pcu.iter().zip(&self.coupled_per_pcu))
+            .map(|(&(u, d), &(cu, cd))| {
+                let size = |n: u32, s: usize| u64::from(n) * s as u64;
+                size(u - cu, Up::SIZE) + size(d - cd, Down::SIZE) + size(cu + cd, Coupled::SIZE)
+            })
             .sum();
         Stats {
             ticks: self.latencies.count(),
@@ -752,6 +763,8 @@ impl Runtime {
             messages_per_tick: messages,
             bytes_per_tick: bytes,
             messages_per_pcu: self.per_pcu.clone(),
+            coupled_per_pcu: self.coupled_per_pcu.clone(),
+            coupled_bytes: Coupled::SIZE,
             up_bytes: Up::SIZE,
             down_bytes: Down::SIZE,
             placement: self.placement.clone(),

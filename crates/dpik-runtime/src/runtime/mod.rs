@@ -165,12 +165,18 @@ pub struct Stats {
     pub messages_per_tick: u64,
     /// Bytes sent per tick, all PCUs.
     pub bytes_per_tick: u64,
-    /// Per PCU (network order), messages sent per tick: (up, down).
+    /// Per PCU (network order), messages sent per tick: (up, down), a
+    /// relative task's coupled messages counted by the way they went.
     pub messages_per_pcu: Vec<(u32, u32)>,
+    /// Per PCU, of them, the coupled messages of relative tasks
+    /// (ALGORITHM.md §9): (up, down; the coupling pass counted as down).
+    pub coupled_per_pcu: Vec<(u32, u32)>,
     /// Up message size (bytes).
     pub up_bytes: usize,
     /// Down message size (bytes).
     pub down_bytes: usize,
+    /// Coupled message size (bytes).
+    pub coupled_bytes: usize,
     /// Where the PCUs ran.
     pub placement: Placement,
     /// Workers (threads, processes, workers on other hosts).

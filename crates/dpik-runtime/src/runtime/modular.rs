@@ -54,13 +54,15 @@ pub enum ModuleEvent {
         modules: Vec<String>,
     },
     /// These modules left (asked to, or were lost, or hung from one that
-    /// did); the tasks on their links are dropped.
+    /// did); the tasks on their links (a relative task: on either of its
+    /// links) are dropped.
     Left {
         /// The first tick of the new structure.
         tick: u64,
         /// The modules that left.
         modules: Vec<String>,
-        /// The links of the tasks that were dropped.
+        /// The links of the tasks that were dropped (a relative task's as
+        /// `a <-> b`).
         lost_tasks: Vec<String>,
         /// Whether they asked to leave (a module process stopped by Ctrl-C
         /// or SIGTERM, and those below it); otherwise they were lost.
@@ -345,7 +347,9 @@ impl Modular {
     /// now: the runtime starts again with it at this tick boundary. Returns
     /// its index.
     pub fn add_task(&mut self, spec: TaskSpec, reference: Option<Reference>) -> Result<usize> {
-        self.found.structure.link(&spec.link)?;
+        for link in spec.links() {
+            self.found.structure.link(link)?;
+        }
         self.tasks.push(Slot {
             spec,
             reference,
@@ -479,12 +483,14 @@ impl Modular {
             .cloned()
             .collect();
         let links: Vec<&str> = found.structure.link_names();
-        // The tasks lost now: served until this boundary, their link gone.
+        // The tasks lost now: served until this boundary, their link (or a
+        // relative task's other link) gone.
         let mut lost = Vec::new();
         for t in self.tasks.iter_mut().filter(|t| !t.lost) {
-            if !links.contains(&t.spec.link.as_str()) {
+            if !t.spec.links().all(|l| links.contains(&l)) {
                 t.lost = true;
-                lost.push(t.spec.link.clone());
+                let named: Vec<String> = t.spec.links().map(String::from).collect();
+                lost.push((t.spec.label(), named));
             }
         }
         let kept: Vec<&Slot> = self.tasks.iter().filter(|t| !t.lost).collect();
@@ -554,7 +560,10 @@ impl Modular {
             let links = links_of(&modules);
             self.events.push(ModuleEvent::Left {
                 tick,
-                lost_tasks: lost.iter().filter(|t| links.contains(t)).cloned().collect(),
+                lost_tasks: (lost.iter())
+                    .filter(|(_, named)| named.iter().any(|l| links.contains(l)))
+                    .map(|(label, _)| label.clone())
+                    .collect(),
                 modules,
                 asked,
             });

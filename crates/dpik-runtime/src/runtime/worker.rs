@@ -4,8 +4,8 @@
 //! transport. The actors do not know which.
 
 use super::actor::{Actor, Outbox};
-use crate::transport::{Inbound, TResult, Wiring, WorkerPorts};
-use dpik_core::{Command, Down, FromPcu, Up};
+use crate::transport::{Hop, Inbound, TResult, Wiring, WorkerPorts};
+use dpik_core::{Command, Coupled, Down, FromPcu, Up};
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -63,6 +63,20 @@ impl<P: WorkerPorts> Outbox for Route<'_, P> {
             self.ports.send_down(from.pcu, msg)?;
         }
         Ok(())
+    }
+
+    fn coupled(&mut self, from: &Wiring, to: usize, hop: Hop, msg: &Coupled) -> TResult<()> {
+        match from.part_of(to) {
+            Some(part) if part == self.part => {
+                let msg = Box::new(*msg);
+                let from = from.pcu;
+                self.queue
+                    .push_back((to, Inbound::Coupled { from, hop, msg }));
+                Ok(())
+            }
+            Some(_) => self.ports.send_coupled(from.pcu, to, hop, msg),
+            None => Ok(()),
+        }
     }
 
     fn report(&mut self, report: &FromPcu, wake: bool) -> TResult<()> {

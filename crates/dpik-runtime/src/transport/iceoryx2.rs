@@ -6,7 +6,9 @@
 //! what it fed. Per PCU `i` whose parent runs in another worker: `u/i` (its
 //! up messages; the parent's worker subscribes); per PCU with a child in
 //! another worker: `d/i` (its down messages; each such child's worker
-//! subscribes once, for all its children of `i`). One service `r` carries
+//! subscribes once, for all its children of `i`); per edge of a relative
+//! task's coupled paths between two workers, one way: `x/i/j` (the coupled
+//! messages of PCU `i` to its neighbour `j`). One service `r` carries
 //! every worker's reports to the handle, woken through `w/ctl`.
 //!
 //! Each runtime has its own prefix and root path, so several runtimes and
@@ -14,10 +16,10 @@
 //! process that died (SIGKILL) are cleaned by the next runtime's start.
 
 use super::{
-    ControlPorts, Inbound, On, Sizes, TResult, Transport, TransportError, Wiring, WorkerPorts,
+    ControlPorts, Hop, Inbound, On, Sizes, TResult, Transport, TransportError, Wiring, WorkerPorts,
 };
 use dpik_core::message::control::{CommandFrame, ReportFrame};
-use dpik_core::{Command, Down, FromPcu, Up};
+use dpik_core::{Command, Coupled, Down, FromPcu, Up};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -44,6 +46,18 @@ unsafe impl ZeroCopySend for Wire<CommandFrame> {}
 unsafe impl ZeroCopySend for Wire<ReportFrame> {}
 // SAFETY: a PCU index and a command frame: numbers only.
 unsafe impl ZeroCopySend for Wire<Addressed> {}
+// SAFETY: a number and a Coupled, #[repr(C)] plain data (numbers only).
+unsafe impl ZeroCopySend for Wire<Hopped> {}
+
+/// A coupled message and which way it goes ([`Hop::code`]).
+#[derive(Debug, Clone, Copy)]
+#[repr(C)]
+pub struct Hopped {
+    /// [`Hop::code`].
+    pub hop: u64,
+    /// The message.
+    pub msg: Coupled,
+}
 
 /// A command frame and the PCU it is for (a worker's command service
 /// serves all its PCUs).
@@ -245,7 +259,7 @@ impl Iceoryx2 {
         let factory = retry(&name, || {
             node.service_builder(&name)
                 .event()
-                .event_id_max_value(2 * self.sizes.pcus + 2)
+                .event_id_max_value(4 * self.sizes.pcus + 4)
                 .max_notifiers(notifiers)
                 .max_listeners(1)
                 .max_nodes(notifiers + 2)
@@ -269,6 +283,15 @@ impl Iceoryx2 {
         // (the handle keeps at most COMMAND_BUFFER in flight).
         let buffer = 2 * self.sizes.largest_part + COMMAND_BUFFER + 16;
         Self::pubsub(node, "r", self.sizes.parts, 1, buffer)
+    }
+
+    /// The coupled messages of PCU `from` to its neighbour `to`.
+    fn coupled_service(
+        node: &Node<ipc::Service>,
+        from: usize,
+        to: usize,
+    ) -> TResult<Service<Wire<Hopped>>> {
+        Self::pubsub(node, &format!("x/{from}/{to}"), 1, 1, DATA_BUFFER)
     }
 
     fn down_service(&self, node: &Node<ipc::Service>, pcu: usize) -> TResult<Service<Wire<Down>>> {
@@ -358,14 +381,21 @@ impl<T: std::fmt::Debug + ZeroCopySend> Service<T> {
 }
 
 /// The event id that tells a worker what was fed: 0 for the handle's
-/// commands, `1 + 2i` for PCU `i`'s up message, `2 + 2i` for its down
-/// message. A woken worker then reads only those services.
+/// commands, `1 + 4i` for PCU `i`'s up message, `2 + 4i` for its down
+/// message, `3 + 4i` for its coupled message up, `4 + 4i` for the coupled
+/// message down to it. A woken worker then reads only those services.
 const FROM_HANDLE: EventId = EventId::new(0);
 fn up_from(pcu: usize) -> EventId {
-    EventId::new(1 + 2 * pcu)
+    EventId::new(1 + 4 * pcu)
 }
 fn down_from(pcu: usize) -> EventId {
-    EventId::new(2 + 2 * pcu)
+    EventId::new(2 + 4 * pcu)
+}
+fn coupled_up_from(pcu: usize) -> EventId {
+    EventId::new(3 + 4 * pcu)
+}
+fn coupled_down_to(pcu: usize) -> EventId {
+    EventId::new(4 + 4 * pcu)
 }
 
 fn config_for(tag: &str, root: &std::path::Path) -> TResult<Config> {
@@ -473,6 +503,12 @@ enum Inlet {
         sub: Named<Sub<Wire<Down>>>,
         to: Vec<usize>,
     },
+    /// The coupled messages of PCU `from` to its neighbour `to`.
+    Coupled {
+        sub: Named<Sub<Wire<Hopped>>>,
+        from: usize,
+        to: usize,
+    },
 }
 
 /// One worker's iceoryx2 ports.
@@ -482,6 +518,8 @@ pub struct Iceoryx2Worker {
     up: HashMap<usize, Outlet<Wire<Up>>>,
     /// Per PCU with a child in another worker.
     down: HashMap<usize, Outlet<Wire<Down>>>,
+    /// Per edge of a coupled path to another worker: (from, to).
+    coupled: HashMap<(usize, usize), Outlet<Wire<Hopped>>>,
     /// One notifier per neighbouring worker, shared by the outlets.
     bells: Vec<Named<Wake>>,
     inlets: Vec<Inlet>,
@@ -533,8 +571,35 @@ impl Transport for Iceoryx2 {
         let mut inlets = Vec::new();
         let mut by_event = HashMap::new();
         let mut down_inlet: HashMap<usize, usize> = HashMap::new();
+        let mut coupled = HashMap::new();
         for w in pcus {
             let i = w.pcu;
+            for (to, k) in w.coupled_edges() {
+                if k == part {
+                    continue;
+                }
+                let event = if w.parent == Some(to) {
+                    coupled_up_from(i)
+                } else {
+                    coupled_down_to(to)
+                };
+                let s = Self::coupled_service(&node, i, to)?;
+                coupled.insert(
+                    (i, to),
+                    Outlet {
+                        publisher: s.publisher()?,
+                        bells: vec![(bell(k)?, event)],
+                    },
+                );
+                let (from, event) = if w.parent == Some(to) {
+                    (to, coupled_down_to(i))
+                } else {
+                    (to, coupled_up_from(to))
+                };
+                let sub = Self::coupled_service(&node, from, i)?.subscriber()?;
+                inlets.push(Inlet::Coupled { sub, from, to: i });
+                by_event.insert(event.as_value(), inlets.len() - 1);
+            }
             if let (Some(p), Some(k)) = (w.parent, w.parent_part) {
                 if k != part {
                     let s = Self::pubsub::<Wire<Up>>(&node, &format!("u/{i}"), 1, 1, DATA_BUFFER)?;
@@ -603,6 +668,7 @@ impl Transport for Iceoryx2 {
             _node: node,
             up,
             down,
+            coupled,
             bells,
             inlets,
             by_event,
@@ -695,6 +761,16 @@ impl WorkerPorts for Iceoryx2Worker {
         }
     }
 
+    fn send_coupled(&mut self, from: usize, to: usize, hop: Hop, msg: &Coupled) -> TResult<()> {
+        match self.coupled.get(&(from, to)) {
+            Some(o) => {
+                let hop = u64::from(hop.code());
+                o.send(Wire(Hopped { hop, msg: *msg }), &self.bells)
+            }
+            None => Ok(()),
+        }
+    }
+
     fn report(&mut self, report: &FromPcu) -> TResult<()> {
         self.reports.send(Wire(report.encode()))
     }
@@ -769,6 +845,26 @@ impl Iceoryx2Worker {
                         let (_, m) = into[i].clone();
                         into.extend(to[1..].iter().map(|&c| (c, m.clone())));
                     }
+                }
+                Inlet::Coupled { sub, from, to } => {
+                    let service = &sub.1;
+                    sub.drain(into, |s| {
+                        let hop = u32::try_from(s.0.hop).ok().and_then(Hop::of_code);
+                        let hop = hop.ok_or_else(|| TransportError::Iceoryx2 {
+                            op: "decode the hop",
+                            service: service.clone(),
+                            source: format!("unknown hop {}", s.0.hop).into(),
+                        })?;
+                        let msg = Box::new(s.0.msg);
+                        Ok((
+                            *to,
+                            Inbound::Coupled {
+                                from: *from,
+                                hop,
+                                msg,
+                            },
+                        ))
+                    })?
                 }
             }
         }

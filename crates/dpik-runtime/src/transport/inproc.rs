@@ -1,7 +1,7 @@
 //! Plain in-process channels: one inbox per worker, one for the handle.
 
-use super::{ControlPorts, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
-use dpik_core::{Command, Down, FromPcu, Up};
+use super::{ControlPorts, Hop, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
+use dpik_core::{Command, Coupled, Down, FromPcu, Up};
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
@@ -119,6 +119,16 @@ impl WorkerPorts for InProcessWorker {
                     .send((c, Inbound::Down(*msg)))
                     .map_err(gone("inbox of a child", Some(c)))?;
             }
+        }
+        Ok(())
+    }
+
+    fn send_coupled(&mut self, from: usize, to: usize, hop: Hop, msg: &Coupled) -> TResult<()> {
+        if let Some(part) = self.wirings[from].part_of(to) {
+            let msg = Box::new(*msg);
+            self.inboxes[part]
+                .send((to, Inbound::Coupled { from, hop, msg }))
+                .map_err(gone("inbox of a neighbour", Some(to)))?;
         }
         Ok(())
     }

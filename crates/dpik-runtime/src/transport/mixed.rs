@@ -12,8 +12,8 @@
 use super::iceoryx2::{Iceoryx2, Iceoryx2Control, Iceoryx2Worker};
 use super::poll::wait_any;
 use super::zenoh::{Zenoh, ZenohControl, ZenohWorker};
-use super::{ControlPorts, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
-use dpik_core::{Command, Down, FromPcu, Up};
+use super::{ControlPorts, Hop, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
+use dpik_core::{Command, Coupled, Down, FromPcu, Up};
 use std::time::Duration;
 
 /// The transports of a runtime whose workers are on several hosts.
@@ -176,6 +176,14 @@ impl WorkerPorts for MixedWorker {
         }
     }
 
+    fn send_coupled(&mut self, from: usize, to: usize, hop: Hop, msg: &Coupled) -> TResult<()> {
+        self.ice.send_coupled(from, to, hop, msg)?;
+        match &mut self.zenoh {
+            Some(z) => z.send_coupled(from, to, hop, msg),
+            None => Ok(()),
+        }
+    }
+
     fn report(&mut self, report: &FromPcu) -> TResult<()> {
         match (&mut self.zenoh, self.far) {
             (Some(z), true) => z.report(report),
@@ -269,6 +277,7 @@ mod tests {
             part: 0,
             parent_part: Some(1),
             child_parts: vec![2, 0],
+            path: Default::default(),
         };
         let remote = [false, true, false];
         let pcus = std::slice::from_ref(&w);

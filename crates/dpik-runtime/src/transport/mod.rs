@@ -15,7 +15,7 @@ pub(crate) mod poll;
 pub mod zenoh;
 
 use dpik_core::message::control::DecodeError;
-use dpik_core::{Command, Down, FromPcu, Up};
+use dpik_core::{Command, Coupled, Down, FromPcu, Up};
 use std::time::Duration;
 
 /// A PCU's ports, as the structure builder wired them, and the parts
@@ -36,6 +36,91 @@ pub struct Wiring {
     pub parent_part: Option<usize>,
     /// Each child's part, in port order.
     pub child_parts: Vec<usize>,
+    /// Its part in a relative task's coupled paths, whose edges carry
+    /// [`Coupled`] messages besides (or instead of) the 6-dim ones.
+    #[serde(default)]
+    pub path: PathRole,
+}
+
+/// A PCU's part in a relative task's coupled paths (ALGORITHM.md §9), as the
+/// builder found them: which of its edges carry [`Coupled`] messages.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum PathRole {
+    /// On no coupled path.
+    #[default]
+    Plain,
+    /// On the a-path (`b` false: from `a` up to below the common ancestor)
+    /// or the b-path; `child`: the port of the on-path child (`None` at `a`
+    /// or `b` itself). Its up message to the parent is coupled.
+    Path {
+        /// On the b-path.
+        b: bool,
+        /// The on-path child's port.
+        child: Option<usize>,
+    },
+    /// The common ancestor `c`: the ports of the a-path's and the b-path's
+    /// first PCUs (`None` where `c` is `a`, or `b`).
+    Meet {
+        /// The a-path's port.
+        a: Option<usize>,
+        /// The b-path's port.
+        b: Option<usize>,
+    },
+}
+
+impl PathRole {
+    /// Its edge to the parent carries coupled messages.
+    pub fn coupled_parent(&self) -> bool {
+        matches!(self, PathRole::Path { .. })
+    }
+
+    /// The ports of the children its coupled messages go to and come from.
+    pub fn coupled_ports(&self) -> impl Iterator<Item = usize> {
+        let (x, y) = match *self {
+            PathRole::Plain => (None, None),
+            PathRole::Path { child, .. } => (child, None),
+            PathRole::Meet { a, b } => (a, b),
+        };
+        x.into_iter().chain(y)
+    }
+
+    /// Child port `port` exchanges coupled messages with it.
+    pub fn is_coupled_port(&self, port: usize) -> bool {
+        self.coupled_ports().any(|p| p == port)
+    }
+}
+
+/// Which way a [`Coupled`] message goes on its edge (ALGORITHM.md §9).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Hop {
+    /// Up a coupled path, to the parent (steps 1 and 3).
+    Up,
+    /// Down the b-path before its up pass: the coupling pass (step 2).
+    Coupling,
+    /// Down either path with the down message: the other end's twist
+    /// (step 4).
+    Side,
+}
+
+impl Hop {
+    /// Its number on the wire.
+    pub fn code(self) -> u32 {
+        match self {
+            Hop::Up => 0,
+            Hop::Coupling => 1,
+            Hop::Side => 2,
+        }
+    }
+
+    /// The hop of a number on the wire.
+    pub fn of_code(code: u32) -> Option<Hop> {
+        match code {
+            0 => Some(Hop::Up),
+            1 => Some(Hop::Coupling),
+            2 => Some(Hop::Side),
+            _ => None,
+        }
+    }
 }
 
 impl Wiring {
@@ -56,6 +141,7 @@ impl Wiring {
                 part: parts[i],
                 parent_part: node.parent.map(|p| parts[p]),
                 child_parts: node.children.iter().map(|&c| parts[c]).collect(),
+                path: PathRole::Plain,
             })
             .collect()
     }
@@ -73,6 +159,29 @@ impl Wiring {
     /// Some child runs in another part.
     pub fn remote_children(&self) -> bool {
         self.child_parts.iter().any(|&p| p != self.part)
+    }
+
+    /// The neighbour PCU `to`'s part, if it is one (parent or child).
+    pub fn part_of(&self, to: usize) -> Option<usize> {
+        if self.parent == Some(to) {
+            return self.parent_part;
+        }
+        let port = self.children.iter().position(|&c| c == to)?;
+        self.child_parts.get(port).copied()
+    }
+
+    /// The edges of its coupled messages: each neighbour it sends them to
+    /// (the parent, the on-path children), with that neighbour's part.
+    pub fn coupled_edges(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        let parent = match (self.path.coupled_parent(), self.parent, self.parent_part) {
+            (true, Some(p), Some(k)) => Some((p, k)),
+            _ => None,
+        };
+        let children = self
+            .path
+            .coupled_ports()
+            .filter_map(|port| Some((*self.children.get(port)?, *self.child_parts.get(port)?)));
+        parent.into_iter().chain(children)
     }
 }
 
@@ -126,6 +235,16 @@ pub enum Inbound {
     },
     /// From the upstream port.
     Down(Down),
+    /// A relative task's coupled message from the neighbour PCU `from`
+    /// (boxed: 2 KB, on the coupled paths only).
+    Coupled {
+        /// The PCU that sent it.
+        from: usize,
+        /// Which way it goes.
+        hop: Hop,
+        /// The message.
+        msg: Box<Coupled>,
+    },
     /// From the handle (boxed: a command may carry a whole trajectory,
     /// the messages of a tick are small).
     Command(Box<Command>),
@@ -239,6 +358,8 @@ pub trait WorkerPorts {
     fn send_up(&mut self, from: usize, msg: &Up) -> TResult<()>;
     /// PCU `from`'s down message, to its children in other parts.
     fn send_down(&mut self, from: usize, msg: &Down) -> TResult<()>;
+    /// PCU `from`'s coupled message, to its neighbour `to` in another part.
+    fn send_coupled(&mut self, from: usize, to: usize, hop: Hop, msg: &Coupled) -> TResult<()>;
     /// A report to the handle, without waking it.
     fn report(&mut self, report: &FromPcu) -> TResult<()>;
     /// Wakes the handle (the handle needs waking only by the last reports

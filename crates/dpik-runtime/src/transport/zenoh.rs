@@ -3,9 +3,11 @@
 //!
 //! Per worker `k`: one key `dpik/<tag>/w/<k>` carries everything sent to it —
 //! the handle's commands, its PCUs' up messages from children in other
-//! workers, down messages from parents in other workers — each with a
-//! 12-byte header (kind, PCU, port) before the message's own bytes, which
-//! are those of the fixed-size `#[repr(C)]` message (256 B up, 176 B down):
+//! workers, down messages from parents in other workers, a relative task's
+//! coupled messages from neighbours in other workers — each with a 12-byte
+//! header (kind, PCU, port or sender and hop) before the message's own
+//! bytes, which are those of the fixed-size `#[repr(C)]` message (256 B
+//! up, 176 B down, 2 KB coupled):
 //! the tick's bytes per message do not change. `dpik/<tag>/r` carries every
 //! worker's reports to the handle, those of one round of the worker in one
 //! sample; `dpik/<tag>/alive/<k>` is worker `k`'s
@@ -13,9 +15,9 @@
 //! bytes are their in-memory layout).
 
 use super::poll::{wait_any, Inbox};
-use super::{ControlPorts, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
+use super::{ControlPorts, Hop, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
 use dpik_core::message::control::{CommandFrame, ReportFrame};
-use dpik_core::{Command, Down, FromPcu, Up};
+use dpik_core::{Command, Coupled, Down, FromPcu, Up};
 use std::collections::HashMap;
 use std::os::fd::RawFd;
 use std::sync::Arc;
@@ -96,6 +98,9 @@ pub fn open_as(mode: Mode, listen: &[String], connect: &[String]) -> TResult<Ses
 const COMMAND: u32 = 0;
 const UP: u32 = 1;
 const DOWN: u32 = 2;
+/// A coupled message: the header's third word is its sender and hop
+/// (`from · 4 + hop`), its second the PCU it is for.
+const COUPLED: u32 = 3;
 const HEADER: usize = 12;
 
 /// The bytes of a fixed-size message.
@@ -104,7 +109,7 @@ fn bytes_of<T: Copy>(header: [u32; 3], msg: &T) -> Vec<u8> {
     for h in header {
         out.extend_from_slice(&h.to_le_bytes());
     }
-    // SAFETY: T is one of Up, Down, CommandFrame, ReportFrame: #[repr(C)],
+    // SAFETY: T is one of Up, Down, Coupled, CommandFrame, ReportFrame: #[repr(C)],
     // numbers only, without padding (their sizes are the sums of their
     // fields'), so every byte is initialized.
     let raw = unsafe {
@@ -154,6 +159,11 @@ pub fn decode_sample(raw: &[u8]) -> Result<(usize, Inbound), Undecodable> {
             msg: from_bytes(body).ok_or_else(|| bad("a short up message"))?,
         },
         DOWN => Inbound::Down(from_bytes(body).ok_or_else(|| bad("a short down message"))?),
+        COUPLED => Inbound::Coupled {
+            from: port / 4,
+            hop: Hop::of_code((port % 4) as u32).ok_or_else(|| bad("an unknown hop"))?,
+            msg: Box::new(from_bytes(body).ok_or_else(|| bad("a short coupled message"))?),
+        },
         _ => return Err(bad("an unknown kind")),
     };
     Ok((pcu, inbound))
@@ -534,6 +544,14 @@ impl WorkerPorts for ZenohWorker {
             }
         }
         Ok(())
+    }
+
+    fn send_coupled(&mut self, from: usize, to: usize, hop: Hop, msg: &Coupled) -> TResult<()> {
+        let Some(k) = self.wirings.get(&from).and_then(|w| w.part_of(to)) else {
+            return Ok(());
+        };
+        let word = from as u32 * 4 + hop.code();
+        self.put(k, bytes_of([COUPLED, to as u32, word], msg))
     }
 
     fn report(&mut self, report: &FromPcu) -> TResult<()> {
