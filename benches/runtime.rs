@@ -351,6 +351,70 @@ fn runtime(c: &mut Criterion) {
     }
 }
 
+/// Talos' grippers as two absolute pose tasks and as one pose task of the
+/// left relative to the right (ALGORITHM.md §9), both feet's pose tasks
+/// beside: a thread per PCU on one CPU (every hop a wake-up), and worker
+/// threads. The relative tick waits, on its critical path, for the coupling
+/// pass down the b-path and the b-path's up pass after it: `2·d_b` hops
+/// more (the b-path's PCUs, `d_b`, counted from the coupled messages the
+/// runtime reports: each but `b` sends two down).
+fn relative(c: &mut Criterion) {
+    let s = robot("talos_data/robots/talos_reduced.urdf");
+    let damping = Damping::Uniform(1e-4);
+    let feet = pose(&["left_sole_link", "right_sole_link"]);
+    let mut absolute = pose(&["gripper_left_base_link", "gripper_right_base_link"]);
+    absolute.extend(feet.iter().cloned());
+    let mut relative = vec![TaskSpec::relative(
+        "gripper_left_base_link",
+        "gripper_right_base_link",
+        Task::of(TaskKind::Pose),
+    )];
+    relative.extend(feet);
+    let mut g = c.benchmark_group("runtime_talos_relative");
+    g.sample_size(20)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_millis(1500));
+    pin(0);
+    let on_one_cpu = || placed("pcu", Some(vec![0]));
+    let mut abs = Runtime::new(&s, &absolute, &damping, on_one_cpu()).expect("runtime");
+    let mut rel = Runtime::new(&s, &relative, &damping, on_one_cpu()).expect("runtime");
+    rel.tick(0.0).expect("tick");
+    let d_b = 1
+        + (rel.stats().coupled_per_pcu.iter())
+            .filter(|&&(_, down)| down == 2)
+            .count();
+    g.bench_function(BenchmarkId::new("absolute_pcu_pinned", d_b), |b| {
+        b.iter(|| abs.tick(0.0).expect("tick"))
+    });
+    g.bench_function(BenchmarkId::new("relative_pcu_pinned", d_b), |b| {
+        b.iter(|| rel.tick(0.0).expect("tick"))
+    });
+    let ratio = interleaved([
+        (&mut || rel.tick(0.0).expect("tick"), 1.0),
+        (&mut || abs.tick(0.0).expect("tick"), 1.0),
+        (&mut || (), 0.0),
+    ]);
+    record(
+        "interleaved",
+        "talos_relative/relative_vs_absolute_pcu_pinned",
+        ratio.into(),
+    );
+    abs.close().expect("close");
+    rel.close().expect("close");
+    unpin();
+    let mut abs = Runtime::new(&s, &absolute, &damping, placed("threads:auto", None)).expect("rt");
+    let mut rel = Runtime::new(&s, &relative, &damping, placed("threads:auto", None)).expect("rt");
+    g.bench_function(BenchmarkId::new("absolute_threads_auto", d_b), |b| {
+        b.iter(|| abs.tick(0.0).expect("tick"))
+    });
+    g.bench_function(BenchmarkId::new("relative_threads_auto", d_b), |b| {
+        b.iter(|| rel.tick(0.0).expect("tick"))
+    });
+    abs.close().expect("close");
+    rel.close().expect("close");
+    g.finish();
+}
+
 /// A bare iceoryx2 ping-pong between two threads pinned to one CPU, over the
 /// runtime's own worker ports of a two-PCU network (publish, notify, wake,
 /// receive): one round trip is two hops.
@@ -625,6 +689,7 @@ fn main() {
     }
     let mut c = Criterion::default().configure_from_args();
     runtime(&mut c);
+    relative(&mut c);
     floors(&mut c);
     latency();
     c.final_summary();

@@ -7,7 +7,10 @@
 //! `scripts/bench` runs this and prints the README table. Each case is also
 //! written to `target/bench-cases/NAME.case` (its URDF, tasks, θ̄, q, μ and
 //! the q̇ dpik computes), which `benches/pinocchio` times Pinocchio's C++
-//! step on.
+//! step on. `tick/talos_relative` is Talos with its grippers' pose task
+//! relative to each other (ALGORITHM.md §9) and both feet's, beside
+//! `tick/talos_4ee` (the same links, every task absolute), against the
+//! oracle's dense solve of the same rows.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dpik::oracle::Centralized;
@@ -290,5 +293,63 @@ fn tick(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, tick);
+/// Talos, its left gripper's pose relative to the right one's and both
+/// feet's pose: the 12-dim coupled messages on both arms, the 6-dim ones
+/// elsewhere; against the oracle's dense solve of the same rows
+/// `H X(p) (J_a − J_b)` (ALGORITHM.md §7, §9).
+fn relative(c: &mut Criterion) {
+    let s = robot("talos_data/robots/talos_reduced.urdf");
+    let mut tasks = vec![TaskSpec::relative(
+        "gripper_left_base_link",
+        "gripper_right_base_link",
+        Task::of(TaskKind::Pose),
+    )];
+    tasks.extend(pose(&["left_sole_link", "right_sole_link"]));
+    for (i, t) in tasks.iter_mut().enumerate() {
+        let theta: Vec<f64> = (0..t.task.rows())
+            .map(|r| 0.1 * (r as f64 + 1.0) * if i % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        t.task.set_velocity(&theta).expect("θ̄");
+    }
+    let q: Vec<f64> = (s.neutral().iter().enumerate())
+        .map(|(i, x)| x + 0.1 * ((i % 5) as f64 - 2.0))
+        .collect();
+    let mu = vec![1e-4; s.dof()];
+    let damping = Damping::PerJoint(mu.clone());
+    let mut exec = Sequential::new(&s, &tasks, &damping).expect("executor");
+    exec.set_positions(&q).expect("q");
+    let mut root_form =
+        Sequential::with_form(&s, &tasks, &damping, Form::SquareRoot).expect("executor");
+    root_form.set_positions(&q).expect("q");
+    // The tick is the oracle's optimum (the tests hold it to 1e-9).
+    let gamma = exec.tick(0.0).expect("tick").gamma;
+    let cost = dpik::oracle::solve(&s, &q, &tasks, &mu)
+        .expect("oracle")
+        .cost;
+    assert!(
+        (gamma - cost).abs() <= 1e-9 * cost.abs(),
+        "γ {gamma}, oracle {cost}"
+    );
+    let mut g = c.benchmark_group("tick/talos_relative");
+    g.warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2));
+    g.bench_function(BenchmarkId::new("dp_sequential", s.dof()), |b| {
+        b.iter(|| black_box(exec.tick(1e-9).expect("tick").gamma))
+    });
+    g.bench_function(BenchmarkId::new("dp_square_root", s.dof()), |b| {
+        b.iter(|| black_box(root_form.tick(1e-9).expect("tick").gamma))
+    });
+    g.bench_function(BenchmarkId::new("oracle_dense", s.dof()), |b| {
+        b.iter(|| {
+            black_box(
+                dpik::oracle::solve(&s, black_box(&q), &tasks, &mu)
+                    .expect("oracle")
+                    .cost,
+            )
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, tick, relative);
 criterion_main!(benches);

@@ -8,7 +8,7 @@ mod common;
 use common::*;
 use dpik::nalgebra::{Translation3, Vector3};
 use dpik::prelude::*;
-use dpik::{oracle, Error, Form};
+use dpik::{oracle, Error, FaultKind, Form, Injection};
 use std::time::Duration;
 
 /// The runtime's routes for relative tasks: a thread per PCU over both
@@ -452,5 +452,131 @@ fn talos_carries_the_box_on_the_runtime_bit_for_bit() {
             "{route}: the right gripper moved {d} m"
         );
         rt.close().unwrap();
+    }
+}
+
+/// The built-in robot's right hand holding a pose relative to its left
+/// (the right arm the a-path, the left the b-path) while the left reaches,
+/// on `options`; returns the structure, the runtime after 5 ticks and the
+/// sequential executor after the same 5.
+fn coupled_faulty(options: Options) -> (Structure, Runtime, Sequential) {
+    let s = Structure::default_robot();
+    let q0: Vec<f64> = (0..s.dof()).map(|i| 0.1 + 0.05 * i as f64).collect();
+    let rel =
+        s.link_pose(&q0, "left_hand").unwrap().inverse() * s.link_pose(&q0, "right_hand").unwrap();
+    let goal: Vec<f64> = q0.iter().map(|x| x + 0.1).collect();
+    let gains = Gains::uniform(20.0).unwrap();
+    let hold = |target| Reference::Pose {
+        target,
+        feedforward: Twist::zeros(),
+        gains,
+    };
+    let tasks = vec![
+        TaskSpec::new("left_hand", Task::of(TaskKind::Pose)),
+        TaskSpec::relative("right_hand", "left_hand", Task::of(TaskKind::Pose)),
+    ];
+    let refs = vec![
+        (0, hold(s.link_pose(&goal, "left_hand").unwrap())),
+        (1, hold(rel)),
+    ];
+    let damping = Damping::Uniform(1e-3);
+    let mut rt = Runtime::new(&s, &tasks, &damping, options).unwrap();
+    let mut seq = Sequential::new(&s, &tasks, &damping).unwrap();
+    rt.set_positions(&q0).unwrap();
+    seq.set_positions(&q0).unwrap();
+    for &(i, r) in &refs {
+        rt.set_reference(i, r).unwrap();
+        seq.set_reference(i, r).unwrap();
+    }
+    rt.run(5, 1e-3).unwrap();
+    for _ in 0..5 {
+        seq.tick(1e-3).unwrap();
+    }
+    (s, rt, seq)
+}
+
+/// Faults inside a relative task's coupled paths: a non-finite coupled
+/// message (rejected by its receiver), a silent PCU on the b-path and one
+/// on the a-path (named within the deadline): the fault stops every joint;
+/// after `recover()` the ticks are those of the sequential executor that
+/// ran the same ticks before (and stopped where the fault stopped the
+/// runtime), bit for bit.
+/// A locked joint on the b-path holds, bit for bit too.
+#[test]
+fn faults_in_the_coupled_paths_are_named_and_recovered_from() {
+    let _serial = serial();
+    let deadline = Duration::from_millis(500);
+    let n = std::num::NonZeroUsize::new(2).unwrap();
+    for (placement, transport) in [
+        (Placement::Pcu, TransportKind::InProcess),
+        (Placement::Threads(n), TransportKind::Iceoryx2),
+    ] {
+        let options = Options {
+            placement,
+            transport,
+            deadline,
+            ..Options::default()
+        };
+        let route = format!("{} over {}", options.placement, options.transport);
+        for (victim, what, named, kind) in [
+            // The b-path's coupled message up, poisoned: its parent rejects it.
+            (
+                "left_wrist_pitch",
+                Injection::NonFinite,
+                "left_wrist_yaw",
+                FaultKind::NonFinite,
+            ),
+            (
+                "left_elbow",
+                Injection::Silence,
+                "left_elbow",
+                FaultKind::Timeout,
+            ),
+            (
+                "right_elbow",
+                Injection::Silence,
+                "right_elbow",
+                FaultKind::Timeout,
+            ),
+        ] {
+            let (s, mut rt, mut seq) = coupled_faulty(options.clone());
+            rt.inject(victim, what).unwrap();
+            let t0 = std::time::Instant::now();
+            match rt.tick(1e-3) {
+                Err(Error::Fault { pcu, kind: k, .. }) => {
+                    assert!(pcu == named && k == kind, "{route}, {victim}: {pcu} {k:?}")
+                }
+                other => panic!("{route}, {victim}: expected a fault, got {other:?}"),
+            }
+            assert!(t0.elapsed() < 2 * deadline + Duration::from_millis(300));
+            assert!(rt.velocities().iter().all(|&v| v == 0.0));
+            if what == Injection::Silence {
+                // A silent PCU stays silent: the runtime cannot recover it.
+                let _ = rt.close();
+                continue;
+            }
+            rt.recover().unwrap();
+            // The fault moved nothing; recover() stopped every joint.
+            seq.stop();
+            seq.set_positions(rt.positions()).unwrap();
+            // A locked joint on the b-path, on both.
+            seq.set_locked("left_elbow", true).unwrap();
+            rt.set_locked("left_elbow", true).unwrap();
+            let elbow = s.joint_index("left_elbow").unwrap();
+            let held = rt.positions()[elbow];
+            for k in 0..100 {
+                rt.tick(1e-3).unwrap();
+                seq.tick(1e-3).unwrap();
+                let same = (seq.velocities().iter().zip(rt.velocities()))
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{route}: tick {k} after recover() differs");
+            }
+            assert_eq!(
+                rt.positions()[elbow],
+                held,
+                "{route}: the locked joint moved"
+            );
+            rt.close().unwrap();
+        }
     }
 }

@@ -66,5 +66,21 @@ def test_relative_tasks_sharing_a_path_are_refused(robots):
     same = [dpik.Task.relative("gripper_left_base_link", "gripper_left_base_link")]
     with pytest.raises(dpik.InvalidInputError, match="same body"):
         dpik.solve_velocity(robot, q, same, [np.zeros(6)])
-    with pytest.raises(dpik.InvalidInputError, match="relative"):
-        dpik.Runtime(robot, tasks[:1])
+    with pytest.raises(dpik.InvalidInputError, match="share PCU"):
+        dpik.Runtime(robot, tasks, transport="inproc")
+
+
+def test_the_runtime_solves_relative_tasks_bit_for_bit(robots):
+    robot = robots["talos"]
+    q = robot.neutral() + 0.1
+    tasks = [
+        dpik.Task.relative("gripper_left_base_link", "gripper_right_base_link"),
+        dpik.Task("left_sole_link"),
+    ]
+    targets = [np.array([0.1, -0.2, 0.05, 0.3, 0.0, -0.1]), np.zeros(6)]
+    want = dpik.solve_velocity(robot, q, tasks, targets)
+    for transport, placement in [("inproc", "pcu"), ("iceoryx2", "threads:2")]:
+        with dpik.Runtime(robot, tasks, transport=transport, placement=placement) as rt:
+            rt.set_positions(q)
+            got = rt.step_velocity(targets)
+        assert np.array_equal(got, want), (transport, placement)

@@ -496,6 +496,13 @@ impl Actor {
         if !pose_only {
             self.start();
         }
+        // A fault that ends its tick while it still waits for a child's
+        // message (its parent timed out first, or a common ancestor above a
+        // b-path did): it reports that child as silent, for the handle's
+        // blame (the down message passes the fault on as it came).
+        let waited = (!self.up_sent)
+            .then(|| self.awaited())
+            .filter(|&a| Some(a) != self.wiring.parent);
         let path = self.wiring.path;
         let ActorPcu::Unit(unit) = &mut self.unit else {
             return Ok(());
@@ -518,6 +525,9 @@ impl Actor {
             return out.down(&self.wiring, &msg);
         }
         let mut done = TickDone::new(msg.tick, msg.status);
+        if let (true, Some(child)) = (msg.status.is_fault(), waited) {
+            done.status = Status::fault(FaultKind::Timeout, PcuId(child as u32));
+        }
         if let Some(j) = unit.joint() {
             done.q = j.q();
             done.qdot = j.qdot();

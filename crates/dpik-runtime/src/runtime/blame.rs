@@ -11,9 +11,17 @@ use dpik_core::{FaultKind, FromPcu};
 /// first; else the first PCU that did not report though all its children
 /// did (timeouts cascade, so the first one to arrive is not the cause; a PCU
 /// whose children all fell silent, such as a root whose only child died,
-/// never began the tick and is not the cause either). None if the tick is
-/// complete and clean.
-pub(super) fn blame(got: &[FromPcu], network: &Network) -> Option<(usize, FaultKind)> {
+/// never began the tick and is not the cause either). On a relative task's
+/// b-path (`fed[i]`: PCU `i` takes the coupling message from its parent)
+/// the cascade also runs down: a PCU below a dead one never gets the
+/// coupling pass and never begins, and its child names it; such a PCU
+/// named whose parent did not report either is not the cause. None if the
+/// tick is complete and clean.
+pub(super) fn blame(
+    got: &[FromPcu],
+    network: &Network,
+    fed: &[bool],
+) -> Option<(usize, FaultKind)> {
     let n = network.nodes.len();
     let reported = |i: usize| got.iter().any(|r| r.pcu as usize == i);
     let faults: Vec<(FaultKind, usize)> = got
@@ -24,10 +32,14 @@ pub(super) fn blame(got: &[FromPcu], network: &Network) -> Option<(usize, FaultK
     if let Some(&(k, p)) = faults.iter().find(|(k, _)| *k != FaultKind::Timeout) {
         return Some((p, k));
     }
+    let waited_above = |p: usize| {
+        fed.get(p).copied().unwrap_or(false)
+            && network.nodes[p].parent.is_some_and(|u| !reported(u))
+    };
     let named: Vec<(FaultKind, usize)> = faults
         .iter()
         .copied()
-        .filter(|&(_, p)| p < n && !reported(p))
+        .filter(|&(_, p)| p < n && !reported(p) && !waited_above(p))
         .collect();
     let above = |a: usize, b: usize| {
         let mut up = network.nodes[b].parent;
@@ -99,7 +111,7 @@ mod tests {
 
     #[test]
     fn a_complete_clean_tick_blames_nobody() {
-        assert_eq!(blame(&ok(&[0, 1, 2, 3, 4]), &tree()), None);
+        assert_eq!(blame(&ok(&[0, 1, 2, 3, 4]), &tree(), &[]), None);
     }
 
     #[test]
@@ -108,7 +120,7 @@ mod tests {
         got.push(timeout(2, 4));
         got.push(tick(4, Status::fault(FaultKind::NonFinite, PcuId(4))));
         got.push(timeout(1, 2));
-        assert_eq!(blame(&got, &tree()), Some((4, FaultKind::NonFinite)));
+        assert_eq!(blame(&got, &tree(), &[]), Some((4, FaultKind::NonFinite)));
     }
 
     #[test]
@@ -116,7 +128,7 @@ mod tests {
         // Tip 4 died: the Y node times out naming it; nothing else came.
         let mut got = ok(&[3]);
         got.push(timeout(2, 4));
-        assert_eq!(blame(&got, &tree()), Some((4, FaultKind::Timeout)));
+        assert_eq!(blame(&got, &tree(), &[]), Some((4, FaultKind::Timeout)));
     }
 
     #[test]
@@ -127,16 +139,31 @@ mod tests {
         let mut got = vec![timeout(0, 1)];
         got.extend(ok(&[4]));
         got.push(timeout(2, 3));
-        assert_eq!(blame(&got, &tree()), Some((3, FaultKind::Timeout)));
+        assert_eq!(blame(&got, &tree(), &[]), Some((3, FaultKind::Timeout)));
         got.reverse();
-        assert_eq!(blame(&got, &tree()), Some((3, FaultKind::Timeout)));
+        assert_eq!(blame(&got, &tree(), &[]), Some((3, FaultKind::Timeout)));
+    }
+
+    #[test]
+    fn below_a_dead_pcu_on_a_b_path_the_one_that_never_began_is_not_blamed() {
+        // A relative task's b-path 3 → Y node 2 → joint 1, its coupling pass
+        // from the root down. Joint 1 died: the root names it; the Y node
+        // never got the coupling and never began, and tip 3 names it.
+        let mut got = vec![timeout(3, 2), timeout(0, 1)];
+        got.extend(ok(&[4]));
+        let fed = [false, true, true, true, false];
+        assert_eq!(blame(&got, &tree(), &fed), Some((1, FaultKind::Timeout)));
+        got.reverse();
+        assert_eq!(blame(&got, &tree(), &fed), Some((1, FaultKind::Timeout)));
+        // Without the paths, the deepest named: the Y node.
+        assert_eq!(blame(&got, &tree(), &[]), Some((2, FaultKind::Timeout)));
     }
 
     #[test]
     fn without_names_the_first_silent_pcu_whose_children_spoke_is_blamed() {
         // Joint 1 fell silent after its child reported; the root never began.
         let got = ok(&[2, 3, 4]);
-        assert_eq!(blame(&got, &tree()), Some((1, FaultKind::Timeout)));
+        assert_eq!(blame(&got, &tree(), &[]), Some((1, FaultKind::Timeout)));
     }
 
     #[test]
@@ -144,6 +171,6 @@ mod tests {
         // The Y node blamed tip 3, which did report (late): the silent one is 1.
         let mut got = ok(&[3, 4]);
         got.push(timeout(2, 3));
-        assert_eq!(blame(&got, &tree()), Some((1, FaultKind::Timeout)));
+        assert_eq!(blame(&got, &tree(), &[]), Some((1, FaultKind::Timeout)));
     }
 }

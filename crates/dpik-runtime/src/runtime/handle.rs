@@ -64,6 +64,9 @@ pub struct Runtime {
     per_pcu: Vec<(u32, u32)>,
     /// Of them, coupled messages (ALGORITHM.md §9).
     coupled_per_pcu: Vec<(u32, u32)>,
+    /// Per PCU: it takes a relative task's coupling message from its parent
+    /// (on a b-path), for [`blame`].
+    fed: Vec<bool>,
     fault: Option<(u64, String, FaultKind)>,
     closed: bool,
     reports: Vec<FromPcu>,
@@ -160,6 +163,9 @@ impl Runtime {
         };
         let mut wirings = Wiring::of(&network, &parts.part);
         crate::coupling::wire(&mut wirings, &couplings);
+        let fed: Vec<bool> = (wirings.iter())
+            .map(|w| matches!(w.path, PathRole::Path { b: true, .. }))
+            .collect();
         // The PCUs the handle begins each tick with: the tips, and the
         // common ancestors that are their relative task's `a` (they open
         // the coupling pass before any child speaks).
@@ -263,6 +269,7 @@ impl Runtime {
             latencies: super::latency::Latencies::new(),
             per_pcu: vec![(0, 0); n],
             coupled_per_pcu: vec![(0, 0); n],
+            fed,
             fault: None,
             closed: false,
             reports: Vec::with_capacity(2 * n),
@@ -524,7 +531,7 @@ impl Runtime {
         let got = self.collect(n, 2 * self.deadline, during, |r| {
             matches!(r.report, Report::Pose { .. })
         })?;
-        match blame(&got, &self.network) {
+        match blame(&got, &self.network, &self.fed) {
             Some((pcu, kind)) => self.fail(self.tick, pcu, kind),
             None => Ok(()),
         }
@@ -638,7 +645,7 @@ impl Runtime {
         if dt > 0.0 && took.as_secs_f64() > dt {
             self.missed += 1;
         }
-        if let Some((pcu, kind)) = blame(&got, &self.network) {
+        if let Some((pcu, kind)) = blame(&got, &self.network, &self.fed) {
             return self.fail(tick, pcu, kind);
         }
         self.clamped.clear();
