@@ -688,6 +688,12 @@ fn main() {
         return;
     }
     let mut c = Criterion::default().configure_from_args();
+    // DPIK_BENCH_RUNTIME=relative: the relative-task comparison alone.
+    if std::env::var("DPIK_BENCH_RUNTIME").as_deref() == Ok("relative") {
+        relative(&mut c);
+        c.final_summary();
+        return;
+    }
     runtime(&mut c);
     relative(&mut c);
     floors(&mut c);

@@ -220,20 +220,8 @@ fn write_case(
 
 fn tick(c: &mut Criterion) {
     for (name, s, mut tasks, urdf) in cases() {
-        let mut thetas = Vec::new();
-        for (i, t) in tasks.iter_mut().enumerate() {
-            let theta: Vec<f64> = (0..t.task.rows())
-                .map(|r| 0.1 * (r as f64 + 1.0) * if i % 2 == 0 { 1.0 } else { -1.0 })
-                .collect();
-            t.task.set_velocity(&theta).expect("θ̄");
-            thetas.push(theta);
-        }
-        let q: Vec<f64> = s
-            .neutral()
-            .iter()
-            .enumerate()
-            .map(|(i, x)| x + 0.1 * ((i % 5) as f64 - 2.0))
-            .collect();
+        let thetas = velocity_targets(&mut tasks);
+        let q = bench_q(&s);
         let mu = vec![1e-4; s.dof()];
         // Pinocchio's model data for the 1000-joint chain took more than the
         // VM's 24 GiB (the OOM killer ended it): its side stops at 100.
@@ -269,16 +257,7 @@ fn tick(c: &mut Criterion) {
         }
         g.warm_up_time(Duration::from_millis(500))
             .measurement_time(Duration::from_secs(2));
-        // A closed-loop tick: q advances by q̇ dt, so the down pass recomputes
-        // every pose (the forward kinematics of the next tick; a PCU whose q
-        // and parent pose did not change would skip it). dt = 1e-9 s keeps the
-        // configuration where it is (it drifts by about 1e-3 over a run).
-        g.bench_function(BenchmarkId::new("dp_sequential", s.dof()), |b| {
-            b.iter(|| black_box(exec.tick(1e-9).expect("tick").gamma))
-        });
-        g.bench_function(BenchmarkId::new("dp_square_root", s.dof()), |b| {
-            b.iter(|| black_box(root_form.tick(1e-9).expect("tick").gamma))
-        });
+        dp_routes(&mut g, s.dof(), &mut exec, &mut root_form);
         g.bench_function(BenchmarkId::new("centralized_cholesky", s.dof()), |b| {
             b.iter(|| black_box(central.step(black_box(&q)).expect("positive definite")[0]))
         });
@@ -293,6 +272,47 @@ fn tick(c: &mut Criterion) {
     }
 }
 
+/// Each task's velocity target `θ̄` (rows 0.1, 0.2, …, sign alternating by
+/// task), set and returned.
+fn velocity_targets(tasks: &mut [TaskSpec]) -> Vec<Vec<f64>> {
+    let mut thetas = Vec::new();
+    for (i, t) in tasks.iter_mut().enumerate() {
+        let theta: Vec<f64> = (0..t.task.rows())
+            .map(|r| 0.1 * (r as f64 + 1.0) * if i % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        t.task.set_velocity(&theta).expect("θ̄");
+        thetas.push(theta);
+    }
+    thetas
+}
+
+/// The configuration every case is timed at: neutral, moved by up to 0.2.
+fn bench_q(s: &Structure) -> Vec<f64> {
+    (s.neutral().iter().enumerate())
+        .map(|(i, x)| x + 0.1 * ((i % 5) as f64 - 2.0))
+        .collect()
+}
+
+/// The DP tick's two routes into `g`: a closed-loop tick (q advances by
+/// q̇ dt, so the down pass recomputes every pose — the forward kinematics
+/// of the next tick; a PCU whose q and parent pose did not change would
+/// skip it — and dt = 1e-9 s keeps the configuration where it is: it
+/// drifts by about 1e-3 over a run), in the information and the
+/// square-root form.
+fn dp_routes(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    dof: usize,
+    exec: &mut Sequential,
+    root_form: &mut Sequential,
+) {
+    g.bench_function(BenchmarkId::new("dp_sequential", dof), |b| {
+        b.iter(|| black_box(exec.tick(1e-9).expect("tick").gamma))
+    });
+    g.bench_function(BenchmarkId::new("dp_square_root", dof), |b| {
+        b.iter(|| black_box(root_form.tick(1e-9).expect("tick").gamma))
+    });
+}
+
 /// Talos, its left gripper's pose relative to the right one's and both
 /// feet's pose: the 12-dim coupled messages on both arms, the 6-dim ones
 /// elsewhere; against the oracle's dense solve of the same rows
@@ -305,15 +325,8 @@ fn relative(c: &mut Criterion) {
         Task::of(TaskKind::Pose),
     )];
     tasks.extend(pose(&["left_sole_link", "right_sole_link"]));
-    for (i, t) in tasks.iter_mut().enumerate() {
-        let theta: Vec<f64> = (0..t.task.rows())
-            .map(|r| 0.1 * (r as f64 + 1.0) * if i % 2 == 0 { 1.0 } else { -1.0 })
-            .collect();
-        t.task.set_velocity(&theta).expect("θ̄");
-    }
-    let q: Vec<f64> = (s.neutral().iter().enumerate())
-        .map(|(i, x)| x + 0.1 * ((i % 5) as f64 - 2.0))
-        .collect();
+    velocity_targets(&mut tasks);
+    let q = bench_q(&s);
     let mu = vec![1e-4; s.dof()];
     let damping = Damping::PerJoint(mu.clone());
     let mut exec = Sequential::new(&s, &tasks, &damping).expect("executor");
@@ -333,12 +346,7 @@ fn relative(c: &mut Criterion) {
     let mut g = c.benchmark_group("tick/talos_relative");
     g.warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(2));
-    g.bench_function(BenchmarkId::new("dp_sequential", s.dof()), |b| {
-        b.iter(|| black_box(exec.tick(1e-9).expect("tick").gamma))
-    });
-    g.bench_function(BenchmarkId::new("dp_square_root", s.dof()), |b| {
-        b.iter(|| black_box(root_form.tick(1e-9).expect("tick").gamma))
-    });
+    dp_routes(&mut g, s.dof(), &mut exec, &mut root_form);
     g.bench_function(BenchmarkId::new("oracle_dense", s.dof()), |b| {
         b.iter(|| {
             black_box(
