@@ -365,3 +365,33 @@ fn the_summary_counts_the_edges_each_transport_carried() {
     );
     assert!(out.contains(&want), "{out}");
 }
+
+/// A relative task whose coupled paths cross every kind of edge: Talos'
+/// left gripper relative to the right one (its a-path the left arm — a
+/// worker process, then a Zenoh worker from its fourth joint —, its b-path
+/// the right arm on a thread) while both feet hold (one leg on the other
+/// Zenoh worker): the coupled messages over iceoryx2, Zenoh and in memory,
+/// bit for bit the sequential executor's ticks.
+#[test]
+fn a_relative_task_across_threads_processes_and_zenoh_matches_bit_for_bit() {
+    let _serial = serial();
+    let workers = Workers::start(2);
+    let talos = robot("talos_data/robots/talos_reduced.urdf");
+    let plan = talos_everywhere(&workers);
+    let (mut tasks, refs) = pose_tasks(&talos, &["left_sole_link", "right_sole_link"], 3);
+    tasks.push(TaskSpec::relative(
+        "gripper_left_base_link",
+        "gripper_right_base_link",
+        Task::of(TaskKind::Pose),
+    ));
+    // The grippers close in at 5 cm/s along world x.
+    let theta = [0.0, 0.0, 0.0, 0.05, 0.0, 0.0];
+    tasks[2].task.set_velocity(&theta).unwrap();
+    lockstep(
+        &talos,
+        &tasks,
+        &refs,
+        300,
+        options(&plan, Duration::from_secs(5)),
+    );
+}
