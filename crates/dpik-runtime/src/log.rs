@@ -472,8 +472,9 @@ impl Telemetry {
     /// The objects the relative tasks' links hold, at the tick of `t`: per
     /// task a box from its other link `b`'s origin to its tool, in `b`'s
     /// frame (it moves with `b`, and stays put on it while the grip holds).
-    /// A task whose link is gone with its module holds nothing.
-    fn held(&self, t: &TickLog<'_>) -> SceneUpdate {
+    /// `link` gives a link's world pose at the tick, `None` for one gone
+    /// with its module (a task of it then holds nothing).
+    fn held(&self, t: &TickLog<'_>, link: impl Fn(&str) -> Option<Pose>) -> SceneUpdate {
         let brown = Some(Color {
             r: 0.72,
             g: 0.52,
@@ -483,8 +484,7 @@ impl Telemetry {
         let mut entities = Vec::new();
         for (i, k) in t.tasks.iter().enumerate() {
             let Some(b) = k.relative_to else { continue };
-            let at = |link| self.structure.link_pose(t.q, link);
-            let (Ok(a), Ok(frame)) = (at(k.link), at(b)) else {
+            let (Some(a), Some(frame)) = (link(k.link), link(b)) else {
                 continue;
             };
             let rel = frame.inverse() * a * k.tool;
@@ -533,8 +533,19 @@ impl Telemetry {
         self.messages += 5;
         // Nothing is built for a channel nobody takes (a live view without
         // a viewer and no log): the loop then pays nothing.
+        let relative = t.tasks.iter().any(|k| k.relative_to.is_some());
+        let needed =
+            c.tf.has_sinks() || (relative && (c.targets.has_sinks() || c.scene.has_sinks()));
+        // Every link's pose, once, for the channels that need them.
+        let poses = match needed {
+            true => self.structure.forward_kinematics(t.q)?,
+            false => Vec::new(),
+        };
+        let link = |name: &str| {
+            let i = self.structure.links().iter().position(|l| l.name == name)?;
+            poses.get(i).copied()
+        };
         if c.tf.has_sinks() {
-            let poses = self.structure.forward_kinematics(t.q)?;
             let transforms = self
                 .structure
                 .links()
@@ -570,26 +581,26 @@ impl Telemetry {
             c.joints.log_with_time(&joints, ns);
         }
         if c.targets.has_sinks() {
-            let mut poses = Vec::with_capacity(t.tasks.len());
+            let mut targets = Vec::with_capacity(t.tasks.len());
             for k in t.tasks {
                 let Some(target) = &k.target else { continue };
                 // A relative task's target moves with its other link (none
                 // where that link is gone with its module).
-                match k.relative_to.map(|b| self.structure.link_pose(t.q, b)) {
-                    Some(Ok(b)) => poses.push(pose(&(b * target))),
-                    Some(Err(_)) => {}
-                    None => poses.push(pose(target)),
+                match k.relative_to.map(link) {
+                    Some(Some(b)) => targets.push(pose(&(b * target))),
+                    Some(None) => {}
+                    None => targets.push(pose(target)),
                 }
             }
             let targets = PosesInFrame {
                 timestamp: stamp,
                 frame_id: self.root.clone(),
-                poses,
+                poses: targets,
             };
             c.targets.log_with_time(&targets, ns);
         }
-        if c.scene.has_sinks() && t.tasks.iter().any(|k| k.relative_to.is_some()) {
-            c.scene.log_with_time(&self.held(t), ns);
+        if c.scene.has_sinks() && relative {
+            c.scene.log_with_time(&self.held(t, link), ns);
             self.messages += 1;
         }
         if c.tasks.has_sinks() {

@@ -403,7 +403,8 @@ impl Actor {
     }
 
     /// A coupled message from the neighbour `from` (ALGORITHM.md §9). One
-    /// of a tick already done (after a fault) is dropped.
+    /// of a tick already done (after a fault), or from a PCU that is not the
+    /// neighbour it would come from, is dropped.
     fn on_coupled(
         &mut self,
         from: usize,
@@ -411,7 +412,8 @@ impl Actor {
         mut msg: Box<Coupled>,
         out: &mut impl Outbox,
     ) -> TResult<()> {
-        if msg.tick < self.current_tick() {
+        let from_parent = self.wiring.parent == Some(from);
+        if msg.tick < self.current_tick() || (hop != Hop::Up && !from_parent) {
             return Ok(());
         }
         self.start();

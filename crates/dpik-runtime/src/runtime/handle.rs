@@ -759,7 +759,8 @@ impl Runtime {
         let bytes: u64 = (self.per_pcu.iter().zip(&self.coupled_per_pcu))
             .map(|(&(u, d), &(cu, cd))| {
                 let size = |n: u32, s: usize| u64::from(n) * s as u64;
-                size(u - cu, Up::SIZE) + size(d - cd, Down::SIZE) + size(cu + cd, Coupled::SIZE)
+                let (u6, d6) = (u.saturating_sub(cu), d.saturating_sub(cd));
+                size(u6, Up::SIZE) + size(d6, Down::SIZE) + size(cu + cd, Coupled::SIZE)
             })
             .sum();
         Stats {

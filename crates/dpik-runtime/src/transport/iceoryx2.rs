@@ -574,31 +574,32 @@ impl Transport for Iceoryx2 {
         let mut coupled = HashMap::new();
         for w in pcus {
             let i = w.pcu;
+            // Each coupled edge to another worker, both ways: what `i` sends
+            // `to`, and what `to` sends `i`.
             for (to, k) in w.coupled_edges() {
                 if k == part {
                     continue;
                 }
-                let event = if w.parent == Some(to) {
-                    coupled_up_from(i)
+                let (sent, taken) = if w.parent == Some(to) {
+                    (coupled_up_from(i), coupled_down_to(i))
                 } else {
-                    coupled_down_to(to)
+                    (coupled_down_to(to), coupled_up_from(to))
                 };
                 let s = Self::coupled_service(&node, i, to)?;
                 coupled.insert(
                     (i, to),
                     Outlet {
                         publisher: s.publisher()?,
-                        bells: vec![(bell(k)?, event)],
+                        bells: vec![(bell(k)?, sent)],
                     },
                 );
-                let (from, event) = if w.parent == Some(to) {
-                    (to, coupled_down_to(i))
-                } else {
-                    (to, coupled_up_from(to))
-                };
-                let sub = Self::coupled_service(&node, from, i)?.subscriber()?;
-                inlets.push(Inlet::Coupled { sub, from, to: i });
-                by_event.insert(event.as_value(), inlets.len() - 1);
+                let sub = Self::coupled_service(&node, to, i)?.subscriber()?;
+                inlets.push(Inlet::Coupled {
+                    sub,
+                    from: to,
+                    to: i,
+                });
+                by_event.insert(taken.as_value(), inlets.len() - 1);
             }
             if let (Some(p), Some(k)) = (w.parent, w.parent_part) {
                 if k != part {
