@@ -993,6 +993,8 @@ impl PyRuntime {
     /// Statistics of the run so far: `ticks`, tick latency `latency_p50_us`,
     /// `latency_p99_us`, `latency_max_us` (µs), `messages_per_tick`,
     /// `bytes_per_tick`, `up_bytes` and `down_bytes` (message sizes),
+    /// `coupled_messages_per_tick` and `coupled_bytes` (relative tasks'
+    /// coupled messages, among the messages, and their size),
     /// `placement`, `workers`, `transport`, `edges_in_memory`,
     /// `edges_transported` (between workers), `edges_over_zenoh` (those of
     /// them with an end on another host) and `missed_periods` (ticks with
@@ -1008,6 +1010,11 @@ impl PyRuntime {
         d.set_item("bytes_per_tick", s.bytes_per_tick)?;
         d.set_item("up_bytes", s.up_bytes)?;
         d.set_item("down_bytes", s.down_bytes)?;
+        let coupled: u64 = (s.coupled_per_pcu.iter())
+            .map(|&(u, d)| u64::from(u) + u64::from(d))
+            .sum();
+        d.set_item("coupled_messages_per_tick", coupled)?;
+        d.set_item("coupled_bytes", s.coupled_bytes)?;
         d.set_item("placement", s.placement.to_string())?;
         d.set_item("workers", s.workers)?;
         d.set_item("transport", s.transport.to_string())?;

@@ -83,4 +83,8 @@ def test_the_runtime_solves_relative_tasks_bit_for_bit(robots):
         with dpik.Runtime(robot, tasks, transport=transport, placement=placement) as rt:
             rt.set_positions(q)
             got = rt.step_velocity(targets)
+            stats = rt.stats()
         assert np.array_equal(got, want), (transport, placement)
+        # Both arms carry the coupled messages (2 KB each).
+        assert stats["coupled_messages_per_tick"] > 20, stats
+        assert stats["coupled_bytes"] > 2000, stats

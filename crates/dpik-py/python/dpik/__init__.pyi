@@ -306,6 +306,8 @@ class Stats(TypedDict):
     bytes_per_tick: int
     up_bytes: int
     down_bytes: int
+    coupled_messages_per_tick: int
+    coupled_bytes: int
     placement: str
     workers: int
     transport: str
