@@ -54,6 +54,24 @@ fn against_oracle(
     (e_q, e_c)
 }
 
+/// [`against_oracle`] in both forms: q̇ and cost to 1e-9; `what` names
+/// the case.
+fn both_forms_equal_the_oracle(
+    s: &Structure,
+    q: &[f64],
+    tasks: &[TaskSpec],
+    mu: &[f64],
+    what: &str,
+) {
+    for form in [Form::Information, Form::SquareRoot] {
+        let (e_q, e_c) = against_oracle(s, q, tasks, mu, form);
+        assert!(
+            e_q < 1e-9 && e_c < 1e-9,
+            "{what}, {form:?}: q̇ {e_q:e}, cost {e_c:e}"
+        );
+    }
+}
+
 /// 1–3 relative tasks whose coupled paths are disjoint (pairs drawn at
 /// random, those the executor refuses for sharing a PCU drawn again), plus
 /// 0–3 absolute tasks.
@@ -96,16 +114,7 @@ fn relative_tasks_on_random_trees_equal_the_oracle() {
         let mu: Vec<f64> = (0..s.dof())
             .map(|_| 10f64.powf(-3.0 * rng.next()))
             .collect();
-        let (e_q, e_c) = against_oracle(&s, &q, &tasks, &mu, Form::Information);
-        assert!(
-            e_q < 1e-9 && e_c < 1e-9,
-            "seed {seed}, P form: q̇ {e_q:e}, cost {e_c:e}"
-        );
-        let (e_q, e_c) = against_oracle(&s, &q, &tasks, &mu, Form::SquareRoot);
-        assert!(
-            e_q < 1e-9 && e_c < 1e-9,
-            "seed {seed}, √ form: q̇ {e_q:e}, cost {e_c:e}"
-        );
+        both_forms_equal_the_oracle(&s, &q, &tasks, &mu, &format!("seed {seed}"));
     }
     assert!(relative >= 60, "only {relative} relative tasks drawn");
 }
@@ -124,13 +133,7 @@ fn a_body_relative_to_its_ancestor_and_the_reverse_equal_the_oracle() {
         ];
         let q: Vec<f64> = (0..s.dof()).map(|_| 2.0 * rng.sym()).collect();
         let mu = vec![1e-3; s.dof()];
-        for form in [Form::Information, Form::SquareRoot] {
-            let (e_q, e_c) = against_oracle(&s, &q, &tasks, &mu, form);
-            assert!(
-                e_q < 1e-9 && e_c < 1e-9,
-                "{a} rel {b}, {form:?}: q̇ {e_q:e}, cost {e_c:e}"
-            );
-        }
+        both_forms_equal_the_oracle(&s, &q, &tasks, &mu, &format!("{a} rel {b}"));
     }
 }
 
@@ -192,13 +195,7 @@ fn two_arm_robots_hands_relative_to_each_other_equal_the_oracle() {
             ];
             let q: Vec<f64> = s.neutral().iter().map(|x| x + 0.3 * rng.sym()).collect();
             let mu = vec![1e-3; s.dof()];
-            for form in [Form::Information, Form::SquareRoot] {
-                let (e_q, e_c) = against_oracle(&s, &q, &tasks, &mu, form);
-                assert!(
-                    e_q < 1e-9 && e_c < 1e-9,
-                    "{urdf} {form:?}: q̇ {e_q:e}, cost {e_c:e}"
-                );
-            }
+            both_forms_equal_the_oracle(&s, &q, &tasks, &mu, urdf);
         }
     }
 }

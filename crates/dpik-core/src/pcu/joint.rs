@@ -122,12 +122,7 @@ impl JointPcu {
     #[inline]
     pub fn up(&mut self, msg: &mut Up, from_child: bool) {
         let tick = self.tick + 1;
-        let mut status = if from_child {
-            accept_up(self.id, tick, self.form, msg, false)
-        } else {
-            *msg = Up::empty(tick, self.form);
-            Status::OK
-        };
+        let mut status = self.take_child(msg, from_child, false);
         if !status.is_fault() {
             status = gather(
                 self.id,
@@ -269,12 +264,7 @@ impl JointPcu {
     /// own elimination as in [`JointPcu::up`].
     pub fn meet_close(&mut self, msg: &mut Up, from_child: bool, wide: &Coupled, is_b: bool) {
         let tick = self.tick + 1;
-        let mut status = if from_child {
-            accept_up(self.id, tick, self.form, msg, true)
-        } else {
-            *msg = Up::empty(tick, self.form);
-            Status::OK
-        };
+        let mut status = self.take_child(msg, from_child, true);
         if !status.is_fault() {
             status = coupled::close(
                 self.id,
@@ -318,6 +308,20 @@ impl JointPcu {
             msg.status = status;
         }
         self.step_down(msg, Some(self.k2.dot(&side.twist)));
+    }
+
+    /// The child's up message of the next tick, checked (its numbers too
+    /// if `numbers`, see `accept_up`); at a tip (`!from_child`) `msg`
+    /// becomes the empty message of that tick.
+    #[inline]
+    fn take_child(&self, msg: &mut Up, from_child: bool, numbers: bool) -> Status {
+        let tick = self.tick + 1;
+        if from_child {
+            accept_up(self.id, tick, self.form, msg, numbers)
+        } else {
+            *msg = Up::empty(tick, self.form);
+            Status::OK
+        }
     }
 
     /// Eliminates the joint from the cost in `msg` (in the form `gather`
