@@ -264,7 +264,7 @@ fn inspect_prints_the_pcu_network_and_where_tasks_sit() {
     let (out, err) = text(&o);
     assert!(o.status.success(), "{err}");
     assert!(
-        out.contains("messages of 256 (up) and 176 (down) bytes"),
+        out.contains("messages of 264 (up) and 176 (down) bytes"),
         "{out}"
     );
     assert!(out.contains("panda_joint7 (joint)"), "{out}");

@@ -526,7 +526,7 @@ fn the_report_counts_constant_size_messages_per_pcu() {
         assert_eq!(t.down_messages as usize, down);
         assert_eq!(
             t.bytes as usize,
-            t.up_messages as usize * 256 + t.down_messages as usize * 176
+            t.up_messages as usize * 264 + t.down_messages as usize * 176
         );
     }
     // The per-task residuals add up to γ less the damping term.

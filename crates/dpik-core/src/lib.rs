@@ -2,10 +2,12 @@
 //!
 //! Every joint of a modular robot, with the link it carries, is a 1-DoF
 //! "atomic manipulator" with its own processing and communication unit (PCU).
-//! This crate holds what one PCU computes, and nothing else: the PCUs
-//! ([`JointPcu`], [`YNode`], [`Root`]), the constant-size value function they
-//! pass up ([`Quadratic`], or [`Factor`] in square-root form), the tasks they own ([`Task`]), the joint screws
-//! ([`Screw`]) and the two messages ([`Up`], [`Down`]). No PCU can see the
+//! This crate holds what one PCU computes, and nothing else: the PCU
+//! ([`Pcu`], of one [`Kind`]: a [`JointPcu`], a [`YNode`] or the [`Root`]),
+//! the constant-size value function it passes up ([`Quadratic`], or
+//! [`Factor`] in square-root form: a [`Cost`]), the tasks it owns
+//! ([`Task`]), the joint screws ([`Screw`]) and the messages ([`Up`],
+//! [`Down`], and [`Coupled`] on a relative task's paths). No PCU can see the
 //! structure: each constructor takes local parameters only.
 //!
 //! Conventions (ALGORITHM.md §1): the world frame is the root link's frame;
@@ -36,9 +38,10 @@ pub use error::{check_numbers, Error, Input, TrajectoryFault, MAX_MAGNITUDE};
 pub use factor::{Factor, Row, Tri6};
 pub use kinematics::{pose_error, JointKind, JointModel, Limits, Pose};
 pub use message::{
-    Command, Coupled, Down, FaultKind, FromPcu, Injection, PcuId, Report, Status, TickDone, Up,
+    Command, Cost, Coupled, DecodeError, Down, FaultKind, FromPcu, Injection, PcuId, Report,
+    Status, TickDone, Up, UpFrame,
 };
-pub use pcu::{JointPcu, PathEnd, Root, YNode};
+pub use pcu::{JointPcu, Kind, Params, PathEnd, Pcu, Root, YNode};
 pub use quadratic::{Form, Policy, Quadratic, Sym6, RANK_TOLERANCE};
 pub use screw::{twist_at, Screw, Twist};
 pub use task::{Gains, PoseError, Reference, Selection, Task, TaskKind};

@@ -34,7 +34,7 @@ def test_step_velocity_equals_solve_velocity_exactly(name, placement, transport,
             assert np.array_equal(rt.positions, q)  # no integration
         stats = rt.stats()
     assert stats["ticks"] == 3
-    assert stats["up_bytes"] == dpik.UP_MESSAGE_BYTES == 256
+    assert stats["up_bytes"] == dpik.UP_MESSAGE_BYTES == 264
     assert stats["down_bytes"] == dpik.DOWN_MESSAGE_BYTES == 176
     assert stats["latency_p50_us"] > 0 and stats["latency_max_us"] >= stats["latency_p99_us"]
     assert stats["placement"] == placement and stats["transport"] == transport

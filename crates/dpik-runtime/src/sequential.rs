@@ -17,9 +17,10 @@ use crate::error::{Error, Result};
 use crate::motion::Drive;
 use crate::structure::{Network, Structure};
 use crate::tasks::TaskSpec;
-use crate::units::{Damping, Layout, Pcus, Unit};
+use crate::units::{Damping, Layout, Pcus};
 use dpik_core::{
-    Coupled, Down, Form, JointPcu, PathEnd, Pose, PoseError, Reference, Status, Task, Twist, Up,
+    Coupled, Down, Form, JointPcu, PathEnd, Pcu, Pose, PoseError, Reference, Status, Task, Twist,
+    Up,
 };
 
 /// What one PCU sent in a tick.
@@ -143,7 +144,7 @@ impl Sequential {
             .iter()
             .map(|t| Ok(t.partner_body(structure)?.map(|b| network.owner[b])))
             .collect::<Result<Vec<_>>>()?;
-        let form = pcus.root.form();
+        let form = pcus.root().form();
         let mut exec = Sequential {
             network,
             pcus,
@@ -165,7 +166,7 @@ impl Sequential {
                 ..Default::default()
             },
         };
-        exec.outside = exec.joints().map(outside_range).collect();
+        exec.outside = exec.joints().map(JointPcu::outside_range).collect();
         exec.plan();
         exec.pose_pass();
         Ok(exec)
@@ -173,7 +174,7 @@ impl Sequential {
 
     /// The form of the up messages (ALGORITHM.md §3, §3a).
     pub fn form(&self) -> Form {
-        self.pcus.root.form()
+        self.pcus.root().form()
     }
 
     /// The PCU network.
@@ -199,12 +200,12 @@ impl Sequential {
         let mut replan = false;
         for (j, &x) in q.iter().enumerate() {
             let node = self.layout.joint_node[j];
-            if let Some(p) = self.pcus.unit_mut(node).and_then(Unit::joint_mut) {
+            if let Some(p) = self.pcus.0.get_mut(node).and_then(Pcu::joint_mut) {
                 p.set_position(x).map_err(|source| Error::Joint {
                     joint: self.layout.joint_names[j].clone(),
                     source,
                 })?;
-                let outside = outside_range(p);
+                let outside = p.outside_range();
                 replan |= outside != self.outside[j];
                 self.outside[j] = outside;
             }
@@ -223,13 +224,9 @@ impl Sequential {
         let nodes = &self.network.nodes;
         let mut busy = core::mem::take(&mut self.scratch);
         busy.clear();
-        busy.push(true);
-        busy.extend(
-            self.pcus
-                .units
-                .iter()
-                .map(|u| !u.tasks().is_empty() || u.joint().is_some_and(outside_range)),
-        );
+        busy.extend(self.pcus.0.iter().enumerate().map(|(i, p)| {
+            i == 0 || !p.tasks().is_empty() || p.joint().is_some_and(JointPcu::outside_range)
+        }));
         // Every PCU of a coupled path runs: `b` may carry no task of its own.
         for i in self.couplings.iter().flat_map(Coupling::pcus) {
             busy[i] = true;
@@ -245,9 +242,9 @@ impl Sequential {
             self.scratch = busy;
             return;
         }
-        for (unit, &runs) in self.pcus.units.iter_mut().zip(&busy[1..]) {
-            if let (Some(j), false) = (unit.joint_mut(), runs) {
-                j.halt();
+        for (pcu, &runs) in self.pcus.0.iter_mut().zip(&busy) {
+            if !runs {
+                pcu.halt();
             }
         }
         self.wiring = Wiring::of(&self.network, &busy);
@@ -283,7 +280,7 @@ impl Sequential {
         self.layout
             .joint_node
             .iter()
-            .filter_map(|&n| self.pcus.unit(n).and_then(Unit::joint))
+            .filter_map(|&n| self.pcus.0.get(n).and_then(Pcu::joint))
     }
 
     fn task_mut(&mut self, index: usize) -> Result<&mut Task> {
@@ -305,7 +302,7 @@ impl Sequential {
     /// Locks or frees the joint named `joint`; see [`JointPcu::set_locked`].
     pub fn set_locked(&mut self, joint: &str, locked: bool) -> Result<()> {
         let node = self.layout.joint_node[self.layout.joint(joint)?];
-        if let Some(p) = self.pcus.unit_mut(node).and_then(Unit::joint_mut) {
+        if let Some(p) = self.pcus.0.get_mut(node).and_then(Pcu::joint_mut) {
             p.set_locked(locked);
         }
         Ok(())
@@ -313,8 +310,8 @@ impl Sequential {
 
     /// Every joint commands zero velocity (between ticks).
     pub fn stop(&mut self) {
-        for j in self.pcus.units.iter_mut().filter_map(Unit::joint_mut) {
-            j.halt();
+        for p in &mut self.pcus.0 {
+            p.halt();
         }
     }
 
@@ -351,44 +348,42 @@ impl Sequential {
     /// For a relative task, the world pose and twist of its other body now.
     fn partner_pose(&self, index: usize) -> Option<(Pose, Twist)> {
         let node = (*self.partner.get(index)?)?;
-        Some(match self.pcus.unit(node) {
-            Some(u) => (*u.pose(), *u.twist()),
-            None => (Pose::identity(), Twist::zeros()),
-        })
+        let p = self.pcus.0.get(node)?;
+        Some((*p.pose(), *p.twist()))
     }
 
     /// The pose-only down pass (before the first tick, after new positions).
     fn pose_pass(&mut self) {
-        let tick = self.pcus.root.tick();
-        let first = self.pcus.root.pose_pass(tick);
-        self.down_pass(first);
+        let tick = self.pcus.root().tick();
+        self.down_pass(Down::pose_only(tick, &Pose::identity()));
     }
 
-    /// Root → tips: `first` is the root's message; every other running PCU
-    /// transforms its parent's message in place (a fan-out copies it first).
+    /// Root → tips: `first` is the handle's message to the root (a pose
+    /// pass, or the tick's period); every running PCU transforms its
+    /// parent's message in place (a fan-out copies it first).
     fn down_pass(&mut self, first: Down) {
         let w = &self.wiring;
-        if let Role::Meet { t } = self.roles[0] {
-            self.sides[t] = self.pcus.root.meet_sides(&first);
-        }
         self.down[0] = first;
+        let root = self.pcus.root_mut();
+        root.down(&mut self.down[0]);
+        if let Role::Meet { t } = self.roles[0] {
+            self.sides[t] = root.meet_sides(&self.down[0]);
+        }
         for &i in &w.order {
             let i = i as usize;
             let slot = w.down_slot[i] as usize;
             if slot == i {
                 self.down[i] = self.down[w.down_slot[w.parent[i] as usize] as usize];
             }
-            let Some(u) = self.pcus.unit_mut(i) else {
-                continue;
-            };
+            let p = &mut self.pcus.0[i];
             let msg = &mut self.down[slot];
             match self.roles[i] {
-                Role::Plain => u.down(msg),
-                Role::A { t, k } => u.down_path(msg, &self.sides[t].0, Role::end(k, PathEnd::A)),
-                Role::B { t, k } => u.down_path(msg, &self.sides[t].1, Role::end(k, PathEnd::B)),
+                Role::Plain => p.down(msg),
+                Role::A { t, k } => p.down_path(msg, &self.sides[t].0, Role::end(k, PathEnd::A)),
+                Role::B { t, k } => p.down_path(msg, &self.sides[t].1, Role::end(k, PathEnd::B)),
                 Role::Meet { t } => {
-                    u.down(msg);
-                    self.sides[t] = u.meet_sides(msg);
+                    p.down(msg);
+                    self.sides[t] = p.meet_sides(msg);
                 }
             }
         }
@@ -405,7 +400,8 @@ impl Sequential {
             w,
             up: &mut self.up,
         };
-        for &i in w.order.iter().rev() {
+        // Every running PCU, tips first; the root last.
+        for &i in w.order.iter().rev().chain(&[0]) {
             let i = i as usize;
             match self.roles[i] {
                 Role::Plain => pass.plain(i),
@@ -419,29 +415,13 @@ impl Sequential {
                 Role::Meet { t } => pass.meet(i, &self.couplings[t], &mut self.wide[t]),
             }
         }
-        let root_status = match self.roles[0] {
-            Role::Meet { t } => {
-                let c = &self.couplings[t];
-                pass.open(0, c, &mut self.wide[t]);
-                let off = pass.off_path(0, c);
-                let wide = &self.wide[t];
-                let up = &*pass.up;
-                let children = off.iter().map(|&k| &up[w.up_slot[k] as usize]);
-                pass.pcus.root.meet_close(children, wide, c.meet_is_b())
-            }
-            _ => {
-                let up = &*pass.up;
-                pass.pcus.root.up(w.children[0]
-                    .iter()
-                    .map(|&c| &up[w.up_slot[c as usize] as usize]))
-            }
-        };
-        let root = &mut self.pcus.root;
-        let first = root.down(dt);
-        self.down_pass(first);
-        let root = &self.pcus.root;
+        self.down_pass(Down::period(dt));
+        let root = self.pcus.root();
+        let (gamma, root_status) = root
+            .root_part()
+            .map_or((f64::NAN, Status::OK), |r| (r.gamma(), r.status()));
         self.report.tick = root.tick();
-        self.report.gamma = root.gamma();
+        self.report.gamma = gamma;
         if let Some((kind, pcu)) = root_status.fault_kind() {
             return Err(Error::Fault {
                 tick: root.tick(),
@@ -521,28 +501,22 @@ impl UpPass<'_> {
     /// A PCU on no coupled path: ALGORITHM.md §3 as usual.
     fn plain(&mut self, i: usize) {
         let w = self.w;
-        let up = &mut *self.up;
-        let slot = w.up_slot[i] as usize;
-        let children = &w.children[i];
-        match self.pcus.unit_mut(i) {
-            Some(Unit::Joint(p)) => p.up(&mut up[slot], !children.is_empty()),
-            Some(Unit::Y(y)) => {
-                // With every child idle, the message it would get is the
-                // zero cost of this tick.
-                let mut msg = match children.first() {
-                    Some(_) => up[slot],
-                    None => Up::empty(y.tick() + 1, y.form()),
-                };
-                let others = children.iter().skip(1);
-                y.up(
-                    &mut msg,
-                    others.map(|&c| &up[w.up_slot[c as usize] as usize]),
-                );
-                up[slot] = msg;
-            }
-            // `order` holds every running PCU but the root.
-            None => {}
+        // The first running child's message lies where `i`'s goes.
+        let (children, slot) = (&w.children[i], w.up_slot[i] as usize);
+        let p = &mut self.pcus.0[i];
+        let others = children
+            .iter()
+            .skip(1)
+            .map(|&c| w.up_slot[c as usize] as usize);
+        if children.len() <= 1 {
+            // A chain's message is transformed where it lies.
+            p.up(&mut self.up[slot], !children.is_empty(), []);
+            return;
         }
+        let mut msg = self.up[slot];
+        let up = &*self.up;
+        p.up(&mut msg, true, others.map(|k| &up[k]));
+        self.up[slot] = msg;
     }
 
     /// A PCU of a coupled path (ALGORITHM.md §9 steps 1, 3), whose on-path
@@ -554,9 +528,7 @@ impl UpPass<'_> {
             .iter()
             .map(|&c| c as usize)
             .filter(move |&c| Some(c) != child);
-        if let Some(u) = self.pcus.unit_mut(i) {
-            u.up_path(wide, end, off.map(|c| &up[w.up_slot[c] as usize]));
-        }
+        self.pcus.0[i].up_path(wide, end, off.map(|c| &up[w.up_slot[c] as usize]));
     }
 
     /// The running children of the common ancestor `c.meet` off both paths.
@@ -569,36 +541,27 @@ impl UpPass<'_> {
             .collect()
     }
 
-    /// The common ancestor's opening, then the coupling pass down the b-path
-    /// and the b-path's up pass (ALGORITHM.md §9 steps 2, 3).
-    fn open(&mut self, i: usize, c: &Coupling, wide: &mut Coupled) {
-        match self.pcus.unit_mut(i) {
-            Some(u) => u.meet_open(wide, c.meet_is_a()),
-            None => self.pcus.root.meet_open(wide, c.meet_is_a()),
-        }
+    /// A relative task's common ancestor (ALGORITHM.md §9 steps 2, 3):
+    /// opening, the coupling pass down the b-path and the b-path's up
+    /// pass, closing.
+    fn meet(&mut self, i: usize, c: &Coupling, wide: &mut Coupled) {
+        self.pcus.0[i].meet_open(wide, c.meet_is_a());
         for &k in c.b.iter().skip(1).rev() {
-            if let Some(u) = self.pcus.unit_mut(k) {
-                u.pass_coupling(wide);
-            }
+            self.pcus.0[k].pass_coupling(wide);
         }
         for (k, &node) in c.b.iter().enumerate() {
             let child = k.checked_sub(1).map(|j| c.b[j]);
             self.path(node, Role::end(k, PathEnd::B), child, wide);
         }
-    }
-
-    /// A relative task's common ancestor other than the root (ALGORITHM.md
-    /// §9 steps 2, 3): opening, the b-path, closing.
-    fn meet(&mut self, i: usize, c: &Coupling, wide: &mut Coupled) {
-        self.open(i, c, wide);
         let off = self.off_path(i, c);
         let w = self.w;
-        let Some(u) = self.pcus.unit_mut(i) else {
-            return;
-        };
         let up = &mut *self.up;
-        let msgs = off.iter().map(|&k| &up[w.up_slot[k] as usize]);
-        let msg = u.meet_close(msgs, wide, c.meet_is_b());
+        // With no off-path child, its message is the zero cost of this tick.
+        let mut msg = off
+            .first()
+            .map_or(Up::fault(0, Status::OK), |&k| up[w.up_slot[k] as usize]);
+        let others = off.iter().skip(1).map(|&k| &up[w.up_slot[k] as usize]);
+        self.pcus.0[i].meet_close(&mut msg, !off.is_empty(), others, wide, c.meet_is_b());
         up[w.up_slot[i] as usize] = msg;
     }
 }
@@ -617,12 +580,6 @@ fn coupled_traffic(couplings: &[Coupling], role: Role) -> (u32, u32) {
             (0, b + u32::from(!c.meet_is_a()) + b)
         }
     }
-}
-
-/// True if the joint is outside its position range (it moves back, so it runs).
-fn outside_range(j: &JointPcu) -> bool {
-    let range = j.limits().range();
-    range.is_some_and(|(lower, upper)| !(lower..=upper).contains(&j.q()))
 }
 
 /// How the running PCUs' messages lie in the executor's buffers.

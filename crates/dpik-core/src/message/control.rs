@@ -3,6 +3,7 @@
 //! `#[repr(C)]` wire form ([`Frame`]), encoded and decoded here and nowhere
 //! else, for transports that carry bytes (shared memory, a network).
 
+pub use super::DecodeError;
 use super::Status;
 use crate::error::{Error, Input, TrajectoryFault};
 use crate::kinematics::Pose;
@@ -209,27 +210,6 @@ pub type ReportFrame = Frame<REPORT_VALUES>;
 
 const _: () = assert!(core::mem::size_of::<CommandFrame>() == 16 + 8 * COMMAND_VALUES);
 const _: () = assert!(core::mem::size_of::<ReportFrame>() == 16 + 8 * REPORT_VALUES);
-
-/// A frame that does not decode: an unknown tag or a malformed variant.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct DecodeError {
-    /// The frame's tag.
-    pub tag: u32,
-    /// What is wrong.
-    pub what: &'static str,
-}
-
-impl core::fmt::Display for DecodeError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(
-            f,
-            "malformed control frame (tag {}): {}",
-            self.tag, self.what
-        )
-    }
-}
-
-impl core::error::Error for DecodeError {}
 
 /// Writes numbers into a frame in order.
 struct Writer<'a> {

@@ -43,6 +43,13 @@ impl Down {
         }
     }
 
+    /// What the handle gives the root to open a tick's down pass
+    /// ([`crate::Pcu::down`]): the tick's period `dt` (s; 0 for a
+    /// velocity-only tick). The root numbers the tick itself.
+    pub fn period(dt: f64) -> Down {
+        Down::new(0, Status::OK, dt, &Pose::identity(), &Twist::zeros())
+    }
+
     /// The pose-only message of the pass that precedes the first tick.
     pub fn pose_only(tick: u64, pose: &Pose) -> Down {
         let status = Status {

@@ -12,7 +12,24 @@ mod up;
 pub use control::{Command, FromPcu, Injection, Report, TickDone};
 pub use coupled::Coupled;
 pub use down::Down;
-pub use up::Up;
+pub use up::{Cost, Up, UpFrame};
+
+/// A frame that does not decode: an unknown tag or a malformed variant.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DecodeError {
+    /// The frame's tag.
+    pub tag: u32,
+    /// What is wrong.
+    pub what: &'static str,
+}
+
+impl core::fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "malformed frame (tag {}): {}", self.tag, self.what)
+    }
+}
+
+impl core::error::Error for DecodeError {}
 
 use crate::quadratic::Form;
 
@@ -78,9 +95,9 @@ impl core::fmt::Display for FaultKind {
     }
 }
 
-/// Status flags carried by both messages: a fault travels with the messages,
-/// naming the first PCU that raised it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Status flags carried by every message of a tick: a fault travels with
+/// the messages, naming the first PCU that raised it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct Status {
     /// Bit flags ([`Status::POSE_ONLY`]).
@@ -100,8 +117,9 @@ impl Status {
     /// down message: a receiver whose own position did not change either
     /// need not recompute its frame (the result would be the same).
     pub const POSE_UNCHANGED: u32 = 2;
-    /// An up message whose cost is in square-root form `(R, z, ρ)`
-    /// (ALGORITHM.md §3a); without it, in the information form `(P, r, γ)`.
+    /// A coupled message whose cost is in square-root form (ALGORITHM.md
+    /// §3a, §9); without it, in the information form. (An up message's
+    /// cost says its form itself: [`Cost`].)
     pub const SQUARE_ROOT: u32 = 4;
     /// Nothing to report.
     pub const OK: Status = Status {
@@ -143,7 +161,7 @@ impl Status {
         self.flags & Status::POSE_UNCHANGED != 0
     }
 
-    /// The form of an up message's cost ([`Status::SQUARE_ROOT`]).
+    /// The form of a coupled message's cost ([`Status::SQUARE_ROOT`]).
     pub fn form(&self) -> Form {
         if self.flags & Status::SQUARE_ROOT != 0 {
             Form::SquareRoot
@@ -187,15 +205,38 @@ mod tests {
     use core::mem::{align_of, size_of};
 
     // Message sizes are constants of the code, not of the structure (ALGORITHM.md §7).
-    const _: () = assert!(size_of::<Up>() == Up::SIZE && Up::SIZE == 256);
+    const _: () = assert!(size_of::<Up>() == Up::SIZE && Up::SIZE == 264);
     const _: () = assert!(size_of::<Down>() == Down::SIZE && Down::SIZE == 176);
     const _: () = assert!(align_of::<Up>() == 8 && align_of::<Down>() == 8);
 
     #[test]
     fn message_sizes_are_fixed() {
-        assert_eq!(size_of::<Up>(), 256);
+        assert_eq!(size_of::<Up>(), 264);
         assert_eq!(size_of::<Down>(), 176);
         assert_eq!(size_of::<Status>(), 16);
+    }
+
+    #[test]
+    fn an_up_message_round_trips_through_its_frame_and_a_bad_form_is_refused() {
+        use crate::{Factor, Form, Quadratic};
+        let mut q = Quadratic::ZERO;
+        q.gamma = 1.5;
+        q.r[2] = -0.25;
+        let mut f = Factor::ZERO;
+        f.rho = 0.75;
+        f.z[4] = 2.0;
+        for cost in [Cost::Information(q), Cost::SquareRoot(f)] {
+            let up = Up {
+                tick: 42,
+                status: Status::fault(FaultKind::Timeout, PcuId(7)),
+                cost,
+            };
+            assert_eq!(Up::from_frame(&up.to_frame()), Ok(up));
+        }
+        let mut frame = Up::empty(3, Form::SquareRoot).to_frame();
+        frame.0[3] = 9;
+        let e = Up::from_frame(&frame).unwrap_err();
+        assert_eq!(e.tag, 9);
     }
 
     #[test]

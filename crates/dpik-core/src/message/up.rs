@@ -1,26 +1,78 @@
 //! Child → parent: the downstream cost as a function of the parent's twist.
 
-use super::Status;
+use super::{DecodeError, Status};
 use crate::factor::Factor;
 use crate::quadratic::{Form, Quadratic};
 
 /// The **up** message (ALGORITHM.md §5): tick number, status, and the cost of
 /// everything downstream of the sender as a function of its parent body's
-/// spatial twist (angular-first), in one of two forms (§3, §3a): a
-/// [`Quadratic`] `(P, r, γ)` or a [`Factor`] `(R, z, ρ)`, 21 + 6 + 1 numbers
-/// either way, plus the tasks' scale used for rank decisions. The status
-/// flag [`Status::SQUARE_ROOT`] says which. 256 bytes, always.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// spatial twist (angular-first). 264 bytes, always.
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::NoUninit, bytemuck::CheckedBitPattern)]
 #[repr(C)]
 pub struct Up {
     /// The tick this message belongs to.
     pub tick: u64,
     /// Flags and fault.
     pub status: Status,
-    /// The downstream cost, in the form the status names (the numbers of a
-    /// `Quadratic` or of a `Factor`: the two have one layout).
-    cost: Quadratic,
+    /// The downstream cost, in the network's form.
+    pub cost: Cost,
 }
+
+/// The cost an up message carries, in one of the two forms of ALGORITHM.md
+/// §3 and §3a: 21 + 6 + 1 numbers either way, plus the tasks' scale used
+/// for rank decisions.
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::NoUninit, bytemuck::CheckedBitPattern)]
+#[repr(u64)]
+pub enum Cost {
+    /// `(P, r, γ)`: `C(V) = Vᵀ P V − 2 rᵀ V + γ` (§3).
+    Information(Quadratic),
+    /// `(R, z, ρ)`: `C(V) = ‖R V − z‖² + ρ` (§3a).
+    SquareRoot(Factor),
+}
+
+impl Cost {
+    /// No cost at all, in `form`.
+    pub fn zero(form: Form) -> Cost {
+        match form {
+            Form::Information => Cost::Information(Quadratic::ZERO),
+            Form::SquareRoot => Cost::SquareRoot(Factor::ZERO),
+        }
+    }
+
+    /// Its form.
+    #[inline]
+    pub fn form(&self) -> Form {
+        match self {
+            Cost::Information(_) => Form::Information,
+            Cost::SquareRoot(_) => Form::SquareRoot,
+        }
+    }
+
+    /// The cost at `V = 0` (`γ`, or `‖z‖² + ρ`): at the root, the optimal
+    /// cost of the tick (ALGORITHM.md §3, §3a).
+    #[inline]
+    pub fn at_rest(&self) -> f64 {
+        match self {
+            Cost::Information(q) => q.gamma,
+            Cost::SquareRoot(f) => f.at_rest(),
+        }
+    }
+
+    /// True if every number is finite.
+    #[inline]
+    pub fn is_finite(&self) -> bool {
+        match self {
+            Cost::Information(q) => q.is_finite(),
+            Cost::SquareRoot(f) => f.is_finite(),
+        }
+    }
+}
+
+/// An up message's bytes as a transport carries them: any bit pattern. A
+/// receiver takes it with [`Up::from_frame`], which checks that it is one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(transparent)]
+pub struct UpFrame(pub [u64; Up::SIZE / 8]);
 
 impl Up {
     /// Bytes on the wire.
@@ -32,64 +84,59 @@ impl Up {
         Up {
             tick,
             status,
-            cost: Quadratic::ZERO,
+            cost: Cost::Information(Quadratic::ZERO),
         }
     }
 
-    /// A message with no cost yet (zero in either form), in `form`.
+    /// A message with no cost yet, in `form`.
     pub fn empty(tick: u64, form: Form) -> Up {
-        let mut up = Up::fault(tick, Status::OK);
-        up.status = up.status.with_form(form);
-        up
+        Up {
+            tick,
+            status: Status::OK,
+            cost: Cost::zero(form),
+        }
     }
 
     /// The form of the cost carried.
     #[inline]
     pub fn form(&self) -> Form {
-        self.status.form()
+        self.cost.form()
     }
 
-    /// The cost, if it is in the information form.
-    #[inline]
-    pub fn quadratic(&self) -> Option<&Quadratic> {
-        (self.form() == Form::Information).then_some(&self.cost)
-    }
-
-    /// The cost, if it is in the information form.
-    #[inline]
-    pub fn quadratic_mut(&mut self) -> Option<&mut Quadratic> {
-        (self.form() == Form::Information).then_some(&mut self.cost)
-    }
-
-    /// The cost, if it is in square-root form.
-    #[inline]
-    pub fn factor(&self) -> Option<&Factor> {
-        (self.form() == Form::SquareRoot).then(|| bytemuck::cast_ref(&self.cost))
-    }
-
-    /// The cost, if it is in square-root form.
-    #[inline]
-    pub fn factor_mut(&mut self) -> Option<&mut Factor> {
-        (self.form() == Form::SquareRoot).then(|| bytemuck::cast_mut(&mut self.cost))
-    }
-
-    /// The cost at `V = 0` (`γ`, or `‖z‖² + ρ`): at the root, the optimal
-    /// cost of the tick (ALGORITHM.md §3, §3a).
+    /// The cost at `V = 0`: at the root, the optimal cost of the tick
+    /// ([`Cost::at_rest`]).
     pub fn at_rest(&self) -> f64 {
-        match self.factor() {
-            Some(f) => f.at_rest(),
-            None => self.cost.gamma,
-        }
+        self.cost.at_rest()
     }
 
     /// Makes the cost non-finite (a fault injected for tests of the fault path).
     pub fn poison(&mut self) {
-        self.cost.gamma = f64::NAN;
+        match &mut self.cost {
+            Cost::Information(q) => q.gamma = f64::NAN,
+            Cost::SquareRoot(f) => f.rho = f64::NAN,
+        }
     }
 
     /// True if every number is finite.
     #[inline]
     pub fn is_finite(&self) -> bool {
         self.cost.is_finite()
+    }
+
+    /// Its bytes, for a transport.
+    #[inline]
+    pub fn to_frame(&self) -> UpFrame {
+        bytemuck::cast(*self)
+    }
+
+    /// The message of `frame`, or why its bytes are none (a form this build
+    /// does not know).
+    #[inline]
+    pub fn from_frame(frame: &UpFrame) -> Result<Up, DecodeError> {
+        // The cost's tag follows the tick (1 word) and the status (2).
+        bytemuck::checked::try_cast(*frame).map_err(|_| DecodeError {
+            tag: u32::try_from(frame.0[3]).unwrap_or(u32::MAX),
+            what: "an up message whose cost is in a form this build does not know",
+        })
     }
 }

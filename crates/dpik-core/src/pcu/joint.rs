@@ -1,44 +1,34 @@
-//! The joint PCU: one joint and the link it carries.
+//! What a joint PCU adds to its body: one joint, its elimination (ALGORITHM.md
+//! §3, §3a) and its motion (§4).
 
-use super::coupled::{self, Meet, PathEnd, MAP};
-use super::{accept, accept_up, advance, gather, task_mut};
+use super::coupled::MAP;
+use super::Body;
 use crate::error::{Error, Input};
 use crate::kinematics::{JointModel, Limits, Pose};
-use crate::message::{Coupled, Down, FaultKind, PcuId, Status, Up};
-use crate::quadratic::{Form, Policy};
+use crate::message::{Cost, Coupled, Down, FaultKind, Status, Up};
+use crate::quadratic::Policy;
 use crate::screw::{Screw, Twist};
-use crate::task::Task;
-use alloc::vec::Vec;
 
-/// A joint PCU (ALGORITHM.md §5): one joint plus the link it carries, one
-/// upstream port, at most one downstream port. It knows its own geometry,
-/// limits, damping μ, position and the tasks on its link, and nothing else.
+/// The joint of a joint PCU (ALGORITHM.md §5): its geometry, limits,
+/// damping μ and position, and what it keeps from tick to tick (its
+/// policy, its screw at the current pose, its lock and limit state).
 #[derive(Clone, Debug)]
 pub struct JointPcu {
-    id: PcuId,
-    form: Form,
     model: JointModel,
     limits: Limits,
     damping: f64,
     q: f64,
     qdot: f64,
-    tasks: Vec<Task>,
-    tick: u64,
+    /// A pose came down since it was built.
     posed: bool,
-    /// The carried link's world pose.
-    pose: Pose,
-    /// The position `pose` was computed at: the frame is recomputed only
-    /// when it or the parent's pose changed.
+    /// The position the body's pose was computed at: the frame is
+    /// recomputed only when it or the parent's pose changed.
     posed_q: f64,
     screw: Screw,
     policy: Policy,
     /// On a relative task's coupled path (ALGORITHM.md §9), the policy's
     /// feedback on the other end's twist: `q̇ = k0 − kᵀ V_parent − k₂ᵀ V_o`.
     k2: Twist,
-    /// As the common ancestor of a relative task: what the down pass needs.
-    meet: Meet,
-    /// The link's spatial twist of the last tick.
-    twist: Twist,
     lock: Lock,
     /// The last tick moved the joint (dt > 0): limits are enforced.
     moving: bool,
@@ -64,34 +54,25 @@ enum Lock {
 }
 
 impl JointPcu {
-    /// A joint PCU from its local parameters: address, geometry, limits,
-    /// damping `μ ≥ 0`, position `q` (rad or m) and the tasks on its link.
-    pub fn new(
-        id: PcuId,
+    /// A joint from its geometry, limits, damping `μ ≥ 0` and position `q`
+    /// (rad or m), each checked.
+    pub(super) fn new(
         model: JointModel,
         limits: Limits,
         damping: f64,
         q: f64,
-        tasks: Vec<Task>,
     ) -> Result<JointPcu, Error> {
-        let mut pcu = JointPcu {
-            id,
-            form: Form::Information,
+        let mut joint = JointPcu {
             model,
             limits,
             damping: 0.0,
             q: 0.0,
             qdot: 0.0,
-            tasks,
-            tick: 0,
             posed: false,
-            pose: Pose::identity(),
             posed_q: 0.0,
             screw: Screw::ZERO,
             policy: Policy::STILL,
             k2: Twist::zeros(),
-            meet: Meet::default(),
-            twist: Twist::zeros(),
             lock: Lock::Free,
             moving: false,
             intent: 0.0,
@@ -99,77 +80,55 @@ impl JointPcu {
             clamps: 0,
             clamped: false,
         };
-        pcu.set_damping(damping)?;
-        pcu.set_position(q)?;
-        Ok(pcu)
+        joint.set_damping(damping)?;
+        joint.set_position(q)?;
+        Ok(joint)
     }
 
-    /// The form of the costs it passes up (the network's; information unless set).
-    pub fn with_form(mut self, form: Form) -> JointPcu {
-        self.form = form;
-        self
-    }
-
-    /// **Up** pass (ALGORITHM.md §3, §3a), in place. On entry `msg` is the
-    /// message from the child port (`from_child`), or anything at a tip; on
-    /// exit it is the message for the parent: the child's quadratic plus the
-    /// link's tasks at the last received pose, with this joint eliminated.
-    /// Keeps the policy. A non-finite number in the child's message is
-    /// found by the elimination ([`Quadratic::eliminate`]), or by a check of
-    /// every number where the joint does not eliminate itself (locked).
-    ///
-    /// [`Quadratic::eliminate`]: crate::Quadratic::eliminate
+    /// The end of the up pass at a joint: unless `status` is a fault, the
+    /// joint eliminates itself from the cost gathered in `msg` and keeps its
+    /// policy. Held (locked), it passes the cost up unchanged (as if `μ =
+    /// ∞`: upstream joints take over) after checking its numbers; blocked
+    /// at a position limit it pushes into, it passes the cost up unchanged
+    /// too but keeps the policy it would follow if free, to see when it
+    /// would leave the limit. Returns `msg`'s fault.
     #[inline]
-    pub fn up(&mut self, msg: &mut Up, from_child: bool) {
-        let tick = self.tick + 1;
-        let mut status = self.take_child(msg, from_child, false);
-        if !status.is_fault() {
-            status = gather(
-                self.id,
-                tick,
-                self.form,
-                &mut self.tasks,
-                &self.pose,
-                [],
-                msg,
-            );
-        }
-        self.finish(msg, tick, status);
-    }
-
-    /// The end of the up pass: unless `status` is a fault, the joint
-    /// eliminates itself from the cost gathered in `msg` (held, blocked or
-    /// free, as [`JointPcu::up`] says) and keeps its policy.
-    #[inline]
-    fn finish(&mut self, msg: &mut Up, tick: u64, mut status: Status) {
+    pub(super) fn finish_up(
+        &mut self,
+        body: &Body,
+        msg: &mut Up,
+        tick: u64,
+        mut status: Status,
+    ) -> Status {
         self.k2 = Twist::zeros();
         if !self.posed && !status.is_fault() {
-            status = Status::fault(FaultKind::NoPose, self.id);
+            status = Status::fault(FaultKind::NoPose, body.id);
         }
         if status.is_fault() {
             self.policy = Policy::STILL;
             *msg = Up::fault(tick, status);
-            return;
+            return status;
         }
         msg.tick = tick;
         let held = self.hold();
         let policy = if held {
-            // As if μ = ∞: the cost passes up unchanged, upstream joints take over.
             msg.is_finite().then_some(Policy::STILL)
         } else if self.blocked {
-            // Held by a position limit it pushes into: as locked (the cost
-            // passes up unchanged), but the policy it would follow if free is
-            // kept, to see when it would leave the limit.
-            let mut free = *msg;
+            let mut free = msg.cost;
             self.eliminate(&mut free)
         } else {
-            self.eliminate(msg)
+            self.eliminate(&mut msg.cost)
         };
         match policy {
-            Some(p) => self.policy = p,
+            Some(p) => {
+                self.policy = p;
+                Status::OK
+            }
             None => {
                 self.policy = Policy::STILL;
-                *msg = Up::fault(tick, Status::fault(FaultKind::NonFinite, self.id));
+                let status = Status::fault(FaultKind::NonFinite, body.id);
+                *msg = Up::fault(tick, status);
+                status
             }
         }
     }
@@ -185,30 +144,32 @@ impl JointPcu {
         held
     }
 
-    /// **Up** on a relative task's coupled path (ALGORITHM.md §9 steps 1 and
-    /// 3), in place: `wide` is the coupled message from the child (`Through`),
-    /// the coupling message (at `b`), or anything (at `a`); `child`, at an
-    /// end, the child's up message, if there is a child. On exit `wide` is
-    /// the coupled message for the parent: the body's costs added (see
-    /// `open_path` of `pcu/coupled.rs`), the joint eliminated with `s` padded to
-    /// `(s, 0)`, its policy `q̇ = k0 − kᵀ V_parent − k₂ᵀ V_o` kept, and on the
-    /// b-path the map `V_b = G V + F V_c + f` carried through the joint.
-    /// Held or blocked, the joint passes the cost up unchanged, as in
-    /// [`JointPcu::up`], and the map as for a still joint.
-    pub fn up_path(&mut self, wide: &mut Coupled, end: PathEnd, child: Option<&Up>) {
-        let tick = self.tick + 1;
-        let mut status = coupled::open_path(
-            self.id,
-            tick,
-            self.form,
-            &mut self.tasks,
-            &self.pose,
-            child,
-            wide,
-            end,
-        );
+    /// Eliminates the joint from `cost`: ALGORITHM.md §3 or §3a; `None` if
+    /// the cost held a non-finite number.
+    #[inline]
+    fn eliminate(&self, cost: &mut Cost) -> Option<Policy> {
+        let mu = self.effective_damping();
+        match cost {
+            Cost::Information(q) => q.eliminate(&self.screw, mu),
+            Cost::SquareRoot(f) => f.eliminate(&self.screw, mu),
+        }
+    }
+
+    /// The end of the up step on a coupled path (ALGORITHM.md §9 steps 1
+    /// and 3): unless `status` is a fault, the joint eliminates itself from
+    /// `wide` with `s` padded to `(s, 0)` and keeps its policy, and on the
+    /// b-path carries the map through itself. Held or blocked, the joint
+    /// passes the cost up unchanged, as in [`JointPcu::finish_up`], and the
+    /// map as for a still joint.
+    pub(super) fn finish_path(
+        &mut self,
+        body: &Body,
+        wide: &mut Coupled,
+        tick: u64,
+        mut status: Status,
+    ) {
         if !self.posed && !status.is_fault() {
-            status = Status::fault(FaultKind::NoPose, self.id);
+            status = Status::fault(FaultKind::NoPose, body.id);
         }
         let fault = |status| (Policy::STILL, Twist::zeros(), Coupled::fault(tick, status));
         if status.is_fault() {
@@ -221,12 +182,12 @@ impl JointPcu {
         let out = if held {
             wide.is_finite().then_some((Policy::STILL, Twist::zeros()))
         } else if self.blocked {
-            wide.cost.clone().eliminate(self.form, &self.screw, mu)
+            wide.cost.clone().eliminate(body.form, &self.screw, mu)
         } else {
-            wide.cost.eliminate(self.form, &self.screw, mu)
+            wide.cost.eliminate(body.form, &self.screw, mu)
         };
         let Some((policy, k2)) = out else {
-            (self.policy, self.k2, *wide) = fault(Status::fault(FaultKind::NonFinite, self.id));
+            (self.policy, self.k2, *wide) = fault(Status::fault(FaultKind::NonFinite, body.id));
             return;
         };
         (self.policy, self.k2) = (policy, k2);
@@ -235,154 +196,46 @@ impl JointPcu {
         }
     }
 
-    /// The coupling pass through a b-path joint (ALGORITHM.md §9 step 2):
-    /// `wide` goes on to the child as it came (or with a fault).
-    pub fn pass_coupling(&mut self, wide: &mut Coupled) {
-        coupled::pass_coupling(self.id, self.tick + 1, self.form, wide);
-    }
-
-    /// As the common ancestor `c` of a relative task (ALGORITHM.md §9 step 2;
-    /// a joint is `c` only where `c` is `a` or `b`): `wide` becomes the
-    /// coupling message (see `open` of `pcu/coupled.rs`).
-    pub fn meet_open(&mut self, wide: &mut Coupled, is_a: bool) {
-        let tick = self.tick + 1;
-        coupled::open(
-            self.id,
-            tick,
-            self.form,
-            &mut self.tasks,
-            &self.pose,
-            wide,
-            is_a,
-        );
-    }
-
-    /// As the common ancestor, closing (ALGORITHM.md §9 step 3): the cost
-    /// of `msg` (the child's up message, or anything at a tip: `from_child`)
-    /// and of the link's tasks, plus the collapse of `wide` (the b-path's
-    /// coupled message, or where `c` is `b` the a-path's), then the joint's
-    /// own elimination as in [`JointPcu::up`].
-    pub fn meet_close(&mut self, msg: &mut Up, from_child: bool, wide: &Coupled, is_b: bool) {
-        let tick = self.tick + 1;
-        let mut status = self.take_child(msg, from_child, true);
-        if !status.is_fault() {
-            status = coupled::close(
-                self.id,
-                tick,
-                self.form,
-                &mut self.tasks,
-                &self.pose,
-                [],
-                wide,
-                is_b,
-                msg,
-                &mut self.meet,
-            );
-        }
-        self.finish(msg, tick, status);
-    }
-
-    /// After its down step, the common ancestor's coupled messages for the
-    /// a-path and the b-path (ALGORITHM.md §9 step 4).
-    pub fn meet_sides(&self, msg: &Down) -> (Coupled, Coupled) {
-        coupled::sides(&self.meet, self.tick, msg.status, &self.twist)
-    }
-
-    /// **Down** on a coupled path (ALGORITHM.md §9 step 4): as
-    /// [`JointPcu::down`], with `q̇ = k0 − kᵀ V_parent − k₂ᵀ V_o`, `V_o` the
-    /// other end's twist in `side`; at `a`, the relative task learns `b`'s
-    /// pose from `side`. `side` goes on to the on-path child unchanged.
-    pub fn down_path(&mut self, msg: &mut Down, side: &Coupled, end: PathEnd) {
+    /// The down step at a joint (ALGORITHM.md §4–5), in place: `q̇ = k0 −
+    /// kᵀ V_parent` (on a coupled path, `− k₂ᵀ V_o` with `V_o` in `side`),
+    /// `V = V_parent + s q̇`; `q` advances by `q̇ dt`, then the link's new
+    /// pose follows from the parent's new pose, for the next tick. On a
+    /// fault the joint commands `q̇ = 0` and passes the fault on. A
+    /// pose-only message only updates the pose.
+    #[inline]
+    pub(super) fn down(&mut self, body: &mut Body, msg: &mut Down, side: Option<&Coupled>) {
         if msg.status.is_pose_only() {
-            return self.down(msg);
-        }
-        let status = coupled::receive_side(
-            self.id,
-            self.tick + 1,
-            side,
-            &mut self.tasks,
-            &self.pose,
-            end,
-        );
-        if status.is_fault() && !msg.status.is_fault() {
-            msg.status = status;
-        }
-        self.step_down(msg, Some(self.k2.dot(&side.twist)));
-    }
-
-    /// The child's up message of the next tick, checked (its numbers too
-    /// if `numbers`, see `accept_up`); at a tip (`!from_child`) `msg`
-    /// becomes the empty message of that tick.
-    #[inline]
-    fn take_child(&self, msg: &mut Up, from_child: bool, numbers: bool) -> Status {
-        let tick = self.tick + 1;
-        if from_child {
-            accept_up(self.id, tick, self.form, msg, numbers)
-        } else {
-            *msg = Up::empty(tick, self.form);
-            Status::OK
-        }
-    }
-
-    /// Eliminates the joint from the cost in `msg` (in the form `gather`
-    /// checked it is in): ALGORITHM.md §3 or §3a; `None` if the cost held a
-    /// non-finite number.
-    #[inline]
-    fn eliminate(&self, msg: &mut Up) -> Option<Policy> {
-        let mu = self.effective_damping();
-        match msg.quadratic_mut() {
-            Some(q) => q.eliminate(&self.screw, mu),
-            None => msg.factor_mut().and_then(|f| f.eliminate(&self.screw, mu)),
-        }
-    }
-
-    /// **Down** pass (ALGORITHM.md §4–5), in place. On entry `msg` is the
-    /// parent's message; on exit it is this joint's, for its child:
-    /// `q̇ = k0 − kᵀ V_parent`, `V = V_parent + s q̇`; `q` advances by `q̇ dt`,
-    /// then the link's new pose follows from the parent's new pose, for the
-    /// next tick. On a fault the joint commands `q̇ = 0` and passes the fault
-    /// on. A pose-only message only updates the pose.
-    #[inline]
-    pub fn down(&mut self, msg: &mut Down) {
-        self.step_down(msg, None)
-    }
-
-    /// [`JointPcu::down`], with `feed` (`k₂ᵀ V_o` on a coupled path)
-    /// taken off the policy's `q̇`.
-    #[inline]
-    fn step_down(&mut self, msg: &mut Down, feed: Option<f64>) {
-        if msg.status.is_pose_only() {
-            self.tick = msg.tick;
+            body.tick = msg.tick;
             if msg.is_finite() {
-                self.pass_pose(msg);
+                self.pass_pose(body, msg);
             } else {
                 self.posed = false;
                 *msg = Down::new(
-                    self.tick,
-                    Status::fault(FaultKind::NonFinite, self.id),
+                    body.tick,
+                    Status::fault(FaultKind::NonFinite, body.id),
                     0.0,
-                    &self.pose,
+                    &body.pose,
                     &Twist::zeros(),
                 );
             }
             return;
         }
-        let tick = self.tick + 1;
-        let status = accept(self.id, tick, msg);
-        self.tick = tick;
+        let tick = body.next_tick();
+        let status = body.accept(tick, msg);
+        body.tick = tick;
         if status.is_fault() {
             self.qdot = 0.0;
-            self.twist = Twist::zeros();
-            *msg = Down::new(tick, status, 0.0, &self.pose, &self.twist);
+            body.twist = Twist::zeros();
+            *msg = Down::new(tick, status, 0.0, &body.pose, &body.twist);
             return;
         }
         // A locked joint commands q̇ = 0 at once; its children see the twist
         // it really produces and compensate in this tick (ALGORITHM.md §4).
         let free = self.lock == Lock::Free;
         self.intent = if free {
-            match feed {
+            match side {
                 None => self.policy.apply(&msg.twist),
-                Some(f) => self.policy.apply(&msg.twist) - f,
+                Some(side) => self.policy.apply(&msg.twist) - self.k2.dot(&side.twist),
             }
         } else {
             0.0
@@ -400,10 +253,10 @@ impl JointPcu {
         // tick (an active-set step; upstream joints then take over), until
         // the free policy would leave the limit.
         self.blocked = self.moving && free && self.limits.pushes_into(self.q, self.intent);
-        self.twist = msg.twist + self.screw.twist() * self.qdot;
-        advance(&mut self.tasks, msg.dt);
-        self.pass_pose(msg);
-        msg.twist = self.twist;
+        body.twist = msg.twist + self.screw.twist() * self.qdot;
+        body.advance(msg.dt);
+        self.pass_pose(body, msg);
+        msg.twist = body.twist;
     }
 
     /// A moving tick of `dt` s: clamps `q̇` into the joint's limits
@@ -454,11 +307,11 @@ impl JointPcu {
 
     /// Turns the parent's pose in `msg` into this link's, for the child.
     #[inline]
-    fn pass_pose(&mut self, msg: &mut Down) {
-        let same = self.set_frame(&msg.pose(), msg.status.is_pose_unchanged());
+    fn pass_pose(&mut self, body: &mut Body, msg: &mut Down) {
+        let same = self.set_frame(body, &msg.pose(), msg.status.is_pose_unchanged());
         msg.status = msg.status.with_pose_unchanged(same);
-        msg.rotation = *self.pose.rotation.matrix();
-        msg.translation = self.pose.translation.vector;
+        msg.rotation = *body.pose.rotation.matrix();
+        msg.translation = body.pose.translation.vector;
     }
 
     /// The joint frame, link pose and screw from the parent's pose and `q`
@@ -466,26 +319,16 @@ impl JointPcu {
     /// (`parent_unchanged`: the parent says its pose is the one it sent
     /// before; a velocity-only tick, a pose pass at unchanged positions): the
     /// result would be the same. Returns true if the pose did not change.
-    fn set_frame(&mut self, parent: &Pose, parent_unchanged: bool) -> bool {
+    fn set_frame(&mut self, body: &mut Body, parent: &Pose, parent_unchanged: bool) -> bool {
         if self.posed && parent_unchanged && self.posed_q == self.q {
             return true;
         }
         self.posed_q = self.q;
         let frame = self.model.joint_frame(parent);
-        self.pose = self.model.link_pose(&frame, self.q);
+        body.pose = self.model.link_pose(&frame, self.q);
         self.screw = self.model.screw(&frame);
         self.posed = true;
         false
-    }
-
-    /// The last tick whose down pass reached the PCU.
-    pub fn tick(&self) -> u64 {
-        self.tick
-    }
-
-    /// The PCU's address.
-    pub fn id(&self) -> PcuId {
-        self.id
     }
 
     /// The joint's geometry.
@@ -513,29 +356,9 @@ impl JointPcu {
         self.damping
     }
 
-    /// The carried link's world pose (valid after a pose has come down).
-    pub fn pose(&self) -> &Pose {
-        &self.pose
-    }
-
     /// The joint's screw at the current pose.
     pub fn screw(&self) -> &Screw {
         &self.screw
-    }
-
-    /// The link's spatial twist of the last tick.
-    pub fn twist(&self) -> &Twist {
-        &self.twist
-    }
-
-    /// The tasks on the link.
-    pub fn tasks(&self) -> &[Task] {
-        &self.tasks
-    }
-
-    /// One task on the link, to change its reference.
-    pub fn task_mut(&mut self, index: usize) -> Result<&mut Task, Error> {
-        task_mut(&mut self.tasks, index)
     }
 
     /// Sets the position (an encoder reading); the pose follows with the next
@@ -558,10 +381,10 @@ impl JointPcu {
         };
     }
 
-    /// Commands zero velocity now (between ticks): a stop.
-    pub fn halt(&mut self) {
+    /// Commands zero velocity now; [`super::Pcu::halt`] also zeroes the
+    /// link's twist.
+    pub(super) fn halt(&mut self) {
         self.qdot = 0.0;
-        self.twist = Twist::zeros();
     }
 
     /// Ticks in which the joint clamped its q̇ to its limits, since built.
@@ -577,6 +400,13 @@ impl JointPcu {
     /// True if the joint is locked.
     pub fn is_locked(&self) -> bool {
         self.lock != Lock::Free
+    }
+
+    /// True if the joint is outside its position range (it moves back; see
+    /// [`Limits::velocity_bounds`]).
+    pub fn outside_range(&self) -> bool {
+        let range = self.limits.range();
+        range.is_some_and(|(lower, upper)| !(lower..=upper).contains(&self.q))
     }
 
     /// Sets the damping μ ≥ 0.

@@ -1,7 +1,15 @@
-//! The three kinds of PCU (ALGORITHM.md §5). Each is a plain struct built from
-//! its local parameters only, with two pure step functions: `up` (tips → root)
-//! and `down` (root → tips). Whoever moves the messages (the sequential
-//! executor, an actor runtime) calls exactly these.
+//! The PCU (ALGORITHM.md §5): one type, [`Pcu`], whatever its kind — a
+//! joint PCU, a Y node or the root. Each is a plain value built from its
+//! local parameters only, with one way to step it up (tips → root) and down
+//! (root → tips); whoever moves the messages (the sequential executor, an
+//! actor runtime) calls exactly these, and never asks which kind it holds
+//! to do so.
+//!
+//! Every PCU has a [`Body`]: its address, its form, the tasks on its link,
+//! the tick it is at, its link's pose and twist. What differs by kind is
+//! small and lives in [`Kind`]: a joint eliminates its own variable and
+//! moves ([`JointPcu`]), the root closes the tick and keeps its optimal
+//! cost ([`Root`]), a Y node only sums and forwards ([`YNode`]).
 //!
 //! The step functions transform a message where it lies: a joint turns the
 //! message its child sent into the one it sends (eliminating its own
@@ -13,19 +21,447 @@
 mod coupled;
 mod joint;
 mod root;
-mod ynode;
 
 pub use coupled::PathEnd;
 pub use joint::JointPcu;
 pub use root::Root;
-pub use ynode::YNode;
 
 use crate::factor::Factor;
-use crate::kinematics::Pose;
-use crate::message::{Down, FaultKind, PcuId, Status, Up};
+use crate::kinematics::{JointModel, Limits, Pose};
+use crate::message::{Command, Cost, Coupled, Down, FaultKind, PcuId, Status, Up};
 use crate::quadratic::{Form, Quadratic};
+use crate::screw::Twist;
 use crate::task::Task;
 use crate::Error;
+use alloc::vec::Vec;
+use coupled::Meet;
+
+/// A PCU of any kind (ALGORITHM.md §5): its body and what its kind adds.
+/// It knows its own parameters and nothing of the structure.
+#[derive(Clone, Debug)]
+pub struct Pcu {
+    body: Body,
+    kind: Kind,
+}
+
+/// What every PCU has, whatever its kind.
+#[derive(Clone, Debug)]
+pub(crate) struct Body {
+    id: PcuId,
+    /// The form of the costs it passes up (the network's, ALGORITHM.md §3a).
+    form: Form,
+    /// The tasks on its link, in slot order.
+    tasks: Vec<Task>,
+    /// The last tick whose down pass reached it.
+    tick: u64,
+    /// Its link's world pose (the root's: the world frame).
+    pose: Pose,
+    /// Its link's spatial twist of the last tick (the root's: 0).
+    twist: Twist,
+    /// As the common ancestor of a relative task: what the down pass needs.
+    meet: Meet,
+}
+
+/// What a PCU's kind adds to its body.
+// Joint PCUs are nearly all of a network's: boxing the joint would only add
+// an indirection to the hot loop.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug)]
+#[non_exhaustive]
+pub enum Kind {
+    /// The fixed base (ALGORITHM.md §5): `V = 0`, its pose the world frame;
+    /// it closes the up pass and opens the down pass. With several child
+    /// joints it is a Y node too.
+    Root(Root),
+    /// A link with two or more child joints: it sums its children's costs
+    /// and its tasks' (§3), and forwards the same down message to every
+    /// child (§4).
+    YNode(YNode),
+    /// One joint plus the link it carries: one upstream port, at most one
+    /// downstream port.
+    Joint(JointPcu),
+}
+
+/// What a PCU is built from: its local parameters (ALGORITHM.md §5), all a
+/// runtime hands a worker process of it. [`Params::build`] checks them.
+// Made once per PCU at start: boxing the joint's variant would save nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[non_exhaustive]
+pub enum Params {
+    /// The root, with the tasks on the base link.
+    Root {
+        /// Its address.
+        id: PcuId,
+        /// The network's form (ALGORITHM.md §3a).
+        form: Form,
+        /// The tasks on its link.
+        tasks: Vec<Task>,
+    },
+    /// A Y node, with the tasks on its link.
+    YNode {
+        /// Its address.
+        id: PcuId,
+        /// The network's form.
+        form: Form,
+        /// The tasks on its link.
+        tasks: Vec<Task>,
+    },
+    /// A joint PCU.
+    Joint {
+        /// Its address.
+        id: PcuId,
+        /// The network's form.
+        form: Form,
+        /// Its joint's geometry.
+        model: JointModel,
+        /// Its joint's limits.
+        limits: Limits,
+        /// μ ≥ 0.
+        damping: f64,
+        /// Its position (rad or m).
+        q: f64,
+        /// The tasks on its link.
+        tasks: Vec<Task>,
+    },
+}
+
+impl Params {
+    /// The PCU, its parameters checked (a joint's damping and position).
+    pub fn build(self) -> Result<Pcu, Error> {
+        Ok(match self {
+            Params::Root { id, form, tasks } => Pcu::new_root(id, tasks).with_form(form),
+            Params::YNode { id, form, tasks } => Pcu::new_y_node(id, tasks).with_form(form),
+            Params::Joint {
+                id,
+                form,
+                model,
+                limits,
+                damping,
+                q,
+                tasks,
+            } => Pcu::new_joint(id, model, limits, damping, q, tasks)?.with_form(form),
+        })
+    }
+}
+
+/// A Y node has nothing of its own beyond its [`Pcu`]'s body: it sums and
+/// forwards.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct YNode;
+
+impl Pcu {
+    /// The root from its local parameters: address and the tasks on the
+    /// base link.
+    pub fn new_root(id: PcuId, tasks: Vec<Task>) -> Pcu {
+        Pcu::of(id, tasks, Kind::Root(Root::default()))
+    }
+
+    /// A Y node from its local parameters: address and the tasks on its link.
+    pub fn new_y_node(id: PcuId, tasks: Vec<Task>) -> Pcu {
+        Pcu::of(id, tasks, Kind::YNode(YNode))
+    }
+
+    /// A joint PCU from its local parameters: address, geometry, limits,
+    /// damping `μ ≥ 0`, position `q` (rad or m) and the tasks on its link.
+    pub fn new_joint(
+        id: PcuId,
+        model: JointModel,
+        limits: Limits,
+        damping: f64,
+        q: f64,
+        tasks: Vec<Task>,
+    ) -> Result<Pcu, Error> {
+        let joint = JointPcu::new(model, limits, damping, q)?;
+        Ok(Pcu::of(id, tasks, Kind::Joint(joint)))
+    }
+
+    fn of(id: PcuId, tasks: Vec<Task>, kind: Kind) -> Pcu {
+        Pcu {
+            body: Body {
+                id,
+                form: Form::Information,
+                tasks,
+                tick: 0,
+                pose: Pose::identity(),
+                twist: Twist::zeros(),
+                meet: Meet::default(),
+            },
+            kind,
+        }
+    }
+
+    /// The form of the costs it passes up and takes (the network's;
+    /// information unless set; ALGORITHM.md §3a).
+    pub fn with_form(mut self, form: Form) -> Pcu {
+        self.body.form = form;
+        self
+    }
+
+    /// **Up** pass (ALGORITHM.md §3, §3a), in place. On entry `msg` holds
+    /// the first child's message if `from_child` (anything otherwise: at a
+    /// tip, or where every child is idle); `others` are the other
+    /// children's, in port order. They are checked and summed with the
+    /// link's tasks at the last received pose; then a joint eliminates its
+    /// own variable and keeps its policy. On exit `msg` is the message for
+    /// the parent; at the root, the tick's cost, whose value at `V = 0` it
+    /// keeps as the tick's optimal cost ([`Root::gamma`]). Returns the
+    /// fault `msg` carries, if any.
+    #[inline]
+    pub fn up<'a>(
+        &mut self,
+        msg: &mut Up,
+        from_child: bool,
+        others: impl IntoIterator<Item = &'a Up>,
+    ) -> Status {
+        // A free joint finds a non-finite number of its child's message in
+        // its elimination; any other PCU checks every number on receipt.
+        let numbers = !matches!(self.kind, Kind::Joint(_));
+        let tick = self.body.next_tick();
+        let mut status = self.body.take_child(msg, from_child, numbers);
+        if !status.is_fault() {
+            status = self.body.gather(tick, others, msg);
+        }
+        self.finish_up(msg, tick, status)
+    }
+
+    /// The end of every up step: unless `status` is a fault, a joint
+    /// eliminates itself from the cost gathered in `msg`, the root keeps the
+    /// tick's cost; a fault becomes the message. Returns `msg`'s fault.
+    #[inline]
+    fn finish_up(&mut self, msg: &mut Up, tick: u64, status: Status) -> Status {
+        match &mut self.kind {
+            Kind::Joint(j) => j.finish_up(&self.body, msg, tick, status),
+            Kind::YNode(_) => {
+                if status.is_fault() {
+                    *msg = Up::fault(tick, status);
+                }
+                status
+            }
+            Kind::Root(r) => r.close(status, msg),
+        }
+    }
+
+    /// **Down** pass (ALGORITHM.md §4–5), in place. On entry `msg` is the
+    /// parent's message — at the root, the handle's: [`Down::period`] to
+    /// open a tick, or [`Down::pose_only`] to start a pose pass numbered
+    /// by its tick. On exit it is this PCU's message for its children: a
+    /// joint applies its policy `q̇ = k0 − kᵀ V_parent`, moves, and sends
+    /// `V = V_parent + s q̇` and its link's new pose; a Y node forwards what
+    /// came; the root sends `V = 0` and the world frame. A fault travels on
+    /// (every joint then commands `q̇ = 0`); a pose-only message only
+    /// updates the poses.
+    #[inline]
+    pub fn down(&mut self, msg: &mut Down) {
+        self.step_down(msg, None)
+    }
+
+    /// [`Pcu::down`]; on a coupled path with the side message `side`.
+    #[inline]
+    fn step_down(&mut self, msg: &mut Down, side: Option<&Coupled>) {
+        match &mut self.kind {
+            Kind::Joint(j) => j.down(&mut self.body, msg, side),
+            Kind::YNode(_) => self.body.forward(msg),
+            Kind::Root(r) => r.open(&mut self.body, msg),
+        }
+    }
+
+    /// **Up** on a relative task's coupled path (ALGORITHM.md §9 steps 1 and
+    /// 3), in place: `wide` is the on-path child's coupled message
+    /// (`Through`), the coupling message (at `b`) or anything (at `a`);
+    /// `others` the off-path children's up messages. On exit `wide` is the
+    /// coupled message for the parent: the body's costs added in its first
+    /// slot (see [`Body::open_path`]); a joint then eliminates itself with
+    /// `s` padded to `(s, 0)`, keeps its policy `q̇ = k0 − kᵀ V_parent −
+    /// k₂ᵀ V_o` and on the b-path carries the map `V_b = G V + F V_c + f`
+    /// through itself.
+    pub fn up_path<'a>(
+        &mut self,
+        wide: &mut Coupled,
+        end: PathEnd,
+        others: impl IntoIterator<Item = &'a Up>,
+    ) {
+        let tick = self.body.next_tick();
+        let status = self.body.open_path(tick, others, wide, end);
+        match &mut self.kind {
+            Kind::Joint(j) => j.finish_path(&self.body, wide, tick, status),
+            _ if status.is_fault() => *wide = Coupled::fault(tick, status),
+            _ => {}
+        }
+    }
+
+    /// The coupling pass through a b-path PCU (ALGORITHM.md §9 step 2):
+    /// `wide` goes on to the on-path child as it came (or with a fault).
+    pub fn pass_coupling(&mut self, wide: &mut Coupled) {
+        self.body.pass_coupling(self.body.next_tick(), wide);
+    }
+
+    /// As the common ancestor `c` of a relative task, opening (ALGORITHM.md
+    /// §9 step 2): `wide` becomes the coupling message (see
+    /// [`Body::open`]; `is_a`: `c` is the task's body `a`).
+    pub fn meet_open(&mut self, wide: &mut Coupled, is_a: bool) {
+        self.body.open(self.body.next_tick(), wide, is_a);
+    }
+
+    /// As the common ancestor, closing (ALGORITHM.md §9 step 3): as
+    /// [`Pcu::up`] over the off-path children (`msg`, `from_child`,
+    /// `others`), plus the collapse of `wide` (the b-path's coupled
+    /// message, or where `c` is `b` (`is_b`) the a-path's).
+    pub fn meet_close<'a>(
+        &mut self,
+        msg: &mut Up,
+        from_child: bool,
+        others: impl IntoIterator<Item = &'a Up>,
+        wide: &Coupled,
+        is_b: bool,
+    ) -> Status {
+        let tick = self.body.next_tick();
+        let mut status = self.body.take_child(msg, from_child, true);
+        if !status.is_fault() {
+            status = self.body.close(tick, others, wide, is_b, msg);
+        }
+        self.finish_up(msg, tick, status)
+    }
+
+    /// After its down step, the common ancestor's coupled messages for the
+    /// a-path and the b-path (ALGORITHM.md §9 step 4), for the down
+    /// message `msg` it sent.
+    pub fn meet_sides(&self, msg: &Down) -> (Coupled, Coupled) {
+        self.body.sides(msg.status)
+    }
+
+    /// **Down** on a coupled path (ALGORITHM.md §9 step 4): as
+    /// [`Pcu::down`], a joint's policy with its feedback on the other end's
+    /// twist in `side`, `q̇ = k0 − kᵀ V_parent − k₂ᵀ V_o`; at `a`, the
+    /// relative task learns `b`'s pose from `side`. `side` goes on to the
+    /// on-path child unchanged.
+    pub fn down_path(&mut self, msg: &mut Down, side: &Coupled, end: PathEnd) {
+        if msg.status.is_pose_only() {
+            return self.step_down(msg, None);
+        }
+        let status = self.body.receive_side(self.body.next_tick(), side, end);
+        if status.is_fault() && !msg.status.is_fault() {
+            msg.status = status;
+        }
+        self.step_down(msg, Some(side));
+    }
+
+    /// Applies a command of the handle that changes the PCU's own state: a
+    /// joint's position, lock or halt, a task's reference or velocity
+    /// target (each checked by the joint or the task). A halt is nothing to
+    /// a PCU without a joint; any other command for another kind of PCU is
+    /// [`Error::WrongPcu`], as are the commands the PCU's runner handles
+    /// itself (a tick's begin, a pose pass, a shutdown, an injection).
+    pub fn apply(&mut self, cmd: &Command) -> Result<(), Error> {
+        match (cmd, &mut self.kind) {
+            (Command::SetPosition(q), Kind::Joint(j)) => j.set_position(*q),
+            (Command::SetLocked(locked), Kind::Joint(j)) => {
+                j.set_locked(*locked);
+                Ok(())
+            }
+            (Command::Halt, _) => {
+                self.halt();
+                Ok(())
+            }
+            (Command::SetVelocity { slot, theta, rows }, _) => self
+                .task_mut(*slot as usize)?
+                .set_velocity_rows(theta, *rows as usize),
+            (Command::SetReference { slot, reference }, _) => {
+                self.task_mut(*slot as usize)?.set_reference(*reference)
+            }
+            _ => Err(Error::WrongPcu),
+        }
+    }
+
+    /// Commands zero velocity now (between ticks): a stop. Nothing to a PCU
+    /// without a joint.
+    pub fn halt(&mut self) {
+        if let Kind::Joint(j) = &mut self.kind {
+            j.halt();
+            self.body.twist = Twist::zeros();
+        }
+    }
+
+    /// What its kind adds: its joint, the root's cost, or nothing.
+    pub fn kind(&self) -> &Kind {
+        &self.kind
+    }
+
+    /// Its joint, for a joint PCU.
+    pub fn joint(&self) -> Option<&JointPcu> {
+        match &self.kind {
+            Kind::Joint(j) => Some(j),
+            _ => None,
+        }
+    }
+
+    /// Its joint, for a joint PCU.
+    pub fn joint_mut(&mut self) -> Option<&mut JointPcu> {
+        match &mut self.kind {
+            Kind::Joint(j) => Some(j),
+            _ => None,
+        }
+    }
+
+    /// The root's part, for the root.
+    pub fn root_part(&self) -> Option<&Root> {
+        match &self.kind {
+            Kind::Root(r) => Some(r),
+            _ => None,
+        }
+    }
+
+    /// Raises a fault in the root's name (for example, the runtime saw a
+    /// neighbour time out): the next down pass stops every joint. Nothing
+    /// to another PCU.
+    pub fn raise(&mut self, status: Status) {
+        if let Kind::Root(r) = &mut self.kind {
+            r.raise(status);
+        }
+    }
+
+    /// The PCU's address.
+    pub fn id(&self) -> PcuId {
+        self.body.id
+    }
+
+    /// The form of the costs it passes up.
+    pub fn form(&self) -> Form {
+        self.body.form
+    }
+
+    /// The last tick whose down pass reached the PCU (the root: the last
+    /// tick it opened).
+    pub fn tick(&self) -> u64 {
+        self.body.tick
+    }
+
+    /// Its link's world pose (valid after a pose has come down; the root's
+    /// is the world frame).
+    pub fn pose(&self) -> &Pose {
+        &self.body.pose
+    }
+
+    /// Its link's spatial twist of the last tick.
+    pub fn twist(&self) -> &Twist {
+        &self.body.twist
+    }
+
+    /// The tasks on its link, in slot order.
+    pub fn tasks(&self) -> &[Task] {
+        &self.body.tasks
+    }
+
+    /// One task on its link, to change its reference.
+    pub fn task_mut(&mut self, index: usize) -> Result<&mut Task, Error> {
+        let count = self.body.tasks.len();
+        self.body
+            .tasks
+            .get_mut(index)
+            .ok_or(Error::NoSuchTask { index, count })
+    }
+}
 
 /// What a receiver checks of any message: its status, tick and numbers.
 trait Received {
@@ -58,75 +494,124 @@ impl Received for Down {
     }
 }
 
-/// Checks a received message for `tick`: the fault it carries, or one `id`
-/// raises for a wrong tick or non-finite numbers.
-#[inline]
-fn accept(id: PcuId, tick: u64, msg: &impl Received) -> Status {
-    let status = accept_header(id, tick, msg);
-    if !status.is_fault() && !msg.is_finite() {
-        Status::fault(FaultKind::NonFinite, id)
-    } else {
-        status
+impl Body {
+    /// The number of the tick under way (the up pass of the next tick).
+    #[inline]
+    fn next_tick(&self) -> u64 {
+        self.tick + 1
+    }
+
+    /// Checks a received message for `tick`: the fault it carries, or one
+    /// this PCU raises for a wrong tick or non-finite numbers.
+    #[inline]
+    fn accept(&self, tick: u64, msg: &impl Received) -> Status {
+        let status = self.accept_header(tick, msg);
+        if !status.is_fault() && !msg.is_finite() {
+            Status::fault(FaultKind::NonFinite, self.id)
+        } else {
+            status
+        }
+    }
+
+    /// [`Body::accept`] without the numbers: for a receiver that checks
+    /// them on what it computes from them (a joint's elimination,
+    /// [`Quadratic::eliminate`]).
+    #[inline]
+    fn accept_header(&self, tick: u64, msg: &impl Received) -> Status {
+        if msg.status().is_fault() {
+            msg.status()
+        } else if msg.tick() != tick {
+            Status::fault(FaultKind::TickMismatch, self.id)
+        } else {
+            Status::OK
+        }
+    }
+
+    /// Checks a received up message for `tick` as [`Body::accept`] does
+    /// (its numbers only if `numbers`), and that its cost is in this PCU's
+    /// form (ALGORITHM.md §3a: one network, one form).
+    #[inline]
+    fn accept_up(&self, tick: u64, msg: &Up, numbers: bool) -> Status {
+        let status = if numbers {
+            self.accept(tick, msg)
+        } else {
+            self.accept_header(tick, msg)
+        };
+        if !status.is_fault() && msg.form() != self.form {
+            Status::fault(FaultKind::WrongForm, self.id)
+        } else {
+            status
+        }
+    }
+
+    /// The first child's up message of the tick under way, checked (its
+    /// numbers too if `numbers`, see [`Body::accept_up`]); without one
+    /// (`!from_child`) `msg` becomes the empty message of that tick.
+    #[inline]
+    fn take_child(&self, msg: &mut Up, from_child: bool, numbers: bool) -> Status {
+        let tick = self.next_tick();
+        if from_child {
+            self.accept_up(tick, msg, numbers)
+        } else {
+            *msg = Up::empty(tick, self.form);
+            Status::OK
+        }
+    }
+
+    /// The Y-node combine at the body (ALGORITHM.md §3, §3a), in place:
+    /// `acc` holds the first child's message (checked) or an empty one, in
+    /// the body's form; adds the other children's costs in the order
+    /// given, then the body's own tasks at its pose. Returns the first
+    /// fault among them.
+    #[inline]
+    fn gather<'a>(
+        &mut self,
+        tick: u64,
+        others: impl IntoIterator<Item = &'a Up>,
+        acc: &mut Up,
+    ) -> Status {
+        match &mut acc.cost {
+            Cost::Information(q) => combine(self, tick, others, q),
+            Cost::SquareRoot(f) => combine(self, tick, others, f),
+        }
+    }
+
+    /// A Y node's down step, and the part of every down step that keeps
+    /// the parent's pose and twist: `msg` is forwarded unchanged unless it
+    /// carries a fault this PCU raises.
+    #[inline]
+    fn forward(&mut self, msg: &mut Down) {
+        if msg.status.is_pose_only() {
+            self.tick = msg.tick;
+            self.pose = msg.pose();
+            return;
+        }
+        let tick = self.next_tick();
+        self.tick = tick;
+        let status = self.accept(tick, msg);
+        if status.is_fault() {
+            self.twist = Twist::zeros();
+            *msg = Down::new(tick, status, 0.0, &self.pose, &self.twist);
+            return;
+        }
+        self.twist = msg.twist;
+        self.pose = msg.pose();
+        self.advance(msg.dt);
+    }
+
+    /// A tick of period `dt` (s) ran: the tasks' trajectory clocks advance.
+    #[inline]
+    fn advance(&mut self, dt: f64) {
+        for t in &mut self.tasks {
+            t.advance(dt);
+        }
     }
 }
 
-/// [`accept`] without the numbers: for a receiver that checks them on what
-/// it computes from them (a joint's elimination, [`Quadratic::eliminate`]).
-///
-/// [`Quadratic::eliminate`]: crate::Quadratic::eliminate
-#[inline]
-fn accept_header(id: PcuId, tick: u64, msg: &impl Received) -> Status {
-    if msg.status().is_fault() {
-        msg.status()
-    } else if msg.tick() != tick {
-        Status::fault(FaultKind::TickMismatch, id)
-    } else {
-        Status::OK
-    }
-}
-
-/// Checks a received up message for `tick` as [`accept`] does (its numbers
-/// only if `numbers`), and that its cost is in the receiver's `form`
-/// (ALGORITHM.md §3a: one network, one form).
-#[inline]
-fn accept_up(id: PcuId, tick: u64, form: Form, msg: &Up, numbers: bool) -> Status {
-    let status = if numbers {
-        accept(id, tick, msg)
-    } else {
-        accept_header(id, tick, msg)
-    };
-    if !status.is_fault() && msg.form() != form {
-        Status::fault(FaultKind::WrongForm, id)
-    } else {
-        status
-    }
-}
-
-/// The Y-node combine at one body (ALGORITHM.md §3, §3a), in place: `acc`
-/// holds the first child's message (checked by the caller) or an empty one,
-/// in `form`; adds the other children's costs in the order given, then the
-/// body's own tasks at `pose`. Returns the first fault among them.
-#[inline]
-fn gather<'a>(
-    id: PcuId,
-    tick: u64,
-    form: Form,
-    tasks: &mut [Task],
-    pose: &Pose,
-    others: impl IntoIterator<Item = &'a Up>,
-    acc: &mut Up,
-) -> Status {
-    if acc.form() != form {
-        return Status::fault(FaultKind::WrongForm, id);
-    }
-    match form {
-        Form::Information => combine(id, tick, form, tasks, pose, others, acc.quadratic_mut()),
-        Form::SquareRoot => combine(id, tick, form, tasks, pose, others, acc.factor_mut()),
-    }
-}
-
-/// The cost of one form, as [`gather`] combines it.
-trait Cost: Sized {
+/// The cost of one form, as [`Body::gather`] combines it.
+trait FormCost {
+    /// The form it is.
+    const FORM: Form;
     /// The cost an up message carries, if it is in this form.
     fn of(msg: &Up) -> Option<&Self>;
     /// A Y node's combine (ALGORITHM.md §3 or §3a).
@@ -135,9 +620,13 @@ trait Cost: Sized {
     fn add_task(&mut self, task: &mut Task, pose: &Pose);
 }
 
-impl Cost for Quadratic {
+impl FormCost for Quadratic {
+    const FORM: Form = Form::Information;
     fn of(msg: &Up) -> Option<&Self> {
-        msg.quadratic()
+        match &msg.cost {
+            Cost::Information(q) => Some(q),
+            Cost::SquareRoot(_) => None,
+        }
     }
     fn add(&mut self, other: &Self) {
         Quadratic::add(self, other)
@@ -147,9 +636,13 @@ impl Cost for Quadratic {
     }
 }
 
-impl Cost for Factor {
+impl FormCost for Factor {
+    const FORM: Form = Form::SquareRoot;
     fn of(msg: &Up) -> Option<&Self> {
-        msg.factor()
+        match &msg.cost {
+            Cost::SquareRoot(f) => Some(f),
+            Cost::Information(_) => None,
+        }
     }
     fn add(&mut self, other: &Self) {
         Factor::add(self, other)
@@ -159,45 +652,28 @@ impl Cost for Factor {
     }
 }
 
-/// [`gather`] in one form: the other children's costs, each checked, then
-/// the body's tasks.
+/// [`Body::gather`] in one form: the other children's costs, each checked,
+/// then the body's tasks (a relative task's terms go into its coupled
+/// message instead, ALGORITHM.md §9).
 #[inline]
-fn combine<'a, C: Cost>(
-    id: PcuId,
+fn combine<'a, C: FormCost>(
+    body: &mut Body,
     tick: u64,
-    form: Form,
-    tasks: &mut [Task],
-    pose: &Pose,
     others: impl IntoIterator<Item = &'a Up>,
-    acc: Option<&mut C>,
+    acc: &mut C,
 ) -> Status {
-    let Some(acc) = acc else {
-        return Status::fault(FaultKind::WrongForm, id);
-    };
+    if C::FORM != body.form {
+        return Status::fault(FaultKind::WrongForm, body.id);
+    }
     for c in others {
-        match (accept_up(id, tick, form, c, true), C::of(c)) {
+        match (body.accept_up(tick, c, true), C::of(c)) {
             (status, Some(cost)) if !status.is_fault() => acc.add(cost),
-            (status, _) => return status,
+            (status, _) if status.is_fault() => return status,
+            _ => return Status::fault(FaultKind::WrongForm, body.id),
         }
     }
-    // A relative task's terms go into its coupled message (ALGORITHM.md §9).
-    for t in tasks.iter_mut().filter(|t| !t.is_relative()) {
-        acc.add_task(t, pose);
+    for t in body.tasks.iter_mut().filter(|t| !t.is_relative()) {
+        acc.add_task(t, &body.pose);
     }
     Status::OK
-}
-
-/// A tick of period `dt` (s) ran: the tasks' trajectory clocks advance.
-#[inline]
-fn advance(tasks: &mut [Task], dt: f64) {
-    for t in tasks {
-        t.advance(dt);
-    }
-}
-
-fn task_mut(tasks: &mut [Task], index: usize) -> Result<&mut Task, Error> {
-    let count = tasks.len();
-    tasks
-        .get_mut(index)
-        .ok_or(Error::NoSuchTask { index, count })
 }

@@ -4,11 +4,10 @@
 //! it sends to an [`Outbox`].
 
 use crate::transport::{Hop, Inbound, PathRole, TResult, Wiring};
-use crate::units::{ActorPcu, Unit};
 use dpik_core::message::control::REPORTED_TASKS;
 use dpik_core::{
-    Command, Coupled, Down, FaultKind, Form, FromPcu, Injection, PathEnd, PcuId, Report, Status,
-    Task, TickDone, Up,
+    Command, Coupled, Down, FaultKind, Form, FromPcu, Injection, PathEnd, Pcu, PcuId, Pose, Report,
+    Status, TickDone, Up,
 };
 use std::time::{Duration, Instant};
 
@@ -48,7 +47,7 @@ struct Held {
 }
 
 pub(crate) struct Actor {
-    pub unit: ActorPcu,
+    pub pcu: Pcu,
     pub wiring: Wiring,
     pub deadline: Duration,
     ups: Vec<Option<Up>>,
@@ -67,10 +66,10 @@ pub(crate) struct Actor {
 }
 
 impl Actor {
-    pub fn new(unit: ActorPcu, wiring: Wiring, deadline: Duration) -> Actor {
+    pub fn new(pcu: Pcu, wiring: Wiring, deadline: Duration) -> Actor {
         let n = wiring.children.len();
         Actor {
-            unit,
+            pcu,
             wiring,
             deadline,
             ups: vec![None; n],
@@ -137,50 +136,34 @@ impl Actor {
     /// Applies one command; its acknowledgement or refusal (with the core's
     /// reason) goes to the handle.
     fn command(&mut self, c: &Command, out: &mut impl Outbox) -> TResult<()> {
-        let done: Result<(), dpik_core::Error> = match (c, &mut self.unit) {
-            (Command::Begin { dt, .. }, _) => {
+        let done = match c {
+            Command::Begin { dt, .. } => {
                 self.start();
                 self.dt = Some(*dt);
                 return self.try_up(out);
             }
-            (Command::PosePass { tick }, ActorPcu::Root(r)) => {
-                let msg = r.pose_pass(*tick);
+            Command::PosePass { tick } if self.is_root() => {
+                let mut msg = Down::pose_only(*tick, &Pose::identity());
+                self.pcu.down(&mut msg);
                 let tip = self.wiring.children.is_empty();
                 self.report(Report::Pose { tick: msg.tick }, tip, out)?;
                 return out.down(&self.wiring, &msg);
             }
-            (Command::Inject(i), _) => {
+            Command::Inject(i) => {
                 self.injected = Some(*i);
                 Ok(())
             }
-            (Command::SetPosition(q), ActorPcu::Unit(Unit::Joint(j))) => j.set_position(*q),
-            (Command::SetLocked(locked), ActorPcu::Unit(Unit::Joint(j))) => {
-                j.set_locked(*locked);
-                Ok(())
-            }
-            (Command::Halt, ActorPcu::Unit(Unit::Joint(j))) => {
-                j.halt();
-                Ok(())
-            }
-            (Command::Halt, _) => Ok(()),
-            (Command::SetVelocity { slot, theta, rows }, unit) => {
-                task_mut(unit, *slot).and_then(|t| t.set_velocity_rows(theta, *rows as usize))
-            }
-            (Command::SetReference { slot, reference }, unit) => {
-                task_mut(unit, *slot).and_then(|t| t.set_reference(*reference))
-            }
-            // A position for a Y node, a pose pass for a joint, …
-            _ => Err(dpik_core::Error::WrongPcu),
+            // A position for a Y node, a pose pass for a joint, …: the PCU
+            // refuses what is not for its kind.
+            c => self.pcu.apply(c),
         };
-        let report = match done {
-            Ok(()) => match &self.unit {
-                ActorPcu::Unit(Unit::Joint(j)) => Report::Ack {
-                    q: j.q(),
-                    qdot: j.qdot(),
-                },
-                _ => Report::Ack { q: 0.0, qdot: 0.0 },
+        let report = match (done, self.pcu.joint()) {
+            (Ok(()), Some(j)) => Report::Ack {
+                q: j.q(),
+                qdot: j.qdot(),
             },
-            Err(e) => Report::Refused(e),
+            (Ok(()), None) => Report::Ack { q: 0.0, qdot: 0.0 },
+            (Err(e), _) => Report::Refused(e),
         };
         self.report(report, true, out)
     }
@@ -197,8 +180,14 @@ impl Actor {
     /// common ancestor that is `a` (it opens the coupling pass).
     fn needs_begin(&self) -> bool {
         self.ups.is_empty()
-            || matches!(self.unit, ActorPcu::Root(_))
+            || self.is_root()
             || matches!(self.wiring.path, PathRole::Meet { a: None, .. })
+    }
+
+    /// The root: the PCU with no parent, which closes the up pass and opens
+    /// the down pass.
+    fn is_root(&self) -> bool {
+        self.wiring.parent.is_none()
     }
 
     /// The up pass, once every child has spoken (and, at a tip or the root,
@@ -245,13 +234,9 @@ impl Actor {
     fn up_plain(&mut self, out: &mut impl Outbox) -> TResult<()> {
         let ups = &self.taken;
         let mut up = ups.first().copied().unwrap_or(Up::fault(0, Status::OK));
-        match &mut self.unit {
-            ActorPcu::Unit(Unit::Joint(j)) => j.up(&mut up, !ups.is_empty()),
-            ActorPcu::Unit(Unit::Y(y)) => y.up(&mut up, ups[1..].iter()),
-            ActorPcu::Root(r) => {
-                let status = r.up(ups.iter());
-                return self.root_done(status, out);
-            }
+        let status = self.pcu.up(&mut up, !ups.is_empty(), ups.iter().skip(1));
+        if self.is_root() {
+            return self.root_done(status, out);
         }
         self.send_up(up, out)
     }
@@ -277,9 +262,7 @@ impl Actor {
             PathEnd::A => None,
         };
         let mut wide = held.unwrap_or_else(|| Box::new(Coupled::empty(0, Form::Information)));
-        if let ActorPcu::Unit(u) = &mut self.unit {
-            u.up_path(&mut wide, end, self.taken.iter());
-        }
+        self.pcu.up_path(&mut wide, end, self.taken.iter());
         if self.injected == Some(Injection::NonFinite) {
             wide.poison();
             self.injected = None;
@@ -298,10 +281,7 @@ impl Actor {
     fn meet_open(&mut self, is_a: bool, b: Option<usize>, out: &mut impl Outbox) -> TResult<()> {
         let held = self.held.from_a.take();
         let mut wide = held.unwrap_or_else(|| Box::new(Coupled::empty(0, Form::Information)));
-        match &mut self.unit {
-            ActorPcu::Root(r) => r.meet_open(&mut wide, is_a),
-            ActorPcu::Unit(u) => u.meet_open(&mut wide, is_a),
-        }
+        self.pcu.meet_open(&mut wide, is_a);
         if let Some(port) = b {
             self.send_coupled(port, Hop::Coupling, &wide, out)?;
             self.sent[1] += 1;
@@ -321,27 +301,24 @@ impl Actor {
             self.held.from_b.take()
         };
         let wide = wide.unwrap_or_else(|| Box::new(Coupled::empty(0, Form::Information)));
-        match &mut self.unit {
-            ActorPcu::Root(r) => {
-                let status = r.meet_close(self.taken.iter(), &wide, is_b);
-                self.root_done(status, out)
-            }
-            ActorPcu::Unit(u) => {
-                let up = u.meet_close(self.taken.iter(), &wide, is_b);
-                self.send_up(up, out)
-            }
+        let ups = &self.taken;
+        let mut up = ups.first().copied().unwrap_or(Up::fault(0, Status::OK));
+        let first = !ups.is_empty();
+        let status = (self.pcu).meet_close(&mut up, first, ups.iter().skip(1), &wide, is_b);
+        if self.is_root() {
+            return self.root_done(status, out);
         }
+        self.send_up(up, out)
     }
 
     /// The root's up pass is done with `status`: its report, then its down
     /// message (and, as a common ancestor, the side messages).
     fn root_done(&mut self, status: Status, out: &mut impl Outbox) -> TResult<()> {
-        let ActorPcu::Root(r) = &mut self.unit else {
-            return Ok(());
-        };
-        let msg = r.down(self.dt.unwrap_or(0.0));
-        let gamma = r.gamma();
-        let sides = matches!(self.wiring.path, PathRole::Meet { .. }).then(|| r.meet_sides(&msg));
+        let mut msg = Down::period(self.dt.unwrap_or(0.0));
+        self.pcu.down(&mut msg);
+        let gamma = self.pcu.root_part().map_or(f64::NAN, |r| r.gamma());
+        let meet = matches!(self.wiring.path, PathRole::Meet { .. });
+        let sides = meet.then(|| self.pcu.meet_sides(&msg));
         self.sent[1] += self.wiring.children.len() as u32;
         self.count_sides();
         let mut done = TickDone::new(msg.tick, status);
@@ -441,15 +418,15 @@ impl Actor {
                     return Ok(());
                 };
                 self.held.passed = true;
-                match (child, &mut self.unit) {
-                    (Some(port), ActorPcu::Unit(u)) => {
-                        u.pass_coupling(&mut msg);
+                match child {
+                    Some(port) => {
+                        self.pcu.pass_coupling(&mut msg);
                         self.send_coupled(port, Hop::Coupling, &msg, out)?;
                         self.sent[1] += 1;
                         self.coupled[1] += 1;
                         Ok(())
                     }
-                    _ => {
+                    None => {
                         self.held.coupling = Some(msg);
                         self.try_up(out)
                     }
@@ -506,9 +483,7 @@ impl Actor {
             .then(|| self.awaited())
             .filter(|&a| Some(a) != self.wiring.parent);
         let path = self.wiring.path;
-        let ActorPcu::Unit(unit) = &mut self.unit else {
-            return Ok(());
-        };
+        let unit = &mut self.pcu;
         let mut sides = None;
         match (path, &side) {
             (PathRole::Path { b, child }, Some(side)) => {
@@ -618,12 +593,14 @@ impl Actor {
             Some(_) if !self.up_sent => out.up(&self.wiring, &Up::fault(tick, status))?,
             _ => {}
         }
-        let mut pose = dpik_core::Pose::identity();
-        if let ActorPcu::Unit(Unit::Joint(j)) = &mut self.unit {
-            j.halt();
-            pose = *j.pose();
-        }
-        let down = Down::new(tick, status, 0.0, &pose, &dpik_core::Twist::zeros());
+        self.pcu.halt();
+        let down = Down::new(
+            tick,
+            status,
+            0.0,
+            self.pcu.pose(),
+            &dpik_core::Twist::zeros(),
+        );
         out.down(&self.wiring, &down)?;
         // The on-path children wait for a side message with it.
         let side = Coupled::fault(tick, status);
@@ -636,10 +613,7 @@ impl Actor {
     }
 
     fn current_tick(&self) -> u64 {
-        1 + match &self.unit {
-            ActorPcu::Root(r) => r.tick(),
-            ActorPcu::Unit(u) => u.tick(),
-        }
+        1 + self.pcu.tick()
     }
 
     /// The fault that a panic of this actor raises. The actor takes no
@@ -657,12 +631,5 @@ fn end(b: bool, child: Option<usize>) -> PathEnd {
         (Some(_), _) => PathEnd::Through,
         (None, false) => PathEnd::A,
         (None, true) => PathEnd::B,
-    }
-}
-
-fn task_mut(unit: &mut ActorPcu, slot: u32) -> Result<&mut Task, dpik_core::Error> {
-    match unit {
-        ActorPcu::Root(p) => p.task_mut(slot as usize),
-        ActorPcu::Unit(u) => u.task_mut(slot as usize),
     }
 }

@@ -15,10 +15,10 @@ use crate::transport::iceoryx2::{Iceoryx2, COMMAND_BUFFER};
 use crate::transport::inproc::InProcess;
 use crate::transport::zenoh::Zenoh;
 use crate::transport::{ControlPorts, PathRole, TResult, TransportError, Wiring};
-use crate::units::{ActorPcu, Damping, Layout, Params};
+use crate::units::{Damping, Layout, Spec};
 use dpik_core::message::control::REPORTED_TASKS;
 use dpik_core::{
-    Command, Coupled, Down, FaultKind, FromPcu, Injection, PoseError, Reference, Report, Up,
+    Command, Coupled, Down, FaultKind, FromPcu, Injection, Pcu, PoseError, Reference, Report, Up,
 };
 use std::marker::PhantomData;
 use std::sync::Arc;
@@ -175,7 +175,7 @@ impl Runtime {
                     || matches!(wirings[i].path, PathRole::Meet { a: None, .. })
             })
             .collect();
-        let params = Params::of(structure, tasks, damping, None, &network)?;
+        let params = Spec::of(structure, tasks, damping, None, &network)?;
         let layout = Layout::new(structure, tasks, &network)?;
         let mut zenoh = None;
         let Spawned {
@@ -894,8 +894,8 @@ impl Drop for Runtime {
 }
 
 /// The actors of every PCU, from their local parameters.
-fn actors(params: Vec<Params>) -> Result<Vec<ActorPcu>> {
-    params.into_iter().map(Params::build).collect()
+fn actors(params: Vec<Spec>) -> Result<Vec<Pcu>> {
+    params.into_iter().map(Spec::build).collect()
 }
 
 /// The ports of a closed runtime: every call says so.

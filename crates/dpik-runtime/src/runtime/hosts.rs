@@ -37,7 +37,7 @@ use crate::transport::iceoryx2::Iceoryx2;
 use crate::transport::mixed::{remote_neighbours, Mixed};
 use crate::transport::zenoh::{self as z, Zenoh};
 use crate::transport::{ControlPorts, Sizes, Transport, TransportError, Wiring};
-use crate::units::Params;
+use crate::units::Spec;
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -255,7 +255,7 @@ pub(super) type Started = (Spawned, Option<Arc<Zenoh>>);
 pub(super) fn spawn_plan(
     network: &Network,
     wirings: Vec<Wiring>,
-    params: Vec<Params>,
+    params: Vec<Spec>,
     sites: &[Site],
     options: &Options,
 ) -> Result<Started> {
@@ -468,7 +468,7 @@ fn ask_all(
     t: &Zenoh,
     session: &zenoh::Session,
     network: &Network,
-    remote: Vec<(usize, Vec<(Wiring, Params)>)>,
+    remote: Vec<(usize, Vec<(Wiring, Spec)>)>,
     sites: &[Site],
     (sizes, local, connect): (Sizes, Option<(String, ZenohSide)>, &[String]),
     options: &Options,

@@ -16,7 +16,7 @@ use crate::transport::iceoryx2::Iceoryx2;
 use crate::transport::mixed::Mixed;
 use crate::transport::zenoh::Zenoh;
 use crate::transport::{Sizes, Transport, Wiring};
-use crate::units::Params;
+use crate::units::Spec;
 use std::ffi::OsString;
 use std::io::{BufRead, Read, Write};
 use std::process::{Child, Command, Stdio};
@@ -36,7 +36,7 @@ pub(super) struct WorkerSpec {
     /// How long a PCU waits for a neighbour.
     pub deadline: Duration,
     /// Its PCUs: wiring and local parameters.
-    pub pcus: Vec<(Wiring, Params)>,
+    pub pcus: Vec<(Wiring, Spec)>,
     /// For a worker of the handle's host with neighbours on other hosts:
     /// how it reaches them over Zenoh.
     pub zenoh: Option<ZenohSide>,
@@ -155,7 +155,7 @@ pub(super) fn spawn_processes(
     t: Arc<Iceoryx2>,
     network: &Network,
     wirings: Vec<Wiring>,
-    params: Vec<Params>,
+    params: Vec<Spec>,
     options: &Options,
 ) -> Result<Spawned> {
     let specs = groups(wirings, params)

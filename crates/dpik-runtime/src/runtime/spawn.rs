@@ -8,7 +8,7 @@ use super::Options;
 use crate::error::{Error, Result};
 use crate::structure::Network;
 use crate::transport::{ControlPorts, Transport, TransportError, Wiring};
-use crate::units::ActorPcu;
+use dpik_core::Pcu;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -95,7 +95,7 @@ pub(super) fn spawn<T: Transport>(
     t: Arc<T>,
     network: &Network,
     wirings: Vec<Wiring>,
-    pcus: Vec<ActorPcu>,
+    pcus: Vec<Pcu>,
     options: &Options,
 ) -> Result<Spawned> {
     let stop = Arc::new(AtomicBool::new(false));
@@ -156,7 +156,7 @@ pub(super) fn abandon(members: Vec<(usize, String, Member)>, stop: &AtomicBool) 
 pub(super) fn start_threads<T: Transport>(
     t: &Arc<T>,
     network: &Network,
-    groups: Vec<Group<ActorPcu>>,
+    groups: Vec<Group<Pcu>>,
     options: &Options,
     stop: &Arc<AtomicBool>,
 ) -> Result<Vec<(usize, String, Member)>> {

@@ -19,7 +19,7 @@ use super::{
     ControlPorts, Hop, Inbound, On, Sizes, TResult, Transport, TransportError, Wiring, WorkerPorts,
 };
 use dpik_core::message::control::{CommandFrame, ReportFrame};
-use dpik_core::{Command, Coupled, Down, FromPcu, Up};
+use dpik_core::{Command, Coupled, Down, FromPcu, Up, UpFrame};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -34,10 +34,12 @@ use std::time::Duration;
 #[derive(Debug, Clone, Copy)]
 #[repr(transparent)]
 pub struct Wire<T>(pub T);
-// SAFETY: Up and Down are #[repr(C)] plain data (numbers only, no pointers),
-// so their bytes mean the same in every process of the same build.
-unsafe impl ZeroCopySend for Wire<Up> {}
-// SAFETY: as above.
+// SAFETY: an up message's frame is numbers only (no pointers), every bit
+// pattern a value ([`Up::from_frame`] checks what it means), so its bytes
+// mean the same in every process of the same build.
+unsafe impl ZeroCopySend for Wire<UpFrame> {}
+// SAFETY: Down is #[repr(C)] plain data (numbers only, no pointers, every
+// bit pattern a value).
 unsafe impl ZeroCopySend for Wire<Down> {}
 // SAFETY: control frames are #[repr(C)] numbers only; every bit pattern
 // is a valid value (decoding checks what they mean).
@@ -494,7 +496,7 @@ pub fn resources_of_this_process() -> Vec<PathBuf> {
 enum Inlet {
     /// Child `from`'s up messages, for its parent `to` on port `port`.
     Up {
-        sub: Named<Sub<Wire<Up>>>,
+        sub: Named<Sub<Wire<UpFrame>>>,
         to: usize,
         port: usize,
     },
@@ -515,7 +517,7 @@ enum Inlet {
 pub struct Iceoryx2Worker {
     _node: Node<ipc::Service>,
     /// Per PCU whose parent is in another worker.
-    up: HashMap<usize, Outlet<Wire<Up>>>,
+    up: HashMap<usize, Outlet<Wire<UpFrame>>>,
     /// Per PCU with a child in another worker.
     down: HashMap<usize, Outlet<Wire<Down>>>,
     /// Per edge of a coupled path to another worker: (from, to).
@@ -603,7 +605,8 @@ impl Transport for Iceoryx2 {
             }
             if let (Some(p), Some(k)) = (w.parent, w.parent_part) {
                 if k != part {
-                    let s = Self::pubsub::<Wire<Up>>(&node, &format!("u/{i}"), 1, 1, DATA_BUFFER)?;
+                    let s =
+                        Self::pubsub::<Wire<UpFrame>>(&node, &format!("u/{i}"), 1, 1, DATA_BUFFER)?;
                     up.insert(
                         i,
                         Outlet {
@@ -632,7 +635,7 @@ impl Transport for Iceoryx2 {
                 if k == part {
                     continue;
                 }
-                let s = Self::pubsub::<Wire<Up>>(&node, &format!("u/{c}"), 1, 1, DATA_BUFFER)?;
+                let s = Self::pubsub::<Wire<UpFrame>>(&node, &format!("u/{c}"), 1, 1, DATA_BUFFER)?;
                 inlets.push(Inlet::Up {
                     sub: s.subscriber()?,
                     to: i,
@@ -750,7 +753,7 @@ fn ring(bell: &Named<Wake>, id: EventId) -> TResult<()> {
 impl WorkerPorts for Iceoryx2Worker {
     fn send_up(&mut self, from: usize, msg: &Up) -> TResult<()> {
         match self.up.get(&from) {
-            Some(o) => o.send(Wire(*msg), &self.bells),
+            Some(o) => o.send(Wire(msg.to_frame()), &self.bells),
             None => Ok(()),
         }
     }
@@ -830,13 +833,11 @@ impl Iceoryx2Worker {
             }
             match inlet {
                 Inlet::Up { sub, to, port } => sub.drain(into, |s| {
-                    Ok((
-                        *to,
-                        Inbound::Up {
-                            port: *port,
-                            msg: s.0,
-                        },
-                    ))
+                    let msg = Up::from_frame(&s.0).map_err(|source| TransportError::Decode {
+                        service: sub.1.clone(),
+                        source,
+                    })?;
+                    Ok((*to, Inbound::Up { port: *port, msg }))
                 })?,
                 Inlet::Down { sub, to } => {
                     let start = into.len();

@@ -17,7 +17,7 @@
 use super::poll::{wait_any, Inbox};
 use super::{ControlPorts, Hop, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
 use dpik_core::message::control::{CommandFrame, ReportFrame};
-use dpik_core::{Command, Coupled, Down, FromPcu, Up};
+use dpik_core::{Command, Coupled, Down, FromPcu, Up, UpFrame};
 use std::collections::HashMap;
 use std::os::fd::RawFd;
 use std::sync::Arc;
@@ -109,7 +109,7 @@ fn bytes_of<T: Copy>(header: [u32; 3], msg: &T) -> Vec<u8> {
     for h in header {
         out.extend_from_slice(&h.to_le_bytes());
     }
-    // SAFETY: T is one of Up, Down, Coupled, CommandFrame, ReportFrame: #[repr(C)],
+    // SAFETY: T is one of UpFrame, Down, Coupled, CommandFrame, ReportFrame: #[repr(C)],
     // numbers only, without padding (their sizes are the sums of their
     // fields'), so every byte is initialized.
     let raw = unsafe {
@@ -134,8 +134,9 @@ fn from_bytes<T: Copy>(raw: &[u8]) -> Option<T> {
 pub enum Undecodable {
     /// The framing is wrong (what, with the length).
     Frame(String),
-    /// A command frame whose content is not a command.
-    Command(dpik_core::message::control::DecodeError),
+    /// A frame whose content is not a message of its kind (a command, a
+    /// report, an up message whose cost is in no form).
+    Content(dpik_core::DecodeError),
 }
 
 /// A sample between workers: a header `[kind, pcu, port]` (little-endian
@@ -151,13 +152,16 @@ pub fn decode_sample(raw: &[u8]) -> Result<(usize, Inbound), Undecodable> {
         COMMAND => {
             let frame: CommandFrame = from_bytes(body).ok_or_else(|| bad("a short command"))?;
             Inbound::Command(Box::new(
-                Command::decode(&frame).map_err(Undecodable::Command)?,
+                Command::decode(&frame).map_err(Undecodable::Content)?,
             ))
         }
-        UP => Inbound::Up {
-            port,
-            msg: from_bytes(body).ok_or_else(|| bad("a short up message"))?,
-        },
+        UP => {
+            let frame: UpFrame = from_bytes(body).ok_or_else(|| bad("a short up message"))?;
+            Inbound::Up {
+                port,
+                msg: Up::from_frame(&frame).map_err(Undecodable::Content)?,
+            }
+        }
         DOWN => Inbound::Down(from_bytes(body).ok_or_else(|| bad("a short down message"))?),
         COUPLED => Inbound::Coupled {
             from: port / 4,
@@ -186,7 +190,7 @@ pub fn decode_reports(raw: &[u8], into: &mut Vec<FromPcu>) -> Result<(), Undecod
         let Some(frame) = from_bytes::<ReportFrame>(chunk) else {
             continue;
         };
-        into.push(FromPcu::decode(&frame).map_err(Undecodable::Command)?);
+        into.push(FromPcu::decode(&frame).map_err(Undecodable::Content)?);
     }
     Ok(())
 }
@@ -199,7 +203,7 @@ fn undecodable(e: Undecodable, key: &str) -> TransportError {
             key: key.to_string(),
             message,
         },
-        Undecodable::Command(source) => TransportError::Decode {
+        Undecodable::Content(source) => TransportError::Decode {
             service: key.to_string(),
             source,
         },
@@ -523,7 +527,7 @@ impl WorkerPorts for ZenohWorker {
         };
         match (w.parent, w.parent_part) {
             (Some(p), Some(k)) => {
-                let bytes = bytes_of([UP, p as u32, w.port_in_parent as u32], msg);
+                let bytes = bytes_of([UP, p as u32, w.port_in_parent as u32], &msg.to_frame());
                 self.put(k, bytes)
             }
             _ => Ok(()),
