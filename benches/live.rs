@@ -9,7 +9,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use dpik::motion::Drive;
 use dpik::prelude::*;
-use dpik::runtime::{Recorded, Recorder, Telemetry};
+use dpik::{Recorded, Recorder, Telemetry};
 use std::hint::black_box;
 use std::net::TcpStream;
 use std::sync::atomic::{AtomicBool, Ordering};

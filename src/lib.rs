@@ -28,18 +28,26 @@
 //! ```
 
 pub use dpik_core as core;
+pub use dpik_model as model;
 pub use dpik_runtime as runtime;
+pub use dpik_telemetry as telemetry;
+pub use dpik_transport as transport;
 
 pub use dpik_core::{
-    pose_error, Coupled, Down, Factor, FaultKind, Form, Gains, Injection, JointKind, JointModel,
-    JointPcu, Limits, PathEnd, PcuId, Policy, Pose, PoseError, Quadratic, Reference, Root, Screw,
-    Selection, Status, Task, TaskKind, Trajectory, Twist, Up, Waypoint, Wide, YNode, MAX_MAGNITUDE,
+    pose_error, Cost, Coupled, Down, Factor, FaultKind, Form, Gains, Injection, JointKind,
+    JointModel, JointPcu, Kind, Limits, PathEnd, Pcu, PcuId, Policy, Pose, PoseError, Quadratic,
+    Reference, Root, Screw, Selection, Status, Task, TaskKind, Trajectory, Twist, Up, Waypoint,
+    Wide, YNode, MAX_MAGNITUDE,
+};
+pub use dpik_model::{
+    modules, oracle, read_text, Damping, Error as ModelError, Network, PcuKind, PcuNode, Structure,
+    TaskSpec, DEFAULT_ROBOT_URDF,
 };
 pub use dpik_runtime::{
-    motion, oracle, read_text, transport, ControlLoop, Damping, Drive, Error, Goal, Interrupt,
-    Network, Options, Parts, PcuKind, PcuNode, Placement, Reached, Result, Runtime, Sequential,
-    Stats, Structure, TaskSpec, TickReport, Traffic, TransportKind, DEFAULT_ROBOT_URDF,
+    motion, ControlLoop, Drive, Error, EventKind, Goal, Interrupt, ModuleEvent, Options, Parts,
+    Placement, Reached, Result, Runtime, Sequential, Stats, TickReport, Traffic, TransportKind,
 };
+pub use dpik_telemetry::{Recorded, Recorder, Telemetry};
 pub use nalgebra;
 
 /// The handful of names a user of dpik touches.

@@ -6,7 +6,7 @@ mod common;
 use common::mcap_log::Log;
 use dpik::motion::{self, Goal};
 use dpik::prelude::*;
-use dpik::runtime::{EventKind, Injection, Recorded, Recorder, Telemetry};
+use dpik::{EventKind, Injection, Recorded, Recorder, Telemetry};
 
 #[test]
 fn a_log_is_complete_after_a_pcu_fault() {

@@ -7,7 +7,8 @@ mod common;
 use common::*;
 use dpik::prelude::*;
 use dpik::runtime::runtime::discovery::{self, Inventory};
-use dpik::runtime::runtime::modular::{Modular, ModuleEvent, OnLoss};
+use dpik::runtime::runtime::modular::{Modular, OnLoss};
+use dpik::ModuleEvent;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -128,7 +129,7 @@ fn panda_and_talos_from_their_module_files_tick_as_from_their_urdfs() {
             })
             .count();
         assert_eq!(files, count);
-        let from_modules = dpik::runtime::modules::load_dir(&dir.0).unwrap();
+        let from_modules = dpik::modules::load_dir(&dir.0).unwrap();
         assert_eq!(from_urdf.joint_names(), from_modules.joint_names());
         assert_eq!(from_urdf.root_link(), from_modules.root_link());
         same_ticks(&from_urdf, &from_modules, links);
@@ -148,7 +149,7 @@ fn a_prefixed_split_renames_every_module() {
     let urdf = robots_dir().join("panda_description/urdf/panda.urdf");
     let dir = Dir::new("prefixed");
     split(&urdf, &dir.0, "right/");
-    let s = dpik::runtime::modules::load_dir(&dir.0).unwrap();
+    let s = dpik::modules::load_dir(&dir.0).unwrap();
     assert!(s.joint_names().iter().all(|j| j.starts_with("right/")));
     assert!(s.link_names().iter().all(|l| l.starts_with("right/")));
     let plugs = std::fs::read_to_string(dir.0.join("plugs.toml")).unwrap();
@@ -195,9 +196,7 @@ fn a_bad_plug_is_one_line_naming_the_module_and_the_connector() {
         good.replace("\"panda_joint2:c0\"", "\"panda_joint2:c9\""),
     )
     .unwrap();
-    let e = dpik::runtime::modules::load_dir(&dir.0)
-        .unwrap_err()
-        .to_string();
+    let e = dpik::modules::load_dir(&dir.0).unwrap_err().to_string();
     assert!(
         e.contains("it plugs into panda_joint2:c9, but module 'panda_joint2' has no connector 'c9'; its connectors are: c0"),
         "{e}"
@@ -237,8 +236,8 @@ fn launch_on(
     plug: &[(&str, &str)],
     host: impl Fn(&str) -> Option<&'static str>,
 ) -> Modules {
-    let plugs = dpik::runtime::modules::Plugs::read(&dir.join("plugs.toml")).unwrap();
-    let (modules, _) = dpik::runtime::modules::read_dir(dir).unwrap();
+    let plugs = dpik::modules::Plugs::read(&dir.join("plugs.toml")).unwrap();
+    let (modules, _) = dpik::modules::read_dir(dir).unwrap();
     Modules(
         modules
             .iter()
@@ -274,7 +273,7 @@ fn start_module_on(
     endpoint: &str,
     host: Option<&str>,
 ) -> std::process::Child {
-    let file = dir.join(dpik::runtime::modules::file_name(name));
+    let file = dir.join(dpik::modules::file_name(name));
     let mut c = Command::new(env!("CARGO_BIN_EXE_dpik"));
     c.args(["modules", "run"]).arg(&file);
     if let Some(h) = host {
@@ -926,7 +925,7 @@ fn modules_on_two_hosts_talk_iceoryx2_on_each_and_zenoh_between() {
     no_far_files();
     // A module of the other host killed: it and those below it leave, the
     // rest goes on; started again, it re-joins with them.
-    let (all, _) = dpik::runtime::modules::read_dir(&dir.0).unwrap();
+    let (all, _) = dpik::modules::read_dir(&dir.0).unwrap();
     let six = all.iter().position(|m| m.name == "panda_joint6").unwrap();
     let hold = [TaskSpec::new("panda_link4", Task::of(TaskKind::Pose))];
     let options = modular_options(&connect, std::time::Duration::from_millis(500));
@@ -992,7 +991,7 @@ fn dpik_run_on_modules_follows_a_join_and_a_loss_into_its_log() {
         "panda_joint2",
         "panda_joint3",
     ];
-    let (all, _) = dpik::runtime::modules::read_dir(&dir.0).unwrap();
+    let (all, _) = dpik::modules::read_dir(&dir.0).unwrap();
     let rest: Vec<&str> = all
         .iter()
         .map(|m| m.name.as_str())
@@ -1041,7 +1040,7 @@ fn dpik_run_on_modules_follows_a_join_and_a_loss_into_its_log() {
         }
     };
     wait_for("track:");
-    let plugs = dpik::runtime::modules::Plugs::read(&dir.0.join("plugs.toml")).unwrap();
+    let plugs = dpik::modules::Plugs::read(&dir.0.join("plugs.toml")).unwrap();
     for name in &rest {
         let plug = plugs.plugs.get(*name).cloned();
         modules.0.push(start_module(&dir.0, name, plug, &endpoint));

@@ -215,11 +215,11 @@ fn relative_tasks_sharing_a_path_are_refused_naming_both() {
     assert!(
         matches!(
             err,
-            Error::RelativeOverlap {
+            Error::Model(dpik::ModelError::RelativeOverlap {
                 first: 0,
                 second: 2,
                 ..
-            }
+            })
         ),
         "{text}"
     );
@@ -240,7 +240,10 @@ fn relative_tasks_sharing_a_path_are_refused_naming_both() {
     .err()
     .expect("refused");
     assert!(
-        matches!(err, Error::RelativeToItself { index: 0, .. }),
+        matches!(
+            err,
+            Error::Model(dpik::ModelError::RelativeToItself { index: 0, .. })
+        ),
         "{err}"
     );
     // The actor runtime finds the same paths and refuses the same way.
@@ -250,11 +253,11 @@ fn relative_tasks_sharing_a_path_are_refused_naming_both() {
     assert!(
         matches!(
             err,
-            Error::RelativeOverlap {
+            Error::Model(dpik::ModelError::RelativeOverlap {
                 first: 0,
                 second: 2,
                 ..
-            }
+            })
         ),
         "{err}"
     );

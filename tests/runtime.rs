@@ -364,11 +364,11 @@ fn a_faulted_runtime_says_so_until_recovered_then_ticks_as_before() {
         }
         assert!(matches!(
             rt.set_locked("ghost", true),
-            Err(Error::NoSuchJoint { .. })
+            Err(Error::Model(dpik::ModelError::NoSuchJoint { .. }))
         ));
         assert!(matches!(
             rt.set_positions(&[0.0]),
-            Err(Error::Dimension { .. })
+            Err(Error::Model(dpik::ModelError::Dimension { .. }))
         ));
         rt.recover().unwrap();
         rt.recover().unwrap(); // nothing to do
@@ -573,37 +573,40 @@ fn bad_calls_are_typed_errors() {
     .unwrap();
     assert!(matches!(
         rt.set_positions(&[0.0; 3]),
-        Err(Error::Dimension { .. })
+        Err(Error::Model(dpik::ModelError::Dimension { .. }))
     ));
     assert!(matches!(
         rt.set_velocity_target(2, &[0.0; 3]),
-        Err(Error::NoSuchTask { index: 2, count: 1 })
+        Err(Error::Model(dpik::ModelError::NoSuchTask {
+            index: 2,
+            count: 1
+        }))
     ));
     assert!(matches!(
         rt.set_velocity_target(0, &[f64::NAN; 3]),
-        Err(Error::Task { .. })
+        Err(Error::Model(dpik::ModelError::Task { .. }))
     ));
     assert!(matches!(
         rt.set_locked("nope", true),
-        Err(Error::NoSuchJoint { .. })
+        Err(Error::Model(dpik::ModelError::NoSuchJoint { .. }))
     ));
     assert!(matches!(
         rt.step_velocity(&[]),
-        Err(Error::Dimension { .. })
+        Err(Error::Model(dpik::ModelError::Dimension { .. }))
     ));
     // The task's PCU is the check: its refusal names the task, its link and why.
     let e = rt.set_velocity_target(0, &[0.0; 7]).unwrap_err();
     assert!(
         matches!(
             &e,
-            Error::Task {
+            Error::Model(dpik::ModelError::Task {
                 index: 0,
                 link,
                 source: dpik::core::Error::TargetRows {
                     expected: 3,
                     got: 7
                 },
-            } if link == "left_hand"
+            }) if link == "left_hand"
         ),
         "{e}"
     );

@@ -2,7 +2,7 @@
 //! details kinematics never reads do not stop a robot from loading.
 
 use dpik::prelude::*;
-use dpik::Error;
+use dpik::ModelError as Error;
 
 const LINKS: &str = r#"<link name="a"/><link name="b"/><link name="c"/>"#;
 
@@ -74,7 +74,7 @@ fn nesting_too_deep_is_an_error_not_a_crash() {
         let e = load(xml).unwrap_err();
         assert!(matches!(e, Error::Xml { line: 1, .. }), "{e}");
         assert!(e.to_string().contains("nested more than 256 deep"), "{e}");
-        let m = dpik::runtime::modules::Module::from_str(xml, "deep.module.urdf").unwrap_err();
+        let m = dpik::modules::Module::from_str(xml, "deep.module.urdf").unwrap_err();
         assert!(m.to_string().contains("deep.module.urdf:1:"), "{m}");
     }
     let (code, _, err) = inspect(&deep[1]);
@@ -358,17 +358,17 @@ fn bad_tasks_and_dimensions_are_typed_errors() {
     )
     .err()
     .unwrap();
-    assert!(matches!(e, Error::NoSuchLink { .. }));
+    assert!(matches!(e, dpik::Error::Model(Error::NoSuchLink { .. })));
     let e = Sequential::new(&s, &[], &Damping::PerJoint(vec![1.0; 3]))
         .err()
         .unwrap();
     assert!(matches!(
         e,
-        Error::Dimension {
+        dpik::Error::Model(Error::Dimension {
             what: "damping",
             expected: 15,
             got: 3
-        }
+        })
     ));
     let e = Sequential::new(&s, &[], &Damping::Uniform(-1.0))
         .err()
@@ -382,7 +382,7 @@ fn bad_tasks_and_dimensions_are_typed_errors() {
     .unwrap();
     assert!(matches!(
         exec.set_positions(&[0.0; 4]),
-        Err(Error::Dimension { .. })
+        Err(dpik::Error::Model(Error::Dimension { .. }))
     ));
     let mut q = vec![0.0; 15];
     q[4] = f64::NAN;
@@ -392,7 +392,7 @@ fn bad_tasks_and_dimensions_are_typed_errors() {
     assert!(e.to_string().contains("left_hand"), "{e}");
     assert!(matches!(
         exec.set_velocity_target(3, &[1.0]),
-        Err(Error::NoSuchTask { index: 3, count: 1 })
+        Err(dpik::Error::Model(Error::NoSuchTask { index: 3, count: 1 }))
     ));
 }
 

@@ -10,7 +10,7 @@ use libfuzzer_sys::fuzz_target;
 use std::ffi::OsString;
 use std::os::unix::ffi::OsStringExt;
 
-#[path = "../../src/args.rs"]
+#[path = "../../crates/dpik-cli/src/args.rs"]
 #[allow(dead_code)]
 mod args;
 

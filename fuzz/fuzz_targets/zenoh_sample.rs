@@ -3,7 +3,7 @@
 //! reports to the handle each decode or give an error, never a panic.
 #![no_main]
 
-use dpik_runtime::transport::zenoh::{decode_reports, decode_sample};
+use dpik_transport::zenoh::{decode_reports, decode_sample};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

@@ -155,7 +155,12 @@ impl Lcg {
 /// The program that runs a worker process in these tests: the `dpik` binary
 /// cargo built for them, with its `worker` command.
 pub fn worker_program() -> Vec<std::ffi::OsString> {
-    vec![env!("CARGO_BIN_EXE_dpik").into(), "worker".into()]
+    // Only the program's tests (crates/dpik-cli) have it: the others never
+    // start a worker process.
+    let Some(program) = option_env!("CARGO_BIN_EXE_dpik") else {
+        panic!("a test that runs worker processes belongs to the program's package");
+    };
+    vec![program.into(), "worker".into()]
 }
 
 /// Pose tasks toward the tasks' poses at another configuration, so that the

@@ -4,8 +4,9 @@
 //! into one is accepted); a wrong shape raises `dpik.InvalidInputError` (a
 //! `ValueError`) naming the argument and the shape it must have.
 
+use dpik::telemetry::Error as TelemetryError;
+use dpik::{Error, ModelError};
 use dpik_core::Pose;
-use dpik_runtime::Error;
 use nalgebra::{Matrix3, Rotation3, Translation3, Vector3};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -16,22 +17,7 @@ use std::fmt::Display;
 /// The Python class (in `dpik.errors`) a Rust error becomes.
 fn class_of(e: &Error) -> &'static str {
     match e {
-        Error::Io { .. }
-        | Error::Xml { .. }
-        | Error::Urdf { .. }
-        | Error::UrdfJoint { .. }
-        | Error::UnknownLink { .. }
-        | Error::SeveralRoots { .. }
-        | Error::Cycle { .. }
-        | Error::UnsupportedJoint { .. }
-        | Error::ZeroAxis { .. }
-        | Error::NonFinite { .. }
-        | Error::DuplicateName { .. }
-        | Error::BadLimits { .. }
-        | Error::Module { .. } => "UrdfError",
-        Error::NoSuchLink { .. } | Error::NoSuchJoint { .. } | Error::NoSuchTask { .. } => {
-            "UnknownNameError"
-        }
+        Error::Model(e) => model_class(e),
         Error::Fault { .. }
         | Error::WorkerLost { .. }
         | Error::ModulesLost { .. }
@@ -45,7 +31,35 @@ fn class_of(e: &Error) -> &'static str {
         | Error::Panicked { .. }
         | Error::Refused { .. } => "TransportError",
         Error::Closed => "ClosedError",
-        Error::Log { .. } | Error::Live { .. } | Error::Interrupted { .. } => "DpikError",
+        Error::Recording(e) => match e.downcast_ref::<TelemetryError>() {
+            Some(TelemetryError::Model(e)) => model_class(e),
+            Some(TelemetryError::LiveAddress { .. }) => "InvalidInputError",
+            _ => "DpikError",
+        },
+        Error::Interrupted { .. } => "DpikError",
+        _ => "InvalidInputError",
+    }
+}
+
+/// The Python class of what the model refuses.
+fn model_class(e: &ModelError) -> &'static str {
+    match e {
+        ModelError::Io { .. }
+        | ModelError::Xml { .. }
+        | ModelError::Urdf { .. }
+        | ModelError::UrdfJoint { .. }
+        | ModelError::UnknownLink { .. }
+        | ModelError::SeveralRoots { .. }
+        | ModelError::Cycle { .. }
+        | ModelError::UnsupportedJoint { .. }
+        | ModelError::ZeroAxis { .. }
+        | ModelError::NonFinite { .. }
+        | ModelError::DuplicateName { .. }
+        | ModelError::BadLimits { .. }
+        | ModelError::Module { .. } => "UrdfError",
+        ModelError::NoSuchLink { .. }
+        | ModelError::NoSuchJoint { .. }
+        | ModelError::NoSuchTask { .. } => "UnknownNameError",
         _ => "InvalidInputError",
     }
 }
@@ -69,7 +83,8 @@ pub fn raise(name: &'static str, message: String) -> PyErr {
 /// A Rust error as its Python exception, with the Rust message; a wait
 /// that [`python_interrupt`] ended raises what the signal's handler raised
 /// (`KeyboardInterrupt` for Ctrl-C).
-pub fn to_py(e: Error) -> PyErr {
+pub fn to_py(e: impl Into<Error>) -> PyErr {
+    let e: Error = e.into();
     if let Error::Interrupted { .. } = e {
         return SIGNALLED
             .take()
@@ -88,8 +103,8 @@ thread_local! {
 /// a recovery, a structure change) ask Python whether a signal came, and
 /// end when its handler raised (Ctrl-C: `KeyboardInterrupt`), which the
 /// call then raises.
-pub fn python_interrupt() -> dpik_runtime::runtime::Interrupt {
-    dpik_runtime::runtime::Interrupt::new(|| match Python::attach(|py| py.check_signals()) {
+pub fn python_interrupt() -> dpik::runtime::runtime::Interrupt {
+    dpik::runtime::runtime::Interrupt::new(|| match Python::attach(|py| py.check_signals()) {
         Ok(()) => false,
         Err(e) => {
             SIGNALLED.set(Some(e));

@@ -38,7 +38,7 @@ fn _dpik(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(runtime::module_run, m)?)?;
     m.add_function(wrap_pyfunction!(runtime::split_modules, m)?)?;
     m.add_function(wrap_pyfunction!(_panic, m)?)?;
-    m.add("DEFAULT_DAMPING", dpik_runtime::Damping::DEFAULT_MU)?;
+    m.add("DEFAULT_DAMPING", dpik::Damping::DEFAULT_MU)?;
     m.add("UP_MESSAGE_BYTES", dpik_core::Up::SIZE)?;
     m.add("DOWN_MESSAGE_BYTES", dpik_core::Down::SIZE)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -2,9 +2,9 @@
 
 use crate::convert::{pose, pose_array, to_py, vector};
 use crate::solve::Solvers;
+use dpik::{PcuKind, Structure};
 use dpik_core::Pose;
 use dpik_py_macros::guarded;
-use dpik_runtime::{PcuKind, Structure};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -67,7 +67,7 @@ impl PyRobot {
     #[staticmethod]
     fn from_modules(py: Python<'_>, path: PathBuf) -> PyResult<PyRobot> {
         let s = py
-            .detach(|| dpik_runtime::modules::load_dir(&path))
+            .detach(|| dpik::modules::load_dir(&path))
             .map_err(to_py)?;
         Ok(PyRobot::of(s))
     }

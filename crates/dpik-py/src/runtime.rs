@@ -10,13 +10,13 @@ use crate::robot::PyRobot;
 use crate::solve::{damping_of, target_list, task_list};
 use crate::task::PyTask;
 use crate::trajectory::PyTrajectory;
+use dpik::runtime::runtime::modular::{Modular, OnLoss};
+use dpik::{
+    motion, ControlLoop, Drive, Error, Goal, ModuleEvent, Options, Placement, Recorded, Recorder,
+    Runtime, Telemetry, TransportKind,
+};
 use dpik_core::{Gains, Reference, Twist};
 use dpik_py_macros::guarded;
-use dpik_runtime::runtime::modular::{Modular, ModuleEvent, OnLoss};
-use dpik_runtime::{
-    motion, ControlLoop, Drive, Error, Goal, Options, Placement, Recorded, Recorder, Runtime,
-    Telemetry, TransportKind,
-};
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -113,7 +113,7 @@ pub struct PyRuntime {
     inner: Owned<Option<Inner>>,
     recorder: Owned<Option<Recorder>>,
     tasks: Vec<Py<PyTask>>,
-    structure: dpik_runtime::Structure,
+    structure: dpik::Structure,
     /// Changes of a robot of modules, until `events()`.
     events: Vec<ModuleEvent>,
 }
@@ -153,13 +153,13 @@ impl PyRuntime {
     #[allow(clippy::too_many_arguments)]
     fn start(
         py: Python<'_>,
-        structure: &dpik_runtime::Structure,
+        structure: &dpik::Structure,
         tasks: Vec<Py<PyTask>>,
-        damping: dpik_runtime::Damping,
+        damping: dpik::Damping,
         options: Options,
         mcap: Option<std::path::PathBuf>,
         live: Option<String>,
-        found: Option<dpik_runtime::runtime::discovery::Inventory>,
+        found: Option<dpik::runtime::runtime::discovery::Inventory>,
     ) -> PyResult<PyRuntime> {
         let specs: Vec<_> = tasks.iter().map(|t| t.get().spec.clone()).collect();
         let recorder = match (&mcap, &live) {
@@ -200,7 +200,7 @@ impl PyRuntime {
     }
 
     /// The robot now (for a robot of modules, the one they form now).
-    fn structure(&self) -> PyResult<&dpik_runtime::Structure> {
+    fn structure(&self) -> PyResult<&dpik::Structure> {
         Ok(match self.inner.get()? {
             Some(Inner::Modules(m)) => m.structure(),
             _ => &self.structure,
@@ -392,7 +392,7 @@ impl PyRuntime {
 #[pyo3(name = "_worker_main")]
 pub fn worker_main(py: Python<'_>) -> i32 {
     let run = py.detach(|| {
-        dpik_runtime::runtime::worker_main(
+        dpik::runtime::runtime::worker_main(
             &mut std::io::stdin().lock(),
             &mut std::io::stdout().lock(),
         )
@@ -413,7 +413,7 @@ pub fn worker_main(py: Python<'_>) -> i32 {
 #[pyfunction]
 #[pyo3(name = "_serve")]
 pub fn serve(py: Python<'_>, listen: String, connect: Vec<String>) -> i32 {
-    match py.detach(|| dpik_runtime::runtime::serve(&[listen], &connect)) {
+    match py.detach(|| dpik::runtime::runtime::serve(&[listen], &connect)) {
         Ok(()) => 0,
         Err(e) => {
             eprintln!("dpik worker: error: {e}");
@@ -436,10 +436,7 @@ pub fn module_run(
     listen: Vec<String>,
     connect: Vec<String>,
 ) -> i32 {
-    let plug = match plug
-        .map(|p| p.parse::<dpik_runtime::modules::Plug>())
-        .transpose()
-    {
+    let plug = match plug.map(|p| p.parse::<dpik::modules::Plug>()).transpose() {
         Ok(p) => p,
         Err(e) => {
             eprintln!("dpik modules run: error: --plug {e}");
@@ -451,10 +448,10 @@ pub fn module_run(
     let flag = leave.clone();
     let _ = ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::SeqCst));
     match py.detach(|| {
-        dpik_runtime::runtime::discovery::run_module(&file, plug, &listen, &connect, leave)
+        dpik::runtime::runtime::discovery::run_module(&file, plug, &listen, &connect, leave)
     }) {
         Ok(()) => 0,
-        Err(e @ Error::Module { .. }) => {
+        Err(e @ Error::Model(dpik::ModelError::Module { .. })) => {
             eprintln!("dpik modules run: error: {e}");
             2
         }
@@ -480,14 +477,14 @@ pub fn split_modules(
 ) -> PyResult<Vec<String>> {
     let prefix = prefix.to_string();
     py.detach(move || {
-        use dpik_runtime::modules;
-        let xml = dpik_runtime::read_text(&urdf).map_err(|source| Error::Io {
+        use dpik::modules;
+        let xml = dpik::read_text(&urdf).map_err(|source| dpik::ModelError::Io {
             path: urdf.clone(),
             source,
         })?;
         let (ms, plugs) = modules::split(&xml, &urdf.display().to_string(), &prefix)?;
         modules::write_dir(&dir, &ms, &plugs)?;
-        Ok(ms.into_iter().map(|m| m.name).collect())
+        Ok::<_, dpik::ModelError>(ms.into_iter().map(|m| m.name).collect())
     })
     .map_err(to_py)
 }
@@ -629,9 +626,7 @@ impl PyRuntime {
         let specs: Vec<_> = tasks.iter().map(|t| t.get().spec.clone()).collect();
         // Per joint: its length is checked against the robot found.
         let damping = match damping {
-            Some(d) if !is_number(d) => {
-                dpik_runtime::Damping::PerJoint(vector(d, "damping", None)?)
-            }
+            Some(d) if !is_number(d) => dpik::Damping::PerJoint(vector(d, "damping", None)?),
             d => damping_of(d, 1)?,
         };
         let options = Options {
@@ -650,12 +645,12 @@ impl PyRuntime {
                 Modular::connect_then(&base, options, on_loss, within, |found| {
                     let dof = found.structure.dof();
                     match &damping {
-                        dpik_runtime::Damping::PerJoint(mu) if mu.len() != dof => {
-                            Err(Error::Dimension {
+                        dpik::Damping::PerJoint(mu) if mu.len() != dof => {
+                            Err(Error::Model(dpik::ModelError::Dimension {
                                 what: "damping (one per joint of the robot found)",
                                 expected: dof,
                                 got: mu.len(),
-                            })
+                            }))
                         }
                         _ => Ok((specs, damping, ())),
                     }

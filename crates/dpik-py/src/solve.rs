@@ -9,8 +9,8 @@
 use crate::convert::{invalid, is_number, to_py, vector, vector_with, Item};
 use crate::robot::PyRobot;
 use crate::task::PyTask;
+use dpik::{oracle, Damping, Error, Sequential, TaskSpec};
 use dpik_py_macros::guarded;
-use dpik_runtime::{oracle, Damping, Error, Sequential, TaskSpec};
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyFloat, PyTuple};
@@ -240,7 +240,7 @@ pub fn solve_velocity<'py>(
                     exec.set_velocity_target(i, p.targets[i].values())?;
                 }
                 let gamma = exec.tick(0.0)?.gamma;
-                Ok((exec.velocities(), gamma))
+                Ok::<_, Error>((exec.velocities(), gamma))
             })();
             if out.is_err() {
                 cache.forget_first();
@@ -275,10 +275,12 @@ pub fn solve_velocity_reference<'py>(
             for (i, s) in specs.iter_mut().enumerate() {
                 s.task
                     .set_velocity(p.targets[i].values())
-                    .map_err(|source| Error::Task {
-                        index: i,
-                        link: s.link.clone(),
-                        source,
+                    .map_err(|source| {
+                        Error::Model(dpik::ModelError::Task {
+                            index: i,
+                            link: s.link.clone(),
+                            source,
+                        })
                     })?;
             }
             let mu = p.damping.resolve(r.structure.dof())?;
@@ -288,7 +290,7 @@ pub fn solve_velocity_reference<'py>(
                     value: *mu,
                 });
             }
-            oracle::solve(&r.structure, &p.q, &specs, &mu)
+            Ok(oracle::solve(&r.structure, &p.q, &specs, &mu)?)
         })
         .map_err(to_py)?;
     answer(py, sol.qdot.as_slice().to_vec(), sol.cost, return_cost)

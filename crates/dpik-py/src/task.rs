@@ -1,9 +1,9 @@
 //! `dpik.Task`: a task on a link, immutable once built.
 
 use crate::convert::{invalid, matrix, pose, pose_array, vector};
+use dpik::TaskSpec;
 use dpik_core::{Pose, Selection, Task as CoreTask, TaskKind};
 use dpik_py_macros::guarded;
-use dpik_runtime::TaskSpec;
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};

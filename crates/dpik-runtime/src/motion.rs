@@ -7,9 +7,8 @@
 //! PCUs report after each.
 
 use crate::error::{Error, Result};
-use crate::runtime::modular::ModuleEvent;
-use crate::structure::Structure;
 use dpik_core::{Gains, PoseError, Reference};
+use dpik_model::Structure;
 
 /// What runs closed-loop ticks: the [`Sequential`](crate::Sequential)
 /// executor or the actor [`Runtime`](crate::Runtime).
@@ -49,6 +48,12 @@ pub trait Drive {
     /// (`None`: the robot it was built for).
     fn structure(&self) -> Option<&Structure> {
         None
+    }
+    /// Notes an event of the run (a fault, an interruption, a target out of
+    /// reach) where the driver records the run; nothing otherwise.
+    fn event(&mut self, kind: EventKind, message: &str) -> Result<()> {
+        let _ = (kind, message);
+        Ok(())
     }
 
     /// [`reach`] with tolerances `tol_position` (m), `tol_orientation`
@@ -421,4 +426,125 @@ pub fn track(
         clamps,
         interrupted,
     })
+}
+
+/// A change of the structure, at a tick boundary.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ModuleEvent {
+    /// These modules joined: from tick `tick` their PCUs are part of every
+    /// pass.
+    Joined {
+        /// The number of the first tick of the new structure (ticks are
+        /// numbered from 1 over every structure, and every PCU's messages
+        /// carry the number).
+        tick: u64,
+        /// The modules that joined.
+        modules: Vec<String>,
+    },
+    /// These modules left (asked to, or were lost, or hung from one that
+    /// did); the tasks on their links (a relative task: on either of its
+    /// links) are dropped.
+    Left {
+        /// The first tick of the new structure.
+        tick: u64,
+        /// The modules that left.
+        modules: Vec<String>,
+        /// The links of the tasks that were dropped (a relative task's as
+        /// `a <-> b`).
+        lost_tasks: Vec<String>,
+        /// Whether they asked to leave (a module process stopped by Ctrl-C
+        /// or SIGTERM, and those below it); otherwise they were lost.
+        asked: bool,
+    },
+    /// A module alive was left out (its description, or where it plugs, is
+    /// wrong); the rest runs without it and what hangs from it.
+    Refused {
+        /// The first tick of the structure without it.
+        tick: u64,
+        /// The module.
+        module: String,
+        /// Why, naming the module and the connector.
+        reason: String,
+    },
+}
+
+impl std::fmt::Display for ModuleEvent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ModuleEvent::Joined { tick, modules } => {
+                write!(f, "tick {tick}: module(s) joined: {}", modules.join(", "))
+            }
+            ModuleEvent::Left {
+                tick,
+                modules,
+                lost_tasks,
+                asked,
+            } => {
+                write!(
+                    f,
+                    "tick {tick}: module(s) {}: {}",
+                    if *asked { "left as asked" } else { "lost" },
+                    modules.join(", ")
+                )?;
+                if !lost_tasks.is_empty() {
+                    write!(f, "; task(s) lost on {}", lost_tasks.join(", "))?;
+                }
+                Ok(())
+            }
+            ModuleEvent::Refused {
+                tick,
+                module,
+                reason,
+            } => write!(f, "tick {tick}: module '{module}' left out: {reason}"),
+        }
+    }
+}
+
+/// What an event is about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum EventKind {
+    /// Joints clamped their q̇ to their limits.
+    Clamp,
+    /// A PCU raised a fault.
+    Fault,
+    /// The run was interrupted (Ctrl-C).
+    Interrupted,
+    /// The targets are out of reach.
+    Unreachable,
+    /// Modules joined the structure.
+    Joined,
+    /// Modules left the structure (asked to, or were lost).
+    Left,
+    /// A module alive was left out of the structure.
+    Refused,
+    /// Anything else worth a line.
+    Note,
+}
+
+impl EventKind {
+    /// Its name, one word.
+    pub fn name(self) -> &'static str {
+        match self {
+            EventKind::Clamp => "clamp",
+            EventKind::Fault => "fault",
+            EventKind::Interrupted => "interrupted",
+            EventKind::Unreachable => "unreachable",
+            EventKind::Joined => "joined",
+            EventKind::Left => "left",
+            EventKind::Refused => "refused",
+            EventKind::Note => "note",
+        }
+    }
+}
+
+impl ModuleEvent {
+    /// What the event is about.
+    pub fn kind(&self) -> EventKind {
+        match self {
+            ModuleEvent::Joined { .. } => EventKind::Joined,
+            ModuleEvent::Left { .. } => EventKind::Left,
+            ModuleEvent::Refused { .. } => EventKind::Refused,
+        }
+    }
 }

@@ -12,16 +12,18 @@
 //! back (see [`dpik_core::Limits::velocity_bounds`]). The actor runtime runs
 //! every PCU, and the two agree bit for bit.
 
-use crate::coupling::{self, Coupling};
 use crate::error::{Error, Result};
 use crate::motion::Drive;
-use crate::structure::{Network, Structure};
-use crate::tasks::TaskSpec;
-use crate::units::{Damping, Layout, Pcus};
+use crate::units::{Layout, Pcus};
 use dpik_core::{
     Coupled, Down, Form, JointPcu, PathEnd, Pcu, Pose, PoseError, Reference, Status, Task, Twist,
     Up,
 };
+use dpik_model::coupling::{self, Coupling};
+use dpik_model::structure::{Network, Structure};
+use dpik_model::Damping;
+use dpik_model::Error as ModelError;
+use dpik_model::TaskSpec;
 
 /// What one PCU sent in a tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -191,19 +193,21 @@ impl Sequential {
     /// new poses down (the pose-only pass).
     pub fn set_positions(&mut self, q: &[f64]) -> Result<()> {
         if q.len() != self.dof() {
-            return Err(Error::Dimension {
+            return Err(Error::Model(ModelError::Dimension {
                 what: "joint positions",
                 expected: self.dof(),
                 got: q.len(),
-            });
+            }));
         }
         let mut replan = false;
         for (j, &x) in q.iter().enumerate() {
             let node = self.layout.joint_node[j];
             if let Some(p) = self.pcus.0.get_mut(node).and_then(Pcu::joint_mut) {
-                p.set_position(x).map_err(|source| Error::Joint {
-                    joint: self.layout.joint_names[j].clone(),
-                    source,
+                p.set_position(x).map_err(|source| {
+                    Error::Model(ModelError::Joint {
+                        joint: self.layout.joint_names[j].clone(),
+                        source,
+                    })
                 })?;
                 let outside = p.outside_range();
                 replan |= outside != self.outside[j];
@@ -288,7 +292,7 @@ impl Sequential {
         let count = self.layout.task_slot.len();
         self.pcus
             .task_mut(node, slot)
-            .map_err(|_| Error::NoSuchTask { index, count })
+            .map_err(|_| Error::Model(ModelError::NoSuchTask { index, count }))
     }
 
     fn task_and_owner(&self, index: usize) -> Result<(&Task, Pose, Twist)> {
@@ -296,7 +300,7 @@ impl Sequential {
         let count = self.layout.task_slot.len();
         self.pcus
             .task(node, slot)
-            .ok_or(Error::NoSuchTask { index, count })
+            .ok_or(Error::Model(ModelError::NoSuchTask { index, count }))
     }
 
     /// Locks or frees the joint named `joint`; see [`JointPcu::set_locked`].

@@ -4,46 +4,10 @@
 //! slot hold each task, which PCU each joint is).
 
 use crate::error::{Error, Result};
-use crate::structure::{Network, PcuKind, Structure};
-use crate::tasks::TaskSpec;
 use dpik_core::{Form, Params, Pcu, Pose, Task, Twist};
-
-/// Per-joint damping μ (ALGORITHM.md §2).
-#[derive(Clone, Debug, PartialEq)]
-#[non_exhaustive]
-pub enum Damping {
-    /// The same μ ≥ 0 on every joint.
-    Uniform(f64),
-    /// One μ ≥ 0 per joint, in the order of `q`.
-    PerJoint(Vec<f64>),
-}
-
-impl Damping {
-    /// The damping the CLI and the Python bindings use unless told: μ = 1e-6
-    /// on every joint. Small enough that a reachable target's tick is the
-    /// undamped optimum to about 1e-6 relative, large enough that a joint
-    /// at a singularity commands a bounded velocity.
-    pub const DEFAULT_MU: f64 = 1e-6;
-
-    /// μ of every joint, checked for length.
-    pub fn resolve(&self, dof: usize) -> Result<Vec<f64>> {
-        match self {
-            Damping::Uniform(mu) => Ok(vec![*mu; dof]),
-            Damping::PerJoint(v) if v.len() == dof => Ok(v.clone()),
-            Damping::PerJoint(v) => Err(Error::Dimension {
-                what: "damping",
-                expected: dof,
-                got: v.len(),
-            }),
-        }
-    }
-}
-
-impl Default for Damping {
-    fn default() -> Damping {
-        Damping::Uniform(Damping::DEFAULT_MU)
-    }
-}
+use dpik_model::structure::{Network, PcuKind, Structure};
+use dpik_model::TaskSpec;
+use dpik_model::{Damping, Error as ModelError};
 
 /// Every PCU of a network, by network index (the root is PCU 0), each
 /// built from its local parameters only.
@@ -164,9 +128,11 @@ impl Spec {
     /// The PCU; a joint's refusal names the joint.
     pub fn build(self) -> Result<Pcu> {
         let Spec { name, params } = self;
-        params.build().map_err(|source| Error::Joint {
-            joint: name,
-            source,
+        params.build().map_err(|source| {
+            Error::Model(ModelError::Joint {
+                joint: name,
+                source,
+            })
         })
     }
 }
@@ -188,7 +154,7 @@ pub(crate) struct Layout {
 impl Layout {
     pub fn new(structure: &Structure, tasks: &[TaskSpec], network: &Network) -> Result<Layout> {
         Ok(Layout {
-            task_slot: network.task_slots(structure, tasks)?,
+            task_slot: dpik_model::tasks::slots(tasks, structure, network)?,
             task_links: tasks.iter().map(|t| t.link.clone()).collect(),
             joint_node: network.joint_nodes(structure.dof()),
             joint_names: structure
@@ -205,16 +171,16 @@ impl Layout {
         self.task_slot
             .get(index)
             .copied()
-            .ok_or(Error::NoSuchTask { index, count })
+            .ok_or(Error::Model(ModelError::NoSuchTask { index, count }))
     }
 
     /// A core refusal of task `index`, named by its link.
     pub fn task_error(&self, index: usize, source: dpik_core::Error) -> Error {
-        Error::Task {
+        Error::Model(ModelError::Task {
             index,
             link: self.task_links.get(index).cloned().unwrap_or_default(),
             source,
-        }
+        })
     }
 
     /// The joint named `joint` (its index in `q`).
@@ -222,9 +188,11 @@ impl Layout {
         self.joint_names
             .iter()
             .position(|n| n == joint)
-            .ok_or_else(|| Error::NoSuchJoint {
-                joint: joint.to_string(),
-                known: self.joint_names.join(", "),
+            .ok_or_else(|| {
+                Error::Model(ModelError::NoSuchJoint {
+                    joint: joint.to_string(),
+                    known: self.joint_names.join(", "),
+                })
             })
     }
 

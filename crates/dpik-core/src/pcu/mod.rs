@@ -5,7 +5,7 @@
 //! actor runtime) calls exactly these, and never asks which kind it holds
 //! to do so.
 //!
-//! Every PCU has a [`Body`]: its address, its form, the tasks on its link,
+//! Every PCU has a body: its address, its form, the tasks on its link,
 //! the tick it is at, its link's pose and twist. What differs by kind is
 //! small and lives in [`Kind`]: a joint eliminates its own variable and
 //! moves ([`JointPcu`]), the root closes the tick and keeps its optimal
@@ -272,7 +272,7 @@ impl Pcu {
     /// (`Through`), the coupling message (at `b`) or anything (at `a`);
     /// `others` the off-path children's up messages. On exit `wide` is the
     /// coupled message for the parent: the body's costs added in its first
-    /// slot (see [`Body::open_path`]); a joint then eliminates itself with
+    /// slot (`open_path` of `pcu/coupled.rs`); a joint then eliminates itself with
     /// `s` padded to `(s, 0)`, keeps its policy `q̇ = k0 − kᵀ V_parent −
     /// k₂ᵀ V_o` and on the b-path carries the map `V_b = G V + F V_c + f`
     /// through itself.
@@ -298,8 +298,8 @@ impl Pcu {
     }
 
     /// As the common ancestor `c` of a relative task, opening (ALGORITHM.md
-    /// §9 step 2): `wide` becomes the coupling message (see
-    /// [`Body::open`]; `is_a`: `c` is the task's body `a`).
+    /// §9 step 2): `wide` becomes the coupling message (`open` of
+    /// `pcu/coupled.rs`; `is_a`: `c` is the task's body `a`).
     pub fn meet_open(&mut self, wide: &mut Coupled, is_a: bool) {
         self.body.open(self.body.next_tick(), wide, is_a);
     }

@@ -3,12 +3,12 @@
 //! worker with other actors) is the worker's business: the actor hands what
 //! it sends to an [`Outbox`].
 
-use crate::transport::{Hop, Inbound, PathRole, TResult, Wiring};
 use dpik_core::message::control::REPORTED_TASKS;
 use dpik_core::{
     Command, Coupled, Down, FaultKind, Form, FromPcu, Injection, PathEnd, Pcu, PcuId, Pose, Report,
     Status, TickDone, Up,
 };
+use dpik_transport::{Hop, Inbound, PathRole, TResult, Wiring};
 use std::time::{Duration, Instant};
 
 /// Where an actor's messages go: its neighbours (in the same worker or

@@ -1,7 +1,7 @@
 //! Which PCU caused a failed tick, from the reports that came.
 
-use crate::structure::Network;
 use dpik_core::{FaultKind, FromPcu};
+use dpik_model::structure::Network;
 
 /// The cause of a failed tick, from the reports that came: a fault a PCU
 /// raised itself (panic, non-finite or mistimed message) first; else a PCU
@@ -70,8 +70,8 @@ pub(super) fn blame(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::structure::{PcuKind, PcuNode};
     use dpik_core::{PcuId, Report, Status, TickDone};
+    use dpik_model::structure::{PcuKind, PcuNode};
 
     /// root 0 → joint 1 → Y node 2 → joints 3 and 4.
     fn tree() -> Network {

@@ -8,15 +8,16 @@
 //!
 //! The operator's handle ([`connect`]) finds the modules alive, asks each
 //! for its description, keeps those that hang from the base it names and
-//! assembles the robot they form ([`crate::modules::assemble`]); a runtime
+//! assembles the robot they form ([`dpik_model::modules::assemble`]); a runtime
 //! placed `modules:BASE` then runs each PCU on the module that carries it.
 
 use super::hosts::{serve_on, Site};
 use crate::error::{Error, Result};
-use crate::modules::{assemble, Module, Plug};
-use crate::structure::{Network, PcuKind, Structure};
-use crate::transport::zenoh as z;
-use crate::transport::TransportError;
+use dpik_model::modules::{assemble, Module, Plug};
+use dpik_model::structure::{Network, PcuKind, Structure};
+use dpik_model::Error as ModelError;
+use dpik_transport::zenoh as z;
+use dpik_transport::{Op, TransportError};
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -102,7 +103,7 @@ pub fn host_id() -> String {
     }
 }
 
-fn zenoh_error<'a>(op: &'static str, key: &'a str) -> impl FnOnce(zenoh::Error) -> Error + 'a {
+fn zenoh_error<'a>(op: Op, key: &'a str) -> impl FnOnce(zenoh::Error) -> Error + 'a {
     move |e| {
         Error::Transport(TransportError::Zenoh {
             op,
@@ -147,18 +148,18 @@ pub fn run_module_on(
     let shown = file.display().to_string();
     match (&module.joint, &plug) {
         (Some(j), None) => {
-            return Err(Error::Module {
+            return Err(Error::Model(ModelError::Module {
                 module: module.name.clone(),
                 file: shown,
                 reason: format!("it has a joint of its own ('{j}'): give --plug PARENT:CONNECTOR"),
-            })
+            }))
         }
         (None, Some(p)) => {
-            return Err(Error::Module {
+            return Err(Error::Model(ModelError::Module {
                 module: module.name.clone(),
                 file: shown,
                 reason: format!("it is a base (no joint of its own) and cannot plug into {p}"),
-            })
+            }))
         }
         _ => {}
     }
@@ -168,21 +169,21 @@ pub fn run_module_on(
         None if listen.is_empty() => z::open_as(z::Mode::Router, &[BASE.to_string()], connect)?,
         None => z::open_as(z::Mode::Router, listen, connect)?,
         Some(_) if !listen.is_empty() => {
-            return Err(Error::Module {
+            return Err(Error::Model(ModelError::Module {
                 module: module.name.clone(),
                 file: shown,
                 reason: format!(
                 "only the base module listens (the others connect to it); drop --zenoh-listen {}",
                 listen.join(" ")
             ),
-            })
+            }))
         }
         Some(_) if connect.is_empty() => {
-            return Err(Error::Module {
+            return Err(Error::Model(ModelError::Module {
                 module: module.name.clone(),
                 file: shown,
                 reason: "give --zenoh-connect ENDPOINT: the base module's (or a router's)".into(),
-            })
+            }))
         }
         // Until the base is up (modules may start before it), or asked to
         // leave.
@@ -212,16 +213,18 @@ pub fn run_module_on(
         .liveliness()
         .declare_token(alive.clone())
         .wait()
-        .map_err(zenoh_error("declare liveliness token", &alive))?;
+        .map_err(zenoh_error(Op::DeclareLivelinessToken, &alive))?;
     let described = postcard::to_stdvec(&Described {
         xml: module.to_xml(),
         plug: plug.as_ref().map(Plug::to_string),
         host: host.clone(),
     })
-    .map_err(|e| Error::Module {
-        module: module.name.clone(),
-        file: file.display().to_string(),
-        reason: format!("cannot encode its description: {e}"),
+    .map_err(|e| {
+        Error::Model(ModelError::Module {
+            module: module.name.clone(),
+            file: file.display().to_string(),
+            reason: format!("cannot encode its description: {e}"),
+        })
     })?;
     let describe = key("describe", &module.name);
     let _describe = session
@@ -230,7 +233,7 @@ pub fn run_module_on(
             let _ = q.reply(q.key_expr().clone(), described.clone()).wait();
         })
         .wait()
-        .map_err(zenoh_error("declare queryable", &describe))?;
+        .map_err(zenoh_error(Op::DeclareQueryable, &describe))?;
     // Asked to leave: no longer alive, leaving; served runtimes end at the
     // handle's next boundary, then the serving ends.
     let done = Arc::new(AtomicBool::new(false));
@@ -321,7 +324,7 @@ fn tokens(session: &zenoh::Session, pattern: &str) -> Result<Vec<String>> {
         .get(pattern)
         .timeout(ASK)
         .wait()
-        .map_err(zenoh_error("liveliness get", pattern))?;
+        .map_err(zenoh_error(Op::LivelinessGet, pattern))?;
     let mut names = Vec::new();
     while let Ok(r) = replies.recv() {
         if let Ok(s) = r.into_result() {
@@ -361,7 +364,7 @@ pub(super) fn inventory(
             if names.iter().any(|n| n == base) {
                 break;
             }
-            return Err(Error::Module {
+            return Err(Error::Model(ModelError::Module {
                 module: base.to_string(),
                 file: String::new(),
                 reason: format!(
@@ -373,7 +376,7 @@ pub(super) fn inventory(
                         names.join(", ")
                     }
                 ),
-            });
+            }));
         }
         std::thread::sleep(Duration::from_millis(100));
     }
@@ -388,7 +391,7 @@ pub(super) fn inventory(
             .get(k.clone())
             .timeout(ASK)
             .wait()
-            .map_err(zenoh_error("get", &k))?;
+            .map_err(zenoh_error(Op::Get, &k))?;
         // A module that left since it was seen alive does not answer.
         let Ok(reply) = replies.recv() else { continue };
         let Ok(sample) = reply.into_result() else {
@@ -404,11 +407,11 @@ pub(super) fn inventory(
                 modules.push(m);
             }
             Err(reason) if name == base => {
-                return Err(Error::Module {
+                return Err(Error::Model(ModelError::Module {
                     module: name.clone(),
                     file: String::new(),
                     reason,
-                })
+                }))
             }
             Err(reason) => refused.push((name.clone(), reason)),
         }
@@ -418,27 +421,29 @@ pub(super) fn inventory(
         match assemble(base, &modules, &plugs) {
             Ok(r) => break r,
             // A module that does not fit is left out, with what hangs from it.
-            Err(e @ Error::Module { .. }) => match &e {
-                Error::Module { module, .. } if !module.is_empty() && module != base => {
+            Err(e @ ModelError::Module { .. }) => match &e {
+                ModelError::Module { module, .. } if !module.is_empty() && module != base => {
                     let m = module.clone();
                     refused.push((m.clone(), e.to_string()));
                     modules.retain(|x| x.name != m);
                     plugs.remove(&m);
                 }
-                _ => return Err(e),
+                _ => return Err(e.into()),
             },
-            Err(e) => return Err(e),
+            Err(e) => return Err(e.into()),
         }
     };
     refused.sort();
     refused.dedup();
-    let structure = Structure::from_urdf_str(&urdf).map_err(|e| Error::Module {
-        module: base.to_string(),
-        file: String::new(),
-        reason: format!(
-            "the robot its modules form: {}",
-            e.to_string().replace("<string>: ", "")
-        ),
+    let structure = Structure::from_urdf_str(&urdf).map_err(|e| {
+        Error::Model(ModelError::Module {
+            module: base.to_string(),
+            file: String::new(),
+            reason: format!(
+                "the robot its modules form: {}",
+                e.to_string().replace("<string>: ", "")
+            ),
+        })
     })?;
     let by_name: HashMap<String, Module> =
         modules.into_iter().map(|m| (m.name.clone(), m)).collect();

@@ -9,17 +9,19 @@ use super::spawn::{spawn, Cleanup, Member, Spawned};
 use super::{Interrupt, Options, Stats, TransportKind};
 use crate::error::{Error, Result};
 use crate::motion::Drive;
-use crate::structure::{Network, PcuKind, Structure};
-use crate::tasks::TaskSpec;
-use crate::transport::iceoryx2::{Iceoryx2, COMMAND_BUFFER};
-use crate::transport::inproc::InProcess;
-use crate::transport::zenoh::Zenoh;
-use crate::transport::{ControlPorts, PathRole, TResult, TransportError, Wiring};
-use crate::units::{Damping, Layout, Spec};
+use crate::units::{Layout, Spec};
 use dpik_core::message::control::REPORTED_TASKS;
 use dpik_core::{
     Command, Coupled, Down, FaultKind, FromPcu, Injection, Pcu, PoseError, Reference, Report, Up,
 };
+use dpik_model::structure::{Network, PcuKind, Structure};
+use dpik_model::Damping;
+use dpik_model::Error as ModelError;
+use dpik_model::TaskSpec;
+use dpik_transport::iceoryx2::{Iceoryx2, COMMAND_BUFFER};
+use dpik_transport::inproc::InProcess;
+use dpik_transport::zenoh::Zenoh;
+use dpik_transport::{ControlPorts, PathRole, TResult, TransportError};
 use std::marker::PhantomData;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -138,7 +140,7 @@ impl Runtime {
             }
         }
         let network = structure.network();
-        let couplings = crate::coupling::find(structure, tasks, &network)?;
+        let couplings = dpik_model::coupling::find(structure, tasks, &network)?;
         let n = network.nodes.len();
         let (parts, sites) = match (&options.placement, placed) {
             (_, Some(placed)) => placed,
@@ -161,7 +163,7 @@ impl Runtime {
             }
             (p, None) => (Parts::of(&network, p), Vec::new()),
         };
-        let mut wirings = Wiring::of(&network, &parts.part);
+        let mut wirings = parts.wirings(&network);
         crate::coupling::wire(&mut wirings, &couplings);
         let fed: Vec<bool> = (wirings.iter())
             .map(|w| matches!(w.path, PathRole::Path { b: true, .. }))
@@ -542,7 +544,7 @@ impl Runtime {
         // Checked whole before any PCU takes its value, so that a bad one
         // changes no joint.
         let names = &self.layout.joint_names;
-        crate::structure::check_positions(self.dof(), |j| names[j].clone(), q)?;
+        dpik_model::check_positions(self.dof(), |j| names[j].clone(), q)?;
         self.check_usable()?;
         let cmds: Vec<(usize, Command)> = q
             .iter()
@@ -550,10 +552,10 @@ impl Runtime {
             .map(|(j, &x)| (self.layout.joint_node[j], Command::SetPosition(x)))
             .collect();
         self.command_and_ack(&cmds, |rt, pcu, source| match rt.network.nodes[pcu].kind {
-            PcuKind::Joint { joint } => Error::Joint {
+            PcuKind::Joint { joint } => Error::Model(ModelError::Joint {
                 joint: rt.layout.joint_names[joint].clone(),
                 source,
-            },
+            }),
             _ => rt.refused_by(pcu, source),
         })?;
         self.q.copy_from_slice(q);
@@ -679,11 +681,11 @@ impl Runtime {
     pub fn step_velocity(&mut self, targets: &[&[f64]]) -> Result<Vec<f64>> {
         let tasks = self.layout.task_slot.len();
         if targets.len() != tasks {
-            return Err(Error::Dimension {
+            return Err(Error::Model(ModelError::Dimension {
                 what: "targets (one per task)",
                 expected: tasks,
                 got: targets.len(),
-            });
+            }));
         }
         for (i, t) in targets.iter().enumerate() {
             self.set_velocity_target(i, t)?;
@@ -794,15 +796,17 @@ impl Runtime {
             .nodes
             .iter()
             .position(|n| n.name == pcu)
-            .ok_or_else(|| Error::NoSuchJoint {
-                joint: pcu.to_string(),
-                known: self
-                    .network
-                    .nodes
-                    .iter()
-                    .map(|n| n.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
+            .ok_or_else(|| {
+                Error::Model(ModelError::NoSuchJoint {
+                    joint: pcu.to_string(),
+                    known: self
+                        .network
+                        .nodes
+                        .iter()
+                        .map(|n| n.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                })
             })?;
         self.command_and_ack(&[(i, Command::Inject(what))], Self::refused_by)
     }

@@ -24,7 +24,7 @@
 //! A worker serves one runtime after another, and leaves a runtime whose
 //! handle is gone. Edges between the workers of the handle's host take
 //! iceoryx2, edges to a worker on another host Zenoh (see
-//! [`crate::transport::mixed`]).
+//! [`dpik_transport::mixed`]).
 
 use super::actor::Actor;
 use super::process::{start_processes, WorkerSpec, ZenohSide};
@@ -32,12 +32,12 @@ use super::spawn::{abandon, groups, name_of, start_threads, Cleanup, Member, Spa
 use super::worker::Worker;
 use super::Options;
 use crate::error::{Error, Result};
-use crate::structure::Network;
-use crate::transport::iceoryx2::Iceoryx2;
-use crate::transport::mixed::{remote_neighbours, Mixed};
-use crate::transport::zenoh::{self as z, Zenoh};
-use crate::transport::{ControlPorts, Sizes, Transport, TransportError, Wiring};
 use crate::units::Spec;
+use dpik_model::structure::Network;
+use dpik_transport::iceoryx2::Iceoryx2;
+use dpik_transport::mixed::{remote_neighbours, Mixed};
+use dpik_transport::zenoh::{self as z, Zenoh};
+use dpik_transport::{ControlPorts, Op, Sizes, Transport, TransportError, Wiring};
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -151,7 +151,7 @@ impl HostPlan {
     /// Reads a placement file.
     pub fn read(path: &Path) -> Result<HostPlan> {
         let shown = path.display().to_string();
-        let text = crate::read_text(path).map_err(|e| Error::Placement {
+        let text = dpik_model::read_text(path).map_err(|e| Error::Placement {
             placement: shown.clone(),
             reason: format!("cannot read it: {e}"),
         })?;
@@ -478,7 +478,7 @@ fn ask_all(
         .declare_token(t.handle_key())
         .wait()
         .map_err(|e| TransportError::Zenoh {
-            op: "declare liveliness token",
+            op: Op::DeclareLivelinessToken,
             key: t.handle_key(),
             message: e.to_string(),
         })?;
@@ -628,7 +628,7 @@ pub(super) fn serve_on(session: &zenoh::Session, key: &str, done: &AtomicBool) -
             .declare_queryable(key.clone())
             .wait()
             .map_err(|e| TransportError::Zenoh {
-                op: "declare queryable",
+                op: Op::DeclareQueryable,
                 key: key.clone(),
                 message: e.to_string(),
             })?;

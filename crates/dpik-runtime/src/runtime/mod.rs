@@ -3,7 +3,7 @@
 //! messages. A [`Placement`] puts the actors on worker threads, each running
 //! a connected part of the structure: inside a worker the messages are
 //! handed over in memory, between workers they take a
-//! [`Transport`](crate::transport) — iceoryx2 shared memory by default,
+//! [`Transport`](dpik_transport) — iceoryx2 shared memory by default,
 //! in-process channels as the baseline. Every tick runs the very PCU code of
 //! `dpik-core` on the very messages of the [`Sequential`](crate::Sequential)
 //! executor, so its results are the same, bit for bit, on every placement.

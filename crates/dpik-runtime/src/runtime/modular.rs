@@ -16,11 +16,13 @@
 use super::discovery::{inventory, Inventory};
 use super::{Options, Runtime};
 use crate::error::{Error, Result};
-use crate::motion::Drive;
-use crate::structure::Structure;
-use crate::tasks::TaskSpec;
-use crate::units::Damping;
+use crate::motion::{Drive, ModuleEvent};
 use dpik_core::{PoseError, Reference};
+use dpik_model::structure::Structure;
+use dpik_model::Damping;
+use dpik_model::Error as ModelError;
+use dpik_model::TaskSpec;
+use dpik_transport::Op;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};
@@ -38,78 +40,6 @@ pub enum OnLoss {
     /// The remaining structure serves its remaining tasks from the next
     /// tick.
     Continue,
-}
-
-/// A change of the structure, at a tick boundary.
-#[derive(Clone, Debug, PartialEq)]
-pub enum ModuleEvent {
-    /// These modules joined: from tick `tick` their PCUs are part of every
-    /// pass.
-    Joined {
-        /// The number of the first tick of the new structure (ticks are
-        /// numbered from 1 over every structure, and every PCU's messages
-        /// carry the number).
-        tick: u64,
-        /// The modules that joined.
-        modules: Vec<String>,
-    },
-    /// These modules left (asked to, or were lost, or hung from one that
-    /// did); the tasks on their links (a relative task: on either of its
-    /// links) are dropped.
-    Left {
-        /// The first tick of the new structure.
-        tick: u64,
-        /// The modules that left.
-        modules: Vec<String>,
-        /// The links of the tasks that were dropped (a relative task's as
-        /// `a <-> b`).
-        lost_tasks: Vec<String>,
-        /// Whether they asked to leave (a module process stopped by Ctrl-C
-        /// or SIGTERM, and those below it); otherwise they were lost.
-        asked: bool,
-    },
-    /// A module alive was left out (its description, or where it plugs, is
-    /// wrong); the rest runs without it and what hangs from it.
-    Refused {
-        /// The first tick of the structure without it.
-        tick: u64,
-        /// The module.
-        module: String,
-        /// Why, naming the module and the connector.
-        reason: String,
-    },
-}
-
-impl std::fmt::Display for ModuleEvent {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            ModuleEvent::Joined { tick, modules } => {
-                write!(f, "tick {tick}: module(s) joined: {}", modules.join(", "))
-            }
-            ModuleEvent::Left {
-                tick,
-                modules,
-                lost_tasks,
-                asked,
-            } => {
-                write!(
-                    f,
-                    "tick {tick}: module(s) {}: {}",
-                    if *asked { "left as asked" } else { "lost" },
-                    modules.join(", ")
-                )?;
-                if !lost_tasks.is_empty() {
-                    write!(f, "; task(s) lost on {}", lost_tasks.join(", "))?;
-                }
-                Ok(())
-            }
-            ModuleEvent::Refused {
-                tick,
-                module,
-                reason,
-            } => write!(f, "tick {tick}: module '{module}' left out: {reason}"),
-        }
-    }
 }
 
 /// A task as given, and whether its link is gone.
@@ -231,7 +161,7 @@ impl Modular {
         within: Duration,
         plan: impl FnOnce(&Inventory) -> Result<(Vec<TaskSpec>, Damping, T)>,
     ) -> Result<(Modular, T)> {
-        let session = crate::transport::zenoh::open(&options.zenoh_listen, &options.zenoh_connect)?;
+        let session = dpik_transport::zenoh::open(&options.zenoh_listen, &options.zenoh_connect)?;
         let changed = Arc::new(AtomicBool::new(false));
         let flag = changed.clone();
         let pattern = "dpik/modules/alive/*";
@@ -241,8 +171,8 @@ impl Modular {
             .callback(move |_| flag.store(true, Ordering::Relaxed))
             .wait()
             .map_err(|e| {
-                Error::Transport(crate::transport::TransportError::Zenoh {
-                    op: "declare liveliness subscriber",
+                Error::Transport(dpik_transport::TransportError::Zenoh {
+                    op: Op::DeclareLivelinessSubscriber,
                     key: pattern.into(),
                     message: e.to_string(),
                 })
@@ -313,10 +243,10 @@ impl Modular {
     /// and [`Modular::add_task`]); an error for a task that was lost.
     fn served(&self, index: usize) -> Result<usize> {
         match self.tasks.get(index) {
-            None => Err(Error::NoSuchTask {
+            None => Err(Error::Model(ModelError::NoSuchTask {
                 index,
                 count: self.tasks.len(),
-            }),
+            })),
             Some(t) if t.lost => Err(Error::TaskLost {
                 index,
                 link: t.spec.link.clone(),
@@ -451,17 +381,10 @@ impl Modular {
             .map(String::from)
             .zip(old.positions().iter().copied())
             .collect();
-        let mu: HashMap<String, f64> = match &self.damping {
-            Damping::PerJoint(m) => self
-                .found
-                .structure
-                .joint_names()
-                .into_iter()
-                .map(String::from)
-                .zip(m.iter().copied())
-                .collect(),
-            Damping::Uniform(_) => HashMap::new(),
-        };
+        let damping = self.damping.carried(
+            &self.found.structure.joint_names(),
+            &found.structure.joint_names(),
+        );
         // A lost module's runtime fails to close cleanly; its modules are
         // serving again either way.
         let _ = old.close();
@@ -494,17 +417,6 @@ impl Modular {
             }
         }
         let kept: Vec<&Slot> = self.tasks.iter().filter(|t| !t.lost).collect();
-        let damping = match &self.damping {
-            Damping::Uniform(m) => Damping::Uniform(*m),
-            Damping::PerJoint(_) => Damping::PerJoint(
-                found
-                    .structure
-                    .joint_names()
-                    .iter()
-                    .map(|j| mu.get(*j).copied().unwrap_or(Damping::DEFAULT_MU))
-                    .collect(),
-            ),
-        };
         let specs: Vec<TaskSpec> = kept.iter().map(|t| t.spec.clone()).collect();
         let mut runtime = Runtime::on_modules(&found, &specs, &damping, self.options.clone())?;
         let neutral = found.structure.neutral();

@@ -3,7 +3,8 @@
 //! parts, one per worker. Inside a part, messages are handed over in memory;
 //! between parts they take the transport.
 
-use crate::structure::Network;
+use dpik_model::structure::Network;
+use dpik_transport::{PathRole, Wiring};
 use std::num::NonZeroUsize;
 
 /// How the PCUs of a network are placed on execution contexts.
@@ -99,6 +100,29 @@ pub struct Parts {
 }
 
 impl Parts {
+    /// The ports of every PCU of `network` (the network these parts were
+    /// made for), in network order, each with its part and its neighbours':
+    /// what each worker, whatever its transport, wires.
+    pub fn wirings(&self, network: &Network) -> Vec<Wiring> {
+        let (nodes, parts) = (&network.nodes, &self.part);
+        nodes
+            .iter()
+            .enumerate()
+            .map(|(i, node)| Wiring {
+                pcu: i,
+                parent: node.parent,
+                children: node.children.clone(),
+                port_in_parent: node.parent.map_or(0, |p| {
+                    nodes[p].children.iter().position(|&c| c == i).unwrap_or(0)
+                }),
+                part: parts[i],
+                parent_part: node.parent.map(|p| parts[p]),
+                child_parts: node.children.iter().map(|&c| parts[c]).collect(),
+                path: PathRole::Plain,
+            })
+            .collect()
+    }
+
     /// `placement` applied to `network` (a placement file's parts are
     /// [`HostPlan::parts`](super::HostPlan::parts)).
     pub fn of(network: &Network, placement: &Placement) -> Parts {
@@ -214,7 +238,7 @@ mod tests {
     /// their sizes stay within the target.
     #[test]
     fn parts_are_connected_and_balanced() {
-        let net = crate::Structure::default_robot().network();
+        let net = dpik_model::Structure::default_robot().network();
         let n = net.nodes.len();
         for k in 1..=n + 2 {
             let parts = Parts::of(&net, &Placement::Threads(NonZeroUsize::new(k).unwrap()));

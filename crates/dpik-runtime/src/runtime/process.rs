@@ -11,12 +11,12 @@ use super::spawn::{abandon, groups, name_of, with_control, Member, Spawned};
 use super::worker::Worker;
 use super::Options;
 use crate::error::{Error, Result};
-use crate::structure::Network;
-use crate::transport::iceoryx2::Iceoryx2;
-use crate::transport::mixed::Mixed;
-use crate::transport::zenoh::Zenoh;
-use crate::transport::{Sizes, Transport, Wiring};
 use crate::units::Spec;
+use dpik_model::structure::Network;
+use dpik_transport::iceoryx2::Iceoryx2;
+use dpik_transport::mixed::Mixed;
+use dpik_transport::zenoh::Zenoh;
+use dpik_transport::{Sizes, Transport, Wiring};
 use std::ffi::OsString;
 use std::io::{BufRead, Read, Write};
 use std::process::{Child, Command, Stdio};
@@ -106,7 +106,7 @@ pub fn worker_main(input: &mut impl Read, ready: &mut impl Write) -> Result<()> 
     match spec.zenoh.clone() {
         None => run_part(&ice, spec, ready),
         Some(z) => {
-            let session = crate::transport::zenoh::open(&[], &z.connect)?;
+            let session = dpik_transport::zenoh::open(&[], &z.connect)?;
             let zenoh = Zenoh::new(session, &z.tag, Vec::new(), z.remote.len());
             run_part(&Mixed::new(ice, zenoh, z.remote, Vec::new()), spec, ready)
         }

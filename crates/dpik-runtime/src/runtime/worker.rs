@@ -4,8 +4,8 @@
 //! transport. The actors do not know which.
 
 use super::actor::{Actor, Outbox};
-use crate::transport::{Hop, Inbound, TResult, Wiring, WorkerPorts};
 use dpik_core::{Command, Coupled, Down, FromPcu, Up};
+use dpik_transport::{Hop, Inbound, TResult, Wiring, WorkerPorts};
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;

@@ -5,9 +5,9 @@
 use super::Structure;
 use dpik_core::PcuId;
 
-/// What a PCU is.
+/// What a PCU is: the paper's three kinds (ALGORITHM.md §5), which every
+/// builder of PCUs matches in full (so the enum is exhaustive).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[non_exhaustive]
 pub enum PcuKind {
     /// The fixed base (a Y node when the root link has several child joints).
     Root,
@@ -102,28 +102,8 @@ impl Network {
         Network { nodes, owner }
     }
 
-    /// For each task (in the order given), the PCU that owns its body and the
-    /// task's slot among that PCU's tasks.
-    pub(crate) fn task_slots(
-        &self,
-        structure: &Structure,
-        tasks: &[crate::TaskSpec],
-    ) -> crate::Result<Vec<(usize, usize)>> {
-        let mut count = vec![0usize; self.nodes.len()];
-        tasks
-            .iter()
-            .enumerate()
-            .map(|(i, spec)| {
-                let (body, _) = spec.on_body(i, structure)?;
-                let node = self.owner[body];
-                count[node] += 1;
-                Ok((node, count[node] - 1))
-            })
-            .collect()
-    }
-
     /// For each joint (the order of `q`), its PCU.
-    pub(crate) fn joint_nodes(&self, dof: usize) -> Vec<usize> {
+    pub fn joint_nodes(&self, dof: usize) -> Vec<usize> {
         let mut out = vec![0; dof];
         for (i, node) in self.nodes.iter().enumerate() {
             if let PcuKind::Joint { joint } = node.kind {

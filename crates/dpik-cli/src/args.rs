@@ -168,7 +168,7 @@ pub struct ModuleRunArgs {
     /// Where it is plugged: its parent module and that module's connector
     /// (none for the base module).
     #[arg(long, value_name = "PARENT:CONNECTOR", value_parser = plug)]
-    pub plug: Option<dpik::runtime::modules::Plug>,
+    pub plug: Option<dpik::modules::Plug>,
     /// Zenoh endpoints it listens on: the base module's, where the others
     /// (its Zenoh clients) connect (default tcp/127.0.0.1:7447).
     #[arg(long = "zenoh-listen", value_name = "ENDPOINT")]
@@ -184,7 +184,7 @@ pub struct ModuleRunArgs {
     pub host: Option<String>,
 }
 
-fn plug(text: &str) -> Result<dpik::runtime::modules::Plug, String> {
+fn plug(text: &str) -> Result<dpik::modules::Plug, String> {
     text.parse()
 }
 
@@ -283,7 +283,7 @@ pub struct RunOptions {
     /// WebSocket protocol: connect to it from Foxglove); the ticks then keep
     /// to the wall clock, one period each.
     #[arg(long, value_name = "ADDR", num_args = 0..=1,
-          default_missing_value = dpik::runtime::log::DEFAULT_LIVE)]
+          default_missing_value = dpik::telemetry::DEFAULT_LIVE)]
     pub live: Option<String>,
     /// Joint damping μ, >= 0 (below 1e-6, μ = 0 included, the tick runs in
     /// square-root form, exact without damping too).

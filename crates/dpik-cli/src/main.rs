@@ -16,6 +16,14 @@ use std::process::ExitCode;
 
 /// Errors in what the user gave, as opposed to failures of the run.
 fn is_input_error(e: &dpik::Error) -> bool {
+    if let dpik::Error::Recording(e) = e {
+        // A live view's address that is not HOST:PORT; the rest are the
+        // log's and the view's failures.
+        return matches!(
+            e.downcast_ref::<dpik::telemetry::Error>(),
+            Some(dpik::telemetry::Error::LiveAddress { .. })
+        );
+    }
     !matches!(
         e,
         dpik::Error::Fault { .. }
@@ -26,8 +34,6 @@ fn is_input_error(e: &dpik::Error) -> bool {
             | dpik::Error::Panicked { .. }
             | dpik::Error::Closed
             | dpik::Error::Refused { .. }
-            | dpik::Error::Log { .. }
-            | dpik::Error::Live { .. }
             | dpik::Error::Worker { .. }
             | dpik::Error::WorkerLost { .. }
             | dpik::Error::WorkerInput { .. }
@@ -121,11 +127,11 @@ fn describe(robot: &Structure) {
 
 /// A robot from a URDF file, or from a folder of module files.
 fn load(path: &std::path::Path) -> dpik::Result<Structure> {
-    if path.is_dir() {
-        dpik::runtime::modules::load_dir(path)
+    Ok(if path.is_dir() {
+        dpik::modules::load_dir(path)?
     } else {
-        Structure::from_urdf_file(path)
-    }
+        Structure::from_urdf_file(path)?
+    })
 }
 
 fn run(a: args::RunArgs) -> dpik::Result<Outcome> {
@@ -278,9 +284,11 @@ fn assembled_urdf(a: &args::ModuleUrdfArgs) -> dpik::Result<()> {
         std::time::Duration::from_secs(10),
     )?;
     match &a.output {
-        Some(path) => std::fs::write(path, &found.urdf).map_err(|source| dpik::Error::Io {
-            path: path.clone(),
-            source,
+        Some(path) => std::fs::write(path, &found.urdf).map_err(|source| {
+            dpik::Error::Model(dpik::ModelError::Io {
+                path: path.clone(),
+                source,
+            })
         }),
         None => {
             print!("{}", found.urdf);
@@ -292,11 +300,13 @@ fn assembled_urdf(a: &args::ModuleUrdfArgs) -> dpik::Result<()> {
 /// `dpik modules launch`: one module process per module file, stopped
 /// together on Ctrl-C (or SIGTERM).
 fn launch(a: &args::LaunchArgs) -> dpik::Result<Outcome> {
-    use dpik::runtime::modules;
+    use dpik::modules;
     let (found, plugs) = modules::read_dir(&a.dir)?;
-    let exe = std::env::current_exe().map_err(|source| dpik::Error::Io {
-        path: "this executable".into(),
-        source,
+    let exe = std::env::current_exe().map_err(|source| {
+        dpik::Error::Model(dpik::ModelError::Io {
+            path: "this executable".into(),
+            source,
+        })
     })?;
     let mut children: Vec<(String, std::process::Child)> = Vec::new();
     let stop = |children: &mut Vec<(String, std::process::Child)>| {
@@ -335,11 +345,11 @@ fn launch(a: &args::LaunchArgs) -> dpik::Result<Outcome> {
             Ok(child) => children.push((m.name.clone(), child)),
             Err(e) => {
                 stop(&mut children);
-                return Err(dpik::Error::Module {
+                return Err(dpik::Error::Model(dpik::ModelError::Module {
                     module: m.name.clone(),
                     file: file.display().to_string(),
                     reason: format!("cannot start its process: {e}"),
-                });
+                }));
             }
         }
     }
@@ -370,10 +380,12 @@ fn launch(a: &args::LaunchArgs) -> dpik::Result<Outcome> {
 
 /// `dpik modules split`: the module files and plugs.toml of a URDF.
 fn split(a: &args::SplitArgs) -> dpik::Result<()> {
-    use dpik::runtime::modules;
-    let xml = dpik::read_text(&a.urdf).map_err(|source| dpik::Error::Io {
-        path: a.urdf.clone(),
-        source,
+    use dpik::modules;
+    let xml = dpik::read_text(&a.urdf).map_err(|source| {
+        dpik::Error::Model(dpik::ModelError::Io {
+            path: a.urdf.clone(),
+            source,
+        })
     })?;
     let (ms, plugs) = modules::split(&xml, &a.urdf.display().to_string(), &a.prefix)?;
     modules::write_dir(&a.dir, &ms, &plugs)?;

@@ -12,7 +12,9 @@
 use super::iceoryx2::{Iceoryx2, Iceoryx2Control, Iceoryx2Worker};
 use super::poll::wait_any;
 use super::zenoh::{Zenoh, ZenohControl, ZenohWorker};
-use super::{ControlPorts, Hop, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
+use super::{
+    ControlPorts, Hop, Inbound, Op, TResult, Transport, TransportError, Wiring, WorkerPorts,
+};
 use dpik_core::{Command, Coupled, Down, FromPcu, Up};
 use std::time::Duration;
 
@@ -152,7 +154,7 @@ impl Transport for Mixed {
 
 fn waited(e: std::io::Error) -> TransportError {
     TransportError::Zenoh {
-        op: "wait",
+        op: Op::Wait,
         key: "iceoryx2 and Zenoh".into(),
         message: e.to_string(),
     }

@@ -16,7 +16,8 @@
 //! process that died (SIGKILL) are cleaned by the next runtime's start.
 
 use super::{
-    ControlPorts, Hop, Inbound, On, Sizes, TResult, Transport, TransportError, Wiring, WorkerPorts,
+    ControlPorts, Hop, Inbound, Malformed, On, Op, Sizes, TResult, Transport, TransportError,
+    Wiring, WorkerPorts,
 };
 use dpik_core::message::control::{CommandFrame, ReportFrame};
 use dpik_core::{Command, Coupled, Down, FromPcu, Up, UpFrame};
@@ -229,7 +230,7 @@ impl Iceoryx2 {
             .signal_handling_mode(iceoryx2::prelude::SignalHandlingMode::Disabled)
             .config(&self.config)
             .create::<ipc::Service>()
-            .on("create node", &self.tag)
+            .on(Op::CreateNode, &self.tag)
     }
 
     fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
@@ -239,7 +240,7 @@ impl Iceoryx2 {
         subscribers: usize,
         buffer: usize,
     ) -> TResult<Service<T>> {
-        let name: ServiceName = service.try_into().on("name service", service)?;
+        let name: ServiceName = service.try_into().on(Op::NameService, service)?;
         let factory = retry(&name, || {
             node.service_builder(&name)
                 .publish_subscribe::<T>()
@@ -257,7 +258,7 @@ impl Iceoryx2 {
     }
 
     fn event(&self, node: &Node<ipc::Service>, service: &str, notifiers: usize) -> TResult<Event> {
-        let name: ServiceName = service.try_into().on("name service", service)?;
+        let name: ServiceName = service.try_into().on(Op::NameService, service)?;
         let factory = retry(&name, || {
             node.service_builder(&name)
                 .event()
@@ -328,7 +329,7 @@ fn retry<T, E: std::error::Error + Send + Sync + 'static>(
         }
         std::thread::sleep(Duration::from_micros(200 + 50 * u64::from(attempt)));
     }
-    f().on("open or create service", &name.to_string())
+    f().on(Op::OpenService, &name.to_string())
 }
 
 /// A publish-subscribe service and its name (for errors).
@@ -347,7 +348,7 @@ impl Event {
     fn notifier(&self) -> TResult<Named<Wake>> {
         let n = self.factory.notifier_builder().create();
         Ok(Named(
-            n.on("create notifier", &self.name)?,
+            n.on(Op::CreateNotifier, &self.name)?,
             self.name.clone(),
         ))
     }
@@ -355,7 +356,7 @@ impl Event {
     fn listener(&self) -> TResult<Named<Listener<ipc::Service>>> {
         let l = self.factory.listener_builder().create();
         Ok(Named(
-            l.on("create listener", &self.name)?,
+            l.on(Op::CreateListener, &self.name)?,
             self.name.clone(),
         ))
     }
@@ -368,7 +369,7 @@ impl<T: std::fmt::Debug + ZeroCopySend> Service<T> {
     fn publisher(&self) -> TResult<Named<Pub<T>>> {
         let p = self.factory.publisher_builder().create();
         Ok(Named(
-            p.on("create publisher", &self.name)?,
+            p.on(Op::CreatePublisher, &self.name)?,
             self.name.clone(),
         ))
     }
@@ -376,7 +377,7 @@ impl<T: std::fmt::Debug + ZeroCopySend> Service<T> {
     fn subscriber(&self) -> TResult<Named<Sub<T>>> {
         let s = self.factory.subscriber_builder().create();
         Ok(Named(
-            s.on("create subscriber", &self.name)?,
+            s.on(Op::CreateSubscriber, &self.name)?,
             self.name.clone(),
         ))
     }
@@ -403,11 +404,11 @@ fn coupled_down_to(pcu: usize) -> EventId {
 fn config_for(tag: &str, root: &std::path::Path) -> TResult<Config> {
     let mut c = Config::default();
     let prefix = format!("dpik_{}_", tag.replace('-', "_"));
-    c.global.prefix = FileName::new(prefix.as_bytes()).on("set prefix", &prefix)?;
+    c.global.prefix = FileName::new(prefix.as_bytes()).on(Op::SetPrefix, &prefix)?;
     let mut root_s = root.display().to_string();
     root_s.push('/');
     c.global
-        .set_root_path(&Path::new(root_s.as_bytes()).on("set root path", &root_s)?);
+        .set_root_path(&Path::new(root_s.as_bytes()).on(Op::SetRootPath, &root_s)?);
     // Dead nodes are cleaned once, at start (sweep_dead), not at every node.
     c.global.node.cleanup_dead_nodes_on_creation = false;
     c.global.node.cleanup_dead_nodes_on_destruction = false;
@@ -711,14 +712,14 @@ impl Transport for Iceoryx2 {
 
 impl<T: std::fmt::Debug + ZeroCopySend + Copy> Named<Pub<T>> {
     fn send(&self, msg: T) -> TResult<()> {
-        self.0.send_copy(msg).on("send", &self.1).map(|_| ())
+        self.0.send_copy(msg).on(Op::Send, &self.1).map(|_| ())
     }
 }
 
 impl<T: std::fmt::Debug + ZeroCopySend + Copy> Named<Sub<T>> {
     /// Appends every queued message, mapped by `f`.
     fn drain<U>(&self, into: &mut Vec<U>, mut f: impl FnMut(T) -> TResult<U>) -> TResult<()> {
-        while let Some(s) = self.0.receive().on("receive", &self.1)? {
+        while let Some(s) = self.0.receive().on(Op::Receive, &self.1)? {
             into.push(f(*s)?);
         }
         Ok(())
@@ -746,7 +747,7 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Outlet<T> {
 fn ring(bell: &Named<Wake>, id: EventId) -> TResult<()> {
     bell.0
         .notify_with_custom_event_id(id)
-        .on("notify", &bell.1)
+        .on(Op::Notify, &bell.1)
         .map(|_| ())
 }
 
@@ -821,9 +822,9 @@ impl Iceoryx2Worker {
     fn take(&mut self, into: &mut Vec<(usize, Inbound)>) -> TResult<()> {
         let commands = &self.commands.1;
         self.commands.drain(into, |f| {
-            let c = Command::decode(&f.0.frame).map_err(|source| TransportError::Decode {
+            let c = Command::decode(&f.0.frame).map_err(|e| TransportError::Decode {
                 service: commands.clone(),
-                source,
+                reason: Malformed::Content(e),
             })?;
             Ok((f.0.pcu as usize, Inbound::Command(Box::new(c))))
         })?;
@@ -833,9 +834,9 @@ impl Iceoryx2Worker {
             }
             match inlet {
                 Inlet::Up { sub, to, port } => sub.drain(into, |s| {
-                    let msg = Up::from_frame(&s.0).map_err(|source| TransportError::Decode {
+                    let msg = Up::from_frame(&s.0).map_err(|e| TransportError::Decode {
                         service: sub.1.clone(),
-                        source,
+                        reason: Malformed::Content(e),
                     })?;
                     Ok((*to, Inbound::Up { port: *port, msg }))
                 })?,
@@ -852,10 +853,9 @@ impl Iceoryx2Worker {
                     let service = &sub.1;
                     sub.drain(into, |s| {
                         let hop = u32::try_from(s.0.hop).ok().and_then(Hop::of_code);
-                        let hop = hop.ok_or_else(|| TransportError::Iceoryx2 {
-                            op: "decode the hop",
+                        let hop = hop.ok_or_else(|| TransportError::Decode {
                             service: service.clone(),
-                            source: format!("unknown hop {}", s.0.hop).into(),
+                            reason: Malformed::Frame(format!("an unknown hop {}", s.0.hop)),
                         })?;
                         let msg = Box::new(s.0.msg);
                         Ok((
@@ -896,7 +896,7 @@ fn interruptible(
 ) -> TResult<()> {
     match r {
         Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
-        other => other.map(|_| ()).on("wait", service),
+        other => other.map(|_| ()).on(Op::Wait, service),
     }
 }
 
@@ -905,9 +905,9 @@ impl Iceoryx2Control {
     fn take(&mut self, into: &mut Vec<FromPcu>) -> TResult<()> {
         let service = &self.reports.1;
         self.reports.drain(into, |f| {
-            FromPcu::decode(&f.0).map_err(|source| TransportError::Decode {
+            FromPcu::decode(&f.0).map_err(|e| TransportError::Decode {
                 service: service.clone(),
-                source,
+                reason: Malformed::Content(e),
             })
         })
     }

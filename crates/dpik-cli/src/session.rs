@@ -7,8 +7,8 @@ use crate::args::{Exec, RelativeArg, RunOptions, TaskArg, TrackArg};
 use dpik::motion::{self, Drive, Goal, TickState};
 use dpik::prelude::*;
 use dpik::runtime::runtime::modular::Modular;
-use dpik::runtime::{EventKind, Recorded, Recorder, Telemetry};
 use dpik::Trajectory;
+use dpik::{EventKind, Recorded, Recorder, Telemetry};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
 use std::io::IsTerminal;
@@ -167,10 +167,12 @@ fn gone(plan: &Plan, d: &dyn Drive, i: usize) -> bool {
 
 /// The trajectory of `track` (for task `index`) from the tool pose `now`.
 fn trajectory(index: usize, track: &TrackArg, now: &Pose) -> dpik::Result<Trajectory> {
-    let bad = |link: &str, source| dpik::Error::Task {
-        index,
-        link: link.to_string(),
-        source,
+    let bad = |link: &str, source| {
+        dpik::Error::Model(dpik::ModelError::Task {
+            index,
+            link: link.to_string(),
+            source,
+        })
     };
     match track {
         TrackArg::Circle {
@@ -459,10 +461,8 @@ fn phases<D: Drive>(
     let args = &plan.options;
     let dt = args.period;
     // The parser took gain and speed bounds > 0 only: the core accepts them.
-    let gains = args
-        .control_loop()
-        .gains()
-        .map_err(|source| dpik::Error::Task {
+    let gains = args.control_loop().gains().map_err(|source| {
+        dpik::Error::Model(dpik::ModelError::Task {
             index: 0,
             link: plan
                 .tasks
@@ -470,7 +470,8 @@ fn phases<D: Drive>(
                 .map(|t| t.link.clone())
                 .unwrap_or_default(),
             source,
-        })?;
+        })
+    })?;
     let mut outcome = Outcome::Done;
     if plan.targets.iter().any(Option::is_some) {
         let q = d.positions();

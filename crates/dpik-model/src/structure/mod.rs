@@ -383,7 +383,7 @@ impl Structure {
 
 /// Joint positions of a structure of `dof` joints (named by `name`): the
 /// right count, all finite; the error names the joint.
-pub(crate) fn check_positions(dof: usize, name: impl Fn(usize) -> String, q: &[f64]) -> Result<()> {
+pub fn check_positions(dof: usize, name: impl Fn(usize) -> String, q: &[f64]) -> Result<()> {
     if q.len() != dof {
         return Err(Error::Dimension {
             what: "joint positions",

@@ -2,7 +2,7 @@
 //! relative task the other link.
 
 use crate::error::{Error, Result};
-use crate::structure::Structure;
+use crate::structure::{Network, Structure};
 use dpik_core::{Gains, Pose, Task, TaskKind};
 
 /// A task on a link, by name (any link, also one behind fixed joints). The
@@ -34,7 +34,7 @@ impl TaskSpec {
     pub const RIGID_WEIGHT: f64 = 100.0;
 
     /// The gain of a rigid hold's feedback (1/s): that of the closed loop
-    /// unless told ([`crate::ControlLoop::DEFAULT`]).
+    /// unless told (50/s, the runtime's `ControlLoop::DEFAULT`).
     pub const RIGID_GAIN: f64 = 50.0;
 
     /// A task on `link`.
@@ -85,7 +85,7 @@ impl TaskSpec {
     /// The body the task sits on, and the task with its tool moved into that
     /// body's frame (the link's fixed offset folded in); a relative task's
     /// frame on `b` is `b`'s link frame in its body's frame.
-    pub(crate) fn on_body(&self, index: usize, s: &Structure) -> Result<(usize, Task)> {
+    pub fn on_body(&self, index: usize, s: &Structure) -> Result<(usize, Task)> {
         let link = s.link(&self.link)?;
         let tool: Pose = link.offset * self.task.tool();
         let refuse = |source| Error::Task {
@@ -113,10 +113,30 @@ impl TaskSpec {
     }
 
     /// A relative task's other body.
-    pub(crate) fn partner_body(&self, s: &Structure) -> Result<Option<usize>> {
+    pub fn partner_body(&self, s: &Structure) -> Result<Option<usize>> {
         match &self.relative_to {
             Some(b) => Ok(Some(s.link(b)?.body)),
             None => Ok(None),
         }
     }
+}
+
+/// For each task of `tasks` (in the order given), the PCU of `network` that
+/// owns its body and the task's slot among that PCU's tasks.
+pub fn slots(
+    tasks: &[TaskSpec],
+    structure: &Structure,
+    network: &Network,
+) -> Result<Vec<(usize, usize)>> {
+    let mut count = vec![0usize; network.nodes.len()];
+    tasks
+        .iter()
+        .enumerate()
+        .map(|(i, spec)| {
+            let (body, _) = spec.on_body(i, structure)?;
+            let node = network.owner[body];
+            count[node] += 1;
+            Ok((node, count[node] - 1))
+        })
+        .collect()
 }

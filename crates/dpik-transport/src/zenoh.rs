@@ -1,7 +1,7 @@
 //! Zenoh between hosts (crate `zenoh` 1.x, peer mode with explicit
 //! endpoints, no multicast scouting).
 //!
-//! Per worker `k`: one key `dpik/<tag>/w/<k>` carries everything sent to it —
+//! Per worker `k`: one key ([`keys::worker_inbox`]) carries everything sent to it —
 //! the handle's commands, its PCUs' up messages from children in other
 //! workers, down messages from parents in other workers, a relative task's
 //! coupled messages from neighbours in other workers — each with a 12-byte
@@ -14,8 +14,12 @@
 //! liveliness token. Every host runs the same build of dpik (the messages'
 //! bytes are their in-memory layout).
 
+use super::keys;
 use super::poll::{wait_any, Inbox};
-use super::{ControlPorts, Hop, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
+use super::{
+    ControlPorts, Hop, Inbound, Malformed, Op, TResult, Transport, TransportError, Wiring,
+    WorkerPorts,
+};
 use dpik_core::message::control::{CommandFrame, ReportFrame};
 use dpik_core::{Command, Coupled, Down, FromPcu, Up, UpFrame};
 use std::collections::HashMap;
@@ -26,7 +30,7 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::{Session, Wait};
 
 /// A Zenoh call that failed: what, on which key, and Zenoh's error.
-fn failed<'a>(op: &'static str, key: &'a str) -> impl FnOnce(zenoh::Error) -> TransportError + 'a {
+fn failed<'a>(op: Op, key: &'a str) -> impl FnOnce(zenoh::Error) -> TransportError + 'a {
     move |e| TransportError::Zenoh {
         op,
         key: key.to_string(),
@@ -69,7 +73,7 @@ pub fn config_as(mode: Mode, listen: &[String], connect: &[String]) -> TResult<z
     ] {
         c.insert_json5(key, &value)
             .map_err(|e| TransportError::Zenoh {
-                op: "configure",
+                op: Op::Configure,
                 key: format!("{key} = {value}"),
                 message: e.to_string(),
             })?;
@@ -88,7 +92,7 @@ pub fn open_as(mode: Mode, listen: &[String], connect: &[String]) -> TResult<Ses
     zenoh::open(config_as(mode, listen, connect)?)
         .wait()
         .map_err(|e| TransportError::Zenoh {
-            op: "open session",
+            op: Op::OpenSession,
             key: what,
             message: e.to_string(),
         })
@@ -128,23 +132,12 @@ fn from_bytes<T: Copy>(raw: &[u8]) -> Option<T> {
     })
 }
 
-/// Why bytes that came over Zenoh are not a sample between workers or a
-/// worker's round of reports.
-#[derive(Debug)]
-pub enum Undecodable {
-    /// The framing is wrong (what, with the length).
-    Frame(String),
-    /// A frame whose content is not a message of its kind (a command, a
-    /// report, an up message whose cost is in no form).
-    Content(dpik_core::DecodeError),
-}
-
 /// A sample between workers: a header `[kind, pcu, port]` (little-endian
 /// u32), then one fixed-size frame. Gives the PCU it is for (for a down
 /// message: the PCU that sent it, whose children take it) and what it
 /// carries. Any bytes give a sample or an error, never a panic.
-pub fn decode_sample(raw: &[u8]) -> Result<(usize, Inbound), Undecodable> {
-    let bad = |what: &str| Undecodable::Frame(format!("{what} ({} bytes)", raw.len()));
+pub fn decode_sample(raw: &[u8]) -> Result<(usize, Inbound), Malformed> {
+    let bad = |what: &str| Malformed::Frame(format!("{what} ({} bytes)", raw.len()));
     let [kind, pcu, port] = header(raw).ok_or_else(|| bad("no header"))?;
     let body = &raw[HEADER..];
     let (pcu, port) = (pcu as usize, port as usize);
@@ -152,14 +145,14 @@ pub fn decode_sample(raw: &[u8]) -> Result<(usize, Inbound), Undecodable> {
         COMMAND => {
             let frame: CommandFrame = from_bytes(body).ok_or_else(|| bad("a short command"))?;
             Inbound::Command(Box::new(
-                Command::decode(&frame).map_err(Undecodable::Content)?,
+                Command::decode(&frame).map_err(Malformed::Content)?,
             ))
         }
         UP => {
             let frame: UpFrame = from_bytes(body).ok_or_else(|| bad("a short up message"))?;
             Inbound::Up {
                 port,
-                msg: Up::from_frame(&frame).map_err(Undecodable::Content)?,
+                msg: Up::from_frame(&frame).map_err(Malformed::Content)?,
             }
         }
         DOWN => Inbound::Down(from_bytes(body).ok_or_else(|| bad("a short down message"))?),
@@ -175,12 +168,12 @@ pub fn decode_sample(raw: &[u8]) -> Result<(usize, Inbound), Undecodable> {
 
 /// A worker's round of reports to the handle: a header whose second word
 /// is the count, then that many report frames.
-pub fn decode_reports(raw: &[u8], into: &mut Vec<FromPcu>) -> Result<(), Undecodable> {
+pub fn decode_reports(raw: &[u8], into: &mut Vec<FromPcu>) -> Result<(), Malformed> {
     let size = std::mem::size_of::<ReportFrame>();
     let count = header(raw).map_or(0, |h| h[1] as usize);
     if count == 0 || Some(raw.len()) != count.checked_mul(size).and_then(|n| n.checked_add(HEADER))
     {
-        return Err(Undecodable::Frame(format!(
+        return Err(Malformed::Frame(format!(
             "{count} reports in {} bytes",
             raw.len()
         )));
@@ -190,23 +183,16 @@ pub fn decode_reports(raw: &[u8], into: &mut Vec<FromPcu>) -> Result<(), Undecod
         let Some(frame) = from_bytes::<ReportFrame>(chunk) else {
             continue;
         };
-        into.push(FromPcu::decode(&frame).map_err(Undecodable::Content)?);
+        into.push(FromPcu::decode(&frame).map_err(Malformed::Content)?);
     }
     Ok(())
 }
 
 /// The transport error of bytes that came on `key` and do not decode.
-fn undecodable(e: Undecodable, key: &str) -> TransportError {
-    match e {
-        Undecodable::Frame(message) => TransportError::Zenoh {
-            op: "decode",
-            key: key.to_string(),
-            message,
-        },
-        Undecodable::Content(source) => TransportError::Decode {
-            service: key.to_string(),
-            source,
-        },
+fn undecodable(reason: Malformed, key: &str) -> TransportError {
+    TransportError::Decode {
+        service: key.to_string(),
+        reason,
     }
 }
 
@@ -237,10 +223,6 @@ impl Zenoh {
         }
     }
 
-    fn key(&self, what: &str) -> String {
-        format!("dpik/{}/{what}", self.tag)
-    }
-
     /// The runtime's tag.
     pub fn tag(&self) -> &str {
         &self.tag
@@ -248,26 +230,26 @@ impl Zenoh {
 
     /// The handle's liveliness key: its workers leave when it goes.
     pub fn handle_key(&self) -> String {
-        self.key("handle")
+        keys::handle(&self.tag)
     }
 
     /// Worker `part`'s liveliness key.
     pub fn alive_key(&self, part: usize) -> String {
-        self.key(&format!("alive/{part}"))
+        keys::worker_alive(&self.tag, part)
     }
 
     fn publisher(&self, key: String) -> TResult<Publisher<'static>> {
         self.session
             .declare_publisher(key.clone())
             .wait()
-            .map_err(failed("declare publisher", &key))
+            .map_err(failed(Op::DeclarePublisher, &key))
     }
 
     /// A subscription whose samples' bytes the receiving callback queues in
     /// an inbox, ringing its bell.
     fn subscriber(&self, key: String) -> TResult<Received> {
         let inbox = Arc::new(Inbox::new().map_err(|e| TransportError::Zenoh {
-            op: "make an eventfd",
+            op: Op::MakeEventfd,
             key: key.clone(),
             message: e.to_string(),
         })?);
@@ -277,7 +259,7 @@ impl Zenoh {
             .declare_subscriber(key.clone())
             .callback(move |s| queued.put(s.payload().to_bytes().into_owned()))
             .wait()
-            .map_err(failed("declare subscriber", &key))?;
+            .map_err(failed(Op::DeclareSubscriber, &key))?;
         Ok(Received {
             inbox,
             key,
@@ -288,7 +270,7 @@ impl Zenoh {
     /// The workers alive now (their liveliness tokens), by part.
     pub fn alive(&self, within: Duration) -> Vec<bool> {
         let mut alive = vec![false; self.parts];
-        let key = self.key("alive/*");
+        let key = keys::workers_alive(&self.tag);
         if let Ok(replies) = self.session.liveliness().get(key).timeout(within).wait() {
             while let Ok(Some(r)) = replies.recv_timeout(within) {
                 if let Ok(s) = r.into_result() {
@@ -319,7 +301,7 @@ impl Received {
     /// Blocks until something is queued or `timeout` passes; takes it.
     fn wait(&self, timeout: Duration) -> TResult<std::collections::VecDeque<Vec<u8>>> {
         wait_any(&[self.inbox.bell.fd()], timeout).map_err(|e| TransportError::Zenoh {
-            op: "wait",
+            op: Op::Wait,
             key: self.key.clone(),
             message: e.to_string(),
         })?;
@@ -345,7 +327,7 @@ impl Outlet {
         self.publisher
             .put(bytes)
             .wait()
-            .map_err(failed("put", self.publisher.key_expr().as_str()))
+            .map_err(failed(Op::Put, self.publisher.key_expr().as_str()))
     }
 }
 
@@ -357,13 +339,13 @@ fn matched(publishers: &[&Publisher<'static>], within: Duration) -> TResult<()> 
             let m = p
                 .matching_status()
                 .wait()
-                .map_err(failed("matching status", p.key_expr().as_str()))?;
+                .map_err(failed(Op::MatchingStatus, p.key_expr().as_str()))?;
             if m.matching() {
                 break;
             }
             if Instant::now() >= until {
                 return Err(TransportError::Zenoh {
-                    op: "wait for a subscriber",
+                    op: Op::WaitForSubscriber,
                     key: p.key_expr().as_str().to_string(),
                     message: format!("none within {} s", within.as_secs()),
                 });
@@ -405,7 +387,7 @@ impl Zenoh {
     /// The handle's subscription to the reports, made before any worker
     /// starts (a worker waits for it).
     pub fn reports(&self) -> TResult<Received> {
-        self.subscriber(self.key("r"))
+        self.subscriber(keys::reports(&self.tag))
     }
 
     /// The handle's ports to the workers of the parts `addressed` takes, on
@@ -418,7 +400,7 @@ impl Zenoh {
         let to = (0..self.parts)
             .map(|k| {
                 addressed(k)
-                    .then(|| self.publisher(self.key(&format!("w/{k}"))))
+                    .then(|| self.publisher(keys::worker_inbox(&self.tag, k)))
                     .transpose()
             })
             .collect::<TResult<Vec<_>>>()?;
@@ -436,13 +418,13 @@ impl Transport for Zenoh {
     type Control = ZenohControl;
 
     fn worker_ports(&self, part: usize, pcus: &[Wiring]) -> TResult<ZenohWorker> {
-        let inbox = self.subscriber(self.key(&format!("w/{part}")))?;
+        let inbox = self.subscriber(keys::worker_inbox(&self.tag, part))?;
         let mut to = HashMap::new();
         let mut children_of: HashMap<usize, Vec<usize>> = HashMap::new();
         for w in pcus {
             for &k in w.parent_part.iter().chain(&w.child_parts) {
                 if k != part && !to.contains_key(&k) {
-                    let publisher = self.publisher(self.key(&format!("w/{k}")))?;
+                    let publisher = self.publisher(keys::worker_inbox(&self.tag, k))?;
                     to.insert(
                         k,
                         Outlet {
@@ -457,7 +439,7 @@ impl Transport for Zenoh {
             }
         }
         let reports = Outlet {
-            publisher: self.publisher(self.key("r"))?,
+            publisher: self.publisher(keys::reports(&self.tag))?,
             matched: false,
         };
         let alive_key = self.alive_key(part);
@@ -466,7 +448,7 @@ impl Transport for Zenoh {
             .liveliness()
             .declare_token(alive_key.clone())
             .wait()
-            .map_err(failed("declare liveliness token", &alive_key))?;
+            .map_err(failed(Op::DeclareLivelinessToken, &alive_key))?;
         Ok(ZenohWorker {
             inbox,
             to,
@@ -607,14 +589,14 @@ impl ControlPorts for ZenohControl {
     fn command(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {
         let Some(p) = self.part.get(pcu).and_then(|&k| self.to.get(k)?.as_ref()) else {
             return Err(TransportError::Zenoh {
-                op: "command",
+                op: Op::Command,
                 key: format!("PCU {pcu}"),
                 message: "its worker is not reached over Zenoh".into(),
             });
         };
         p.put(bytes_of([COMMAND, pcu as u32, 0], &cmd.encode()))
             .wait()
-            .map_err(failed("put", p.key_expr().as_str()))
+            .map_err(failed(Op::Put, p.key_expr().as_str()))
     }
 
     fn post(&mut self, pcu: usize, cmd: &Command) -> TResult<()> {

@@ -1,21 +1,29 @@
-//! The transport boundary: how the PCU actors' messages move. The actor code
-//! does not know which transport it runs on.
+//! # dpik-transport: how the PCUs' messages move
+//!
+//! The transport boundary of dpik: a PCU's ports as the structure builder
+//! wired them ([`Wiring`]), what reaches a PCU ([`Inbound`]), the traits a
+//! transport implements for the workers and the handle ([`Transport`],
+//! [`WorkerPorts`], [`ControlPorts`]), and the transports. The actor code
+//! does not know which transport it runs on; a transport knows the messages
+//! of `dpik-core` and nothing of the robot.
 //!
 //! - [`iceoryx2`]: inter-process shared-memory services (the default).
 //! - [`inproc`]: plain in-process channels, the baseline that shows what
 //!   shared memory costs.
-//! - [`zenoh`]: Zenoh between hosts.
+//! - [`zenoh`]: Zenoh between hosts; every key expression is built in
+//!   [`keys`].
 //! - [`mixed`]: iceoryx2 between the workers of the handle's host, Zenoh to
 //!   those on other hosts (a placement file that names both).
+#![warn(missing_docs)]
 
 pub mod iceoryx2;
 pub mod inproc;
+pub mod keys;
 pub mod mixed;
-pub(crate) mod poll;
+pub mod poll;
 pub mod zenoh;
 
-use dpik_core::message::control::DecodeError;
-use dpik_core::{Command, Coupled, Down, FromPcu, Up};
+use dpik_core::{Command, Coupled, DecodeError, Down, FromPcu, Up};
 use std::time::Duration;
 
 /// A PCU's ports, as the structure builder wired them, and the parts
@@ -124,28 +132,6 @@ impl Hop {
 }
 
 impl Wiring {
-    /// The ports of every PCU of `network`, in network order, with PCU `i`
-    /// in part `parts[i]`.
-    pub fn of(network: &crate::Network, parts: &[usize]) -> Vec<Wiring> {
-        let nodes = &network.nodes;
-        nodes
-            .iter()
-            .enumerate()
-            .map(|(i, node)| Wiring {
-                pcu: i,
-                parent: node.parent,
-                children: node.children.clone(),
-                port_in_parent: node.parent.map_or(0, |p| {
-                    nodes[p].children.iter().position(|&c| c == i).unwrap_or(0)
-                }),
-                part: parts[i],
-                parent_part: node.parent.map(|p| parts[p]),
-                child_parts: node.children.iter().map(|&c| parts[c]).collect(),
-                path: PathRole::Plain,
-            })
-            .collect()
-    }
-
     /// How many parts the PCUs of `wirings` run in.
     pub fn parts(wirings: &[Wiring]) -> usize {
         wirings.iter().map(|w| w.part + 1).max().unwrap_or(0)
@@ -258,8 +244,8 @@ pub enum TransportError {
     /// An iceoryx2 call failed.
     #[error("iceoryx2: {op} on '{service}': {source}")]
     Iceoryx2 {
-        /// What was done ("create publisher", "send up", "wait", …).
-        op: &'static str,
+        /// What was done.
+        op: Op,
         /// The service (or node) it was done on.
         service: String,
         /// iceoryx2's error.
@@ -268,20 +254,21 @@ pub enum TransportError {
     /// A Zenoh call failed.
     #[error("zenoh: {op} on '{key}': {message}")]
     Zenoh {
-        /// What was done ("open session", "put", "receive", …).
-        op: &'static str,
+        /// What was done.
+        op: Op,
         /// The key expression (or endpoints) it was done on.
         key: String,
         /// Zenoh's error.
         message: String,
     },
-    /// A message on `service` did not decode.
-    #[error("malformed message on '{service}': {source}")]
+    /// Bytes that came on `service` (an iceoryx2 service, a Zenoh key) are
+    /// no message.
+    #[error("malformed message on '{service}': {reason}")]
     Decode {
-        /// The service.
+        /// The service or key.
         service: String,
-        /// What is wrong with it.
-        source: DecodeError,
+        /// What is wrong with them.
+        reason: Malformed,
     },
     /// The transport's folder could not be made.
     #[error("cannot create '{}': {source}", path.display())]
@@ -311,15 +298,129 @@ pub enum TransportError {
     Closed,
 }
 
-/// Context for an iceoryx2 result: `.on("send up", &service)?`.
+/// What a transport did when it failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Op {
+    /// Made an iceoryx2 node.
+    CreateNode,
+    /// Set the iceoryx2 prefix of a runtime's files.
+    SetPrefix,
+    /// Set the iceoryx2 root path of a runtime's files.
+    SetRootPath,
+    /// Named an iceoryx2 service.
+    NameService,
+    /// Opened or created an iceoryx2 service.
+    OpenService,
+    /// Made a publisher.
+    CreatePublisher,
+    /// Made a subscriber.
+    CreateSubscriber,
+    /// Made an iceoryx2 notifier.
+    CreateNotifier,
+    /// Made an iceoryx2 listener.
+    CreateListener,
+    /// Sent a message.
+    Send,
+    /// Took what arrived.
+    Receive,
+    /// Woke a listener.
+    Notify,
+    /// Waited for what arrives.
+    Wait,
+    /// Made an eventfd to be woken by.
+    MakeEventfd,
+    /// Configured a Zenoh session.
+    Configure,
+    /// Opened a Zenoh session.
+    OpenSession,
+    /// Declared a Zenoh publisher.
+    DeclarePublisher,
+    /// Declared a Zenoh subscriber.
+    DeclareSubscriber,
+    /// Declared a Zenoh queryable.
+    DeclareQueryable,
+    /// Declared a Zenoh liveliness token.
+    DeclareLivelinessToken,
+    /// Declared a Zenoh liveliness subscriber.
+    DeclareLivelinessSubscriber,
+    /// Asked for the liveliness tokens of a key expression.
+    LivelinessGet,
+    /// Sent a Zenoh query.
+    Get,
+    /// Put a Zenoh sample.
+    Put,
+    /// Asked a publisher whether a subscriber matches.
+    MatchingStatus,
+    /// Waited for a subscriber to match.
+    WaitForSubscriber,
+    /// Sent a command to a PCU.
+    Command,
+}
+
+impl std::fmt::Display for Op {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Op::CreateNode => "create node",
+            Op::SetPrefix => "set prefix",
+            Op::SetRootPath => "set root path",
+            Op::NameService => "name service",
+            Op::OpenService => "open or create service",
+            Op::CreatePublisher => "create publisher",
+            Op::CreateSubscriber => "create subscriber",
+            Op::CreateNotifier => "create notifier",
+            Op::CreateListener => "create listener",
+            Op::Send => "send",
+            Op::Receive => "receive",
+            Op::Notify => "notify",
+            Op::Wait => "wait",
+            Op::MakeEventfd => "make an eventfd",
+            Op::Configure => "configure",
+            Op::OpenSession => "open session",
+            Op::DeclarePublisher => "declare publisher",
+            Op::DeclareSubscriber => "declare subscriber",
+            Op::DeclareQueryable => "declare queryable",
+            Op::DeclareLivelinessToken => "declare liveliness token",
+            Op::DeclareLivelinessSubscriber => "declare liveliness subscriber",
+            Op::LivelinessGet => "liveliness get",
+            Op::Get => "get",
+            Op::Put => "put",
+            Op::MatchingStatus => "matching status",
+            Op::WaitForSubscriber => "wait for a subscriber",
+            Op::Command => "command",
+        })
+    }
+}
+
+/// Why bytes that came over a transport are no message.
+#[derive(Clone, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Malformed {
+    /// Their framing is wrong (what, with the length).
+    Frame(String),
+    /// A frame whose content is not a message of its kind (a command, a
+    /// report, an up message whose cost is in no form).
+    Content(DecodeError),
+}
+
+impl std::fmt::Display for Malformed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Malformed::Frame(what) => f.write_str(what),
+            Malformed::Content(e) => e.fmt(f),
+        }
+    }
+}
+
+/// Context for an iceoryx2 result: `.on(Op::Send, &service)?`.
 pub(crate) trait On<T> {
     /// The error, as a [`TransportError::Iceoryx2`] saying what was done on
     /// which service.
-    fn on(self, op: &'static str, service: &str) -> TResult<T>;
+    fn on(self, op: Op, service: &str) -> TResult<T>;
 }
 
 impl<T, E: std::error::Error + Send + Sync + 'static> On<T> for std::result::Result<T, E> {
-    fn on(self, op: &'static str, service: &str) -> TResult<T> {
+    fn on(self, op: Op, service: &str) -> TResult<T> {
         self.map_err(|e| TransportError::Iceoryx2 {
             op,
             service: service.to_string(),
