@@ -1,30 +1,24 @@
-//! One control session of the `dpik` program: reach the given targets, then
-//! track the given trajectories, on the sequential executor or the actor
-//! runtime, with a progress bar, an MCAP log and a live view, and Ctrl-C
-//! stopping the robot.
+//! The `dpik` program's side of a control session: the plan its arguments
+//! make, the executor they name, a progress bar, the lines it prints, an
+//! MCAP log and a live view, and Ctrl-C stopping the robot. The session
+//! itself (reach, then track; the robot stopped and the run's events noted
+//! on a fault or an interruption) is the runtime's [`Session`].
 
 use crate::args::{Exec, RelativeArg, RunOptions, TaskArg, TrackArg};
-use dpik::motion::{self, Drive, Goal, TickState};
+use dpik::motion::{Drive, Goal, TickState};
 use dpik::prelude::*;
 use dpik::runtime::runtime::modular::Modular;
+use dpik::runtime::session::pose_of;
+use dpik::runtime::{Aim, Session};
 use dpik::Trajectory;
-use dpik::{EventKind, Recorded, Recorder, Telemetry};
+use dpik::{Recorded, Recorder, Telemetry};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
 use std::io::IsTerminal;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-/// How a session ended (an `Err` is a fault or a failure of the transport).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Outcome {
-    /// Every target reached, every trajectory run.
-    Done,
-    /// A target was not reached (out of reach, or out of ticks).
-    NotReached,
-    /// Ctrl-C: the robot stopped, the log is complete.
-    Interrupted,
-}
+pub use dpik::runtime::Outcome;
 
 /// What to do: the robot, its tasks, per task a target to reach (or none;
 /// a relative task's in its other link's frame) and a trajectory to track
@@ -137,32 +131,6 @@ fn target_of(t: &TaskArg, now: &Pose) -> Option<Pose> {
         });
         Pose::from_parts(Translation3::from(p), r)
     })
-}
-
-/// The pose `spec` acts on at `q`: its tool's, in the world or, for a
-/// relative task, in its other link's frame.
-fn pose_of(robot: &Structure, spec: &TaskSpec, q: &[f64]) -> dpik::Result<Pose> {
-    let tool = robot.link_pose(q, &spec.link)? * spec.task.tool();
-    match &spec.relative_to {
-        Some(b) => Ok(robot.link_pose(q, b)?.inverse() * tool),
-        None => Ok(tool),
-    }
-}
-
-/// The pose task `i` acts on at `q` ([`pose_of`]), on the robot the driver
-/// drives now; `None` if a link of it is gone (its module left).
-fn tool_pose(plan: &Plan, d: &dyn Drive, q: &[f64], i: usize) -> dpik::Result<Option<Pose>> {
-    if gone(plan, d, i) {
-        return Ok(None);
-    }
-    let robot = d.structure().unwrap_or(&plan.robot);
-    pose_of(robot, &plan.tasks[i], q).map(Some)
-}
-
-/// Whether a link of task `i` is gone from the robot the driver drives now.
-fn gone(plan: &Plan, d: &dyn Drive, i: usize) -> bool {
-    let robot = d.structure().unwrap_or(&plan.robot);
-    plan.tasks[i].links().any(|l| robot.link(l).is_err())
 }
 
 /// The trajectory of `track` (for task `index`) from the tool pose `now`.
@@ -429,84 +397,44 @@ fn session<D: Drive>(plan: &Plan, d: &mut D) -> dpik::Result<Outcome> {
         time: 0.0,
     };
     let mut d = Recorded::new(d, recorder.as_mut());
-    let outcome = match phases(plan, &mut d, &mut ctx) {
-        Ok(o) => o,
-        Err(e) => {
-            // The robot stops and the log says why, whatever else fails.
-            let _ = d.stop();
-            let _ = d.event(EventKind::Fault, &e.to_string());
-            ctx.finish(recorder)?;
-            return Err(e);
-        }
-    };
-    if outcome == Outcome::Interrupted {
-        d.stop()?;
-        d.event(
-            EventKind::Interrupted,
-            "Ctrl-C: every joint commanded zero velocity",
-        )?;
-        if !quiet {
-            println!("interrupted: every joint commanded zero velocity");
-        }
-    }
+    let done = Session::new(
+        &mut d,
+        &plan.robot,
+        &plan.tasks,
+        plan.options.control_loop(),
+    )
+    .and_then(|mut s| phases(plan, &mut s, &mut ctx).map(|()| s.outcome()));
+    // The log is finished whatever happened (the session stopped the robot
+    // and noted why).
     ctx.finish(recorder)?;
+    let outcome = done?;
+    if outcome == Outcome::Interrupted && !quiet {
+        println!("interrupted: every joint commanded zero velocity");
+    }
     Ok(outcome)
 }
 
-fn phases<D: Drive>(
-    plan: &Plan,
-    d: &mut Recorded<'_, D>,
-    ctx: &mut Ctx<'_>,
-) -> dpik::Result<Outcome> {
+fn phases<D: Drive>(plan: &Plan, s: &mut Session<'_, D>, ctx: &mut Ctx<'_>) -> dpik::Result<()> {
     let args = &plan.options;
     let dt = args.period;
-    // The parser took gain and speed bounds > 0 only: the core accepts them.
-    let gains = args.control_loop().gains().map_err(|source| {
-        dpik::Error::Model(dpik::ModelError::Task {
-            index: 0,
-            link: plan
-                .tasks
-                .first()
-                .map(|t| t.link.clone())
-                .unwrap_or_default(),
-            source,
-        })
-    })?;
-    let mut outcome = Outcome::Done;
+    let n = plan.tasks.len();
     if plan.targets.iter().any(Option::is_some) {
-        let q = d.positions();
-        for i in 0..plan.tasks.len() {
-            // A task whose link is gone takes no reference; a rigid hold
-            // keeps its own.
-            let Some(now) = tool_pose(plan, d, &q, i)? else {
-                continue;
-            };
-            if plan.tasks[i].hold {
-                continue;
-            }
-            let target = plan.targets[i].unwrap_or(now); // or hold still
-            d.set_reference(
-                i,
-                Reference::Pose {
-                    target,
-                    feedforward: Twist::zeros(),
-                    gains,
-                },
-            )?;
-        }
+        // A task without a target holds still where it is.
+        let aims: Vec<Aim> = (plan.targets.iter())
+            .map(|t| t.map_or(Aim::Hold, Aim::Pose))
+            .collect();
         let max = args.ticks.unwrap_or(Goal::DEFAULT_MAX_TICKS);
         if !args.quiet {
             println!(
-                "reach: {} task(s), at most {max} ticks of {:.3} ms",
-                plan.tasks.len(),
+                "reach: {n} task(s), at most {max} ticks of {:.3} ms",
                 dt * 1e3
             );
         }
         ctx.bar(max, "reach");
         let goal = Goal::new(args.tol, args.tol_rot, max);
-        let r = motion::reach(d, dt, &goal, |s, _| ctx.on_tick(s))?;
+        let r = s.reach(&aims, &goal, |st| ctx.on_tick(st))?;
         if ctx.end_phase(r.ticks, dt, r.interrupted) {
-            return Ok(Outcome::Interrupted);
+            return Ok(());
         }
         if !args.quiet {
             println!(
@@ -523,7 +451,7 @@ fn phases<D: Drive>(
                 r.clamps
             );
             for (i, (t, o)) in plan.tasks.iter().zip(&r.tasks).enumerate() {
-                if gone(plan, &*d, i) {
+                if s.is_lost(i) {
                     println!("  {:<28} lost with its module", t.label());
                     continue;
                 }
@@ -539,50 +467,21 @@ fn phases<D: Drive>(
                 );
             }
         }
-        if !r.converged {
-            d.event(
-                if r.unreachable {
-                    EventKind::Unreachable
-                } else {
-                    EventKind::Note
-                },
-                "the targets were not reached",
-            )?;
-            outcome = Outcome::NotReached;
-        }
     }
     if plan.tracks.iter().any(Option::is_some) {
-        let q = d.positions();
         let mut longest = 0.0f64;
-        let refs: Vec<Option<Reference>> = (0..plan.tasks.len())
-            .map(|i| {
-                let Some(now) = tool_pose(plan, d, &q, i)? else {
-                    return Ok(None);
-                };
-                if plan.tasks[i].hold {
-                    return Ok(None);
-                }
-                Ok(Some(match &plan.tracks[i] {
-                    Some(tr) => {
-                        let trajectory = trajectory(i, tr, &now)?;
-                        longest = longest.max(match tr {
-                            TrackArg::Circle { frequency, .. } => 2.0 / frequency.abs().max(1e-3),
-                            TrackArg::Line { seconds, .. } => seconds + 0.5,
-                        });
-                        Reference::Track { trajectory, gains }
-                    }
-                    None => Reference::Pose {
-                        target: now,
-                        feedforward: Twist::zeros(),
-                        gains,
-                    },
-                }))
-            })
-            .collect::<dpik::Result<_>>()?;
-        for (i, r) in refs.iter().enumerate() {
-            if let Some(r) = r {
-                d.set_reference(i, *r)?;
-            }
+        let mut aims = Vec::with_capacity(n);
+        for (i, track) in plan.tracks.iter().enumerate() {
+            // A task without a trajectory holds its pose.
+            let (Some(tr), Some(now)) = (track, s.tool_pose(i)?) else {
+                aims.push(Aim::Hold);
+                continue;
+            };
+            longest = longest.max(match tr {
+                TrackArg::Circle { frequency, .. } => 2.0 / frequency.abs().max(1e-3),
+                TrackArg::Line { seconds, .. } => seconds + 0.5,
+            });
+            aims.push(Aim::Track(Box::new(trajectory(i, tr, &now)?)));
         }
         let ticks = args.ticks.unwrap_or((longest / dt).ceil() as u64);
         let settle = (ticks as f64 * dt / 2.0).min(1.0);
@@ -594,9 +493,9 @@ fn phases<D: Drive>(
             );
         }
         ctx.bar(ticks, "track");
-        let r = motion::track(d, dt, ticks, settle, |s, _| ctx.on_tick(s))?;
+        let r = s.track(&aims, ticks, settle, |st| ctx.on_tick(st))?;
         if ctx.end_phase(r.ticks, dt, r.interrupted) {
-            return Ok(Outcome::Interrupted);
+            return Ok(());
         }
         if !args.quiet {
             println!("tracked {} ticks; {} joint clamp(s)", r.ticks, r.clamps);
@@ -607,7 +506,7 @@ fn phases<D: Drive>(
                 .zip(&plan.tracks)
                 .enumerate()
             {
-                if gone(plan, &*d, i) {
+                if s.is_lost(i) {
                     println!("  {:<28} lost with its module", t.label());
                     continue;
                 }
@@ -622,16 +521,9 @@ fn phases<D: Drive>(
             }
         }
     }
-    // A task lost with its module did not get where it was asked to.
-    let lost: Vec<String> = (0..plan.tasks.len())
-        .filter(|&i| gone(plan, &*d, i))
-        .map(|i| plan.tasks[i].label())
-        .collect();
-    if !lost.is_empty() {
-        if !args.quiet {
-            println!("task(s) lost with their modules: {}", lost.join(", "));
-        }
-        outcome = Outcome::NotReached;
+    let lost: Vec<String> = s.lost().iter().map(|&i| plan.tasks[i].label()).collect();
+    if !lost.is_empty() && !args.quiet {
+        println!("task(s) lost with their modules: {}", lost.join(", "));
     }
-    Ok(outcome)
+    Ok(())
 }

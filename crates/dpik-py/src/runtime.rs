@@ -11,11 +11,11 @@ use crate::solve::{damping_of, target_list, task_list};
 use crate::task::PyTask;
 use crate::trajectory::PyTrajectory;
 use dpik::runtime::runtime::modular::{Modular, OnLoss};
+use dpik::runtime::{Aim, Session};
 use dpik::{
-    motion, ControlLoop, Drive, Error, Goal, ModuleEvent, Options, Placement, Recorded, Recorder,
-    Runtime, Telemetry, TransportKind,
+    ControlLoop, Drive, Error, Goal, ModuleEvent, Options, Placement, Recorded, Recorder, Runtime,
+    TaskSpec, Telemetry, TransportKind,
 };
-use dpik_core::{Gains, Reference, Twist};
 use dpik_py_macros::guarded;
 use numpy::PyArray1;
 use pyo3::prelude::*;
@@ -231,6 +231,23 @@ impl PyRuntime {
         done.map_err(to_py)
     }
 
+    /// Runs `f` on a session (reach, track) of what the runtime drives,
+    /// recorded if there is a log or a live view, with the closed loop
+    /// `control`, the GIL released; keeps the changes of the robot.
+    fn run_session<T: Send>(
+        &mut self,
+        py: Python<'_>,
+        control: ControlLoop,
+        f: impl FnOnce(&mut Session<'_, Recorded<'_, dyn Drive>>) -> Result<T, Error>,
+    ) -> PyResult<T> {
+        let specs: Vec<TaskSpec> = self.tasks.iter().map(|t| t.get().spec.clone()).collect();
+        let robot = self.structure.clone();
+        self.run_recorded(py, move |d| {
+            let mut session = Session::new(d, &robot, &specs, control)?;
+            f(&mut session)
+        })
+    }
+
     /// Runs `f` on the runtime with the GIL released.
     fn run<T: Send>(
         &mut self,
@@ -248,45 +265,33 @@ impl PyRuntime {
     }
 }
 
-/// The gains of a closed loop: `gain` (1/s), the feedback bounded to
-/// `max_speed` m/s and `max_rate` rad/s (None: unbounded).
-fn gains(gain: f64, max_speed: Option<f64>, max_rate: Option<f64>) -> PyResult<Gains> {
-    Gains::uniform(gain)
-        .map_err(|e| invalid("gain", e))?
-        .with_max_speeds(
-            max_rate.unwrap_or(f64::INFINITY),
-            max_speed.unwrap_or(f64::INFINITY),
-        )
-        .map_err(|e| invalid("max_speed/max_rate", e))
+/// The closed loop of a `reach` or `track` call: period `dt` (s), gain
+/// `gain` (1/s), the feedback bounded to `max_speed` m/s and `max_rate`
+/// rad/s (None: unbounded); the session checks it.
+fn control(dt: f64, gain: f64, max_speed: Option<f64>, max_rate: Option<f64>) -> ControlLoop {
+    ControlLoop {
+        period: dt,
+        gain,
+        max_speed: max_speed.unwrap_or(f64::INFINITY),
+        max_rate: max_rate.unwrap_or(f64::INFINITY),
+    }
 }
 
-/// One reference per item of argument `what`: None holds the task at zero
+/// One aim per item of argument `what`: None keeps the task at zero
 /// velocity, a 4×4 pose is a target, and (where `track`) a
 /// `dpik.Trajectory` is tracked.
-fn references(
-    items: &[Bound<'_, PyAny>],
-    what: &str,
-    gains: Gains,
-    track: bool,
-) -> PyResult<Vec<Reference>> {
+fn aims(items: &[Bound<'_, PyAny>], what: &str, track: bool) -> PyResult<Vec<Aim>> {
     items
         .iter()
         .enumerate()
         .map(|(i, x)| {
             if x.is_none() {
-                return Ok(Reference::Velocity(Twist::zeros()));
+                return Ok(Aim::Still);
             }
             if let Some(t) = x.cast::<PyTrajectory>().ok().filter(|_| track) {
-                return Ok(Reference::Track {
-                    trajectory: t.get().inner,
-                    gains,
-                });
+                return Ok(Aim::Track(Box::new(t.get().inner)));
             }
-            Ok(Reference::Pose {
-                target: pose(x, &format!("{what}[{i}]"))?,
-                feedforward: Twist::zeros(),
-                gains,
-            })
+            Ok(Aim::Pose(pose(x, &format!("{what}[{i}]"))?))
         })
         .collect()
 }
@@ -359,28 +364,6 @@ impl PyRuntime {
                 Ok(d)
             })
             .collect()
-    }
-
-    /// Gives every task its reference, in task order.
-    fn set_references(&mut self, py: Python<'_>, refs: Vec<Reference>) -> PyResult<()> {
-        self.run_recorded(py, |rt| {
-            for (i, r) in refs.into_iter().enumerate() {
-                rt.set_reference(i, r)?;
-            }
-            Ok(())
-        })
-    }
-
-    /// After a closed loop: if Ctrl-C stopped it, every joint stops and the
-    /// `KeyboardInterrupt` is raised.
-    fn after_signal(&mut self, py: Python<'_>, signal: Option<PyErr>) -> PyResult<()> {
-        match signal {
-            Some(e) => {
-                let _ = self.run_recorded(py, |d| d.stop());
-                Err(e)
-            }
-            None => Ok(()),
-        }
     }
 }
 
@@ -850,9 +833,7 @@ impl PyRuntime {
                 ));
             }
         }
-        let gains = gains(gain, max_speed, max_rate)?;
-        let refs = references(&poses, "poses", gains, false)?;
-        self.set_references(py, refs)?;
+        let aims = aims(&poses, "poses", false)?;
         let max_ticks = u64::try_from(max_ticks).map_err(|_| {
             invalid(
                 "max_ticks",
@@ -860,17 +841,19 @@ impl PyRuntime {
             )
         })?;
         let goal = Goal::new(tol, tol_o, max_ticks);
-        let mut signal = None;
-        let mut changes = Vec::new();
-        let r = self.run_recorded(py, |rt| {
-            motion::reach(rt, dt, &goal, |s, _| {
-                changes.extend_from_slice(s.changes);
-                interruptible(s.tick, &mut signal)
+        let (mut signal, mut changes) = (None, Vec::new());
+        let control = control(dt, gain, max_speed, max_rate);
+        let r = self.run_session(py, control, |s| {
+            s.reach(&aims, &goal, |st| {
+                changes.extend_from_slice(st.changes);
+                interruptible(st.tick, &mut signal)
             })
         });
         self.events.extend(changes);
         let r = r?;
-        self.after_signal(py, signal)?;
+        if let Some(e) = signal {
+            return Err(e);
+        }
         let d = PyDict::new(py);
         d.set_item("ticks", r.ticks)?;
         d.set_item("position_error", r.position_error)?;
@@ -930,21 +913,21 @@ impl PyRuntime {
                 format!("expected seconds >= 0, got {settle}"),
             ));
         }
-        let gains = gains(gain, max_speed, max_rate)?;
-        let refs = references(&items, "trajectories", gains, true)?;
-        self.set_references(py, refs)?;
+        let aims = aims(&items, "trajectories", true)?;
         let ticks = (duration / dt).round() as u64;
-        let mut signal = None;
-        let mut changes = Vec::new();
-        let r = self.run_recorded(py, |rt| {
-            motion::track(rt, dt, ticks, settle, |s, _| {
-                changes.extend_from_slice(s.changes);
-                interruptible(s.tick, &mut signal)
+        let (mut signal, mut changes) = (None, Vec::new());
+        let control = control(dt, gain, max_speed, max_rate);
+        let r = self.run_session(py, control, |s| {
+            s.track(&aims, ticks, settle, |st| {
+                changes.extend_from_slice(st.changes);
+                interruptible(st.tick, &mut signal)
             })
         });
         self.events.extend(changes);
         let r = r?;
-        self.after_signal(py, signal)?;
+        if let Some(e) = signal {
+            return Err(e);
+        }
         let d = PyDict::new(py);
         d.set_item("ticks", r.ticks)?;
         d.set_item("clamps", r.clamps)?;

@@ -139,6 +139,12 @@ pub enum Error {
         /// Its reason.
         source: dpik_core::Error,
     },
+    /// A closed loop whose gains or speed bounds the core refuses.
+    #[error("closed loop: {source}")]
+    Control {
+        /// Why.
+        source: dpik_core::Error,
+    },
     /// What records the run (an MCAP log, a live view) failed; the run
     /// stopped.
     #[error("{0}")]

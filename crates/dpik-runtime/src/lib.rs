@@ -3,8 +3,9 @@
 //! The PCUs of a robot as both executors build them, the sequential
 //! executor that runs one distributed tick in-process with the very PCU
 //! code of `dpik-core` ([`Sequential`]), the closed loop around the tick
-//! ([`motion`]: reach, track, and [`Drive`], whatever runs the ticks), and
-//! the actor runtime ([`Runtime`]): one actor per PCU on worker threads,
+//! ([`motion`]: reach, track, and [`Drive`], whatever runs the ticks), the
+//! control session the program and the Python bindings both drive
+//! ([`session`]), and the actor runtime ([`Runtime`]): one actor per PCU on worker threads,
 //! processes, hosts or modules ([`runtime`]), their messages over a
 //! transport of `dpik-transport`.
 //!
@@ -17,6 +18,7 @@ mod error;
 pub mod motion;
 pub mod runtime;
 mod sequential;
+pub mod session;
 mod units;
 
 pub use error::{Error, Result};
@@ -26,3 +28,4 @@ pub use motion::{
 };
 pub use runtime::{Injection, Interrupt, Options, Parts, Placement, Runtime, Stats, TransportKind};
 pub use sequential::{Sequential, TickReport, Traffic};
+pub use session::{Aim, Outcome, Session};
