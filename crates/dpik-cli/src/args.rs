@@ -53,7 +53,7 @@ EXAMPLES:
 )]
 pub struct Cli {
     #[command(subcommand)]
-    pub command: Option<Sub>,
+    pub command: Option<Commands>,
     /// The demo's options, when no command is given.
     #[command(flatten)]
     pub demo: DemoArgs,
@@ -81,7 +81,7 @@ pub enum Scene {
 
 /// What `dpik` does.
 #[derive(Subcommand, Debug)]
-pub enum Sub {
+pub enum Commands {
     /// The built-in robot reaches a pose with each hand, then tracks a circle
     /// with each (the default); or, with --scene carry, carries a box in
     /// both hands.
@@ -233,18 +233,18 @@ pub enum Exec {
 
 /// What the rest of a robot of modules does when a module is lost.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum OnLoss {
+pub enum OnLossArg {
     /// Every joint commands zero velocity; the run ends with the fault.
     Stop,
     /// The modules that remain serve their remaining tasks.
     Continue,
 }
 
-impl From<OnLoss> for dpik::runtime::runtime::modular::OnLoss {
-    fn from(o: OnLoss) -> Self {
+impl From<OnLossArg> for dpik::runtime::runtime::modular::OnLoss {
+    fn from(o: OnLossArg) -> Self {
         match o {
-            OnLoss::Stop => Self::Stop,
-            OnLoss::Continue => Self::Continue,
+            OnLossArg::Stop => Self::Stop,
+            OnLossArg::Continue => Self::Continue,
         }
     }
 }
@@ -351,8 +351,8 @@ pub struct RunArgs {
     /// zero velocity; the run ends with the fault) or continue (the modules
     /// that remain serve their remaining tasks from the next tick). Modules
     /// that join are part of the robot from the next tick either way.
-    #[arg(long, value_enum, default_value_t = OnLoss::Stop, requires = "modules")]
-    pub on_loss: OnLoss,
+    #[arg(long, value_enum, default_value_t = OnLossArg::Stop, requires = "modules")]
+    pub on_loss: OnLossArg,
     /// A task and its target (see below).
     #[arg(long = "task", value_name = "LINK:KIND[:VALUES]", value_parser = task)]
     pub tasks: Vec<TaskArg>,
@@ -678,7 +678,7 @@ fn printable(text: &str) -> String {
 
 /// What clap cannot say: a run needs something to do.
 fn check(mut cli: Cli) -> Result<Cli, String> {
-    if let Some(Sub::Run(r)) = &mut cli.command {
+    if let Some(Commands::Run(r)) = &mut cli.command {
         r.relatives = (r.relative_words.chunks(3))
             .map(|w| {
                 relative(w).map_err(|e| format!("--relative {}: {e}", printable(&w.join(" "))))
@@ -775,7 +775,7 @@ mod tests {
 
     #[test]
     fn a_run_line_parses_into_typed_values() {
-        let Some(Sub::Run(a)) = cli(
+        let Some(Commands::Run(a)) = cli(
             "run r.urdf --task hand:pose:0.1,0.2,0.3,0,0,0,1 --task foot:position \
              --track foot:circle:0.1,0.5 --period 2ms --ticks 300 --transport inproc --mcap o.mcap",
         )
@@ -800,7 +800,7 @@ mod tests {
             "run r.urdf --relative ns:hand/a ns:hand/b position:0,-0.3,0 \
                      --relative l r rigid",
         );
-        let Some(Sub::Run(r)) = c.command else {
+        let Some(Commands::Run(r)) = c.command else {
             panic!("not a run")
         };
         let first = &r.relatives[0];
@@ -836,10 +836,10 @@ mod tests {
             Placement::Pcu
         );
         assert!(cli("--quiet").demo.options.quiet);
-        assert!(matches!(cli("demo -q").command, Some(Sub::Demo(d)) if d.options.quiet));
+        assert!(matches!(cli("demo -q").command, Some(Commands::Demo(d)) if d.options.quiet));
         assert!(matches!(
             cli("completions zsh").command,
-            Some(Sub::Completions { .. })
+            Some(Commands::Completions { .. })
         ));
     }
 

@@ -8,7 +8,7 @@
 mod args;
 mod session;
 
-use args::{Cli, InspectArgs, Parsed, RunOptions, Sub, TrackArg};
+use args::{Cli, Commands, InspectArgs, Parsed, RunOptions, TrackArg};
 use clap::CommandFactory;
 use dpik::prelude::*;
 use session::{Outcome, Plan};
@@ -58,17 +58,18 @@ fn main() -> ExitCode {
     // killing the process.
     if matches!(
         cli.command,
-        None | Some(Sub::Demo(_) | Sub::Run(_) | Sub::Modules(args::ModulesSub::Launch(_)))
-            | Some(Sub::Modules(args::ModulesSub::Run(_)))
+        None | Some(
+            Commands::Demo(_) | Commands::Run(_) | Commands::Modules(args::ModulesSub::Launch(_))
+        ) | Some(Commands::Modules(args::ModulesSub::Run(_)))
     ) {
         let _ = session::interrupt_flag();
     }
     let result = match cli.command {
         None => demo(cli.demo),
-        Some(Sub::Demo(d)) => demo(d),
-        Some(Sub::Run(a)) => run(a),
-        Some(Sub::Inspect(a)) => inspect(&a).map(|()| Outcome::Done),
-        Some(Sub::Worker(w)) => match w.zenoh_listen {
+        Some(Commands::Demo(d)) => demo(d),
+        Some(Commands::Run(a)) => run(a),
+        Some(Commands::Inspect(a)) => inspect(&a).map(|()| Outcome::Done),
+        Some(Commands::Worker(w)) => match w.zenoh_listen {
             Some(listen) => dpik::runtime::runtime::serve(&[listen], &w.zenoh_connect),
             None => dpik::runtime::runtime::worker_main(
                 &mut std::io::stdin().lock(),
@@ -76,10 +77,12 @@ fn main() -> ExitCode {
             ),
         }
         .map(|()| Outcome::Done),
-        Some(Sub::Modules(args::ModulesSub::Split(a))) => split(&a).map(|()| Outcome::Done),
-        Some(Sub::Modules(args::ModulesSub::Launch(a))) => launch(&a),
-        Some(Sub::Modules(args::ModulesSub::Urdf(a))) => assembled_urdf(&a).map(|()| Outcome::Done),
-        Some(Sub::Modules(args::ModulesSub::Run(m))) => {
+        Some(Commands::Modules(args::ModulesSub::Split(a))) => split(&a).map(|()| Outcome::Done),
+        Some(Commands::Modules(args::ModulesSub::Launch(a))) => launch(&a),
+        Some(Commands::Modules(args::ModulesSub::Urdf(a))) => {
+            assembled_urdf(&a).map(|()| Outcome::Done)
+        }
+        Some(Commands::Modules(args::ModulesSub::Run(m))) => {
             dpik::runtime::runtime::discovery::run_module_on(
                 &m.file,
                 m.plug,
@@ -91,7 +94,7 @@ fn main() -> ExitCode {
             )
             .map(|()| Outcome::Done)
         }
-        Some(Sub::Completions { shell }) => {
+        Some(Commands::Completions { shell }) => {
             clap_complete::generate(shell, &mut Cli::command(), "dpik", &mut std::io::stdout());
             return ExitCode::SUCCESS;
         }

@@ -274,3 +274,12 @@ impl fmt::Display for Error {
 }
 
 impl core::error::Error for Error {}
+
+/// True if no entry is NaN or ±∞. A branch-free fold (no short circuit, no
+/// serial float adds), so that it vectorizes.
+#[inline]
+pub(crate) fn all_finite(xs: &[f64]) -> bool {
+    xs.iter()
+        .fold(0u64, |bad, x| bad | u64::from(!x.is_finite()))
+        == 0
+}

@@ -3,7 +3,7 @@
 //! transformations only, so that no direction of the cost is lost to the
 //! cancellation that `P − Ps Psᵀ/den` suffers (§3).
 
-use crate::message::all_finite;
+use crate::error::all_finite;
 use crate::quadratic::{Policy, RANK_TOLERANCE, ROW};
 use crate::screw::{Screw, Twist};
 use nalgebra::{Matrix6, Vector6};

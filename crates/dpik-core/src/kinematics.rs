@@ -152,9 +152,9 @@ impl JointModel {
     /// A joint of `kind` moving along or about `axis` (joint frame, normalized
     /// here), whose frame sits at `origin` in the parent link frame.
     pub fn new(kind: JointKind, axis: Vector3<f64>, origin: Pose) -> Result<JointModel, Error> {
-        crate::check_numbers(Input::Axis, axis.iter())?;
+        crate::error::check_numbers(Input::Axis, axis.iter())?;
         let m = origin.rotation.matrix();
-        crate::check_numbers(
+        crate::error::check_numbers(
             Input::Origin,
             m.iter().chain(origin.translation.vector.iter()),
         )?;

@@ -1,7 +1,7 @@
 //! The value function each PCU passes up (ALGORITHM.md §3) and the policy it
 //! keeps for the way down (§4).
 
-use crate::message::all_finite;
+use crate::error::all_finite;
 use crate::screw::{Screw, Twist};
 use nalgebra::{Matrix6, Vector3, Vector6};
 

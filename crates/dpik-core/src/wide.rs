@@ -7,8 +7,8 @@
 // Index loops over matrix entries read as the math does.
 #![allow(clippy::needless_range_loop)]
 
+use crate::error::all_finite;
 use crate::factor::{Factor, Row, Tri6};
-use crate::message::all_finite;
 use crate::quadratic::{Form, Policy, Quadratic, Sym6, RANK_TOLERANCE, ROW};
 use crate::screw::{Screw, Twist};
 use nalgebra::{Matrix6, SMatrix, SVector, Vector6};

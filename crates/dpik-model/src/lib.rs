@@ -24,23 +24,7 @@ pub mod xml;
 
 pub use damping::Damping;
 pub use error::{Error, Result};
+pub use structure::DEFAULT_ROBOT_URDF;
 pub use structure::{check_positions, Network, PcuKind, PcuNode, Structure};
 pub use tasks::TaskSpec;
-
-/// The URDF of the built-in default robot: a modular Y-shaped structure (a
-/// 3-joint trunk, a Y node, two 6-joint arms, a hand on each).
-pub const DEFAULT_ROBOT_URDF: &str = include_str!("../robots/dpik_y.urdf");
-
-/// The text of the regular file at `path`. Anything else (a FIFO, a device,
-/// a folder) is refused before it is opened: reading a FIFO would block until
-/// someone writes it.
-pub fn read_text(path: &std::path::Path) -> std::io::Result<String> {
-    let meta = std::fs::metadata(path)?;
-    if !meta.is_file() {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            "not a regular file",
-        ));
-    }
-    std::fs::read_to_string(path)
-}
+pub use xml::read_text;

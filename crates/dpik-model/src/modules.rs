@@ -139,7 +139,7 @@ fn keep(_: &str, _: &str, v: &str) -> String {
 impl Module {
     /// Reads a module file.
     pub fn from_file(path: &Path) -> Result<Module> {
-        let xml = crate::read_text(path).map_err(|e| Error::Module {
+        let xml = crate::xml::read_text(path).map_err(|e| Error::Module {
             module: String::new(),
             file: path.display().to_string(),
             reason: format!("cannot read the module file: {e}"),
@@ -402,7 +402,7 @@ impl Plugs {
     /// Reads a `plugs.toml`.
     pub fn read(path: &Path) -> Result<Plugs> {
         let shown = path.display().to_string();
-        let text = crate::read_text(path).map_err(|e| Error::Module {
+        let text = crate::xml::read_text(path).map_err(|e| Error::Module {
             module: String::new(),
             file: shown.clone(),
             reason: format!("cannot read it: {e}"),
@@ -878,7 +878,7 @@ mod tests {
 
     #[test]
     fn a_robot_split_into_modules_and_assembled_is_the_same_robot() {
-        let robot = crate::DEFAULT_ROBOT_URDF;
+        let robot = crate::structure::DEFAULT_ROBOT_URDF;
         let (a, b) = round_trip(robot, "");
         assert_eq!(a.joint_names(), b.joint_names());
         let mut la = a.link_names();

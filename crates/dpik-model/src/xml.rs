@@ -91,6 +91,20 @@ fn check_depth(xml: &str, file: &str) -> Result<()> {
     Ok(())
 }
 
+/// The text of the regular file at `path`. Anything else (a FIFO, a device,
+/// a folder) is refused before it is opened: reading a FIFO would block until
+/// someone writes it.
+pub fn read_text(path: &std::path::Path) -> std::io::Result<String> {
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file",
+        ));
+    }
+    std::fs::read_to_string(path)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

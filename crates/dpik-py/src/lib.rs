@@ -7,6 +7,7 @@
 //! Rust error becomes an exception of `dpik.errors` carrying the Rust
 //! message; the GIL is released while Rust computes.
 
+mod cache;
 mod convert;
 mod robot;
 mod runtime;

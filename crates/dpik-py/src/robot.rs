@@ -1,7 +1,7 @@
 //! `dpik.Robot`: a kinematic tree loaded from a URDF.
 
+use crate::cache::Solvers;
 use crate::convert::{pose, pose_array, to_py, vector};
-use crate::solve::Solvers;
 use dpik::{PcuKind, Structure};
 use dpik_core::Pose;
 use dpik_py_macros::guarded;

@@ -1,10 +1,6 @@
 //! `dpik.solve_velocity` (one DP tick by the sequential executor) and
 //! `dpik.solve_velocity_reference` (the centralized oracle).
-//!
-//! Building a sequential executor costs far more than a tick, so a robot keeps
-//! the executors of the last few task sets it met, keyed by the tasks'
-//! identities and the damping: a control loop that calls `solve_velocity` with
-//! the same tasks pays one tick (and the argument conversion) per call.
+//! A robot's executors are cached (`cache.rs`).
 
 use crate::convert::{invalid, is_number, to_py, vector, vector_with, Item};
 use crate::robot::PyRobot;
@@ -15,57 +11,6 @@ use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyFloat, PyTuple};
 use std::sync::PoisonError;
-
-/// How many task sets a robot keeps an executor for.
-const CACHED: usize = 4;
-
-/// One task set's executor.
-pub struct Solver {
-    ids: Vec<u64>,
-    damping: Damping,
-    exec: Sequential,
-}
-
-/// The executors of a robot, most recently used first.
-#[derive(Default)]
-pub struct Solvers {
-    cached: Vec<Solver>,
-}
-
-impl Solvers {
-    /// The executor for `ids` and `damping`, built by `build` if none is cached.
-    fn get(
-        &mut self,
-        ids: &[u64],
-        damping: &Damping,
-        build: impl FnOnce() -> Result<Sequential, Error>,
-    ) -> Result<&mut Solver, Error> {
-        let hit = |s: &Solver| s.ids == ids && s.damping == *damping;
-        match self.cached.iter().position(hit) {
-            Some(i) => self.cached[..=i].rotate_right(1),
-            None => {
-                let exec = build()?;
-                self.cached.truncate(CACHED - 1);
-                self.cached.insert(
-                    0,
-                    Solver {
-                        ids: ids.to_vec(),
-                        damping: damping.clone(),
-                        exec,
-                    },
-                );
-            }
-        }
-        Ok(&mut self.cached[0])
-    }
-
-    /// Forgets the most recently used executor (after it failed mid-tick).
-    fn forget_first(&mut self) {
-        if !self.cached.is_empty() {
-            self.cached.remove(0);
-        }
-    }
-}
 
 /// The arguments of one velocity solve, read from Python.
 pub struct Problem {

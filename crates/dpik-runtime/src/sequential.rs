@@ -60,7 +60,7 @@ pub struct Sequential {
     network: Network,
     pcus: Pcus,
     layout: Layout,
-    wiring: Wiring,
+    lanes: Lanes,
     /// Which PCUs run (see the module doc), and a buffer to recompute it.
     busy: Vec<bool>,
     scratch: Vec<bool>,
@@ -151,7 +151,7 @@ impl Sequential {
             network,
             pcus,
             layout,
-            wiring: Wiring::default(),
+            lanes: Lanes::default(),
             busy: Vec::new(),
             scratch: Vec::new(),
             outside: Vec::new(),
@@ -251,12 +251,12 @@ impl Sequential {
                 pcu.halt();
             }
         }
-        self.wiring = Wiring::of(&self.network, &busy);
+        self.lanes = Lanes::of(&self.network, &busy);
         for (i, t) in self.report.traffic.iter_mut().enumerate() {
             let (up_c, down_c) = coupled_traffic(&self.couplings, self.roles[i]);
             // A PCU of a path sends its coupled message up instead.
             let up = u32::from(busy[i] && i != 0 && up_c == 0);
-            let down = self.wiring.children[i].len() as u32;
+            let down = self.lanes.children[i].len() as u32;
             *t = Traffic {
                 up_messages: up + up_c,
                 down_messages: down + down_c,
@@ -366,7 +366,7 @@ impl Sequential {
     /// pass, or the tick's period); every running PCU transforms its
     /// parent's message in place (a fan-out copies it first).
     fn down_pass(&mut self, first: Down) {
-        let w = &self.wiring;
+        let w = &self.lanes;
         self.down[0] = first;
         let root = self.pcus.root_mut();
         root.down(&mut self.down[0]);
@@ -398,7 +398,7 @@ impl Sequential {
     /// velocity-only tick). On a fault every joint commands zero velocity and
     /// the error names the PCU that raised it.
     pub fn tick(&mut self, dt: f64) -> Result<&TickReport> {
-        let w = &self.wiring;
+        let w = &self.lanes;
         let mut pass = UpPass {
             pcus: &mut self.pcus,
             w,
@@ -497,7 +497,7 @@ impl Drive for Sequential {
 /// The up pass's view of the PCUs and their buffers.
 struct UpPass<'a> {
     pcus: &'a mut Pcus,
-    w: &'a Wiring,
+    w: &'a Lanes,
     up: &'a mut [Up],
 }
 
@@ -588,7 +588,7 @@ fn coupled_traffic(couplings: &[Coupling], role: Role) -> (u32, u32) {
 
 /// How the running PCUs' messages lie in the executor's buffers.
 #[derive(Default)]
-struct Wiring {
+struct Lanes {
     /// The running PCUs but the root, parents before children.
     order: Vec<u32>,
     /// Each PCU's parent (0 for the root) and running children.
@@ -601,8 +601,8 @@ struct Wiring {
     down_slot: Vec<u32>,
 }
 
-impl Wiring {
-    fn of(network: &Network, runs: &[bool]) -> Wiring {
+impl Lanes {
+    fn of(network: &Network, runs: &[bool]) -> Lanes {
         let nodes = &network.nodes;
         let n = nodes.len();
         let children: Vec<Vec<u32>> = nodes
@@ -628,7 +628,7 @@ impl Wiring {
                 i as u32
             };
         }
-        Wiring {
+        Lanes {
             order: (1..n).filter(|&i| runs[i]).map(|i| i as u32).collect(),
             parent,
             children,

@@ -36,11 +36,4 @@ mod telemetry;
 pub use error::{Error, Result};
 pub use recorder::{Recorded, Recorder};
 pub use schemas::{RobotDescription, TaskState, TaskStates, Tick};
-pub use telemetry::{TaskLog, Telemetry, TickLog};
-
-/// Ticks between two flushes of the MCAP file.
-pub const FLUSH_EVERY: u64 = 100;
-/// Ticks between two sendings of the scene and the robot description.
-pub const SCENE_EVERY: u64 = 1000;
-/// Where the live view listens unless told.
-pub const DEFAULT_LIVE: &str = "127.0.0.1:8765";
+pub use telemetry::{TaskLog, Telemetry, TickLog, DEFAULT_LIVE, FLUSH_EVERY, SCENE_EVERY};

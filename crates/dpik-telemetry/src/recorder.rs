@@ -55,12 +55,12 @@ impl Recorder {
     }
 
     /// Logs an event now (at the last tick's time).
-    pub fn event(&mut self, kind: EventKind, message: &str) -> crate::Result<()> {
+    pub fn event(&mut self, kind: EventKind, message: &str) -> crate::error::Result<()> {
         self.telemetry.event(self.time, kind, message)
     }
 
     /// Finishes the telemetry (see [`Telemetry::finish`]).
-    pub fn finish(self) -> crate::Result<()> {
+    pub fn finish(self) -> crate::error::Result<()> {
         self.telemetry.finish()
     }
 

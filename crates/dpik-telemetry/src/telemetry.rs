@@ -6,7 +6,6 @@ use crate::schemas::{
     level, pose, quaternion, timestamp, vector, Channels, RobotDescription, TaskState, TaskStates,
     Tick,
 };
-use crate::{FLUSH_EVERY, SCENE_EVERY};
 use dpik_core::{Pose, PoseError};
 use dpik_model::structure::Structure;
 use dpik_runtime::EventKind;
@@ -20,6 +19,13 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+
+/// Ticks between two flushes of the MCAP file.
+pub const FLUSH_EVERY: u64 = 100;
+/// Ticks between two sendings of the scene and the robot description.
+pub const SCENE_EVERY: u64 = 1000;
+/// Where the live view listens unless told.
+pub const DEFAULT_LIVE: &str = "127.0.0.1:8765";
 
 /// What one tick logs about a task.
 #[derive(Clone, Debug)]

@@ -15,10 +15,8 @@
 //! several processes run at once without seeing each other; resources of a
 //! process that died (SIGKILL) are cleaned by the next runtime's start.
 
-use super::{
-    ControlPorts, Hop, Inbound, Malformed, On, Op, Sizes, TResult, Transport, TransportError,
-    Wiring, WorkerPorts,
-};
+use crate::error::{Malformed, On, Op, TResult, TransportError};
+use crate::ports::{ControlPorts, Hop, Inbound, Sizes, Transport, Wiring, WorkerPorts};
 use dpik_core::message::control::{CommandFrame, ReportFrame};
 use dpik_core::{Command, Coupled, Down, FromPcu, Up, UpFrame};
 use iceoryx2::port::listener::Listener;

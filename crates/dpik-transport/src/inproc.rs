@@ -1,6 +1,7 @@
 //! Plain in-process channels: one inbox per worker, one for the handle.
 
-use super::{ControlPorts, Hop, Inbound, TResult, Transport, TransportError, Wiring, WorkerPorts};
+use crate::error::{TResult, TransportError};
+use crate::ports::{ControlPorts, Hop, Inbound, Transport, Wiring, WorkerPorts};
 use dpik_core::{Command, Coupled, Down, FromPcu, Up};
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Condvar, Mutex};

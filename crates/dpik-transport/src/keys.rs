@@ -91,7 +91,7 @@ pub fn worker(endpoint: &str) -> String {
 
 /// What a module process announces and serves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Module {
+pub enum ModuleKey {
     /// It is alive (a liveliness token).
     Alive,
     /// It asked to leave (a liveliness token).
@@ -102,25 +102,25 @@ pub enum Module {
     Part,
 }
 
-impl Module {
+impl ModuleKey {
     fn chunk(self) -> &'static str {
         match self {
-            Module::Alive => "alive",
-            Module::Leaving => "leaving",
-            Module::Describe => "describe",
-            Module::Part => "part",
+            ModuleKey::Alive => "alive",
+            ModuleKey::Leaving => "leaving",
+            ModuleKey::Describe => "describe",
+            ModuleKey::Part => "part",
         }
     }
 }
 
 /// Module `name`'s key for `what`.
-pub fn module(what: Module, name: &str) -> String {
+pub fn module(what: ModuleKey, name: &str) -> String {
     format!("dpik/modules/{}/{}", what.chunk(), chunk(name))
 }
 
 /// The key expression of every module's key for `what`; the module is a
 /// key's [`last_name`].
-pub fn modules(what: Module) -> String {
+pub fn modules(what: ModuleKey) -> String {
     format!("dpik/modules/{}/*", what.chunk())
 }
 
@@ -137,7 +137,7 @@ mod tests {
             "ünï",
             "tcp/1.2.3.4:7447",
         ] {
-            for k in [module(Module::Alive, name), worker(name), handle(name)] {
+            for k in [module(ModuleKey::Alive, name), worker(name), handle(name)] {
                 let chunks: Vec<&str> = k.split('/').collect();
                 let c = if k.ends_with("/handle") {
                     chunks[1]
@@ -154,7 +154,7 @@ mod tests {
         }
         assert_ne!(worker("a_b"), worker("a/b"));
         assert_eq!(
-            last_name(&module(Module::Part, "x/y")).as_deref(),
+            last_name(&module(ModuleKey::Part, "x/y")).as_deref(),
             Some("x/y")
         );
     }

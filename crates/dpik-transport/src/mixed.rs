@@ -9,12 +9,11 @@
 //! edges inside the worker: it makes no ports for them. A worker (and the
 //! handle) sleeps on both halves at once, polling their descriptors.
 
-use super::iceoryx2::{Iceoryx2, Iceoryx2Control, Iceoryx2Worker};
-use super::poll::wait_any;
-use super::zenoh::{Zenoh, ZenohControl, ZenohWorker};
-use super::{
-    ControlPorts, Hop, Inbound, Op, TResult, Transport, TransportError, Wiring, WorkerPorts,
-};
+use crate::error::{Op, TResult, TransportError};
+use crate::iceoryx2::{Iceoryx2, Iceoryx2Control, Iceoryx2Worker};
+use crate::poll::wait_any;
+use crate::ports::{ControlPorts, Hop, Inbound, Transport, Wiring, WorkerPorts};
+use crate::zenoh::{Zenoh, ZenohControl, ZenohWorker};
 use dpik_core::{Command, Coupled, Down, FromPcu, Up};
 use std::time::Duration;
 

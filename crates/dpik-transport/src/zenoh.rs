@@ -14,12 +14,10 @@
 //! liveliness token. Every host runs the same build of dpik (the messages'
 //! bytes are their in-memory layout).
 
-use super::keys;
-use super::poll::{wait_any, Inbox};
-use super::{
-    ControlPorts, Hop, Inbound, Malformed, Op, TResult, Transport, TransportError, Wiring,
-    WorkerPorts,
-};
+use crate::error::{Malformed, Op, TResult, TransportError};
+use crate::keys;
+use crate::poll::{wait_any, Inbox};
+use crate::ports::{ControlPorts, Hop, Inbound, Transport, Wiring, WorkerPorts};
 use dpik_core::message::control::{CommandFrame, ReportFrame};
 use dpik_core::{Command, Coupled, Down, FromPcu, Up, UpFrame};
 use std::collections::HashMap;
@@ -247,7 +245,7 @@ impl Zenoh {
 
     /// A subscription whose samples' bytes the receiving callback queues in
     /// an inbox, ringing its bell.
-    fn subscriber(&self, key: String) -> TResult<Received> {
+    fn subscriber(&self, key: String) -> TResult<Subscription> {
         let inbox = Arc::new(Inbox::new().map_err(|e| TransportError::Zenoh {
             op: Op::MakeEventfd,
             key: key.clone(),
@@ -260,7 +258,7 @@ impl Zenoh {
             .callback(move |s| queued.put(s.payload().to_bytes().into_owned()))
             .wait()
             .map_err(failed(Op::DeclareSubscriber, &key))?;
-        Ok(Received {
+        Ok(Subscription {
             inbox,
             key,
             _sub: sub,
@@ -291,13 +289,13 @@ impl Zenoh {
 }
 
 /// A subscription and what its callback queued.
-pub struct Received {
+pub struct Subscription {
     inbox: Arc<Inbox>,
     key: String,
     _sub: Subscriber<()>,
 }
 
-impl Received {
+impl Subscription {
     /// Blocks until something is queued or `timeout` passes; takes it.
     fn wait(&self, timeout: Duration) -> TResult<std::collections::VecDeque<Vec<u8>>> {
         wait_any(&[self.inbox.bell.fd()], timeout).map_err(|e| TransportError::Zenoh {
@@ -313,12 +311,12 @@ impl Received {
 /// (Zenoh drops what it sends before the other end's subscription has
 /// reached it). The ports of every end of a runtime are made before its
 /// first message, so the wait is short; it ends in an error after `MATCH`.
-struct Outlet {
+struct MatchedPublisher {
     publisher: Publisher<'static>,
     matched: bool,
 }
 
-impl Outlet {
+impl MatchedPublisher {
     fn put(&mut self, bytes: Vec<u8>) -> TResult<()> {
         if !self.matched {
             matched(&[&self.publisher], MATCH)?;
@@ -361,10 +359,10 @@ const MATCH: Duration = Duration::from_secs(20);
 
 /// One worker's Zenoh ports.
 pub struct ZenohWorker {
-    inbox: Received,
+    inbox: Subscription,
     /// To each neighbouring worker, by part.
-    to: HashMap<usize, Outlet>,
-    reports: Outlet,
+    to: HashMap<usize, MatchedPublisher>,
+    reports: MatchedPublisher,
     /// This round's reports, sent at its end.
     batch: Vec<u8>,
     batched: u32,
@@ -380,13 +378,13 @@ pub struct ZenohControl {
     part: Vec<usize>,
     /// Per part, if the handle commands it over Zenoh.
     to: Vec<Option<Publisher<'static>>>,
-    reports: Received,
+    reports: Subscription,
 }
 
 impl Zenoh {
     /// The handle's subscription to the reports, made before any worker
     /// starts (a worker waits for it).
-    pub fn reports(&self) -> TResult<Received> {
+    pub fn reports(&self) -> TResult<Subscription> {
         self.subscriber(keys::reports(&self.tag))
     }
 
@@ -394,7 +392,7 @@ impl Zenoh {
     /// the reports subscription made first.
     pub fn control_with(
         &self,
-        reports: Received,
+        reports: Subscription,
         addressed: impl Fn(usize) -> bool,
     ) -> TResult<ZenohControl> {
         let to = (0..self.parts)
@@ -427,7 +425,7 @@ impl Transport for Zenoh {
                     let publisher = self.publisher(keys::worker_inbox(&self.tag, k))?;
                     to.insert(
                         k,
-                        Outlet {
+                        MatchedPublisher {
                             publisher,
                             matched: false,
                         },
@@ -438,7 +436,7 @@ impl Transport for Zenoh {
                 children_of.entry(p).or_default().push(w.pcu);
             }
         }
-        let reports = Outlet {
+        let reports = MatchedPublisher {
             publisher: self.publisher(keys::reports(&self.tag))?,
             matched: false,
         };

@@ -3,8 +3,8 @@
 //! `#[repr(C)]` wire form ([`Frame`]), encoded and decoded here and nowhere
 //! else, for transports that carry bytes (shared memory, a network).
 
-pub use super::DecodeError;
-use super::Status;
+pub use super::status::DecodeError;
+use super::status::Status;
 use crate::error::{Error, Input, TrajectoryFault};
 use crate::kinematics::Pose;
 use crate::task::{Gains, PoseError, Reference};

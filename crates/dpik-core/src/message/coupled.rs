@@ -1,7 +1,8 @@
 //! The message of a relative task's coupled paths (ALGORITHM.md §9), in
 //! every direction it travels.
 
-use super::{all_finite, Status};
+use super::status::Status;
+use crate::error::all_finite;
 use crate::kinematics::Pose;
 use crate::quadratic::Form;
 use crate::screw::Twist;

@@ -1,6 +1,7 @@
 //! Parent → child: the parent link's pose and twist.
 
-use super::{all_finite, Status};
+use super::status::Status;
+use crate::error::all_finite;
 use crate::kinematics::Pose;
 use crate::screw::Twist;
 use nalgebra::{Matrix3, Rotation3, Translation3, Vector3};

@@ -1,6 +1,6 @@
 //! Child → parent: the downstream cost as a function of the parent's twist.
 
-use super::{DecodeError, Status};
+use super::status::{DecodeError, Status};
 use crate::factor::Factor;
 use crate::quadratic::{Form, Quadratic};
 

@@ -2,8 +2,7 @@
 //! kind of PCU shares, on its [`Body`]: what a PCU on a path adds to the
 //! coupled message on its way up, and what the common ancestor does with it.
 
-use super::{Body, Received};
-use crate::kinematics::Pose;
+use super::body::{Body, Meet, Received};
 use crate::message::{Cost, Coupled, FaultKind, Status, Up};
 use crate::quadratic::{Form, Quadratic};
 use crate::wide::{Map, SixCost};
@@ -19,23 +18,6 @@ pub enum PathEnd {
     /// At `b`, the other body: the coupling message from the common ancestor
     /// turns into the b-path's up message.
     B,
-}
-
-/// What the common ancestor `c` of a relative task keeps for the down pass:
-/// the b-path's map `V_b = (G + F) V_c + f` and `b`'s pose.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct Meet {
-    map: Map,
-    pose_b: Pose,
-}
-
-impl Default for Meet {
-    fn default() -> Meet {
-        Meet {
-            map: Map::identity(),
-            pose_b: Pose::identity(),
-        }
-    }
 }
 
 impl Received for Coupled {

@@ -1,8 +1,8 @@
 //! What a joint PCU adds to its body: one joint, its elimination (ALGORITHM.md
 //! §3, §3a) and its motion (§4).
 
+use super::body::Body;
 use super::coupled::MAP;
-use super::Body;
 use crate::error::{Error, Input};
 use crate::kinematics::{JointModel, Limits, Pose};
 use crate::message::{Cost, Coupled, Down, FaultKind, Status, Up};
@@ -364,7 +364,7 @@ impl JointPcu {
     /// Sets the position (an encoder reading); the pose follows with the next
     /// down message.
     pub fn set_position(&mut self, q: f64) -> Result<(), Error> {
-        crate::check_numbers(Input::Position, [&q])?;
+        crate::error::check_numbers(Input::Position, [&q])?;
         self.q = q;
         Ok(())
     }
@@ -411,7 +411,7 @@ impl JointPcu {
 
     /// Sets the damping μ ≥ 0.
     pub fn set_damping(&mut self, mu: f64) -> Result<(), Error> {
-        crate::check_numbers(Input::Damping, [&mu])?;
+        crate::error::check_numbers(Input::Damping, [&mu])?;
         if mu < 0.0 {
             return Err(Error::NegativeDamping { value: mu });
         }

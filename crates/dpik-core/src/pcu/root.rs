@@ -1,7 +1,7 @@
 //! What the root adds to its body: the fixed base closes the up pass and
 //! opens the down pass (ALGORITHM.md §5).
 
-use super::Body;
+use super::body::Body;
 use crate::kinematics::Pose;
 use crate::message::{Down, Status, Up};
 use crate::screw::Twist;

@@ -2,7 +2,7 @@
 //! how their ports are wired. This is the only place that sees the whole
 //! structure; each PCU is then built from its own entry.
 
-use super::Structure;
+use super::robot::Structure;
 use dpik_core::PcuId;
 
 /// What a PCU is: the paper's three kinds (ALGORITHM.md §5), which every
@@ -136,5 +136,12 @@ impl Network {
             .filter(|n| matches!(n.kind, PcuKind::YNode { .. }))
             .count();
         (joints, ys, 1)
+    }
+}
+
+impl Structure {
+    /// The PCU network of this structure (ALGORITHM.md §5).
+    pub fn network(&self) -> Network {
+        Network::of(self)
     }
 }

@@ -4,11 +4,39 @@
 //! refuse (an empty `<texture/>`, say) never stop a robot from loading. urdf-rs
 //! then parses the joints.
 
-use super::{Joint, Link, Mimic, Shape, Structure, Visual};
+use super::robot::{Joint, Link, Mimic, Shape, Structure, Visual};
 use crate::error::{Error, Result};
 use dpik_core::{JointKind, JointModel, Limits, Pose};
 use nalgebra::{Rotation3, Translation3, Vector3};
 use std::collections::HashMap;
+
+/// The URDF of the built-in default robot: a modular Y-shaped structure (a
+/// 3-joint trunk, a Y node, two 6-joint arms, a hand on each).
+pub const DEFAULT_ROBOT_URDF: &str = include_str!("../../robots/dpik_y.urdf");
+
+impl Structure {
+    /// Loads a URDF file.
+    pub fn from_urdf_file(path: impl AsRef<std::path::Path>) -> Result<Structure> {
+        let path = path.as_ref();
+        let xml = crate::xml::read_text(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        parse(&xml, &path.display().to_string())
+    }
+
+    /// Loads a URDF document from a string.
+    pub fn from_urdf_str(xml: &str) -> Result<Structure> {
+        parse(xml, "<string>")
+    }
+
+    /// The built-in default robot: a modular Y-shaped structure (a trunk, a Y
+    /// node, two 6-joint arms), embedded in the crate.
+    pub fn default_robot() -> Structure {
+        parse(DEFAULT_ROBOT_URDF, "dpik_y.urdf").expect("the built-in robot loads")
+        // ok: tested
+    }
+}
 
 struct Element<'a> {
     name: String,

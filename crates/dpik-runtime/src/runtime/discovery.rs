@@ -12,10 +12,12 @@
 //! placed `modules:BASE` then runs each PCU on the module that carries it.
 
 use super::hosts::{serve_on, Site};
+use super::options::Interrupt;
 use crate::error::{Error, Result};
 use dpik_model::modules::{assemble, Module, Plug};
 use dpik_model::structure::{Network, PcuKind, Structure};
 use dpik_model::Error as ModelError;
+use dpik_transport::keys::{self, ModuleKey};
 use dpik_transport::zenoh as z;
 use dpik_transport::{Op, TransportError};
 use std::collections::HashMap;
@@ -24,43 +26,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
-
-/// A module's key for `what` (alive, describe, part): its name with every
-/// character but a letter, a digit and `-` written as `_` and two hex
-/// digits of each of its bytes (a Zenoh key's chunk holds no `/`, `*`, `$`,
-/// `?` or `#`).
-pub(super) fn key(what: &str, module: &str) -> String {
-    format!("dpik/modules/{what}/{}", encode(module))
-}
-
-fn encode(name: &str) -> String {
-    let mut out = String::with_capacity(name.len());
-    for b in name.bytes() {
-        if b.is_ascii_alphanumeric() || b == b'-' {
-            out.push(b as char);
-        } else {
-            out.push_str(&format!("_{b:02x}"));
-        }
-    }
-    out
-}
-
-fn decode(chunk: &str) -> Option<String> {
-    let mut bytes = Vec::with_capacity(chunk.len());
-    let raw = chunk.as_bytes();
-    let mut i = 0;
-    while i < raw.len() {
-        if raw[i] == b'_' {
-            let hex = chunk.get(i + 1..i + 3)?;
-            bytes.push(u8::from_str_radix(hex, 16).ok()?);
-            i += 3;
-        } else {
-            bytes.push(raw[i]);
-            i += 1;
-        }
-    }
-    String::from_utf8(bytes).ok()
-}
 
 /// What a module answers when asked to describe itself.
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -208,7 +173,7 @@ pub fn run_module_on(
             }
         }
     };
-    let alive = key("alive", &module.name);
+    let alive = keys::module(ModuleKey::Alive, &module.name);
     let token = session
         .liveliness()
         .declare_token(alive.clone())
@@ -226,7 +191,7 @@ pub fn run_module_on(
             reason: format!("cannot encode its description: {e}"),
         })
     })?;
-    let describe = key("describe", &module.name);
+    let describe = keys::module(ModuleKey::Describe, &module.name);
     let _describe = session
         .declare_queryable(describe.clone())
         .callback(move |q| {
@@ -244,7 +209,7 @@ pub fn run_module_on(
         }
         let leaving = watcher
             .liveliness()
-            .declare_token(key("leaving", &name))
+            .declare_token(keys::module(ModuleKey::Leaving, &name))
             .wait();
         drop(token);
         // Until the handle has seen it (it looks for a second at least).
@@ -253,7 +218,11 @@ pub fn run_module_on(
         std::thread::sleep(LINGER);
         drop(leaving);
     });
-    serve_on(&session, &key("part", &module.name), &done)
+    serve_on(
+        &session,
+        &keys::module(ModuleKey::Part, &module.name),
+        &done,
+    )
 }
 
 /// Where the base module listens unless told (what `dpik modules launch`
@@ -314,7 +283,7 @@ pub fn connect(
 }
 
 fn alive(session: &zenoh::Session) -> Result<Vec<String>> {
-    tokens(session, "dpik/modules/alive/*")
+    tokens(session, &keys::modules(ModuleKey::Alive))
 }
 
 /// The modules of the liveliness tokens matching `pattern`.
@@ -328,7 +297,7 @@ fn tokens(session: &zenoh::Session, pattern: &str) -> Result<Vec<String>> {
     let mut names = Vec::new();
     while let Ok(r) = replies.recv() {
         if let Ok(s) = r.into_result() {
-            if let Some(n) = s.key_expr().as_str().rsplit('/').next().and_then(decode) {
+            if let Some(n) = keys::last_name(s.key_expr().as_str()) {
                 names.push(n);
             }
         }
@@ -344,12 +313,12 @@ pub(super) fn inventory(
     session: &zenoh::Session,
     base: &str,
     within: Duration,
-    interrupt: Option<&super::Interrupt>,
+    interrupt: Option<&Interrupt>,
 ) -> Result<Inventory> {
     let until = Instant::now() + within;
     let (mut names, mut same) = (Vec::new(), 0);
     loop {
-        if super::Interrupt::asked_of(interrupt) {
+        if Interrupt::asked_of(interrupt) {
             return Err(Error::Interrupted {
                 during: "looked for its modules",
             });
@@ -386,7 +355,7 @@ pub(super) fn inventory(
     let mut refused: Vec<(String, String)> = Vec::new();
     let mut hosts: HashMap<String, String> = HashMap::new();
     for name in &names {
-        let k = key("describe", name);
+        let k = keys::module(ModuleKey::Describe, name);
         let replies = session
             .get(k.clone())
             .timeout(ASK)
@@ -459,7 +428,7 @@ pub(super) fn inventory(
         urdf,
         modules,
         refused,
-        leaving: tokens(session, "dpik/modules/leaving/*")?,
+        leaving: tokens(session, &keys::modules(ModuleKey::Leaving))?,
         hosts,
     })
 }
@@ -577,24 +546,4 @@ pub(super) fn parts_of(inv: &Inventory, network: &Network) -> (Vec<usize>, Vec<S
         })
         .collect();
     (part, sites)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn module_names_round_trip_through_their_keys() {
-        for name in ["panda_joint1", "right/panda_link0", "a:b*c$d?e#f", "ünï"] {
-            let k = key("alive", name);
-            let chunk = k.rsplit('/').next().unwrap();
-            assert!(
-                chunk
-                    .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || "-_".contains(c)),
-                "{k}"
-            );
-            assert_eq!(decode(chunk).as_deref(), Some(name));
-        }
-    }
 }

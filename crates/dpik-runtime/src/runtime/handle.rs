@@ -2,79 +2,63 @@
 //! ticks, delivers commands and collects the PCUs' reports.
 
 use super::blame::blame;
-use super::hosts::{spawn_plan, HostPlan, Site};
+use super::deploy::Deployment;
+use super::hosts::{HostPlan, Site};
+use super::options::{Interrupt, Options};
 use super::placement::{Parts, Placement};
-use super::process::{lost, spawn_processes};
-use super::spawn::{spawn, Cleanup, Member, Spawned};
-use super::{Interrupt, Options, Stats, TransportKind};
+use super::stats::{Counts, Stats};
 use crate::error::{Error, Result};
 use crate::motion::Drive;
 use crate::units::{Layout, Spec};
 use dpik_core::message::control::REPORTED_TASKS;
-use dpik_core::{
-    Command, Coupled, Down, FaultKind, FromPcu, Injection, Pcu, PoseError, Reference, Report, Up,
-};
+use dpik_core::{Command, FaultKind, FromPcu, Injection, PoseError, Reference, Report};
 use dpik_model::structure::{Network, PcuKind, Structure};
-use dpik_model::Damping;
-use dpik_model::Error as ModelError;
-use dpik_model::TaskSpec;
-use dpik_transport::iceoryx2::{Iceoryx2, COMMAND_BUFFER};
-use dpik_transport::inproc::InProcess;
-use dpik_transport::zenoh::Zenoh;
-use dpik_transport::{ControlPorts, PathRole, TResult, TransportError};
+use dpik_model::{Damping, Error as ModelError, TaskSpec};
+use dpik_transport::iceoryx2::COMMAND_BUFFER;
+use dpik_transport::{PathRole, Wiring};
 use std::marker::PhantomData;
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// A running network of PCU actors. Its handle lives in the thread that
 /// built it (shared-memory ports do not move between threads).
+///
+/// What it deploys (its workers and the ports to them, `deploy.rs`), what
+/// it runs (the network, its tick, the robot's state as the PCUs report it)
+/// and what it counts (`stats.rs`) are kept apart.
 pub struct Runtime {
-    control: Box<dyn ControlPorts>,
-    cleanup: Cleanup,
-    /// Per part, its worker (named by its first PCU).
-    members: Vec<(String, Member)>,
+    deployed: Deployment,
+    counts: Counts,
     network: Network,
     layout: Layout,
-    parts: Parts,
-    placement: Placement,
-    transport: TransportKind,
-    /// The Zenoh transport of a placement file's workers on other hosts.
-    zenoh: Option<Arc<Zenoh>>,
-    /// Per part: the other host its worker is on (`None`: this one).
-    part_hosts: Vec<Option<String>>,
-    /// The handle's liveliness token there.
-    _presence: Option<zenoh::liveliness::LivelinessToken>,
-    /// Ticks whose latency exceeded their period.
-    missed: u64,
-    tips: Vec<usize>,
-    /// One tip of each worker that has tips: waking it wakes the worker.
-    tip_workers: Vec<usize>,
-    deadline: Duration,
-    /// Asked while a pose pass waits (the start's and `recover`'s).
-    interrupt: Option<Interrupt>,
-    q: Vec<f64>,
-    qdot: Vec<f64>,
-    gamma: f64,
-    /// Per task, its pose error after the last tick.
-    task_errors: Vec<Option<PoseError>>,
-    /// Per PCU, the task errors of its last report.
-    reported_errors: Vec<[Option<PoseError>; REPORTED_TASKS]>,
-    /// Joints that clamped in the last tick.
-    clamped: Vec<usize>,
-    tick: u64,
-    latencies: super::latency::Latencies,
-    per_pcu: Vec<(u32, u32)>,
-    /// Of them, coupled messages (ALGORITHM.md §9).
-    coupled_per_pcu: Vec<(u32, u32)>,
     /// Per PCU: it takes a relative task's coupling message from its parent
     /// (on a b-path), for [`blame`].
     fed: Vec<bool>,
+    deadline: Duration,
+    /// Asked while a pose pass waits (the start's and `recover`'s).
+    interrupt: Option<Interrupt>,
+    /// The number of the last tick begun.
+    tick: u64,
+    /// The robot as the PCUs reported it after the last tick.
+    robot: Reported,
     fault: Option<(u64, String, FaultKind)>,
     closed: bool,
+    /// The reports being collected, and per PCU whether they hold one of it.
     reports: Vec<FromPcu>,
-    /// Per PCU, whether the reports being collected hold one of it.
     heard: Vec<bool>,
     _not_send: PhantomData<*const ()>,
+}
+
+/// The robot as the PCUs reported it after the last tick.
+struct Reported {
+    q: Vec<f64>,
+    qdot: Vec<f64>,
+    gamma: f64,
+    /// Per task, its pose error.
+    task_errors: Vec<Option<PoseError>>,
+    /// Per PCU, the task errors of its last report.
+    reported_errors: Vec<[Option<PoseError>; REPORTED_TASKS]>,
+    /// Joints that clamped.
+    clamped: Vec<usize>,
 }
 
 impl Runtime {
@@ -115,6 +99,10 @@ impl Runtime {
         )
     }
 
+    /// The steps of a start: the options checked, the PCUs placed in
+    /// parts, their ports wired (the coupled paths of relative tasks
+    /// included), each PCU's local parameters, the workers started, and the
+    /// first pose pass.
     fn build(
         structure: &Structure,
         tasks: &[TaskSpec],
@@ -122,156 +110,35 @@ impl Runtime {
         options: Options,
         placed: Option<(Parts, Vec<Site>)>,
     ) -> Result<Runtime> {
-        if options.deadline.is_zero() || options.deadline > Options::MAX_DEADLINE {
-            return Err(Error::Value {
-                what: "deadline (s), > 0 and at most 3600",
-                value: options.deadline.as_secs_f64(),
-            });
-        }
-        if let Some(cpus) = &options.cpus {
-            let allowed = super::spawn::allowed_cpus();
-            if let Some(c) = cpus.iter().find(|c| !allowed.contains(c)) {
-                return Err(Error::Placement {
-                    placement: format!("cpus {cpus:?}"),
-                    reason: format!(
-                        "CPU {c} is not one this process may run on (it may run on {allowed:?})"
-                    ),
-                });
-            }
-        }
+        check(&options)?;
         let network = structure.network();
-        let couplings = dpik_model::coupling::find(structure, tasks, &network)?;
-        let n = network.nodes.len();
-        let (parts, sites) = match (&options.placement, placed) {
-            (_, Some(placed)) => placed,
-            (Placement::Hosts(file), None) => {
-                let (part, sites) =
-                    HostPlan::read(file)?.parts(&network, &file.display().to_string())?;
-                let count = sites.len();
-                (Parts { part, count }, sites)
-            }
-            (Placement::Modules(base), None) => {
-                let (part, sites) = super::discovery::parts(
-                    base,
-                    structure,
-                    &network,
-                    &options.zenoh_listen,
-                    &options.zenoh_connect,
-                )?;
-                let count = sites.len();
-                (Parts { part, count }, sites)
-            }
-            (p, None) => (Parts::of(&network, p), Vec::new()),
+        let (parts, sites) = match placed {
+            Some(placed) => placed,
+            None => place(structure, &network, &options)?,
         };
-        let mut wirings = parts.wirings(&network);
-        crate::coupling::wire(&mut wirings, &couplings);
-        let fed: Vec<bool> = (wirings.iter())
+        let wirings = wire(structure, tasks, &network, &parts)?;
+        let fed = (wirings.iter())
             .map(|w| matches!(w.path, PathRole::Path { b: true, .. }))
             .collect();
-        // The PCUs the handle begins each tick with: the tips, and the
-        // common ancestors that are their relative task's `a` (they open
-        // the coupling pass before any child speaks).
-        let tips: Vec<usize> = (0..n)
-            .filter(|&i| {
-                network.nodes[i].children.is_empty()
-                    || matches!(wirings[i].path, PathRole::Meet { a: None, .. })
-            })
-            .collect();
-        let params = Spec::of(structure, tasks, damping, None, &network)?;
+        let specs = Spec::of(structure, tasks, damping, None, &network)?;
         let layout = Layout::new(structure, tasks, &network)?;
-        let mut zenoh = None;
-        let Spawned {
-            control,
-            cleanup,
-            members,
-            presence,
-        } = match (&options.placement, options.transport) {
-            (Placement::Hosts(_) | Placement::Modules(_), _) => {
-                let (spawned, z) = spawn_plan(&network, wirings, params, &sites, &options)?;
-                zenoh = z;
-                spawned
-            }
-            (Placement::Processes(_), TransportKind::Iceoryx2) => {
-                let t = Arc::new(Iceoryx2::new(&wirings)?);
-                spawn_processes(t, &network, wirings, params, &options)?
-            }
-            (Placement::Processes(_), _) => {
-                return Err(Error::Placement {
-                    placement: options.placement.to_string(),
-                    reason: "worker processes talk over iceoryx2 (--transport iceoryx2)".into(),
-                })
-            }
-            (_, TransportKind::InProcess) => {
-                let placement = options.placement.to_string();
-                super::spawn::check_capacity(parts.count, false, &placement)?;
-                spawn(
-                    Arc::new(InProcess::new(&wirings)),
-                    &network,
-                    wirings,
-                    actors(params)?,
-                    &options,
-                )?
-            }
-            (_, TransportKind::Zenoh) => {
-                return Err(Error::Placement {
-                    placement: options.placement.to_string(),
-                    reason: "Zenoh carries the edges of a placement file (FILE.toml) that names \
-                             its workers; threads take iceoryx2 or in-process channels"
-                        .into(),
-                })
-            }
-            (_, TransportKind::Iceoryx2) => {
-                let placement = options.placement.to_string();
-                super::spawn::check_capacity(parts.count, true, &placement)?;
-                let t = Arc::new(Iceoryx2::new(&wirings)?);
-                spawn(t, &network, wirings, actors(params)?, &options)?
-            }
-        };
-        let part_hosts: Vec<Option<String>> =
-            sites.iter().map(|s| s.host().map(String::from)).collect();
-        // Over Zenoh only: every worker on another host, no two on one.
-        let alone = |h: &Option<String>| part_hosts.iter().filter(|x| *x == h).count() == 1;
-        let transport = match options.placement {
-            Placement::Hosts(_) | Placement::Modules(_)
-                if part_hosts.iter().all(|h| h.is_some() && alone(h)) =>
-            {
-                TransportKind::Zenoh
-            }
-            Placement::Hosts(_) | Placement::Modules(_) => TransportKind::Iceoryx2,
-            _ => options.transport,
-        };
-        let mut tip_workers: Vec<usize> = Vec::new();
-        for &t in &tips {
-            if !tip_workers.iter().any(|&w| parts.part[w] == parts.part[t]) {
-                tip_workers.push(t);
-            }
-        }
+        let deployed = Deployment::start(&network, wirings, specs, parts, &sites, &options)?;
+        let n = network.nodes.len();
         let mut rt = Runtime {
-            parts,
-            placement: options.placement.clone(),
-            transport,
-            zenoh,
-            part_hosts,
-            _presence: presence,
-            missed: 0,
-            tip_workers,
-            control,
-            cleanup,
-            members,
-            tips,
+            deployed,
+            counts: Counts::new(n),
+            fed,
             deadline: options.deadline,
             interrupt: options.interrupt.clone(),
-            q: structure.neutral(),
-            qdot: vec![0.0; structure.dof()],
-            gamma: 0.0,
-            task_errors: vec![None; tasks.len()],
-            reported_errors: vec![[None; REPORTED_TASKS]; n],
-            clamped: Vec::new(),
             tick: 0,
-            latencies: super::latency::Latencies::new(),
-            per_pcu: vec![(0, 0); n],
-            coupled_per_pcu: vec![(0, 0); n],
-            fed,
+            robot: Reported {
+                q: structure.neutral(),
+                qdot: vec![0.0; structure.dof()],
+                gamma: 0.0,
+                task_errors: vec![None; tasks.len()],
+                reported_errors: vec![[None; REPORTED_TASKS]; n],
+                clamped: Vec::new(),
+            },
             fault: None,
             closed: false,
             reports: Vec::with_capacity(2 * n),
@@ -287,13 +154,7 @@ impl Runtime {
     /// The process id of each worker process (placement `processes:N`), in
     /// part order; empty when the workers are threads of this process.
     pub fn worker_pids(&self) -> Vec<u32> {
-        self.members
-            .iter()
-            .filter_map(|(_, m)| match m {
-                Member::Process(c) => Some(c.id()),
-                _ => None,
-            })
-            .collect()
+        self.deployed.worker_pids()
     }
 
     /// The PCU network.
@@ -308,21 +169,21 @@ impl Runtime {
 
     /// Joint positions after the last tick (rad or m, the order of `q`).
     pub fn positions(&self) -> &[f64] {
-        &self.q
+        &self.robot.q
     }
 
     /// Joint velocities of the last tick.
     pub fn velocities(&self) -> &[f64] {
-        &self.qdot
+        &self.robot.qdot
     }
 
     /// The root's γ of the last tick: the optimal cost.
     pub fn gamma(&self) -> f64 {
-        self.gamma
+        self.robot.gamma
     }
 
     fn command(&mut self, pcu: usize, cmd: &Command) -> Result<()> {
-        Ok(self.control.command(pcu, cmd)?)
+        Ok(self.deployed.control.command(pcu, cmd)?)
     }
 
     fn check_usable(&self) -> Result<()> {
@@ -353,7 +214,7 @@ impl Runtime {
         };
         // Reports of the failed tick that came late are not this pass's.
         let mut late = Vec::new();
-        let _ = self.control.wait(Duration::ZERO, &mut late);
+        let _ = self.deployed.control.wait(Duration::ZERO, &mut late);
         let recovered = self.stop().and_then(|()| self.pose_pass());
         if recovered.is_err() && self.fault.is_none() {
             // Not recovered: still faulted, as before.
@@ -391,7 +252,7 @@ impl Runtime {
             };
             self.reports.clear();
             let mut buf = std::mem::take(&mut self.reports);
-            self.control.wait(left, &mut buf)?;
+            self.deployed.control.wait(left, &mut buf)?;
             for r in buf.iter().filter(|r| want(r)) {
                 if let Some(h) = self.heard.get_mut(r.pcu as usize) {
                     distinct += usize::from(!*h);
@@ -462,19 +323,17 @@ impl Runtime {
 
     fn fail<T>(&mut self, tick: u64, pcu: usize, kind: FaultKind) -> Result<T> {
         // Every joint commanded zero velocity (ALGORITHM.md §5, faults).
-        self.qdot.iter_mut().for_each(|v| *v = 0.0);
+        self.robot.qdot.iter_mut().for_each(|v| *v = 0.0);
         let name = self.name(pcu);
         self.fault = Some((tick, name.clone(), kind));
         let silent = (kind == FaultKind::Timeout).then_some(pcu);
-        if let Some((worker, at, state)) = self.lost_worker(silent) {
+        if let Some((worker, at, state)) = self.deployed.lost_worker(silent) {
             // Its first silent PCU: the blamed one if it is there, else the
             // first of its part.
-            let first = if self.parts.part.get(pcu) == Some(&worker) {
+            let first = if self.deployed.parts.part.get(pcu) == Some(&worker) {
                 pcu
             } else {
-                self.parts
-                    .part
-                    .iter()
+                (self.deployed.parts.part.iter())
                     .position(|&p| p == worker)
                     .unwrap_or(pcu)
             };
@@ -491,38 +350,6 @@ impl Runtime {
             pcu: name,
             kind,
         })
-    }
-
-    /// A worker that died, stopped or fell silent: its part, where it ran,
-    /// and its state. `silent`: the PCU a timeout names.
-    fn lost_worker(&mut self, silent: Option<usize>) -> Option<(usize, String, String)> {
-        let process = self
-            .members
-            .iter_mut()
-            .enumerate()
-            .find_map(|(k, (_, m))| match m {
-                Member::Process(child) => {
-                    lost(child).map(|s| (k, format!("process {}", child.id()), s))
-                }
-                _ => None,
-            });
-        if process.is_some() {
-            return process;
-        }
-        let z = self.zenoh.as_ref()?;
-        let remote = |k: usize| match self.members.get(k) {
-            Some((_, Member::Remote { endpoint })) => Some(format!("zenoh {endpoint}")),
-            _ => None,
-        };
-        let alive = z.alive(Duration::from_millis(300));
-        for (k, a) in alive.iter().enumerate() {
-            if let (false, Some(at)) = (a, remote(k)) {
-                let gone = "is gone from Zenoh (its process ended, or its link was cut)";
-                return Some((k, at, gone.into()));
-            }
-        }
-        let k = self.parts.part.get(silent?).copied()?;
-        Some((k, remote(k)?, "fell silent".into()))
     }
 
     fn pose_pass(&mut self) -> Result<()> {
@@ -558,7 +385,7 @@ impl Runtime {
             }),
             _ => rt.refused_by(pcu, source),
         })?;
-        self.q.copy_from_slice(q);
+        self.robot.q.copy_from_slice(q);
         self.pose_pass()
     }
 
@@ -619,22 +446,22 @@ impl Runtime {
         // come, and they wake it: posted first, without a wake-up of its own
         // (a whole hop on one CPU). A root with no child is a tip, as is a
         // root that opens a relative task's coupling pass.
-        if self.tips.first() == Some(&0) {
+        if self.deployed.tips.first() == Some(&0) {
             self.command(0, &begin)?;
         } else {
-            self.control.post(0, &begin)?;
+            self.deployed.control.post(0, &begin)?;
         }
         // Every tip's Begin posted, then each worker with tips woken once.
-        for i in 0..self.tips.len() {
-            let t = self.tips[i];
+        for i in 0..self.deployed.tips.len() {
+            let t = self.deployed.tips[i];
             if t != 0 {
-                self.control.post(t, &begin)?;
+                self.deployed.control.post(t, &begin)?;
             }
         }
-        for i in 0..self.tip_workers.len() {
-            let t = self.tip_workers[i];
+        for i in 0..self.deployed.tip_workers.len() {
+            let t = self.deployed.tip_workers[i];
             if t != 0 {
-                self.control.wake(t)?;
+                self.deployed.control.wake(t)?;
             }
         }
         let n = self.network.nodes.len();
@@ -643,36 +470,33 @@ impl Runtime {
                 && r.report.tick() == Some(tick)
         })?;
         let took = started.elapsed();
-        self.latencies.push(took.as_secs_f64() * 1e6);
-        if dt > 0.0 && took.as_secs_f64() > dt {
-            self.missed += 1;
-        }
+        self.counts.tick(took, dt);
         if let Some((pcu, kind)) = blame(&got, &self.network, &self.fed) {
             return self.fail(tick, pcu, kind);
         }
-        self.clamped.clear();
+        self.robot.clamped.clear();
         for r in &got {
             let Report::Tick(t) = &r.report else { continue };
             let i = r.pcu as usize;
-            self.per_pcu[i] = (t.sent[0], t.sent[1]);
-            self.coupled_per_pcu[i] = (t.coupled[0], t.coupled[1]);
-            self.reported_errors[i] = t.errors;
+            self.counts.sent(i, t.sent, t.coupled);
+            self.robot.reported_errors[i] = t.errors;
             match self.network.nodes[i].kind {
                 PcuKind::Joint { joint } => {
-                    self.q[joint] = t.q;
-                    self.qdot[joint] = t.qdot;
+                    self.robot.q[joint] = t.q;
+                    self.robot.qdot[joint] = t.qdot;
                     if t.clamped {
-                        self.clamped.push(joint);
+                        self.robot.clamped.push(joint);
                     }
                 }
-                PcuKind::Root => self.gamma = t.gamma,
+                PcuKind::Root => self.robot.gamma = t.gamma,
                 _ => {}
             }
         }
         for (t, &(node, slot)) in self.layout.task_slot.iter().enumerate() {
-            self.task_errors[t] = self.reported_errors[node][slot.min(REPORTED_TASKS - 1)];
+            self.robot.task_errors[t] =
+                self.robot.reported_errors[node][slot.min(REPORTED_TASKS - 1)];
         }
-        self.clamped.sort_unstable();
+        self.robot.clamped.sort_unstable();
         Ok(())
     }
 
@@ -691,7 +515,7 @@ impl Runtime {
             self.set_velocity_target(i, t)?;
         }
         self.tick(0.0)?;
-        Ok(self.qdot.clone())
+        Ok(self.robot.qdot.clone())
     }
 
     /// `n` closed-loop ticks of period `dt`.
@@ -705,13 +529,13 @@ impl Runtime {
     /// The largest orientation and position errors over the pose tasks, as
     /// the PCUs reported after the last tick.
     pub fn pose_error(&self) -> PoseError {
-        crate::motion::worst(&self.task_errors)
+        crate::motion::worst(&self.robot.task_errors)
     }
 
     /// Per task, its pose error as its PCU reported after the last tick;
     /// `None` for a velocity reference.
     pub fn task_errors(&self) -> &[Option<PoseError>] {
-        &self.task_errors
+        &self.robot.task_errors
     }
 
     /// Locks or frees the joint named `joint` (see
@@ -734,57 +558,21 @@ impl Runtime {
             .map(|&n| (n, Command::Halt))
             .collect();
         self.command_and_ack(&cmds, Self::refused_by)?;
-        self.qdot.iter_mut().for_each(|x| *x = 0.0);
+        self.robot.qdot.iter_mut().for_each(|x| *x = 0.0);
         Ok(())
     }
 
     /// Statistics of the run so far.
     pub fn stats(&self) -> Stats {
-        let messages: u64 = self.per_pcu.iter().map(|&(u, d)| u64::from(u + d)).sum();
-        let part = &self.parts.part;
-        let local = (1..part.len())
-            .filter(|&i| {
-                self.network.nodes[i]
-                    .parent
-                    .is_some_and(|p| part[p] == part[i])
-            })
-            .count();
-        // Between two hosts: the workers of one host share its iceoryx2.
-        let host = |k: usize| self.part_hosts.get(k).cloned().flatten();
-        let over_zenoh = (1..part.len())
-            .filter(|&i| {
-                self.network.nodes[i]
-                    .parent
-                    .is_some_and(|p| part[p] != part[i] && host(part[p]) != host(part[i]))
-            })
-            .count();
-        let bytes: u64 = (self.per_pcu.iter().zip(&self.coupled_per_pcu))
-            .map(|(&(u, d), &(cu, cd))| {
-                let size = |n: u32, s: usize| u64::from(n) * s as u64;
-                let (u6, d6) = (u.saturating_sub(cu), d.saturating_sub(cd));
-                size(u6, Up::SIZE) + size(d6, Down::SIZE) + size(cu + cd, Coupled::SIZE)
-            })
-            .sum();
-        Stats {
-            ticks: self.latencies.count(),
-            latency_p50_us: self.latencies.percentile(0.5),
-            latency_p99_us: self.latencies.percentile(0.99),
-            latency_max_us: self.latencies.max(),
-            messages_per_tick: messages,
-            bytes_per_tick: bytes,
-            messages_per_pcu: self.per_pcu.clone(),
-            coupled_per_pcu: self.coupled_per_pcu.clone(),
-            coupled_bytes: Coupled::SIZE,
-            up_bytes: Up::SIZE,
-            down_bytes: Down::SIZE,
-            placement: self.placement.clone(),
-            workers: self.parts.count,
-            transport: self.transport,
-            edges_in_memory: local,
-            edges_transported: self.network.nodes.len().saturating_sub(1) - local,
-            edges_over_zenoh: over_zenoh,
-            missed_periods: self.missed,
-        }
+        let d = &self.deployed;
+        let (local, over_zenoh) = d.edges(&self.network);
+        let between = self.network.nodes.len().saturating_sub(1) - local;
+        (self.counts).stats(
+            &d.placement,
+            d.parts.count,
+            d.transport,
+            (local, between, over_zenoh),
+        )
     }
 
     /// Test hook: injects a fault into one PCU's actor, named as in the
@@ -822,28 +610,10 @@ impl Runtime {
             return Ok(());
         }
         self.closed = true;
-        // One shutdown per worker, to its first PCU.
-        for k in 0..self.parts.count {
-            if let Some(first) = self.parts.part.iter().position(|&p| p == k) {
-                let _ = self.control.command(first, &Command::Shutdown);
-            }
-        }
-        let mut panicked = Vec::new();
         // A worker process that does not end at its shutdown (one that was
         // stopped, say) is killed after twice the deadline.
-        let grace = (2 * self.deadline).min(Duration::from_secs(5));
-        for (name, m) in self.members.drain(..) {
-            if !m.join(grace) {
-                panicked.push(name);
-            }
-        }
-        // The handle's ports go before the files they use.
-        self.control = Box::new(Closed);
-        (self.cleanup)()?;
-        if !panicked.is_empty() {
-            return Err(Error::Panicked { pcus: panicked });
-        }
-        Ok(())
+        self.deployed
+            .shutdown((2 * self.deadline).min(Duration::from_secs(5)))
     }
 }
 
@@ -854,24 +624,24 @@ impl Drive for Runtime {
 
     fn task_errors(&self, out: &mut Vec<Option<PoseError>>) -> Result<()> {
         out.clear();
-        out.extend_from_slice(&self.task_errors);
+        out.extend_from_slice(&self.robot.task_errors);
         Ok(())
     }
 
     fn positions(&self) -> Vec<f64> {
-        self.q.clone()
+        self.robot.q.clone()
     }
 
     fn velocities(&self) -> Vec<f64> {
-        self.qdot.clone()
+        self.robot.qdot.clone()
     }
 
     fn gamma(&self) -> f64 {
-        self.gamma
+        self.robot.gamma
     }
 
     fn clamped(&self) -> Vec<usize> {
-        self.clamped.clone()
+        self.robot.clamped.clone()
     }
 
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
@@ -887,7 +657,7 @@ impl Drive for Runtime {
     }
 
     fn latency_us(&self) -> Option<f64> {
-        self.latencies.last()
+        self.counts.last_latency_us()
     }
 }
 
@@ -897,25 +667,63 @@ impl Drop for Runtime {
     }
 }
 
-/// The actors of every PCU, from their local parameters.
-fn actors(params: Vec<Spec>) -> Result<Vec<Pcu>> {
-    params.into_iter().map(Spec::build).collect()
+/// A runtime's options, checked before anything starts.
+fn check(options: &Options) -> Result<()> {
+    if options.deadline.is_zero() || options.deadline > Options::MAX_DEADLINE {
+        return Err(Error::Value {
+            what: "deadline (s), > 0 and at most 3600",
+            value: options.deadline.as_secs_f64(),
+        });
+    }
+    if let Some(cpus) = &options.cpus {
+        let allowed = super::spawn::allowed_cpus();
+        if let Some(c) = cpus.iter().find(|c| !allowed.contains(c)) {
+            return Err(Error::Placement {
+                placement: format!("cpus {cpus:?}"),
+                reason: format!(
+                    "CPU {c} is not one this process may run on (it may run on {allowed:?})"
+                ),
+            });
+        }
+    }
+    Ok(())
 }
 
-/// The ports of a closed runtime: every call says so.
-struct Closed;
+/// The parts the placement of `options` makes of `network` (the PCUs of
+/// `structure`), and for a placement file or modules where each part runs.
+fn place(
+    structure: &Structure,
+    network: &Network,
+    options: &Options,
+) -> Result<(Parts, Vec<Site>)> {
+    let (part, sites) = match &options.placement {
+        Placement::Hosts(file) => {
+            HostPlan::read(file)?.parts(network, &file.display().to_string())?
+        }
+        Placement::Modules(base) => super::discovery::parts(
+            base,
+            structure,
+            network,
+            &options.zenoh_listen,
+            &options.zenoh_connect,
+        )?,
+        p => return Ok((Parts::of(network, p), Vec::new())),
+    };
+    let count = sites.len();
+    Ok((Parts { part, count }, sites))
+}
 
-impl ControlPorts for Closed {
-    fn command(&mut self, _: usize, _: &Command) -> TResult<()> {
-        Err(TransportError::Closed)
-    }
-    fn post(&mut self, _: usize, _: &Command) -> TResult<()> {
-        Err(TransportError::Closed)
-    }
-    fn wake(&mut self, _: usize) -> TResult<()> {
-        Err(TransportError::Closed)
-    }
-    fn wait(&mut self, _: Duration, _: &mut Vec<FromPcu>) -> TResult<()> {
-        Err(TransportError::Closed)
-    }
+/// The ports of every PCU of `network` in `parts`, each told its part in
+/// the coupled paths of the relative tasks of `tasks` (refused where two
+/// share a PCU).
+fn wire(
+    structure: &Structure,
+    tasks: &[TaskSpec],
+    network: &Network,
+    parts: &Parts,
+) -> Result<Vec<Wiring>> {
+    let couplings = dpik_model::coupling::find(structure, tasks, network)?;
+    let mut wirings = parts.wirings(network);
+    crate::coupling::wire(&mut wirings, &couplings);
+    Ok(wirings)
 }

@@ -27,14 +27,15 @@
 //! [`dpik_transport::mixed`]).
 
 use super::actor::Actor;
+use super::options::Options;
 use super::process::{start_processes, WorkerSpec, ZenohSide};
 use super::spawn::{abandon, groups, name_of, start_threads, Cleanup, Member, Spawned};
 use super::worker::Worker;
-use super::Options;
 use crate::error::{Error, Result};
 use crate::units::Spec;
 use dpik_model::structure::Network;
 use dpik_transport::iceoryx2::Iceoryx2;
+use dpik_transport::keys::{self, ModuleKey};
 use dpik_transport::mixed::{remote_neighbours, Mixed};
 use dpik_transport::zenoh::{self as z, Zenoh};
 use dpik_transport::{ControlPorts, Op, Sizes, Transport, TransportError, Wiring};
@@ -120,8 +121,8 @@ impl Site {
     /// The key its worker takes its parts on.
     fn key(&self) -> String {
         match self {
-            Site::Zenoh(e) => worker_key(e),
-            Site::Module(m, _) | Site::LocalModule(m) => super::discovery::key("part", m),
+            Site::Zenoh(e) => keys::worker(e),
+            Site::Module(m, _) | Site::LocalModule(m) => keys::module(ModuleKey::Part, m),
             _ => String::new(),
         }
     }
@@ -226,15 +227,6 @@ impl HostPlan {
         }
         Ok((part, sites))
     }
-}
-
-/// The key a worker listening on `endpoint` takes its parts on.
-fn worker_key(endpoint: &str) -> String {
-    let name: String = endpoint
-        .chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-        .collect();
-    format!("dpik/worker/{name}")
 }
 
 /// What a worker answers when its ports are up.
@@ -614,7 +606,7 @@ fn ask(
 /// another, each giving it a part; returns only on an error.
 pub fn serve(listen: &[String], connect: &[String]) -> Result<()> {
     let session = z::open(listen, connect)?;
-    let key = worker_key(listen.first().map_or("", String::as_str));
+    let key = keys::worker(listen.first().map_or("", String::as_str));
     serve_on(&session, &key, &AtomicBool::new(false))
 }
 

@@ -14,7 +14,8 @@
 //! one has no error and takes no reference).
 
 use super::discovery::{inventory, Inventory};
-use super::{Options, Runtime};
+use super::handle::Runtime;
+use super::options::Options;
 use crate::error::{Error, Result};
 use crate::motion::{Drive, ModuleEvent};
 use dpik_core::{PoseError, Reference};
@@ -164,16 +165,16 @@ impl Modular {
         let session = dpik_transport::zenoh::open(&options.zenoh_listen, &options.zenoh_connect)?;
         let changed = Arc::new(AtomicBool::new(false));
         let flag = changed.clone();
-        let pattern = "dpik/modules/alive/*";
+        let pattern = dpik_transport::keys::modules(dpik_transport::keys::ModuleKey::Alive);
         let watch = session
             .liveliness()
-            .declare_subscriber(pattern)
+            .declare_subscriber(&pattern)
             .callback(move |_| flag.store(true, Ordering::Relaxed))
             .wait()
             .map_err(|e| {
                 Error::Transport(dpik_transport::TransportError::Zenoh {
                     op: Op::DeclareLivelinessSubscriber,
-                    key: pattern.into(),
+                    key: pattern,
                     message: e.to_string(),
                 })
             })?;

@@ -7,9 +7,9 @@
 //! handle's thread if that dies first.
 
 use super::actor::Actor;
+use super::options::{Interrupt, Options};
 use super::spawn::{abandon, groups, name_of, with_control, Member, Spawned};
 use super::worker::Worker;
-use super::Options;
 use crate::error::{Error, Result};
 use crate::units::Spec;
 use dpik_model::structure::Network;
@@ -226,14 +226,14 @@ pub(super) fn start_processes(
     let until = std::time::Instant::now() + START;
     let mut up = 0;
     while failure.is_none() && up < members.len() {
-        if super::Interrupt::asked_of(options.interrupt.as_ref()) {
+        if Interrupt::asked_of(options.interrupt.as_ref()) {
             failure = Some(Error::Interrupted {
                 during: "started its worker processes",
             });
             break;
         }
         let left = until.saturating_duration_since(std::time::Instant::now());
-        match ready_rx.recv_timeout(left.min(super::Interrupt::POLL)) {
+        match ready_rx.recv_timeout(left.min(Interrupt::POLL)) {
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) if !left.is_zero() => {}
             Ok((_, Ok(line))) if line.trim() == READY => up += 1,
             Ok((part, got)) => {

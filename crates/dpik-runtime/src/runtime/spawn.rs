@@ -3,8 +3,8 @@
 //! the handle's.
 
 use super::actor::Actor;
+use super::options::{Interrupt, Options};
 use super::worker::Worker;
-use super::Options;
 use crate::error::{Error, Result};
 use dpik_core::Pcu;
 use dpik_model::structure::Network;
@@ -224,13 +224,13 @@ pub(super) fn start_threads<T: Transport>(
     let mut heard = vec![false; threads.len()];
     let mut failure = None;
     while failure.is_none() && heard.iter().any(|h| !h) {
-        if super::Interrupt::asked_of(options.interrupt.as_ref()) {
+        if Interrupt::asked_of(options.interrupt.as_ref()) {
             failure = Some(Error::Interrupted {
                 during: "started its worker threads",
             });
             break;
         }
-        match ready_rx.recv_timeout(super::Interrupt::POLL) {
+        match ready_rx.recv_timeout(Interrupt::POLL) {
             Ok((part, None)) => {
                 if let Some(k) = threads.iter().position(|t| t.0 == part) {
                     heard[k] = true;

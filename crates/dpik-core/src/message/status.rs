@@ -1,0 +1,179 @@
+//! What every message of a tick carries beside its numbers: its status
+//! (flags, and a fault naming the PCU that raised it), and what a frame
+//! that does not decode is.
+
+use crate::quadratic::Form;
+
+/// A frame that does not decode: an unknown tag or a malformed variant.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DecodeError {
+    /// The frame's tag.
+    pub tag: u32,
+    /// What is wrong.
+    pub what: &'static str,
+}
+
+impl core::fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "malformed frame (tag {}): {}", self.tag, self.what)
+    }
+}
+
+impl core::error::Error for DecodeError {}
+
+/// A PCU's address on the network, given by whoever wires the structure
+/// (a bus address on a real modular robot).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[repr(transparent)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct PcuId(pub u32);
+
+/// What went wrong, as carried in a message's [`Status`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+#[non_exhaustive]
+pub enum FaultKind {
+    /// No fault.
+    None = 0,
+    /// A received message held NaN or ±∞.
+    NonFinite = 1,
+    /// A received message carried another tick number than expected.
+    TickMismatch = 2,
+    /// Asked to compute before the first pose pass reached the PCU.
+    NoPose = 3,
+    /// A neighbour's message did not come within the deadline (runtime).
+    Timeout = 4,
+    /// A PCU's thread panicked (runtime).
+    Panicked = 5,
+    /// A received up message carried its cost in another form than the
+    /// receiver's (ALGORITHM.md §3a: one network, one form).
+    WrongForm = 6,
+    /// A code this build does not know.
+    Unknown = u32::MAX,
+}
+
+impl FaultKind {
+    /// The kind of a wire code.
+    pub fn from_code(code: u32) -> FaultKind {
+        match code {
+            0 => FaultKind::None,
+            1 => FaultKind::NonFinite,
+            2 => FaultKind::TickMismatch,
+            3 => FaultKind::NoPose,
+            4 => FaultKind::Timeout,
+            5 => FaultKind::Panicked,
+            6 => FaultKind::WrongForm,
+            _ => FaultKind::Unknown,
+        }
+    }
+}
+
+impl core::fmt::Display for FaultKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            FaultKind::None => "no fault",
+            FaultKind::NonFinite => "non-finite numbers in a received message",
+            FaultKind::TickMismatch => "a message of the wrong tick",
+            FaultKind::NoPose => "no pose received yet",
+            FaultKind::Timeout => "a neighbour's message did not come in time",
+            FaultKind::Panicked => "the PCU's thread panicked",
+            FaultKind::WrongForm => "an up message in another form than the receiver's",
+            FaultKind::Unknown => "an unknown fault",
+        })
+    }
+}
+
+/// Status flags carried by every message of a tick: a fault travels with
+/// the messages, naming the first PCU that raised it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+pub struct Status {
+    /// Bit flags ([`Status::POSE_ONLY`]).
+    pub flags: u32,
+    /// A [`FaultKind`] code, 0 for none.
+    pub fault: u32,
+    /// The PCU that raised the fault.
+    pub pcu: u32,
+    /// Zero; keeps the layout 8-byte aligned.
+    pub reserved: u32,
+}
+
+impl Status {
+    /// A down message that carries only the pose (the pass before the first tick).
+    pub const POSE_ONLY: u32 = 1;
+    /// A down message whose pose equals the one in the sender's previous
+    /// down message: a receiver whose own position did not change either
+    /// need not recompute its frame (the result would be the same).
+    pub const POSE_UNCHANGED: u32 = 2;
+    /// A coupled message whose cost is in square-root form (ALGORITHM.md
+    /// §3a, §9); without it, in the information form. (An up message's
+    /// cost says its form itself: [`crate::Cost`].)
+    pub const SQUARE_ROOT: u32 = 4;
+    /// Nothing to report.
+    pub const OK: Status = Status {
+        flags: 0,
+        fault: 0,
+        pcu: 0,
+        reserved: 0,
+    };
+
+    /// A fault raised by `pcu`.
+    pub fn fault(kind: FaultKind, pcu: PcuId) -> Status {
+        Status {
+            flags: 0,
+            fault: kind as u32,
+            pcu: pcu.0,
+            reserved: 0,
+        }
+    }
+
+    /// True if some PCU raised a fault.
+    pub fn is_fault(&self) -> bool {
+        self.fault != 0
+    }
+
+    /// The fault carried, if any, with the PCU that raised it.
+    pub fn fault_kind(&self) -> Option<(FaultKind, PcuId)> {
+        self.is_fault()
+            .then(|| (FaultKind::from_code(self.fault), PcuId(self.pcu)))
+    }
+
+    /// True on a pose-only down message.
+    pub fn is_pose_only(&self) -> bool {
+        self.flags & Status::POSE_ONLY != 0
+    }
+
+    /// True if the pose equals the sender's previous one
+    /// ([`Status::POSE_UNCHANGED`]).
+    pub fn is_pose_unchanged(&self) -> bool {
+        self.flags & Status::POSE_UNCHANGED != 0
+    }
+
+    /// The form of a coupled message's cost ([`Status::SQUARE_ROOT`]).
+    pub fn form(&self) -> Form {
+        if self.flags & Status::SQUARE_ROOT != 0 {
+            Form::SquareRoot
+        } else {
+            Form::Information
+        }
+    }
+
+    /// This status with [`Status::SQUARE_ROOT`] set for `form`.
+    pub fn with_form(mut self, form: Form) -> Status {
+        match form {
+            Form::SquareRoot => self.flags |= Status::SQUARE_ROOT,
+            Form::Information => self.flags &= !Status::SQUARE_ROOT,
+        }
+        self
+    }
+
+    /// This status with [`Status::POSE_UNCHANGED`] set or cleared.
+    pub fn with_pose_unchanged(mut self, unchanged: bool) -> Status {
+        if unchanged {
+            self.flags |= Status::POSE_UNCHANGED;
+        } else {
+            self.flags &= !Status::POSE_UNCHANGED;
+        }
+        self
+    }
+}

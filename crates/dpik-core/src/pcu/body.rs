@@ -1,0 +1,264 @@
+//! What every PCU has, whatever its kind ([`Body`]), and the steps every
+//! kind shares: taking a received message (its status, tick, numbers and
+//! form checked), the Y-node combine of children's costs and the body's
+//! tasks (ALGORITHM.md §3, §3a), and keeping the parent's pose and twist on
+//! the way down (§4).
+
+use crate::factor::Factor;
+use crate::kinematics::Pose;
+use crate::message::{Cost, Down, FaultKind, PcuId, Status, Up};
+use crate::quadratic::{Form, Quadratic};
+use crate::screw::Twist;
+use crate::task::Task;
+use crate::wide::Map;
+use alloc::vec::Vec;
+
+/// What every PCU has, whatever its kind.
+#[derive(Clone, Debug)]
+pub(crate) struct Body {
+    pub(super) id: PcuId,
+    /// The form of the costs it passes up (the network's, ALGORITHM.md §3a).
+    pub(super) form: Form,
+    /// The tasks on its link, in slot order.
+    pub(super) tasks: Vec<Task>,
+    /// The last tick whose down pass reached it.
+    pub(super) tick: u64,
+    /// Its link's world pose (the root's: the world frame).
+    pub(super) pose: Pose,
+    /// Its link's spatial twist of the last tick (the root's: 0).
+    pub(super) twist: Twist,
+    /// As the common ancestor of a relative task: what the down pass needs.
+    pub(super) meet: Meet,
+}
+
+/// What a receiver checks of any message: its status, tick and numbers.
+pub(super) trait Received {
+    fn status(&self) -> Status;
+    fn tick(&self) -> u64;
+    fn is_finite(&self) -> bool;
+}
+
+impl Received for Up {
+    fn status(&self) -> Status {
+        self.status
+    }
+    fn tick(&self) -> u64 {
+        self.tick
+    }
+    fn is_finite(&self) -> bool {
+        Up::is_finite(self)
+    }
+}
+
+impl Received for Down {
+    fn status(&self) -> Status {
+        self.status
+    }
+    fn tick(&self) -> u64 {
+        self.tick
+    }
+    fn is_finite(&self) -> bool {
+        Down::is_finite(self)
+    }
+}
+
+impl Body {
+    /// The number of the tick under way (the up pass of the next tick).
+    #[inline]
+    pub(super) fn next_tick(&self) -> u64 {
+        self.tick + 1
+    }
+
+    /// Checks a received message for `tick`: the fault it carries, or one
+    /// this PCU raises for a wrong tick or non-finite numbers.
+    #[inline]
+    pub(super) fn accept(&self, tick: u64, msg: &impl Received) -> Status {
+        let status = self.accept_header(tick, msg);
+        if !status.is_fault() && !msg.is_finite() {
+            Status::fault(FaultKind::NonFinite, self.id)
+        } else {
+            status
+        }
+    }
+
+    /// [`Body::accept`] without the numbers: for a receiver that checks
+    /// them on what it computes from them (a joint's elimination,
+    /// [`Quadratic::eliminate`]).
+    #[inline]
+    pub(super) fn accept_header(&self, tick: u64, msg: &impl Received) -> Status {
+        if msg.status().is_fault() {
+            msg.status()
+        } else if msg.tick() != tick {
+            Status::fault(FaultKind::TickMismatch, self.id)
+        } else {
+            Status::OK
+        }
+    }
+
+    /// Checks a received up message for `tick` as [`Body::accept`] does
+    /// (its numbers only if `numbers`), and that its cost is in this PCU's
+    /// form (ALGORITHM.md §3a: one network, one form).
+    #[inline]
+    fn accept_up(&self, tick: u64, msg: &Up, numbers: bool) -> Status {
+        let status = if numbers {
+            self.accept(tick, msg)
+        } else {
+            self.accept_header(tick, msg)
+        };
+        if !status.is_fault() && msg.form() != self.form {
+            Status::fault(FaultKind::WrongForm, self.id)
+        } else {
+            status
+        }
+    }
+
+    /// The first child's up message of the tick under way, checked (its
+    /// numbers too if `numbers`, see [`Body::accept_up`]); without one
+    /// (`!from_child`) `msg` becomes the empty message of that tick.
+    #[inline]
+    pub(super) fn take_child(&self, msg: &mut Up, from_child: bool, numbers: bool) -> Status {
+        let tick = self.next_tick();
+        if from_child {
+            self.accept_up(tick, msg, numbers)
+        } else {
+            *msg = Up::empty(tick, self.form);
+            Status::OK
+        }
+    }
+
+    /// The Y-node combine at the body (ALGORITHM.md §3, §3a), in place:
+    /// `acc` holds the first child's message (checked) or an empty one, in
+    /// the body's form; adds the other children's costs in the order
+    /// given, then the body's own tasks at its pose. Returns the first
+    /// fault among them.
+    #[inline]
+    pub(super) fn gather<'a>(
+        &mut self,
+        tick: u64,
+        others: impl IntoIterator<Item = &'a Up>,
+        acc: &mut Up,
+    ) -> Status {
+        match &mut acc.cost {
+            Cost::Information(q) => combine(self, tick, others, q),
+            Cost::SquareRoot(f) => combine(self, tick, others, f),
+        }
+    }
+
+    /// A Y node's down step, and the part of every down step that keeps
+    /// the parent's pose and twist: `msg` is forwarded unchanged unless it
+    /// carries a fault this PCU raises.
+    #[inline]
+    pub(super) fn forward(&mut self, msg: &mut Down) {
+        if msg.status.is_pose_only() {
+            self.tick = msg.tick;
+            self.pose = msg.pose();
+            return;
+        }
+        let tick = self.next_tick();
+        self.tick = tick;
+        let status = self.accept(tick, msg);
+        if status.is_fault() {
+            self.twist = Twist::zeros();
+            *msg = Down::new(tick, status, 0.0, &self.pose, &self.twist);
+            return;
+        }
+        self.twist = msg.twist;
+        self.pose = msg.pose();
+        self.advance(msg.dt);
+    }
+
+    /// A tick of period `dt` (s) ran: the tasks' trajectory clocks advance.
+    #[inline]
+    pub(super) fn advance(&mut self, dt: f64) {
+        for t in &mut self.tasks {
+            t.advance(dt);
+        }
+    }
+}
+
+/// The cost of one form, as [`Body::gather`] combines it.
+trait FormCost {
+    /// The form it is.
+    const FORM: Form;
+    /// The cost an up message carries, if it is in this form.
+    fn of(msg: &Up) -> Option<&Self>;
+    /// A Y node's combine (ALGORITHM.md §3 or §3a).
+    fn add(&mut self, other: &Self);
+    /// A task's terms at its body's pose `pose`.
+    fn add_task(&mut self, task: &mut Task, pose: &Pose);
+}
+
+impl FormCost for Quadratic {
+    const FORM: Form = Form::Information;
+    fn of(msg: &Up) -> Option<&Self> {
+        match &msg.cost {
+            Cost::Information(q) => Some(q),
+            Cost::SquareRoot(_) => None,
+        }
+    }
+    fn add(&mut self, other: &Self) {
+        Quadratic::add(self, other)
+    }
+    fn add_task(&mut self, task: &mut Task, pose: &Pose) {
+        task.add_quadratic(pose, self)
+    }
+}
+
+impl FormCost for Factor {
+    const FORM: Form = Form::SquareRoot;
+    fn of(msg: &Up) -> Option<&Self> {
+        match &msg.cost {
+            Cost::SquareRoot(f) => Some(f),
+            Cost::Information(_) => None,
+        }
+    }
+    fn add(&mut self, other: &Self) {
+        Factor::add(self, other)
+    }
+    fn add_task(&mut self, task: &mut Task, pose: &Pose) {
+        task.add_factor(pose, self)
+    }
+}
+
+/// [`Body::gather`] in one form: the other children's costs, each checked,
+/// then the body's tasks (a relative task's terms go into its coupled
+/// message instead, ALGORITHM.md §9).
+#[inline]
+fn combine<'a, C: FormCost>(
+    body: &mut Body,
+    tick: u64,
+    others: impl IntoIterator<Item = &'a Up>,
+    acc: &mut C,
+) -> Status {
+    if C::FORM != body.form {
+        return Status::fault(FaultKind::WrongForm, body.id);
+    }
+    for c in others {
+        match (body.accept_up(tick, c, true), C::of(c)) {
+            (status, Some(cost)) if !status.is_fault() => acc.add(cost),
+            (status, _) if status.is_fault() => return status,
+            _ => return Status::fault(FaultKind::WrongForm, body.id),
+        }
+    }
+    for t in body.tasks.iter_mut().filter(|t| !t.is_relative()) {
+        acc.add_task(t, &body.pose);
+    }
+    Status::OK
+}
+
+/// What the common ancestor `c` of a relative task keeps for the down pass:
+/// the b-path's map `V_b = (G + F) V_c + f` and `b`'s pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Meet {
+    pub(super) map: Map,
+    pub(super) pose_b: Pose,
+}
+
+impl Default for Meet {
+    fn default() -> Meet {
+        Meet {
+            map: Map::identity(),
+            pose_b: Pose::identity(),
+        }
+    }
+}
