@@ -4,22 +4,11 @@
 mod common;
 use dpik::prelude::*;
 
-fn urdfs(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
-    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            urdfs(&p, out);
-        } else if p.extension().is_some_and(|x| x == "urdf") {
-            out.push(p);
-        }
-    }
-}
-
 #[test]
 fn every_shipped_urdf_loads_and_its_dp_equals_the_oracle() {
     let dir = common::robots_dir();
     let mut files = Vec::new();
-    urdfs(&dir, &mut files);
+    common::files_under(&dir, "urdf", &mut files);
     assert!(
         files.len() > 30,
         "found only {} URDFs under {}",

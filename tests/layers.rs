@@ -5,6 +5,8 @@
 //! its parent module's root). Each crate's layers are listed here, lowest
 //! first; a module new to a crate must be given its place.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -377,17 +379,6 @@ fn module_of(src: &Path, file: &Path) -> Vec<String> {
     parts
 }
 
-fn rust_files(dir: &Path, into: &mut Vec<PathBuf>) {
-    for e in std::fs::read_dir(dir).expect("folder").flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            rust_files(&p, into);
-        } else if p.extension().is_some_and(|x| x == "rs") {
-            into.push(p);
-        }
-    }
-}
-
 #[test]
 fn no_module_imports_one_of_a_layer_above_its_own() {
     let layers: BTreeMap<PathBuf, &[&str]> = LAYERS
@@ -398,7 +389,7 @@ fn no_module_imports_one_of_a_layer_above_its_own() {
     for (name, dir, _) in CRATES {
         let src = root().join(dir).join("src");
         let mut files = Vec::new();
-        rust_files(&src, &mut files);
+        common::files_under(&src, "rs", &mut files);
         for file in files {
             let me = module_of(&src, &file);
             let text = std::fs::read_to_string(&file).expect("source");

@@ -152,6 +152,18 @@ impl Lcg {
     }
 }
 
+/// Every file under `dir` (recursively) whose name ends `.ext`, appended.
+pub fn files_under(dir: &std::path::Path, ext: &str, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            files_under(&p, ext, out);
+        } else if p.extension().is_some_and(|x| x == ext) {
+            out.push(p);
+        }
+    }
+}
+
 /// The program that runs a worker process in these tests: the `dpik` binary
 /// cargo built for them, with its `worker` command.
 pub fn worker_program() -> Vec<std::ffi::OsString> {

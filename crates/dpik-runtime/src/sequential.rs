@@ -422,7 +422,7 @@ impl Sequential {
         self.down_pass(Down::period(dt));
         let root = self.pcus.root();
         let (gamma, root_status) = root
-            .root_part()
+            .root()
             .map_or((f64::NAN, Status::OK), |r| (r.gamma(), r.status()));
         self.report.tick = root.tick();
         self.report.gamma = gamma;

@@ -85,11 +85,6 @@ impl<'a, D: Drive> Session<'a, D> {
         })
     }
 
-    /// What drives the robot.
-    pub fn drive(&mut self) -> &mut D {
-        self.drive
-    }
-
     /// The outcome of the phases run so far.
     pub fn outcome(&self) -> Outcome {
         self.outcome

@@ -387,7 +387,7 @@ impl Pcu {
     }
 
     /// The root's part, for the root.
-    pub fn root_part(&self) -> Option<&Root> {
+    pub fn root(&self) -> Option<&Root> {
         match &self.kind {
             Kind::Root(r) => Some(r),
             _ => None,

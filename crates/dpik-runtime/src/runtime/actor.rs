@@ -316,7 +316,7 @@ impl Actor {
     fn root_done(&mut self, status: Status, out: &mut impl Outbox) -> TResult<()> {
         let mut msg = Down::period(self.dt.unwrap_or(0.0));
         self.pcu.down(&mut msg);
-        let gamma = self.pcu.root_part().map_or(f64::NAN, |r| r.gamma());
+        let gamma = self.pcu.root().map_or(f64::NAN, |r| r.gamma());
         let meet = matches!(self.wiring.path, PathRole::Meet { .. });
         let sides = meet.then(|| self.pcu.meet_sides(&msg));
         self.sent[1] += self.wiring.children.len() as u32;
