@@ -183,6 +183,31 @@ fn the_crates_depend_on_each_other_only_along_the_arrows() {
     // The transport knows the messages, nothing of the robot.
     let transport = dpik_dependencies(&root().join("crates/dpik-transport/Cargo.toml"));
     assert_eq!(transport, ["dpik-core"]);
+    // The program's own dependencies are the program's: no library names
+    // them (scripts/test checks the whole tree with `cargo tree`).
+    let libraries = CRATES
+        .iter()
+        .filter(|(n, ..)| !["dpik-cli", "dpik-py"].contains(n));
+    for (name, dir, _) in libraries {
+        let text = std::fs::read_to_string(root().join(dir).join("Cargo.toml")).expect("manifest");
+        let deps = text.split("[dependencies]").nth(1).unwrap_or("");
+        let deps = deps.split("\n[").next().unwrap_or("");
+        for program in [
+            "clap",
+            "clap_complete",
+            "indicatif",
+            "signal-hook-registry",
+            "ctrlc",
+        ] {
+            assert!(
+                !deps
+                    .lines()
+                    .any(|l| l.trim().starts_with(&format!("{program} "))
+                        || l.trim().starts_with(&format!("{program}."))),
+                "{name} depends on the program's {program}"
+            );
+        }
+    }
 }
 
 /// `src` without comments, string and char literals, and `#[cfg(test)]`
