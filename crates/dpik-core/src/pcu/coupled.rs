@@ -180,7 +180,7 @@ impl Body {
             (SixCost::Factor(f), Cost::SquareRoot(a)) => a.add(&f),
             _ => return Status::fault(FaultKind::WrongForm, self.id),
         }
-        self.meet = if is_b {
+        *self.meet = if is_b {
             Meet {
                 map: Map::identity(),
                 pose_b: self.pose,

@@ -33,8 +33,9 @@ use crate::message::{Command, Coupled, Down, PcuId, Status, Up};
 use crate::quadratic::Form;
 use crate::screw::Twist;
 use crate::task::Task;
+use alloc::boxed::Box;
 use alloc::vec::Vec;
-use body::{Body, Meet};
+use body::Body;
 
 /// A PCU of any kind (ALGORITHM.md §5): its body and what its kind adds.
 /// It knows its own parameters and nothing of the structure.
@@ -168,7 +169,7 @@ impl Pcu {
                 tick: 0,
                 pose: Pose::identity(),
                 twist: Twist::zeros(),
-                meet: Meet::default(),
+                meet: Box::default(),
             },
             kind,
         }
