@@ -57,6 +57,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "trajectory",
             "quadratic",
             "factor",
+            "cost",
             "wide",
             "task",
             "message",

@@ -23,6 +23,7 @@ extern crate alloc;
 #[cfg(feature = "std")]
 extern crate std;
 
+mod cost;
 mod error;
 mod factor;
 pub mod kinematics;
@@ -46,4 +47,4 @@ pub use quadratic::{Form, Policy, Quadratic, Sym6, RANK_TOLERANCE};
 pub use screw::{twist_at, Screw, Twist};
 pub use task::{Gains, PoseError, Reference, Selection, Task, TaskKind};
 pub use trajectory::{Trajectory, Waypoint, MAX_WAYPOINTS};
-pub use wide::{Map, Mat12, SixCost, Vec12, Wide, WIDE};
+pub use wide::{Map, Mat12, Vec12, Wide, WIDE};

@@ -7,6 +7,7 @@
 // Index loops over matrix entries read as the math does.
 #![allow(clippy::needless_range_loop)]
 
+use crate::cost::Cost;
 use crate::error::all_finite;
 use crate::factor::{Factor, Row, Tri6};
 use crate::quadratic::{Form, Policy, Quadratic, Sym6, RANK_TOLERANCE, ROW};
@@ -166,9 +167,9 @@ impl Wide {
     /// Adds a 6-dim cost of `V`, the first slot (ALGORITHM.md §9: everything
     /// on the path that is not the relative task): in the information form
     /// `P₁₁ += P, r₁ += r`; in square-root form its rows `[R 0 | z]` folded.
-    pub fn add_first(&mut self, form: Form, six: &SixCost) {
+    pub fn add_first(&mut self, form: Form, six: &Cost) {
         match (form, six) {
-            (Form::Information, SixCost::Quadratic(q)) => {
+            (Form::Information, Cost::Information(q)) => {
                 for i in 0..6 {
                     for j in 0..6 {
                         self.m[(i, j)] += q.p.get(i, j);
@@ -178,7 +179,7 @@ impl Wide {
                 self.c += q.gamma;
                 self.scale += q.scale;
             }
-            (_, SixCost::Factor(f)) => {
+            (_, Cost::SquareRoot(f)) => {
                 let mut rows = [[0.0; WIDE + 1]; 6];
                 for (i, row) in rows.iter_mut().enumerate() {
                     for j in i..6 {
@@ -191,7 +192,7 @@ impl Wide {
                 self.scale += f.scale;
             }
             // The caller passes the cost in its own form.
-            (Form::SquareRoot, SixCost::Quadratic(_)) => {}
+            (Form::SquareRoot, Cost::Information(_)) => {}
         }
     }
 
@@ -352,7 +353,7 @@ impl Wide {
     /// common ancestor): `Tᵀ P T` with `T = [I; I]`, `r₁ + r₂`; in
     /// square-root form the QR of `[R[:, :6] + R[:, 6:] | z]`, the rows past
     /// six adding to `ρ`.
-    pub fn collapse(&self, form: Form) -> SixCost {
+    pub fn collapse(&self, form: Form) -> Cost {
         match form {
             Form::Information => {
                 let p = Matrix6::from_fn(|i, j| {
@@ -361,7 +362,7 @@ impl Wide {
                         + self.m[(6 + i, j)]
                         + self.m[(6 + i, 6 + j)]
                 });
-                SixCost::Quadratic(Quadratic {
+                Cost::Information(Quadratic {
                     p: Sym6::from_matrix(&p),
                     r: Vector6::from_fn(|i, _| self.v[i] + self.v[6 + i]),
                     gamma: self.c,
@@ -383,32 +384,13 @@ impl Wide {
                         r.0[ROW[i] + j - i] = a[(i, j)];
                     }
                 }
-                SixCost::Factor(Factor {
+                Cost::SquareRoot(Factor {
                     r,
                     z: Vector6::from_fn(|i, _| a[(i, 6)]),
                     rho: self.c + (6..WIDE).map(|i| a[(i, 6)] * a[(i, 6)]).sum::<f64>(),
                     scale: self.scale,
                 })
             }
-        }
-    }
-}
-
-/// A 6-dim cost in either form (what an up message carries).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum SixCost {
-    /// `(P, r, γ)`.
-    Quadratic(Quadratic),
-    /// `(R, z, ρ)`.
-    Factor(Factor),
-}
-
-impl SixCost {
-    /// The cost at `V`.
-    pub fn cost(&self, v: &Twist) -> f64 {
-        match self {
-            SixCost::Quadratic(q) => q.cost(v),
-            SixCost::Factor(f) => f.cost(v),
         }
     }
 }
@@ -448,8 +430,8 @@ mod tests {
             let (mut p, mut r) = (Wide::ZERO, Wide::ZERO);
             p.add_relative(Form::Information, &q, &[]);
             r.add_relative(Form::SquareRoot, &Quadratic::ZERO, &rows[..5]);
-            p.add_first(Form::Information, &SixCost::Quadratic(q2));
-            r.add_first(Form::SquareRoot, &SixCost::Factor(f2));
+            p.add_first(Form::Information, &Cost::Information(q2));
+            r.add_first(Form::SquareRoot, &Cost::SquareRoot(f2));
             let x = Vec12::from_fn(|_, _| lcg(&mut seed));
             let check = |p: &Wide, r: &Wide, x: &Vec12| {
                 let (a, b) = (p.cost(Form::Information, x), r.cost(Form::SquareRoot, x));

@@ -1,7 +1,7 @@
 //! Child → parent: the downstream cost as a function of the parent's twist.
 
 use super::status::{DecodeError, Status};
-use crate::factor::Factor;
+pub use crate::cost::Cost;
 use crate::quadratic::{Form, Quadratic};
 
 /// The **up** message (ALGORITHM.md §5): tick number, status, and the cost of
@@ -16,56 +16,6 @@ pub struct Up {
     pub status: Status,
     /// The downstream cost, in the network's form.
     pub cost: Cost,
-}
-
-/// The cost an up message carries, in one of the two forms of ALGORITHM.md
-/// §3 and §3a: 21 + 6 + 1 numbers either way, plus the tasks' scale used
-/// for rank decisions.
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::NoUninit, bytemuck::CheckedBitPattern)]
-#[repr(u64)]
-pub enum Cost {
-    /// `(P, r, γ)`: `C(V) = Vᵀ P V − 2 rᵀ V + γ` (§3).
-    Information(Quadratic),
-    /// `(R, z, ρ)`: `C(V) = ‖R V − z‖² + ρ` (§3a).
-    SquareRoot(Factor),
-}
-
-impl Cost {
-    /// No cost at all, in `form`.
-    pub fn zero(form: Form) -> Cost {
-        match form {
-            Form::Information => Cost::Information(Quadratic::ZERO),
-            Form::SquareRoot => Cost::SquareRoot(Factor::ZERO),
-        }
-    }
-
-    /// Its form.
-    #[inline]
-    pub fn form(&self) -> Form {
-        match self {
-            Cost::Information(_) => Form::Information,
-            Cost::SquareRoot(_) => Form::SquareRoot,
-        }
-    }
-
-    /// The cost at `V = 0` (`γ`, or `‖z‖² + ρ`): at the root, the optimal
-    /// cost of the tick (ALGORITHM.md §3, §3a).
-    #[inline]
-    pub fn at_rest(&self) -> f64 {
-        match self {
-            Cost::Information(q) => q.gamma,
-            Cost::SquareRoot(f) => f.at_rest(),
-        }
-    }
-
-    /// True if every number is finite.
-    #[inline]
-    pub fn is_finite(&self) -> bool {
-        match self {
-            Cost::Information(q) => q.is_finite(),
-            Cost::SquareRoot(f) => f.is_finite(),
-        }
-    }
 }
 
 /// An up message's bytes as a transport carries them: any bit pattern. A

@@ -5,7 +5,7 @@
 use super::body::{Body, Meet, Received};
 use crate::message::{Cost, Coupled, FaultKind, Status, Up};
 use crate::quadratic::{Form, Quadratic};
-use crate::wide::{Map, SixCost};
+use crate::wide::Map;
 
 /// Where a PCU sits on a relative task's coupled path (ALGORITHM.md §9), as
 /// whoever wires the structure tells it with each message.
@@ -42,16 +42,13 @@ impl Body {
         &mut self,
         tick: u64,
         others: impl IntoIterator<Item = &'a Up>,
-    ) -> Result<SixCost, Status> {
+    ) -> Result<Cost, Status> {
         let mut acc = Up::empty(tick, self.form);
         let status = self.gather(tick, others, &mut acc);
         if status.is_fault() {
             return Err(status);
         }
-        Ok(match acc.cost {
-            Cost::Information(q) => SixCost::Quadratic(q),
-            Cost::SquareRoot(f) => SixCost::Factor(f),
-        })
+        Ok(acc.cost)
     }
 
     /// Puts the relative task's terms `‖θ̄ − B V_a + B V_b‖²` into `wide`
@@ -176,8 +173,8 @@ impl Body {
             return status;
         }
         match (wide.cost.collapse(self.form), &mut acc.cost) {
-            (SixCost::Quadratic(q), Cost::Information(a)) => a.add(&q),
-            (SixCost::Factor(f), Cost::SquareRoot(a)) => a.add(&f),
+            (Cost::Information(q), Cost::Information(a)) => a.add(&q),
+            (Cost::SquareRoot(f), Cost::SquareRoot(a)) => a.add(&f),
             _ => return Status::fault(FaultKind::WrongForm, self.id),
         }
         *self.meet = if is_b {
