@@ -296,7 +296,7 @@ fn runtime(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new("pcu_pinned", depth), |b| {
             b.iter(|| rt.tick(0.0).expect("tick"))
         });
-        let wirings = Parts::of(&net, &Placement::Pcu).wirings(&net);
+        let wirings = Parts::of(&net, &Placement::Pcu).wirings(&net, 1);
         let mut relay = Relay::new(
             Arc::new(Iceoryx2::new(&wirings).expect("iceoryx2")),
             wirings.clone(),
@@ -430,7 +430,7 @@ impl PingPong {
     fn new() -> PingPong {
         pin(0);
         let net = chain(1).network();
-        let wirings = Parts::of(&net, &Placement::Pcu).wirings(&net);
+        let wirings = Parts::of(&net, &Placement::Pcu).wirings(&net, 1);
         let t = Arc::new(Iceoryx2::new(&wirings).expect("iceoryx2"));
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let (t2, far_w) = (t.clone(), wirings[1].clone());

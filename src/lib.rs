@@ -37,7 +37,7 @@ pub use dpik_core::{
     pose_error, Cost, Coupled, Down, Factor, FaultKind, Form, Gains, Injection, JointKind,
     JointModel, JointPcu, Kind, Limits, PathEnd, Pcu, PcuId, Policy, Pose, PoseError, Quadratic,
     Reference, Root, Screw, Selection, Status, Task, TaskKind, Trajectory, Twist, Up, Waypoint,
-    Wide, YNode, MAX_MAGNITUDE,
+    Wide, YNode, MAX_LEVELS, MAX_MAGNITUDE, RANK_TOLERANCE, SINGULAR_BELOW,
 };
 pub use dpik_model::{
     modules, oracle, read_text, Damping, Error as ModelError, Network, PcuKind, PcuNode, Structure,

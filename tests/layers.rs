@@ -59,6 +59,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "factor",
             "cost",
             "wide",
+            "levels",
             "task",
             "message",
             "pcu",

@@ -131,6 +131,63 @@ fn a_random_tree_of_60_pcus_with_6_tasks_matches_bit_for_bit() {
     }
 }
 
+/// Tasks at three priority levels (ALGORITHM.md §10), on Talos (feet,
+/// hands, head) and on a random tree with a relative task at level 2: one
+/// cost per level in every message, on every placement and transport, bit
+/// for bit against the sequential executor (q̇, each level's γ, the
+/// near-singular reports).
+#[test]
+fn hierarchies_match_the_sequential_executor_bit_for_bit_on_every_placement() {
+    let _serial = serial();
+    let level = |mut t: TaskSpec, l: u32| {
+        t.task = t.task.with_priority(l).unwrap();
+        t
+    };
+    let talos = robot("talos_data/robots/talos_reduced.urdf");
+    let (tasks, refs) = pose_tasks(
+        &talos,
+        &[
+            "left_sole_link",
+            "right_sole_link",
+            "gripper_left_base_link",
+            "gripper_right_base_link",
+            "head_2_link",
+        ],
+        5,
+    );
+    let tasks: Vec<TaskSpec> = (tasks.into_iter().zip([1, 1, 2, 2, 3]))
+        .map(|(t, l)| level(t, l))
+        .collect();
+    for t in routes() {
+        lockstep(&talos, &tasks, &refs, 300, options(t));
+    }
+    let (s, links) = tree_of(30);
+    let (mut tasks, refs) = pose_tasks(&s, &[links[9].as_str(), links[20].as_str()], 3);
+    tasks = vec![level(tasks[0].clone(), 1), level(tasks[1].clone(), 3)];
+    let mut rng = Lcg(8);
+    let relative = (0..200)
+        .map(|_| {
+            let pick = |rng: &mut Lcg| {
+                links[(rng.next() * links.len() as f64) as usize % links.len()].clone()
+            };
+            level(
+                random_task(&pick(&mut rng), Some(&pick(&mut rng)), &mut rng),
+                2,
+            )
+        })
+        .find(|t| {
+            let mut all = tasks.clone();
+            all.push(t.clone());
+            Sequential::new(&s, &all, &Damping::Uniform(1e-3)).is_ok()
+        })
+        .expect("a relative task the executor takes");
+    // Its own velocity target (random_task's): lockstep sets the others'.
+    tasks.push(relative);
+    for t in routes() {
+        lockstep(&s, &tasks, &refs, 300, options(t));
+    }
+}
+
 /// Without damping on some or all joints the messages are in square-root
 /// form (ALGORITHM.md §3a); the runtime still equals the sequential executor
 /// bit for bit, on every placement.

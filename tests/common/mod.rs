@@ -240,12 +240,17 @@ pub fn lockstep_damped(
     }
     let mut moved = 0.0f64;
     for k in 0..ticks {
-        let gamma = seq.tick(1e-3).unwrap().gamma;
+        let report = seq.tick(1e-3).unwrap();
+        let (gamma, gammas) = (report.gamma, report.gammas.clone());
+        let near = report.near_singular.clone();
         rt.tick(1e-3).unwrap();
         let (a, b) = (seq.velocities(), rt.velocities());
         let same = a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
         assert!(same, "{route}, {} joints, tick {k}: q̇ differs", s.dof());
         assert_eq!(gamma.to_bits(), rt.gamma().to_bits(), "{route} tick {k}: γ");
+        let bits = |g: &[f64]| g.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&gammas), bits(rt.gammas()), "{route} tick {k}: γ_k");
+        assert_eq!(near, rt.near_singular(), "{route} tick {k}: near-singular");
         moved = moved.max(a.iter().fold(0.0, |m: f64, x| m.max(x.abs())));
     }
     let q: Vec<u64> = seq.positions().iter().map(|x| x.to_bits()).collect();

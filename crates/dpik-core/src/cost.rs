@@ -46,6 +46,18 @@ impl Cost {
         }
     }
 
+    /// The Y-node combine (ALGORITHM.md §3, §3a): adds `other`; false, and
+    /// nothing added, where it is in another form.
+    #[inline]
+    pub fn add(&mut self, other: &Cost) -> bool {
+        match (self, other) {
+            (Cost::Information(a), Cost::Information(b)) => a.add(b),
+            (Cost::SquareRoot(a), Cost::SquareRoot(b)) => a.add(b),
+            _ => return false,
+        }
+        true
+    }
+
     /// The cost at `v`.
     pub fn cost(&self, v: &Twist) -> f64 {
         match self {

@@ -76,6 +76,13 @@ pub enum Error {
     },
     /// A hold (a closed chain) asked of a task that is not relative.
     NotRelative,
+    /// A priority level out of `1..=max` (ALGORITHM.md §10).
+    Priority {
+        /// The level given.
+        level: u32,
+        /// The lowest level there may be.
+        max: u32,
+    },
 }
 
 /// The largest magnitude of any number dpik takes as input (lengths in m,
@@ -269,6 +276,10 @@ impl fmt::Display for Error {
             }
             Error::WrongPcu => write!(f, "the command is for another kind of PCU"),
             Error::NotRelative => write!(f, "only a relative task can hold a relative pose"),
+            Error::Priority { level, max } => write!(
+                f,
+                "priority level {level} does not exist: levels go from 1 (the highest) to {max}"
+            ),
         }
     }
 }

@@ -6,7 +6,7 @@
 use crate::error::all_finite;
 use crate::quadratic::{Policy, RANK_TOLERANCE, ROW};
 use crate::screw::{Screw, Twist};
-use nalgebra::{Matrix6, Vector6};
+use nalgebra::{Matrix6, SMatrix, Vector6};
 
 /// A 6×6 upper triangular matrix stored as its 21-number upper triangle, row
 /// by row: `(0,0) (0,1) … (0,5) (1,1) … (5,5)` (the layout of
@@ -277,12 +277,94 @@ impl Factor {
         })
     }
 
+    /// A joint's pull on this cost, `‖R s‖²` (`sᵀ P s` of the information
+    /// form; ALGORITHM.md §10).
+    #[inline]
+    pub fn pull(&self, s: &Screw) -> f64 {
+        self.r.mul_vec(s.twist()).norm_squared()
+    }
+
+    /// Substitutes a joint's policy `q̇ = k0 − kᵀ V` into the cost of its
+    /// link's twist `V + s q̇` (ALGORITHM.md §10, square-root form):
+    /// `‖R (V + s q̇) − z‖² = ‖(R − a kᵀ) V − (z − a k0)‖²` with `a = R s`,
+    /// made upper triangular again by Householder reflections (six rows
+    /// stay six: `ρ` does not change).
+    pub fn substitute(&mut self, s: &Screw, policy: &Policy) {
+        let a = self.r.mul_vec(s.twist());
+        let mut m = SMatrix::<f64, 6, 7>::zeros();
+        for i in 0..6 {
+            for j in 0..6 {
+                m[(i, j)] = self.r.get(i, j) - a[i] * policy.k[j];
+            }
+            m[(i, 6)] = self.z[i] - a[i] * policy.k0;
+        }
+        triangularize(&mut m, 6);
+        for i in 0..6 {
+            for j in i..6 {
+                self.r.0[ROW[i] + j - i] = m[(i, j)];
+            }
+            self.z[i] = m[(i, 6)];
+        }
+    }
+
+    /// Adds a joint's damping `μ q̇²` under its policy, `‖√μ (kᵀ V − k0)‖²`
+    /// (ALGORITHM.md §10: the lowest level's, where a higher one eliminated
+    /// the joint): one row folded in, its `μ (‖k‖² + 1)` added to the
+    /// scale (a cost with rows in it has a scale, so that the lowest level's
+    /// rank decision has one).
+    pub fn add_damping(&mut self, mu: f64, policy: &Policy) {
+        let w = libm::sqrt(mu);
+        let k = &policy.k;
+        let mut row = [[
+            w * k[0],
+            w * k[1],
+            w * k[2],
+            w * k[3],
+            w * k[4],
+            w * k[5],
+            w * policy.k0,
+        ]];
+        self.scale += mu * (k.norm_squared() + 1.0);
+        self.fold(&mut row, false);
+    }
+
     /// True if every number is finite.
     #[inline]
     pub fn is_finite(&self) -> bool {
         all_finite(&self.r.0)
             && all_finite(self.z.as_slice())
             && (self.rho + self.scale).is_finite()
+    }
+}
+
+/// Makes the first `cols` columns of `a` upper triangular by one Householder
+/// reflection per column, applied to every column (zeros set exactly).
+pub(crate) fn triangularize<const R: usize, const C: usize>(
+    a: &mut SMatrix<f64, R, C>,
+    cols: usize,
+) {
+    for j in 0..cols.min(R) {
+        let sigma: f64 = (j + 1..R).map(|i| a[(i, j)] * a[(i, j)]).sum();
+        if sigma == 0.0 {
+            continue;
+        }
+        let alpha = a[(j, j)];
+        let norm = libm::sqrt(alpha * alpha + sigma);
+        let beta = if alpha > 0.0 { -norm } else { norm };
+        let v0 = alpha - beta;
+        let f = 2.0 / (v0 * v0 + sigma);
+        for c in j + 1..C {
+            let dot = v0 * a[(j, c)] + (j + 1..R).map(|i| a[(i, c)] * a[(i, j)]).sum::<f64>();
+            let g = f * dot;
+            a[(j, c)] -= g * v0;
+            for i in j + 1..R {
+                a[(i, c)] -= g * a[(i, j)];
+            }
+        }
+        a[(j, j)] = beta;
+        for i in j + 1..R {
+            a[(i, j)] = 0.0;
+        }
     }
 }
 

@@ -27,6 +27,7 @@ mod cost;
 mod error;
 mod factor;
 pub mod kinematics;
+pub mod levels;
 pub mod message;
 pub mod pcu;
 mod quadratic;
@@ -38,6 +39,7 @@ mod wide;
 pub use error::{check_numbers, Error, Input, TrajectoryFault, MAX_MAGNITUDE};
 pub use factor::{Factor, Row, Tri6};
 pub use kinematics::{pose_error, JointKind, JointModel, Limits, Pose};
+pub use levels::{total, MAX_LEVELS, SINGULAR_BELOW};
 pub use message::{
     Command, Cost, Coupled, DecodeError, Down, FaultKind, FromPcu, Injection, PcuId, Report,
     Status, TickDone, Up, UpFrame,

@@ -300,6 +300,49 @@ impl Quadratic {
             .then_some(policy)
     }
 
+    /// A joint's pull on this cost: `sᵀ P s`, how much its `q̇` can change
+    /// it (ALGORITHM.md §10's `a_k`).
+    #[inline]
+    pub fn pull(&self, s: &Screw) -> f64 {
+        let s = s.twist();
+        s.dot(&self.p.mul_vec(s))
+    }
+
+    /// Substitutes a joint's policy `q̇ = k0 − kᵀ V` into the cost of its
+    /// link's twist `V + s q̇`, leaving the cost of its parent's twist `V`
+    /// (ALGORITHM.md §10, a level below the one that eliminated the joint):
+    /// with `M = I − s kᵀ`, `m = s k0`: `P ← MᵀPM`, `r ← Mᵀ(r − P m)`,
+    /// `γ ← mᵀPm − 2 rᵀm + γ`. The scale stays: it is the level's tasks'.
+    #[inline]
+    pub fn substitute(&mut self, s: &Screw, policy: &Policy) {
+        let s = s.twist();
+        let u = self.p.mul_vec(s);
+        let c = s.dot(&u);
+        let sr = s.dot(&self.r);
+        let (k, k0) = (&policy.k, policy.k0);
+        let mut at = 0;
+        for i in 0..6 {
+            for j in i..6 {
+                self.p.0[at] += c * k[i] * k[j] - u[i] * k[j] - k[i] * u[j];
+                at += 1;
+            }
+        }
+        self.r -= u * k0 + k * (sr - c * k0);
+        self.gamma += k0 * (c * k0 - 2.0 * sr);
+    }
+
+    /// Adds a joint's damping `μ q̇²` under its policy, `μ (k0 − kᵀ V)²`
+    /// (ALGORITHM.md §10: the lowest level's, where a higher one eliminated
+    /// the joint), its `μ (‖k‖² + 1)` added to the scale (a cost with rows
+    /// in it has a scale, so that the lowest level's rank decision has one).
+    #[inline]
+    pub fn add_damping(&mut self, mu: f64, policy: &Policy) {
+        self.scale += mu * (policy.k.norm_squared() + 1.0);
+        self.p.add_outer(mu, &policy.k);
+        self.r += policy.k * (mu * policy.k0);
+        self.gamma += mu * policy.k0 * policy.k0;
+    }
+
     /// True if every number is finite.
     #[inline]
     pub fn is_finite(&self) -> bool {

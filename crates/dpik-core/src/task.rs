@@ -5,6 +5,7 @@
 use crate::error::{check_numbers, Error, Input, TrajectoryFault};
 use crate::factor::{Factor, Row};
 use crate::kinematics::{pose_error, Pose};
+use crate::levels::MAX_LEVELS;
 use crate::quadratic::Quadratic;
 use crate::screw::{twist_at, Twist};
 use crate::trajectory::Trajectory;
@@ -279,6 +280,8 @@ pub struct Task {
     theta: Vector6<f64>,
     /// For a relative task (ALGORITHM.md §9), the other body.
     partner: Option<Partner>,
+    /// Its priority level (ALGORITHM.md §10): 1 the highest.
+    priority: u8,
 }
 
 /// The other body `b` of a relative task, as the task's PCU (on `a`) knows it.
@@ -310,6 +313,7 @@ impl Task {
             point: Vector3::zeros(),
             theta: Vector6::zeros(),
             partner: None,
+            priority: 1,
         })
     }
 
@@ -324,6 +328,7 @@ impl Task {
             point: Vector3::zeros(),
             theta: Vector6::zeros(),
             partner: None,
+            priority: 1,
         }
     }
 
@@ -473,7 +478,28 @@ impl Task {
         let mut t = Task::new(self.selection, tool)?;
         t.weights = self.weights;
         t.reference = self.reference;
+        t.priority = self.priority;
         Ok(t)
+    }
+
+    /// The task at priority level `level` (ALGORITHM.md §10), 1 (the
+    /// highest, and every task's unless told) to [`MAX_LEVELS`]: it is met
+    /// as well as it can be within the freedom that the tasks of the levels
+    /// above leave.
+    pub fn with_priority(mut self, level: u32) -> Result<Task, Error> {
+        if level == 0 || level as usize > MAX_LEVELS {
+            return Err(Error::Priority {
+                level,
+                max: MAX_LEVELS as u32,
+            });
+        }
+        self.priority = level as u8;
+        Ok(self)
+    }
+
+    /// Its priority level: 1 the highest.
+    pub fn priority(&self) -> u32 {
+        u32::from(self.priority)
     }
 
     /// Rows `m` of `H`.

@@ -9,7 +9,7 @@
 
 use crate::cost::Cost;
 use crate::error::all_finite;
-use crate::factor::{Factor, Row, Tri6};
+use crate::factor::{triangularize, Factor, Row, Tri6};
 use crate::quadratic::{Form, Policy, Quadratic, Sym6, RANK_TOLERANCE, ROW};
 use crate::screw::{Screw, Twist};
 use nalgebra::{Matrix6, SMatrix, SVector, Vector6};
@@ -83,34 +83,6 @@ impl Map {
         all_finite(self.g.as_slice())
             && all_finite(self.f.as_slice())
             && all_finite(self.offset.as_slice())
-    }
-}
-
-/// Makes the first `cols` columns of `a` upper triangular by one Householder
-/// reflection per column, applied to every column (zeros set exactly).
-fn triangularize<const R: usize, const C: usize>(a: &mut SMatrix<f64, R, C>, cols: usize) {
-    for j in 0..cols.min(R) {
-        let sigma: f64 = (j + 1..R).map(|i| a[(i, j)] * a[(i, j)]).sum();
-        if sigma == 0.0 {
-            continue;
-        }
-        let alpha = a[(j, j)];
-        let norm = libm::sqrt(alpha * alpha + sigma);
-        let beta = if alpha > 0.0 { -norm } else { norm };
-        let v0 = alpha - beta;
-        let f = 2.0 / (v0 * v0 + sigma);
-        for c in j + 1..C {
-            let dot = v0 * a[(j, c)] + (j + 1..R).map(|i| a[(i, c)] * a[(i, j)]).sum::<f64>();
-            let g = f * dot;
-            a[(j, c)] -= g * v0;
-            for i in j + 1..R {
-                a[(i, c)] -= g * a[(i, j)];
-            }
-        }
-        a[(j, j)] = beta;
-        for i in j + 1..R {
-            a[(i, j)] = 0.0;
-        }
     }
 }
 
@@ -309,6 +281,76 @@ impl Wide {
         (out.0.k.sum() + out.0.k0 + out.1.sum() + self.c)
             .is_finite()
             .then_some(out)
+    }
+
+    /// A joint's pull on this cost, its `s` padded to `(s, 0)`: `sᵀ P₁₁ s`,
+    /// or `‖R[:, :6] s‖²` in square-root form (ALGORITHM.md §10's `a_k`).
+    pub fn pull(&self, form: Form, s: &Screw) -> f64 {
+        let a: Vec12 = self.m.fixed_columns::<6>(0) * s.twist();
+        match form {
+            Form::Information => s.twist().dot(&a.fixed_rows::<6>(0)),
+            Form::SquareRoot => a.norm_squared(),
+        }
+    }
+
+    /// Substitutes a joint's policy `q̇ = k0 − k₁ᵀ V − k₂ᵀ V_o` into the cost
+    /// of `(V + s q̇, V_o)`, leaving the cost of `(V, V_o)` (ALGORITHM.md
+    /// §10 on a coupled path): with `ŝ = (s, 0)`, `k = (k₁, k₂)`, as
+    /// [`Quadratic::substitute`] in 12 dimensions, or in square-root form
+    /// `[R − (R ŝ) kᵀ | z − (R ŝ) k0]` made triangular again.
+    pub fn substitute(&mut self, form: Form, s: &Screw, policy: &Policy, k2: &Twist) {
+        let k = Vec12::from_fn(|i, _| if i < 6 { policy.k[i] } else { k2[i - 6] });
+        let k0 = policy.k0;
+        let u: Vec12 = self.m.fixed_columns::<6>(0) * s.twist();
+        match form {
+            Form::Information => {
+                let c = s.twist().dot(&u.fixed_rows::<6>(0));
+                let sr = s.twist().dot(&self.v.fixed_rows::<6>(0));
+                self.m += (k * k.transpose()) * c - u * k.transpose() - k * u.transpose();
+                self.v -= u * k0 + k * (sr - c * k0);
+                self.c += k0 * (c * k0 - 2.0 * sr);
+            }
+            Form::SquareRoot => {
+                let mut a = SMatrix::<f64, WIDE, 13>::zeros();
+                for i in 0..WIDE {
+                    for j in 0..WIDE {
+                        a[(i, j)] = self.m[(i, j)] - u[i] * k[j];
+                    }
+                    a[(i, WIDE)] = self.v[i] - u[i] * k0;
+                }
+                triangularize(&mut a, WIDE);
+                for i in 0..WIDE {
+                    for j in 0..WIDE {
+                        self.m[(i, j)] = a[(i, j)];
+                    }
+                    self.v[i] = a[(i, WIDE)];
+                }
+            }
+        }
+    }
+
+    /// Adds a joint's damping `μ q̇²` under its policy on a coupled path,
+    /// `μ (k0 − k₁ᵀ V − k₂ᵀ V_o)²` (ALGORITHM.md §10: the lowest level's),
+    /// its `μ (‖k‖² + 1)` added to the scale as in [`Quadratic::add_damping`].
+    pub fn add_damping(&mut self, form: Form, mu: f64, policy: &Policy, k2: &Twist) {
+        let k = Vec12::from_fn(|i, _| if i < 6 { policy.k[i] } else { k2[i - 6] });
+        self.scale += mu * (k.norm_squared() + 1.0);
+        match form {
+            Form::Information => {
+                self.m += (k * k.transpose()) * mu;
+                self.v += k * (mu * policy.k0);
+                self.c += mu * policy.k0 * policy.k0;
+            }
+            Form::SquareRoot => {
+                let w = libm::sqrt(mu);
+                let mut row = [0.0; WIDE + 1];
+                for i in 0..WIDE {
+                    row[i] = w * k[i];
+                }
+                row[WIDE] = w * policy.k0;
+                self.fold(&[row]);
+            }
+        }
     }
 
     /// The cost of `(V_o, V)` from the cost of `(V, V_o)` (ALGORITHM.md §9

@@ -7,7 +7,9 @@
 //! `min ‖W^½(θ̄ − H J q̇)‖² + Σ μ_i q̇_i²` solved by a Householder QR of the
 //! augmented system `[W^½ H J; diag √μ] q̇ ≈ [W^½ θ̄; 0]` (no normal equations,
 //! so no squared condition number), or by a complete orthogonal
-//! decomposition where some `μ_i = 0`.
+//! decomposition where some `μ_i = 0`. With tasks at several priority
+//! levels (ALGORITHM.md §10) it is the lexicographic least squares by
+//! successive null-space projections ([`solve`]'s doc has the rank rule).
 //!
 //! [`Centralized`] is the fastest centralized route we can write from the
 //! same state, for the benchmark: forward kinematics, stacked Jacobian and a
@@ -24,15 +26,23 @@ use nalgebra::{DMatrix, DVector, Vector3, Vector6};
 pub struct Solution {
     /// `q̇*` in the order of `q` (rad/s or m/s).
     pub qdot: DVector<f64>,
-    /// The optimal cost: weighted task residual plus damping.
+    /// The optimal cost: weighted task residual plus damping (summed over
+    /// the levels).
     pub cost: f64,
+    /// Each priority level's optimal cost, level 1 first: its tasks'
+    /// weighted residual, the lowest level's with the damping.
+    pub costs: Vec<f64>,
     /// The stacked, weighted task Jacobian `W^½ H J` (rows × dof).
     pub jacobian: DMatrix<f64>,
 }
 
 /// The stacked system of the tasks at `q`: rows `W^½ H_t J_t` and `W^½ θ̄_t`.
-fn stack(s: &Structure, q: &[f64], tasks: &[TaskSpec]) -> Result<(DMatrix<f64>, DVector<f64>)> {
-    let rows: usize = tasks.iter().map(|t| t.task.rows()).sum();
+fn stack<'a>(
+    s: &Structure,
+    q: &[f64],
+    tasks: impl Iterator<Item = &'a TaskSpec> + Clone,
+) -> Result<(DMatrix<f64>, DVector<f64>)> {
+    let rows: usize = tasks.clone().map(|t| t.task.rows()).sum();
     let mut a = DMatrix::zeros(rows, s.dof());
     let mut b = DVector::zeros(rows);
     let mut at = 0;
@@ -71,6 +81,17 @@ fn stack(s: &Structure, q: &[f64], tasks: &[TaskSpec]) -> Result<(DMatrix<f64>, 
 /// Householder QR of `[W^½HJ; diag √μ]` where every μ > 0, else the
 /// minimum-norm minimizer by a complete orthogonal decomposition (with
 /// μ = 0 the minimizer is not unique; the minimum is).
+///
+/// With tasks at `L > 1` priority levels (ALGORITHM.md §10), the
+/// lexicographic least squares with the damping at the lowest level, by
+/// successive null-space projections: `x = 0`, `N = I`; for each strict
+/// level `k < L`, `z` the minimum-norm minimizer of `‖A_k N z − (b_k − A_k
+/// x)‖²` (`A_k`, `b_k` the level's stacked rows), `x ← x + N z`, `N ← N ·
+/// null(A_k N)`; then the lowest level with `diag √μ` rows over the same
+/// `N`. The rank rule is the PCUs' in its centralized form: a direction
+/// counts where its squared magnitude (a pivot of the QR with column
+/// pivoting) exceeds [`dpik_core::RANK_TOLERANCE`] times the level's scale
+/// `‖A_k‖²_F`.
 pub fn solve(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> Result<Solution> {
     if mu.len() != s.dof() {
         return Err(Error::Dimension {
@@ -79,37 +100,161 @@ pub fn solve(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> Result
             got: mu.len(),
         });
     }
-    let (jw, bw) = stack(s, q, tasks)?;
-    let (m, n) = jw.shape();
-    // The damping rows √μ_j e_jᵀ, only where μ_j > 0 (a row of zeros adds
-    // nothing to the problem).
-    let damped: Vec<usize> = (0..n).filter(|&j| mu[j] > 0.0).collect();
-    let mut a = DMatrix::zeros(m + damped.len(), n);
-    a.view_mut((0, 0), (m, n)).copy_from(&jw);
-    for (row, &j) in damped.iter().enumerate() {
-        a[(m + row, j)] = mu[j].sqrt();
+    let levels = crate::tasks::levels(tasks);
+    let (jw, bw) = stack(s, q, tasks.iter())?;
+    let n = s.dof();
+    // The strict levels, each within the freedom of those above.
+    let mut x = DVector::zeros(n);
+    let mut null = DMatrix::identity(n, n);
+    let mut costs = Vec::with_capacity(levels);
+    for level in 1..levels {
+        let (a, b) = stack(
+            s,
+            q,
+            tasks.iter().filter(|t| t.task.priority() as usize == level),
+        )?;
+        let tol = dpik_core::RANK_TOLERANCE * a.norm_squared();
+        let an = &a * &null;
+        let residual = &b - &a * &x;
+        if null.ncols() > 0 && an.nrows() > 0 {
+            let (z, _) = least_squares(an.clone(), &residual, Some(tol));
+            x += &null * z;
+            null = &null * null_space(&an, tol);
+        }
+        costs.push((&a * &x - &b).norm_squared());
     }
-    let mut b = DVector::zeros(m + damped.len());
-    b.rows_mut(0, m).copy_from(&bw);
-    let (qdot, cost) = if n == 0 {
-        (DVector::zeros(0), b.norm_squared())
-    } else if damped.len() == n {
-        let qr = a.clone().qr();
-        let qtb = qr.q().transpose() * &b;
-        let qdot = qr
-            .r()
-            .solve_upper_triangular(&qtb)
-            .expect("R has the positive diagonal of √μ"); // ok: μ > 0
-        let cost = (&a * &qdot - &b).norm_squared();
-        (qdot, cost)
+    // The lowest level, with the damping rows √μ_j e_jᵀ (only where
+    // μ_j > 0: a row of zeros adds nothing), over what is left.
+    let (a, b) = if levels == 1 {
+        (jw.clone(), bw.clone())
     } else {
-        least_squares(a, &b)
+        stack(
+            s,
+            q,
+            tasks
+                .iter()
+                .filter(|t| t.task.priority() as usize == levels),
+        )?
+    };
+    let m = a.nrows();
+    let damped: Vec<usize> = (0..n).filter(|&j| mu[j] > 0.0).collect();
+    let mut full = DMatrix::zeros(m + damped.len(), n);
+    full.view_mut((0, 0), (m, n)).copy_from(&a);
+    for (row, &j) in damped.iter().enumerate() {
+        full[(m + row, j)] = mu[j].sqrt();
+    }
+    let mut rhs = DVector::zeros(m + damped.len());
+    rhs.rows_mut(0, m).copy_from(&b);
+    let qdot = if levels == 1 {
+        let (qdot, cost) = lowest(full, &rhs, damped.len() == n, None);
+        costs.push(cost);
+        qdot
+    } else {
+        let target = &rhs - &full * &x;
+        // The PCUs' rank rule where μ = 0: RANK_TOLERANCE of the scale.
+        let tol = dpik_core::RANK_TOLERANCE * full.norm_squared();
+        let (z, _) = lowest(&full * &null, &target, damped.len() == n, Some(tol));
+        let qdot = x + &null * z;
+        costs.push((&full * &qdot - &rhs).norm_squared());
+        qdot
     };
     Ok(Solution {
         qdot,
-        cost,
+        cost: costs.iter().sum(),
+        costs,
         jacobian: jw,
     })
+}
+
+/// Each priority level's cost at joint velocities `qdot` (the order of
+/// `q`), level 1 first: its tasks' weighted residual `‖W^½(θ̄ − H J q̇)‖²`,
+/// the lowest level's plus `Σ μ_i q̇_i²` — what [`solve`] minimizes, level
+/// by level, to judge a `q̇` found otherwise.
+pub fn costs_at(
+    s: &Structure,
+    q: &[f64],
+    tasks: &[TaskSpec],
+    mu: &[f64],
+    qdot: &[f64],
+) -> Result<Vec<f64>> {
+    for (what, got) in [("damping", mu.len()), ("joint velocities", qdot.len())] {
+        if got != s.dof() {
+            return Err(Error::Dimension {
+                what,
+                expected: s.dof(),
+                got,
+            });
+        }
+    }
+    let levels = crate::tasks::levels(tasks);
+    let x = DVector::from_column_slice(qdot);
+    (1..=levels)
+        .map(|level| {
+            let (a, b) = stack(
+                s,
+                q,
+                tasks.iter().filter(|t| t.task.priority() as usize == level),
+            )?;
+            let damping: f64 = if level == levels {
+                mu.iter().zip(qdot).map(|(m, v)| m * v * v).sum()
+            } else {
+                0.0
+            };
+            Ok((&a * &x - &b).norm_squared() + damping)
+        })
+        .collect()
+}
+
+/// The lowest level's least squares `‖A x − b‖²`, `A` holding the damping
+/// rows: by Householder QR where they make `A` of full column rank (every
+/// joint damped), else [`least_squares`] (at `tol`, if given).
+fn lowest(
+    a: DMatrix<f64>,
+    b: &DVector<f64>,
+    full_rank: bool,
+    tol: Option<f64>,
+) -> (DVector<f64>, f64) {
+    if a.ncols() == 0 {
+        (DVector::zeros(0), b.norm_squared())
+    } else if full_rank {
+        let qr = a.clone().qr();
+        let qtb = qr.q().transpose() * b;
+        let x = qr
+            .r()
+            .solve_upper_triangular(&qtb)
+            .expect("R has full rank: the damping rows do"); // ok: μ > 0
+        let cost = (&a * &x - b).norm_squared();
+        (x, cost)
+    } else {
+        least_squares(a, b, tol)
+    }
+}
+
+/// An orthonormal basis of the null space of `a` (m × r), r × (r − rank),
+/// with the rank of [`least_squares`] at tolerance `tol`: from the
+/// Householder QR with column pivoting of `[aᵀ 0]` (r × (m + r), so that
+/// its `Q` is square), the columns of `Q` beyond the rank.
+fn null_space(a: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
+    let (m, r) = a.shape();
+    let mut padded = DMatrix::zeros(r, m + r);
+    padded.view_mut((0, 0), (r, m)).copy_from(&a.transpose());
+    let qr = padded.col_piv_qr();
+    let rank = rank_of(&qr.r(), Some(tol));
+    qr.q().columns(rank, r - rank).into_owned()
+}
+
+/// The rank of an upper-triangular `R` from a pivoted QR: the leading
+/// diagonal entries with `R_ii² > tol`, or, without a tolerance, `|R_ii| >
+/// 1e-12 |R_00|`.
+fn rank_of(r: &DMatrix<f64>, tol: Option<f64>) -> usize {
+    let first = r.get((0, 0)).map_or(0.0, |x| x.abs());
+    let keep = |d: f64| match tol {
+        Some(t) => d * d > t,
+        None => d.abs() > 1e-12 * first,
+    };
+    (0..r.nrows().min(r.ncols()))
+        .take_while(|&i| keep(r[(i, i)]))
+        .count()
 }
 
 /// The minimum-norm minimizer of `‖A x − b‖²` where `A` may be
@@ -117,17 +262,15 @@ pub fn solve(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> Result
 /// Householder QR with column pivoting, `A P = Q [R₁₁ R₁₂; 0 0]` with the
 /// rank where `R`'s diagonal stays above 1e-12 of its first entry, then the
 /// QR of `[R₁₁ R₁₂]ᵀ = Z T`, so that `x = P Z T⁻ᵀ (Qᵀb)₁`; the minimum is
-/// `‖(Qᵀb)` beyond the rank`‖²` (no cancellation). Not nalgebra 0.35's SVD,
+/// `‖(Qᵀb)` beyond the rank`‖²` (no cancellation); with a tolerance, the
+/// rank is where `R_ii² > tol` ([`rank_of`]). Not nalgebra 0.35's SVD,
 /// whose singular values are wrong for some matrices (nalgebra #1172; the
 /// unit test below is one).
-fn least_squares(a: DMatrix<f64>, b: &DVector<f64>) -> (DVector<f64>, f64) {
+fn least_squares(a: DMatrix<f64>, b: &DVector<f64>, tol: Option<f64>) -> (DVector<f64>, f64) {
     let n = a.ncols();
     let qr = a.col_piv_qr();
     let r = qr.r();
-    let first = r.get((0, 0)).map_or(0.0, |x| x.abs());
-    let rank = (0..r.nrows())
-        .take_while(|&i| r[(i, i)].abs() > 1e-12 * first)
-        .count();
+    let rank = rank_of(&r, tol);
     let mut qtb = b.clone();
     qr.q_tr_mul(&mut qtb);
     let mut x = DVector::zeros(n);
@@ -367,7 +510,7 @@ mod tests {
         // 0.35's SVD with singular vectors returns σ₁ = 4.54 here, not √15.
         let a = DMatrix::from_element(3, 5, 1.0);
         let b = DVector::from_vec(vec![1.0, 2.0, 3.0]);
-        let (x, cost) = least_squares(a.clone(), &b);
+        let (x, cost) = least_squares(a.clone(), &b, None);
         // The projection of b is (2, 2, 2): the residual (−1, 0, 1).
         assert!((cost - 2.0).abs() < 1e-14, "cost {cost}");
         // The minimum-norm minimizer: x = 0.4 everywhere (A x = 2).
@@ -375,12 +518,12 @@ mod tests {
         assert!(((&a * &x - &b).norm_squared() - cost).abs() < 1e-14);
         // Full rank, tall: the usual solution; no rows: zero.
         let a = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 2.0, 1.0, 1.0]);
-        let (x, cost) = least_squares(a.clone(), &b);
+        let (x, cost) = least_squares(a.clone(), &b, None);
         let normal = (a.transpose() * &a).try_inverse().unwrap() * a.transpose() * &b;
         assert!(
             (&x - &normal).norm() < 1e-14 && ((&a * &x - &b).norm_squared() - cost).abs() < 1e-14
         );
-        let (x, cost) = least_squares(DMatrix::zeros(0, 3), &DVector::zeros(0));
+        let (x, cost) = least_squares(DMatrix::zeros(0, 3), &DVector::zeros(0), None);
         assert_eq!((x, cost), (DVector::zeros(3), 0.0));
     }
 }

@@ -121,6 +121,16 @@ impl TaskSpec {
     }
 }
 
+/// The priority levels of a network of `tasks` (ALGORITHM.md §10): the
+/// lowest level (the largest number) any of them is at, 1 without tasks.
+pub fn levels(tasks: &[TaskSpec]) -> usize {
+    tasks
+        .iter()
+        .map(|t| t.task.priority() as usize)
+        .max()
+        .unwrap_or(1)
+}
+
 /// For each task of `tasks` (in the order given), the PCU of `network` that
 /// owns its body and the task's slot among that PCU's tasks.
 pub fn slots(

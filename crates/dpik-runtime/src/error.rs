@@ -49,6 +49,15 @@ pub enum Error {
         /// The value given.
         value: f64,
     },
+    /// Tasks at several priority levels in the information form.
+    #[error(
+        "tasks at {levels} priority levels need the square-root form (ALGORITHM.md §10): \
+         in the information form, the rounding of a level already met is above the rank rule"
+    )]
+    InformationForm {
+        /// The network's levels.
+        levels: usize,
+    },
     /// The transport failed (shared memory, a channel).
     #[error("transport: {0}")]
     Transport(#[from] dpik_transport::TransportError),

@@ -24,6 +24,16 @@ pub trait Drive {
     fn velocities(&self) -> Vec<f64>;
     /// The root's γ of the last tick.
     fn gamma(&self) -> f64;
+    /// The root's `γ_k` of the last tick, one per priority level, level 1
+    /// first (ALGORITHM.md §10).
+    fn gammas(&self) -> Vec<f64> {
+        vec![self.gamma()]
+    }
+    /// Where the last tick found a strict priority level near-singular:
+    /// (joint index in `q`, level).
+    fn near_singular(&self) -> Vec<(usize, u32)> {
+        Vec::new()
+    }
     /// Joints (indices in `q`) that clamped their q̇ to their limits in the
     /// last tick.
     fn clamped(&self) -> Vec<usize>;
@@ -512,6 +522,9 @@ pub enum EventKind {
     Interrupted,
     /// The targets are out of reach.
     Unreachable,
+    /// A strict priority level is near-singular at some joints (its gains
+    /// are large; ALGORITHM.md §10).
+    NearSingular,
     /// Modules joined the structure.
     Joined,
     /// Modules left the structure (asked to, or were lost).
@@ -530,6 +543,7 @@ impl EventKind {
             EventKind::Fault => "fault",
             EventKind::Interrupted => "interrupted",
             EventKind::Unreachable => "unreachable",
+            EventKind::NearSingular => "near-singular",
             EventKind::Joined => "joined",
             EventKind::Left => "left",
             EventKind::Refused => "refused",

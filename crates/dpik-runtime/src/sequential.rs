@@ -15,6 +15,7 @@
 use crate::error::{Error, Result};
 use crate::motion::Drive;
 use crate::units::{Layout, Pcus};
+use dpik_core::levels;
 use dpik_core::{
     Coupled, Down, Form, JointPcu, PathEnd, Pcu, Pose, PoseError, Reference, Status, Task, Twist,
     Up,
@@ -45,8 +46,16 @@ pub struct TickReport {
     /// The tick number (1 for the first).
     pub tick: u64,
     /// The root's `γ`: the optimal cost of the tick, residual task error plus
-    /// damping (ALGORITHM.md §3).
+    /// damping (ALGORITHM.md §3), summed over the priority levels.
     pub gamma: f64,
+    /// Each priority level's `γ_k`, level 1 first (ALGORITHM.md §10): its
+    /// optimal cost, the lowest level's with the damping. One entry with
+    /// one level.
+    pub gammas: Vec<f64>,
+    /// Where a strict priority level was near-singular (ALGORITHM.md §10):
+    /// (joint index in `q`, level), sorted; empty where the tick is the
+    /// exact lexicographic optimum.
+    pub near_singular: Vec<(usize, u32)>,
     /// Per task, `‖θ̄ − H X(p) V‖²_W` with the twist the joints produced.
     pub task_residuals: Vec<f64>,
     /// Per PCU (network order), the messages and bytes it sent: nothing for
@@ -77,6 +86,8 @@ pub struct Sequential {
     sides: Vec<(Coupled, Coupled)>,
     /// Per task: the PCU of a relative task's other body.
     partner: Vec<Option<usize>>,
+    /// The network's priority levels (ALGORITHM.md §10).
+    levels: usize,
     report: TickReport,
 }
 
@@ -105,13 +116,15 @@ impl Sequential {
     /// each task on the PCU that owns its body, and runs the pose-only pass
     /// from the neutral configuration. The messages take the form the
     /// dampings ask for ([`Form::for_damping`]: square-root if some μ_i is
-    /// below [`Form::SQUARE_ROOT_BELOW`]).
+    /// below [`Form::SQUARE_ROOT_BELOW`]), and the square-root form where
+    /// the tasks are at several priority levels (ALGORITHM.md §10).
     pub fn new(structure: &Structure, tasks: &[TaskSpec], damping: &Damping) -> Result<Sequential> {
         Sequential::build(structure, tasks, damping, None)
     }
 
     /// As [`Sequential::new`], with the messages in `form` whatever the
-    /// dampings (ALGORITHM.md §3, §3a).
+    /// dampings (ALGORITHM.md §3, §3a); [`Error::InformationForm`] for the
+    /// information form with tasks at several priority levels.
     pub fn with_form(
         structure: &Structure,
         tasks: &[TaskSpec],
@@ -162,6 +175,7 @@ impl Sequential {
             couplings,
             roles,
             partner,
+            levels: dpik_model::tasks::levels(tasks),
             report: TickReport {
                 task_residuals: vec![0.0; tasks.len()],
                 traffic: vec![Traffic::default(); n],
@@ -261,9 +275,9 @@ impl Sequential {
                 up_messages: up + up_c,
                 down_messages: down + down_c,
                 coupled_messages: up_c + down_c,
-                bytes: up * Up::SIZE as u32
+                bytes: up * Up::wire_size(self.levels) as u32
                     + down * Down::SIZE as u32
-                    + (up_c + down_c) * Coupled::SIZE as u32,
+                    + (up_c + down_c) * Coupled::wire_size(self.levels) as u32,
             };
         }
         self.scratch = core::mem::replace(&mut self.busy, busy);
@@ -426,6 +440,18 @@ impl Sequential {
             .map_or((f64::NAN, Status::OK), |r| (r.gamma(), r.status()));
         self.report.tick = root.tick();
         self.report.gamma = gamma;
+        self.report.gammas.clear();
+        if let Some(r) = root.root() {
+            self.report.gammas.extend_from_slice(r.gammas());
+        }
+        let mut found = core::mem::take(&mut self.report.near_singular);
+        found.clear();
+        if self.levels > 1 {
+            for (i, j) in self.joints().enumerate() {
+                found.extend(levels::listed(j.near_singular()).map(|l| (i, l)));
+            }
+        }
+        self.report.near_singular = found;
         if let Some((kind, pcu)) = root_status.fault_kind() {
             return Err(Error::Fault {
                 tick: root.tick(),
@@ -470,6 +496,14 @@ impl Drive for Sequential {
 
     fn gamma(&self) -> f64 {
         self.report.gamma
+    }
+
+    fn gammas(&self) -> Vec<f64> {
+        self.report.gammas.clone()
+    }
+
+    fn near_singular(&self) -> Vec<(usize, u32)> {
+        self.report.near_singular.clone()
     }
 
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {

@@ -90,7 +90,16 @@ impl Spec {
             per_node[network.owner[body]].push(task);
         }
         let q0 = structure.neutral();
-        let form = form.unwrap_or_else(|| Form::for_damping(mu.iter().copied()));
+        let levels = dpik_model::tasks::levels(tasks);
+        // Several levels: the square-root form (dpik_core::levels).
+        let form = match form {
+            Some(Form::Information) if levels > 1 => {
+                return Err(Error::InformationForm { levels });
+            }
+            Some(form) => form,
+            None if levels > 1 => Form::SquareRoot,
+            None => Form::for_damping(mu.iter().copied()),
+        };
         let specs: Vec<Spec> = network
             .nodes
             .iter()
@@ -98,13 +107,24 @@ impl Spec {
             .map(|(node, tasks)| {
                 let id = node.id;
                 let params = match node.kind {
-                    PcuKind::Root => Params::Root { id, form, tasks },
-                    PcuKind::YNode { .. } => Params::YNode { id, form, tasks },
+                    PcuKind::Root => Params::Root {
+                        id,
+                        form,
+                        levels,
+                        tasks,
+                    },
+                    PcuKind::YNode { .. } => Params::YNode {
+                        id,
+                        form,
+                        levels,
+                        tasks,
+                    },
                     PcuKind::Joint { joint } => {
                         let j = &structure.joints()[joint];
                         Params::Joint {
                             id,
                             form,
+                            levels,
                             model: j.model,
                             limits: j.limits,
                             damping: mu[joint],

@@ -18,7 +18,7 @@
 use crate::error::{Malformed, On, Op, TResult, TransportError};
 use crate::ports::{ControlPorts, Hop, Inbound, Sizes, Transport, Wiring, WorkerPorts};
 use dpik_core::message::control::{CommandFrame, ReportFrame};
-use dpik_core::{Command, Coupled, Down, FromPcu, Up, UpFrame};
+use dpik_core::{Command, Coupled, Down, FromPcu, Up};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -33,10 +33,6 @@ use std::time::Duration;
 #[derive(Debug, Clone, Copy)]
 #[repr(transparent)]
 pub struct Wire<T>(pub T);
-// SAFETY: an up message's frame is numbers only (no pointers), every bit
-// pattern a value ([`Up::from_frame`] checks what it means), so its bytes
-// mean the same in every process of the same build.
-unsafe impl ZeroCopySend for Wire<UpFrame> {}
 // SAFETY: Down is #[repr(C)] plain data (numbers only, no pointers, every
 // bit pattern a value).
 unsafe impl ZeroCopySend for Wire<Down> {}
@@ -47,18 +43,6 @@ unsafe impl ZeroCopySend for Wire<CommandFrame> {}
 unsafe impl ZeroCopySend for Wire<ReportFrame> {}
 // SAFETY: a PCU index and a command frame: numbers only.
 unsafe impl ZeroCopySend for Wire<Addressed> {}
-// SAFETY: a number and a Coupled, #[repr(C)] plain data (numbers only).
-unsafe impl ZeroCopySend for Wire<Hopped> {}
-
-/// A coupled message and which way it goes ([`Hop::code`]).
-#[derive(Debug, Clone, Copy)]
-#[repr(C)]
-pub struct Hopped {
-    /// [`Hop::code`].
-    pub hop: u64,
-    /// The message.
-    pub msg: Coupled,
-}
 
 /// A command frame and the PCU it is for (a worker's command service
 /// serves all its PCUs).
@@ -73,6 +57,9 @@ pub struct Addressed {
 
 type Pub<T> = Publisher<ipc::Service, T, ()>;
 type Sub<T> = Subscriber<ipc::Service, T, ()>;
+type PortFactory<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type PubSubBuilder<T> = iceoryx2::service::builder::publish_subscribe::Builder<T, (), ipc::Service>;
 type Wake = Notifier<ipc::Service>;
 type CommandPub = Named<Pub<Wire<Addressed>>>;
 
@@ -238,16 +225,53 @@ impl Iceoryx2 {
         subscribers: usize,
         buffer: usize,
     ) -> TResult<Service<T>> {
+        Self::service_of(
+            node,
+            service,
+            publishers,
+            subscribers,
+            buffer,
+            |b: PubSubBuilder<T>| b.open_or_create(),
+        )
+    }
+
+    /// A publish-subscribe service of messages of `u64` words, as many as
+    /// each publisher says when it is created.
+    fn words(node: &Node<ipc::Service>, service: &str) -> TResult<Service<[u64]>> {
+        Self::service_of(
+            node,
+            service,
+            1,
+            1,
+            DATA_BUFFER,
+            |b: PubSubBuilder<[u64]>| b.open_or_create(),
+        )
+    }
+
+    /// A publish-subscribe service of `T` (sized or a slice: `open` opens or
+    /// creates it, the one step whose function differs between the two).
+    fn service_of<T: std::fmt::Debug + IceoryxSend + ?Sized, E>(
+        node: &Node<ipc::Service>,
+        service: &str,
+        publishers: usize,
+        subscribers: usize,
+        buffer: usize,
+        open: impl Fn(PubSubBuilder<T>) -> Result<PortFactory<T>, E>,
+    ) -> TResult<Service<T>>
+    where
+        E: std::error::Error + Send + Sync + 'static,
+    {
         let name: ServiceName = service.try_into().on(Op::NameService, service)?;
         let factory = retry(&name, || {
-            node.service_builder(&name)
-                .publish_subscribe::<T>()
-                .max_publishers(publishers)
-                .max_subscribers(subscribers.max(1))
-                .max_nodes(publishers + subscribers + 1)
-                .subscriber_max_buffer_size(buffer)
-                .history_size(0)
-                .open_or_create()
+            open(
+                node.service_builder(&name)
+                    .publish_subscribe::<T>()
+                    .max_publishers(publishers)
+                    .max_subscribers(subscribers.max(1))
+                    .max_nodes(publishers + subscribers + 1)
+                    .subscriber_max_buffer_size(buffer)
+                    .history_size(0),
+            )
         })?;
         Ok(Service {
             name: service.to_string(),
@@ -291,8 +315,23 @@ impl Iceoryx2 {
         node: &Node<ipc::Service>,
         from: usize,
         to: usize,
-    ) -> TResult<Service<Wire<Hopped>>> {
-        Self::pubsub(node, &format!("x/{from}/{to}"), 1, 1, DATA_BUFFER)
+    ) -> TResult<Service<[u64]>> {
+        Self::words(node, &format!("x/{from}/{to}"))
+    }
+
+    /// The up messages of PCU `from`.
+    fn up_service(node: &Node<ipc::Service>, from: usize) -> TResult<Service<[u64]>> {
+        Self::words(node, &format!("u/{from}"))
+    }
+
+    /// Words of an up message of the network's levels.
+    fn up_words(&self) -> usize {
+        Up::words(self.sizes.levels)
+    }
+
+    /// Words of a coupled message of the network's levels, with its hop.
+    fn coupled_words(&self) -> usize {
+        1 + Coupled::wire_size(self.sizes.levels) / 8
     }
 
     fn down_service(&self, node: &Node<ipc::Service>, pcu: usize) -> TResult<Service<Wire<Down>>> {
@@ -331,9 +370,9 @@ fn retry<T, E: std::error::Error + Send + Sync + 'static>(
 }
 
 /// A publish-subscribe service and its name (for errors).
-struct Service<T: std::fmt::Debug + ZeroCopySend> {
+struct Service<T: std::fmt::Debug + IceoryxSend + ?Sized> {
     name: String,
-    factory: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    factory: PortFactory<T>,
 }
 
 /// An event service and its name (for errors).
@@ -363,7 +402,51 @@ impl Event {
 /// A port and the name of its service (for errors).
 struct Named<T>(T, String);
 
-impl<T: std::fmt::Debug + ZeroCopySend> Service<T> {
+impl Service<[u64]> {
+    /// A publisher of slices of `len` words.
+    fn slice_publisher(&self, len: usize) -> TResult<Named<Pub<[u64]>>> {
+        let p = self
+            .factory
+            .publisher_builder()
+            .initial_max_slice_len(len)
+            .create();
+        Ok(Named(
+            p.on(Op::CreatePublisher, &self.name)?,
+            self.name.clone(),
+        ))
+    }
+}
+
+impl Named<Pub<[u64]>> {
+    /// Publishes `words` (copied into a sample of their length).
+    fn send_words(&self, words: &[u64]) -> TResult<()> {
+        let sample = self
+            .0
+            .loan_slice_uninit(words.len())
+            .on(Op::Send, &self.1)?;
+        sample
+            .write_from_slice(words)
+            .send()
+            .on(Op::Send, &self.1)
+            .map(|_| ())
+    }
+}
+
+impl Named<Sub<[u64]>> {
+    /// Appends every queued message, mapped by `f` from its words.
+    fn drain_words<U>(
+        &self,
+        into: &mut Vec<U>,
+        mut f: impl FnMut(&[u64]) -> TResult<U>,
+    ) -> TResult<()> {
+        while let Some(s) = self.0.receive().on(Op::Receive, &self.1)? {
+            into.push(f(&s)?);
+        }
+        Ok(())
+    }
+}
+
+impl<T: std::fmt::Debug + IceoryxSend + ?Sized> Service<T> {
     fn publisher(&self) -> TResult<Named<Pub<T>>> {
         let p = self.factory.publisher_builder().create();
         Ok(Named(
@@ -493,9 +576,10 @@ pub fn resources_of_this_process() -> Vec<PathBuf> {
 
 /// A subscription of a worker to a neighbouring worker's PCU.
 enum Inlet {
-    /// Child `from`'s up messages, for its parent `to` on port `port`.
+    /// Child `from`'s up messages, for its parent `to` on port `port`: their
+    /// words ([`Up::write_words`]).
     Up {
-        sub: Named<Sub<Wire<UpFrame>>>,
+        sub: Named<Sub<[u64]>>,
         to: usize,
         port: usize,
     },
@@ -504,9 +588,10 @@ enum Inlet {
         sub: Named<Sub<Wire<Down>>>,
         to: Vec<usize>,
     },
-    /// The coupled messages of PCU `from` to its neighbour `to`.
+    /// The coupled messages of PCU `from` to its neighbour `to`: the hop's
+    /// code, then the message's words ([`Coupled::bytes`]).
     Coupled {
-        sub: Named<Sub<Wire<Hopped>>>,
+        sub: Named<Sub<[u64]>>,
         from: usize,
         to: usize,
     },
@@ -516,11 +601,15 @@ enum Inlet {
 pub struct Iceoryx2Worker {
     _node: Node<ipc::Service>,
     /// Per PCU whose parent is in another worker.
-    up: HashMap<usize, Outlet<Wire<UpFrame>>>,
+    up: HashMap<usize, Outlet<[u64]>>,
     /// Per PCU with a child in another worker.
     down: HashMap<usize, Outlet<Wire<Down>>>,
     /// Per edge of a coupled path to another worker: (from, to).
-    coupled: HashMap<(usize, usize), Outlet<Wire<Hopped>>>,
+    coupled: HashMap<(usize, usize), Outlet<[u64]>>,
+    /// The network's priority levels: the words of its messages.
+    levels: usize,
+    /// A message's words, before they are copied into a sample.
+    words: Vec<u64>,
     /// One notifier per neighbouring worker, shared by the outlets.
     bells: Vec<Named<Wake>>,
     inlets: Vec<Inlet>,
@@ -590,7 +679,7 @@ impl Transport for Iceoryx2 {
                 coupled.insert(
                     (i, to),
                     Outlet {
-                        publisher: s.publisher()?,
+                        publisher: s.slice_publisher(self.coupled_words())?,
                         bells: vec![(bell(k)?, sent)],
                     },
                 );
@@ -604,12 +693,11 @@ impl Transport for Iceoryx2 {
             }
             if let (Some(p), Some(k)) = (w.parent, w.parent_part) {
                 if k != part {
-                    let s =
-                        Self::pubsub::<Wire<UpFrame>>(&node, &format!("u/{i}"), 1, 1, DATA_BUFFER)?;
+                    let s = Self::up_service(&node, i)?;
                     up.insert(
                         i,
                         Outlet {
-                            publisher: s.publisher()?,
+                            publisher: s.slice_publisher(self.up_words())?,
                             bells: vec![(bell(k)?, up_from(i))],
                         },
                     );
@@ -634,7 +722,7 @@ impl Transport for Iceoryx2 {
                 if k == part {
                     continue;
                 }
-                let s = Self::pubsub::<Wire<UpFrame>>(&node, &format!("u/{c}"), 1, 1, DATA_BUFFER)?;
+                let s = Self::up_service(&node, c)?;
                 inlets.push(Inlet::Up {
                     sub: s.subscriber()?,
                     to: i,
@@ -672,6 +760,8 @@ impl Transport for Iceoryx2 {
             up,
             down,
             coupled,
+            levels: self.sizes.levels,
+            words: Vec::with_capacity(self.up_words().max(self.coupled_words())),
             bells,
             inlets,
             by_event,
@@ -726,9 +816,20 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy> Named<Sub<T>> {
 
 /// A publisher and the notifiers (indices into the worker's bells) that
 /// wake its subscribers, each with the event id that names what it fed.
-struct Outlet<T: std::fmt::Debug + ZeroCopySend + 'static> {
+struct Outlet<T: std::fmt::Debug + IceoryxSend + ?Sized + 'static> {
     publisher: Named<Pub<T>>,
     bells: Vec<(usize, EventId)>,
+}
+
+impl Outlet<[u64]> {
+    /// Publishes `words` and wakes every subscriber.
+    fn send_words(&self, words: &[u64], bells: &[Named<Wake>]) -> TResult<()> {
+        self.publisher.send_words(words)?;
+        for &(b, id) in &self.bells {
+            ring(&bells[b], id)?;
+        }
+        Ok(())
+    }
 }
 
 impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Outlet<T> {
@@ -752,7 +853,11 @@ fn ring(bell: &Named<Wake>, id: EventId) -> TResult<()> {
 impl WorkerPorts for Iceoryx2Worker {
     fn send_up(&mut self, from: usize, msg: &Up) -> TResult<()> {
         match self.up.get(&from) {
-            Some(o) => o.send(Wire(msg.to_frame()), &self.bells),
+            Some(o) => {
+                self.words.resize(Up::words(self.levels), 0);
+                msg.write_words(self.levels, &mut self.words);
+                o.send_words(&self.words, &self.bells)
+            }
             None => Ok(()),
         }
     }
@@ -767,8 +872,10 @@ impl WorkerPorts for Iceoryx2Worker {
     fn send_coupled(&mut self, from: usize, to: usize, hop: Hop, msg: &Coupled) -> TResult<()> {
         match self.coupled.get(&(from, to)) {
             Some(o) => {
-                let hop = u64::from(hop.code());
-                o.send(Wire(Hopped { hop, msg: *msg }), &self.bells)
+                self.words.clear();
+                self.words.push(u64::from(hop.code()));
+                self.words.extend_from_slice(msg.words(self.levels));
+                o.send_words(&self.words, &self.bells)
             }
             None => Ok(()),
         }
@@ -831,8 +938,8 @@ impl Iceoryx2Worker {
                 continue;
             }
             match inlet {
-                Inlet::Up { sub, to, port } => sub.drain(into, |s| {
-                    let msg = Up::from_frame(&s.0).map_err(|e| TransportError::Decode {
+                Inlet::Up { sub, to, port } => sub.drain_words(into, |s| {
+                    let msg = Up::from_words(s).map_err(|e| TransportError::Decode {
                         service: sub.1.clone(),
                         reason: Malformed::Content(e),
                     })?;
@@ -849,13 +956,20 @@ impl Iceoryx2Worker {
                 }
                 Inlet::Coupled { sub, from, to } => {
                     let service = &sub.1;
-                    sub.drain(into, |s| {
-                        let hop = u32::try_from(s.0.hop).ok().and_then(Hop::of_code);
-                        let hop = hop.ok_or_else(|| TransportError::Decode {
+                    sub.drain_words(into, |s| {
+                        let bad = |what: String| TransportError::Decode {
                             service: service.clone(),
-                            reason: Malformed::Frame(format!("an unknown hop {}", s.0.hop)),
+                            reason: Malformed::Frame(what),
+                        };
+                        let (&code, words) = s
+                            .split_first()
+                            .ok_or_else(|| bad("an empty coupled message".into()))?;
+                        let hop = u32::try_from(code).ok().and_then(Hop::of_code);
+                        let hop = hop.ok_or_else(|| bad(format!("an unknown hop {code}")))?;
+                        let msg = Coupled::from_words(words).ok_or_else(|| {
+                            bad(format!("a coupled message of {} words", words.len()))
                         })?;
-                        let msg = Box::new(s.0.msg);
+                        let msg = Box::new(msg);
                         Ok((
                             *to,
                             Inbound::Coupled {

@@ -279,6 +279,7 @@ mod tests {
             parent_part: Some(1),
             child_parts: vec![2, 0],
             path: Default::default(),
+            levels: 1,
         };
         let remote = [false, true, false];
         let pcus = std::slice::from_ref(&w);

@@ -28,6 +28,14 @@ pub struct Wiring {
     /// [`Coupled`] messages besides (or instead of) the 6-dim ones.
     #[serde(default)]
     pub path: PathRole,
+    /// The network's priority levels (ALGORITHM.md §10): how many costs its
+    /// up and coupled messages carry on the wire.
+    #[serde(default = "one_level")]
+    pub levels: usize,
+}
+
+fn one_level() -> usize {
+    1
 }
 
 /// A PCU's part in a relative task's coupled paths (ALGORITHM.md §9), as the
@@ -164,6 +172,9 @@ pub struct Sizes {
     pub largest_part: usize,
     /// The most parts any one part talks to.
     pub neighbours: usize,
+    /// The network's priority levels (the costs its messages carry).
+    #[serde(default = "one_level")]
+    pub levels: usize,
 }
 
 impl Sizes {
@@ -185,11 +196,16 @@ impl Sizes {
             parts,
             largest_part: size.into_iter().max().unwrap_or(0),
             neighbours: talks.iter().map(|t| t.len()).max().unwrap_or(0),
+            levels: wirings.iter().map(|w| w.levels).max().unwrap_or(1),
         }
     }
 }
 
 /// What reaches a PCU.
+// The up message (its costs for up to MAX_LEVELS levels inline) is the
+// largest and the most common variant: boxing it would allocate for every
+// message of a tick.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 pub enum Inbound {
     /// From downstream port `port`.

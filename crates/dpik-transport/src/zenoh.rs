@@ -6,9 +6,11 @@
 //! workers, down messages from parents in other workers, a relative task's
 //! coupled messages from neighbours in other workers — each with a 12-byte
 //! header (kind, PCU, port or sender and hop) before the message's own
-//! bytes, which are those of the fixed-size `#[repr(C)]` message (256 B
-//! up, 176 B down, 2 KB coupled):
-//! the tick's bytes per message do not change. `dpik/<tag>/r` carries every
+//! bytes, which are those of the fixed-size `#[repr(C)]` message (176 B
+//! down) or of the network's priority levels of it (an up message's words,
+//! 264 B with one level and 240 B more per level; a coupled message's
+//! first levels, 1 KB with one level): the tick's bytes per message do not
+//! change. `dpik/<tag>/r` carries every
 //! worker's reports to the handle, those of one round of the worker in one
 //! sample; `dpik/<tag>/alive/<k>` is worker `k`'s
 //! liveliness token. Every host runs the same build of dpik (the messages'
@@ -19,7 +21,7 @@ use crate::keys;
 use crate::poll::{wait_any, Inbox};
 use crate::ports::{ControlPorts, Hop, Inbound, Transport, Wiring, WorkerPorts};
 use dpik_core::message::control::{CommandFrame, ReportFrame};
-use dpik_core::{Command, Coupled, Down, FromPcu, Up, UpFrame};
+use dpik_core::{Command, Coupled, Down, FromPcu, Up};
 use std::collections::HashMap;
 use std::os::fd::RawFd;
 use std::sync::Arc;
@@ -107,17 +109,34 @@ const HEADER: usize = 12;
 
 /// The bytes of a fixed-size message.
 fn bytes_of<T: Copy>(header: [u32; 3], msg: &T) -> Vec<u8> {
-    let mut out = Vec::with_capacity(HEADER + std::mem::size_of::<T>());
-    for h in header {
-        out.extend_from_slice(&h.to_le_bytes());
-    }
-    // SAFETY: T is one of UpFrame, Down, Coupled, CommandFrame, ReportFrame: #[repr(C)],
+    // SAFETY: T is one of Down, CommandFrame, ReportFrame: #[repr(C)],
     // numbers only, without padding (their sizes are the sums of their
     // fields'), so every byte is initialized.
     let raw = unsafe {
         std::slice::from_raw_parts((msg as *const T).cast::<u8>(), std::mem::size_of::<T>())
     };
-    out.extend_from_slice(raw);
+    sample(header, raw)
+}
+
+/// A sample: the header, then `body`.
+fn sample(header: [u32; 3], body: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(HEADER + body.len());
+    for h in header {
+        out.extend_from_slice(&h.to_le_bytes());
+    }
+    out.extend_from_slice(body);
+    out
+}
+
+/// The bytes of an up message of `levels` levels ([`Up::write_words`]).
+fn up_bytes(header: [u32; 3], msg: &Up, levels: usize) -> Vec<u8> {
+    let mut words = [0; Up::words(dpik_core::MAX_LEVELS)];
+    let words = &mut words[..Up::words(levels)];
+    msg.write_words(levels, words);
+    let mut out = sample(header, &[]);
+    for w in words {
+        out.extend_from_slice(&w.to_ne_bytes());
+    }
     out
 }
 
@@ -147,17 +166,26 @@ pub fn decode_sample(raw: &[u8]) -> Result<(usize, Inbound), Malformed> {
             ))
         }
         UP => {
-            let frame: UpFrame = from_bytes(body).ok_or_else(|| bad("a short up message"))?;
+            if !body.len().is_multiple_of(8) {
+                return Err(bad("an up message of no whole number of words"));
+            }
+            let words: Vec<u64> = body
+                .chunks_exact(8)
+                .map(|b| u64::from_ne_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]))
+                .collect();
             Inbound::Up {
                 port,
-                msg: Up::from_frame(&frame).map_err(Malformed::Content)?,
+                msg: Up::from_words(&words).map_err(Malformed::Content)?,
             }
         }
         DOWN => Inbound::Down(from_bytes(body).ok_or_else(|| bad("a short down message"))?),
         COUPLED => Inbound::Coupled {
             from: port / 4,
             hop: Hop::of_code((port % 4) as u32).ok_or_else(|| bad("an unknown hop"))?,
-            msg: Box::new(from_bytes(body).ok_or_else(|| bad("a short coupled message"))?),
+            msg: Box::new(
+                Coupled::from_bytes(body)
+                    .ok_or_else(|| bad("a coupled message of no number of levels"))?,
+            ),
         },
         _ => return Err(bad("an unknown kind")),
     };
@@ -507,7 +535,8 @@ impl WorkerPorts for ZenohWorker {
         };
         match (w.parent, w.parent_part) {
             (Some(p), Some(k)) => {
-                let bytes = bytes_of([UP, p as u32, w.port_in_parent as u32], &msg.to_frame());
+                let header = [UP, p as u32, w.port_in_parent as u32];
+                let bytes = up_bytes(header, msg, w.levels);
                 self.put(k, bytes)
             }
             _ => Ok(()),
@@ -531,11 +560,15 @@ impl WorkerPorts for ZenohWorker {
     }
 
     fn send_coupled(&mut self, from: usize, to: usize, hop: Hop, msg: &Coupled) -> TResult<()> {
-        let Some(k) = self.wirings.get(&from).and_then(|w| w.part_of(to)) else {
+        let Some(w) = self.wirings.get(&from) else {
+            return Ok(());
+        };
+        let Some(k) = w.part_of(to) else {
             return Ok(());
         };
         let word = from as u32 * 4 + hop.code();
-        self.put(k, bytes_of([COUPLED, to as u32, word], msg))
+        let bytes = sample([COUPLED, to as u32, word], msg.bytes(w.levels));
+        self.put(k, bytes)
     }
 
     fn report(&mut self, report: &FromPcu) -> TResult<()> {

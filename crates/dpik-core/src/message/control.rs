@@ -7,6 +7,7 @@ pub use super::status::DecodeError;
 use super::status::Status;
 use crate::error::{Error, Input, TrajectoryFault};
 use crate::kinematics::Pose;
+use crate::levels::MAX_LEVELS;
 use crate::task::{Gains, PoseError, Reference};
 use crate::trajectory::{Trajectory, Waypoint, MAX_WAYPOINTS};
 use nalgebra::{Matrix3, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};
@@ -90,8 +91,9 @@ pub struct TickDone {
     pub q: f64,
     /// The joint's velocity of the tick.
     pub qdot: f64,
-    /// The root's γ (0 for other PCUs).
-    pub gamma: f64,
+    /// The root's `γ_k` of each priority level, level 1 first (ALGORITHM.md
+    /// §10; 0 for other PCUs and beyond the network's levels).
+    pub gammas: [f64; MAX_LEVELS],
     /// Per task slot of the PCU (the first [`REPORTED_TASKS`]; the last
     /// holds the largest of the rest): its pose error after the tick, `None`
     /// for a velocity reference.
@@ -103,6 +105,9 @@ pub struct TickDone {
     pub coupled: [u32; 2],
     /// The joint clamped its q̇ to its limits in this tick.
     pub clamped: bool,
+    /// The strict priority levels near-singular at the joint in this tick
+    /// ([`crate::JointPcu::near_singular`]).
+    pub near_singular: u8,
 }
 
 impl TickDone {
@@ -113,11 +118,12 @@ impl TickDone {
             status,
             q: 0.0,
             qdot: 0.0,
-            gamma: 0.0,
+            gammas: [0.0; MAX_LEVELS],
             errors: [None; REPORTED_TASKS],
             sent: [0, 0],
             coupled: [0, 0],
             clamped: false,
+            near_singular: 0,
         }
     }
 }
@@ -201,7 +207,7 @@ pub struct Frame<const N: usize> {
 /// [`MAX_WAYPOINTS`] waypoints of 11 numbers each, its gains and its count.
 pub const COMMAND_VALUES: usize = 6 + 11 * MAX_WAYPOINTS;
 /// Numbers in a report's frame.
-pub const REPORT_VALUES: usize = 20;
+pub const REPORT_VALUES: usize = 20 + MAX_LEVELS;
 
 /// A command on the wire.
 pub type CommandFrame = Frame<COMMAND_VALUES>;
@@ -260,6 +266,7 @@ impl Writer<'_> {
             Error::WrongPcu => (11, 0.0, 0.0),
             Error::TooLarge { what, value } => (12, what as u32 as f64, value),
             Error::NotRelative => (13, 0.0, 0.0),
+            Error::Priority { level, max } => (14, level as f64, max as f64),
         };
         self.put_all(&[code as f64, a, b]);
     }
@@ -367,6 +374,10 @@ impl Reader<'_> {
             },
             11 => Error::WrongPcu,
             13 => Error::NotRelative,
+            14 => Error::Priority {
+                level: a as u32,
+                max: b as u32,
+            },
             12 => Error::TooLarge {
                 what: Input::from_code(a as u32).ok_or(self.bad("input code"))?,
                 value: b,
@@ -629,7 +640,8 @@ impl FromPcu {
             Report::Tick(t) => {
                 f.tick = t.tick;
                 status(&mut w, &t.status);
-                w.put_all(&[t.q, t.qdot, t.gamma]);
+                w.put_all(&[t.q, t.qdot]);
+                w.put_all(&t.gammas);
                 for e in &t.errors {
                     w.pose_error(e);
                 }
@@ -639,6 +651,7 @@ impl FromPcu {
                     f64::from(t.coupled[0]),
                     f64::from(t.coupled[1]),
                     f64::from(u8::from(t.clamped)),
+                    f64::from(t.near_singular),
                 ]);
                 tag::TICK
             }
@@ -682,13 +695,19 @@ impl FromPcu {
             tag::REFUSED => Report::Refused(r.error()?),
             tag::TICK => {
                 let mut t = TickDone::new(f.tick, status(&mut r)?);
-                [t.q, t.qdot, t.gamma] = r.take_n::<3>();
+                [t.q, t.qdot] = r.take_n::<2>();
+                t.gammas = r.take_n::<MAX_LEVELS>();
                 for e in &mut t.errors {
                     *e = r.pose_error();
                 }
                 t.sent = [r.count("sent")? as u32, r.count("sent")? as u32];
                 t.coupled = [r.count("coupled")? as u32, r.count("coupled")? as u32];
                 t.clamped = r.take() != 0.0;
+                let levels = r.count("near-singular levels")?;
+                t.near_singular = u8::try_from(levels)
+                    .ok()
+                    .filter(|&l| u32::from(l) < 1 << MAX_LEVELS)
+                    .ok_or_else(|| r.bad("near-singular levels"))?;
                 Report::Tick(t)
             }
             tag::POSE => Report::Pose { tick: f.tick },
@@ -810,7 +829,8 @@ mod tests {
         let mut tick = TickDone::new(42, fault);
         tick.q = 0.5;
         tick.qdot = -0.25;
-        tick.gamma = 1e-12;
+        tick.gammas = [1e-12, 2.0, 0.0, 0.5];
+        tick.near_singular = 0b101;
         tick.errors[1] = Some(PoseError {
             orientation: 0.1,
             position: 0.0,
@@ -851,6 +871,8 @@ mod tests {
             },
             Error::NoSuchTask { index: 4, count: 1 },
             Error::WrongPcu,
+            Error::NotRelative,
+            Error::Priority { level: 9, max: 4 },
         ];
         reports.extend(errors.iter().map(|e| Report::Refused(*e)));
         for what in Input::ALL {

@@ -21,21 +21,24 @@ mod tests {
     use super::*;
     use core::mem::{align_of, size_of};
 
-    // Message sizes are constants of the code, not of the structure (ALGORITHM.md §7).
-    const _: () = assert!(size_of::<Up>() == Up::SIZE && Up::SIZE == 264);
+    // Message sizes are constants of the code, not of the structure (ALGORITHM.md §7):
+    // per priority level (§10), the same for any structure.
+    const _: () = assert!(Up::SIZE == 264 && Up::wire_size(2) == 264 + 240);
+    const _: () = assert!(size_of::<Up>() == Up::wire_size(crate::MAX_LEVELS));
     const _: () = assert!(size_of::<Down>() == Down::SIZE && Down::SIZE == 176);
     const _: () = assert!(align_of::<Up>() == 8 && align_of::<Down>() == 8);
+    const _: () = assert!(size_of::<Coupled>() == Coupled::wire_size(crate::MAX_LEVELS));
 
     #[test]
     fn message_sizes_are_fixed() {
-        assert_eq!(size_of::<Up>(), 264);
+        assert_eq!(Up::SIZE, 264);
         assert_eq!(size_of::<Down>(), 176);
         assert_eq!(size_of::<Status>(), 16);
     }
 
     #[test]
-    fn an_up_message_round_trips_through_its_frame_and_a_bad_form_is_refused() {
-        use crate::{Factor, Form, Quadratic};
+    fn an_up_message_round_trips_through_its_words_and_a_bad_one_is_refused() {
+        use crate::{Factor, Form, Quadratic, MAX_LEVELS};
         let mut q = Quadratic::ZERO;
         q.gamma = 1.5;
         q.r[2] = -0.25;
@@ -43,17 +46,41 @@ mod tests {
         f.rho = 0.75;
         f.z[4] = 2.0;
         for cost in [Cost::Information(q), Cost::SquareRoot(f)] {
-            let up = Up {
-                tick: 42,
-                status: Status::fault(FaultKind::Timeout, PcuId(7)),
-                cost,
-            };
-            assert_eq!(Up::from_frame(&up.to_frame()), Ok(up));
+            for levels in 1..=MAX_LEVELS {
+                let mut up = Up::empty(42, cost.form());
+                up.status = Status::fault(FaultKind::Timeout, PcuId(7));
+                up.cost[levels - 1] = cost;
+                let mut words = [0; Up::words(MAX_LEVELS)];
+                up.write_words(levels, &mut words[..Up::words(levels)]);
+                assert_eq!(Up::from_words(&words[..Up::words(levels)]), Ok(up));
+            }
         }
-        let mut frame = Up::empty(3, Form::SquareRoot).to_frame();
-        frame.0[3] = 9;
-        let e = Up::from_frame(&frame).unwrap_err();
-        assert_eq!(e.tag, 9);
+        let frame = Up::empty(3, Form::SquareRoot).to_frame();
+        assert_eq!(Up::from_words(&frame), Ok(Up::empty(3, Form::SquareRoot)));
+        let mut bad = frame;
+        bad[3] = 9;
+        assert_eq!(Up::from_words(&bad).unwrap_err().tag, 9);
+        // A level in another form, a length that is no number of levels.
+        let mut mixed = frame;
+        mixed[3 + 30] = 0;
+        assert!(Up::from_words(&mixed).is_err());
+        assert!(Up::from_words(&frame[..40]).is_err());
+        assert!(Up::from_words(&[]).is_err());
+    }
+
+    #[test]
+    fn a_coupled_message_of_some_levels_is_a_prefix_of_its_bytes() {
+        use crate::{Form, MAX_LEVELS};
+        let mut c = Coupled::empty(5, Form::SquareRoot);
+        c.cost[0].c = 2.5;
+        c.cost[1].v[3] = -1.0;
+        let two = Coupled::from_bytes(c.bytes(2)).expect("two levels");
+        assert_eq!(
+            (two.cost[0], two.cost[1], two.tick),
+            (c.cost[0], c.cost[1], 5)
+        );
+        assert_eq!(two.cost[2..], [crate::Wide::ZERO; MAX_LEVELS - 2]);
+        assert!(Coupled::from_bytes(&c.bytes(2)[1..]).is_none());
     }
 
     #[test]

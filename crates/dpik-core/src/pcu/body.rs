@@ -4,10 +4,9 @@
 //! tasks (ALGORITHM.md §3, §3a), and keeping the parent's pose and twist on
 //! the way down (§4).
 
-use crate::factor::Factor;
 use crate::kinematics::Pose;
 use crate::message::{Cost, Down, FaultKind, PcuId, Status, Up};
-use crate::quadratic::{Form, Quadratic};
+use crate::quadratic::Form;
 use crate::screw::Twist;
 use crate::task::Task;
 use crate::wide::Map;
@@ -20,6 +19,9 @@ pub(crate) struct Body {
     pub(super) id: PcuId,
     /// The form of the costs it passes up (the network's, ALGORITHM.md §3a).
     pub(super) form: Form,
+    /// The network's priority levels (ALGORITHM.md §10), 1 to
+    /// [`crate::levels::MAX_LEVELS`]: the costs its messages carry.
+    pub(super) levels: usize,
     /// The tasks on its link, in slot order.
     pub(super) tasks: Vec<Task>,
     /// The last tick whose down pass reached it.
@@ -37,11 +39,12 @@ pub(crate) struct Body {
     pub(super) meet: Box<Meet>,
 }
 
-/// What a receiver checks of any message: its status, tick and numbers.
+/// What a receiver checks of any message: its status, tick and numbers
+/// (of its network's `levels` levels).
 pub(super) trait Received {
     fn status(&self) -> Status;
     fn tick(&self) -> u64;
-    fn is_finite(&self) -> bool;
+    fn is_finite(&self, levels: usize) -> bool;
 }
 
 impl Received for Up {
@@ -51,8 +54,8 @@ impl Received for Up {
     fn tick(&self) -> u64 {
         self.tick
     }
-    fn is_finite(&self) -> bool {
-        Up::is_finite(self)
+    fn is_finite(&self, levels: usize) -> bool {
+        Up::is_finite(self, levels)
     }
 }
 
@@ -63,7 +66,7 @@ impl Received for Down {
     fn tick(&self) -> u64 {
         self.tick
     }
-    fn is_finite(&self) -> bool {
+    fn is_finite(&self, _: usize) -> bool {
         Down::is_finite(self)
     }
 }
@@ -80,7 +83,7 @@ impl Body {
     #[inline]
     pub(super) fn accept(&self, tick: u64, msg: &impl Received) -> Status {
         let status = self.accept_header(tick, msg);
-        if !status.is_fault() && !msg.is_finite() {
+        if !status.is_fault() && !msg.is_finite(self.levels) {
             Status::fault(FaultKind::NonFinite, self.id)
         } else {
             status
@@ -89,7 +92,7 @@ impl Body {
 
     /// [`Body::accept`] without the numbers: for a receiver that checks
     /// them on what it computes from them (a joint's elimination,
-    /// [`Quadratic::eliminate`]).
+    /// [`crate::Quadratic::eliminate`]).
     #[inline]
     pub(super) fn accept_header(&self, tick: u64, msg: &impl Received) -> Status {
         if msg.status().is_fault() {
@@ -132,11 +135,12 @@ impl Body {
         }
     }
 
-    /// The Y-node combine at the body (ALGORITHM.md §3, §3a), in place:
-    /// `acc` holds the first child's message (checked) or an empty one, in
-    /// the body's form; adds the other children's costs in the order
-    /// given, then the body's own tasks at its pose. Returns the first
-    /// fault among them.
+    /// The Y-node combine at the body (ALGORITHM.md §3, §3a), in place, at
+    /// every level (§10): `acc` holds the first child's message (checked)
+    /// or an empty one, in the body's form; adds the other children's costs
+    /// in the order given, then each of the body's own tasks, at its pose,
+    /// to its level's (a relative task's terms go into its coupled message
+    /// instead, §9). Returns the first fault among them.
     #[inline]
     pub(super) fn gather<'a>(
         &mut self,
@@ -144,10 +148,33 @@ impl Body {
         others: impl IntoIterator<Item = &'a Up>,
         acc: &mut Up,
     ) -> Status {
-        match &mut acc.cost {
-            Cost::Information(q) => combine(self, tick, others, q),
-            Cost::SquareRoot(f) => combine(self, tick, others, f),
+        let wrong = Status::fault(FaultKind::WrongForm, self.id);
+        if acc.form() != self.form {
+            return wrong;
         }
+        let levels = self.levels;
+        for c in others {
+            let status = self.accept_up(tick, c, true);
+            if status.is_fault() {
+                return status;
+            }
+            for (a, b) in acc.cost[..levels].iter_mut().zip(&c.cost) {
+                if !a.add(b) {
+                    return wrong;
+                }
+            }
+        }
+        for t in self.tasks.iter_mut().filter(|t| !t.is_relative()) {
+            // A PCU's tasks are at its network's levels (Pcu::with_levels).
+            let Some(cost) = acc.cost.get_mut(t.priority() as usize - 1) else {
+                return wrong;
+            };
+            match cost {
+                Cost::Information(q) => t.add_quadratic(&self.pose, q),
+                Cost::SquareRoot(f) => t.add_factor(&self.pose, f),
+            }
+        }
+        Status::OK
     }
 
     /// A Y node's down step, and the part of every down step that keeps
@@ -180,76 +207,6 @@ impl Body {
             t.advance(dt);
         }
     }
-}
-
-/// The cost of one form, as [`Body::gather`] combines it.
-trait FormCost {
-    /// The form it is.
-    const FORM: Form;
-    /// The cost an up message carries, if it is in this form.
-    fn of(msg: &Up) -> Option<&Self>;
-    /// A Y node's combine (ALGORITHM.md §3 or §3a).
-    fn add(&mut self, other: &Self);
-    /// A task's terms at its body's pose `pose`.
-    fn add_task(&mut self, task: &mut Task, pose: &Pose);
-}
-
-impl FormCost for Quadratic {
-    const FORM: Form = Form::Information;
-    fn of(msg: &Up) -> Option<&Self> {
-        match &msg.cost {
-            Cost::Information(q) => Some(q),
-            Cost::SquareRoot(_) => None,
-        }
-    }
-    fn add(&mut self, other: &Self) {
-        Quadratic::add(self, other)
-    }
-    fn add_task(&mut self, task: &mut Task, pose: &Pose) {
-        task.add_quadratic(pose, self)
-    }
-}
-
-impl FormCost for Factor {
-    const FORM: Form = Form::SquareRoot;
-    fn of(msg: &Up) -> Option<&Self> {
-        match &msg.cost {
-            Cost::SquareRoot(f) => Some(f),
-            Cost::Information(_) => None,
-        }
-    }
-    fn add(&mut self, other: &Self) {
-        Factor::add(self, other)
-    }
-    fn add_task(&mut self, task: &mut Task, pose: &Pose) {
-        task.add_factor(pose, self)
-    }
-}
-
-/// [`Body::gather`] in one form: the other children's costs, each checked,
-/// then the body's tasks (a relative task's terms go into its coupled
-/// message instead, ALGORITHM.md §9).
-#[inline]
-fn combine<'a, C: FormCost>(
-    body: &mut Body,
-    tick: u64,
-    others: impl IntoIterator<Item = &'a Up>,
-    acc: &mut C,
-) -> Status {
-    if C::FORM != body.form {
-        return Status::fault(FaultKind::WrongForm, body.id);
-    }
-    for c in others {
-        match (body.accept_up(tick, c, true), C::of(c)) {
-            (status, Some(cost)) if !status.is_fault() => acc.add(cost),
-            (status, _) if status.is_fault() => return status,
-            _ => return Status::fault(FaultKind::WrongForm, body.id),
-        }
-    }
-    for t in body.tasks.iter_mut().filter(|t| !t.is_relative()) {
-        acc.add_task(t, &body.pose);
-    }
-    Status::OK
 }
 
 /// What the common ancestor `c` of a relative task keeps for the down pass:

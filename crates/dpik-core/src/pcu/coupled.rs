@@ -3,6 +3,7 @@
 //! coupled message on its way up, and what the common ancestor does with it.
 
 use super::body::{Body, Meet, Received};
+use crate::levels::MAX_LEVELS;
 use crate::message::{Cost, Coupled, FaultKind, Status, Up};
 use crate::quadratic::{Form, Quadratic};
 use crate::wide::Map;
@@ -27,8 +28,8 @@ impl Received for Coupled {
     fn tick(&self) -> u64 {
         self.tick
     }
-    fn is_finite(&self) -> bool {
-        Coupled::is_finite(self)
+    fn is_finite(&self, levels: usize) -> bool {
+        Coupled::is_finite(self, levels)
     }
 }
 
@@ -36,13 +37,14 @@ impl Received for Coupled {
 pub(crate) const MAP: u32 = 8;
 
 impl Body {
-    /// The 6-dim cost of `V` at the body: its off-path children's and its
-    /// tasks' (the relative one excepted), as a Y node gathers them.
+    /// The 6-dim cost of `V` at the body, per level: its off-path
+    /// children's and its tasks' (the relative one excepted), as a Y node
+    /// gathers them.
     fn six<'a>(
         &mut self,
         tick: u64,
         others: impl IntoIterator<Item = &'a Up>,
-    ) -> Result<Cost, Status> {
+    ) -> Result<[Cost; MAX_LEVELS], Status> {
         let mut acc = Up::empty(tick, self.form);
         let status = self.gather(tick, others, &mut acc);
         if status.is_fault() {
@@ -52,19 +54,22 @@ impl Body {
     }
 
     /// Puts the relative task's terms `‖θ̄ − B V_a + B V_b‖²` into `wide`
-    /// (ALGORITHM.md §9 step 1), at the body's pose.
+    /// (ALGORITHM.md §9 step 1), at the body's pose, at the task's level.
     fn add_relative(&mut self, wide: &mut Coupled) {
         let (form, pose) = (self.form, self.pose);
         for t in self.tasks.iter_mut().filter(|t| t.is_relative()) {
+            let Some(cost) = wide.cost.get_mut(t.priority() as usize - 1) else {
+                continue;
+            };
             match form {
                 Form::Information => {
                     let mut q = Quadratic::ZERO;
                     t.add_quadratic(&pose, &mut q);
-                    wide.cost.add_relative(form, &q, &[]);
+                    cost.add_relative(form, &q, &[]);
                 }
                 Form::SquareRoot => {
                     let (rows, m) = t.factor_rows(&pose);
-                    wide.cost.add_relative(form, &Quadratic::ZERO, &rows[..m]);
+                    cost.add_relative(form, &Quadratic::ZERO, &rows[..m]);
                 }
             }
         }
@@ -103,21 +108,24 @@ impl Body {
             Ok(six) => six,
             Err(status) => return status,
         };
-        let form = self.form;
-        match end {
-            PathEnd::A => {
-                *wide = Coupled::empty(tick, form);
-                wide.cost.add_first(form, &six);
-                self.add_relative(wide);
+        let (form, levels) = (self.form, self.levels);
+        if end == PathEnd::A {
+            *wide = Coupled::empty(tick, form);
+        }
+        for (cost, six) in wide.cost[..levels].iter_mut().zip(&six) {
+            if end == PathEnd::B {
+                cost.swap(form);
             }
+            cost.add_first(form, six);
+        }
+        match end {
+            PathEnd::A => self.add_relative(wide),
             PathEnd::B => {
-                wide.cost.swap(form);
-                wide.cost.add_first(form, &six);
                 wide.map = Map::identity();
                 wide.status.flags |= MAP;
                 wide.set_pose(&self.pose);
             }
-            PathEnd::Through => wide.cost.add_first(form, &six),
+            PathEnd::Through => {}
         }
         Status::OK
     }
@@ -172,10 +180,10 @@ impl Body {
         if status.is_fault() {
             return status;
         }
-        match (wide.cost.collapse(self.form), &mut acc.cost) {
-            (Cost::Information(q), Cost::Information(a)) => a.add(&q),
-            (Cost::SquareRoot(f), Cost::SquareRoot(a)) => a.add(&f),
-            _ => return Status::fault(FaultKind::WrongForm, self.id),
+        for (a, cost) in acc.cost[..self.levels].iter_mut().zip(&wide.cost) {
+            if !a.add(&cost.collapse(self.form)) {
+                return Status::fault(FaultKind::WrongForm, self.id);
+            }
         }
         *self.meet = if is_b {
             Meet {

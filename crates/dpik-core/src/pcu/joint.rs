@@ -5,6 +5,7 @@ use super::body::Body;
 use super::coupled::MAP;
 use crate::error::{Error, Input};
 use crate::kinematics::{JointModel, Limits, Pose};
+use crate::levels;
 use crate::message::{Cost, Coupled, Down, FaultKind, Status, Up};
 use crate::quadratic::Policy;
 use crate::screw::{Screw, Twist};
@@ -41,6 +42,9 @@ pub struct JointPcu {
     /// Ticks in which the joint clamped its q̇ to its limits.
     clamps: u64,
     clamped: bool,
+    /// The strict levels the last up pass found near-singular at this
+    /// joint (ALGORITHM.md §10; bit `k − 1` for level `k`).
+    near_singular: u8,
 }
 
 /// A joint's lock state (a brake, a fault of its drive, an operator's order).
@@ -79,6 +83,7 @@ impl JointPcu {
             blocked: false,
             clamps: 0,
             clamped: false,
+            near_singular: 0,
         };
         joint.set_damping(damping)?;
         joint.set_position(q)?;
@@ -111,17 +116,18 @@ impl JointPcu {
         }
         msg.tick = tick;
         let held = self.hold();
-        let policy = if held {
-            msg.is_finite().then_some(Policy::STILL)
+        let levels = body.levels;
+        let out = if held {
+            msg.is_finite(levels).then_some((Policy::STILL, 0))
         } else if self.blocked {
             let mut free = msg.cost;
-            self.eliminate(&mut free)
+            self.eliminate(body, &mut free[..levels])
         } else {
-            self.eliminate(&mut msg.cost)
+            self.eliminate(body, &mut msg.cost[..levels])
         };
-        match policy {
-            Some(p) => {
-                self.policy = p;
+        match out {
+            Some((p, near_singular)) => {
+                (self.policy, self.near_singular) = (p, near_singular);
                 Status::OK
             }
             None => {
@@ -144,15 +150,13 @@ impl JointPcu {
         held
     }
 
-    /// Eliminates the joint from `cost`: ALGORITHM.md §3 or §3a; `None` if
-    /// the cost held a non-finite number.
+    /// Eliminates the joint from the costs of its network's levels:
+    /// ALGORITHM.md §3 or §3a, by the rule of §10 where there are several
+    /// levels, with the levels it found near-singular; `None` if a cost
+    /// held a non-finite number.
     #[inline]
-    fn eliminate(&self, cost: &mut Cost) -> Option<Policy> {
-        let mu = self.effective_damping();
-        match cost {
-            Cost::Information(q) => q.eliminate(&self.screw, mu),
-            Cost::SquareRoot(f) => f.eliminate(&self.screw, mu),
-        }
+    fn eliminate(&self, body: &Body, costs: &mut [Cost]) -> Option<(Policy, u8)> {
+        levels::eliminate(costs, body.form, &self.screw, self.effective_damping())
     }
 
     /// The end of the up step on a coupled path (ALGORITHM.md §9 steps 1
@@ -179,18 +183,21 @@ impl JointPcu {
         wide.tick = tick;
         let held = self.hold();
         let mu = self.effective_damping();
+        let (form, levels) = (body.form, body.levels);
         let out = if held {
-            wide.is_finite().then_some((Policy::STILL, Twist::zeros()))
+            wide.is_finite(levels)
+                .then_some(((Policy::STILL, Twist::zeros()), 0))
         } else if self.blocked {
-            wide.cost.clone().eliminate(body.form, &self.screw, mu)
+            let mut free = wide.cost;
+            levels::eliminate(&mut free[..levels], form, &self.screw, mu)
         } else {
-            wide.cost.eliminate(body.form, &self.screw, mu)
+            levels::eliminate(&mut wide.cost[..levels], form, &self.screw, mu)
         };
-        let Some((policy, k2)) = out else {
+        let Some(((policy, k2), near_singular)) = out else {
             (self.policy, self.k2, *wide) = fault(Status::fault(FaultKind::NonFinite, body.id));
             return;
         };
-        (self.policy, self.k2) = (policy, k2);
+        (self.policy, self.k2, self.near_singular) = (policy, k2, near_singular);
         if wide.status.flags & MAP != 0 && !held && !self.blocked {
             wide.map.through(self.screw.twist(), &policy, &k2);
         }
@@ -395,6 +402,14 @@ impl JointPcu {
     /// True if the last tick clamped q̇.
     pub fn clamped(&self) -> bool {
         self.clamped
+    }
+
+    /// The strict priority level the last up pass found near-singular at
+    /// this joint, bit `k − 1` for level `k` (ALGORITHM.md §10): the joint
+    /// moves it by less than [`crate::SINGULAR_BELOW`] of its scale, so
+    /// that its gains for it are large.
+    pub fn near_singular(&self) -> u8 {
+        self.near_singular
     }
 
     /// True if the joint is locked.

@@ -79,6 +79,8 @@ pub enum Params {
         id: PcuId,
         /// The network's form (ALGORITHM.md §3a).
         form: Form,
+        /// The network's priority levels (ALGORITHM.md §10).
+        levels: usize,
         /// The tasks on its link.
         tasks: Vec<Task>,
     },
@@ -88,6 +90,8 @@ pub enum Params {
         id: PcuId,
         /// The network's form.
         form: Form,
+        /// The network's priority levels.
+        levels: usize,
         /// The tasks on its link.
         tasks: Vec<Task>,
     },
@@ -97,6 +101,8 @@ pub enum Params {
         id: PcuId,
         /// The network's form.
         form: Form,
+        /// The network's priority levels.
+        levels: usize,
         /// Its joint's geometry.
         model: JointModel,
         /// Its joint's limits.
@@ -111,21 +117,37 @@ pub enum Params {
 }
 
 impl Params {
-    /// The PCU, its parameters checked (a joint's damping and position).
+    /// The PCU, its parameters checked (a joint's damping and position,
+    /// the levels of its tasks).
     pub fn build(self) -> Result<Pcu, Error> {
-        Ok(match self {
-            Params::Root { id, form, tasks } => Pcu::new_root(id, tasks).with_form(form),
-            Params::YNode { id, form, tasks } => Pcu::new_y_node(id, tasks).with_form(form),
+        let (pcu, levels) = match self {
+            Params::Root {
+                id,
+                form,
+                levels,
+                tasks,
+            } => (Pcu::new_root(id, tasks).with_form(form), levels),
+            Params::YNode {
+                id,
+                form,
+                levels,
+                tasks,
+            } => (Pcu::new_y_node(id, tasks).with_form(form), levels),
             Params::Joint {
                 id,
                 form,
+                levels,
                 model,
                 limits,
                 damping,
                 q,
                 tasks,
-            } => Pcu::new_joint(id, model, limits, damping, q, tasks)?.with_form(form),
-        })
+            } => (
+                Pcu::new_joint(id, model, limits, damping, q, tasks)?.with_form(form),
+                levels,
+            ),
+        };
+        pcu.with_levels(levels)
     }
 }
 
@@ -165,6 +187,7 @@ impl Pcu {
             body: Body {
                 id,
                 form: Form::Information,
+                levels: 1,
                 tasks,
                 tick: 0,
                 pose: Pose::identity(),
@@ -180,6 +203,31 @@ impl Pcu {
     pub fn with_form(mut self, form: Form) -> Pcu {
         self.body.form = form;
         self
+    }
+
+    /// The network's priority levels (ALGORITHM.md §10; 1 unless set): the
+    /// costs it passes up and takes. Refused out of `1..=MAX_LEVELS`, or
+    /// where a task of the PCU's is at a lower level.
+    pub fn with_levels(mut self, levels: usize) -> Result<Pcu, Error> {
+        let refused = |level: usize, max: usize| Error::Priority {
+            level: u32::try_from(level).unwrap_or(u32::MAX),
+            max: max as u32,
+        };
+        if levels == 0 || levels > crate::levels::MAX_LEVELS {
+            return Err(refused(levels, crate::levels::MAX_LEVELS));
+        }
+        let lowest = self
+            .body
+            .tasks
+            .iter()
+            .map(Task::priority)
+            .max()
+            .unwrap_or(1);
+        if lowest as usize > levels {
+            return Err(refused(lowest as usize, levels));
+        }
+        self.body.levels = levels;
+        Ok(self)
     }
 
     /// **Up** pass (ALGORITHM.md §3, §3a), in place. On entry `msg` holds
@@ -222,7 +270,7 @@ impl Pcu {
                 }
                 status
             }
-            Kind::Root(r) => r.close(status, msg),
+            Kind::Root(r) => r.close(status, msg, self.body.levels),
         }
     }
 
@@ -412,6 +460,11 @@ impl Pcu {
     /// The form of the costs it passes up.
     pub fn form(&self) -> Form {
         self.body.form
+    }
+
+    /// The network's priority levels: the costs its messages carry.
+    pub fn levels(&self) -> usize {
+        self.body.levels
     }
 
     /// The last tick whose down pass reached the PCU (the root: the last

@@ -3,29 +3,35 @@
 
 use super::body::Body;
 use crate::kinematics::Pose;
+use crate::levels::MAX_LEVELS;
 use crate::message::{Down, Status, Up};
 use crate::screw::Twist;
 
 /// The root's part (ALGORITHM.md §5): the fixed base link, `V = 0`, its pose
-/// the world frame. Its `γ` is the optimal cost of the tick.
+/// the world frame. Its `γ` is the optimal cost of the tick, one per
+/// priority level (§10).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Root {
-    gamma: f64,
+    gammas: [f64; MAX_LEVELS],
+    levels: usize,
     status: Status,
 }
 
 impl Root {
-    /// The closing of the up pass: keeps the tick's optimal cost, the cost
-    /// at `V = 0` (`γ`, ALGORITHM.md §3, or `‖z‖² + ρ`, §3a) of the gathered
-    /// `acc`, and the status (the fault that came up, if any), which it
-    /// returns.
-    pub(super) fn close(&mut self, status: Status, acc: &mut Up) -> Status {
-        self.gamma = if status.is_fault() {
+    /// The closing of the up pass: keeps the tick's optimal cost of each of
+    /// the network's `levels` levels, the cost at `V = 0` (`γ`, ALGORITHM.md
+    /// §3, or `‖z‖² + ρ`, §3a) of the gathered `acc`, and the status (the
+    /// fault that came up, if any), which it returns.
+    pub(super) fn close(&mut self, status: Status, acc: &mut Up, levels: usize) -> Status {
+        self.levels = levels;
+        if status.is_fault() {
             *acc = Up::fault(acc.tick, status);
-            f64::NAN
+            self.gammas = [f64::NAN; MAX_LEVELS];
         } else {
-            acc.at_rest()
-        };
+            for (g, cost) in self.gammas.iter_mut().zip(&acc.cost[..levels]) {
+                *g = cost.at_rest();
+            }
+        }
         self.status = status;
         status
     }
@@ -68,8 +74,16 @@ impl Root {
         self.status
     }
 
-    /// The optimal cost of the last up pass: residual task error plus damping.
+    /// The optimal cost of the last up pass: residual task error plus
+    /// damping, over every level (ALGORITHM.md §10: the sum of
+    /// [`Root::gammas`]).
     pub fn gamma(&self) -> f64 {
-        self.gamma
+        crate::levels::total(self.gammas())
+    }
+
+    /// The optimal cost of each level in the last up pass, highest first:
+    /// its residual task error (the lowest's with the damping).
+    pub fn gammas(&self) -> &[f64] {
+        &self.gammas[..self.levels.max(1)]
     }
 }

@@ -6,7 +6,7 @@
 use dpik_core::message::control::REPORTED_TASKS;
 use dpik_core::{
     Command, Coupled, Down, FaultKind, Form, FromPcu, Injection, PathEnd, Pcu, PcuId, Pose, Report,
-    Status, TickDone, Up,
+    Status, TickDone, Up, MAX_LEVELS,
 };
 use dpik_transport::{Hop, Inbound, PathRole, TResult, Wiring};
 use std::time::{Duration, Instant};
@@ -316,13 +316,17 @@ impl Actor {
     fn root_done(&mut self, status: Status, out: &mut impl Outbox) -> TResult<()> {
         let mut msg = Down::period(self.dt.unwrap_or(0.0));
         self.pcu.down(&mut msg);
-        let gamma = self.pcu.root().map_or(f64::NAN, |r| r.gamma());
+        let mut gammas = [f64::NAN; MAX_LEVELS];
+        if let Some(r) = self.pcu.root() {
+            gammas = [0.0; MAX_LEVELS];
+            gammas[..r.gammas().len()].copy_from_slice(r.gammas());
+        }
         let meet = matches!(self.wiring.path, PathRole::Meet { .. });
         let sides = meet.then(|| self.pcu.meet_sides(&msg));
         self.sent[1] += self.wiring.children.len() as u32;
         self.count_sides();
         let mut done = TickDone::new(msg.tick, status);
-        done.gamma = gamma;
+        done.gammas = gammas;
         done.sent = self.sent;
         done.coupled = self.coupled;
         self.finish();
@@ -509,6 +513,7 @@ impl Actor {
             done.q = j.q();
             done.qdot = j.qdot();
             done.clamped = j.clamped();
+            done.near_singular = j.near_singular();
         }
         let pose = *unit.pose();
         for (i, t) in unit.tasks().iter().enumerate() {

@@ -52,13 +52,16 @@ pub struct Runtime {
 struct Reported {
     q: Vec<f64>,
     qdot: Vec<f64>,
-    gamma: f64,
+    /// The root's `γ_k`, one per priority level.
+    gammas: Vec<f64>,
     /// Per task, its pose error.
     task_errors: Vec<Option<PoseError>>,
     /// Per PCU, the task errors of its last report.
     reported_errors: Vec<[Option<PoseError>; REPORTED_TASKS]>,
     /// Joints that clamped.
     clamped: Vec<usize>,
+    /// (joint, level) where a strict level was near-singular.
+    near_singular: Vec<(usize, u32)>,
 }
 
 impl Runtime {
@@ -134,10 +137,11 @@ impl Runtime {
             robot: Reported {
                 q: structure.neutral(),
                 qdot: vec![0.0; structure.dof()],
-                gamma: 0.0,
+                gammas: vec![0.0; dpik_model::tasks::levels(tasks)],
                 task_errors: vec![None; tasks.len()],
                 reported_errors: vec![[None; REPORTED_TASKS]; n],
                 clamped: Vec::new(),
+                near_singular: Vec::new(),
             },
             fault: None,
             closed: false,
@@ -177,9 +181,23 @@ impl Runtime {
         &self.robot.qdot
     }
 
-    /// The root's γ of the last tick: the optimal cost.
+    /// The root's γ of the last tick: the optimal cost (over every
+    /// priority level).
     pub fn gamma(&self) -> f64 {
-        self.robot.gamma
+        dpik_core::total(&self.robot.gammas)
+    }
+
+    /// The root's `γ_k` of the last tick, one per priority level, level 1
+    /// first (ALGORITHM.md §10).
+    pub fn gammas(&self) -> &[f64] {
+        &self.robot.gammas
+    }
+
+    /// Where the last tick found a strict priority level near-singular
+    /// (ALGORITHM.md §10): (joint index in `q`, level), sorted; empty
+    /// where the tick is the exact lexicographic optimum.
+    pub fn near_singular(&self) -> &[(usize, u32)] {
+        &self.robot.near_singular
     }
 
     fn command(&mut self, pcu: usize, cmd: &Command) -> Result<()> {
@@ -475,6 +493,7 @@ impl Runtime {
             return self.fail(tick, pcu, kind);
         }
         self.robot.clamped.clear();
+        self.robot.near_singular.clear();
         for r in &got {
             let Report::Tick(t) = &r.report else { continue };
             let i = r.pcu as usize;
@@ -487,8 +506,13 @@ impl Runtime {
                     if t.clamped {
                         self.robot.clamped.push(joint);
                     }
+                    let levels = dpik_core::levels::listed(t.near_singular);
+                    (self.robot.near_singular).extend(levels.map(|l| (joint, l)));
                 }
-                PcuKind::Root => self.robot.gamma = t.gamma,
+                PcuKind::Root => {
+                    let levels = self.robot.gammas.len();
+                    self.robot.gammas.copy_from_slice(&t.gammas[..levels]);
+                }
                 _ => {}
             }
         }
@@ -497,6 +521,7 @@ impl Runtime {
                 self.robot.reported_errors[node][slot.min(REPORTED_TASKS - 1)];
         }
         self.robot.clamped.sort_unstable();
+        self.robot.near_singular.sort_unstable();
         Ok(())
     }
 
@@ -572,6 +597,7 @@ impl Runtime {
             d.parts.count,
             d.transport,
             (local, between, over_zenoh),
+            self.robot.gammas.len(),
         )
     }
 
@@ -637,7 +663,15 @@ impl Drive for Runtime {
     }
 
     fn gamma(&self) -> f64 {
-        self.robot.gamma
+        Runtime::gamma(self)
+    }
+
+    fn gammas(&self) -> Vec<f64> {
+        self.robot.gammas.clone()
+    }
+
+    fn near_singular(&self) -> Vec<(usize, u32)> {
+        self.robot.near_singular.clone()
     }
 
     fn clamped(&self) -> Vec<usize> {
@@ -723,7 +757,7 @@ fn wire(
     parts: &Parts,
 ) -> Result<Vec<Wiring>> {
     let couplings = dpik_model::coupling::find(structure, tasks, network)?;
-    let mut wirings = parts.wirings(network);
+    let mut wirings = parts.wirings(network, dpik_model::tasks::levels(tasks));
     crate::coupling::wire(&mut wirings, &couplings);
     Ok(wirings)
 }

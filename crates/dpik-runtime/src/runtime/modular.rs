@@ -553,6 +553,16 @@ impl Drive for Modular {
         self.runtime.as_ref().map_or(0.0, Runtime::gamma)
     }
 
+    fn gammas(&self) -> Vec<f64> {
+        self.runtime.as_ref().map_or_else(Vec::new, Drive::gammas)
+    }
+
+    fn near_singular(&self) -> Vec<(usize, u32)> {
+        self.runtime
+            .as_ref()
+            .map_or_else(Vec::new, Drive::near_singular)
+    }
+
     fn clamped(&self) -> Vec<usize> {
         self.runtime.as_ref().map_or_else(Vec::new, Drive::clamped)
     }

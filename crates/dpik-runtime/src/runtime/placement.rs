@@ -102,8 +102,9 @@ pub struct Parts {
 impl Parts {
     /// The ports of every PCU of `network` (the network these parts were
     /// made for), in network order, each with its part and its neighbours':
-    /// what each worker, whatever its transport, wires.
-    pub fn wirings(&self, network: &Network) -> Vec<Wiring> {
+    /// what each worker, whatever its transport, wires, for messages of
+    /// `levels` priority levels.
+    pub fn wirings(&self, network: &Network, levels: usize) -> Vec<Wiring> {
         let (nodes, parts) = (&network.nodes, &self.part);
         nodes
             .iter()
@@ -119,6 +120,7 @@ impl Parts {
                 parent_part: node.parent.map(|p| parts[p]),
                 child_parts: node.children.iter().map(|&c| parts[c]).collect(),
                 path: PathRole::Plain,
+                levels,
             })
             .collect()
     }

@@ -99,20 +99,23 @@ impl Counts {
     /// The statistics of the run so far, of `workers` workers where the
     /// PCUs ran as `placement` says, `transport` between those of the
     /// handle's host; `edges`: the network's edges (between the PCUs' in
-    /// memory, between workers, and of them over Zenoh).
+    /// memory, between workers, and of them over Zenoh); `levels`: the
+    /// network's priority levels (the size of its up and coupled messages).
     pub fn stats(
         &self,
         placement: &Placement,
         workers: usize,
         transport: TransportKind,
         edges: (usize, usize, usize),
+        levels: usize,
     ) -> Stats {
+        let (up, coupled) = (Up::wire_size(levels), Coupled::wire_size(levels));
         let messages: u64 = self.per_pcu.iter().map(|&(u, d)| u64::from(u + d)).sum();
         let bytes: u64 = (self.per_pcu.iter().zip(&self.coupled_per_pcu))
             .map(|(&(u, d), &(cu, cd))| {
                 let size = |n: u32, s: usize| u64::from(n) * s as u64;
                 let (u6, d6) = (u.saturating_sub(cu), d.saturating_sub(cd));
-                size(u6, Up::SIZE) + size(d6, Down::SIZE) + size(cu + cd, Coupled::SIZE)
+                size(u6, up) + size(d6, Down::SIZE) + size(cu + cd, coupled)
             })
             .sum();
         let (edges_in_memory, edges_transported, edges_over_zenoh) = edges;
@@ -125,8 +128,8 @@ impl Counts {
             bytes_per_tick: bytes,
             messages_per_pcu: self.per_pcu.clone(),
             coupled_per_pcu: self.coupled_per_pcu.clone(),
-            coupled_bytes: Coupled::SIZE,
-            up_bytes: Up::SIZE,
+            coupled_bytes: coupled,
+            up_bytes: up,
             down_bytes: Down::SIZE,
             placement: placement.clone(),
             workers,
