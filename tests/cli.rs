@@ -133,6 +133,64 @@ fn the_carry_scene_holds_the_grip_and_draws_the_box() {
     assert!(size > 0.05 && (size - last).abs() < 1e-3, "{size} {last}");
 }
 
+/// `dpik demo --scene priorities`: the left hand (level 1) holds its pose
+/// while the right hand (level 2) reaches for a point beyond its reach;
+/// the log's `/tick` carries both levels' costs, level 1's nil to 1e-9 of
+/// level 2's every tick, and the left hand stays put.
+#[test]
+fn the_priorities_scene_holds_level_one_while_level_two_does_its_best() {
+    let _serial = serial();
+    let log = scratch("priorities.mcap");
+    let o = dpik(&[
+        "demo",
+        "--scene",
+        "priorities",
+        "--mcap",
+        log.to_str().unwrap(),
+    ]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
+    assert!(out.contains("at 2 priority levels"), "{out}");
+    let l = Log::read(&log);
+    let n = l.check_ticks();
+    assert!(n > 100, "{n} ticks");
+    let costs: Vec<(f64, f64)> = (l.topics["/tick"].iter())
+        .map(|(_, m)| {
+            let c = m["level_costs"].as_array().unwrap();
+            (c[0].as_f64().unwrap_or(0.0), c[1].as_f64().unwrap())
+        })
+        .collect();
+    for (k, &(one, two)) in costs.iter().enumerate() {
+        assert!(
+            one <= 1e-9 * two.max(1e-12),
+            "tick {}: level 1 {one:e}, level 2 {two:e}",
+            k + 1
+        );
+    }
+    // Level 2 does its best: the right hand closes in on the point, which
+    // stays out of reach.
+    let right = |i: usize| l.topics["/tasks"][i].1["tasks"][1]["position_error"].as_f64().unwrap();
+    let (first, last) = (right(0), right(l.topics["/tasks"].len() - 1));
+    assert!(last < 0.9 * first && last > 0.05, "right hand {first} → {last} m");
+    let levels: Vec<u64> = l.topics["/tasks"][0].1["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["level"].as_u64().unwrap())
+        .collect();
+    assert_eq!(levels, [1, 2]);
+    let left = (out.lines())
+        .find(|x| x.trim_start().starts_with("left_hand"))
+        .unwrap_or_else(|| panic!("{out}"));
+    let err_m: f64 = left
+        .split("position error ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|x| x.parse().ok())
+        .unwrap_or_else(|| panic!("{left}"));
+    assert!(err_m < 1e-6, "{left}");
+}
+
 /// `--relative A B KIND[:VALUES]` on Talos (link names as their own
 /// arguments): the right gripper reaches a position 0.3 m from the left in
 /// the left's frame while both feet hold, on the runtime.
@@ -255,6 +313,27 @@ fn an_unreachable_target_ends_with_exit_code_3() {
         "sequential",
     ]);
     assert!(text(&o).0.contains("UNREACHABLE"), "{:?}", text(&o));
+}
+
+#[test]
+fn inspect_shows_the_priority_levels() {
+    let o = dpik(&[
+        "inspect",
+        &panda(),
+        "--task",
+        "panda_hand_tcp:position@1",
+        "--task",
+        "panda_link4:position@2",
+    ]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
+    assert!(out.contains("at 2 priority levels"), "{out}");
+    assert!(out.contains("priority level 1: panda_hand_tcp"), "{out}");
+    assert!(
+        out.contains("position task on panda_link4 at level 2"),
+        "{out}"
+    );
+    assert!(out.contains("messages of 504 (up)"), "{out}");
 }
 
 #[test]

@@ -13,11 +13,14 @@ TASKS AND TRAJECTORIES (positions in m in the root link's frame, quaternions x,y
     --task LINK:pose:X,Y,Z,QX,QY,QZ,QW    reach a pose (LINK:pose alone: hold it)
     --task LINK:position:X,Y,Z            reach a position (orientation free)
     --task LINK:orientation:QX,QY,QZ,QW   reach an orientation (position free)
+    --task LINK:KIND[:VALUES]@LEVEL       at priority LEVEL, 1 (the highest, and every
+                          task's unless told) to 4: met as well as it can be within
+                          the freedom the levels above leave (ALGORITHM.md §10)
     --relative A B KIND[:VALUES]          link A relative to link B (three arguments:
                           link names may hold ':'): KIND pose, position or orientation
                           as for --task, the values in B's frame (no values: hold the
-                          relative pose); KIND rigid: a closed chain, A keeps its pose
-                          relative to B (both hands holding a box)
+                          relative pose), @LEVEL as for --task; KIND rigid: a closed
+                          chain, A keeps its pose relative to B (both hands holding a box)
     --track LINK:circle:RADIUS,FREQ[,AX,AY,AZ]
                           after reaching, a circle of RADIUS m at FREQ Hz about the
                           axis (default z) from where LINK is
@@ -36,6 +39,7 @@ EXAMPLES:
     dpik run panda.urdf --task panda_hand_tcp:position:0.4,0.2,0.5 --mcap run.mcap
     dpik run panda.urdf --task panda_hand_tcp:pose --track panda_hand_tcp:circle:0.1,0.5
     dpik inspect talos.urdf --task gripper_left_base_link:pose
+    dpik run talos.urdf --task left_sole_link:pose@1 --task gripper_left_base_link:position:0.3,0.4,0.1@2
     dpik modules split panda.urdf panda/ && dpik run panda/ --task panda_hand_tcp:pose
     dpik completions bash > /etc/bash_completion.d/dpik";
 
@@ -77,6 +81,9 @@ pub enum Scene {
     /// Both hands hold a box (the right keeps its pose relative to the
     /// left: a closed chain) and carry it up, then along a circle.
     Carry,
+    /// A strict hierarchy: the left hand holds its pose (priority 1) while
+    /// the right hand (priority 2) reaches for a point beyond its reach.
+    Priorities,
 }
 
 /// What `dpik` does.
@@ -353,14 +360,14 @@ pub struct RunArgs {
     /// that join are part of the robot from the next tick either way.
     #[arg(long, value_enum, default_value_t = OnLossArg::Stop, requires = "modules")]
     pub on_loss: OnLossArg,
-    /// A task and its target (see below).
-    #[arg(long = "task", value_name = "LINK:KIND[:VALUES]", value_parser = task)]
+    /// A task and its target, at a priority level (see below).
+    #[arg(long = "task", value_name = "LINK:KIND[:VALUES][@LEVEL]", value_parser = task)]
     pub tasks: Vec<TaskArg>,
     /// A trajectory to track after the reach (see below).
     #[arg(long = "track", value_name = "LINK:SHAPE:VALUES", value_parser = track)]
     pub tracks: Vec<TrackArg>,
     /// A relative task: link A relative to link B (see below).
-    #[arg(long = "relative", num_args = 3, value_names = ["A", "B", "KIND[:VALUES]"])]
+    #[arg(long = "relative", num_args = 3, value_names = ["A", "B", "KIND[:VALUES][@LEVEL]"])]
     pub relative_words: Vec<String>,
     /// The relative tasks of `--relative`, parsed.
     #[arg(skip)]
@@ -412,16 +419,18 @@ pub struct InspectArgs {
     /// The robot: a URDF, or a folder of module files and its plugs.toml.
     #[arg(value_name = "ROBOT.urdf|DIR")]
     pub urdf: PathBuf,
-    /// A task, to show which PCU owns it.
-    #[arg(long = "task", value_name = "LINK:KIND[:VALUES]", value_parser = task)]
+    /// A task, to show which PCU owns it (and its priority level).
+    #[arg(long = "task", value_name = "LINK:KIND[:VALUES][@LEVEL]", value_parser = task)]
     pub tasks: Vec<TaskArg>,
 }
 
-/// A task as given by `--task LINK:KIND[:VALUES]`.
+/// A task as given by `--task LINK:KIND[:VALUES][@LEVEL]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TaskArg {
     pub link: String,
     pub kind: TaskKind,
+    /// Its priority level (ALGORITHM.md §10): 1 the highest.
+    pub priority: u32,
     /// Target position (m, root frame), if given.
     pub position: Option<[f64; 3]>,
     /// Target orientation `[x, y, z, w]`, if given.
@@ -494,8 +503,22 @@ fn task(text: &str) -> Result<TaskArg, String> {
     task_on(link.to_string(), rest)
 }
 
-/// `KIND[:VALUES]` of a task on `link`.
+/// `KIND[:VALUES][@LEVEL]` of a task on `link`.
 fn task_on(link: String, text: &str) -> Result<TaskArg, String> {
+    let (text, priority) = match text.rsplit_once('@') {
+        None => (text, 1),
+        Some((text, level)) => {
+            let max = dpik::MAX_LEVELS as u32;
+            match level.parse::<u32>() {
+                Ok(l @ 1..) if l <= max => (text, l),
+                _ => {
+                    return Err(format!(
+                        "priority level '{level}': expected 1 (the highest) to {max}"
+                    ))
+                }
+            }
+        }
+    };
     let mut parts = text.splitn(2, ':');
     let kind = parts.next().unwrap_or("pose");
     let kind = match kind {
@@ -512,6 +535,7 @@ fn task_on(link: String, text: &str) -> Result<TaskArg, String> {
     let mut t = TaskArg {
         link,
         kind,
+        priority,
         position: None,
         orientation: None,
     };
@@ -819,6 +843,23 @@ mod tests {
     }
 
     #[test]
+    fn a_task_takes_its_priority_level_after_an_at_sign() {
+        let Some(Commands::Run(a)) = cli(
+            "run r.urdf --task hand:position:0.1,0.2,0.3@2 --task foot:pose@1 --task head \
+             --relative a b orientation@3",
+        )
+        .command
+        else {
+            panic!("not a run")
+        };
+        assert_eq!(a.tasks[0].position, Some([0.1, 0.2, 0.3]));
+        let levels: Vec<u32> = a.tasks.iter().map(|t| t.priority).collect();
+        assert_eq!(levels, [2, 1, 1]);
+        let r = a.relatives[0].task.as_ref().unwrap();
+        assert_eq!((r.kind, r.priority), (TaskKind::Orientation, 3));
+    }
+
+    #[test]
     fn defaults_come_from_the_library() {
         let c = cli("");
         assert!(c.command.is_none());
@@ -851,6 +892,12 @@ mod tests {
                 "expected 7 numbers, got 2",
             ),
             ("run r.urdf --task hand:speed", "unknown task kind 'speed'"),
+            (
+                "run r.urdf --task hand:pose@0",
+                "priority level '0': expected 1 (the highest) to 4",
+            ),
+            ("run r.urdf --task hand:pose@two", "priority level 'two'"),
+            ("run r.urdf --task hand:position@5", "priority level '5'"),
             (
                 "run r.urdf --task hand:pose:0,0,0,0,0,0,2",
                 "has norm 2.0000",

@@ -110,17 +110,22 @@ fn main() -> ExitCode {
     }
 }
 
-fn describe(robot: &Structure) {
+fn describe(robot: &Structure, tasks: &[TaskSpec]) {
     let net = robot.network();
     let (joints, ys, _) = net.counts();
+    let levels = dpik::model::tasks::levels(tasks);
+    let priorities = match levels {
+        1 => String::new(),
+        l => format!(" at {l} priority levels"),
+    };
     println!(
-        "{}: {} joints, {} joint PCUs, {} Y node(s), depth {}; messages of {} (up) and {} (down) bytes for any structure",
+        "{}: {} joints, {} joint PCUs, {} Y node(s), depth {}; messages of {} (up) and {} (down) bytes for any structure{priorities}",
         robot.name(),
         robot.dof(),
         joints,
         ys,
         net.depth(),
-        dpik::Up::SIZE,
+        dpik::Up::wire_size(levels),
         dpik::Down::SIZE
     );
     for (joint, names) in robot.broken_mimics() {
@@ -147,7 +152,7 @@ fn run(a: args::RunArgs) -> dpik::Result<Outcome> {
     let quiet = a.options.quiet;
     let plan = Plan::from_args(robot, &a.tasks, &a.relatives, &a.tracks, a.options)?;
     if !quiet {
-        describe(&plan.robot);
+        describe(&plan.robot, &plan.tasks);
     }
     session::execute(&plan)
 }
@@ -180,7 +185,7 @@ fn run_on_modules(base: &str, mut a: args::RunArgs) -> dpik::Result<Outcome> {
             m.inventory().modules.len(),
             t0.elapsed().as_secs_f64()
         );
-        describe(&plan.robot);
+        describe(&plan.robot, &plan.tasks);
     }
     session::execute_on_modules(&plan, m)
 }
@@ -190,8 +195,10 @@ fn run_on_modules(base: &str, mut a: args::RunArgs) -> dpik::Result<Outcome> {
 /// or (scene carry) both hands hold a box and carry it.
 fn demo(d: args::DemoArgs) -> dpik::Result<Outcome> {
     let a = d.options;
-    if d.scene == args::Scene::Carry {
-        return carry(a);
+    match d.scene {
+        args::Scene::Carry => return carry(a),
+        args::Scene::Priorities => return priorities(a),
+        args::Scene::Circles => {}
     }
     let robot = Structure::default_robot();
     let hands = ["left_hand", "right_hand"];
@@ -216,12 +223,12 @@ fn demo(d: args::DemoArgs) -> dpik::Result<Outcome> {
             })
         })
         .collect();
-    let tasks = hands
+    let tasks: Vec<TaskSpec> = hands
         .iter()
         .map(|h| TaskSpec::new(*h, Task::of(TaskKind::Pose)))
         .collect();
     if !a.quiet {
-        describe(&robot);
+        describe(&robot, &tasks);
         println!("demo: both hands reach a pose, then each tracks a circle of 5 cm at 0.5 Hz");
     }
     let plan = Plan {
@@ -269,13 +276,74 @@ fn carry(a: RunOptions) -> dpik::Result<Outcome> {
         options: a,
     };
     if !plan.options.quiet {
-        describe(&plan.robot);
+        describe(&plan.robot, &plan.tasks);
         println!(
             "demo: both hands hold a box (right_hand rigid to left_hand) and carry it 5 cm up, \
              then along a circle of 5 cm at 0.5 Hz"
         );
     }
     session::execute(&plan)
+}
+
+/// A strict hierarchy (ALGORITHM.md §10) on the built-in robot: the left
+/// hand holds its pose at level 1 while the right hand, at level 2, reaches
+/// for a point 0.3 m further out — further than the right arm and the
+/// trunk can take it without moving the left hand. The right hand gets as
+/// close as the left hand's freedom allows, the left hand's level met
+/// exactly every tick; the log's `/tick` carries both levels' costs. The
+/// damping is 1e-2 unless `--damping` says otherwise.
+fn priorities(a: RunOptions) -> dpik::Result<Outcome> {
+    const PRIORITIES_DAMPING: f64 = 1e-2;
+    let robot = Structure::default_robot();
+    let start: Vec<f64> = (0..robot.dof())
+        .map(|i| if i % 4 == 3 { 0.6 } else { 0.1 })
+        .collect();
+    let right = robot.link_pose(&start, "right_hand")?;
+    let chest = robot.link_pose(&start, "chest")?;
+    let out = right.translation.vector - chest.translation.vector;
+    let far = right.translation.vector + out.normalize() * 0.3;
+    let level = |l: u32, kind: TaskKind| {
+        Task::of(kind).with_priority(l).map_err(|source| {
+            dpik::Error::Model(dpik::ModelError::Task {
+                index: l as usize - 1,
+                link: "built-in".into(),
+                source,
+            })
+        })
+    };
+    let plan = Plan {
+        tasks: vec![
+            TaskSpec::new("left_hand", level(1, TaskKind::Pose)?),
+            TaskSpec::new("right_hand", level(2, TaskKind::Position)?),
+        ],
+        targets: vec![None, Some(Pose::from_parts(far.into(), right.rotation))],
+        tracks: vec![None, None],
+        start,
+        robot,
+        options: RunOptions {
+            ticks: a.ticks.or(Some(3000)),
+            // Damped enough that the lowest level's optimum keeps every
+            // joint within its speed limit: no clamp breaks level 1.
+            damping: if a.damping == Damping::DEFAULT_MU {
+                PRIORITIES_DAMPING
+            } else {
+                a.damping
+            },
+            ..a
+        },
+    };
+    if !plan.options.quiet {
+        describe(&plan.robot, &plan.tasks);
+        println!(
+            "demo: the left hand holds its pose (level 1) while the right hand (level 2) reaches for \
+             a point 0.3 m further out: it gets as close as the left hand's freedom allows"
+        );
+    }
+    match session::execute(&plan)? {
+        // Level 2 out of reach is the scene: the right hand at its best.
+        Outcome::NotReached => Ok(Outcome::Done),
+        other => Ok(other),
+    }
 }
 
 /// `dpik modules urdf`: the URDF the running modules form.
@@ -405,12 +473,39 @@ fn split(a: &args::SplitArgs) -> dpik::Result<()> {
 fn inspect(a: &InspectArgs) -> dpik::Result<()> {
     let s = load(&a.urdf)?;
     let net = s.network();
-    describe(&s);
+    let specs = (a.tasks.iter().enumerate())
+        .map(|(index, t)| {
+            let task = Task::of(t.kind).with_priority(t.priority);
+            let task = task.map_err(|source| {
+                dpik::Error::Model(dpik::ModelError::Task {
+                    index,
+                    link: t.link.clone(),
+                    source,
+                })
+            })?;
+            Ok(TaskSpec::new(t.link.clone(), task))
+        })
+        .collect::<dpik::Result<Vec<_>>>()?;
+    describe(&s, &specs);
+    let levels = dpik::model::tasks::levels(&specs);
     let mut owned: Vec<Vec<String>> = vec![Vec::new(); net.nodes.len()];
     for t in &a.tasks {
         let link = s.link(&t.link)?;
         let kind = args::kind_name(t.kind);
-        owned[net.owner[link.body]].push(format!("{kind} task on {}", t.link));
+        let at = match levels {
+            1 => String::new(),
+            _ => format!(" at level {}", t.priority),
+        };
+        owned[net.owner[link.body]].push(format!("{kind} task on {}{at}", t.link));
+    }
+    if levels > 1 {
+        for l in 1..=levels as u32 {
+            let on: Vec<&str> = (a.tasks.iter())
+                .filter(|t| t.priority == l)
+                .map(|t| t.link.as_str())
+                .collect();
+            println!("priority level {l}: {}", on.join(", "));
+        }
     }
     let mut depth = vec![0usize; net.nodes.len()];
     for (i, n) in net.nodes.iter().enumerate() {

@@ -46,14 +46,25 @@ impl Plan {
         let start = robot.neutral();
         let mut tasks = Vec::new();
         let mut targets = Vec::new();
+        let at = |index: usize, link: &str, t: &TaskArg| {
+            Task::of(t.kind)
+                .with_priority(t.priority)
+                .map_err(|source| {
+                    dpik::Error::Model(dpik::ModelError::Task {
+                        index,
+                        link: link.to_string(),
+                        source,
+                    })
+                })
+        };
         for t in task_args {
-            let spec = TaskSpec::new(t.link.clone(), Task::of(t.kind));
+            let spec = TaskSpec::new(t.link.clone(), at(tasks.len(), &t.link, t)?);
             targets.push(target_of(t, &pose_of(&robot, &spec, &start)?));
             tasks.push(spec);
         }
         for r in relative_args {
             let spec = match &r.task {
-                Some(t) => TaskSpec::relative(&r.a, &r.b, Task::of(t.kind)),
+                Some(t) => TaskSpec::relative(&r.a, &r.b, at(tasks.len(), &r.a, t)?),
                 None => TaskSpec::rigid(&r.a, &r.b),
             };
             let now = pose_of(&robot, &spec, &start)?;

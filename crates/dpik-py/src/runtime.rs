@@ -762,10 +762,18 @@ impl PyRuntime {
         Ok(PyArray1::from_slice(py, self.handle()?.velocities()))
     }
 
-    /// The root's `γ` of the last tick: its optimal cost.
+    /// The root's `γ` of the last tick: its optimal cost (summed over the
+    /// priority levels).
     #[getter]
     fn cost(&mut self) -> PyResult<f64> {
         Ok(self.handle()?.gamma())
+    }
+
+    /// Each priority level's optimal cost in the last tick, `(L,)`, level 1
+    /// first (ALGORITHM.md §10; the lowest's with the damping).
+    #[getter]
+    fn level_costs<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        Ok(PyArray1::from_slice(py, self.handle()?.gammas()))
     }
 
     /// One distributed tick with these targets (one `(task.rows,)` array per

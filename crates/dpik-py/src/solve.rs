@@ -135,18 +135,44 @@ impl Problem {
 }
 
 /// `q̇`, or `(q̇, cost)` if asked.
+/// What a solve returns besides `q̇`: `return_cost` False (nothing), True
+/// (the optimal cost, summed over the priority levels) or "levels" (each
+/// level's, an `(L,)` array, level 1 first).
+#[derive(Clone, Copy, PartialEq)]
+enum Wanted {
+    Nothing,
+    Total,
+    Levels,
+}
+
+impl Wanted {
+    fn read(x: &Bound<'_, PyAny>) -> PyResult<Wanted> {
+        if let Ok(b) = x.extract::<bool>() {
+            return Ok(if b { Wanted::Total } else { Wanted::Nothing });
+        }
+        match x.extract::<String>() {
+            Ok(s) if s == "levels" => Ok(Wanted::Levels),
+            _ => Err(invalid(
+                "return_cost",
+                format!("expected False, True or \"levels\", got {x}"),
+            )),
+        }
+    }
+}
+
 fn answer<'py>(
     py: Python<'py>,
     qdot: Vec<f64>,
-    cost: f64,
-    return_cost: bool,
+    costs: &[f64],
+    wanted: Wanted,
 ) -> PyResult<Bound<'py, PyAny>> {
     let qdot = PyArray1::from_slice(py, &qdot).into_any();
-    if return_cost {
-        Ok(PyTuple::new(py, [qdot, PyFloat::new(py, cost).into_any()])?.into_any())
-    } else {
-        Ok(qdot)
-    }
+    let cost = match wanted {
+        Wanted::Nothing => return Ok(qdot),
+        Wanted::Total => PyFloat::new(py, dpik_core::total(costs)).into_any(),
+        Wanted::Levels => PyArray1::from_slice(py, costs).into_any(),
+    };
+    Ok(PyTuple::new(py, [qdot, cost])?.into_any())
 }
 
 /// One tick of the distributed DP kinematic inversion, run in-process by the
@@ -156,10 +182,14 @@ fn answer<'py>(
 /// `tasks`: a list of `dpik.Task`; `targets`: per task, its desired `θ̄`
 /// `(task.rows,)` (rad/s and m/s, world axes, `[ω; v]` rows of `H`);
 /// `damping`: μ ≥ 0, one float or `(dof,)`. Returns `q̇` `(dof,)`, and with
-/// `return_cost=True` also the optimal cost `Σ‖θ̄ − H J q̇‖²_W + Σ μ q̇²`.
+/// `return_cost=True` also the optimal cost `Σ‖θ̄ − H J q̇‖²_W + Σ μ q̇²`;
+/// with `return_cost="levels"`, each priority level's (ALGORITHM.md §10,
+/// the damping in the lowest's), an `(L,)` array. Tasks at several levels
+/// are solved lexicographically: level 1 as well as it can be, level 2
+/// within its freedom, and so on.
 #[guarded]
 #[pyfunction]
-#[pyo3(signature = (robot, q, tasks, targets, damping = None, return_cost = false))]
+#[pyo3(signature = (robot, q, tasks, targets, damping = None, return_cost = None))]
 pub fn solve_velocity<'py>(
     py: Python<'py>,
     robot: &Bound<'py, PyRobot>,
@@ -167,8 +197,9 @@ pub fn solve_velocity<'py>(
     tasks: &Bound<'py, PyAny>,
     targets: &Bound<'py, PyAny>,
     damping: Option<&Bound<'py, PyAny>>,
-    return_cost: bool,
+    return_cost: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let wanted = return_cost.map_or(Ok(Wanted::Nothing), Wanted::read)?;
     let r = robot.get();
     let p = Problem::read(r, q, tasks, targets, damping)?;
     let ids: Vec<u64> = p.tasks.iter().map(|t| t.get().id).collect();
@@ -184,8 +215,8 @@ pub fn solve_velocity<'py>(
                 for i in 0..p.tasks.len() {
                     exec.set_velocity_target(i, p.targets[i].values())?;
                 }
-                let gamma = exec.tick(0.0)?.gamma;
-                Ok::<_, Error>((exec.velocities(), gamma))
+                let gammas = exec.tick(0.0)?.gammas.clone();
+                Ok::<_, Error>((exec.velocities(), gammas))
             })();
             if out.is_err() {
                 cache.forget_first();
@@ -193,16 +224,18 @@ pub fn solve_velocity<'py>(
             out
         })
         .map_err(to_py)?;
-    answer(py, qdot, cost, return_cost)
+    answer(py, qdot, &cost, wanted)
 }
 
 /// The same optimum by the centralized reference solver (stacked task
 /// Jacobians, weighted damped least squares by QR; where some μ = 0, the
-/// minimum-norm minimizer by column-pivoted QR):
-/// for users who want to compare. Arguments and results as `solve_velocity`.
+/// minimum-norm minimizer by column-pivoted QR; with several priority
+/// levels, the lexicographic least squares by successive null-space
+/// projections): for users who want to compare. Arguments and results as
+/// `solve_velocity`.
 #[guarded]
 #[pyfunction]
-#[pyo3(signature = (robot, q, tasks, targets, damping = None, return_cost = false))]
+#[pyo3(signature = (robot, q, tasks, targets, damping = None, return_cost = None))]
 pub fn solve_velocity_reference<'py>(
     py: Python<'py>,
     robot: &Bound<'py, PyRobot>,
@@ -210,8 +243,9 @@ pub fn solve_velocity_reference<'py>(
     tasks: &Bound<'py, PyAny>,
     targets: &Bound<'py, PyAny>,
     damping: Option<&Bound<'py, PyAny>>,
-    return_cost: bool,
+    return_cost: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let wanted = return_cost.map_or(Ok(Wanted::Nothing), Wanted::read)?;
     let r = robot.get();
     let p = Problem::read(r, q, tasks, targets, damping)?;
     let sol = py
@@ -238,5 +272,5 @@ pub fn solve_velocity_reference<'py>(
             Ok(oracle::solve(&r.structure, &p.q, &specs, &mu)?)
         })
         .map_err(to_py)?;
-    answer(py, sol.qdot.as_slice().to_vec(), sol.cost, return_cost)
+    answer(py, sol.qdot.as_slice().to_vec(), &sol.costs, wanted)
 }

@@ -18,7 +18,9 @@ static NEXT_ID: AtomicU64 = AtomicU64::new(1);
 /// "orientation" (3 rows, `ω`); `selection`, an `(m, 6)` array, overrides it
 /// (any `H` with 1 ≤ m ≤ 6 rows, rank-deficient allowed). `tool` is a 4×4
 /// transform in the link frame (m). `weight` is one float or `m` floats ≥ 0.
-/// A task is immutable: build a new one to change it.
+/// `priority`: its level (ALGORITHM.md §10), 1 (the highest, and every
+/// task's unless told) to 4: met as well as it can be within the freedom
+/// the levels above leave. A task is immutable: build a new one to change it.
 #[pyclass(frozen, module = "dpik", name = "Task")]
 pub struct PyTask {
     /// A process-unique identity: solvers cached by a robot are keyed by it.
@@ -31,25 +33,27 @@ pub struct PyTask {
 #[pymethods]
 impl PyTask {
     #[new]
-    #[pyo3(signature = (link, kind = "pose", selection = None, tool = None, weight = None))]
+    #[pyo3(signature = (link, kind = "pose", selection = None, tool = None, weight = None, priority = 1))]
     fn new(
         link: String,
         kind: &str,
         selection: Option<&Bound<'_, PyAny>>,
         tool: Option<&Bound<'_, PyAny>>,
         weight: Option<&Bound<'_, PyAny>>,
+        priority: i64,
     ) -> PyResult<PyTask> {
-        PyTask::build(link, kind, selection, tool, weight)
+        PyTask::build(link, kind, selection, tool, weight, priority)
     }
 
     /// A relative task (ALGORITHM.md §9): the task's rows act on the twist of
     /// `link_a`'s tool point relative to `link_b`, `H X(p) (V_a − V_b)`
     /// (world axes, angular first); a pose reference is the tool's pose in
     /// `link_b`'s frame. `kind`, `selection`, `tool` (on `link_a`) and
-    /// `weight` as for `Task`. Two relative tasks whose paths (from the
-    /// bodies' deepest common ancestor to each) share a joint are refused.
+    /// `weight`, `priority` as for `Task`. Two relative tasks whose paths
+    /// (from the bodies' deepest common ancestor to each) share a joint are
+    /// refused.
     #[staticmethod]
-    #[pyo3(signature = (link_a, link_b, kind = "pose", selection = None, tool = None, weight = None))]
+    #[pyo3(signature = (link_a, link_b, kind = "pose", selection = None, tool = None, weight = None, priority = 1))]
     fn relative(
         link_a: String,
         link_b: String,
@@ -57,8 +61,9 @@ impl PyTask {
         selection: Option<&Bound<'_, PyAny>>,
         tool: Option<&Bound<'_, PyAny>>,
         weight: Option<&Bound<'_, PyAny>>,
+        priority: i64,
     ) -> PyResult<PyTask> {
-        let mut t = PyTask::build(link_a, kind, selection, tool, weight)?;
+        let mut t = PyTask::build(link_a, kind, selection, tool, weight, priority)?;
         t.spec.relative_to = Some(link_b);
         Ok(t)
     }
@@ -86,6 +91,12 @@ impl PyTask {
     #[getter]
     fn rigid_hold(&self) -> bool {
         self.spec.hold
+    }
+
+    /// Its priority level: 1 the highest.
+    #[getter]
+    fn priority(&self) -> u32 {
+        self.spec.task.priority()
     }
 
     /// The link the task is on.
@@ -143,8 +154,12 @@ impl PyTask {
             ),
             None => String::new(),
         };
+        let priority = match self.spec.task.priority() {
+            1 => String::new(),
+            level => format!(", priority={level}"),
+        };
         format!(
-            "Task(link={:?}, kind={:?}, rows={}, weight={weight}{relative})",
+            "Task(link={:?}, kind={:?}, rows={}, weight={weight}{relative}{priority})",
             self.spec.link,
             self.kind,
             self.spec.task.rows()
@@ -159,6 +174,7 @@ impl PyTask {
         selection: Option<&Bound<'_, PyAny>>,
         tool: Option<&Bound<'_, PyAny>>,
         weight: Option<&Bound<'_, PyAny>>,
+        priority: i64,
     ) -> PyResult<PyTask> {
         let (sel, kind) = match selection {
             Some(s) => {
@@ -204,6 +220,10 @@ impl PyTask {
             }
             .map_err(|e| invalid("weight", e))?;
         }
+        let level = u32::try_from(priority).unwrap_or(0);
+        let task = task
+            .with_priority(level)
+            .map_err(|e| invalid("priority", format!("{e} (got {priority})")))?;
         Ok(PyTask {
             id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
             spec: TaskSpec::new(link, task),

@@ -20,6 +20,8 @@ pub struct Recorder {
     partners: Vec<Option<String>>,
     tools: Vec<Pose>,
     /// Per task, its reference and the run's time when it was set (s).
+    /// Per task, its priority level.
+    levels: Vec<u32>,
     refs: Vec<Option<(Reference, f64)>>,
     errors: Vec<Option<PoseError>>,
     tick: u64,
@@ -35,6 +37,7 @@ impl Recorder {
             links: tasks.iter().map(|t| t.link.clone()).collect(),
             partners: tasks.iter().map(|t| t.relative_to.clone()).collect(),
             tools: tasks.iter().map(|t| *t.task.tool()).collect(),
+            levels: tasks.iter().map(|t| t.task.priority()).collect(),
             refs: vec![None; tasks.len()],
             errors: Vec::with_capacity(tasks.len()),
             tick: 0,
@@ -92,8 +95,10 @@ impl Recorder {
         let tasks: Vec<TaskLog<'_>> = (self.links.iter().zip(&self.partners).zip(&self.tools))
             .zip(&self.refs)
             .zip(&self.errors)
-            .map(|((((link, b), tool), r), e)| TaskLog {
+            .zip(&self.levels)
+            .map(|(((((link, b), tool), r), e), &level)| TaskLog {
                 link,
+                level,
                 relative_to: b.as_deref(),
                 tool: *tool,
                 target: r
@@ -104,12 +109,15 @@ impl Recorder {
             })
             .collect();
         let (q, qdot, clamped) = (d.positions(), d.velocities(), d.clamped());
+        let (gammas, near_singular) = (d.gammas(), d.near_singular());
         Ok(self.telemetry.tick(&TickLog {
             tick: self.tick,
             time,
             q: &q,
             qdot: &qdot,
             gamma: d.gamma(),
+            gammas: &gammas,
+            near_singular: &near_singular,
             latency_us: d.latency_us(),
             tasks: &tasks,
             clamped: &clamped,
@@ -183,6 +191,14 @@ impl<D: Drive + ?Sized> Drive for Recorded<'_, D> {
 
     fn gamma(&self) -> f64 {
         self.drive.gamma()
+    }
+
+    fn gammas(&self) -> Vec<f64> {
+        self.drive.gammas()
+    }
+
+    fn near_singular(&self) -> Vec<(usize, u32)> {
+        self.drive.near_singular()
     }
 
     fn clamped(&self) -> Vec<usize> {

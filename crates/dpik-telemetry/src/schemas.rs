@@ -24,6 +24,8 @@ mod derived {
     pub struct TaskState {
         /// The task's link.
         pub link: String,
+        /// Its priority level (ALGORITHM.md §10): 1 the highest.
+        pub level: u32,
         /// Position error (m), for a task with a target.
         pub position_error: Option<f64>,
         /// Orientation error (rad), for a task with a target.
@@ -46,10 +48,15 @@ mod derived {
         pub timestamp: Timestamp,
         /// Tick number (1 for the first).
         pub tick: u64,
-        /// The root's γ: the tick's optimal cost.
+        /// The root's γ: the tick's optimal cost (over every level).
         pub gamma: f64,
+        /// Each priority level's optimal cost, level 1 first (ALGORITHM.md
+        /// §10: the lowest's with the damping).
+        pub level_costs: Vec<f64>,
         /// The tick's latency (µs), where measured.
         pub latency_us: Option<f64>,
+        /// Joints at which a strict level was near-singular.
+        pub near_singular: u32,
         /// Joints that clamped q̇ to their limits.
         pub clamped: u32,
     }

@@ -32,6 +32,8 @@ pub const DEFAULT_LIVE: &str = "127.0.0.1:8765";
 pub struct TaskLog<'a> {
     /// The task's link.
     pub link: &'a str,
+    /// Its priority level.
+    pub level: u32,
     /// A relative task's other link.
     pub relative_to: Option<&'a str>,
     /// Its tool frame, in its link's frame.
@@ -56,6 +58,10 @@ pub struct TickLog<'a> {
     pub qdot: &'a [f64],
     /// The root's γ.
     pub gamma: f64,
+    /// The root's `γ_k`, one per priority level.
+    pub gammas: &'a [f64],
+    /// (joint, level) where a strict level was near-singular.
+    pub near_singular: &'a [(usize, u32)],
     /// Tick latency (µs), where measured.
     pub latency_us: Option<f64>,
     /// The tasks.
@@ -74,6 +80,8 @@ pub struct Telemetry {
     joint_names: Vec<String>,
     root: String,
     scene: SceneUpdate,
+    /// The last tick's near-singular levels (an event when they change).
+    near_singular: Vec<(usize, u32)>,
     messages: u64,
     /// Dropped last: the channels and sinks belong to it.
     _ctx: Arc<Context>,
@@ -129,6 +137,7 @@ impl Telemetry {
             root: structure.root_link().to_string(),
             scene: scene(structure),
             messages: 0,
+            near_singular: Vec::new(),
             _ctx: ctx,
         };
         t.send_scene(start_ns);
@@ -313,6 +322,7 @@ impl Telemetry {
         if c.tasks.has_sinks() {
             let tasks = t.tasks.iter().map(|k| TaskState {
                 link: k.link.to_string(),
+                level: k.level,
                 position_error: k.error.map(|e| e.position),
                 orientation_error: k.error.map(|e| e.orientation),
             });
@@ -326,6 +336,8 @@ impl Telemetry {
             timestamp: timestamp(ns),
             tick: t.tick,
             gamma: t.gamma,
+            level_costs: t.gammas.to_vec(),
+            near_singular: t.near_singular.len() as u32,
             latency_us: t.latency_us,
             clamped: t.clamped.len() as u32,
         };
@@ -338,6 +350,16 @@ impl Telemetry {
                 .collect();
             let message = format!("clamped to their limits: {}", joints.join(", "));
             self.event(t.time, EventKind::Clamp, &message)?;
+        }
+        if t.near_singular != self.near_singular.as_slice() {
+            self.near_singular = t.near_singular.to_vec();
+            if !t.near_singular.is_empty() {
+                let at: Vec<String> = (t.near_singular.iter())
+                    .map(|&(j, l)| format!("level {l} at {}", self.joint_names[j]))
+                    .collect();
+                let message = format!("near-singular (large gains, exact): {}", at.join(", "));
+                self.event(t.time, EventKind::NearSingular, &message)?;
+            }
         }
         if t.tick.is_multiple_of(SCENE_EVERY) {
             self.send_scene(ns);

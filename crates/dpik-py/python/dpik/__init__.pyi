@@ -116,11 +116,17 @@ class Task:
         selection: Optional[ArrayLike] = None,
         tool: Optional[ArrayLike] = None,
         weight: Union[float, ArrayLike, None] = None,
+        priority: int = 1,
     ) -> None:
         """``kind``: "pose" (6 rows ``[ω; v]``), "position" (3 rows ``v``),
         "orientation" (3 rows ``ω``). ``selection``: an (m, 6) ``H``,
         1 ≤ m ≤ 6, overrides ``kind``. ``tool``: 4×4 in the link frame.
-        ``weight``: one float or (m,) floats ≥ 0 (default 1)."""
+        ``weight``: one float or (m,) floats ≥ 0 (default 1). ``priority``:
+        its level, 1 (the highest) to 4: met as well as it can be within the
+        freedom the levels above leave (a strict hierarchy, solved exactly)."""
+    @property
+    def priority(self) -> int:
+        """Its priority level, 1 the highest."""
     @property
     def link(self) -> str: ...
     @property
@@ -146,6 +152,7 @@ class Task:
         selection: Optional[ArrayLike] = None,
         tool: Optional[ArrayLike] = None,
         weight: Union[float, ArrayLike, None] = None,
+        priority: int = 1,
     ) -> "Task":
         """A relative task: the rows act on the twist of ``link_a``'s tool
         point relative to ``link_b``, ``H X(p) (V_a − V_b)`` (world axes,
@@ -193,17 +200,29 @@ def solve_velocity(
     *,
     return_cost: Literal[True],
 ) -> Tuple[Vector, float]: ...
+@overload
 def solve_velocity(
     robot: Robot,
     q: ArrayLike,
     tasks: Sequence[Task],
     targets: Sequence[ArrayLike],
     damping: Union[float, ArrayLike, None] = None,
-    return_cost: bool = False,
-) -> Union[Vector, Tuple[Vector, float]]:
+    *,
+    return_cost: Literal["levels"],
+) -> Tuple[Vector, Vector]: ...
+def solve_velocity(
+    robot: Robot,
+    q: ArrayLike,
+    tasks: Sequence[Task],
+    targets: Sequence[ArrayLike],
+    damping: Union[float, ArrayLike, None] = None,
+    return_cost: Union[bool, Literal["levels"]] = False,
+) -> Union[Vector, Tuple[Vector, float], Tuple[Vector, Vector]]:
     """One DP tick by the sequential executor: ``q̇`` (dof,) minimizing
     ``Σ‖θ̄_t − H_t J_t q̇‖²_W + Σ μ_i q̇_i²``; with ``return_cost=True`` also
-    that minimum. ``targets``: per task its ``θ̄`` (task.rows,), rad/s and
+    that minimum, with ``return_cost="levels"`` each priority level's (L,),
+    level 1 first (the damping in the lowest's). Tasks at several levels
+    are solved lexicographically (always in square-root form). ``targets``: per task its ``θ̄`` (task.rows,), rad/s and
     m/s. ``damping``: μ ≥ 0, one float or (dof,); default 1e-6 (below 1e-6
     on any joint, μ = 0 included, the tick runs in square-root form, exact
     without damping too)."""
@@ -227,16 +246,27 @@ def solve_velocity_reference(
     *,
     return_cost: Literal[True],
 ) -> Tuple[Vector, float]: ...
+@overload
 def solve_velocity_reference(
     robot: Robot,
     q: ArrayLike,
     tasks: Sequence[Task],
     targets: Sequence[ArrayLike],
     damping: Union[float, ArrayLike, None] = None,
-    return_cost: bool = False,
-) -> Union[Vector, Tuple[Vector, float]]:
+    *,
+    return_cost: Literal["levels"],
+) -> Tuple[Vector, Vector]: ...
+def solve_velocity_reference(
+    robot: Robot,
+    q: ArrayLike,
+    tasks: Sequence[Task],
+    targets: Sequence[ArrayLike],
+    damping: Union[float, ArrayLike, None] = None,
+    return_cost: Union[bool, Literal["levels"]] = False,
+) -> Union[Vector, Tuple[Vector, float], Tuple[Vector, Vector]]:
     """The same optimum by the centralized reference solver (QR; where some
-    μ = 0, the minimum-norm minimizer by column-pivoted QR)."""
+    μ = 0, the minimum-norm minimizer by column-pivoted QR; with several
+    priority levels, successive null-space projections)."""
 
 class Trajectory:
     """A path of a task's tool frame that the task's PCU holds and samples
@@ -398,7 +428,10 @@ class Runtime:
         """(dof,) joint velocities of the last tick."""
     @property
     def cost(self) -> float:
-        """The root's optimal cost of the last tick."""
+        """The root's optimal cost of the last tick (over every level)."""
+    @property
+    def level_costs(self) -> Vector:
+        """(L,) each priority level's optimal cost of the last tick."""
     def set_positions(self, q: ArrayLike) -> None: ...
     def step_velocity(self, targets: Sequence[ArrayLike]) -> Vector:
         """One distributed tick, no integration: ``q̇`` (dof,), equal to
