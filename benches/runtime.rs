@@ -230,8 +230,10 @@ fn interleaved(mut parts: [(&mut dyn FnMut(), f64); 3]) -> f64 {
 /// Appends `key → value` to `target/bench-runtime-<what>.json` (one object
 /// per run of the bench; `scripts/bench` reads it).
 fn record(what: &str, key: &str, value: serde_json::Value) {
+    // The workspace's target/ (this bench is the program's package's,
+    // crates/dpik-cli), where scripts/bench reads it.
     let path = format!(
-        "{}/target/bench-runtime-{what}.json",
+        "{}/../../target/bench-runtime-{what}.json",
         env!("CARGO_MANIFEST_DIR")
     );
     let mut runs: Vec<serde_json::Map<String, serde_json::Value>> = std::fs::read_to_string(&path)
@@ -412,6 +414,55 @@ fn relative(c: &mut Criterion) {
     });
     abs.close().expect("close");
     rel.close().expect("close");
+    g.finish();
+}
+
+/// Talos's feet, hands and head at one level and at three (ALGORITHM.md
+/// §10: feet 1, hands 2, head 3) on the runtime at `threads:auto`: one
+/// cost per level in every message; the ratio interleaved.
+fn priorities(c: &mut Criterion) {
+    let s = robot("talos_data/robots/talos_reduced.urdf");
+    let damping = Damping::Uniform(1e-4);
+    let links = [
+        ("left_sole_link", TaskKind::Pose, 1),
+        ("right_sole_link", TaskKind::Pose, 1),
+        ("gripper_left_base_link", TaskKind::Pose, 2),
+        ("gripper_right_base_link", TaskKind::Pose, 2),
+        ("head_2_link", TaskKind::Orientation, 3),
+    ];
+    let at = |leveled: bool| -> Vec<TaskSpec> {
+        (links.iter())
+            .map(|&(l, kind, level)| {
+                let level = if leveled { level } else { 1 };
+                TaskSpec::new(l, Task::of(kind).with_priority(level).expect("a level"))
+            })
+            .collect()
+    };
+    let mut g = c.benchmark_group("runtime_talos_priorities");
+    g.sample_size(20)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_millis(1500));
+    let auto = || placed("threads:auto", None);
+    let mut one = Runtime::new(&s, &at(false), &damping, auto()).expect("runtime");
+    let mut three = Runtime::new(&s, &at(true), &damping, auto()).expect("runtime");
+    g.bench_function(BenchmarkId::new("one_level_threads_auto", 1), |b| {
+        b.iter(|| one.tick(0.0).expect("tick"))
+    });
+    g.bench_function(BenchmarkId::new("three_levels_threads_auto", 3), |b| {
+        b.iter(|| three.tick(0.0).expect("tick"))
+    });
+    let ratio = interleaved([
+        (&mut || three.tick(0.0).expect("tick"), 1.0),
+        (&mut || one.tick(0.0).expect("tick"), 1.0),
+        (&mut || (), 0.0),
+    ]);
+    record(
+        "interleaved",
+        "talos_priorities/three_vs_one_level_threads_auto",
+        ratio.into(),
+    );
+    one.close().expect("close");
+    three.close().expect("close");
     g.finish();
 }
 
@@ -694,8 +745,15 @@ fn main() {
         c.final_summary();
         return;
     }
+    // DPIK_BENCH_RUNTIME=priorities: the priority levels alone.
+    if std::env::var("DPIK_BENCH_RUNTIME").as_deref() == Ok("priorities") {
+        priorities(&mut c);
+        c.final_summary();
+        return;
+    }
     runtime(&mut c);
     relative(&mut c);
+    priorities(&mut c);
     floors(&mut c);
     latency();
     c.final_summary();

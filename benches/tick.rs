@@ -10,7 +10,9 @@
 //! step on. `tick/talos_relative` is Talos with its grippers' pose task
 //! relative to each other (ALGORITHM.md §9) and both feet's, beside
 //! `tick/talos_4ee` (the same links, every task absolute), against the
-//! oracle's dense solve of the same rows.
+//! oracle's dense solve of the same rows. `tick/priorities_{talos,panda}` are
+//! the same tasks at one, two and three priority levels (ALGORITHM.md §10)
+//! beside the centralized cascade of those levels.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dpik::oracle::Centralized;
@@ -359,5 +361,77 @@ fn relative(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, tick, relative);
+/// Strict priorities (ALGORITHM.md §10): the same tasks at one, two and
+/// three levels, the DP tick in square-root form (the form of every
+/// hierarchy) beside the centralized cascade of the same levels
+/// ([`dpik::oracle::Cascade`]: stacked rows, successive null-space
+/// projections by dense QR). Talos: feet, hands, head; Panda: the hand's
+/// position, its orientation, the elbow's position.
+/// A task of a priorities case: its link, its kind, and its level when the
+/// case has one, two and three levels.
+type Leveled = (&'static str, TaskKind, [u32; 3]);
+
+fn priorities(c: &mut Criterion) {
+    let talos: [Leveled; 5] = [
+        ("left_sole_link", TaskKind::Pose, [1, 1, 1]),
+        ("right_sole_link", TaskKind::Pose, [1, 1, 1]),
+        ("gripper_left_base_link", TaskKind::Pose, [1, 2, 2]),
+        ("gripper_right_base_link", TaskKind::Pose, [1, 2, 2]),
+        ("head_2_link", TaskKind::Orientation, [1, 2, 3]),
+    ];
+    let panda: [Leveled; 3] = [
+        ("panda_hand_tcp", TaskKind::Position, [1, 1, 1]),
+        ("panda_hand_tcp", TaskKind::Orientation, [1, 2, 2]),
+        ("panda_link4", TaskKind::Position, [1, 1, 3]),
+    ];
+    let robots: [(&str, &str, &[Leveled]); 2] = [
+        ("talos", "talos_data/robots/talos_reduced.urdf", &talos),
+        ("panda", "panda_description/urdf/panda.urdf", &panda),
+    ];
+    for (name, path, spec) in robots {
+        let s = robot(path);
+        let q = bench_q(&s);
+        let mu = vec![1e-4; s.dof()];
+        let damping = Damping::PerJoint(mu.clone());
+        let mut g = c.benchmark_group(format!("tick/priorities_{name}"));
+        g.warm_up_time(Duration::from_millis(500))
+            .measurement_time(Duration::from_secs(2));
+        for levels in 1..=3usize {
+            let mut tasks: Vec<TaskSpec> = (spec.iter())
+                .map(|(link, kind, at)| {
+                    let task = Task::of(*kind)
+                        .with_priority(at[levels - 1])
+                        .expect("a level");
+                    TaskSpec::new(*link, task)
+                })
+                .collect();
+            velocity_targets(&mut tasks);
+            let mut exec =
+                Sequential::with_form(&s, &tasks, &damping, Form::SquareRoot).expect("executor");
+            exec.set_positions(&q).expect("q");
+            let mut cascade = dpik::oracle::Cascade::new(&s, &tasks, &mu).expect("cascade");
+            // Both are the oracle's optimum (the tests hold them to 1e-9).
+            exec.tick(0.0).expect("tick");
+            let want = dpik::oracle::solve(&s, &q, &tasks, &mu).expect("oracle");
+            let err = |v: &[f64]| {
+                (v.iter().zip(want.qdot.iter())).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+            };
+            let (e_dp, e_c) = (err(&exec.velocities()), err(cascade.step(&q)));
+            assert!(
+                e_dp < 1e-7 && e_c < 1e-7,
+                "{name}, {levels} levels: {e_dp:e}, {e_c:e}"
+            );
+            let id = |route: &str| BenchmarkId::new(format!("{route}_{levels}_levels"), s.dof());
+            g.bench_function(id("dp_square_root"), |b| {
+                b.iter(|| black_box(exec.tick(1e-9).expect("tick").gamma))
+            });
+            g.bench_function(id("centralized_cascade"), |b| {
+                b.iter(|| black_box(cascade.step(black_box(&q))[0]))
+            });
+        }
+        g.finish();
+    }
+}
+
+criterion_group!(benches, tick, relative, priorities);
 criterion_main!(benches);

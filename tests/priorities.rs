@@ -187,6 +187,29 @@ fn at(link: &str, kind: TaskKind, level: u32, theta: &[f64]) -> TaskSpec {
     TaskSpec::new(link, task)
 }
 
+/// The benchmark's centralized cascade is the oracle's solve, made fast.
+#[test]
+fn the_centralized_cascade_equals_the_oracle() {
+    for seed in 0..40u64 {
+        let mut rng = Lcg(seed ^ 0xca5cade);
+        let (xml, links) = tree_urdf(3 + seed as usize % 30, seed);
+        let s = Structure::from_urdf_str(&xml).unwrap();
+        let levels = 1 + seed as usize % 4;
+        let tasks: Vec<TaskSpec> = (0..levels + 2)
+            .map(|_| random_task(&pick(&links, &mut rng), None, &mut rng))
+            .collect();
+        let tasks = leveled(tasks, levels, &mut rng);
+        let q = random_q(&s, &mut rng);
+        let mu: Vec<f64> = (0..s.dof())
+            .map(|_| 10f64.powf(-4.0 * rng.next()))
+            .collect();
+        let mut cascade = oracle::Cascade::new(&s, &tasks, &mu).unwrap();
+        let want = oracle::solve(&s, &q, &tasks, &mu).unwrap();
+        let got = cascade.step(&q).to_vec();
+        assert!(rel(&got, want.qdot.as_slice(), 1e-3) < 1e-9, "seed {seed}");
+    }
+}
+
 #[test]
 fn rank_deficient_levels_and_tasks_on_shared_bodies_equal_the_oracle() {
     let mut count = Count::default();
@@ -407,4 +430,3 @@ fn a_hierarchy_in_the_information_form_is_refused() {
     let exec = Sequential::new(&s, &tasks, &Damping::Uniform(1e-3)).unwrap();
     assert_eq!(exec.form(), Form::SquareRoot);
 }
-

@@ -290,15 +290,46 @@ impl Factor {
     /// made upper triangular again by Householder reflections (six rows
     /// stay six: `ρ` does not change).
     pub fn substitute(&mut self, s: &Screw, policy: &Policy) {
-        let a = self.r.mul_vec(s.twist());
         let mut m = SMatrix::<f64, 6, 7>::zeros();
+        self.substituted(s, policy, &mut m);
+        triangularize(&mut m, 6);
+        self.take_rows(&m);
+    }
+
+    /// [`Factor::substitute`] and [`Factor::add_damping`] in one
+    /// triangularization: the six substituted rows and the damping row
+    /// `[√μ kᵀ | √μ k0]`, seven rows made six (the seventh's remainder adds
+    /// its square to `ρ`), the scale as `add_damping`'s.
+    pub fn substitute_damped(&mut self, s: &Screw, policy: &Policy, mu: f64) {
+        let mut m = SMatrix::<f64, 7, 7>::zeros();
+        self.substituted(s, policy, &mut m);
+        let w = libm::sqrt(mu);
+        for j in 0..6 {
+            m[(6, j)] = w * policy.k[j];
+        }
+        m[(6, 6)] = w * policy.k0;
+        triangularize(&mut m, 6);
+        self.take_rows(&m);
+        self.rho += m[(6, 6)] * m[(6, 6)];
+        self.scale += mu * (policy.k.norm_squared() + 1.0);
+    }
+
+    /// Rows 0..6 of `m`: `[R − a kᵀ | z − a k0]`, `a = R s`.
+    fn substituted<const R: usize>(&self, s: &Screw, policy: &Policy, m: &mut SMatrix<f64, R, 7>) {
+        let a = self.r.mul_vec(s.twist());
         for i in 0..6 {
+            for j in i..6 {
+                m[(i, j)] = self.r.get(i, j);
+            }
             for j in 0..6 {
-                m[(i, j)] = self.r.get(i, j) - a[i] * policy.k[j];
+                m[(i, j)] -= a[i] * policy.k[j];
             }
             m[(i, 6)] = self.z[i] - a[i] * policy.k0;
         }
-        triangularize(&mut m, 6);
+    }
+
+    /// `R` and `z` from the upper-triangular rows 0..6 of `m`.
+    fn take_rows<const R: usize>(&mut self, m: &SMatrix<f64, R, 7>) {
         for i in 0..6 {
             for j in i..6 {
                 self.r.0[ROW[i] + j - i] = m[(i, j)];

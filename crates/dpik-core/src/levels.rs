@@ -79,6 +79,11 @@ pub(crate) trait Level {
     fn substitute(&mut self, form: Form, s: &Screw, policy: &Self::Policy);
     /// `μ q̇²` under the policy added.
     fn add_damping(&mut self, form: Form, mu: f64, policy: &Self::Policy);
+    /// The policy substituted and `μ q̇²` under it added.
+    fn substitute_damped(&mut self, form: Form, s: &Screw, policy: &Self::Policy, mu: f64) {
+        self.substitute(form, s, policy);
+        self.add_damping(form, mu, policy);
+    }
     /// Every number finite.
     fn is_finite(&self) -> bool;
 }
@@ -113,12 +118,18 @@ pub(crate) fn eliminate<C: Level + Copy>(
             } else {
                 0
             };
+            // A level with nothing in it yet (scale 0: no row at all) stays
+            // nothing: the substitution would only cost time.
             for c in below {
-                c.substitute(form, s, &p);
+                if c.scale() > 0.0 {
+                    c.substitute(form, s, &p);
+                }
             }
-            lowest.substitute(form, s, &p);
-            if mu > 0.0 {
-                lowest.add_damping(form, mu, &p);
+            match (lowest.scale() > 0.0, mu > 0.0) {
+                (true, true) => lowest.substitute_damped(form, s, &p, mu),
+                (true, false) => lowest.substitute(form, s, &p),
+                (false, true) => lowest.add_damping(form, mu, &p),
+                (false, false) => {}
             }
             (p, near)
         }
@@ -161,6 +172,16 @@ impl Level for Cost {
         match self {
             Cost::Information(q) => q.add_damping(mu, policy),
             Cost::SquareRoot(f) => f.add_damping(mu, policy),
+        }
+    }
+
+    fn substitute_damped(&mut self, _: Form, s: &Screw, policy: &Policy, mu: f64) {
+        match self {
+            Cost::Information(q) => {
+                q.substitute(s, policy);
+                q.add_damping(mu, policy);
+            }
+            Cost::SquareRoot(f) => f.substitute_damped(s, policy, mu),
         }
     }
 
@@ -258,6 +279,10 @@ mod tests {
             let want = q.cost(&(v + s.twist() * qdot)) + mu * qdot * qdot;
             assert!(close(q2.cost(&v), want), "{} vs {want}", q2.cost(&v));
             assert!(close(f2.cost(&v), want), "{} vs {want}", f2.cost(&v));
+            let mut f3 = f;
+            f3.substitute_damped(&s, &p, mu);
+            assert!(close(f3.cost(&v), want), "{} vs {want}", f3.cost(&v));
+            assert_eq!(f3.scale, f2.scale);
             let added = mu * (p.k.norm_squared() + 1.0);
             assert_eq!((q2.scale, f2.scale), (q.scale + added, f.scale + added));
             // On a coupled path: (V, V_o), q̇ = k0 − k₁ᵀV − k₂ᵀV_o.

@@ -146,14 +146,14 @@ pub fn solve(s: &Structure, q: &[f64], tasks: &[TaskSpec], mu: &[f64]) -> Result
     let mut rhs = DVector::zeros(m + damped.len());
     rhs.rows_mut(0, m).copy_from(&b);
     let qdot = if levels == 1 {
-        let (qdot, cost) = lowest(full, &rhs, damped.len() == n, None);
+        let (qdot, cost) = lowest_solve(full, &rhs, damped.len() == n, None);
         costs.push(cost);
         qdot
     } else {
         let target = &rhs - &full * &x;
         // The PCUs' rank rule where μ = 0: RANK_TOLERANCE of the scale.
         let tol = dpik_core::RANK_TOLERANCE * full.norm_squared();
-        let (z, _) = lowest(&full * &null, &target, damped.len() == n, Some(tol));
+        let (z, _) = lowest_solve(&full * &null, &target, damped.len() == n, Some(tol));
         let qdot = x + &null * z;
         costs.push((&full * &qdot - &rhs).norm_squared());
         qdot
@@ -208,7 +208,7 @@ pub fn costs_at(
 /// The lowest level's least squares `‖A x − b‖²`, `A` holding the damping
 /// rows: by Householder QR where they make `A` of full column rank (every
 /// joint damped), else [`least_squares`] (at `tol`, if given).
-fn lowest(
+fn lowest_solve(
     a: DMatrix<f64>,
     b: &DVector<f64>,
     full_rank: bool,
@@ -389,11 +389,9 @@ impl Centralized {
         }
     }
 
-    /// One centralized step at `q`: returns `q̇*`, or `None` if the normal
-    /// matrix is not positive definite.
-    #[allow(clippy::needless_range_loop)] // joint j indexes five parallel arrays
-    pub fn step(&mut self, q: &[f64]) -> Option<&[f64]> {
-        let n = self.models.len();
+    /// The stacked Jacobian `Jᵀ` (`jt`, joint × row) and the targets `θ̄`
+    /// of every task row at `q`, after [`Centralized::forward_kinematics`].
+    fn stack_rows(&mut self, q: &[f64]) {
         self.forward_kinematics(q);
         let mut at = 0;
         for ((body, task), path) in self.tasks.iter().zip(&self.paths) {
@@ -412,6 +410,15 @@ impl Centralized {
                 at += 1;
             }
         }
+    }
+
+    /// One centralized step at `q`: returns `q̇*`, or `None` if the normal
+    /// matrix is not positive definite.
+    #[allow(clippy::needless_range_loop)] // joint j indexes five parallel arrays
+    pub fn step(&mut self, q: &[f64]) -> Option<&[f64]> {
+        let n = self.models.len();
+        self.stack_rows(q);
+        let at = self.theta.len();
         if self.small {
             // N = J M⁻¹ Jᵀ + W⁻¹; y = N⁻¹ θ̄; q̇ = M⁻¹ Jᵀ y.
             for c in 0..at {
@@ -457,6 +464,94 @@ impl Centralized {
             self.qdot.copy_from(&self.rhs);
         }
         Some(self.qdot.as_slice())
+    }
+}
+
+/// The centralized hierarchy (ALGORITHM.md §10) from the same state, for
+/// comparison: [`Centralized`]'s forward kinematics and stacked rows, then
+/// the cascade of [`solve`] — each strict level's minimum-norm least
+/// squares within the null space the levels above leave (Householder QR
+/// with column pivoting, its rank rule), the lowest with the damping rows
+/// — on dense matrices.
+pub struct Cascade {
+    central: Centralized,
+    /// Per priority level, highest first: its rows in the stack.
+    levels: Vec<Vec<usize>>,
+    qdot: Vec<f64>,
+}
+
+impl Cascade {
+    /// Prepares the route for a structure, its tasks (at their levels) and
+    /// damping.
+    pub fn new(s: &Structure, tasks: &[TaskSpec], mu: &[f64]) -> Result<Cascade> {
+        let central = Centralized::new(s, tasks, mu)?;
+        let mut levels = vec![Vec::new(); crate::tasks::levels(tasks)];
+        let mut at = 0;
+        for t in tasks {
+            for _ in 0..t.task.rows() {
+                levels[t.task.priority() as usize - 1].push(at);
+                at += 1;
+            }
+        }
+        Ok(Cascade {
+            central,
+            levels,
+            qdot: vec![0.0; s.dof()],
+        })
+    }
+
+    /// Sets task `index`'s desired velocity `θ̄`.
+    pub fn set_velocity_target(&mut self, index: usize, theta: &[f64]) -> Result<()> {
+        self.central.set_velocity_target(index, theta)
+    }
+
+    /// One step at `q`: the lexicographic `q̇*`.
+    pub fn step(&mut self, q: &[f64]) -> &[f64] {
+        let c = &mut self.central;
+        c.stack_rows(q);
+        let n = c.models.len();
+        let rows = |c: &Centralized, level: &[usize]| {
+            let mut a = DMatrix::zeros(level.len(), n);
+            let mut b = DVector::zeros(level.len());
+            for (i, &r) in level.iter().enumerate() {
+                let w = c.weights[r].sqrt();
+                for j in 0..n {
+                    a[(i, j)] = w * c.jt[(j, r)];
+                }
+                b[i] = w * c.theta[r];
+            }
+            (a, b)
+        };
+        let mut x = DVector::zeros(n);
+        let mut null = DMatrix::identity(n, n);
+        let (lowest, strict) = self.levels.split_last().expect("one level at least"); // ok: levels() ≥ 1
+        for level in strict {
+            let (a, b) = rows(c, level);
+            if null.ncols() == 0 || a.nrows() == 0 {
+                continue;
+            }
+            let tol = dpik_core::RANK_TOLERANCE * a.norm_squared();
+            let an = &a * &null;
+            let (z, _) = least_squares(an.clone(), &(b - &a * &x), Some(tol));
+            x += &null * z;
+            null = &null * null_space(&an, tol);
+        }
+        let (a, b) = rows(c, lowest);
+        let m = a.nrows();
+        let mut full = DMatrix::zeros(m + n, n);
+        full.view_mut((0, 0), (m, n)).copy_from(&a);
+        let mut rhs = DVector::zeros(m + n);
+        rhs.rows_mut(0, m).copy_from(&b);
+        for j in 0..n {
+            full[(m + j, j)] = c.mu[j].sqrt();
+        }
+        let damped = c.mu.iter().all(|&m| m > 0.0);
+        let target = &rhs - &full * &x;
+        let tol = (!damped).then(|| dpik_core::RANK_TOLERANCE * full.norm_squared());
+        let (z, _) = lowest_solve(&full * &null, &target, damped, tol);
+        let qdot = x + &null * z;
+        self.qdot.copy_from_slice(qdot.as_slice());
+        &self.qdot
     }
 }
 
