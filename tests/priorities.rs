@@ -137,6 +137,14 @@ fn pick(links: &[String], rng: &mut Lcg) -> String {
     links[(rng.next() * links.len() as f64) as usize % links.len()].clone()
 }
 
+/// `count` random absolute tasks on random links, over `levels` levels.
+fn drawn(links: &[String], count: usize, levels: usize, rng: &mut Lcg) -> Vec<TaskSpec> {
+    let tasks = (0..count)
+        .map(|_| random_task(&pick(links, rng), None, rng))
+        .collect();
+    leveled(tasks, levels, rng)
+}
+
 #[test]
 fn two_to_four_levels_on_random_chains_and_trees_equal_the_oracle() {
     let mut count = Count::default();
@@ -152,10 +160,7 @@ fn two_to_four_levels_on_random_chains_and_trees_equal_the_oracle() {
         };
         let levels = 2 + seed as usize % 3;
         let many = levels + (rng.next() * 3.0) as usize;
-        let tasks: Vec<TaskSpec> = (0..many)
-            .map(|_| random_task(&pick(&links, &mut rng), None, &mut rng))
-            .collect();
-        let tasks = leveled(tasks, levels, &mut rng);
+        let tasks = drawn(&links, many, levels, &mut rng);
         let q = random_q(&s, &mut rng);
         // Damped (both forms), and undamped on every other joint (the
         // square-root form).
@@ -195,10 +200,7 @@ fn the_centralized_cascade_equals_the_oracle() {
         let (xml, links) = tree_urdf(3 + seed as usize % 30, seed);
         let s = Structure::from_urdf_str(&xml).unwrap();
         let levels = 1 + seed as usize % 4;
-        let tasks: Vec<TaskSpec> = (0..levels + 2)
-            .map(|_| random_task(&pick(&links, &mut rng), None, &mut rng))
-            .collect();
-        let tasks = leveled(tasks, levels, &mut rng);
+        let tasks = drawn(&links, levels + 2, levels, &mut rng);
         let q = random_q(&s, &mut rng);
         let mu: Vec<f64> = (0..s.dof())
             .map(|_| 10f64.powf(-4.0 * rng.next()))

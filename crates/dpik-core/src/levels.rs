@@ -223,15 +223,9 @@ mod tests {
     use super::*;
     use crate::factor::Factor;
     use crate::quadratic::Quadratic;
+    use crate::wide::tests::lcg;
     use crate::wide::Vec12;
     use nalgebra::{Vector3, Vector6};
-
-    fn lcg(seed: &mut u64) -> f64 {
-        *seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((*seed >> 11) as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
-    }
 
     /// A cost of `m` random rows in both forms.
     fn costs(seed: &mut u64, m: usize) -> (Quadratic, Factor) {
