@@ -169,9 +169,16 @@ fn the_priorities_scene_holds_level_one_while_level_two_does_its_best() {
     }
     // Level 2 does its best: the right hand closes in on the point, which
     // stays out of reach.
-    let right = |i: usize| l.topics["/tasks"][i].1["tasks"][1]["position_error"].as_f64().unwrap();
+    let right = |i: usize| {
+        l.topics["/tasks"][i].1["tasks"][1]["position_error"]
+            .as_f64()
+            .unwrap()
+    };
     let (first, last) = (right(0), right(l.topics["/tasks"].len() - 1));
-    assert!(last < 0.9 * first && last > 0.05, "right hand {first} → {last} m");
+    assert!(
+        last < 0.9 * first && last > 0.05,
+        "right hand {first} → {last} m"
+    );
     let levels: Vec<u64> = l.topics["/tasks"][0].1["tasks"]
         .as_array()
         .unwrap()

@@ -88,6 +88,7 @@ pub struct Sequential {
     partner: Vec<Option<usize>>,
     /// The network's priority levels (ALGORITHM.md §10).
     levels: usize,
+    scratch_up: Up,
     report: TickReport,
 }
 
@@ -176,6 +177,7 @@ impl Sequential {
             roles,
             partner,
             levels: dpik_model::tasks::levels(tasks),
+            scratch_up: Up::fault(0, Status::OK),
             report: TickReport {
                 task_residuals: vec![0.0; tasks.len()],
                 traffic: vec![Traffic::default(); n],
@@ -417,6 +419,8 @@ impl Sequential {
             pcus: &mut self.pcus,
             w,
             up: &mut self.up,
+            scratch: &mut self.scratch_up,
+            levels: self.levels,
         };
         // Every running PCU, tips first; the root last.
         for &i in w.order.iter().rev().chain(&[0]) {
@@ -533,6 +537,10 @@ struct UpPass<'a> {
     pcus: &'a mut Pcus,
     w: &'a Lanes,
     up: &'a mut [Up],
+    /// Where a Y node gathers (its first child's message, copied level by
+    /// level: the others are read beside it).
+    scratch: &'a mut Up,
+    levels: usize,
 }
 
 impl UpPass<'_> {
@@ -551,10 +559,11 @@ impl UpPass<'_> {
             p.up(&mut self.up[slot], !children.is_empty(), []);
             return;
         }
-        let mut msg = self.up[slot];
+        let (msg, levels) = (&mut *self.scratch, self.levels);
+        msg.copy_levels(&self.up[slot], levels);
         let up = &*self.up;
-        p.up(&mut msg, true, others.map(|k| &up[k]));
-        self.up[slot] = msg;
+        p.up(msg, true, others.map(|k| &up[k]));
+        self.up[slot].copy_levels(msg, levels);
     }
 
     /// A PCU of a coupled path (ALGORITHM.md §9 steps 1, 3), whose on-path

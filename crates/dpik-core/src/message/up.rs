@@ -65,6 +65,17 @@ impl Up {
         }
     }
 
+    /// `from`'s tick, status and first `levels` costs into `self` (the
+    /// rest of `self` as it was): a network of `levels` levels reads no
+    /// more.
+    #[inline]
+    pub fn copy_levels(&mut self, from: &Up, levels: usize) {
+        self.tick = from.tick;
+        self.status = from.status;
+        let n = levels.min(MAX_LEVELS);
+        self.cost[..n].copy_from_slice(&from.cost[..n]);
+    }
+
     /// The form of the cost carried.
     #[inline]
     pub fn form(&self) -> Form {
