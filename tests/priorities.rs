@@ -375,8 +375,6 @@ fn a_level_one_singularity_is_passed_through_exactly_and_reported() {
         .unwrap();
     let mu = vec![1e-6; 3];
     let (mut peak, mut at_singularity, mut near) = (0.0f64, f64::NAN, 0);
-    let mut last: Option<Vec<f64>> = None;
-    let mut largest_step = 0.0f64;
     for i in -200..=200 {
         let t = 1e-4 * f64::from(i);
         let q = [0.3, t, t];
@@ -397,12 +395,8 @@ fn a_level_one_singularity_is_passed_through_exactly_and_reported() {
         if i == 0 {
             at_singularity = top;
         }
-        if let Some(l) = &last {
-            largest_step = largest_step.max(rel(&v, l, 1e-3));
-        }
-        last = Some(v);
     }
-    eprintln!("peak |q̇| {peak:.3e} rad/s, at the singularity {at_singularity:.3e}, near-singular ticks {near}, largest step {largest_step:.2e}");
+    eprintln!("peak |q̇| {peak:.3e} rad/s, at the singularity {at_singularity:.3e}, near-singular ticks {near}");
     // 0.1 m/s along the arm at unit weight: the rule's gains bound q̇ by
     // 0.1 / √(RANK_TOLERANCE · scale · ‖s‖²) with scale, ‖s‖² ≥ 1.
     assert!(peak < 0.1 / dpik::RANK_TOLERANCE.sqrt(), "peak {peak:e}");

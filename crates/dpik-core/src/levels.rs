@@ -11,8 +11,8 @@
 //!   without damping; else by the lowest, `L`, with its damping `μ`, as a
 //!   one-level network.
 //! - Near-singular (`a_k < SINGULAR_BELOW · scale_k · ‖s‖²`), the joint
-//!   reports the level: its gains `k = P s / a_k`, `k0 = sᵀ r / a_k` are
-//!   then above `1/√(SINGULAR_BELOW)` = 1000 per unit of the level's size
+//!   reports the level: its gains `k = P s / a_k`, `k0 = sᵀ r / a_k` may
+//!   then exceed `1/√(SINGULAR_BELOW)` = 1000 per unit of the level's size
 //!   (up to `1/√(RANK_TOLERANCE)` = 1e6), and the tick stays exact.
 //! - Every lower level gets the joint's policy substituted, the lowest also
 //!   the joint's damping `μ (k0 − kᵀ V)²`; levels above `k` are left as
@@ -44,9 +44,9 @@ use crate::wide::Wide;
 pub const MAX_LEVELS: usize = 4;
 
 /// Below this fraction of `scale_k · ‖s‖²`, a joint's pull `a_k` on a
-/// strict level is near-singular and reported: its gains for the level are
-/// then above `1/√(1e-6) = 1000` per unit of the level's size, those that
-/// dpik's default damping (`μ = 1e-6` against tasks of unit size) allows
+/// strict level is near-singular and reported: its gains for the level may
+/// then exceed `1/√(1e-6) = 1000` per unit of the level's size, the bound
+/// dpik's default damping (`μ = 1e-6` against tasks of unit size) gives
 /// the lowest level.
 pub const SINGULAR_BELOW: f64 = 1e-6;
 
