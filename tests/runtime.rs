@@ -531,8 +531,8 @@ fn nothing_left(before: usize) {
 #[test]
 fn an_interrupt_ends_the_start_at_every_stage_and_leaves_nothing_running() {
     // The interrupt says "stop" on its k-th question: k = 1 in the workers'
-    // start (threads or processes), a larger k in the first pose pass. An
-    // interrupt that never says so lets the same start finish.
+    // start (threads or processes), the last questions in the first pose
+    // pass. An interrupt that never says so lets the same start finish.
     let _serial = serial();
     let s = Structure::from_urdf_str(&chain_urdf(12, 5)).unwrap();
     let tasks = [TaskSpec::new("l12", Task::of(TaskKind::Pose))];
@@ -546,7 +546,11 @@ fn an_interrupt_ends_the_start_at_every_stage_and_leaves_nothing_running() {
             TransportKind::Iceoryx2,
         ),
     ] {
-        for k in [1usize, 2, 3, 5, 8, 13, 1000000] {
+        // How many times a whole start asks (its last questions are the
+        // pose pass's); then interrupts at its first questions and around
+        // its last (a start's count moves with the machine's load), and one
+        // that never stops it.
+        let counted = |k: usize| {
             let asked = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
             let a = asked.clone();
             let o = Options {
@@ -555,6 +559,21 @@ fn an_interrupt_ends_the_start_at_every_stage_and_leaves_nothing_running() {
                 })),
                 ..options(route.clone())
             };
+            (asked, o)
+        };
+        let (asked, o) = counted(usize::MAX);
+        Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), o)
+            .unwrap()
+            .close()
+            .unwrap();
+        let total = asked.load(std::sync::atomic::Ordering::SeqCst);
+        let mut ks: Vec<usize> = (1..=3).chain(total.saturating_sub(3)..=total + 1).collect();
+        ks.sort_unstable();
+        ks.dedup();
+        ks.retain(|&k| k > 0);
+        ks.push(1000000);
+        for k in ks {
+            let (asked, o) = counted(k);
             match Runtime::new(&s, &tasks, &Damping::Uniform(1e-3), o) {
                 Ok(mut rt) => {
                     assert!(
