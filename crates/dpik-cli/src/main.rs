@@ -11,7 +11,7 @@ mod session;
 use args::{Cli, Commands, InspectArgs, Parsed, RunOptions, TrackArg};
 use clap::CommandFactory;
 use dpik::prelude::*;
-use session::{Outcome, Plan};
+use session::{task_at, Outcome, Plan};
 use std::process::ExitCode;
 
 /// Errors in what the user gave, as opposed to failures of the run.
@@ -302,19 +302,13 @@ fn priorities(a: RunOptions) -> dpik::Result<Outcome> {
     let chest = robot.link_pose(&start, "chest")?;
     let out = right.translation.vector - chest.translation.vector;
     let far = right.translation.vector + out.normalize() * 0.3;
-    let level = |l: u32, kind: TaskKind| {
-        Task::of(kind).with_priority(l).map_err(|source| {
-            dpik::Error::Model(dpik::ModelError::Task {
-                index: l as usize - 1,
-                link: "built-in".into(),
-                source,
-            })
-        })
-    };
     let plan = Plan {
         tasks: vec![
-            TaskSpec::new("left_hand", level(1, TaskKind::Pose)?),
-            TaskSpec::new("right_hand", level(2, TaskKind::Position)?),
+            TaskSpec::new("left_hand", task_at(0, "left_hand", TaskKind::Pose, 1)?),
+            TaskSpec::new(
+                "right_hand",
+                task_at(1, "right_hand", TaskKind::Position, 2)?,
+            ),
         ],
         targets: vec![None, Some(Pose::from_parts(far.into(), right.rotation))],
         tracks: vec![None, None],
@@ -475,14 +469,7 @@ fn inspect(a: &InspectArgs) -> dpik::Result<()> {
     let net = s.network();
     let specs = (a.tasks.iter().enumerate())
         .map(|(index, t)| {
-            let task = Task::of(t.kind).with_priority(t.priority);
-            let task = task.map_err(|source| {
-                dpik::Error::Model(dpik::ModelError::Task {
-                    index,
-                    link: t.link.clone(),
-                    source,
-                })
-            })?;
+            let task = task_at(index, &t.link, t.kind, t.priority)?;
             Ok(TaskSpec::new(t.link.clone(), task))
         })
         .collect::<dpik::Result<Vec<_>>>()?;

@@ -46,25 +46,18 @@ impl Plan {
         let start = robot.neutral();
         let mut tasks = Vec::new();
         let mut targets = Vec::new();
-        let at = |index: usize, link: &str, t: &TaskArg| {
-            Task::of(t.kind)
-                .with_priority(t.priority)
-                .map_err(|source| {
-                    dpik::Error::Model(dpik::ModelError::Task {
-                        index,
-                        link: link.to_string(),
-                        source,
-                    })
-                })
-        };
         for t in task_args {
-            let spec = TaskSpec::new(t.link.clone(), at(tasks.len(), &t.link, t)?);
+            let task = task_at(tasks.len(), &t.link, t.kind, t.priority)?;
+            let spec = TaskSpec::new(t.link.clone(), task);
             targets.push(target_of(t, &pose_of(&robot, &spec, &start)?));
             tasks.push(spec);
         }
         for r in relative_args {
             let spec = match &r.task {
-                Some(t) => TaskSpec::relative(&r.a, &r.b, at(tasks.len(), &r.a, t)?),
+                Some(t) => {
+                    let task = task_at(tasks.len(), &r.a, t.kind, t.priority)?;
+                    TaskSpec::relative(&r.a, &r.b, task)
+                }
                 None => TaskSpec::rigid(&r.a, &r.b),
             };
             let now = pose_of(&robot, &spec, &start)?;
@@ -93,6 +86,18 @@ impl Plan {
             options,
         })
     }
+}
+
+/// Task `index` (on `link`): a task of `kind` at priority `level`, or the
+/// error naming it.
+pub fn task_at(index: usize, link: &str, kind: TaskKind, level: u32) -> dpik::Result<Task> {
+    Task::of(kind).with_priority(level).map_err(|source| {
+        dpik::Error::Model(dpik::ModelError::Task {
+            index,
+            link: link.to_string(),
+            source,
+        })
+    })
 }
 
 /// The signal that asked the run to end (0: none yet).
