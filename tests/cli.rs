@@ -358,6 +358,45 @@ fn inspect_prints_the_pcu_network_and_where_tasks_sit() {
 }
 
 #[test]
+fn inspect_shows_collision_geometry_pairs_and_obstacles_or_names_a_bad_scene() {
+    let _serial = serial();
+    let srdf = common::robots_dir().join("panda_description/srdf/panda.srdf");
+    let scene = scratch("scene.toml");
+    std::fs::write(
+        &*scene,
+        "[[obstacle]]\nname = \"table\"\nbox = [1.0, 1.0, 0.02]\nposition = [0.5, 0.0, 0.3]\n",
+    )
+    .unwrap();
+    let o = dpik(&[
+        "inspect",
+        &panda(),
+        "--srdf",
+        &srdf.display().to_string(),
+        "--scene",
+        &scene.display().to_string(),
+    ]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        out.contains("collision geometry: 17 solids on 11 links; 20 self-collision pairs (22 left out by the SRDF); 1 obstacles"),
+        "{out}"
+    );
+    // The table's top (z = 0.31) cuts through panda_link2 at neutral.
+    assert!(out.contains("panda_link2 – table: "), "{out}");
+    assert!(out.contains("in penetration"), "{out}");
+    std::fs::write(
+        &*scene,
+        "[[obstacle]]\nname = \"table\"\nbox = [1.0, 1.0]\n",
+    )
+    .unwrap();
+    let o = dpik(&["inspect", &panda(), "--scene", &scene.display().to_string()]);
+    let (out, err) = text(&o);
+    assert!(!o.status.success());
+    assert!(out.is_empty(), "nothing printed before the error: {out}");
+    assert!(err.contains("scene.toml") && err.contains("box"), "{err}");
+}
+
+#[test]
 fn help_shows_examples() {
     let _serial = serial();
     let o = dpik(&["--help"]);

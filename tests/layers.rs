@@ -79,6 +79,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "error",
             "xml",
             "structure",
+            "collision",
             "damping",
             "tasks",
             "coupling",
@@ -89,6 +90,10 @@ const LAYERS: &[(&str, &[&str])] = &[
     (
         "crates/dpik-model/src/structure",
         &["robot", "urdf", "network"],
+    ),
+    (
+        "crates/dpik-model/src/collision",
+        &["mesh", "solid", "urdf", "scene"],
     ),
     (
         "crates/dpik-transport/src",
@@ -140,6 +145,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "task",
             "cache",
             "robot",
+            "collision",
             "solve",
             "runtime",
         ],

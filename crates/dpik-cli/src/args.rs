@@ -422,6 +422,22 @@ pub struct InspectArgs {
     /// A task, to show which PCU owns it (and its priority level).
     #[arg(long = "task", value_name = "LINK:KIND[:VALUES][@LEVEL]", value_parser = task)]
     pub tasks: Vec<TaskArg>,
+    /// Show the collision geometry (the links' <collision> solids, meshes
+    /// as convex hulls), the self-collision pairs and the pairs nearer than
+    /// the margin at the neutral configuration.
+    #[arg(long)]
+    pub collisions: bool,
+    /// Leave out the self-collision pairs an SRDF disables (implies
+    /// --collisions).
+    #[arg(long, value_name = "FILE.srdf")]
+    pub srdf: Option<PathBuf>,
+    /// Fixed obstacles, a TOML file of [[obstacle]] tables (implies
+    /// --collisions).
+    #[arg(long, value_name = "FILE.toml")]
+    pub scene: Option<PathBuf>,
+    /// The distance (m) within which pairs are listed.
+    #[arg(long, value_name = "M", default_value_t = 0.05)]
+    pub collision_margin: f64,
 }
 
 /// A task as given by `--task LINK:KIND[:VALUES][@LEVEL]`.

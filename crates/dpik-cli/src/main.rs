@@ -466,6 +466,9 @@ fn split(a: &args::SplitArgs) -> dpik::Result<()> {
 
 fn inspect(a: &InspectArgs) -> dpik::Result<()> {
     let s = load(&a.urdf)?;
+    let geometry = (a.collisions || a.srdf.is_some() || a.scene.is_some())
+        .then(|| geometry(&s, a))
+        .transpose()?;
     let net = s.network();
     let specs = (a.tasks.iter().enumerate())
         .map(|(index, t)| {
@@ -527,6 +530,69 @@ fn inspect(a: &InspectArgs) -> dpik::Result<()> {
         println!(
             "joints without a velocity limit (velocity=\"0\" or none in the URDF): {}",
             unlimited.join(", ")
+        );
+    }
+    if let Some(g) = &geometry {
+        collisions(&s, g, a)?;
+    }
+    Ok(())
+}
+
+/// The collision geometry `dpik inspect` was asked for, and how many
+/// pairs it had before the SRDF.
+fn geometry(
+    s: &dpik::Structure,
+    a: &InspectArgs,
+) -> dpik::Result<(dpik::model::collision::Geometry, usize)> {
+    use dpik::model::collision::{Geometry, Scene};
+    let mut g = Geometry::from_structure(s)?;
+    let all = g.pairs().len();
+    if let Some(srdf) = &a.srdf {
+        g = g.without_srdf_file(srdf)?;
+    }
+    if let Some(scene) = &a.scene {
+        g = g.with_scene(Scene::from_toml_file(scene)?);
+    }
+    Ok((g, all))
+}
+
+/// `dpik inspect --collisions`: the solids, the pairs, the obstacles, and
+/// the pairs within the margin at the neutral configuration.
+fn collisions(
+    s: &dpik::Structure,
+    (g, all): &(dpik::model::collision::Geometry, usize),
+    a: &InspectArgs,
+) -> dpik::Result<()> {
+    let links = (0..s.links().len()).filter(|&l| !g.colliders(l).is_empty());
+    let solids: usize = (0..s.links().len()).map(|l| g.colliders(l).len()).sum();
+    let left_out = match a.srdf {
+        Some(_) => format!(" ({} left out by the SRDF)", all - g.pairs().len()),
+        None => String::new(),
+    };
+    println!(
+        "collision geometry: {solids} solids on {} links; {} self-collision pairs{left_out}; {} obstacles",
+        links.count(),
+        g.pairs().len(),
+        g.scene().obstacles().len()
+    );
+    let near = g.proximities(s, &s.neutral(), a.collision_margin)?;
+    println!(
+        "at the neutral configuration, {} pairs within {} m{}",
+        near.len(),
+        a.collision_margin,
+        if near.is_empty() { "" } else { ":" }
+    );
+    for p in &near {
+        let what = if p.distance < 0.0 {
+            "in penetration"
+        } else {
+            "apart"
+        };
+        println!(
+            "  {} – {}: {:.4} m {what}",
+            g.name(p.a),
+            g.name(p.b),
+            p.distance.abs()
         );
     }
     Ok(())

@@ -225,6 +225,34 @@ pub enum Error {
         /// What is wrong, naming the connector and the other module.
         reason: String,
     },
+    /// A link's `<collision>` element, or the mesh it names, cannot be used.
+    #[error("{file}: link '{link}': collision geometry: {message}")]
+    Collision {
+        /// The URDF file (or `<string>`).
+        file: String,
+        /// The link.
+        link: String,
+        /// What is wrong, naming the element, value or mesh file.
+        message: String,
+    },
+    /// A scene of obstacles that cannot be used.
+    #[error("{file}: {}{message}", if obstacle.is_empty() { String::new() } else { format!("obstacle '{obstacle}': ") })]
+    Scene {
+        /// The scene file (or `<string>`, or `<python>`).
+        file: String,
+        /// The obstacle ('' where the problem is not one obstacle's).
+        obstacle: String,
+        /// What is wrong, naming the field and value.
+        message: String,
+    },
+    /// Self-collision pairs that cannot be used (an SRDF, or a list).
+    #[error("{file}: collision pairs: {message}")]
+    Pairs {
+        /// The SRDF file (or `<string>`, `<list>`).
+        file: String,
+        /// What is wrong, naming the link.
+        message: String,
+    },
 }
 
 /// `Result` with [`Error`].

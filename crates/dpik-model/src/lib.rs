@@ -13,6 +13,7 @@
 //! = the root link's frame.
 #![warn(missing_docs)]
 
+pub mod collision;
 pub mod coupling;
 mod damping;
 mod error;

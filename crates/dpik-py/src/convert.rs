@@ -56,7 +56,8 @@ fn model_class(e: &ModelError) -> &'static str {
         | ModelError::NonFinite { .. }
         | ModelError::DuplicateName { .. }
         | ModelError::BadLimits { .. }
-        | ModelError::Module { .. } => "UrdfError",
+        | ModelError::Module { .. }
+        | ModelError::Collision { .. } => "UrdfError",
         ModelError::NoSuchLink { .. }
         | ModelError::NoSuchJoint { .. }
         | ModelError::NoSuchTask { .. } => "UnknownNameError",

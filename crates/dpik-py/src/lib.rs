@@ -8,6 +8,7 @@
 //! message; the GIL is released while Rust computes.
 
 mod cache;
+mod collision;
 mod convert;
 mod robot;
 mod runtime;
@@ -29,6 +30,8 @@ fn _panic(message: &str) {
 #[pymodule]
 fn _dpik(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<robot::PyRobot>()?;
+    m.add_class::<collision::PyScene>()?;
+    m.add_class::<collision::PyGeometry>()?;
     m.add_class::<task::PyTask>()?;
     m.add_class::<runtime::PyRuntime>()?;
     m.add_class::<trajectory::PyTrajectory>()?;

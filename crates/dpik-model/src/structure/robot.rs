@@ -87,6 +87,8 @@ pub struct Structure {
     name: String,
     /// The URDF text it was read from.
     urdf: std::sync::Arc<str>,
+    /// The URDF file it was read from (`None`: a string).
+    pub(super) file: Option<std::path::PathBuf>,
     root: usize,
     links: Vec<Link>,
     joints: Vec<Joint>,
@@ -109,6 +111,7 @@ impl Structure {
         Structure {
             name,
             urdf: urdf.into(),
+            file: None,
             root,
             links,
             joints,
@@ -130,6 +133,12 @@ impl Structure {
     /// The URDF text the structure was read from.
     pub fn urdf(&self) -> &str {
         &self.urdf
+    }
+
+    /// The URDF file the structure was read from, if it was read from one:
+    /// relative mesh paths and `package://` resolve from its folder.
+    pub fn file(&self) -> Option<&std::path::Path> {
+        self.file.as_deref()
     }
 
     /// Degrees of freedom: the number of movable joints.

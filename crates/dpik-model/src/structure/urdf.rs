@@ -22,7 +22,9 @@ impl Structure {
             path: path.to_path_buf(),
             source,
         })?;
-        parse(&xml, &path.display().to_string())
+        let mut structure = parse(&xml, &path.display().to_string())?;
+        structure.file = Some(path.to_path_buf());
+        Ok(structure)
     }
 
     /// Loads a URDF document from a string.

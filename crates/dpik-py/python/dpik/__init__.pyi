@@ -105,6 +105,68 @@ class Robot:
     def pcus(self) -> list[Pcu]:
         """The PCU network, parents before children."""
 
+class Scene:
+    """Fixed obstacles in the world frame (the robot's root link), each
+    named. ``pose``: a 4×4 transform (m), identity if omitted."""
+
+    def __init__(self) -> None: ...
+    @staticmethod
+    def from_toml(path: Union[str, os.PathLike[str]]) -> "Scene":
+        """Reads a scene file: ``[[obstacle]]`` tables (see the README)."""
+    def add_box(self, name: str, size: ArrayLike, pose: Optional[ArrayLike] = None) -> None:
+        """A box of edge lengths ``size`` (3,) centred at ``pose``."""
+    def add_sphere(self, name: str, radius: float, pose: Optional[ArrayLike] = None) -> None: ...
+    def add_cylinder(self, name: str, radius: float, length: float, pose: Optional[ArrayLike] = None) -> None:
+        """Along ``pose``'s z, centred at it."""
+    def add_capsule(self, name: str, radius: float, length: float, pose: Optional[ArrayLike] = None) -> None:
+        """Along ``pose``'s z (``length``: its cylinder's), centred at it."""
+    def add_plane(self, name: str, normal: ArrayLike, pose: Optional[ArrayLike] = None) -> None:
+        """The half-space below the plane through ``pose``'s origin, outward ``normal``."""
+    def add_mesh(
+        self,
+        name: str,
+        file: Union[str, os.PathLike[str]],
+        scale: Optional[ArrayLike] = None,
+        pose: Optional[ArrayLike] = None,
+    ) -> None:
+        """The convex hull of an STL or OBJ mesh, scaled per axis."""
+    @property
+    def names(self) -> list[str]: ...
+    def __len__(self) -> int: ...
+
+class Proximity(TypedDict):
+    a: str
+    b: str
+    obstacle: bool
+    distance: float
+    """m; negative in penetration (its depth)."""
+    point_a: Vector
+    point_b: Vector
+    normal: Vector
+    """Unit, from ``a`` towards ``b`` (world frame)."""
+
+class Geometry:
+    """A robot's collision geometry: its links' URDF ``<collision>`` solids
+    (meshes as convex hulls), the self-collision pairs (every two links
+    neither on one body nor joined by one joint, minus an SRDF's
+    ``<disable_collisions>``, or exactly ``pairs``) and a scene."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        srdf: Optional[Union[str, os.PathLike[str]]] = None,
+        pairs: Optional[Sequence[Tuple[str, str]]] = None,
+        scene: Optional[Scene] = None,
+    ) -> None: ...
+    @property
+    def pairs(self) -> list[Tuple[str, str]]: ...
+    @property
+    def solids(self) -> list[Tuple[str, int]]:
+        """The links with solids, and how many each has."""
+    def proximities(self, q: ArrayLike, within: float = 0.05) -> list[Proximity]:
+        """Every pair nearer than ``within`` (m) at ``q``, nearest points in the world frame."""
+
 class Task:
     """An operational-space task on a link: the rows ``H`` of the tool
     point's twist ``[ω; v]`` to follow, their weights, the tool frame."""

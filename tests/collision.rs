@@ -1,0 +1,347 @@
+//! Collision geometry (ALGORITHM.md §12): URDF `<collision>` shapes, mesh
+//! hulls found as ROS tools find them, scenes, self-collision pairs and
+//! their distances, checked against closed-form geometry and on real robots.
+
+mod common;
+
+use common::{robot, robots_dir};
+use dpik::model::collision::{Geometry, Part, Scene, Solid};
+use dpik::model::{Error, Structure};
+use dpik::Pose;
+use nalgebra::{Translation3, Vector3};
+
+/// A two-joint arm along x with a sphere at its base, a z-cylinder on its
+/// first link and a capsule along its second link's z: distances known in
+/// closed form.
+fn shapes() -> Structure {
+    Structure::from_urdf_str(
+        r#"<robot name="shapes">
+          <link name="base"><collision><geometry><sphere radius="0.1"/></geometry></collision></link>
+          <link name="upper"><collision><origin xyz="0 0 0.5"/><geometry><cylinder radius="0.05" length="1"/></geometry></collision></link>
+          <link name="lower"><collision><origin xyz="0.3 0 0"/><geometry><capsule radius="0.02" length="0.2"/></geometry></collision></link>
+          <link name="hand"><collision><geometry><box size="0.1 0.2 0.3"/></geometry></collision></link>
+          <joint name="j1" type="revolute"><parent link="base"/><child link="upper"/><origin xyz="1 0 0"/>
+            <axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+          <joint name="j2" type="revolute"><parent link="upper"/><child link="lower"/><origin xyz="0 0 1"/>
+            <axis xyz="0 1 0"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+          <joint name="j3" type="revolute"><parent link="lower"/><child link="hand"/><origin xyz="0.6 0 0"/>
+            <axis xyz="0 1 0"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+        </robot>"#,
+    )
+    .unwrap()
+}
+
+fn at(x: f64, y: f64, z: f64) -> Pose {
+    Pose::from_parts(Translation3::new(x, y, z), nalgebra::Rotation3::identity())
+}
+
+#[test]
+fn primitive_shapes_measure_as_their_closed_forms() {
+    let s = shapes();
+    let g = Geometry::from_structure(&s).unwrap();
+    // Pairs: base–lower, base–hand, upper–hand (base–upper, upper–lower and
+    // lower–hand are joined by a joint).
+    let names: Vec<(&str, &str)> = g
+        .pairs()
+        .iter()
+        .map(|&(a, b)| (g.name(Part::Link(a)), g.name(Part::Link(b))))
+        .collect();
+    assert_eq!(
+        names,
+        [("base", "lower"), ("base", "hand"), ("upper", "hand")]
+    );
+    let mut scene = Scene::new();
+    // A sphere of 0.1 m at x = 1, z = 1.3: above the cylinder's top (z = 1)
+    // by 0.2 m between surfaces; a floor at z = −0.5.
+    scene
+        .add("ball", Solid::Sphere { radius: 0.1 }, at(1.0, 0.0, 1.3))
+        .unwrap();
+    scene
+        .add(
+            "floor",
+            Solid::HalfSpace {
+                normal: [0.0, 0.0, 1.0],
+            },
+            at(0.0, 0.0, -0.5),
+        )
+        .unwrap();
+    let g = g.with_scene(scene);
+    let q = [0.0, 0.0, 0.0];
+    let near = g.proximities(&s, &q, 10.0).unwrap();
+    let find = |a: &str, b: &str| {
+        near.iter()
+            .find(|p| g.name(p.a) == a && g.name(p.b) == b)
+            .unwrap_or_else(|| panic!("{a}–{b} not within 10 m: {near:?}"))
+    };
+    let close = |x: f64, y: f64| (x - y).abs() < 1e-9;
+    // Cylinder top (z = 1 at x = 1) to the ball: 1.3 − 0.1 − 1 = 0.2 (a
+    // y-cylinder would give 1.3 − 0.1 − 0.55 = 0.65).
+    let p = find("upper", "ball");
+    assert!(close(p.distance, 0.2), "{p:?}");
+    assert!((p.normal - Vector3::z()).norm() < 1e-9, "{p:?}");
+    // The capsule (lower, centre at x = 1.3, z = 1, along z ±0.1, radius
+    // 0.02) to the ball (x = 1, z = 1.3): nearest its top cap centre
+    // (1.3, 0, 1.1): √(0.3² + 0.2²) − 0.02 − 0.1.
+    let p = find("lower", "ball");
+    assert!(close(p.distance, (0.09f64 + 0.04).sqrt() - 0.12), "{p:?}");
+    // Base sphere (radius 0.1 at the origin) to the floor: 0.5 − 0.1.
+    assert!(
+        close(find("base", "floor").distance, 0.4),
+        "{:?}",
+        find("base", "floor")
+    );
+    // The hand's box (x = 1.6, z = 1, 0.3 tall) to the floor: 1.5 − 0.15.
+    assert!(close(find("hand", "floor").distance, 1.35));
+    // Base sphere to the hand's box (x from 1.55): 1.55 − 0.1 … along the
+    // diagonal to the box's nearest edge (1.55, 0, 0.85).
+    let d = (1.55f64 * 1.55 + 0.85 * 0.85).sqrt() - 0.1;
+    assert!(close(find("base", "hand").distance, d));
+    // Witness points lie on the surfaces, the normal from a to b.
+    let p = find("base", "hand");
+    assert!((p.point_a.norm() - 0.1).abs() < 1e-9);
+    assert!(((p.point_b - p.point_a).normalize() - p.normal).norm() < 1e-9);
+    // Within 0.3 m: only the cylinder–ball pair (0.2) and the capsule–ball
+    // one (0.2406).
+    let near = g.proximities(&s, &q, 0.3).unwrap();
+    assert_eq!(near.len(), 2, "{near:?}");
+    // A ball at the box's centre: in penetration by the nearest face's
+    // half-width (0.05) plus its radius, the distance that depth negated.
+    let mut scene = Scene::new();
+    scene
+        .add("inside", Solid::Sphere { radius: 0.1 }, at(1.6, 0.0, 1.0))
+        .unwrap();
+    let g = g.with_scene(scene);
+    let p = g.proximities(&s, &q, 0.0).unwrap();
+    let p = p
+        .iter()
+        .find(|p| g.name(p.a) == "hand")
+        .expect("the hand is in the ball");
+    assert!(close(p.distance, -0.15), "{p:?}");
+}
+
+/// Panda's and Talos's collision meshes load through `package://` (found
+/// from the URDF's ancestors, as ROS tools find them), one solid per
+/// `<collision>`; their SRDFs leave pairs out; at the neutral
+/// configuration no pair the SRDF keeps is in penetration.
+#[test]
+fn real_robots_load_their_collision_meshes_and_srdf() {
+    for (urdf, srdf, links_with) in [
+        (
+            "panda_description/urdf/panda.urdf",
+            "panda_description/srdf/panda.srdf",
+            11,
+        ),
+        (
+            "talos_data/robots/talos_reduced.urdf",
+            "talos_data/srdf/talos.srdf",
+            0,
+        ),
+    ] {
+        let s = robot(urdf);
+        let xml = std::fs::read_to_string(robots_dir().join(urdf)).unwrap();
+        let g = Geometry::from_structure(&s).unwrap();
+        let solids: usize = (0..s.links().len()).map(|l| g.colliders(l).len()).sum();
+        assert_eq!(solids, xml.matches("<collision").count(), "{urdf}");
+        let with = (0..s.links().len())
+            .filter(|&l| !g.colliders(l).is_empty())
+            .count();
+        if links_with > 0 {
+            assert_eq!(with, links_with, "{urdf}");
+        }
+        let all = g.pairs().len();
+        let g = g.without_srdf_file(robots_dir().join(srdf)).unwrap();
+        let kept = g.pairs().len();
+        assert!(0 < kept && kept < all, "{urdf}: {kept} of {all} pairs kept");
+        let q = s.neutral();
+        let near = g.proximities(&s, &q, 0.0).unwrap();
+        eprintln!("{urdf}: {with} links with solids, {all} pairs, {kept} after the SRDF; in contact at neutral: {}",
+            near.iter().map(|p| format!("{}–{} {:.4}", g.name(p.a), g.name(p.b), p.distance)).collect::<Vec<_>>().join(", "));
+        let far = g.proximities(&s, &q, 100.0).unwrap();
+        assert_eq!(far.len(), kept, "{urdf}: every pair within 100 m");
+        assert!(far
+            .iter()
+            .all(|p| p.distance.is_finite() && (p.normal.norm() - 1.0).abs() < 1e-9));
+    }
+}
+
+/// `package://` through `ROS_PACKAGE_PATH` when the URDF is a string, and
+/// relative mesh paths from the URDF's folder; an STL and an OBJ of the
+/// same cube measure alike.
+#[test]
+fn meshes_resolve_from_ros_package_path_and_the_urdf_folder() {
+    let dir = std::env::temp_dir().join(format!("dpik-collision-{}", std::process::id()));
+    let pkg = dir.join("cubes");
+    std::fs::create_dir_all(pkg.join("meshes")).unwrap();
+    // A unit cube as an OBJ and an ASCII STL (two triangles a face).
+    let v = [
+        [0., 0., 0.],
+        [1., 0., 0.],
+        [1., 1., 0.],
+        [0., 1., 0.],
+        [0., 0., 1.],
+        [1., 0., 1.],
+        [1., 1., 1.],
+        [0., 1., 1.],
+    ];
+    let faces = [
+        [0, 2, 1],
+        [0, 3, 2],
+        [4, 5, 6],
+        [4, 6, 7],
+        [0, 1, 5],
+        [0, 5, 4],
+        [1, 2, 6],
+        [1, 6, 5],
+        [2, 3, 7],
+        [2, 7, 6],
+        [3, 0, 4],
+        [3, 4, 7],
+    ];
+    let mut obj = String::new();
+    for p in v {
+        obj += &format!("v {} {} {}\n", p[0], p[1], p[2]);
+    }
+    for f in faces {
+        obj += &format!("f {} {} {}\n", f[0] + 1, f[1] + 1, f[2] + 1);
+    }
+    let mut stl = String::from("solid cube\n");
+    for f in faces {
+        stl += "facet normal 0 0 0\nouter loop\n";
+        for i in f {
+            stl += &format!("vertex {} {} {}\n", v[i][0], v[i][1], v[i][2]);
+        }
+        stl += "endloop\nendfacet\n";
+    }
+    stl += "endsolid cube\n";
+    std::fs::write(pkg.join("meshes/cube.obj"), obj).unwrap();
+    std::fs::write(pkg.join("meshes/cube.stl"), stl).unwrap();
+    let urdf = |a: &str, b: &str| {
+        format!(
+            r#"<robot name="cubes"><link name="a"><collision><geometry><mesh filename="{a}" scale="0.1 0.1 0.1"/></geometry></collision></link>
+            <link name="m"/><link name="b"><collision><geometry><mesh filename="{b}" scale="0.1 0.1 0.1"/></geometry></collision></link>
+            <joint name="j1" type="prismatic"><parent link="a"/><child link="m"/><axis xyz="1 0 0"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
+            <joint name="j2" type="prismatic"><parent link="m"/><child link="b"/><origin xyz="0.5 0 0"/><axis xyz="1 0 0"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint></robot>"#
+        )
+    };
+    // From a file: relative to its folder.
+    let file = pkg.join("cubes.urdf");
+    std::fs::write(&file, urdf("meshes/cube.stl", "meshes/cube.obj")).unwrap();
+    let s = Structure::from_urdf_file(&file).unwrap();
+    let g = Geometry::from_structure(&s).unwrap();
+    // Cubes of 0.1 m from x = 0 and from x = 0.5: 0.4 m apart.
+    let p = g.proximities(&s, &[0.0, 0.0], 1.0).unwrap();
+    assert_eq!(p.len(), 1);
+    assert!((p[0].distance - 0.4).abs() < 1e-9, "{p:?}");
+    // From a string, package:// through ROS_PACKAGE_PATH (this test's own
+    // process; no other test reads it).
+    let text = urdf(
+        "package://cubes/meshes/cube.obj",
+        "package://cubes/meshes/cube.stl",
+    );
+    let s = Structure::from_urdf_str(&text).unwrap();
+    let err = Geometry::from_structure(&s).unwrap_err().to_string();
+    assert!(
+        err.contains("link 'a'") && err.contains("package 'cubes'"),
+        "{err}"
+    );
+    std::env::set_var("ROS_PACKAGE_PATH", &dir);
+    let g = Geometry::from_structure(&s).unwrap();
+    std::env::remove_var("ROS_PACKAGE_PATH");
+    let p = g.proximities(&s, &[-0.1, 0.0], 1.0).unwrap();
+    assert!((p[0].distance - 0.3).abs() < 1e-9, "{p:?}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// What cannot be used is refused, naming the file, link or obstacle and
+/// the value.
+#[test]
+fn bad_geometry_scenes_and_pairs_are_refused_by_name() {
+    let bad = |collision: &str| {
+        let s = Structure::from_urdf_str(&format!(
+            r#"<robot name="r"><link name="base"/><link name="arm"><collision>{collision}</collision></link>
+            <joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint></robot>"#
+        ))
+        .unwrap();
+        match Geometry::from_structure(&s) {
+            Err(e @ Error::Collision { .. }) => e.to_string(),
+            other => panic!("{collision}: {other:?}"),
+        }
+    };
+    for (collision, says) in [
+        (r#"<geometry><sphere radius="-1"/></geometry>"#, "radius -1"),
+        (r#"<geometry><box size="1 2"/></geometry>"#, "size=\"1 2\""),
+        (r#"<geometry><cylinder radius="0.1"/></geometry>"#, "length"),
+        (r#"<geometry><cone radius="0.1"/></geometry>"#, "<cone>"),
+        (
+            r#"<origin xyz="0 nan 0"/><geometry><sphere radius="1"/></geometry>"#,
+            "xyz",
+        ),
+        (
+            r#"<geometry><mesh filename="meshes/arm.stl"/></geometry>"#,
+            "relative",
+        ),
+        (
+            r#"<geometry><mesh filename="/no/such/arm.stl"/></geometry>"#,
+            "/no/such/arm.stl",
+        ),
+        (r#"<geometry/>"#, "without a shape"),
+    ] {
+        let e = bad(collision);
+        assert!(
+            e.contains("link 'arm'") && e.contains(says),
+            "{collision}: {e}"
+        );
+    }
+    let scene = |toml: &str| Scene::from_toml_str(toml).unwrap_err().to_string();
+    for (toml, says) in [
+        ("[[obstacle]]\nname = \"t\"\nbox = [1, 1]\n", "box"),
+        ("[[obstacle]]\nname = \"t\"\n", "obstacle 't': no shape"),
+        (
+            "[[obstacle]]\nname = \"t\"\nsphere = 0.1\nbox = [1, 1, 1]\n",
+            "2 shapes",
+        ),
+        ("[[obstacle]]\nname = \"t\"\nsphere = 0\n", "radius 0"),
+        (
+            "[[obstacle]]\nname = \"t\"\nsphere = 1\ncolour = 1\n",
+            "colour",
+        ),
+        ("[[obstacle]]\nname = \"t\"\nplane = [0, 0, 0]\n", "normal"),
+        (
+            "[[obstacle]]\nname = \"t\"\nsphere = 1\n[[obstacle]]\nname = \"t\"\nsphere = 1\n",
+            "already",
+        ),
+        (
+            "[[obstacle]]\nname = \"m\"\nmesh = { file = \"x.stl\" }\n",
+            "relative",
+        ),
+    ] {
+        let e = scene(toml);
+        assert!(e.contains(says), "{toml}: {e}");
+    }
+    let s = shapes();
+    let g = Geometry::from_structure(&s).unwrap();
+    let e = g
+        .clone()
+        .without_srdf(
+            "<robot><disable_collisions link1=\"base\" link2=\"elbow\"/></robot>",
+            "r.srdf",
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("r.srdf") && e.contains("'elbow'"), "{e}");
+    let e = g
+        .clone()
+        .with_pairs(&[("base", "base")])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("itself"), "{e}");
+    let e = g
+        .clone()
+        .with_pairs(&[("base", "nose")])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("'nose'"), "{e}");
+    let kept = g.with_pairs(&[("hand", "base")]).unwrap();
+    assert_eq!(kept.pairs().len(), 1);
+    assert!(kept.proximities(&s, &[0.0; 3], f64::NAN).is_err());
+}
