@@ -345,3 +345,187 @@ fn bad_geometry_scenes_and_pairs_are_refused_by_name() {
     assert_eq!(kept.pairs().len(), 1);
     assert!(kept.proximities(&s, &[0.0; 3], f64::NAN).is_err());
 }
+
+/// A damper row's `a` is the distance's rate: `aᵀ v` equals the central
+/// difference of the distance along `v` (primitives, where the distance is
+/// exact), and its bound is `−ξ (d − d_s)/(d_i − d_s)`: positive in
+/// penetration (the pair must part), 0 at `d_s`.
+#[test]
+fn damper_rows_are_the_rate_of_the_distance() {
+    use dpik::model::collision::Damper;
+    let s = shapes();
+    let mut scene = Scene::new();
+    scene
+        .add("ball", Solid::Sphere { radius: 0.1 }, at(1.35, 0.1, 1.2))
+        .unwrap();
+    let g = Geometry::from_structure(&s).unwrap().with_scene(scene);
+    let damper = Damper {
+        influence: 1.0,
+        ..Damper::default()
+    };
+    let mut rng = common::Lcg(7);
+    let mut checked = 0;
+    for _ in 0..50 {
+        let q: Vec<f64> = (0..3).map(|_| 0.5 * rng.sym()).collect();
+        let v: Vec<f64> = (0..3).map(|_| rng.sym()).collect();
+        let rows = g.damper_rows(&s, &q, &damper).unwrap();
+        let nearest = g.proximities(&s, &q, damper.influence).unwrap();
+        for (p, row) in &rows {
+            assert_eq!(row.b, damper.bound(p.distance));
+            // Every manifold point is at least the pair's distance apart
+            // along its normal (to parry's GJK precision, 1e-6 m).
+            let pair = nearest
+                .iter()
+                .find(|x| x.a == p.a && x.b == p.b)
+                .expect("a near pair");
+            assert!(
+                p.distance >= pair.distance - 1e-6,
+                "{p:?} nearer than {pair:?}"
+            );
+        }
+        // The nearest point's row is the distance's rate.
+        for pair in &nearest {
+            let Some((p, row)) = rows
+                .iter()
+                .filter(|(p, _)| p.a == pair.a && p.b == pair.b)
+                .min_by(|x, y| x.0.distance.total_cmp(&y.0.distance))
+            else {
+                panic!("no row for {pair:?}");
+            };
+            assert!(
+                (p.distance - pair.distance).abs() < 1e-6,
+                "{p:?} against {pair:?}"
+            );
+            if p.distance < 0.01 {
+                assert!(row.b > 0.0);
+                continue;
+            }
+            let h = 1e-4;
+            let d = |sign: f64| {
+                let qq: Vec<f64> = q.iter().zip(&v).map(|(q, v)| q + sign * h * v).collect();
+                g.proximities(&s, &qq, 10.0)
+                    .unwrap()
+                    .into_iter()
+                    .find(|x| x.a == p.a && x.b == p.b)
+                    .unwrap()
+                    .distance
+            };
+            let rate = (d(1.0) - d(-1.0)) / (2.0 * h);
+            let predicted: f64 = row.a.iter().zip(&v).map(|(a, v)| a * v).sum();
+            assert!(
+                (rate - predicted).abs() < 1e-5 * (1.0 + rate.abs()),
+                "{} – {}: {rate} against {predicted}",
+                g.name(p.a),
+                g.name(p.b)
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 50, "{checked}");
+    assert_eq!(Damper::default().bound(0.05), 0.0);
+    assert!(Damper {
+        security: 0.2,
+        ..Damper::default()
+    }
+    .checked()
+    .is_err());
+}
+
+/// The centralized constrained tick with the damper's rows and the joints'
+/// limits as bounds, in closed loop: Panda's hand driven along a line
+/// through a box (1 kHz, 3000 ticks) comes up to it and stays off it — no
+/// link ever nearer the box than `d_s` − 1e-6 m, no joint past its limits
+/// — where the straight path's target lies behind it (a tick is the QP's
+/// optimum, not a planner: nothing takes the hand around).
+#[test]
+fn the_constrained_reference_keeps_panda_off_a_box_in_closed_loop() {
+    use dpik::model::collision::Damper;
+    use dpik::model::qp::{self, Constraints};
+    use dpik::{Selection, Task, TaskKind, TaskSpec};
+    let s = robot("panda_description/urdf/panda.urdf");
+    let mut q = s.neutral();
+    let hand = "panda_hand_tcp";
+    let start = s.link_pose(&q, hand).unwrap().translation.vector;
+    let goal = start + Vector3::new(0.0, 0.5, 0.0);
+    // A box across the straight path, halfway.
+    let mut scene = Scene::new();
+    let mid = (start + goal) / 2.0;
+    scene
+        .add(
+            "box",
+            Solid::Box {
+                size: [0.1, 0.06, 0.1],
+            },
+            at(mid.x, mid.y, mid.z),
+        )
+        .unwrap();
+    let g = Geometry::from_structure(&s)
+        .unwrap()
+        .without_srdf_file(robots_dir().join("panda_description/srdf/panda.srdf"))
+        .unwrap()
+        .with_pairs(&[])
+        .unwrap()
+        .with_scene(scene);
+    let damper = Damper::default();
+    let mu = vec![1e-4; s.dof()];
+    let dt = 1e-3;
+    let (mut nearest, mut active_ticks, mut worst_kkt) = (f64::INFINITY, 0, 0.0f64);
+    for tick in 0..3000 {
+        let t = (f64::from(tick) * dt / 2.5).min(1.0);
+        let target = start + (goal - start) * t;
+        let p = s.link_pose(&q, hand).unwrap().translation.vector;
+        let v = (target - p) * 5.0;
+        let mut task =
+            Task::new(Selection::of(TaskKind::Position), dpik::Pose::identity()).unwrap();
+        task.set_velocity(v.as_slice()).unwrap();
+        let tasks = [TaskSpec::new(hand, task)];
+        let mut c = Constraints::free(s.dof());
+        for (i, j) in s.joints().iter().enumerate() {
+            (c.lower[i], c.upper[i]) = j.limits.velocity_bounds(q[i], dt);
+        }
+        let rows = g.damper_rows(&s, &q, &damper).unwrap();
+        for (p, _) in &rows {
+            if p.distance < damper.security - 1e-6 && nearest >= damper.security - 1e-6 {
+                eprintln!(
+                    "tick {tick}: {} – {} at {}",
+                    g.name(p.a),
+                    g.name(p.b),
+                    p.distance
+                );
+            }
+            nearest = nearest.min(p.distance);
+        }
+        c.rows = rows.into_iter().map(|(_, r)| r).collect();
+        let sol = qp::solve(&s, &q, &tasks, &mu, &c).unwrap();
+        // Manifold points of one face make nearly dependent rows: the
+        // exact solve of the active set is good to 1e-8 there.
+        worst_kkt = worst_kkt.max(sol.kkt);
+        assert!(sol.kkt < 1e-7, "tick {tick}: KKT {:e}", sol.kkt);
+        active_ticks += usize::from(sol.row_multipliers.iter().any(|&l| l > 0.0));
+        for (i, j) in s.joints().iter().enumerate() {
+            q[i] += sol.qdot[i] * dt;
+            let (lo, hi) = (j.limits.lower, j.limits.upper);
+            assert!(
+                lo - 1e-12 <= q[i] && q[i] <= hi + 1e-12,
+                "tick {tick}: {} at {}",
+                j.name,
+                q[i]
+            );
+        }
+    }
+    let end = s.link_pose(&q, hand).unwrap().translation.vector;
+    eprintln!(
+        "nearest {nearest:.6} m, rows active in {active_ticks} ticks, worst KKT {worst_kkt:.1e}, hand {:.4} m from the goal",
+        (end - goal).norm()
+    );
+    assert!(nearest >= damper.security - 1e-6, "{nearest}");
+    assert!(active_ticks > 100);
+    assert!(
+        end.y - start.y > 0.1,
+        "the hand came up to the box: {end:?}"
+    );
+    assert!(
+        end.y < mid.y,
+        "the hand did not pass through the box: {end:?}"
+    );
+}

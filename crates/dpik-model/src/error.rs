@@ -235,6 +235,13 @@ pub enum Error {
         /// What is wrong, naming the element, value or mesh file.
         message: String,
     },
+    /// A constrained tick that cannot be posed or solved: bounds or rows that
+    /// cannot be used, no feasible velocity, or the QP solver's failure.
+    #[error("constrained tick: {message}")]
+    Qp {
+        /// What is wrong, naming the joint, row or value.
+        message: String,
+    },
     /// A scene of obstacles that cannot be used.
     #[error("{file}: {}{message}", if obstacle.is_empty() { String::new() } else { format!("obstacle '{obstacle}': ") })]
     Scene {

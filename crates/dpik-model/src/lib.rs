@@ -19,6 +19,7 @@ mod damping;
 mod error;
 pub mod modules;
 pub mod oracle;
+pub mod qp;
 pub mod structure;
 pub mod tasks;
 pub mod xml;

@@ -37,7 +37,7 @@ pub struct Solution {
 }
 
 /// The stacked system of the tasks at `q`: rows `W^½ H_t J_t` and `W^½ θ̄_t`.
-fn stack<'a>(
+pub(crate) fn stack<'a>(
     s: &Structure,
     q: &[f64],
     tasks: impl Iterator<Item = &'a TaskSpec> + Clone,

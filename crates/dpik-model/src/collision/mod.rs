@@ -16,11 +16,31 @@ pub use scene::{Obstacle, Scene};
 pub use solid::{Collider, Solid};
 
 use crate::error::{Error, Result};
+use crate::qp::Row;
 use crate::structure::Structure;
 use nalgebra::Vector3;
+use parry3d_f64::math::Pose as PPose;
 use parry3d_f64::query;
 use std::collections::HashSet;
 use std::path::Path;
+
+/// A part's solids and its frame (world).
+struct Placed<'a> {
+    part: Part,
+    solids: &'a [Collider],
+    frame: dpik_core::Pose,
+}
+
+/// Two solids as parry sees them: each one's pose and shape.
+type Solids<'a> = (
+    (&'a PPose, &'a parry3d_f64::shape::SharedShape),
+    (&'a PPose, &'a parry3d_f64::shape::SharedShape),
+);
+
+/// A parry vector as nalgebra's.
+fn vector(p: parry3d_f64::math::Vector) -> Vector3<f64> {
+    Vector3::new(p.x, p.y, p.z)
+}
 
 /// One side of a proximity.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -47,6 +67,65 @@ pub struct Proximity {
     pub point_b: Vector3<f64>,
     /// The unit normal from `a` towards `b` (world frame).
     pub normal: Vector3<f64>,
+}
+
+/// The velocity damper (ALGORITHM.md §12; Faverjon and Tournassoud, in
+/// mc_rtc's form): a pair nearer than `influence` gets the row
+/// `ḋ ≥ −ξ (d − security) / (influence − security)`, `ḋ = nᵀ (v_b(p_b) −
+/// v_a(p_a))` at the witness points: it may approach at up to `ξ` at the
+/// influence distance, not at all at the security distance, and nearer
+/// than that (in penetration too) it must move apart.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Damper {
+    /// `d_i` (m): pairs nearer than this get a row.
+    pub influence: f64,
+    /// `d_s` (m): the distance the row keeps, `0 ≤ d_s < d_i`.
+    pub security: f64,
+    /// `ξ` (m/s): the approach speed allowed at `d_i`.
+    pub xi: f64,
+}
+
+impl Default for Damper {
+    /// mc_rtc's distances (`iDist` 0.1 m, `sDist` 0.05 m) and its damping
+    /// offset, 0.1 m/s, as a fixed `ξ` (mc_rtc's automatic damping, set
+    /// from the pair's speed as it enters, is not dpik's).
+    fn default() -> Damper {
+        Damper {
+            influence: 0.1,
+            security: 0.05,
+            xi: 0.1,
+        }
+    }
+}
+
+impl Damper {
+    /// Checks the numbers: finite, `0 ≤ d_s < d_i`, `ξ > 0`.
+    pub fn checked(self) -> Result<Damper> {
+        let Damper {
+            influence,
+            security,
+            xi,
+        } = self;
+        if !(influence.is_finite() && security.is_finite() && xi.is_finite())
+            || security < 0.0
+            || security >= influence
+            || xi <= 0.0
+        {
+            return Err(Error::Pairs {
+                file: "<damper>".into(),
+                message: format!(
+                    "influence {influence} m, security {security} m, ξ {xi} m/s: they must be finite, \
+                     0 ≤ security < influence and ξ > 0"
+                ),
+            });
+        }
+        Ok(self)
+    }
+
+    /// The row's bound `−ξ (d − d_s) / (d_i − d_s)` at distance `d`.
+    pub fn bound(&self, d: f64) -> f64 {
+        -self.xi * (d - self.security) / (self.influence - self.security)
+    }
 }
 
 /// A robot's collision geometry, its self-collision pairs and a scene.
@@ -196,6 +275,62 @@ impl Geometry {
         }
     }
 
+    /// Every pair of parts checked — the self-collision pairs (in
+    /// [`Geometry::pairs`]' order), then each link with solids against each
+    /// obstacle — with their solids in the world frame.
+    fn placed_pairs<'a>(&'a self, poses: &'a [dpik_core::Pose]) -> Vec<(Placed<'a>, Placed<'a>)> {
+        let link = |l: usize| Placed {
+            part: Part::Link(l),
+            solids: &self.links[l],
+            frame: poses[l],
+        };
+        let mut out: Vec<_> = self
+            .pairs
+            .iter()
+            .map(|&(a, b)| (link(a), link(b)))
+            .collect();
+        for a in (0..self.links.len()).filter(|&l| !self.links[l].is_empty()) {
+            for (o, obstacle) in self.scene.obstacles().iter().enumerate() {
+                out.push((
+                    link(a),
+                    Placed {
+                        part: Part::Obstacle(o),
+                        solids: std::slice::from_ref(&obstacle.collider),
+                        frame: dpik_core::Pose::identity(),
+                    },
+                ));
+            }
+        }
+        out
+    }
+
+    /// Every pair of [`Geometry::placed_pairs`] at `q`, each of its solid
+    /// pairs handed to `each` as parry shapes and poses, half-space first
+    /// (parry 0.31 measures a solid against a half-space from the wrong side
+    /// when the solid is asked first) with `true` where that swapped them.
+    fn each_solid_pair(
+        &self,
+        structure: &Structure,
+        q: &[f64],
+        mut each: impl FnMut(Part, Part, Solids<'_>, bool),
+    ) -> Result<()> {
+        let poses = structure.forward_kinematics(q)?;
+        for (a, b) in self.placed_pairs(&poses) {
+            for x in a.solids {
+                let px = x.placed(&a.frame);
+                for y in b.solids {
+                    let py = y.placed(&b.frame);
+                    if matches!(y.solid, Solid::HalfSpace { .. }) {
+                        each(a.part, b.part, ((&py, y.parry()), (&px, x.parry())), true);
+                    } else {
+                        each(a.part, b.part, ((&px, x.parry()), (&py, y.parry())), false);
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Every self-collision pair and every link–obstacle pair nearer than
     /// `within` (m, ≥ 0) at positions `q`: the nearest of their solids,
     /// pairs first (in [`Geometry::pairs`]' order), then obstacles (by
@@ -212,70 +347,106 @@ impl Geometry {
                 message: format!("distance {within} m is not finite and ≥ 0"),
             });
         }
-        let poses = structure.forward_kinematics(q)?;
-        let mut out = Vec::new();
-        let nearest = |a: Part,
-                       b: Part,
-                       xs: &[Collider],
-                       fa: &dpik_core::Pose,
-                       ys: &[Collider],
-                       fb: &dpik_core::Pose| {
-            let mut best: Option<Proximity> = None;
-            for x in xs {
-                let px = x.placed(fa);
-                for y in ys {
-                    let py = y.placed(fb);
-                    // parry measures every pair of convex solids dpik
-                    // builds (half-spaces only ever meet a link's solid,
-                    // and are asked first: parry 0.31's solid–half-space
-                    // order measures the half-space from the wrong side).
-                    let c = if matches!(y.solid, Solid::HalfSpace { .. }) {
-                        query::contact(&py, &**y.parry(), &px, &**x.parry(), within)
-                            .map(|c| c.map(|c| c.flipped()))
-                    } else {
-                        query::contact(&px, &**x.parry(), &py, &**y.parry(), within)
-                    };
-                    let Ok(Some(c)) = c else {
-                        continue;
-                    };
-                    if best.is_none_or(|b| c.dist < b.distance) {
-                        let v = |p: parry3d_f64::math::Vector| Vector3::new(p.x, p.y, p.z);
-                        best = Some(Proximity {
-                            a,
-                            b,
-                            distance: c.dist,
-                            point_a: v(c.point1),
-                            point_b: v(c.point2),
-                            normal: v(c.normal1),
-                        });
+        let mut out: Vec<Proximity> = Vec::new();
+        self.each_solid_pair(structure, q, |a, b, ((p1, g1), (p2, g2)), swapped| {
+            let Ok(Some(c)) = query::contact(p1, &**g1, p2, &**g2, within) else {
+                return;
+            };
+            let c = if swapped { c.flipped() } else { c };
+            let found = Proximity {
+                a,
+                b,
+                distance: c.dist,
+                point_a: vector(c.point1),
+                point_b: vector(c.point2),
+                normal: vector(c.normal1),
+            };
+            match out.last_mut() {
+                Some(last) if last.a == a && last.b == b => {
+                    if found.distance < last.distance {
+                        *last = found;
                     }
                 }
+                _ => out.push(found),
             }
-            best
-        };
-        for &(a, b) in &self.pairs {
-            out.extend(nearest(
-                Part::Link(a),
-                Part::Link(b),
-                &self.links[a],
-                &poses[a],
-                &self.links[b],
-                &poses[b],
-            ));
-        }
-        let world = dpik_core::Pose::identity();
-        for (a, xs) in self.links.iter().enumerate().filter(|(_, x)| !x.is_empty()) {
-            for (o, obstacle) in self.scene.obstacles().iter().enumerate() {
-                out.extend(nearest(
-                    Part::Link(a),
-                    Part::Obstacle(o),
-                    xs,
-                    &poses[a],
-                    std::slice::from_ref(&obstacle.collider),
-                    &world,
-                ));
-            }
-        }
+        })?;
         Ok(out)
+    }
+
+    /// The velocity damper's rows at `q` (see [`Damper`]): for every pair
+    /// nearer than `d_i`, one `aᵀ q̇ ≥ b` at each point of the contact
+    /// manifold of each of their solids' pairs within `d_i` (two solids'
+    /// faces that meet flat give several points, so that turning one face
+    /// cannot bring its far corner in unseen), with the point's distance,
+    /// witness points and normal; `a = (J_b(p_b) − J_a(p_a))ᵀ n` from the
+    /// linear rows of the links' point Jacobians (an obstacle does not move).
+    pub fn damper_rows(
+        &self,
+        structure: &Structure,
+        q: &[f64],
+        damper: &Damper,
+    ) -> Result<Vec<(Proximity, Row)>> {
+        use parry3d_f64::query::{
+            ContactManifold, DefaultQueryDispatcher, PersistentQueryDispatcher,
+        };
+        let damper = damper.checked()?;
+        let mut points = Vec::new();
+        let mut manifolds: Vec<ContactManifold<(), ()>> = Vec::new();
+        self.each_solid_pair(structure, q, |a, b, ((p1, g1), (p2, g2)), swapped| {
+            manifolds.clear();
+            let pos12 = p1.inv_mul(p2);
+            if DefaultQueryDispatcher
+                .contact_manifolds(
+                    &pos12,
+                    &**g1,
+                    &**g2,
+                    damper.influence,
+                    &mut manifolds,
+                    &mut None,
+                )
+                .is_err()
+            {
+                return;
+            }
+            for m in &manifolds {
+                let n1 = vector(p1.rotation * m.local_n1);
+                for c in m.points.iter().filter(|c| c.dist < damper.influence) {
+                    let w1 = vector(p1.transform_point(c.local_p1));
+                    let w2 = vector(p2.transform_point(c.local_p2));
+                    let (point_a, point_b, normal) =
+                        if swapped { (w2, w1, -n1) } else { (w1, w2, n1) };
+                    points.push(Proximity {
+                        a,
+                        b,
+                        distance: c.dist,
+                        point_a,
+                        point_b,
+                        normal,
+                    });
+                }
+            }
+        })?;
+        points
+            .into_iter()
+            .map(|p| {
+                let velocity = |part: Part, at: &Vector3<f64>| -> Result<nalgebra::DVector<f64>> {
+                    Ok(match part {
+                        Part::Link(_) => {
+                            let j = structure.jacobian_at_point(q, self.name(part), at)?;
+                            j.rows(3, 3).transpose() * p.normal
+                        }
+                        Part::Obstacle(_) => nalgebra::DVector::zeros(structure.dof()),
+                    })
+                };
+                let a = velocity(p.b, &p.point_b)? - velocity(p.a, &p.point_a)?;
+                Ok((
+                    p,
+                    Row {
+                        a,
+                        b: damper.bound(p.distance),
+                    },
+                ))
+            })
+            .collect()
     }
 }
