@@ -433,5 +433,75 @@ fn priorities(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, tick, relative, priorities);
+/// The collision geometry's share of a constrained tick, beside the
+/// unconstrained DP tick it would join: Panda (its SRDF's 20 self-collision
+/// pairs and a table) and Talos (883 pairs), every pair's distance within
+/// the damper's influence distance, and the damper's rows (one per contact
+/// manifold point, with their point Jacobians).
+fn collision(c: &mut Criterion) {
+    use dpik::model::collision::{Damper, Geometry, Scene, Solid};
+    let robots = [
+        (
+            "panda",
+            "panda_description/urdf/panda.urdf",
+            "panda_description/srdf/panda.srdf",
+            "panda_hand_tcp",
+        ),
+        (
+            "talos",
+            "talos_data/robots/talos_reduced.urdf",
+            "talos_data/srdf/talos.srdf",
+            "gripper_left_base_link",
+        ),
+    ];
+    for (name, urdf, srdf, link) in robots {
+        let s = robot(urdf);
+        let q = bench_q(&s);
+        let mut scene = Scene::new();
+        let table = Pose::from_parts(
+            nalgebra::Translation3::new(0.5, 0.0, 0.3),
+            nalgebra::Rotation3::identity(),
+        );
+        scene
+            .add(
+                "table",
+                Solid::Box {
+                    size: [0.6, 1.0, 0.04],
+                },
+                table,
+            )
+            .expect("table");
+        let g = Geometry::from_structure(&s)
+            .and_then(|g| g.without_srdf_file(robot_path(srdf)))
+            .expect("geometry")
+            .with_scene(scene);
+        let damper = Damper::default();
+        let mut tasks = vec![TaskSpec::new(link, Task::of(TaskKind::Pose))];
+        velocity_targets(&mut tasks);
+        let mut exec = Sequential::new(&s, &tasks, &Damping::Uniform(1e-4)).expect("executor");
+        exec.set_positions(&q).expect("q");
+        let mut grp = c.benchmark_group(format!("collision/{name}"));
+        grp.warm_up_time(Duration::from_millis(500))
+            .measurement_time(Duration::from_secs(2));
+        let n = g.pairs().len() + g.scene().obstacles().len();
+        grp.bench_function(BenchmarkId::new("dp_tick_unconstrained", s.dof()), |b| {
+            b.iter(|| black_box(exec.tick(1e-9).expect("tick").gamma))
+        });
+        grp.bench_function(BenchmarkId::new("proximities", n), |b| {
+            b.iter(|| {
+                black_box(
+                    g.proximities(&s, black_box(&q), damper.influence)
+                        .expect("q")
+                        .len(),
+                )
+            })
+        });
+        grp.bench_function(BenchmarkId::new("damper_rows", n), |b| {
+            b.iter(|| black_box(g.damper_rows(&s, black_box(&q), &damper).expect("q").len()))
+        });
+        grp.finish();
+    }
+}
+
+criterion_group!(benches, tick, relative, priorities, collision);
 criterion_main!(benches);

@@ -24,13 +24,6 @@ use parry3d_f64::query;
 use std::collections::HashSet;
 use std::path::Path;
 
-/// A part's solids and its frame (world).
-struct Placed<'a> {
-    part: Part,
-    solids: &'a [Collider],
-    frame: dpik_core::Pose,
-}
-
 /// Two solids as parry sees them: each one's pose and shape.
 type Solids<'a> = (
     (&'a PPose, &'a parry3d_f64::shape::SharedShape),
@@ -275,55 +268,73 @@ impl Geometry {
         }
     }
 
-    /// Every pair of parts checked — the self-collision pairs (in
+    /// Every pair of parts checked: the self-collision pairs (in
     /// [`Geometry::pairs`]' order), then each link with solids against each
-    /// obstacle — with their solids in the world frame.
-    fn placed_pairs<'a>(&'a self, poses: &'a [dpik_core::Pose]) -> Vec<(Placed<'a>, Placed<'a>)> {
-        let link = |l: usize| Placed {
-            part: Part::Link(l),
-            solids: &self.links[l],
-            frame: poses[l],
-        };
-        let mut out: Vec<_> = self
+    /// obstacle.
+    fn part_pairs(&self) -> impl Iterator<Item = (Part, Part)> + '_ {
+        let links = (0..self.links.len()).filter(|&l| !self.links[l].is_empty());
+        let obstacles = self.scene.obstacles().len();
+        (self
             .pairs
             .iter()
-            .map(|&(a, b)| (link(a), link(b)))
-            .collect();
-        for a in (0..self.links.len()).filter(|&l| !self.links[l].is_empty()) {
-            for (o, obstacle) in self.scene.obstacles().iter().enumerate() {
-                out.push((
-                    link(a),
-                    Placed {
-                        part: Part::Obstacle(o),
-                        solids: std::slice::from_ref(&obstacle.collider),
-                        frame: dpik_core::Pose::identity(),
-                    },
-                ));
-            }
-        }
-        out
+            .map(|&(a, b)| (Part::Link(a), Part::Link(b))))
+        .chain(
+            links
+                .flat_map(move |a| (0..obstacles).map(move |o| (Part::Link(a), Part::Obstacle(o)))),
+        )
     }
 
-    /// Every pair of [`Geometry::placed_pairs`] at `q`, each of its solid
-    /// pairs handed to `each` as parry shapes and poses, half-space first
-    /// (parry 0.31 measures a solid against a half-space from the wrong side
-    /// when the solid is asked first) with `true` where that swapped them.
+    /// A part's solids.
+    fn solids(&self, part: Part) -> &[Collider] {
+        match part {
+            Part::Link(l) => &self.links[l],
+            Part::Obstacle(o) => std::slice::from_ref(&self.scene.obstacles()[o].collider),
+        }
+    }
+
+    /// Every pair of [`Geometry::part_pairs`] at `q`, each of its solid
+    /// pairs whose bounding boxes come within `within` of each other handed
+    /// to `each` as parry shapes and poses, half-space first (parry 0.31
+    /// measures a solid against a half-space from the wrong side when the
+    /// solid is asked first) with `true` where that swapped them.
     fn each_solid_pair(
         &self,
         structure: &Structure,
         q: &[f64],
+        within: f64,
         mut each: impl FnMut(Part, Part, Solids<'_>, bool),
     ) -> Result<()> {
+        use parry3d_f64::bounding_volume::BoundingVolume;
         let poses = structure.forward_kinematics(q)?;
-        for (a, b) in self.placed_pairs(&poses) {
-            for x in a.solids {
-                let px = x.placed(&a.frame);
-                for y in b.solids {
-                    let py = y.placed(&b.frame);
+        // Each solid's parry pose and bounding box, once.
+        let boxed = |c: &Collider, frame: &dpik_core::Pose| {
+            let p = c.placed(frame);
+            let aabb = c.parry().compute_aabb(&p).loosened(within / 2.0);
+            (p, aabb)
+        };
+        let links: Vec<Vec<_>> = (self.links.iter().zip(&poses))
+            .map(|(cs, f)| cs.iter().map(|c| boxed(c, f)).collect())
+            .collect();
+        let world = dpik_core::Pose::identity();
+        let obstacles: Vec<_> = (self.scene.obstacles().iter())
+            .map(|o| boxed(&o.collider, &world))
+            .collect();
+        let of = |part: Part| match part {
+            Part::Link(l) => &links[l][..],
+            Part::Obstacle(o) => std::slice::from_ref(&obstacles[o]),
+        };
+        for (a, b) in self.part_pairs() {
+            for (x, (px, ax)) in self.solids(a).iter().zip(of(a)) {
+                for (y, (py, ay)) in self.solids(b).iter().zip(of(b)) {
+                    // Boxes apart by more than `within` along an axis: the
+                    // solids are too.
+                    if !ax.intersects(ay) {
+                        continue;
+                    }
                     if matches!(y.solid, Solid::HalfSpace { .. }) {
-                        each(a.part, b.part, ((&py, y.parry()), (&px, x.parry())), true);
+                        each(a, b, ((py, y.parry()), (px, x.parry())), true);
                     } else {
-                        each(a.part, b.part, ((&px, x.parry()), (&py, y.parry())), false);
+                        each(a, b, ((px, x.parry()), (py, y.parry())), false);
                     }
                 }
             }
@@ -348,28 +359,33 @@ impl Geometry {
             });
         }
         let mut out: Vec<Proximity> = Vec::new();
-        self.each_solid_pair(structure, q, |a, b, ((p1, g1), (p2, g2)), swapped| {
-            let Ok(Some(c)) = query::contact(p1, &**g1, p2, &**g2, within) else {
-                return;
-            };
-            let c = if swapped { c.flipped() } else { c };
-            let found = Proximity {
-                a,
-                b,
-                distance: c.dist,
-                point_a: vector(c.point1),
-                point_b: vector(c.point2),
-                normal: vector(c.normal1),
-            };
-            match out.last_mut() {
-                Some(last) if last.a == a && last.b == b => {
-                    if found.distance < last.distance {
-                        *last = found;
+        self.each_solid_pair(
+            structure,
+            q,
+            within,
+            |a, b, ((p1, g1), (p2, g2)), swapped| {
+                let Ok(Some(c)) = query::contact(p1, &**g1, p2, &**g2, within) else {
+                    return;
+                };
+                let c = if swapped { c.flipped() } else { c };
+                let found = Proximity {
+                    a,
+                    b,
+                    distance: c.dist,
+                    point_a: vector(c.point1),
+                    point_b: vector(c.point2),
+                    normal: vector(c.normal1),
+                };
+                match out.last_mut() {
+                    Some(last) if last.a == a && last.b == b => {
+                        if found.distance < last.distance {
+                            *last = found;
+                        }
                     }
+                    _ => out.push(found),
                 }
-                _ => out.push(found),
-            }
-        })?;
+            },
+        )?;
         Ok(out)
     }
 
@@ -392,61 +408,62 @@ impl Geometry {
         let damper = damper.checked()?;
         let mut points = Vec::new();
         let mut manifolds: Vec<ContactManifold<(), ()>> = Vec::new();
-        self.each_solid_pair(structure, q, |a, b, ((p1, g1), (p2, g2)), swapped| {
-            manifolds.clear();
-            let pos12 = p1.inv_mul(p2);
-            if DefaultQueryDispatcher
-                .contact_manifolds(
-                    &pos12,
-                    &**g1,
-                    &**g2,
-                    damper.influence,
-                    &mut manifolds,
-                    &mut None,
-                )
-                .is_err()
-            {
-                return;
-            }
-            for m in &manifolds {
-                let n1 = vector(p1.rotation * m.local_n1);
-                for c in m.points.iter().filter(|c| c.dist < damper.influence) {
-                    let w1 = vector(p1.transform_point(c.local_p1));
-                    let w2 = vector(p2.transform_point(c.local_p2));
-                    let (point_a, point_b, normal) =
-                        if swapped { (w2, w1, -n1) } else { (w1, w2, n1) };
-                    points.push(Proximity {
-                        a,
-                        b,
-                        distance: c.dist,
-                        point_a,
-                        point_b,
-                        normal,
-                    });
+        self.each_solid_pair(
+            structure,
+            q,
+            damper.influence,
+            |a, b, ((p1, g1), (p2, g2)), swapped| {
+                manifolds.clear();
+                let pos12 = p1.inv_mul(p2);
+                if DefaultQueryDispatcher
+                    .contact_manifolds(
+                        &pos12,
+                        &**g1,
+                        &**g2,
+                        damper.influence,
+                        &mut manifolds,
+                        &mut None,
+                    )
+                    .is_err()
+                {
+                    return;
                 }
-            }
-        })?;
-        points
+                for m in &manifolds {
+                    let n1 = vector(p1.rotation * m.local_n1);
+                    for c in m.points.iter().filter(|c| c.dist < damper.influence) {
+                        let w1 = vector(p1.transform_point(c.local_p1));
+                        let w2 = vector(p2.transform_point(c.local_p2));
+                        let (point_a, point_b, normal) =
+                            if swapped { (w2, w1, -n1) } else { (w1, w2, n1) };
+                        points.push(Proximity {
+                            a,
+                            b,
+                            distance: c.dist,
+                            point_a,
+                            point_b,
+                            normal,
+                        });
+                    }
+                }
+            },
+        )?;
+        // The point Jacobians from one forward kinematics (q was checked).
+        let bodies = structure.body_poses(q);
+        let links = structure.links();
+        Ok(points
             .into_iter()
             .map(|p| {
-                let velocity = |part: Part, at: &Vector3<f64>| -> Result<nalgebra::DVector<f64>> {
-                    Ok(match part {
-                        Part::Link(_) => {
-                            let j = structure.jacobian_at_point(q, self.name(part), at)?;
-                            j.rows(3, 3).transpose() * p.normal
-                        }
-                        Part::Obstacle(_) => nalgebra::DVector::zeros(structure.dof()),
-                    })
+                let velocity = |part: Part, at: &Vector3<f64>| match part {
+                    Part::Link(l) => {
+                        let j = structure.jacobian_of(&bodies, links[l].body, at);
+                        j.rows(3, 3).transpose() * p.normal
+                    }
+                    Part::Obstacle(_) => nalgebra::DVector::zeros(structure.dof()),
                 };
-                let a = velocity(p.b, &p.point_b)? - velocity(p.a, &p.point_a)?;
-                Ok((
-                    p,
-                    Row {
-                        a,
-                        b: damper.bound(p.distance),
-                    },
-                ))
+                let a = velocity(p.b, &p.point_b) - velocity(p.a, &p.point_a);
+                let b = damper.bound(p.distance);
+                (p, Row { a, b })
             })
-            .collect()
+            .collect())
     }
 }

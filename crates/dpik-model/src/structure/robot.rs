@@ -244,7 +244,7 @@ impl Structure {
 
     /// World poses of every body (0 = root), by quaternion composition of the
     /// URDF transforms: a code path independent of the PCUs'.
-    fn body_poses(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
+    pub(crate) fn body_poses(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
         let mut poses = vec![Isometry3::identity(); self.dof() + 1];
         for (j, joint) in self.joints.iter().enumerate() {
             let m = &joint.model;
@@ -329,7 +329,7 @@ impl Structure {
         Ok(self.jacobian_of(&bodies, l.body, p))
     }
 
-    fn jacobian_of(
+    pub(crate) fn jacobian_of(
         &self,
         bodies: &[Isometry3<f64>],
         body: usize,
