@@ -318,6 +318,30 @@ fn bad_geometry_scenes_and_pairs_are_refused_by_name() {
         let e = scene(toml);
         assert!(e.contains(says), "{toml}: {e}");
     }
+    // A flat mesh is a flat solid (a sheet): measured like any other.
+    let flat = std::env::temp_dir().join(format!("dpik-flat-{}.stl", std::process::id()));
+    std::fs::write(
+        &flat,
+        "solid f\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid f\n",
+    )
+    .unwrap();
+    let solid = Solid::mesh(&flat, [1.0; 3]).unwrap();
+    std::fs::remove_file(&flat).unwrap();
+    let mut sheet = Scene::new();
+    sheet.add("sheet", solid, at(0.8, 0.0, -0.3)).unwrap();
+    let s = shapes();
+    let g = Geometry::from_structure(&s).unwrap().with_scene(sheet);
+    // The base sphere (radius 0.1 at the origin) 0.3 above the sheet's
+    // plane, beside its corner at x = 0.8: √(0.8² + 0.3²) − 0.1.
+    let p = g.proximities(&s, &[0.0; 3], 10.0).unwrap();
+    let p = p
+        .iter()
+        .find(|p| g.name(p.a) == "base" && g.name(p.b) == "sheet")
+        .unwrap();
+    assert!(
+        (p.distance - ((0.64f64 + 0.09).sqrt() - 0.1)).abs() < 1e-9,
+        "{p:?}"
+    );
     let s = shapes();
     let g = Geometry::from_structure(&s).unwrap();
     let e = g

@@ -102,6 +102,8 @@ fn bounds_and_rows_that_bind_are_met_at_a_kkt_point() {
         };
         worst = worst.max(sol.kkt);
         assert!(sol.kkt < 1e-9, "seed {seed}: KKT residual {:e}", sol.kkt);
+        // Active: at the bound to 1e-9 of the solution's scale.
+        let tol = 1e-9 * (1.0 + sol.qdot.amax());
         for i in 0..n {
             let v = sol.qdot[i];
             assert!(
@@ -109,8 +111,12 @@ fn bounds_and_rows_that_bind_are_met_at_a_kkt_point() {
                 "seed {seed} joint {i}"
             );
             match sol.active[i] {
-                Some(Side::Lower) => assert!((v - c.lower[i]).abs() <= 1e-9 * (1.0 + v.abs())),
-                Some(Side::Upper) => assert!((v - c.upper[i]).abs() <= 1e-9 * (1.0 + v.abs())),
+                Some(Side::Lower) => {
+                    assert!((v - c.lower[i]).abs() <= tol, "seed {seed} joint {i}")
+                }
+                Some(Side::Upper) => {
+                    assert!((v - c.upper[i]).abs() <= tol, "seed {seed} joint {i}")
+                }
                 None => {}
             }
         }

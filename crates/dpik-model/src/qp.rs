@@ -62,7 +62,8 @@ pub struct QpSolution {
     pub qdot: DVector<f64>,
     /// The optimal cost (§2's: weighted task residual plus damping).
     pub cost: f64,
-    /// Each joint's active bound, if any.
+    /// Each joint's active bound, if any: `q̇_i` within `1e-9 · (1 +
+    /// max |q̇|)` of it.
     pub active: Vec<Option<Side>>,
     /// Each joint's bound multiplier `∂f/∂q̇_i − (Aᵀλ)_i`: ≥ 0 at a lower
     /// bound, ≤ 0 at an upper one, 0 where free.
@@ -301,9 +302,9 @@ pub fn solve(
         }
     }
     let (worst, x, mut bound_multipliers, row_multipliers) = best;
+    let t = 1e-9 * (1.0 + x.amax());
     let active: Vec<Option<Side>> = (0..n)
         .map(|i| {
-            let t = 1e-9 * scale;
             if (x[i] - c.lower[i]).abs() <= t {
                 Some(Side::Lower)
             } else if (c.upper[i] - x[i]).abs() <= t {

@@ -39,7 +39,7 @@ pub enum Solid {
     },
     /// The convex hull of a mesh's vertices (scaled, in the frame).
     Convex {
-        /// The hull's vertices.
+        /// The mesh's vertices (the solid is their hull).
         points: Arc<[[f64; 3]]>,
         /// The mesh file it came from.
         file: PathBuf,
