@@ -368,6 +368,14 @@ fn bad_geometry_scenes_and_pairs_are_refused_by_name() {
     let kept = g.with_pairs(&[("hand", "base")]).unwrap();
     assert_eq!(kept.pairs().len(), 1);
     assert!(kept.proximities(&s, &[0.0; 3], f64::NAN).is_err());
+    // Another robot's geometry is refused, not indexed out of bounds.
+    let other = robot("panda_description/urdf/panda.urdf");
+    let e = kept
+        .proximities(&other, &other.neutral(), 0.1)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("'panda'"), "{e}");
+    assert!(kept.proximities(&s, &[0.0; 2], 0.1).is_err());
 }
 
 /// A damper row's `a` is the distance's rate: `aᵀ v` equals the central

@@ -305,6 +305,20 @@ impl Geometry {
         mut each: impl FnMut(Part, Part, Solids<'_>, bool),
     ) -> Result<()> {
         use parry3d_f64::bounding_volume::BoundingVolume;
+        let links = structure.links();
+        if links.len() != self.names.len()
+            || links.iter().zip(&self.names).any(|(l, n)| &l.name != n)
+        {
+            return Err(Error::Pairs {
+                file: "<query>".to_string(),
+                message: format!(
+                    "this geometry is of a robot with {} links, asked about '{}' with {}",
+                    self.names.len(),
+                    structure.name(),
+                    links.len()
+                ),
+            });
+        }
         let poses = structure.forward_kinematics(q)?;
         // Each solid's parry pose and bounding box, once.
         let boxed = |c: &Collider, frame: &dpik_core::Pose| {
