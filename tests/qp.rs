@@ -144,6 +144,12 @@ fn constraints_that_cannot_be_used_are_refused_by_name() {
     assert!(e.contains(&name) && e.contains("[1, 0]"), "{e}");
     c.upper[0] = f64::NAN;
     assert!(err(&c).contains(&name));
+    let mut bad_mu = mu.clone();
+    bad_mu[0] = -1.0;
+    let e = qp::solve(&s, &q, &tasks, &bad_mu, &Constraints::free(n))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains(&name) && e.contains("damping -1"), "{e}");
     let mut c = Constraints::free(n);
     c.lower.pop();
     assert!(err(&c).contains("lower bounds"), "{}", err(&c));

@@ -77,8 +77,9 @@ pub struct QpSolution {
 
 /// The tick's optimum at `q` under `c`: `min ‖W^½(θ̄ − H J q̇)‖² + Σ μ_i
 /// q̇_i²` subject to `l ≤ q̇ ≤ u` and `aᵀ q̇ ≥ b` for every row. Fails on
-/// tasks at several levels, vectors of the wrong length, a bound or row
-/// that is not a number (or `l_i > u_i`), and an infeasible QP, naming it.
+/// tasks at several levels, vectors of the wrong length, a damping that
+/// is negative or not a number, a bound or row that is not a number (or
+/// `l_i > u_i`), and an infeasible QP, naming it.
 pub fn solve(
     s: &Structure,
     q: &[f64],
@@ -107,6 +108,12 @@ pub fn solve(
         }
     }
     for (i, name) in s.joint_names().iter().enumerate() {
+        if !(mu[i].is_finite() && mu[i] >= 0.0) {
+            return Err(fail(format!(
+                "joint '{name}': damping {} is not finite and ≥ 0",
+                mu[i]
+            )));
+        }
         let (l, u) = (c.lower[i], c.upper[i]);
         if l.is_nan() || u.is_nan() || l > u || l == f64::INFINITY || u == f64::NEG_INFINITY {
             return Err(fail(format!(
