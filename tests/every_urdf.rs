@@ -61,3 +61,34 @@ fn every_shipped_urdf_loads_and_its_dp_equals_the_oracle() {
         failures.join("\n")
     );
 }
+
+/// Every shipped URDF's collision geometry loads (STL, OBJ and COLLADA
+/// meshes; `package:///` paths too), and its pairs are measured at the
+/// neutral configuration.
+#[test]
+fn every_shipped_urdf_collision_geometry_loads() {
+    use dpik::model::collision::Geometry;
+    let dir = common::robots_dir();
+    let mut files = Vec::new();
+    common::files_under(&dir, "urdf", &mut files);
+    let (mut loaded, mut solids, mut pairs) = (0, 0, 0);
+    for f in &files {
+        let Ok(s) = Structure::from_urdf_file(f) else {
+            continue;
+        };
+        let g = Geometry::from_structure(&s).unwrap_or_else(|e| panic!("{e}"));
+        loaded += 1;
+        solids += (0..s.links().len())
+            .map(|l| g.colliders(l).len())
+            .sum::<usize>();
+        pairs += g.pairs().len();
+        let near = g.proximities(&s, &s.neutral(), 0.0).unwrap();
+        assert!(
+            near.iter().all(|p| p.distance.is_finite()),
+            "{}",
+            f.display()
+        );
+    }
+    eprintln!("{loaded} URDFs' collision geometry loads ({solids} solids, {pairs} pairs)");
+    assert!(loaded > 60, "only {loaded} loaded");
+}

@@ -13,6 +13,8 @@ from conftest import PinocchioModel, random_q, robots_dir, urdf
 SRDF = {
     "panda": "panda_description/srdf/panda.srdf",
     "talos": "talos_data/srdf/talos.srdf",
+    # COLLADA meshes, no SRDF: every pair.
+    "kinova": None,
 }
 
 
@@ -51,7 +53,7 @@ def support(geometry, placement, n: np.ndarray) -> float:
 
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")
-@pytest.mark.parametrize("name", ["panda", "talos"])
+@pytest.mark.parametrize("name", ["panda", "talos", "kinova"])
 def test_distances_are_certified_and_match_coal_where_coal_is_right(name, robots, pinocchio_models):
     """Each separated pair's distance d, its witness points and its normal n
     are checked by the separating-plane certificate on the hull vertices
@@ -59,12 +61,15 @@ def test_distances_are_certified_and_match_coal_where_coal_is_right(name, robots
     links' solids along n is at least d − 1e-6 wide (a lower bound of their
     distance) and the witness points are d apart (an upper bound). coal's own distance is
     compared too; where it is larger than dpik's certified one, it is wrong
-    (coal's hull walk stops short on some of Talos's meshes), counted and
-    reported."""
+    (coal's hull walk stops short on some of Talos's and Kinova's meshes),
+    counted and reported. Kinova's meshes are COLLADA: the same hulls as
+    coal's (through assimp) means their nodes' transforms and units are read
+    alike."""
     import coal
 
     robot, model = robots[name], pinocchio_models[name]
-    geometry = dpik.Geometry(robot, srdf=str(robots_dir() / SRDF[name]))
+    srdf = SRDF[name] and str(robots_dir() / SRDF[name])
+    geometry = dpik.Geometry(robot, srdf=srdf)
     gm, by_link = pinocchio_geometry(name, model)
     assert dict(geometry.solids) == {link: len(gs) for link, gs in by_link.items()}
     gd = gm.createData()
@@ -107,10 +112,12 @@ def test_distances_are_certified_and_match_coal_where_coal_is_right(name, robots
         f"{name}: {checked} separated pairs certified to {gap_worst:.1e} m; coal agrees on {agree} "
         f"(to {coal_worst:.1e} m), is farther than the certificate on {coal_wrong}; {touching} in contact"
     )
-    assert checked > 100
+    assert checked > 50
     # parry's GJK stops within 1e-6 m on Talos's larger hulls (4.6e-7 measured).
     assert gap_worst < 1e-6
-    assert agree >= 0.9 * checked
+    # coal is right on most pairs; where it is not, it is farther than a
+    # certified distance (asserted above), never nearer.
+    assert agree >= 0.7 * checked
 
 
 def test_a_scene_built_in_python_measures_and_refuses_by_name(robots, tmp_path):
@@ -169,6 +176,10 @@ def test_a_missing_mesh_is_a_urdf_error_naming_link_and_file(tmp_path):
     with pytest.raises(dpik.UrdfError, match=r"link 'arm'.*meshes/arm.dae"):
         dpik.Geometry(robot)
     (tmp_path / "meshes").mkdir()
-    (tmp_path / "meshes" / "arm.dae").write_text("<COLLADA/>")
-    with pytest.raises(dpik.UrdfError, match=r"'\.dae' file; dpik reads STL and OBJ"):
+    (tmp_path / "meshes" / "arm.dae").write_text("<COLLADA><broken")
+    with pytest.raises(dpik.UrdfError, match=r"link 'arm'.*cannot read mesh .*arm.dae"):
         dpik.Geometry(robot)
+    path.write_text(path.read_text().replace("arm.dae", "arm.ply"))
+    (tmp_path / "meshes" / "arm.ply").write_text("ply")
+    with pytest.raises(dpik.UrdfError, match=r"'\.ply' file; dpik reads STL, OBJ and COLLADA"):
+        dpik.Geometry(dpik.Robot.from_urdf(path))

@@ -25,6 +25,9 @@ pub(crate) fn resolve(filename: &str, urdf: Option<&Path>) -> Result<PathBuf, St
         }
     });
     if let Some(rest) = filename.strip_prefix("package://") {
+        // `package:///P/…` (an empty authority, as some URDFs write it) is
+        // `package://P/…`.
+        let rest = rest.trim_start_matches('/');
         let (package, rest) = rest.split_once('/').unwrap_or((rest, ""));
         if package.is_empty() {
             return Err(format!("mesh '{filename}' names no package"));
@@ -94,43 +97,51 @@ pub(crate) fn resolve(filename: &str, urdf: Option<&Path>) -> Result<PathBuf, St
     }
 }
 
-/// The vertices of the mesh at `path` (STL, binary or ASCII; OBJ, every
-/// object in it), each scaled by `scale` per axis, or why not.
+/// The vertices of the mesh at `path` (STL, binary or ASCII; OBJ;
+/// COLLADA, its nodes' transforms and unit applied — by mesh-loader), each
+/// scaled by `scale` per axis, or why not.
 pub(crate) fn vertices(path: &Path, scale: [f64; 3]) -> Result<Vec<[f64; 3]>, String> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase)
         .unwrap_or_default();
-    let scaled = |p: [f64; 3]| [p[0] * scale[0], p[1] * scale[1], p[2] * scale[2]];
-    let points: Vec<[f64; 3]> = match ext.as_str() {
-        "stl" => {
-            let mut file = std::fs::File::open(path)
-                .map_err(|e| format!("cannot read mesh {}: {e}", path.display()))?;
-            let mesh = stl_io::read_stl(&mut file)
-                .map_err(|e| format!("mesh {} is not a readable STL file: {e}", path.display()))?;
-            mesh.vertices
-                .iter()
-                .map(|v| scaled([f64::from(v[0]), f64::from(v[1]), f64::from(v[2])]))
-                .collect()
+    if !matches!(ext.as_str(), "stl" | "obj" | "dae") {
+        return Err(format!(
+            "mesh {} is a '.{ext}' file; dpik reads STL, OBJ and COLLADA (.dae) meshes (convert \
+             it, or give the link a primitive <collision>)",
+            path.display()
+        ));
+    }
+    let cannot = |e: std::io::Error| format!("cannot read mesh {}: {e}", path.display());
+    let loader = mesh_loader::Loader::default();
+    let scene = if ext == "stl" {
+        let mut bytes = std::fs::read(path).map_err(cannot)?;
+        // A binary STL whose 80-byte header begins "solid" (some exporters
+        // write one) is told from an ASCII one by its size: 84 bytes and 50
+        // a triangle.
+        if let Some(count) = bytes.get(80..84) {
+            let count = u32::from_le_bytes([count[0], count[1], count[2], count[3]]) as usize;
+            if bytes.starts_with(b"solid")
+                && count.checked_mul(50).and_then(|n| n.checked_add(84)) == Some(bytes.len())
+            {
+                bytes[..5].copy_from_slice(b"     ");
+            }
         }
-        "obj" => {
-            let (models, _) = tobj::load_obj(path, &tobj::LoadOptions::default())
-                .map_err(|e| format!("mesh {} is not a readable OBJ file: {e}", path.display()))?;
-            models
-                .iter()
-                .flat_map(|m| m.mesh.positions.chunks_exact(3))
-                .map(|c| scaled([f64::from(c[0]), f64::from(c[1]), f64::from(c[2])]))
-                .collect()
-        }
-        other => {
-            return Err(format!(
-                "mesh {} is a '.{other}' file; dpik reads STL and OBJ meshes (convert it, or give \
-                 the link a primitive <collision>)",
-                path.display()
-            ))
-        }
+        loader.load_stl_from_slice(&bytes, path).map_err(cannot)?
+    } else {
+        loader.load(path).map_err(cannot)?
     };
+    let points: Vec<[f64; 3]> = (scene.meshes.iter())
+        .flat_map(|m| m.vertices.iter())
+        .map(|v| {
+            [
+                f64::from(v[0]) * scale[0],
+                f64::from(v[1]) * scale[1],
+                f64::from(v[2]) * scale[2],
+            ]
+        })
+        .collect();
     if points.is_empty() {
         return Err(format!("mesh {} has no vertices", path.display()));
     }
