@@ -169,8 +169,15 @@ fn real_robots_load_their_collision_meshes_and_srdf() {
 /// same cube measure alike.
 #[test]
 fn meshes_resolve_from_ros_package_path_and_the_urdf_folder() {
-    let dir = std::env::temp_dir().join(format!("dpik-collision-{}", std::process::id()));
-    let pkg = dir.join("cubes");
+    /// The test's folder, removed when dropped (a failing assertion too).
+    struct Folder(std::path::PathBuf);
+    impl Drop for Folder {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+    let dir = Folder(std::env::temp_dir().join(format!("dpik-collision-{}", std::process::id())));
+    let pkg = dir.0.join("cubes");
     std::fs::create_dir_all(pkg.join("meshes")).unwrap();
     // A unit cube as an OBJ and an ASCII STL (two triangles a face).
     let v = [
@@ -244,12 +251,11 @@ fn meshes_resolve_from_ros_package_path_and_the_urdf_folder() {
         err.contains("link 'a'") && err.contains("package 'cubes'"),
         "{err}"
     );
-    std::env::set_var("ROS_PACKAGE_PATH", &dir);
+    std::env::set_var("ROS_PACKAGE_PATH", &dir.0);
     let g = Geometry::from_structure(&s).unwrap();
     std::env::remove_var("ROS_PACKAGE_PATH");
     let p = g.proximities(&s, &[-0.1, 0.0], 1.0).unwrap();
     assert!((p[0].distance - 0.3).abs() < 1e-9, "{p:?}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// What cannot be used is refused, naming the file, link or obstacle and
