@@ -215,8 +215,8 @@ pub fn solve(
     };
 
     // The active set at Clarabel's point, solved exactly; where that point
-    // was not precise enough to tell (a slack of 1e-7 that is a bound), a
-    // few exchanges: a bound or row the exact solution violates is held, one
+    // was not precise enough to tell (a bound within its slack that is not
+    // held, or one held that is not), a few exchanges: a bound or row the exact solution violates is held, one
     // whose multiplier has the wrong sign is let go.
     let scale = 1.0 + x0.amax();
     let slack = 1e-6 * scale;
@@ -290,9 +290,8 @@ pub fn solve(
             break (x, nu, row_multipliers);
         }
     };
-    let unit_of = unit;
     let kkt = |x: &DVector<f64>, nu: &DVector<f64>, lambda: &DVector<f64>| {
-        kkt_residual(c, x, nu, lambda, unit_of, scale)
+        kkt_residual(c, x, nu, lambda, unit)
     };
     let mut best = (
         kkt(&x, &bound_multipliers, &row_multipliers),
@@ -309,18 +308,7 @@ pub fn solve(
         }
     }
     let (worst, x, mut bound_multipliers, row_multipliers) = best;
-    let t = 1e-9 * (1.0 + x.amax());
-    let active: Vec<Option<Side>> = (0..n)
-        .map(|i| {
-            if (x[i] - c.lower[i]).abs() <= t {
-                Some(Side::Lower)
-            } else if (c.upper[i] - x[i]).abs() <= t {
-                Some(Side::Upper)
-            } else {
-                None
-            }
-        })
-        .collect();
+    let active: Vec<Option<Side>> = (0..n).map(|i| at_bound(c, &x, i)).collect();
     for i in 0..n {
         if active[i].is_none() {
             bound_multipliers[i] = 0.0;
@@ -336,19 +324,33 @@ pub fn solve(
     })
 }
 
+/// The bound joint `i` sits at in `x`, if any: within `1e-9 · (1 + max
+/// |x|)` of it (the lower where both are).
+fn at_bound(c: &Constraints, x: &DVector<f64>, i: usize) -> Option<Side> {
+    let t = 1e-9 * (1.0 + x.amax());
+    if (x[i] - c.lower[i]).abs() <= t {
+        Some(Side::Lower)
+    } else if (c.upper[i] - x[i]).abs() <= t {
+        Some(Side::Upper)
+    } else {
+        None
+    }
+}
+
 /// The worst violation of the KKT conditions at `x` with bound
 /// multipliers `nu` (`∂f/∂q̇_i − (Aᵀλ)_i`) and row multipliers `lambda`:
 /// bounds and rows met, `ν_i ≥ 0` where `q̇_i` sits at its lower bound,
-/// `≤ 0` at its upper, `0` between, `λ_j ≥ 0` and `0` off its row's
-/// boundary; multipliers relative to `unit`, distances to `scale`.
+/// `≤ 0` at its upper ([`at_bound`]; either sign where both bounds are
+/// one), `0` between, `λ_j ≥ 0` and `0` off its row's boundary;
+/// multipliers relative to `unit`, distances to the solution's scale.
 fn kkt_residual(
     c: &Constraints,
     x: &DVector<f64>,
     nu: &DVector<f64>,
     lambda: &DVector<f64>,
     unit: f64,
-    scale: f64,
 ) -> f64 {
+    let scale = 1.0 + x.amax();
     let t = 1e-9 * scale;
     let mut worst = 0.0f64;
     for i in 0..x.len() {
@@ -356,12 +358,11 @@ fn kkt_residual(
         worst = worst
             .max((l - x[i]).max(0.0) / scale)
             .max((x[i] - u).max(0.0) / scale);
-        let (at_l, at_u) = ((x[i] - l).abs() <= t, (u - x[i]).abs() <= t);
-        worst = worst.max(match (at_l, at_u) {
-            (true, true) => 0.0,
-            (true, false) => (-m).max(0.0),
-            (false, true) => m.max(0.0),
-            (false, false) => m.abs(),
+        worst = worst.max(match at_bound(c, x, i) {
+            Some(_) if (u - l).abs() <= t => 0.0,
+            Some(Side::Lower) => (-m).max(0.0),
+            Some(Side::Upper) => m.max(0.0),
+            None => m.abs(),
         });
     }
     for (j, r) in c.rows.iter().enumerate() {

@@ -287,7 +287,7 @@ impl Geometry {
     /// A part's solids.
     fn solids(&self, part: Part) -> &[Collider] {
         match part {
-            Part::Link(l) => &self.links[l],
+            Part::Link(l) => self.colliders(l),
             Part::Obstacle(o) => std::slice::from_ref(&self.scene.obstacles()[o].collider),
         }
     }
@@ -296,14 +296,15 @@ impl Geometry {
     /// pairs whose bounding boxes come within `within` of each other handed
     /// to `each` as parry shapes and poses, half-space first (parry 0.31
     /// measures a solid against a half-space from the wrong side when the
-    /// solid is asked first) with `true` where that swapped them.
+    /// solid is asked first) with `true` where that swapped them. Returns
+    /// the bodies' world poses at `q` (for their Jacobians).
     fn each_solid_pair(
         &self,
         structure: &Structure,
         q: &[f64],
         within: f64,
         mut each: impl FnMut(Part, Part, Solids<'_>, bool),
-    ) -> Result<()> {
+    ) -> Result<Vec<nalgebra::Isometry3<f64>>> {
         use parry3d_f64::bounding_volume::BoundingVolume;
         let links = structure.links();
         if links.len() != self.names.len()
@@ -319,7 +320,9 @@ impl Geometry {
                 ),
             });
         }
-        let poses = structure.forward_kinematics(q)?;
+        structure.check_positions(q)?;
+        let bodies = structure.body_poses(q);
+        let poses = structure.link_poses(&bodies);
         // Each solid's parry pose and bounding box, once.
         let boxed = |c: &Collider, frame: &dpik_core::Pose| {
             let p = c.placed(frame);
@@ -353,7 +356,7 @@ impl Geometry {
                 }
             }
         }
-        Ok(())
+        Ok(bodies)
     }
 
     /// Every self-collision pair and every link–obstacle pair nearer than
@@ -422,7 +425,7 @@ impl Geometry {
         let damper = damper.checked()?;
         let mut points = Vec::new();
         let mut manifolds: Vec<ContactManifold<(), ()>> = Vec::new();
-        self.each_solid_pair(
+        let bodies = self.each_solid_pair(
             structure,
             q,
             damper.influence,
@@ -461,8 +464,7 @@ impl Geometry {
                 }
             },
         )?;
-        // The point Jacobians from one forward kinematics (q was checked).
-        let bodies = structure.body_poses(q);
+        // The point Jacobians from the traversal's forward kinematics.
         let links = structure.links();
         Ok(points
             .into_iter()

@@ -272,12 +272,15 @@ impl Structure {
     /// Forward kinematics of every link (URDF order), world = root link frame.
     pub fn forward_kinematics(&self, q: &[f64]) -> Result<Vec<Pose>> {
         self.check_positions(q)?;
-        let bodies = self.body_poses(q);
-        Ok(self
-            .links
+        Ok(self.link_poses(&self.body_poses(q)))
+    }
+
+    /// Every link's world pose (URDF order) from the bodies' ([`Structure::body_poses`]).
+    pub(crate) fn link_poses(&self, bodies: &[Isometry3<f64>]) -> Vec<Pose> {
+        self.links
             .iter()
             .map(|l| to_matrix_pose(&(bodies[l.body] * to_quat_pose(&l.offset))))
-            .collect())
+            .collect()
     }
 
     /// The world pose of one link.
