@@ -45,7 +45,8 @@ pub use dpik_model::{
 };
 pub use dpik_runtime::{
     motion, ControlLoop, Drive, Error, EventKind, Goal, Interrupt, ModuleEvent, Options, Parts,
-    Placement, Reached, Result, Runtime, Sequential, Stats, TickReport, Traffic, TransportKind,
+    Passes, Placement, Reached, Result, Runtime, Sequential, Stats, TickReport, Traffic,
+    TransportKind,
 };
 pub use dpik_telemetry::{Recorded, Recorder, Telemetry};
 pub use nalgebra;

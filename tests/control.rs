@@ -192,7 +192,8 @@ fn assert_best_reachable(s: &Structure, link: &str, q: &[f64], target: Vector3<f
         let g: f64 = (0..3).map(|r| j[(r + 3, k)] * e[r]).sum();
         let (near_lower, near_upper) = match joint.limits.range() {
             Some((lo, hi)) => {
-                let margin = dpik::Limits::MARGIN * (hi - lo);
+                // The bounds are exact: a joint at its limit is on it.
+                let margin = 1e-9 * (hi - lo);
                 (q[k] - lo < margin, hi - q[k] < margin)
             }
             None => (false, false),
@@ -235,7 +236,7 @@ fn a_target_out_of_reach_ends_at_the_best_reachable_pose_and_is_reported() {
 }
 
 #[test]
-fn a_joint_driven_into_its_limits_is_clamped_reported_and_never_past_them() {
+fn a_joint_driven_into_its_limits_is_held_there_reported_and_never_past_them() {
     // The built-in robot with its left elbow limited to ±0.2 rad, asked for
     // the hand's position with the elbow at 1.2 rad, by a fast loop.
     let (before, after) = dpik::DEFAULT_ROBOT_URDF
@@ -262,10 +263,7 @@ fn a_joint_driven_into_its_limits_is_clamped_reported_and_never_past_them() {
     let fast = Gains::uniform(200.0).unwrap();
     for on in ["sequential", "inproc"] {
         let (r, q) = reach_position(&s, "left_hand", &q0, target, fast, on);
-        assert!(
-            r.clamps > 0,
-            "{on}: the limits were hit, and counted: {r:?}"
-        );
+        assert!(r.held > 0, "{on}: the limits were met, and counted: {r:?}");
         within_limits(&s, &q).unwrap();
         if r.converged {
             // Other joints made up for the elbow.
@@ -279,7 +277,7 @@ fn a_joint_driven_into_its_limits_is_clamped_reported_and_never_past_them() {
 
 #[test]
 fn velocity_ticks_ignore_limits_and_stay_the_exact_optimum() {
-    // dt = 0 computes the optimum; nothing moves, so nothing is clamped.
+    // dt = 0 computes the unconstrained optimum; nothing moves.
     let s = common::robot("panda_description/urdf/panda.urdf");
     let mut task = Task::of(TaskKind::Pose);
     task.set_velocity(&[0.0, 0.0, 30.0, 20.0, 0.0, 0.0])

@@ -67,7 +67,7 @@ const LAYERS: &[(&str, &[&str])] = &[
     ),
     (
         "crates/dpik-core/src/message",
-        &["status", "up", "down", "coupled", "control"],
+        &["status", "up", "down", "sweep", "coupled", "control"],
     ),
     (
         "crates/dpik-core/src/pcu",

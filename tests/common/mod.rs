@@ -264,15 +264,22 @@ pub fn lockstep_damped(
     assert!(moved > 1e-3, "the test moved nothing");
     let stats = rt.stats();
     assert_eq!(stats.ticks, ticks);
-    // Constant-size traffic: one up per PCU but the root (on a relative
-    // task's coupled path, the coupled one), one down per port, and on the
-    // coupled paths the coupled messages the sequential executor counts.
+    // Constant-size traffic: per up pass one up per PCU but the root (on a
+    // relative task's coupled path, the coupled one), per down pass one
+    // down per port, and on the coupled paths the coupled messages the
+    // sequential executor counts; the passes of the last tick, its sweeps'
+    // (ALGORITHM.md §12) included.
     let net = rt.network();
+    let passes = seq.report().passes;
     let counts = stats.messages_per_pcu.iter().zip(&stats.coupled_per_pcu);
     for (i, (node, (&(up, down), &(cu, cd)))) in net.nodes.iter().zip(counts).enumerate() {
+        let ups = (passes.cost + passes.reduce) as usize;
         assert_eq!(
             (up as usize, (down - cd) as usize),
-            (usize::from(node.parent.is_some()), node.children.len()),
+            (
+                usize::from(node.parent.is_some()) * ups,
+                node.children.len() * passes.down as usize
+            ),
             "{route}: PCU {}",
             node.name
         );

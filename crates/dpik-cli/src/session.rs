@@ -454,7 +454,7 @@ fn phases<D: Drive>(plan: &Plan, s: &mut Session<'_, D>, ctx: &mut Ctx<'_>) -> d
         }
         if !args.quiet {
             println!(
-                "{} after {} ticks ({:.3} s); {} joint clamp(s)",
+                "{} after {} ticks ({:.3} s); {} joint-tick(s) at a bound",
                 if r.converged {
                     "reached"
                 } else if r.unreachable {
@@ -464,7 +464,7 @@ fn phases<D: Drive>(plan: &Plan, s: &mut Session<'_, D>, ctx: &mut Ctx<'_>) -> d
                 },
                 r.ticks,
                 r.ticks as f64 * dt,
-                r.clamps
+                r.held
             );
             for (i, (t, o)) in plan.tasks.iter().zip(&r.tasks).enumerate() {
                 if s.is_lost(i) {
@@ -514,7 +514,10 @@ fn phases<D: Drive>(plan: &Plan, s: &mut Session<'_, D>, ctx: &mut Ctx<'_>) -> d
             return Ok(());
         }
         if !args.quiet {
-            println!("tracked {} ticks; {} joint clamp(s)", r.ticks, r.clamps);
+            println!(
+                "tracked {} ticks; {} joint-tick(s) at a bound",
+                r.ticks, r.held
+            );
             for (i, ((t, e), tr)) in plan
                 .tasks
                 .iter()

@@ -51,23 +51,17 @@ impl Limits {
         velocity: f64::INFINITY,
     };
 
-    /// Within this fraction of the position range from a limit, the joint's
-    /// damping rises (see [`Limits::damping_near`]).
-    pub const MARGIN: f64 = 0.05;
-
-    /// The damping added at a limit itself (μ units: cost per (rad/s)²).
-    pub const LIMIT_DAMPING: f64 = 1.0;
-
     /// The position range, if the joint has one: `lower < upper`. (A URDF
     /// that leaves both at their default 0 gives none.)
     pub fn range(&self) -> Option<(f64, f64)> {
         (self.lower < self.upper).then_some((self.lower, self.upper))
     }
 
-    /// The velocities a joint at `q` may command over a tick of `dt > 0` s
-    /// (ALGORITHM.md §4, a saturating joint): `|q̇| ≤ velocity` and
+    /// The bounds `(lo, hi)` of the `q̇` a joint at `q` may command over a
+    /// tick of `dt > 0` s (ALGORITHM.md §12): `|q̇| ≤ velocity` and
     /// `lower ≤ q + q̇ dt ≤ upper`. A joint already outside its range may
-    /// only move back toward it, at up to its speed limit.
+    /// only move back toward it: into it within the tick where its speed
+    /// limit allows, else at exactly its speed limit (`lo = hi`).
     pub fn velocity_bounds(&self, q: f64, dt: f64) -> (f64, f64) {
         let (mut lo, mut hi) = (-self.velocity, self.velocity);
         if let Some((lower, upper)) = self.range() {
@@ -83,39 +77,6 @@ impl Limits {
             }
         }
         (lo, hi)
-    }
-
-    /// True if a joint at `q` is at one of its position limits (to 1e-9)
-    /// and `qdot` would take it past.
-    pub fn pushes_into(&self, q: f64, qdot: f64) -> bool {
-        self.range().is_some_and(|(lower, upper)| {
-            (qdot < 0.0 && q - lower <= 1e-9) || (qdot > 0.0 && upper - q <= 1e-9)
-        })
-    }
-
-    /// The damping a joint at `q`, last moving at `qdot`, adds to its own μ
-    /// near a position limit it is heading for, so that the joints upstream
-    /// take over before it saturates: `LIMIT_DAMPING · (1 − d/m)²` for a
-    /// distance `d < m` to that limit, with the margin
-    /// `m = MARGIN · (upper − lower)`; 0 elsewhere, and 0 for a joint moving
-    /// away from its limit (it must stay free to leave it).
-    pub fn damping_near(&self, q: f64, qdot: f64) -> f64 {
-        let Some((lower, upper)) = self.range() else {
-            return 0.0;
-        };
-        let m = Limits::MARGIN * (upper - lower);
-        let d = if qdot < 0.0 {
-            q - lower
-        } else if qdot > 0.0 {
-            upper - q
-        } else {
-            return 0.0;
-        };
-        if d >= m || !m.is_finite() {
-            return 0.0;
-        }
-        let x = 1.0 - d.max(0.0) / m;
-        Limits::LIMIT_DAMPING * x * x
     }
 }
 

@@ -86,6 +86,8 @@ pub(crate) trait Level {
     }
     /// Every number finite.
     fn is_finite(&self) -> bool;
+    /// The policy of a joint held at `q̇ = value`.
+    fn fixed(value: f64) -> Self::Policy;
 }
 
 /// Eliminates a joint of screw `s` and damping `mu` from `levels` (the
@@ -103,38 +105,83 @@ pub(crate) fn eliminate<C: Level + Copy>(
     if strict.is_empty() {
         return Some((lowest.eliminate(form, s, mu)?, 0));
     }
-    let ss = s.twist().norm_squared();
-    let moved = strict.iter().enumerate().find_map(|(k, c)| {
-        let (a, scale) = (c.pull(form, s), c.scale());
-        (scale > 0.0 && a > RANK_TOLERANCE * ss * scale).then_some((k, a, scale))
-    });
-    let (p, near) = match moved {
+    let (p, near) = match moved(strict, form, s) {
         None => (lowest.eliminate(form, s, mu)?, 0),
         Some((k, a, scale)) => {
             let (level, below) = strict[k..].split_first_mut()?;
             let p = level.eliminate(form, s, 0.0)?;
+            let ss = s.twist().norm_squared();
             let near = if a < SINGULAR_BELOW * ss * scale {
                 1 << k
             } else {
                 0
             };
-            // A level with nothing in it yet (scale 0: no row at all) stays
-            // nothing: the substitution would only cost time.
-            for c in below {
-                if c.scale() > 0.0 {
-                    c.substitute(form, s, &p);
-                }
-            }
-            match (lowest.scale() > 0.0, mu > 0.0) {
-                (true, true) => lowest.substitute_damped(form, s, &p, mu),
-                (true, false) => lowest.substitute(form, s, &p),
-                (false, true) => lowest.add_damping(form, mu, &p),
-                (false, false) => {}
-            }
+            substitute(below, lowest, form, s, &p, mu);
             (p, near)
         }
     };
     levels.iter().all(C::is_finite).then_some((p, near))
+}
+
+/// The highest strict level a joint of screw `s` can move, by the rule of
+/// this module: `(k, a_k, scale_k)` (`k` from 0), none if it moves only
+/// the lowest.
+fn moved<C: Level>(strict: &[C], form: Form, s: &Screw) -> Option<(usize, f64, f64)> {
+    let ss = s.twist().norm_squared();
+    strict.iter().enumerate().find_map(|(k, c)| {
+        let (a, scale) = (c.pull(form, s), c.scale());
+        (scale > 0.0 && a > RANK_TOLERANCE * ss * scale).then_some((k, a, scale))
+    })
+}
+
+/// A joint's policy substituted into `below` (the levels under the one
+/// that eliminated it) and into `lowest` with its damping `μ q̇²`; a level
+/// with nothing in it yet (scale 0: no row at all) stays nothing (the
+/// substitution would only cost time).
+fn substitute<C: Level>(
+    below: &mut [C],
+    lowest: &mut C,
+    form: Form,
+    s: &Screw,
+    p: &C::Policy,
+    mu: f64,
+) {
+    for c in below {
+        if c.scale() > 0.0 {
+            c.substitute(form, s, p);
+        }
+    }
+    match (lowest.scale() > 0.0, mu > 0.0) {
+        (true, true) => lowest.substitute_damped(form, s, p, mu),
+        (true, false) => lowest.substitute(form, s, p),
+        (false, true) => lowest.add_damping(form, mu, p),
+        (false, false) => {}
+    }
+}
+
+/// The curvature of the cost a joint of screw `s` and damping `mu` is
+/// eliminated from, by the rule of this module, in its own `q̇`: `a_k` of
+/// the highest strict level it moves, else `a_L + μ` of the lowest. A
+/// joint held at a bound (ALGORITHM.md §12) scales its multiplier by it.
+pub(crate) fn curvature<C: Level>(levels: &[C], form: Form, s: &Screw, mu: f64) -> f64 {
+    let Some((lowest, strict)) = levels.split_last() else {
+        return mu;
+    };
+    match moved(strict, form, s) {
+        Some((_, a, _)) => a,
+        None => lowest.pull(form, s) + mu,
+    }
+}
+
+/// A joint of screw `s` and damping `mu` held at `q̇ = value` (a bound,
+/// ALGORITHM.md §12) substituted into every level, the lowest with `μ q̇²`;
+/// false if a cost held a non-finite number.
+pub(crate) fn fix<C: Level>(levels: &mut [C], form: Form, s: &Screw, value: f64, mu: f64) -> bool {
+    let p = C::fixed(value);
+    if let Some((lowest, strict)) = levels.split_last_mut() {
+        substitute(strict, lowest, form, s, &p, mu);
+    }
+    levels.iter().all(C::is_finite)
 }
 
 impl Level for Cost {
@@ -188,6 +235,10 @@ impl Level for Cost {
     fn is_finite(&self) -> bool {
         Cost::is_finite(self)
     }
+
+    fn fixed(value: f64) -> Policy {
+        Policy::held(value)
+    }
 }
 
 impl Level for Wide {
@@ -215,6 +266,10 @@ impl Level for Wide {
 
     fn is_finite(&self) -> bool {
         Wide::is_finite(self)
+    }
+
+    fn fixed(value: f64) -> (Policy, Twist) {
+        (Policy::held(value), Twist::zeros())
     }
 }
 

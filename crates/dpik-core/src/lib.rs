@@ -41,8 +41,8 @@ pub use factor::{Factor, Row, Tri6};
 pub use kinematics::{pose_error, JointKind, JointModel, Limits, Pose};
 pub use levels::{total, MAX_LEVELS, SINGULAR_BELOW};
 pub use message::{
-    Command, Cost, Coupled, DecodeError, Down, FaultKind, FromPcu, Injection, PcuId, Report,
-    Status, TickDone, Up, UpFrame,
+    Change, Command, Cost, Coupled, Decision, DecodeError, Down, FaultKind, FromPcu, Injection,
+    PcuId, Report, Status, Sweep, TickDone, Up, UpFrame,
 };
 pub use pcu::{JointPcu, Kind, Params, PathEnd, Pcu, Root, YNode};
 pub use quadratic::{Form, Policy, Quadratic, Sym6, RANK_TOLERANCE};

@@ -162,6 +162,15 @@ impl Policy {
         k0: 0.0,
     };
 
+    /// A joint held at `q̇ = value` whatever its parent's twist (at a
+    /// bound, ALGORITHM.md §12): `k = 0, k0 = value`.
+    pub const fn held(value: f64) -> Policy {
+        Policy {
+            k: Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+            k0: value,
+        }
+    }
+
     /// `q̇_i = k0_i − k_iᵀ V_parent` (ALGORITHM.md §4); rad/s or m/s.
     #[inline]
     pub fn apply(&self, v_parent: &Twist) -> f64 {

@@ -3,7 +3,9 @@
 //! `aᵀ q̇ ≥ b`, solved by a real QP solver (Clarabel, an interior-point
 //! method), its active set then solved exactly and the optimum checked by
 //! its KKT conditions. It is the reference a distributed active set is held
-//! to; one priority level.
+//! to. With tasks at several priority levels (ALGORITHM.md §10), the
+//! lexicographic QP by a cascade: each level's QP under the constraints
+//! and, as equalities, the higher levels' optimal rows.
 
 use crate::error::{Error, Result};
 use crate::structure::Structure;
@@ -60,8 +62,12 @@ pub enum Side {
 pub struct QpSolution {
     /// `q̇*` in the order of `q`.
     pub qdot: DVector<f64>,
-    /// The optimal cost (§2's: weighted task residual plus damping).
+    /// The optimal cost (§2's: weighted task residual plus damping; with
+    /// several levels, summed over them).
     pub cost: f64,
+    /// Each priority level's optimal cost, level 1 first (the lowest's
+    /// with the damping).
+    pub costs: Vec<f64>,
     /// Each joint's active bound, if any: `q̇_i` within `1e-9 · (1 +
     /// max |q̇|)` of it.
     pub active: Vec<Option<Side>>,
@@ -89,11 +95,6 @@ pub fn solve(
 ) -> Result<QpSolution> {
     let n = s.dof();
     let fail = |message: String| Error::Qp { message };
-    if crate::tasks::levels(tasks) > 1 {
-        return Err(fail(
-            "tasks at several priority levels: one level only".into(),
-        ));
-    }
     for (what, got) in [
         ("damping", mu.len()),
         ("lower bounds", c.lower.len()),
@@ -130,7 +131,51 @@ pub fn solve(
             )));
         }
     }
-    let (a, b) = crate::oracle::stack(s, q, tasks.iter())?;
+    let levels = crate::tasks::levels(tasks);
+    let (mut held, mut sol) = (c.clone(), None);
+    let mut equalities = 0;
+    for level in 1..=levels as u32 {
+        let at = || tasks.iter().filter(move |t| t.task.priority() == level);
+        let zero = vec![0.0; n];
+        let damping = if level as usize == levels { mu } else { &zero };
+        let x = one_level(s, q, at(), damping, &held, equalities)?;
+        if (level as usize) < levels {
+            // The level's optimal rows, held: `A_k q̇ = A_k q̇*_k` (its
+            // residual is unique at the optimum, its minimizers are not).
+            let (a, _) = crate::oracle::stack(s, q, at())?;
+            let ax = &a * &x.qdot;
+            let rows = (0..a.nrows()).map(|r| Row {
+                a: a.row(r).transpose(),
+                b: ax[r],
+            });
+            held.rows.splice(equalities..equalities, rows);
+            equalities += a.nrows();
+        }
+        sol = Some(x);
+    }
+    let mut sol = sol.ok_or_else(|| fail("no task".into()))?;
+    sol.costs = crate::oracle::costs_at(s, q, tasks, mu, sol.qdot.as_slice())?;
+    sol.cost = sol.costs.iter().sum();
+    sol.row_multipliers = sol
+        .row_multipliers
+        .rows(equalities, c.rows.len())
+        .into_owned();
+    Ok(sol)
+}
+
+/// One level's QP under `c`, whose first `equalities` rows are equalities
+/// (`aᵀ q̇ = b`, their multipliers of either sign).
+fn one_level<'a>(
+    s: &Structure,
+    q: &[f64],
+    tasks: impl Iterator<Item = &'a TaskSpec> + Clone,
+    mu: &[f64],
+    c: &Constraints,
+    equalities: usize,
+) -> Result<QpSolution> {
+    let n = s.dof();
+    let fail = |message: String| Error::Qp { message };
+    let (a, b) = crate::oracle::stack(s, q, tasks)?;
     // f(x) = xᵀ H x − 2 gᵀ x + bᵀ b.
     let mut h = a.transpose() * &a;
     for i in 0..n {
@@ -139,8 +184,12 @@ pub fn solve(
     let g = a.transpose() * &b;
     let cost = |x: &DVector<f64>| (x.transpose() * &h * x)[0] - 2.0 * g.dot(x) + b.dot(&b);
 
-    // Clarabel's form: min ½ xᵀ P x + pᵀ x, G x + s = h, s ≥ 0.
+    // Clarabel's form: min ½ xᵀ P x + pᵀ x, G x + s = h, s = 0 for the
+    // equalities, s ≥ 0 for the rest.
     let mut rows: Vec<(Vec<f64>, f64)> = Vec::new();
+    for r in &c.rows[..equalities] {
+        rows.push((r.a.iter().map(|x| -x).collect(), -r.b));
+    }
     for i in 0..n {
         let mut e = vec![0.0; n];
         if c.upper[i].is_finite() {
@@ -152,7 +201,7 @@ pub fn solve(
             rows.push((e, -c.lower[i]));
         }
     }
-    for r in &c.rows {
+    for r in &c.rows[equalities..] {
         rows.push((r.a.iter().map(|x| -x).collect(), -r.b));
     }
     // Clarabel's point and multipliers (bound multipliers ν = z_lower −
@@ -186,7 +235,10 @@ pub fn solve(
             .tol_ktratio(1e-10)
             .build()
             .map_err(|e| fail(format!("Clarabel's settings: {e}")))?;
-        let cones = [SupportedConeT::NonnegativeConeT(rows.len())];
+        let cones = [
+            SupportedConeT::ZeroConeT(equalities),
+            SupportedConeT::NonnegativeConeT(rows.len() - equalities),
+        ];
         let mut solver = DefaultSolver::new(&pm, &pv, &gm, &hv, &cones, settings)
             .map_err(|e| fail(format!("Clarabel refused the problem: {e:?}")))?;
         solver.solve();
@@ -199,7 +251,7 @@ pub fn solve(
         }
         let z = &solver.solution.z;
         let mut nu = DVector::zeros(n);
-        let mut k = 0;
+        let mut k = equalities;
         for i in 0..n {
             if c.upper[i].is_finite() {
                 nu[i] -= z[k];
@@ -210,7 +262,12 @@ pub fn solve(
                 k += 1;
             }
         }
-        clarabel = Some((nu, DVector::from_column_slice(&z[k..])));
+        let mut lambda = DVector::from_column_slice(&z[k..]);
+        lambda = lambda.insert_rows(0, equalities, 0.0);
+        lambda
+            .rows_mut(0, equalities)
+            .copy_from_slice(&z[..equalities]);
+        clarabel = Some((nu, lambda));
         DVector::from_vec(solver.solution.x.clone())
     };
 
@@ -233,7 +290,7 @@ pub fn solve(
         .collect();
     let row_tol = |j: usize| slack * (1.0 + c.rows[j].a.amax());
     let mut on: Vec<usize> = (0..c.rows.len())
-        .filter(|&j| c.rows[j].a.dot(&x0) <= c.rows[j].b + row_tol(j))
+        .filter(|&j| j < equalities || c.rows[j].a.dot(&x0) <= c.rows[j].b + row_tol(j))
         .collect();
     let unit = 1.0 + 2.0 * g.amax() + 2.0 * h.amax() * scale;
     let mut exchanges = 0;
@@ -266,7 +323,7 @@ pub fn solve(
                 Some(_) => {}
             }
         }
-        for (j, r) in c.rows.iter().enumerate() {
+        for (j, r) in c.rows.iter().enumerate().skip(equalities) {
             if on.contains(&j) {
                 consider(-row_multipliers[j] / unit, Exchange::Release(j));
             } else {
@@ -291,7 +348,7 @@ pub fn solve(
         }
     };
     let kkt = |x: &DVector<f64>, nu: &DVector<f64>, lambda: &DVector<f64>| {
-        kkt_residual(c, x, nu, lambda, unit)
+        kkt_residual(c, equalities, x, nu, lambda, unit)
     };
     let mut best = (
         kkt(&x, &bound_multipliers, &row_multipliers),
@@ -316,6 +373,7 @@ pub fn solve(
     }
     Ok(QpSolution {
         cost: cost(&x),
+        costs: Vec::new(),
         qdot: x,
         active,
         bound_multipliers,
@@ -341,10 +399,12 @@ fn at_bound(c: &Constraints, x: &DVector<f64>, i: usize) -> Option<Side> {
 /// multipliers `nu` (`∂f/∂q̇_i − (Aᵀλ)_i`) and row multipliers `lambda`:
 /// bounds and rows met, `ν_i ≥ 0` where `q̇_i` sits at its lower bound,
 /// `≤ 0` at its upper ([`at_bound`]; either sign where both bounds are
-/// one), `0` between, `λ_j ≥ 0` and `0` off its row's boundary;
+/// one), `0` between, `λ_j ≥ 0` and `0` off its row's boundary (the
+/// first `equalities` rows met exactly, their `λ_j` of either sign);
 /// multipliers relative to `unit`, distances to the solution's scale.
 fn kkt_residual(
     c: &Constraints,
+    equalities: usize,
     x: &DVector<f64>,
     nu: &DVector<f64>,
     lambda: &DVector<f64>,
@@ -369,6 +429,10 @@ fn kkt_residual(
         let size = 1.0 + r.a.amax();
         let gap = (r.a.dot(x) - r.b) / size;
         let l = lambda[j] / unit;
+        if j < equalities {
+            worst = worst.max(gap.abs());
+            continue;
+        }
         worst = worst.max((-gap).max(0.0)).max((-l).max(0.0));
         if gap > t {
             worst = worst.max(l.abs() * gap.min(1.0));
@@ -434,6 +498,10 @@ fn equality(
             k[(a, f + r)] = -row.a[i];
         }
         rhs[f + r] = row.b - row.a.dot(&x);
+    }
+    if f + m == 0 {
+        // Every joint at a bound and no row held: nothing to solve.
+        return (x, DVector::zeros(0));
     }
     let tol = 1e-13 * (1.0 + k.amax());
     let sol = k

@@ -802,8 +802,8 @@ impl PyRuntime {
     /// ran; the feedback is bounded to `max_speed` m/s and `max_rate` rad/s
     /// (None: unbounded). The defaults are dpik's, the same as the CLI's
     /// (`dpik run --help`). Returns a dict: `ticks`, `position_error`
-    /// (m), `orientation_error` (rad), `converged`, `unreachable`, `clamps`
-    /// (joint-ticks clamped to the joints' limits) and per task (`tasks`) its
+    /// (m), `orientation_error` (rad), `converged`, `unreachable`, `held`
+    /// (joint-ticks that ended with a joint held at a bound) and per task (`tasks`) its
     /// errors, `reached` and the tick it was reached at.
     /// Ctrl-C stops the robot (every joint at zero velocity) and raises
     /// `KeyboardInterrupt`.
@@ -868,7 +868,7 @@ impl PyRuntime {
         d.set_item("orientation_error", r.orientation_error)?;
         d.set_item("converged", r.converged)?;
         d.set_item("unreachable", r.unreachable)?;
-        d.set_item("clamps", r.clamps)?;
+        d.set_item("held", r.held)?;
         let tasks = self.task_dicts(py, &r.tasks, |d, t| {
             d.set_item("position_error", t.position_error)?;
             d.set_item("orientation_error", t.orientation_error)?;
@@ -883,7 +883,7 @@ impl PyRuntime {
     /// hold, or None to keep the task at zero velocity) for `duration` s in
     /// ticks of `dt` s with gain `gain` (1/s). The PCUs sample their
     /// trajectories at their own tick time. Returns a dict: `ticks`,
-    /// `clamps`, and per task (`tasks`) the largest and RMS position error
+    /// `held`, and per task (`tasks`) the largest and RMS position error
     /// (m) and the largest orientation error (rad) after `settle` s.
     /// Ctrl-C stops the robot and raises `KeyboardInterrupt`.
     #[pyo3(signature = (
@@ -938,7 +938,7 @@ impl PyRuntime {
         }
         let d = PyDict::new(py);
         d.set_item("ticks", r.ticks)?;
-        d.set_item("clamps", r.clamps)?;
+        d.set_item("held", r.held)?;
         let tasks = self.task_dicts(py, &r.tasks, |d, t| {
             d.set_item("max_position_error", t.max_position)?;
             d.set_item("rms_position_error", t.rms_position)?;

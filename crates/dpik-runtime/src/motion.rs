@@ -1,6 +1,6 @@
 //! Operational-space control around the tick (ALGORITHM.md §6), the same for
 //! whatever runs the ticks: reach target poses, track trajectories, with
-//! convergence, tracking error and limit clamps reported per task.
+//! convergence, tracking error and limit held reported per task.
 //!
 //! The references themselves (a pose, a trajectory) live in the PCUs that own
 //! the tasks; this loop only starts ticks of period `dt` and reads what the
@@ -34,9 +34,9 @@ pub trait Drive {
     fn near_singular(&self) -> Vec<(usize, u32)> {
         Vec::new()
     }
-    /// Joints (indices in `q`) that clamped their q̇ to their limits in the
-    /// last tick.
-    fn clamped(&self) -> Vec<usize>;
+    /// Joints (indices in `q`) held at a bound of their q̇ (a position or
+    /// speed limit, ALGORITHM.md §12) at the end of the last tick.
+    fn at_bounds(&self) -> Vec<usize>;
     /// Gives task `index` its reference (a velocity, a pose, a trajectory).
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()>;
     /// Gives task `index` the desired velocity `θ̄` (its rows; angular
@@ -249,8 +249,8 @@ pub struct Reached {
     pub unreachable: bool,
     /// Per task, in the order given.
     pub tasks: Vec<TaskOutcome>,
-    /// Joint-ticks in which a joint clamped its q̇ to its limits.
-    pub clamps: u64,
+    /// Joint-ticks that ended with a joint held at a bound of its q̇.
+    pub held: u64,
     /// The run was stopped by the caller (its callback returned false).
     pub interrupted: bool,
 }
@@ -273,8 +273,8 @@ pub struct Tracked {
     pub ticks: u64,
     /// Per task (zeros for a velocity task).
     pub tasks: Vec<TrackError>,
-    /// Joint-ticks in which a joint clamped its q̇ to its limits.
-    pub clamps: u64,
+    /// Joint-ticks that ended with a joint held at a bound of its q̇.
+    pub held: u64,
     /// The run was stopped by the caller.
     pub interrupted: bool,
 }
@@ -288,8 +288,8 @@ pub struct TickState<'a> {
     pub time: f64,
     /// Per task, its pose error after the tick.
     pub errors: &'a [Option<PoseError>],
-    /// Joints that clamped in this tick.
-    pub clamped: &'a [usize],
+    /// Joints held at a bound at the end of this tick.
+    pub at_bounds: &'a [usize],
     /// Changes of the robot at this tick's boundary (see [`Drive::changes`]).
     pub changes: &'a [ModuleEvent],
 }
@@ -310,7 +310,7 @@ pub fn reach(
         e.is_none_or(|e| e.position <= goal.tol_position && e.orientation <= goal.tol_orientation)
     };
     let mut since: Vec<Option<u64>> = errors.iter().map(|e| within(e).then_some(0)).collect();
-    let (mut ticks, mut clamps, mut interrupted) = (0u64, 0u64, false);
+    let (mut ticks, mut held, mut interrupted) = (0u64, 0u64, false);
     // The best distance to the tolerances so far, and the tick it last
     // improved by more than STALL_RATIO.
     let (mut best, mut improved) = (f64::INFINITY, 0u64);
@@ -322,8 +322,8 @@ pub fn reach(
         drive.tick(dt)?;
         ticks += 1;
         drive.task_errors(&mut errors)?;
-        let clamped = drive.clamped();
-        clamps += clamped.len() as u64;
+        let at_bounds = drive.at_bounds();
+        held += at_bounds.len() as u64;
         for (s, e) in since.iter_mut().zip(&errors) {
             *s = if within(e) { s.or(Some(ticks)) } else { None };
         }
@@ -331,7 +331,7 @@ pub fn reach(
             tick: ticks,
             time: ticks as f64 * dt,
             errors: &errors,
-            clamped: &clamped,
+            at_bounds: &at_bounds,
             changes: &drive.changes(),
         };
         if !on_tick(&state, drive) {
@@ -369,7 +369,7 @@ pub fn reach(
         converged,
         unreachable: unreachable && !converged,
         tasks,
-        clamps,
+        held,
         interrupted,
     })
 }
@@ -393,13 +393,13 @@ pub fn track(
     drive.task_errors(&mut errors)?;
     let mut stats = vec![TrackError::default(); errors.len()];
     let mut squares = vec![0.0; errors.len()];
-    let (mut counted, mut clamps, mut done, mut interrupted) = (0u64, 0u64, 0u64, false);
+    let (mut counted, mut held, mut done, mut interrupted) = (0u64, 0u64, 0u64, false);
     while done < ticks {
         drive.tick(dt)?;
         done += 1;
         drive.task_errors(&mut errors)?;
-        let clamped = drive.clamped();
-        clamps += clamped.len() as u64;
+        let at_bounds = drive.at_bounds();
+        held += at_bounds.len() as u64;
         let time = done as f64 * dt;
         if time > settle {
             counted += 1;
@@ -415,7 +415,7 @@ pub fn track(
             tick: done,
             time,
             errors: &errors,
-            clamped: &clamped,
+            at_bounds: &at_bounds,
             changes: &drive.changes(),
         };
         if !on_tick(&state, drive) {
@@ -433,7 +433,7 @@ pub fn track(
     Ok(Tracked {
         ticks: done,
         tasks: stats,
-        clamps,
+        held,
         interrupted,
     })
 }
@@ -514,8 +514,8 @@ impl std::fmt::Display for ModuleEvent {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum EventKind {
-    /// Joints clamped their q̇ to their limits.
-    Clamp,
+    /// The joints held at a bound of their q̇ changed (ALGORITHM.md §12).
+    Bound,
     /// A PCU raised a fault.
     Fault,
     /// The run was interrupted (Ctrl-C).
@@ -539,7 +539,7 @@ impl EventKind {
     /// Its name, one word.
     pub fn name(self) -> &'static str {
         match self {
-            EventKind::Clamp => "clamp",
+            EventKind::Bound => "bound",
             EventKind::Fault => "fault",
             EventKind::Interrupted => "interrupted",
             EventKind::Unreachable => "unreachable",

@@ -40,6 +40,39 @@ pub struct Traffic {
     pub bytes: u32,
 }
 
+impl Traffic {
+    /// This traffic `n` times over, added to `self`.
+    fn add_times(&mut self, other: &Traffic, n: u32) {
+        self.up_messages += other.up_messages * n;
+        self.down_messages += other.down_messages * n;
+        self.coupled_messages += other.coupled_messages * n;
+        self.bytes += other.bytes * n;
+    }
+}
+
+/// What one PCU sends in each kind of pass of a tick (ALGORITHM.md §5,
+/// §12): an up pass of costs (with a relative task's coupling pass), a
+/// down pass (a sweep's, a decision's or the tick's closing one, each
+/// with its side messages), a sweep's reduction.
+#[derive(Clone, Copy, Debug, Default)]
+struct PassTraffic {
+    cost: Traffic,
+    down: Traffic,
+    reduce: Traffic,
+}
+
+/// How many passes of the tree of each kind a tick ran (ALGORITHM.md §5,
+/// §12).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Passes {
+    /// Up passes of costs: one, and one more after each decision.
+    pub cost: u32,
+    /// Down passes: the sweeps', the decisions' and the closing one.
+    pub down: u32,
+    /// Up passes of a sweep's reduction: one per sweep.
+    pub reduce: u32,
+}
+
 /// What a tick did.
 #[derive(Clone, Debug, Default)]
 pub struct TickReport {
@@ -62,6 +95,17 @@ pub struct TickReport {
     /// the PCUs of an idle branch, which the executor does not run (see the
     /// module doc; the actor runtime's PCUs all send every tick).
     pub traffic: Vec<Traffic>,
+    /// The sweeps of the tick's bounds (ALGORITHM.md §12): 0 where no
+    /// joint was bounded (or, with dt = 0, none held at a bound).
+    pub sweeps: u32,
+    /// The sweeps ran out before the working set was the optimum's: the
+    /// joints moved at the last feasible point (see
+    /// [`Sequential::set_max_sweeps`]).
+    pub sweeps_exhausted: bool,
+    /// Per joint held at a bound at the end of the tick, its index in `q`.
+    pub at_bound: Vec<usize>,
+    /// The passes of the tree the tick ran.
+    pub passes: Passes,
 }
 
 /// The PCU network of a structure, run in-process.
@@ -89,6 +133,8 @@ pub struct Sequential {
     /// The network's priority levels (ALGORITHM.md §10).
     levels: usize,
     scratch_up: Up,
+    /// Per PCU, what it sends in each kind of pass.
+    pass_traffic: Vec<PassTraffic>,
     report: TickReport,
 }
 
@@ -178,6 +224,7 @@ impl Sequential {
             partner,
             levels: dpik_model::tasks::levels(tasks),
             scratch_up: Up::fault(0, Status::OK),
+            pass_traffic: vec![PassTraffic::default(); n],
             report: TickReport {
                 task_residuals: vec![0.0; tasks.len()],
                 traffic: vec![Traffic::default(); n],
@@ -268,18 +315,33 @@ impl Sequential {
             }
         }
         self.lanes = Lanes::of(&self.network, &busy);
-        for (i, t) in self.report.traffic.iter_mut().enumerate() {
-            let (up_c, down_c) = coupled_traffic(&self.couplings, self.roles[i]);
+        let (up_size, coupled_size) = (
+            Up::wire_size(self.levels) as u32,
+            Coupled::wire_size(self.levels) as u32,
+        );
+        for (i, t) in self.pass_traffic.iter_mut().enumerate() {
+            let (up_c, coupling, sides) = coupled_traffic(&self.couplings, self.roles[i]);
+            let sends_up = u32::from(busy[i] && i != 0);
             // A PCU of a path sends its coupled message up instead.
-            let up = u32::from(busy[i] && i != 0 && up_c == 0);
+            let up = sends_up * u32::from(up_c == 0);
             let down = self.lanes.children[i].len() as u32;
-            *t = Traffic {
+            t.cost = Traffic {
                 up_messages: up + up_c,
-                down_messages: down + down_c,
-                coupled_messages: up_c + down_c,
-                bytes: up * Up::wire_size(self.levels) as u32
-                    + down * Down::SIZE as u32
-                    + (up_c + down_c) * Coupled::wire_size(self.levels) as u32,
+                down_messages: coupling,
+                coupled_messages: up_c + coupling,
+                bytes: up * up_size + (up_c + coupling) * coupled_size,
+            };
+            t.down = Traffic {
+                up_messages: 0,
+                down_messages: down + sides,
+                coupled_messages: sides,
+                bytes: down * Down::SIZE as u32 + sides * coupled_size,
+            };
+            // Every PCU's reduction goes up as an up message.
+            t.reduce = Traffic {
+                up_messages: sends_up,
+                bytes: sends_up * up_size,
+                ..Traffic::default()
             };
         }
         self.scratch = core::mem::replace(&mut self.busy, busy);
@@ -381,11 +443,12 @@ impl Sequential {
     /// Root → tips: `first` is the handle's message to the root (a pose
     /// pass, or the tick's period); every running PCU transforms its
     /// parent's message in place (a fan-out copies it first).
-    fn down_pass(&mut self, first: Down) {
+    fn down_pass(&mut self, first: Down) -> Status {
         let w = &self.lanes;
         self.down[0] = first;
         let root = self.pcus.root_mut();
         root.down(&mut self.down[0]);
+        let opened = self.down[0].status;
         if let Role::Meet { t } = self.roles[0] {
             self.sides[t] = root.meet_sides(&self.down[0]);
         }
@@ -407,37 +470,43 @@ impl Sequential {
                 }
             }
         }
+        opened
     }
 
     /// One tick: the up pass (tips → root), then the down pass (root → tips)
     /// that applies every policy and advances `q` by `q̇ dt` (dt in s; 0 for a
-    /// velocity-only tick). On a fault every joint commands zero velocity and
-    /// the error names the PCU that raised it.
+    /// velocity-only tick). Where a joint is bounded, the tick's sweeps run
+    /// between them (ALGORITHM.md §12): a sweep's down pass and its
+    /// reduction up, then the root's decision down and the next up pass,
+    /// until the working set is the optimum's or the sweeps run out. On a
+    /// fault every joint commands zero velocity and the error names the PCU
+    /// that raised it.
     pub fn tick(&mut self, dt: f64) -> Result<&TickReport> {
-        let w = &self.lanes;
-        let mut pass = UpPass {
-            pcus: &mut self.pcus,
-            w,
-            up: &mut self.up,
-            scratch: &mut self.scratch_up,
-            levels: self.levels,
+        let mut passes = Passes {
+            cost: 1,
+            ..Passes::default()
         };
-        // Every running PCU, tips first; the root last.
-        for &i in w.order.iter().rev().chain(&[0]) {
-            let i = i as usize;
-            match self.roles[i] {
-                Role::Plain => pass.plain(i),
-                Role::A { t, k } => {
-                    let c = &self.couplings[t];
-                    let child = k.checked_sub(1).map(|j| c.a[j]);
-                    pass.path(i, Role::end(k, PathEnd::A), child, &mut self.wide[t]);
-                }
-                // Run from their common ancestor's turn, below.
-                Role::B { .. } => {}
-                Role::Meet { t } => pass.meet(i, &self.couplings[t], &mut self.wide[t]),
+        self.cost_pass();
+        loop {
+            passes.down += 1;
+            let opened = self.down_pass(Down::period(dt));
+            if opened.is_sweep() {
+                passes.reduce += 1;
+                self.reduce_pass();
+            } else if opened.is_decision() {
+                passes.cost += 1;
+                self.cost_pass();
+            } else {
+                break;
             }
         }
-        self.down_pass(Down::period(dt));
+        self.report.passes = passes;
+        for (t, p) in self.report.traffic.iter_mut().zip(&self.pass_traffic) {
+            *t = Traffic::default();
+            t.add_times(&p.cost, passes.cost);
+            t.add_times(&p.down, passes.down);
+            t.add_times(&p.reduce, passes.reduce);
+        }
         let root = self.pcus.root();
         let (gamma, root_status) = root
             .root()
@@ -447,7 +516,13 @@ impl Sequential {
         self.report.gammas.clear();
         if let Some(r) = root.root() {
             self.report.gammas.extend_from_slice(r.gammas());
+            self.report.sweeps = r.sweeps();
+            self.report.sweeps_exhausted = r.exhausted();
         }
+        let mut held = core::mem::take(&mut self.report.at_bound);
+        held.clear();
+        held.extend((self.joints().enumerate()).filter_map(|(i, j)| j.at_bound().then_some(i)));
+        self.report.at_bound = held;
         let mut found = core::mem::take(&mut self.report.near_singular);
         found.clear();
         if self.levels > 1 {
@@ -469,6 +544,60 @@ impl Sequential {
             self.report.task_residuals[t] = task.residual(&(twist - relative));
         }
         Ok(&self.report)
+    }
+
+    /// An up pass of costs (ALGORITHM.md §3, §9), every running PCU, tips
+    /// first, the root last.
+    fn cost_pass(&mut self) {
+        let w = &self.lanes;
+        let mut pass = UpPass {
+            pcus: &mut self.pcus,
+            w,
+            up: &mut self.up,
+            scratch: &mut self.scratch_up,
+            levels: self.levels,
+        };
+        for &i in w.order.iter().rev().chain(&[0]) {
+            let i = i as usize;
+            match self.roles[i] {
+                Role::Plain => pass.plain(i),
+                Role::A { t, k } => {
+                    let c = &self.couplings[t];
+                    let child = k.checked_sub(1).map(|j| c.a[j]);
+                    pass.path(i, Role::end(k, PathEnd::A), child, &mut self.wide[t]);
+                }
+                // Run from their common ancestor's turn, below.
+                Role::B { .. } => {}
+                Role::Meet { t } => pass.meet(i, &self.couplings[t], &mut self.wide[t]),
+            }
+        }
+    }
+
+    /// A sweep's reduction (ALGORITHM.md §12): every running PCU, tips
+    /// first, sends its subtree's up as an up message, on a coupled path
+    /// too.
+    fn reduce_pass(&mut self) {
+        let w = &self.lanes;
+        for &i in w.order.iter().rev().chain(&[0]) {
+            let i = i as usize;
+            let (children, slot) = (&w.children[i], w.up_slot[i] as usize);
+            let others = children
+                .iter()
+                .skip(1)
+                .map(|&c| w.up_slot[c as usize] as usize);
+            let mut msg = self.up[slot];
+            let up = &self.up;
+            self.pcus.0[i].reduce(&mut msg, !children.is_empty(), others.map(|k| &up[k]));
+            self.up[slot] = msg;
+        }
+    }
+
+    /// Sets the most sweeps a tick may run (ALGORITHM.md §12; at least 1,
+    /// [`dpik_core::Root::MAX_SWEEPS`] unless set).
+    pub fn set_max_sweeps(&mut self, sweeps: u32) {
+        if let Some(r) = self.pcus.root_mut().root_mut() {
+            r.set_max_sweeps(sweeps);
+        }
     }
 
     /// The report of the last tick.
@@ -523,12 +652,8 @@ impl Drive for Sequential {
         Ok(())
     }
 
-    fn clamped(&self) -> Vec<usize> {
-        self.joints()
-            .enumerate()
-            .filter(|(_, j)| j.clamped())
-            .map(|(i, _)| i)
-            .collect()
+    fn at_bounds(&self) -> Vec<usize> {
+        self.report.at_bound.clone()
     }
 }
 
@@ -613,18 +738,18 @@ impl UpPass<'_> {
     }
 }
 
-/// The coupled messages PCU of role `role` sends per tick: (up, down),
-/// the coupling pass counted as down.
-fn coupled_traffic(couplings: &[Coupling], role: Role) -> (u32, u32) {
+/// The coupled messages the PCU of role `role` sends: up in an up pass of
+/// costs, down that pass's coupling pass, and the side messages of a down
+/// pass.
+fn coupled_traffic(couplings: &[Coupling], role: Role) -> (u32, u32, u32) {
     match role {
-        Role::Plain => (0, 0),
-        Role::A { k, .. } => (1, u32::from(k > 0)),
-        // Down the coupling pass (not from b) and down the tick.
-        Role::B { k, .. } => (1, 2 * u32::from(k > 0)),
+        Role::Plain => (0, 0, 0),
+        Role::A { k, .. } => (1, 0, u32::from(k > 0)),
+        Role::B { k, .. } => (1, u32::from(k > 0), u32::from(k > 0)),
         Role::Meet { t } => {
             let c = &couplings[t];
             let b = u32::from(!c.meet_is_b());
-            (0, b + u32::from(!c.meet_is_a()) + b)
+            (0, b, u32::from(!c.meet_is_a()) + b)
         }
     }
 }

@@ -9,8 +9,8 @@
 //! | `/joint_states` | `foxglove.JointStates` | per joint: name, position, velocity |
 //! | `/targets` | `foxglove.PosesInFrame` | the target pose of every task that has one (root frame) |
 //! | `/tasks` | `taskstates.TaskStates` | per task: link, position and orientation error |
-//! | `/tick` | `tick.Tick` | tick number, root γ, latency, joints clamped |
-//! | `/events` | `foxglove.Log` | clamps, faults, interruptions, modules that join or leave (only when they happen) |
+//! | `/tick` | `tick.Tick` | tick number, root γ, latency, joints held at a bound |
+//! | `/events` | `foxglove.Log` | held, faults, interruptions, modules that join or leave (only when they happen) |
 //! | `/scene` | `foxglove.SceneUpdate` | the robot's links as shapes attached to the `/tf` frames; per relative task, every tick, the object its two links hold (`held/<i>`: a box from `b`'s origin to `a`'s tool, attached to `b`'s frame) |
 //! | `/robot_description` | `robotdescription.RobotDescription` | the URDF text (`data`) |
 //!

@@ -108,7 +108,7 @@ impl Recorder {
                 error: *e,
             })
             .collect();
-        let (q, qdot, clamped) = (d.positions(), d.velocities(), d.clamped());
+        let (q, qdot, at_bounds) = (d.positions(), d.velocities(), d.at_bounds());
         let (gammas, near_singular) = (d.gammas(), d.near_singular());
         Ok(self.telemetry.tick(&TickLog {
             tick: self.tick,
@@ -120,7 +120,7 @@ impl Recorder {
             near_singular: &near_singular,
             latency_us: d.latency_us(),
             tasks: &tasks,
-            clamped: &clamped,
+            at_bounds: &at_bounds,
         })?)
     }
 }
@@ -201,8 +201,8 @@ impl<D: Drive + ?Sized> Drive for Recorded<'_, D> {
         self.drive.near_singular()
     }
 
-    fn clamped(&self) -> Vec<usize> {
-        self.drive.clamped()
+    fn at_bounds(&self) -> Vec<usize> {
+        self.drive.at_bounds()
     }
 
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {

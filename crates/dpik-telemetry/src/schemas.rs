@@ -57,8 +57,9 @@ mod derived {
         pub latency_us: Option<f64>,
         /// Joints at which a strict level was near-singular.
         pub near_singular: u32,
-        /// Joints that clamped q̇ to their limits.
-        pub clamped: u32,
+        /// Joints held at a bound of their q̇ (a position or speed limit,
+        /// ALGORITHM.md §12).
+        pub at_bound: u32,
     }
 
     /// The robot's URDF (`/robot_description`).

@@ -66,8 +66,9 @@ pub struct TickLog<'a> {
     pub latency_us: Option<f64>,
     /// The tasks.
     pub tasks: &'a [TaskLog<'a>],
-    /// Joints (indices in `q`) that clamped this tick.
-    pub clamped: &'a [usize],
+    /// Joints (indices in `q`) held at a bound of their `q̇` at the end of
+    /// this tick (ALGORITHM.md §12).
+    pub at_bounds: &'a [usize],
 }
 
 /// The MCAP log and the live view of a run (either or both).
@@ -82,6 +83,8 @@ pub struct Telemetry {
     scene: SceneUpdate,
     /// The last tick's near-singular levels (an event when they change).
     near_singular: Vec<(usize, u32)>,
+    /// The joints held at a bound in the last tick logged.
+    at_bounds: Vec<usize>,
     messages: u64,
     /// Dropped last: the channels and sinks belong to it.
     _ctx: Arc<Context>,
@@ -138,6 +141,7 @@ impl Telemetry {
             scene: scene(structure),
             messages: 0,
             near_singular: Vec::new(),
+            at_bounds: Vec::new(),
             _ctx: ctx,
         };
         t.send_scene(start_ns);
@@ -240,8 +244,8 @@ impl Telemetry {
         self.messages += 2;
     }
 
-    /// Logs one tick on every per-tick channel (and a clamp event if a joint
-    /// clamped).
+    /// Logs one tick on every per-tick channel (and an event where the
+    /// joints held at a bound, or the near-singular levels, changed).
     pub fn tick(&mut self, t: &TickLog<'_>) -> Result<()> {
         let ns = self.ns(t.time);
         let stamp = Some(timestamp(ns));
@@ -339,17 +343,23 @@ impl Telemetry {
             level_costs: t.gammas.to_vec(),
             near_singular: t.near_singular.len() as u32,
             latency_us: t.latency_us,
-            clamped: t.clamped.len() as u32,
+            at_bound: t.at_bounds.len() as u32,
         };
         c.tick.log_with_time(&tick, ns);
-        if !t.clamped.is_empty() {
-            let joints: Vec<&str> = t
-                .clamped
-                .iter()
+        if t.at_bounds != self.at_bounds.as_slice() {
+            self.at_bounds = t.at_bounds.to_vec();
+            let joints: Vec<&str> = (t.at_bounds.iter())
                 .map(|&j| self.joint_names[j].as_str())
                 .collect();
-            let message = format!("clamped to their limits: {}", joints.join(", "));
-            self.event(t.time, EventKind::Clamp, &message)?;
+            let message = if joints.is_empty() {
+                "no joint at a bound".to_string()
+            } else {
+                format!(
+                    "held at a bound (position or speed limit): {}",
+                    joints.join(", ")
+                )
+            };
+            self.event(t.time, EventKind::Bound, &message)?;
         }
         if t.near_singular != self.near_singular.as_slice() {
             self.near_singular = t.near_singular.to_vec();

@@ -103,8 +103,14 @@ pub struct TickDone {
     pub sent: [u32; 2],
     /// Of them, coupled messages (ALGORITHM.md §9): up, down.
     pub coupled: [u32; 2],
-    /// The joint clamped its q̇ to its limits in this tick.
-    pub clamped: bool,
+    /// The joint ended the tick held at a bound of its `q̇` (ALGORITHM.md
+    /// §12).
+    pub at_bound: bool,
+    /// The root: the sweeps of the tick's bounds (§12).
+    pub sweeps: u32,
+    /// The root: the sweeps ran out before the optimum (the joints moved
+    /// at the last feasible point).
+    pub exhausted: bool,
     /// The strict priority levels near-singular at the joint in this tick
     /// ([`crate::JointPcu::near_singular`]).
     pub near_singular: u8,
@@ -122,7 +128,9 @@ impl TickDone {
             errors: [None; REPORTED_TASKS],
             sent: [0, 0],
             coupled: [0, 0],
-            clamped: false,
+            at_bound: false,
+            sweeps: 0,
+            exhausted: false,
             near_singular: 0,
         }
     }
@@ -650,7 +658,10 @@ impl FromPcu {
                     f64::from(t.sent[1]),
                     f64::from(t.coupled[0]),
                     f64::from(t.coupled[1]),
-                    f64::from(u8::from(t.clamped)),
+                    // Exactly: below 2^53.
+                    f64::from(t.sweeps) * 4.0
+                        + f64::from(u8::from(t.exhausted)) * 2.0
+                        + f64::from(u8::from(t.at_bound)),
                     f64::from(t.near_singular),
                 ]);
                 tag::TICK
@@ -702,7 +713,10 @@ impl FromPcu {
                 }
                 t.sent = [r.count("sent")? as u32, r.count("sent")? as u32];
                 t.coupled = [r.count("coupled")? as u32, r.count("coupled")? as u32];
-                t.clamped = r.take() != 0.0;
+                let bounds = r.count("sweeps")?;
+                t.at_bound = bounds & 1 != 0;
+                t.exhausted = bounds & 2 != 0;
+                t.sweeps = u32::try_from(bounds >> 2).map_err(|_| r.bad("sweeps"))?;
                 let levels = r.count("near-singular levels")?;
                 t.near_singular = u8::try_from(levels)
                     .ok()
@@ -841,7 +855,8 @@ mod tests {
         });
         tick.sent = [1, 3];
         tick.coupled = [1, 2];
-        tick.clamped = true;
+        tick.at_bound = true;
+        tick.sweeps = 3;
         let mut reports = alloc::vec![
             Report::Ack { q: 1.0, qdot: -2.0 },
             Report::Tick(tick),

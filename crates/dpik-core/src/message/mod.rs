@@ -8,12 +8,14 @@ pub mod control;
 mod coupled;
 mod down;
 mod status;
+mod sweep;
 mod up;
 
 pub use control::{Command, FromPcu, Injection, Report, TickDone};
 pub use coupled::Coupled;
 pub use down::Down;
 pub use status::{DecodeError, FaultKind, PcuId, Status};
+pub use sweep::{Change, Decision, Sweep};
 pub use up::{Cost, Up, UpFrame};
 
 #[cfg(test)]
@@ -93,6 +95,7 @@ mod tests {
             FaultKind::Timeout,
             FaultKind::Panicked,
             FaultKind::WrongForm,
+            FaultKind::WrongPhase,
         ] {
             assert_eq!(FaultKind::from_code(k as u32), k);
         }

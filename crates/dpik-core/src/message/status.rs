@@ -48,6 +48,10 @@ pub enum FaultKind {
     /// A received up message carried its cost in another form than the
     /// receiver's (ALGORITHM.md §3a: one network, one form).
     WrongForm = 6,
+    /// A received message of another phase of the tick than the receiver
+    /// was at (a cost where a sweep's reduction was due, ALGORITHM.md §12,
+    /// or a decision whose numbers are none).
+    WrongPhase = 7,
     /// A code this build does not know.
     Unknown = u32::MAX,
 }
@@ -63,6 +67,7 @@ impl FaultKind {
             4 => FaultKind::Timeout,
             5 => FaultKind::Panicked,
             6 => FaultKind::WrongForm,
+            7 => FaultKind::WrongPhase,
             _ => FaultKind::Unknown,
         }
     }
@@ -78,6 +83,7 @@ impl core::fmt::Display for FaultKind {
             FaultKind::Timeout => "a neighbour's message did not come in time",
             FaultKind::Panicked => "the PCU's thread panicked",
             FaultKind::WrongForm => "an up message in another form than the receiver's",
+            FaultKind::WrongPhase => "a message of another phase of the tick than the receiver's",
             FaultKind::Unknown => "an unknown fault",
         })
     }
@@ -109,6 +115,27 @@ impl Status {
     /// §3a, §9); without it, in the information form. (An up message's
     /// cost says its form itself: [`crate::Cost`].)
     pub const SQUARE_ROOT: u32 = 4;
+    /// An up or coupled message from a subtree with a joint whose `q̇` is
+    /// bounded (ALGORITHM.md §12): a moving tick then needs its sweeps.
+    /// (Bit 8 is a coupled message's live map, `pcu/coupled.rs`.)
+    pub const BOUNDED: u32 = 16;
+    /// An up or coupled message from a subtree with a joint held at a bound
+    /// (ALGORITHM.md §12): its cost counts on that joint's fixed `q̇`.
+    pub const HELD: u32 = 32;
+    /// A down message of a sweep (ALGORITHM.md §12): every joint computes
+    /// the `q̇` of the working set's optimum and its part of the reduction,
+    /// and nothing moves.
+    pub const SWEEP: u32 = 64;
+    /// An up message that carries a sweep's reduction ([`crate::Sweep`]),
+    /// not a cost.
+    pub const REDUCE: u32 = 128;
+    /// A down message that carries the root's decision after a sweep
+    /// ([`crate::Decision`]): the iterate steps, the working set changes,
+    /// and the next up pass follows.
+    pub const DECIDE: u32 = 256;
+    /// A tick's closing down message after its sweeps ran out: every joint
+    /// moves at its last feasible iterate, not at the last sweep's `q̇`.
+    pub const ITERATE: u32 = 512;
     /// Nothing to report.
     pub const OK: Status = Status {
         flags: 0,
@@ -141,6 +168,33 @@ impl Status {
     /// True on a pose-only down message.
     pub fn is_pose_only(&self) -> bool {
         self.flags & Status::POSE_ONLY != 0
+    }
+
+    /// True on a sweep's down message ([`Status::SWEEP`]).
+    pub fn is_sweep(&self) -> bool {
+        self.flags & Status::SWEEP != 0
+    }
+
+    /// True on a decision's down message ([`Status::DECIDE`]).
+    pub fn is_decision(&self) -> bool {
+        self.flags & Status::DECIDE != 0
+    }
+
+    /// True on a reduction's up message ([`Status::REDUCE`]).
+    pub fn is_reduction(&self) -> bool {
+        self.flags & Status::REDUCE != 0
+    }
+
+    /// True on a down message of the tick's sweeps (a sweep or a decision):
+    /// nothing moves, no tick ends.
+    pub fn is_in_sweeps(&self) -> bool {
+        self.flags & (Status::SWEEP | Status::DECIDE) != 0
+    }
+
+    /// The flags of an up pass that every PCU passes on from all its
+    /// children ([`Status::BOUNDED`], [`Status::HELD`]), of `other` added.
+    pub fn carry(&mut self, other: Status) {
+        self.flags |= other.flags & (Status::BOUNDED | Status::HELD);
     }
 
     /// True if the pose equals the sender's previous one

@@ -5,7 +5,7 @@
 //! the way down (§4).
 
 use crate::kinematics::Pose;
-use crate::message::{Cost, Down, FaultKind, PcuId, Status, Up};
+use crate::message::{Cost, Down, FaultKind, PcuId, Status, Sweep, Up};
 use crate::quadratic::Form;
 use crate::screw::Twist;
 use crate::task::Task;
@@ -135,6 +135,20 @@ impl Body {
         }
     }
 
+    /// A child's reduction of a sweep (ALGORITHM.md §12), checked (fault,
+    /// tick, numbers, kind) and combined into `sweep`; its fault, if any.
+    pub(super) fn take_reduction(&self, tick: u64, msg: &Up, sweep: &mut Sweep) -> Status {
+        let status = self.accept(tick, msg);
+        match msg.sweep() {
+            _ if status.is_fault() => status,
+            Some(s) => {
+                sweep.combine(&s);
+                Status::OK
+            }
+            None => Status::fault(FaultKind::WrongPhase, self.id),
+        }
+    }
+
     /// The Y-node combine at the body (ALGORITHM.md §3, §3a), in place, at
     /// every level (§10): `acc` holds the first child's message (checked)
     /// or an empty one, in the body's form; adds the other children's costs
@@ -158,6 +172,7 @@ impl Body {
             if status.is_fault() {
                 return status;
             }
+            acc.status.carry(c.status);
             for (a, b) in acc.cost[..levels].iter_mut().zip(&c.cost) {
                 if !a.add(b) {
                     return wrong;
@@ -188,13 +203,22 @@ impl Body {
             return;
         }
         let tick = self.next_tick();
-        self.tick = tick;
         let status = self.accept(tick, msg);
         if status.is_fault() {
+            self.tick = tick;
             self.twist = Twist::zeros();
             *msg = Down::new(tick, status, 0.0, &self.pose, &self.twist);
             return;
         }
+        // A sweep's twist is the body's of that sweep; a decision's numbers
+        // are no twist (ALGORITHM.md §12). Neither ends the tick.
+        if msg.status.is_sweep() {
+            self.twist = msg.twist;
+        }
+        if msg.status.is_in_sweeps() {
+            return;
+        }
+        self.tick = tick;
         self.twist = msg.twist;
         self.pose = msg.pose();
         self.advance(msg.dt);

@@ -39,18 +39,18 @@ pub(crate) const MAP: u32 = 8;
 impl Body {
     /// The 6-dim cost of `V` at the body, per level: its off-path
     /// children's and its tasks' (the relative one excepted), as a Y node
-    /// gathers them.
+    /// gathers them, and the flags its children carried up.
     fn six<'a>(
         &mut self,
         tick: u64,
         others: impl IntoIterator<Item = &'a Up>,
-    ) -> Result<[Cost; MAX_LEVELS], Status> {
+    ) -> Result<([Cost; MAX_LEVELS], Status), Status> {
         let mut acc = Up::empty(tick, self.form);
         let status = self.gather(tick, others, &mut acc);
         if status.is_fault() {
             return Err(status);
         }
-        Ok(acc.cost)
+        Ok((acc.cost, acc.status))
     }
 
     /// Puts the relative task's terms `‖θ̄ − B V_a + B V_b‖²` into `wide`
@@ -104,7 +104,7 @@ impl Body {
                 return status;
             }
         }
-        let six = match self.six(tick, others) {
+        let (six, carried) = match self.six(tick, others) {
             Ok(six) => six,
             Err(status) => return status,
         };
@@ -127,6 +127,7 @@ impl Body {
             }
             PathEnd::Through => {}
         }
+        wide.status.carry(carried);
         Status::OK
     }
 
@@ -180,6 +181,7 @@ impl Body {
         if status.is_fault() {
             return status;
         }
+        acc.status.carry(wide.status);
         for (a, cost) in acc.cost[..self.levels].iter_mut().zip(&wide.cost) {
             if !a.add(&cost.collapse(self.form)) {
                 return Status::fault(FaultKind::WrongForm, self.id);
@@ -207,8 +209,8 @@ impl Body {
     /// 4): the coupled messages down the a-path (`V_b = (G + F) V_c + f` and
     /// `b`'s pose) and down the b-path (`V_c`, the body's twist), for the
     /// down message's `status`.
-    pub(super) fn sides(&self, status: Status) -> (Coupled, Coupled) {
-        let mut a = Coupled::fault(self.tick, status);
+    pub(super) fn sides(&self, tick: u64, status: Status) -> (Coupled, Coupled) {
+        let mut a = Coupled::fault(tick, status);
         let mut b = a;
         if !status.is_fault() {
             a.twist = self.meet.map.predict(&self.twist);

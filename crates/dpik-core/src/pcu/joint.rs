@@ -6,13 +6,15 @@ use super::coupled::MAP;
 use crate::error::{Error, Input};
 use crate::kinematics::{JointModel, Limits, Pose};
 use crate::levels;
-use crate::message::{Cost, Coupled, Down, FaultKind, Status, Up};
+use crate::message::{Change, Cost, Coupled, Decision, Down, FaultKind, PcuId, Status, Sweep, Up};
 use crate::quadratic::Policy;
 use crate::screw::{Screw, Twist};
+use crate::wide::Wide;
 
 /// The joint of a joint PCU (ALGORITHM.md §5): its geometry, limits,
 /// damping μ and position, and what it keeps from tick to tick (its
-/// policy, its screw at the current pose, its lock and limit state).
+/// policy, its screw at the current pose, its lock, and its part in the
+/// active set of the tick's bounds, §12).
 #[derive(Clone, Debug)]
 pub struct JointPcu {
     model: JointModel,
@@ -31,21 +33,87 @@ pub struct JointPcu {
     /// feedback on the other end's twist: `q̇ = k0 − kᵀ V_parent − k₂ᵀ V_o`.
     k2: Twist,
     lock: Lock,
-    /// The last tick moved the joint (dt > 0): limits are enforced.
-    moving: bool,
-    /// The q̇ the policy asked for in the last tick, before any clamp: the
-    /// direction the joint is heading.
-    intent: f64,
-    /// Held at a position limit it pushes into (see [`Limits::pushes_into`]);
-    /// `policy` is then the one it would follow if free.
-    blocked: bool,
-    /// Ticks in which the joint clamped its q̇ to its limits.
-    clamps: u64,
-    clamped: bool,
+    /// Its part in the active set of the tick's bounds (ALGORITHM.md §12).
+    active: Active,
+    /// Ticks that ended with the joint held at a bound.
+    held_ticks: u64,
     /// The strict levels the last up pass found near-singular at this
     /// joint (ALGORITHM.md §10; bit `k − 1` for level `k`).
     near_singular: u8,
 }
+
+/// Which of its bounds a joint is held at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Side {
+    Lower,
+    Upper,
+}
+
+impl Side {
+    /// The bound of this side of `(lower, upper)`.
+    fn of(self, (lower, upper): (f64, f64)) -> f64 {
+        match self {
+            Side::Lower => lower,
+            Side::Upper => upper,
+        }
+    }
+}
+
+/// What a joint keeps for the primal active set of its tick's bounds
+/// (ALGORITHM.md §12): whether it is in the working set, its iterate, and
+/// its part of the last sweep's reduction.
+#[derive(Clone, Copy, Debug)]
+struct Active {
+    /// The period of the last sweep (s; 0 before the first): a held joint's
+    /// bound in the next up pass is the one of this period.
+    dt: f64,
+    /// Held at this bound (in the working set), at `q̇ = value`.
+    held: Option<Side>,
+    value: f64,
+    /// Held: the policy it would follow if free (and its feedback on a
+    /// coupled path's other end), and the curvature of its cost in its
+    /// `q̇`, for its multiplier.
+    free: Policy,
+    free_k2: Twist,
+    curvature: f64,
+    /// The bounds of the tick under way, `lower ≤ q̇ ≤ upper`.
+    bounds: (f64, f64),
+    /// The tick of `iterate` (the first sweep of a tick starts it).
+    tick: u64,
+    /// The active set's feasible point, and the last sweep's `q̇`.
+    iterate: f64,
+    swept: f64,
+    /// The bound the step toward `swept` meets first, if any.
+    hits: Option<Side>,
+    /// Its part of the last sweep's reduction.
+    part: Sweep,
+    /// The last tick ended with the joint held at a bound.
+    at_bound: bool,
+}
+
+impl Active {
+    const NEW: Active = Active {
+        dt: 0.0,
+        held: None,
+        value: 0.0,
+        free: Policy::STILL,
+        free_k2: Twist::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        curvature: 0.0,
+        bounds: (f64::NEG_INFINITY, f64::INFINITY),
+        tick: 0,
+        iterate: 0.0,
+        swept: 0.0,
+        hits: None,
+        part: Sweep::WHOLE,
+        at_bound: false,
+    };
+}
+
+/// A held joint leaves its bound only where its free optimum lies inside
+/// by more than this, relative to `1 + |bound|` (rad/s or m/s): below it,
+/// the multiplier's sign is rounding, and the joint at its bound is the
+/// optimum to that accuracy.
+pub const LEAVE_TOLERANCE: f64 = 1e-9;
 
 /// A joint's lock state (a brake, a fault of its drive, an operator's order).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -78,11 +146,8 @@ impl JointPcu {
             policy: Policy::STILL,
             k2: Twist::zeros(),
             lock: Lock::Free,
-            moving: false,
-            intent: 0.0,
-            blocked: false,
-            clamps: 0,
-            clamped: false,
+            active: Active::NEW,
+            held_ticks: 0,
             near_singular: 0,
         };
         joint.set_damping(damping)?;
@@ -93,10 +158,10 @@ impl JointPcu {
     /// The end of the up pass at a joint: unless `status` is a fault, the
     /// joint eliminates itself from the cost gathered in `msg` and keeps its
     /// policy. Held (locked), it passes the cost up unchanged (as if `μ =
-    /// ∞`: upstream joints take over) after checking its numbers; blocked
-    /// at a position limit it pushes into, it passes the cost up unchanged
-    /// too but keeps the policy it would follow if free, to see when it
-    /// would leave the limit. Returns `msg`'s fault.
+    /// ∞`: upstream joints take over) after checking its numbers; held at a
+    /// bound (ALGORITHM.md §12), it substitutes its fixed `q̇` into every
+    /// level and keeps the policy it would follow if free, for its
+    /// multiplier. Returns `msg`'s fault.
     #[inline]
     pub(super) fn finish_up(
         &mut self,
@@ -115,16 +180,31 @@ impl JointPcu {
             return status;
         }
         msg.tick = tick;
-        let held = self.hold();
-        let levels = body.levels;
-        let out = if held {
-            msg.is_finite(levels).then_some((Policy::STILL, 0))
-        } else if self.blocked {
-            let mut free = msg.cost;
-            self.eliminate(body, &mut free[..levels])
+        let locked = self.hold();
+        let (form, levels, mu) = (body.form, body.levels, self.damping);
+        let costs = &mut msg.cost[..levels];
+        let out = if locked {
+            costs
+                .iter()
+                .all(Cost::is_finite)
+                .then_some((Policy::STILL, 0))
+        } else if let Some(value) = self.held_value() {
+            let mut free = [Cost::zero(form); levels::MAX_LEVELS];
+            free[..levels].copy_from_slice(costs);
+            let a = &mut self.active;
+            a.curvature = levels::curvature(costs, form, &self.screw, mu);
+            let fixed = levels::fix(costs, form, &self.screw, value, mu);
+            match levels::eliminate(&mut free[..levels], form, &self.screw, mu) {
+                Some((p, near)) if fixed => {
+                    a.free = p;
+                    Some((Policy::held(value), near))
+                }
+                _ => None,
+            }
         } else {
-            self.eliminate(body, &mut msg.cost[..levels])
+            levels::eliminate(costs, form, &self.screw, mu)
         };
+        self.mark(&mut msg.status);
         match out {
             Some((p, near_singular)) => {
                 (self.policy, self.near_singular) = (p, near_singular);
@@ -150,21 +230,41 @@ impl JointPcu {
         held
     }
 
-    /// Eliminates the joint from the costs of its network's levels:
-    /// ALGORITHM.md §3 or §3a, by the rule of §10 where there are several
-    /// levels, with the levels it found near-singular; `None` if a cost
-    /// held a non-finite number.
-    #[inline]
-    fn eliminate(&self, body: &Body, costs: &mut [Cost]) -> Option<(Policy, u8)> {
-        levels::eliminate(costs, body.form, &self.screw, self.effective_damping())
+    /// Held at a bound in this up pass: the bound's `q̇` at the current
+    /// position over the last sweep's period (ALGORITHM.md §12), kept. A
+    /// bound that is no number there (no period yet, no limit on that
+    /// side) frees the joint.
+    fn held_value(&mut self) -> Option<f64> {
+        let a = &mut self.active;
+        let side = a.held?;
+        let value = (a.dt > 0.0)
+            .then(|| side.of(self.limits.velocity_bounds(self.q, a.dt)))
+            .filter(|v| v.is_finite());
+        match value {
+            Some(v) => a.value = v,
+            None => a.held = None,
+        }
+        value
+    }
+
+    /// The flags of an up message from this joint: its `q̇` is bounded
+    /// (ALGORITHM.md §12), it is held at a bound.
+    fn mark(&self, status: &mut Status) {
+        let l = &self.limits;
+        if l.velocity.is_finite() || l.range().is_some() {
+            status.flags |= Status::BOUNDED;
+        }
+        if self.active.held.is_some() {
+            status.flags |= Status::HELD;
+        }
     }
 
     /// The end of the up step on a coupled path (ALGORITHM.md §9 steps 1
     /// and 3): unless `status` is a fault, the joint eliminates itself from
     /// `wide` with `s` padded to `(s, 0)` and keeps its policy, and on the
-    /// b-path carries the map through itself. Held or blocked, the joint
-    /// passes the cost up unchanged, as in [`JointPcu::finish_up`], and the
-    /// map as for a still joint.
+    /// b-path carries the map through itself. Locked, the joint passes the
+    /// cost up unchanged, as in [`JointPcu::finish_up`], and the map as for
+    /// a still joint; held at a bound, it substitutes its fixed `q̇`.
     pub(super) fn finish_path(
         &mut self,
         body: &Body,
@@ -181,15 +281,25 @@ impl JointPcu {
             return;
         }
         wide.tick = tick;
-        let held = self.hold();
-        let mu = self.effective_damping();
-        let (form, levels) = (body.form, body.levels);
-        let out = if held {
+        let locked = self.hold();
+        let (form, levels, mu) = (body.form, body.levels, self.damping);
+        let out = if locked {
             wide.is_finite(levels)
                 .then_some(((Policy::STILL, Twist::zeros()), 0))
-        } else if self.blocked {
-            let mut free = wide.cost;
-            levels::eliminate(&mut free[..levels], form, &self.screw, mu)
+        } else if let Some(value) = self.held_value() {
+            let costs = &mut wide.cost[..levels];
+            let mut free = [Wide::ZERO; levels::MAX_LEVELS];
+            free[..levels].copy_from_slice(costs);
+            let a = &mut self.active;
+            a.curvature = levels::curvature(costs, form, &self.screw, mu);
+            let fixed = levels::fix(costs, form, &self.screw, value, mu);
+            match levels::eliminate(&mut free[..levels], form, &self.screw, mu) {
+                Some(((p, k2), near)) if fixed => {
+                    (a.free, a.free_k2) = (p, k2);
+                    Some(((Policy::held(value), Twist::zeros()), near))
+                }
+                _ => None,
+            }
         } else {
             levels::eliminate(&mut wide.cost[..levels], form, &self.screw, mu)
         };
@@ -198,17 +308,23 @@ impl JointPcu {
             return;
         };
         (self.policy, self.k2, self.near_singular) = (policy, k2, near_singular);
-        if wide.status.flags & MAP != 0 && !held && !self.blocked {
+        self.mark(&mut wide.status);
+        if wide.status.flags & MAP != 0 && !locked {
             wide.map.through(self.screw.twist(), &policy, &k2);
         }
     }
 
-    /// The down step at a joint (ALGORITHM.md §4–5), in place: `q̇ = k0 −
-    /// kᵀ V_parent` (on a coupled path, `− k₂ᵀ V_o` with `V_o` in `side`),
-    /// `V = V_parent + s q̇`; `q` advances by `q̇ dt`, then the link's new
-    /// pose follows from the parent's new pose, for the next tick. On a
-    /// fault the joint commands `q̇ = 0` and passes the fault on. A
-    /// pose-only message only updates the pose.
+    /// The down step at a joint (ALGORITHM.md §4–5, §12), in place. A
+    /// sweep's message: the joint computes its `q̇` of the sweep, `k0 − kᵀ
+    /// V_parent` (on a coupled path `− k₂ᵀ V_o`, `V_o` in `side`) or its
+    /// held value, and its part of the reduction, and sends `V = V_parent +
+    /// s q̇` on; nothing moves. A decision: the joint steps its iterate and
+    /// joins or leaves the working set. The tick's closing message: the
+    /// joint moves at the sweeps' result (without sweeps, at its policy's
+    /// `q̇`), `q` advances by `q̇ dt`, then the link's new pose follows
+    /// from the parent's new pose, for the next tick. On a fault the joint
+    /// commands `q̇ = 0` and passes the fault on. A pose-only message only
+    /// updates the pose.
     #[inline]
     pub(super) fn down(&mut self, body: &mut Body, msg: &mut Down, side: Option<&Coupled>) {
         if msg.status.is_pose_only() {
@@ -228,87 +344,173 @@ impl JointPcu {
             return;
         }
         let tick = body.next_tick();
-        let status = body.accept(tick, msg);
-        body.tick = tick;
+        let mut status = body.accept(tick, msg);
+        let decision = msg.decided();
+        if msg.status.is_decision() && decision.is_none() && !status.is_fault() {
+            status = Status::fault(FaultKind::WrongPhase, body.id);
+        }
         if status.is_fault() {
+            body.tick = tick;
             self.qdot = 0.0;
+            self.active.held = None;
             body.twist = Twist::zeros();
             *msg = Down::new(tick, status, 0.0, &body.pose, &body.twist);
             return;
         }
+        let free = self.lock == Lock::Free;
+        if msg.status.is_sweep() {
+            self.sweep(body, msg, side, tick);
+            return;
+        }
+        if let Some(d) = decision {
+            self.decide(body.id, &d);
+            return;
+        }
+        body.tick = tick;
         // A locked joint commands q̇ = 0 at once; its children see the twist
         // it really produces and compensate in this tick (ALGORITHM.md §4).
-        let free = self.lock == Lock::Free;
-        self.intent = if free {
-            match side {
-                None => self.policy.apply(&msg.twist),
-                Some(side) => self.policy.apply(&msg.twist) - self.k2.dot(&side.twist),
+        let a = &mut self.active;
+        self.qdot = if !free {
+            0.0
+        } else if a.tick == tick {
+            if msg.status.flags & Status::ITERATE != 0 {
+                a.iterate
+            } else {
+                a.swept
             }
         } else {
-            0.0
+            self.policy.apply(&msg.twist) - side.map_or(0.0, |o| self.k2.dot(&o.twist))
         };
-        self.qdot = if self.blocked { 0.0 } else { self.intent };
-        self.moving = msg.dt > 0.0;
-        self.clamped = self.blocked && free;
-        if self.clamped {
-            self.clamps += 1;
+        if !free {
+            a.held = None;
         }
-        if self.moving {
-            self.saturate(msg.dt);
+        a.at_bound = a.tick == tick && a.held.is_some();
+        if a.at_bound {
+            self.held_ticks += 1;
         }
-        // At a position limit and pushing into it: held there from the next
-        // tick (an active-set step; upstream joints then take over), until
-        // the free policy would leave the limit.
-        self.blocked = self.moving && free && self.limits.pushes_into(self.q, self.intent);
+        self.advance(msg.dt);
         body.twist = msg.twist + self.screw.twist() * self.qdot;
         body.advance(msg.dt);
         self.pass_pose(body, msg);
         msg.twist = body.twist;
     }
 
-    /// A moving tick of `dt` s: clamps `q̇` into the joint's limits
-    /// ([`Limits::velocity_bounds`]), counting it, and advances `q`, never
-    /// past a limit (the product `q̇ dt` may round one ulp beyond). The
-    /// twist sent on is the one the clamped `q̇` really produces, so the
-    /// joints downstream compensate in this tick (ALGORITHM.md §4).
-    fn saturate(&mut self, dt: f64) {
-        let Limits {
-            lower,
-            upper,
-            velocity,
-        } = self.limits;
-        let next = self.q + self.qdot * dt;
-        // The common case, without divisions: within the speed limit and,
-        // after the step, within the range (or no range: lower ≥ upper).
-        if self.qdot.abs() <= velocity && ((lower <= next && next <= upper) || lower >= upper) {
-            self.q = next;
+    /// A sweep's down step (ALGORITHM.md §12): the joint's `q̇` of the
+    /// working set's optimum given `V_parent`, its bounds over the sweep's
+    /// period, and its part of the reduction — free, the step `α` toward
+    /// that `q̇` its bounds allow; held, its multiplier
+    /// `λ = 2 a (q̇_free − value)` toward the inside (`a`: the curvature of
+    /// its cost in `q̇`, `q̇_free` the `q̇` it would take if free), which has
+    /// the wrong sign where positive. The first sweep of a tick starts the
+    /// iterate: the held value, or 0 moved into the bounds.
+    fn sweep(&mut self, body: &mut Body, msg: &mut Down, side: Option<&Coupled>, tick: u64) {
+        let other = side.map_or(Twist::zeros(), |o| o.twist);
+        let a = &mut self.active;
+        let dt = msg.dt;
+        let bounds = if dt > 0.0 {
+            self.limits.velocity_bounds(self.q, dt)
+        } else {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        };
+        let first = a.tick != tick;
+        (a.tick, a.dt, a.bounds, a.part, a.hits) = (tick, dt, bounds, Sweep::WHOLE, None);
+        let id = Some(body.id);
+        let v = if self.lock != Lock::Free {
+            a.iterate = 0.0;
+            0.0
+        } else if let Some(held) = a.held {
+            let c = a.value;
+            a.iterate = c;
+            a.part.stale = held.of(bounds) != c;
+            let free = a.free.apply(&msg.twist) - a.free_k2.dot(&other);
+            let inward = match held {
+                Side::Lower => free - c,
+                Side::Upper => c - free,
+            };
+            if bounds.0 < bounds.1 && inward > LEAVE_TOLERANCE * (1.0 + c.abs()) {
+                (a.part.lambda, a.part.leave) = (2.0 * a.curvature * inward, id);
+            }
+            c
+        } else {
+            let v = self.policy.apply(&msg.twist) - self.k2.dot(&other);
+            if first {
+                a.iterate = 0.0_f64.clamp(bounds.0, bounds.1);
+            }
+            let x = a.iterate;
+            let (edge, hits) = if v > bounds.1 {
+                (bounds.1, Side::Upper)
+            } else if v < bounds.0 {
+                (bounds.0, Side::Lower)
+            } else {
+                (v, Side::Upper)
+            };
+            if edge != v {
+                a.hits = Some(hits);
+                a.part.alpha = ((edge - x) / (v - x)).clamp(0.0, 1.0);
+                a.part.join = id;
+            }
+            v
+        };
+        a.swept = v;
+        body.twist = msg.twist + self.screw.twist() * v;
+        msg.twist = body.twist;
+    }
+
+    /// The root's decision after a sweep (ALGORITHM.md §12): a free joint's
+    /// iterate moves by `α` toward its sweep's `q̇` (to it exactly where
+    /// `α = 1`); the joint named joins the working set at the bound its
+    /// step met, or leaves it; a redo takes each held joint's bound of the
+    /// sweep's period (none there: it is free).
+    fn decide(&mut self, id: PcuId, d: &Decision) {
+        if self.lock != Lock::Free {
             return;
         }
-        let (lo, hi) = self.limits.velocity_bounds(self.q, dt);
-        if self.qdot < lo || self.qdot > hi {
-            self.qdot = self.qdot.clamp(lo, hi);
-            self.clamped = true;
-            self.clamps += 1;
+        let a = &mut self.active;
+        if a.held.is_none() {
+            a.iterate = if d.alpha == 1.0 {
+                a.swept
+            } else {
+                a.iterate + d.alpha * (a.swept - a.iterate)
+            };
         }
+        match d.change {
+            Change::Join(p) if p == id => {
+                if let Some(side) = a.hits {
+                    a.held = Some(side);
+                    a.value = side.of(a.bounds);
+                    a.iterate = a.value;
+                }
+            }
+            Change::Leave(p) if p == id => a.held = None,
+            Change::Redo => {
+                if let Some(side) = a.held {
+                    let c = side.of(a.bounds);
+                    if c.is_finite() {
+                        a.value = c;
+                    } else {
+                        a.held = None;
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Its part of the last sweep's reduction (ALGORITHM.md §12).
+    pub(super) fn part(&self) -> &Sweep {
+        &self.active.part
+    }
+
+    /// A moving tick of `dt` s: `q` advances by `q̇ dt`, never past a limit
+    /// it was within (the product may round one ulp beyond the bound the
+    /// sweeps kept it to).
+    fn advance(&mut self, dt: f64) {
         let before = self.q;
         self.q += self.qdot * dt;
         if let Some((lower, upper)) = self.limits.range() {
             if (lower..=upper).contains(&before) {
                 self.q = self.q.clamp(lower, upper);
             }
-        }
-    }
-
-    /// μ in this tick's elimination: the joint's own, plus
-    /// [`Limits::damping_near`] a position limit it was heading for in the
-    /// last tick, while the robot moves (a velocity-only tick, dt = 0, is
-    /// the exact optimum with the joint's μ).
-    #[inline]
-    fn effective_damping(&self) -> f64 {
-        if self.moving {
-            self.damping + self.limits.damping_near(self.q, self.intent)
-        } else {
-            self.damping
         }
     }
 
@@ -394,14 +596,16 @@ impl JointPcu {
         self.qdot = 0.0;
     }
 
-    /// Ticks in which the joint clamped its q̇ to its limits, since built.
-    pub fn clamps(&self) -> u64 {
-        self.clamps
+    /// Ticks that ended with the joint held at a bound of its `q̇`
+    /// (ALGORITHM.md §12), since built.
+    pub fn held_ticks(&self) -> u64 {
+        self.held_ticks
     }
 
-    /// True if the last tick clamped q̇.
-    pub fn clamped(&self) -> bool {
-        self.clamped
+    /// True if the last tick ended with the joint held at a bound of its
+    /// `q̇` (its position or speed limit, ALGORITHM.md §12).
+    pub fn at_bound(&self) -> bool {
+        self.active.at_bound
     }
 
     /// The strict priority level the last up pass found near-singular at

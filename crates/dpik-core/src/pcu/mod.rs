@@ -29,7 +29,7 @@ pub use root::Root;
 
 use crate::error::Error;
 use crate::kinematics::{JointModel, Limits, Pose};
-use crate::message::{Command, Coupled, Down, PcuId, Status, Up};
+use crate::message::{Command, Coupled, Down, PcuId, Status, Sweep, Up};
 use crate::quadratic::Form;
 use crate::screw::Twist;
 use crate::task::Task;
@@ -257,6 +257,40 @@ impl Pcu {
         self.finish_up(msg, tick, status)
     }
 
+    /// A sweep's **reduction** (ALGORITHM.md §12), in place, as [`Pcu::up`]
+    /// takes its children's messages: `msg` holds the first child's
+    /// reduction if `from_child`, `others` the other children's (every
+    /// child's, a coupled path's too). Each is checked (fault, tick, kind)
+    /// and combined with the joint's own part of the sweep; at the root the
+    /// result is kept for the decision that comes down next. On exit `msg`
+    /// is the reduction for the parent. Returns the fault it carries.
+    pub fn reduce<'a>(
+        &mut self,
+        msg: &mut Up,
+        from_child: bool,
+        others: impl IntoIterator<Item = &'a Up>,
+    ) -> Status {
+        let tick = self.body.next_tick();
+        let mut sweep = Sweep::WHOLE;
+        let mut status = Status::OK;
+        if from_child {
+            status = self.body.take_reduction(tick, msg, &mut sweep);
+        }
+        for m in others {
+            if status.is_fault() {
+                break;
+            }
+            status = self.body.take_reduction(tick, m, &mut sweep);
+        }
+        match &mut self.kind {
+            Kind::Joint(j) => sweep.combine(j.part()),
+            Kind::Root(r) => r.reduced(status, &sweep),
+            Kind::YNode(_) => {}
+        }
+        *msg = Up::reduction(tick, status, &sweep);
+        status
+    }
+
     /// The end of every up step: unless `status` is a fault, a joint
     /// eliminates itself from the cost gathered in `msg`, the root keeps the
     /// tick's cost; a fault becomes the message. Returns `msg`'s fault.
@@ -359,7 +393,7 @@ impl Pcu {
     /// a-path and the b-path (ALGORITHM.md §9 step 4), for the down
     /// message `msg` it sent.
     pub fn meet_sides(&self, msg: &Down) -> (Coupled, Coupled) {
-        self.body.sides(msg.status)
+        self.body.sides(msg.tick, msg.status)
     }
 
     /// **Down** on a coupled path (ALGORITHM.md §9 step 4): as
@@ -438,6 +472,15 @@ impl Pcu {
     /// The root's part, for the root.
     pub fn root(&self) -> Option<&Root> {
         match &self.kind {
+            Kind::Root(r) => Some(r),
+            _ => None,
+        }
+    }
+
+    /// The root's part, to set how many sweeps a tick may run; none for
+    /// another kind.
+    pub fn root_mut(&mut self) -> Option<&mut Root> {
+        match &mut self.kind {
             Kind::Root(r) => Some(r),
             _ => None,
         }

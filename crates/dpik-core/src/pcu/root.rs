@@ -4,17 +4,49 @@
 use super::body::Body;
 use crate::kinematics::Pose;
 use crate::levels::MAX_LEVELS;
-use crate::message::{Down, Status, Up};
+use crate::message::{Change, Decision, Down, Status, Sweep, Up};
 use crate::screw::Twist;
 
 /// The root's part (ALGORITHM.md §5): the fixed base link, `V = 0`, its pose
 /// the world frame. Its `γ` is the optimal cost of the tick, one per
-/// priority level (§10).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+/// priority level (§10). It runs the tick's sweeps (§12): after each up
+/// pass it decides what comes down next.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Root {
     gammas: [f64; MAX_LEVELS],
     levels: usize,
     status: Status,
+    /// What the last up pass brought: a cost (with its flags) or a sweep's
+    /// reduction.
+    phase: Phase,
+    /// Sweeps of the tick under way, and the most a tick may run.
+    running: u32,
+    max_sweeps: u32,
+    /// The last tick's: its sweeps, and whether they ran out.
+    sweeps: u32,
+    exhausted: bool,
+}
+
+/// What the root's last up pass brought.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Phase {
+    Cost(Status),
+    Reduced(Sweep),
+}
+
+impl Default for Root {
+    fn default() -> Root {
+        Root {
+            gammas: [0.0; MAX_LEVELS],
+            levels: 0,
+            status: Status::OK,
+            phase: Phase::Cost(Status::OK),
+            running: 0,
+            max_sweeps: Root::MAX_SWEEPS,
+            sweeps: 0,
+            exhausted: false,
+        }
+    }
 }
 
 impl Root {
@@ -33,7 +65,92 @@ impl Root {
             }
         }
         self.status = status;
+        if self.running == 0 {
+            self.exhausted = false;
+        }
+        self.phase = Phase::Cost(acc.status);
         status
+    }
+
+    /// The closing of a sweep's up pass (ALGORITHM.md §12) with the
+    /// reduction `sweep` of the whole tree and the status that came up.
+    pub(super) fn reduced(&mut self, status: Status, sweep: &Sweep) {
+        if status.is_fault() {
+            self.status = status;
+            self.gammas = [f64::NAN; MAX_LEVELS];
+        }
+        self.phase = Phase::Reduced(*sweep);
+    }
+
+    /// What follows the last up pass in a tick of period `dt`, before the
+    /// tick's closing message (ALGORITHM.md §12), if anything: after a
+    /// cost, a sweep, where a joint is bounded (or, in a velocity-only
+    /// tick, still held at a bound); after a sweep, the decision its
+    /// reduction asks for — the step cut by the first bound it met (that
+    /// joint joins), else the worst wrong-signed multiplier's joint
+    /// leaves, else nothing (the sweep's `q̇` is the optimum). Nothing
+    /// too once the tick has run its sweeps: it then closes at the last
+    /// feasible point (`exhausted`).
+    fn next(&mut self, tick: u64, dt: f64) -> Option<Down> {
+        match self.phase {
+            Phase::Cost(up) => {
+                let flag = if dt > 0.0 {
+                    Status::BOUNDED
+                } else {
+                    Status::HELD
+                };
+                if up.flags & flag == 0 {
+                    return None;
+                }
+                self.running += 1;
+                let status = Status {
+                    flags: Status::SWEEP,
+                    ..Status::OK
+                };
+                Some(Down::new(
+                    tick,
+                    status,
+                    dt,
+                    &Pose::identity(),
+                    &Twist::zeros(),
+                ))
+            }
+            Phase::Reduced(s) => {
+                let decision = if s.stale {
+                    Decision {
+                        alpha: 0.0,
+                        change: Change::Redo,
+                    }
+                } else if let (true, Some(p)) = (s.alpha < 1.0, s.join) {
+                    Decision {
+                        alpha: s.alpha,
+                        change: Change::Join(p),
+                    }
+                } else if let (true, Some(p)) = (s.lambda > 0.0, s.leave) {
+                    Decision {
+                        alpha: 1.0,
+                        change: Change::Leave(p),
+                    }
+                } else {
+                    return None;
+                };
+                if self.running >= self.max_sweeps {
+                    // The last sweep's q̇ is feasible where only a release
+                    // was left; else the iterate is the feasible point.
+                    self.exhausted = true;
+                    self.phase = Phase::Reduced(Sweep {
+                        alpha: if matches!(decision.change, Change::Leave(_)) {
+                            1.0
+                        } else {
+                            0.0
+                        },
+                        ..s
+                    });
+                    return None;
+                }
+                Some(Down::decision(tick, &decision))
+            }
+        }
     }
 
     /// The opening of the down pass, in place: `msg` is the handle's — a
@@ -51,15 +168,49 @@ impl Root {
             return;
         }
         let dt = msg.dt;
+        if !self.status.is_fault() {
+            if let Some(next) = self.next(body.next_tick(), dt) {
+                *msg = next;
+                return;
+            }
+        }
+        let mut status = self.status.with_pose_unchanged(!self.status.is_fault());
+        // Out of sweeps before the last sweep's q̇ was feasible: every joint
+        // moves at its iterate.
+        if let (true, Phase::Reduced(s)) = (self.exhausted, self.phase) {
+            if s.alpha < 1.0 {
+                status.flags |= Status::ITERATE;
+            }
+        }
+        (self.sweeps, self.running) = (self.running, 0);
         body.tick += 1;
         body.advance(dt);
-        *msg = Down::new(
-            body.tick,
-            self.status.with_pose_unchanged(!self.status.is_fault()),
-            dt,
-            &Pose::identity(),
-            &Twist::zeros(),
-        );
+        *msg = Down::new(body.tick, status, dt, &Pose::identity(), &Twist::zeros());
+    }
+
+    /// The most sweeps a tick runs unless set ([`Root::set_max_sweeps`]).
+    pub const MAX_SWEEPS: u32 = 16;
+
+    /// Sets the most sweeps a tick may run (at least 1; ALGORITHM.md §12).
+    pub fn set_max_sweeps(&mut self, sweeps: u32) {
+        self.max_sweeps = sweeps.max(1);
+    }
+
+    /// The most sweeps a tick may run.
+    pub fn max_sweeps(&self) -> u32 {
+        self.max_sweeps
+    }
+
+    /// The sweeps the last tick ran (ALGORITHM.md §12; 0 where none was
+    /// needed: no bounded joint, or a velocity-only tick with none held).
+    pub fn sweeps(&self) -> u32 {
+        self.sweeps
+    }
+
+    /// True if the last tick ran out of sweeps before its active set was
+    /// the optimum's: it moved at the last feasible point.
+    pub fn exhausted(&self) -> bool {
+        self.exhausted
     }
 
     /// A fault raised in the root's name: the next down pass stops every

@@ -374,7 +374,7 @@ class Reached(TypedDict):
     orientation_error: float
     converged: bool
     unreachable: bool
-    clamps: int
+    held: int
     tasks: list[TaskOutcome]
 
 class TrackError(TypedDict):
@@ -386,7 +386,7 @@ class TrackError(TypedDict):
 
 class Tracked(TypedDict):
     ticks: int
-    clamps: int
+    held: int
     tasks: list[TrackError]
 
 class Stats(TypedDict):
@@ -512,8 +512,8 @@ class Runtime:
         """Closed-loop IK toward one 4×4 tool pose per task (None: hold still),
         until every task is within ``tol`` m / ``tol_orientation`` rad, the
         robot stalls short of them (``unreachable``), or ``max_ticks`` ran.
-        The joints' limits are enforced and clamps counted; ``max_speed``
-        (m/s) and ``max_rate`` (rad/s) bound the feedback (None: unbounded).
+        The joints' limits are hard bounds (exact, ALGORITHM.md §12), the
+        joint-ticks held at them counted (``held``); ``max_speed`` (m/s) and ``max_rate`` (rad/s) bound the feedback (None: unbounded).
         The defaults are dpik's, the CLI's too."""
     def track(
         self,

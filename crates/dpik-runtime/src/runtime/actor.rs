@@ -46,6 +46,14 @@ struct Held {
     side: Option<Box<Coupled>>,
 }
 
+/// What the actor's next up pass carries within a tick (ALGORITHM.md
+/// §12): costs, or a sweep's reduction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    Cost,
+    Reduce,
+}
+
 pub(crate) struct Actor {
     pub pcu: Pcu,
     pub wiring: Wiring,
@@ -63,6 +71,8 @@ pub(crate) struct Actor {
     up_sent: bool,
     /// The children's messages of the tick, in port order.
     taken: Vec<Up>,
+    /// What the next up pass of the tick carries.
+    phase: Phase,
 }
 
 impl Actor {
@@ -81,6 +91,7 @@ impl Actor {
             injected: None,
             up_sent: false,
             taken: Vec::with_capacity(n),
+            phase: Phase::Cost,
         }
     }
 
@@ -197,6 +208,9 @@ impl Actor {
         if self.since.is_none() || self.up_sent || (self.needs_begin() && self.dt.is_none()) {
             return Ok(());
         }
+        if self.phase == Phase::Reduce {
+            return self.try_reduce(out);
+        }
         let path = self.wiring.path;
         if let PathRole::Meet { a, b } = path {
             if self.held.opened.is_none() {
@@ -227,6 +241,27 @@ impl Actor {
             PathRole::Path { b, child } => self.up_on_path(end(b, child), out),
             PathRole::Meet { b, .. } => self.meet_close(b.is_none(), out),
         }
+    }
+
+    /// A sweep's reduction (ALGORITHM.md §12), once every child's came (a
+    /// coupled path's child sends its reduction as an up message too): up
+    /// to the parent as an up message, or at the root the decision.
+    fn try_reduce(&mut self, out: &mut impl Outbox) -> TResult<()> {
+        if self.ups.iter().any(Option::is_none) {
+            return Ok(());
+        }
+        self.taken.clear();
+        self.taken
+            .extend(self.ups.iter_mut().filter_map(Option::take));
+        let ups = &self.taken;
+        let mut up = ups.first().copied().unwrap_or(Up::fault(0, Status::OK));
+        let status = self
+            .pcu
+            .reduce(&mut up, !ups.is_empty(), ups.iter().skip(1));
+        if self.is_root() {
+            return self.root_done(status, out);
+        }
+        self.send_up(up, out)
     }
 
     /// ALGORITHM.md §3 (§3a): the children's messages, in port order, in
@@ -273,6 +308,9 @@ impl Actor {
             self.coupled[0] += 1;
         }
         self.up_sent = true;
+        // The next up pass of the tick (after a decision) has its own
+        // coupling pass.
+        self.held.passed = false;
         Ok(())
     }
 
@@ -316,17 +354,24 @@ impl Actor {
     fn root_done(&mut self, status: Status, out: &mut impl Outbox) -> TResult<()> {
         let mut msg = Down::period(self.dt.unwrap_or(0.0));
         self.pcu.down(&mut msg);
+        let meet = matches!(self.wiring.path, PathRole::Meet { .. });
+        if msg.status.is_in_sweeps() {
+            let sides = meet.then(|| self.pcu.meet_sides(&msg));
+            return self.pass_sweeps(&msg, sides, out);
+        }
         let mut gammas = [f64::NAN; MAX_LEVELS];
         if let Some(r) = self.pcu.root() {
             gammas = [0.0; MAX_LEVELS];
             gammas[..r.gammas().len()].copy_from_slice(r.gammas());
         }
-        let meet = matches!(self.wiring.path, PathRole::Meet { .. });
         let sides = meet.then(|| self.pcu.meet_sides(&msg));
         self.sent[1] += self.wiring.children.len() as u32;
         self.count_sides();
         let mut done = TickDone::new(msg.tick, status);
         done.gammas = gammas;
+        if let Some(r) = self.pcu.root() {
+            (done.sweeps, done.exhausted) = (r.sweeps(), r.exhausted());
+        }
         done.sent = self.sent;
         done.coupled = self.coupled;
         self.finish();
@@ -338,6 +383,33 @@ impl Actor {
             Some(sides) => self.send_sides(&sides, out),
             None => Ok(()),
         }
+    }
+
+    /// A down message of the tick's sweeps (ALGORITHM.md §12), after its
+    /// step: on to the children (with the side messages `sides` where it
+    /// has them), then the next up pass of the tick begins here — after a
+    /// sweep its reduction, after a decision the costs (at a tip at once).
+    fn pass_sweeps(
+        &mut self,
+        msg: &Down,
+        sides: Option<(Coupled, Coupled)>,
+        out: &mut impl Outbox,
+    ) -> TResult<()> {
+        self.sent[1] += self.wiring.children.len() as u32;
+        out.down(&self.wiring, msg)?;
+        if let Some(sides) = sides {
+            self.count_sides();
+            self.send_sides(&sides, out)?;
+        }
+        self.phase = if msg.status.is_sweep() {
+            Phase::Reduce
+        } else {
+            Phase::Cost
+        };
+        // What is held for the next up pass stays: a coupling message may
+        // overtake the decision that opens its pass (another channel).
+        self.up_sent = false;
+        self.try_up(out)
     }
 
     /// Counts the side messages it sends with its down message.
@@ -500,6 +572,9 @@ impl Actor {
             }
             _ => unit.down(&mut msg),
         }
+        if msg.status.is_in_sweeps() {
+            return self.pass_sweeps(&msg, sides, out);
+        }
         let tip = self.wiring.children.is_empty();
         if pose_only {
             self.report(Report::Pose { tick: msg.tick }, tip, out)?;
@@ -512,7 +587,7 @@ impl Actor {
         if let Some(j) = unit.joint() {
             done.q = j.q();
             done.qdot = j.qdot();
-            done.clamped = j.clamped();
+            done.at_bound = j.at_bound();
             done.near_singular = j.near_singular();
         }
         let pose = *unit.pose();
@@ -543,6 +618,7 @@ impl Actor {
         self.since = None;
         self.dt = None;
         self.held = Held::default();
+        self.phase = Phase::Cost;
     }
 
     /// A neighbour's message did not come within the deadline: name it, pass
@@ -561,6 +637,10 @@ impl Actor {
             return parent;
         }
         let child = |port: usize| w.children.get(port).copied().unwrap_or(parent);
+        if self.phase == Phase::Reduce {
+            let missing = self.ups.iter().position(Option::is_none);
+            return missing.map_or(parent, child);
+        }
         let held = &self.held;
         match w.path {
             PathRole::Path { b: true, .. } if !held.passed => return parent,
@@ -591,8 +671,9 @@ impl Actor {
     /// the joint, and reports.
     pub fn fail(&mut self, status: Status, out: &mut impl Outbox) -> TResult<()> {
         let tick = self.current_tick();
+        let coupled = self.phase == Phase::Cost && self.wiring.path.coupled_parent();
         match self.wiring.parent {
-            Some(p) if !self.up_sent && self.wiring.path.coupled_parent() => {
+            Some(p) if !self.up_sent && coupled => {
                 out.coupled(&self.wiring, p, Hop::Up, &Coupled::fault(tick, status))?;
             }
             Some(_) if !self.up_sent => out.up(&self.wiring, &Up::fault(tick, status))?,

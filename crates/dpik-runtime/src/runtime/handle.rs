@@ -58,8 +58,8 @@ struct Reported {
     task_errors: Vec<Option<PoseError>>,
     /// Per PCU, the task errors of its last report.
     reported_errors: Vec<[Option<PoseError>; REPORTED_TASKS]>,
-    /// Joints that clamped.
-    clamped: Vec<usize>,
+    /// Joints held at a bound.
+    at_bounds: Vec<usize>,
     /// (joint, level) where a strict level was near-singular.
     near_singular: Vec<(usize, u32)>,
 }
@@ -140,7 +140,7 @@ impl Runtime {
                 gammas: vec![0.0; dpik_model::tasks::levels(tasks)],
                 task_errors: vec![None; tasks.len()],
                 reported_errors: vec![[None; REPORTED_TASKS]; n],
-                clamped: Vec::new(),
+                at_bounds: Vec::new(),
                 near_singular: Vec::new(),
             },
             fault: None,
@@ -492,7 +492,7 @@ impl Runtime {
         if let Some((pcu, kind)) = blame(&got, &self.network, &self.fed) {
             return self.fail(tick, pcu, kind);
         }
-        self.robot.clamped.clear();
+        self.robot.at_bounds.clear();
         self.robot.near_singular.clear();
         for r in &got {
             let Report::Tick(t) = &r.report else { continue };
@@ -503,8 +503,8 @@ impl Runtime {
                 PcuKind::Joint { joint } => {
                     self.robot.q[joint] = t.q;
                     self.robot.qdot[joint] = t.qdot;
-                    if t.clamped {
-                        self.robot.clamped.push(joint);
+                    if t.at_bound {
+                        self.robot.at_bounds.push(joint);
                     }
                     let levels = dpik_core::levels::listed(t.near_singular);
                     (self.robot.near_singular).extend(levels.map(|l| (joint, l)));
@@ -520,7 +520,7 @@ impl Runtime {
             self.robot.task_errors[t] =
                 self.robot.reported_errors[node][slot.min(REPORTED_TASKS - 1)];
         }
-        self.robot.clamped.sort_unstable();
+        self.robot.at_bounds.sort_unstable();
         self.robot.near_singular.sort_unstable();
         Ok(())
     }
@@ -674,8 +674,8 @@ impl Drive for Runtime {
         self.robot.near_singular.clone()
     }
 
-    fn clamped(&self) -> Vec<usize> {
-        self.robot.clamped.clone()
+    fn at_bounds(&self) -> Vec<usize> {
+        self.robot.at_bounds.clone()
     }
 
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {

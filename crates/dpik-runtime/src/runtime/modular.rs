@@ -563,8 +563,10 @@ impl Drive for Modular {
             .map_or_else(Vec::new, Drive::near_singular)
     }
 
-    fn clamped(&self) -> Vec<usize> {
-        self.runtime.as_ref().map_or_else(Vec::new, Drive::clamped)
+    fn at_bounds(&self) -> Vec<usize> {
+        self.runtime
+            .as_ref()
+            .map_or_else(Vec::new, Drive::at_bounds)
     }
 
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
