@@ -503,5 +503,104 @@ fn collision(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, tick, relative, priorities, collision);
+/// The tick under exact joint bounds (ALGORITHM.md §12) on Panda (its
+/// hand's pose) and Talos (grippers and soles), in one run: the same tasks
+/// on the robot with every limit removed (one up and one down pass), with
+/// its URDF limits none of which binds (a sweep and its reduction more),
+/// and asked for 30 times the speed (several joints at their speed limits:
+/// the sweeps of the active set), beside the centralized QP of that last
+/// problem (`dpik::model::qp`: Clarabel, its active set then solved
+/// exactly). dt = 1e-9 s keeps the configuration where it is, so the
+/// bounds are the joints' speed limits.
+fn bounds(c: &mut Criterion) {
+    use dpik::model::qp::{self, Constraints};
+    let robots = [
+        (
+            "panda",
+            "panda_description/urdf/panda.urdf",
+            pose(&["panda_hand_tcp"]),
+        ),
+        (
+            "talos_4ee",
+            "talos_data/robots/talos_reduced.urdf",
+            pose(&[
+                "gripper_left_base_link",
+                "gripper_right_base_link",
+                "left_sole_link",
+                "right_sole_link",
+            ]),
+        ),
+    ];
+    let dt = 1e-9;
+    for (name, path, mut tasks) in robots {
+        let s = robot(path);
+        let q = bench_q(&s);
+        let mu = vec![1e-4; s.dof()];
+        let damping = Damping::PerJoint(mu.clone());
+        velocity_targets(&mut tasks);
+        let mut fast = tasks.clone();
+        for t in &mut fast {
+            let theta: Vec<f64> = (0..t.task.rows()).map(|r| 3.0 * (r as f64 + 1.0)).collect();
+            t.task.set_velocity(&theta).expect("θ̄");
+        }
+        let mut free = s.clone();
+        for name in s.joint_names() {
+            free.set_limits(name, dpik::Limits::NONE)
+                .expect("no limits");
+        }
+        let exec = |s: &Structure, tasks: &[TaskSpec]| {
+            let mut e = Sequential::new(s, tasks, &damping).expect("executor");
+            e.set_positions(&q).expect("q");
+            e
+        };
+        let (mut unbounded, mut within, mut binding) =
+            (exec(&free, &tasks), exec(&s, &tasks), exec(&s, &fast));
+        let mut c_box = Constraints::free(s.dof());
+        for (j, joint) in s.joints().iter().enumerate() {
+            (c_box.lower[j], c_box.upper[j]) = joint.limits.velocity_bounds(q[j], dt);
+        }
+        let want = qp::solve(&s, &q, &fast, &mu, &c_box).expect("qp");
+        let report = binding.tick(dt).expect("tick").clone();
+        let e = binding
+            .velocities()
+            .iter()
+            .zip(want.qdot.iter())
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(
+            e <= 1e-9 * (1.0 + want.qdot.amax()),
+            "{name}: {e:e} from the QP"
+        );
+        let held = report.at_bound.len();
+        assert!(held >= 2, "{name}: {held} joints at their bounds");
+        println!(
+            "bounds/{name}: {held} joints at their speed limits, {} sweeps cold; then {} a tick",
+            report.sweeps,
+            binding.tick(dt).expect("tick").sweeps
+        );
+        let mut g = c.benchmark_group(format!("bounds/{name}"));
+        g.warm_up_time(Duration::from_millis(500))
+            .measurement_time(Duration::from_secs(2));
+        g.bench_function(BenchmarkId::new("dp_unbounded", s.dof()), |b| {
+            b.iter(|| black_box(unbounded.tick(dt).expect("tick").gamma))
+        });
+        g.bench_function(BenchmarkId::new("dp_bounds_not_binding", s.dof()), |b| {
+            b.iter(|| black_box(within.tick(dt).expect("tick").gamma))
+        });
+        g.bench_function(BenchmarkId::new("dp_bounds_binding", held), |b| {
+            b.iter(|| black_box(binding.tick(dt).expect("tick").gamma))
+        });
+        g.bench_function(BenchmarkId::new("centralized_qp_clarabel", held), |b| {
+            b.iter(|| {
+                black_box(
+                    qp::solve(&s, black_box(&q), &fast, &mu, &c_box)
+                        .expect("qp")
+                        .cost,
+                )
+            })
+        });
+        g.finish();
+    }
+}
+
+criterion_group!(benches, tick, relative, priorities, collision, bounds);
 criterion_main!(benches);

@@ -125,6 +125,14 @@ pub enum Error {
         /// Line of the joint.
         line: u32,
     },
+    /// Limits given for a joint that no joint can have.
+    #[error("joint '{joint}': {reason}")]
+    InvalidLimits {
+        /// The joint.
+        joint: String,
+        /// What is wrong, with the values.
+        reason: String,
+    },
     /// Two links or two joints share a name.
     #[error("{file}:{line}: duplicate {element} name '{name}' (first at line {first})")]
     DuplicateName {

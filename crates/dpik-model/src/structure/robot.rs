@@ -222,6 +222,38 @@ impl Structure {
             })
     }
 
+    /// Replaces joint `joint`'s limits (a tighter range or speed for a task,
+    /// or none: [`Limits::NONE`]); refused, naming the joint and the
+    /// values, where a number is NaN, the speed limit is not above 0, or
+    /// `lower > upper` (`lower = upper`: no range, as in a URDF).
+    pub fn set_limits(&mut self, joint: &str, limits: Limits) -> Result<()> {
+        let i = self.joint_index(joint)?;
+        let Limits {
+            lower,
+            upper,
+            velocity,
+        } = limits;
+        let reason = if lower.is_nan() || upper.is_nan() || velocity.is_nan() {
+            Some(format!("limits ({lower}, {upper}, {velocity}) hold a NaN"))
+        } else if velocity <= 0.0 {
+            Some(format!(
+                "speed limit {velocity} is not above 0 (none: infinity)"
+            ))
+        } else if lower > upper {
+            Some(format!("lower limit {lower} is above upper limit {upper}"))
+        } else {
+            None
+        };
+        if let Some(reason) = reason {
+            return Err(Error::InvalidLimits {
+                joint: joint.to_string(),
+                reason,
+            });
+        }
+        self.joints[i].limits = limits;
+        Ok(())
+    }
+
     /// A configuration inside the limits: 0 where 0 is allowed, else the middle
     /// of the range.
     pub fn neutral(&self) -> Vec<f64> {
