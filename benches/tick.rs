@@ -121,16 +121,16 @@ impl Floor {
     }
 }
 
-/// Each case: its name, robot, tasks and the URDF file it comes from.
-fn cases() -> Vec<(String, Structure, Vec<TaskSpec>, std::path::PathBuf)> {
-    let load = robot;
+/// The real robots of the benches: name, URDF under the robots' folder,
+/// tasks.
+fn robots() -> [(&'static str, &'static str, Vec<TaskSpec>); 4] {
     let position = |links: &[&str]| {
         links
             .iter()
             .map(|l| TaskSpec::new(*l, Task::of(TaskKind::Position)))
             .collect::<Vec<_>>()
     };
-    let robots = [
+    [
         (
             "panda",
             "panda_description/urdf/panda.urdf",
@@ -161,7 +161,13 @@ fn cases() -> Vec<(String, Structure, Vec<TaskSpec>, std::path::PathBuf)> {
                 "link_15.0_tip",
             ]),
         ),
-    ];
+    ]
+}
+
+/// Each case: its name, robot, tasks and the URDF file it comes from.
+fn cases() -> Vec<(String, Structure, Vec<TaskSpec>, std::path::PathBuf)> {
+    let load = robot;
+    let robots = robots();
     let mut out: Vec<_> = robots
         .into_iter()
         .map(|(name, path, tasks)| (name.to_string(), load(path), tasks, robot_path(path)))
@@ -514,23 +520,9 @@ fn collision(c: &mut Criterion) {
 /// bounds are the joints' speed limits.
 fn bounds(c: &mut Criterion) {
     use dpik::model::qp::{self, Constraints};
-    let robots = [
-        (
-            "panda",
-            "panda_description/urdf/panda.urdf",
-            pose(&["panda_hand_tcp"]),
-        ),
-        (
-            "talos_4ee",
-            "talos_data/robots/talos_reduced.urdf",
-            pose(&[
-                "gripper_left_base_link",
-                "gripper_right_base_link",
-                "left_sole_link",
-                "right_sole_link",
-            ]),
-        ),
-    ];
+    let robots = robots()
+        .into_iter()
+        .filter(|r| ["panda", "talos_4ee"].contains(&r.0));
     let dt = 1e-9;
     for (name, path, mut tasks) in robots {
         let s = robot(path);

@@ -300,6 +300,7 @@ fn limits_set_by_name_are_checked() {
         lower: -0.1,
         upper: 0.1,
         velocity: 0.5,
+        acceleration: 20.0,
     };
     s.set_limits("left_elbow", tight).unwrap();
     assert_eq!(s.joints()[elbow].limits, tight);
@@ -320,6 +321,13 @@ fn limits_set_by_name_are_checked() {
         ),
         (
             dpik::Limits {
+                acceleration: -1.0,
+                ..tight
+            },
+            "acceleration limit -1",
+        ),
+        (
+            dpik::Limits {
                 lower: 1.0,
                 ..tight
             },
@@ -332,4 +340,147 @@ fn limits_set_by_name_are_checked() {
     let e = s.set_limits("nope", tight).unwrap_err().to_string();
     assert!(e.contains("nope"), "{e}");
     assert_eq!(s.joints()[elbow].limits, tight);
+}
+
+/// Real robots asked for more than their speed limits allow: Panda's hand,
+/// Talos's grippers while its soles hold; each tick the QP's optimum, and
+/// the actor runtime (in-process) equal to the sequential executor bit for
+/// bit, with the default sweeps and with one sweep a tick.
+#[test]
+fn real_robots_at_their_speed_limits_equal_the_qp_and_the_runtime_bit_for_bit() {
+    use dpik::{Options, Runtime, TransportKind};
+    let _serial = common::serial();
+    let cases = [
+        ("panda_description/urdf/panda.urdf", vec!["panda_hand_tcp"]),
+        (
+            "talos_data/robots/talos_reduced.urdf",
+            vec![
+                "gripper_left_base_link",
+                "gripper_right_base_link",
+                "left_sole_link",
+                "right_sole_link",
+            ],
+        ),
+    ];
+    for (path, links) in cases {
+        let s = common::robot(path);
+        let mut tasks = common::pose_specs(&links);
+        for (k, t) in tasks.iter_mut().enumerate() {
+            let speed = if k < 2 { 2.0 } else { 0.0 };
+            let theta: Vec<f64> = (0..6).map(|r| speed * (1.0 + r as f64)).collect();
+            t.task.set_velocity(&theta).unwrap();
+        }
+        let mu = vec![1e-4; s.dof()];
+        let damping = Damping::PerJoint(mu.clone());
+        for sweeps in [dpik::Root::MAX_SWEEPS, 1] {
+            let mut seq = Sequential::new(&s, &tasks, &damping).unwrap();
+            seq.set_max_sweeps(sweeps);
+            let options = Options {
+                transport: TransportKind::InProcess,
+                ..Options::default()
+            };
+            let mut rt = Runtime::new(&s, &tasks, &damping, options).unwrap();
+            rt.set_max_sweeps(sweeps).unwrap();
+            let dt = 0.002;
+            let (mut held, mut ran_out) = (0, 0);
+            for _ in 0..20 {
+                let q = seq.positions();
+                let want = qp::solve(&s, &q, &tasks, &mu, &bounds(&s, &q, dt)).unwrap();
+                let report = seq.tick(dt).unwrap().clone();
+                rt.tick(dt).unwrap();
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&seq.velocities()),
+                    bits(rt.velocities()),
+                    "{path}, {sweeps} sweeps"
+                );
+                assert_eq!(bits(&seq.positions()), bits(rt.positions()), "{path}");
+                if !report.sweeps_exhausted {
+                    let e = common::rel(&seq.velocities(), want.qdot.as_slice(), 1.0);
+                    assert!(e < 1e-9, "{path}: {e:e} ({} sweeps)", report.sweeps);
+                }
+                held = held.max(report.at_bound.len());
+                ran_out += usize::from(report.sweeps_exhausted);
+            }
+            assert!(held >= 2, "{path}: {held} joints at a bound");
+            // Cold, Talos's first tick (12 joints at their limits) takes
+            // more than the default sweeps; warm-started, none does.
+            if sweeps == 1 {
+                assert!(ran_out > 0, "{path}: one sweep a tick never ran out");
+            } else {
+                assert!(
+                    ran_out <= 1,
+                    "{path}: {ran_out} ticks ran out of {sweeps} sweeps"
+                );
+            }
+            rt.close().unwrap();
+        }
+    }
+}
+
+/// Acceleration limits (set by name: a URDF has none) bound each tick's
+/// change of q̇ by `a · dt`: along 30 closed-loop ticks of random trees the
+/// tick is the QP's optimum under its bounds from the last tick's q̇, and
+/// q̇ moves by no more than the limit allows wherever the position and
+/// speed limits leave room.
+#[test]
+fn acceleration_limits_bound_the_change_of_each_tick() {
+    let (mut limited, mut ticks) = (0, 0);
+    for seed in 0..20 {
+        let (mut s, tasks, mu, q0) = problem(2 * seed);
+        for name in s
+            .joint_names()
+            .iter()
+            .map(|n| n.to_string())
+            .collect::<Vec<_>>()
+        {
+            let j = s.joint_index(&name).unwrap();
+            let limits = dpik::Limits {
+                acceleration: 30.0,
+                ..s.joints()[j].limits
+            };
+            s.set_limits(&name, limits).unwrap();
+        }
+        let q0: Vec<f64> = q0.iter().map(|x| x.clamp(-2.5, 2.5)).collect();
+        let mut exec = Sequential::new(&s, &tasks, &Damping::PerJoint(mu.clone())).unwrap();
+        exec.set_positions(&q0).unwrap();
+        let dt = 0.01;
+        let mut last = vec![0.0; s.dof()];
+        for _ in 0..30 {
+            let q = exec.positions();
+            let mut c = Constraints::free(s.dof());
+            for (j, joint) in s.joints().iter().enumerate() {
+                (c.lower[j], c.upper[j]) = joint.limits.bounds(q[j], last[j], dt);
+            }
+            let want = qp::solve(&s, &q, &tasks, &mu, &c).unwrap();
+            let report = exec.tick(dt).unwrap().clone();
+            let got = exec.velocities();
+            if !report.sweeps_exhausted {
+                let e = common::rel(&got, want.qdot.as_slice(), 1.0);
+                assert!(e < 1e-9, "seed {seed} tick {}: {e:e}", report.tick);
+            }
+            for j in 0..s.dof() {
+                assert!(
+                    c.lower[j] <= got[j] && got[j] <= c.upper[j],
+                    "seed {seed}: joint {j}"
+                );
+                let room = s.joints()[j].limits.velocity_bounds(q[j], dt);
+                let step = (got[j] - last[j]).abs();
+                if room.0 <= last[j] && last[j] <= room.1 {
+                    assert!(
+                        step <= 30.0 * dt * (1.0 + 1e-12),
+                        "seed {seed}: joint {j} by {step}"
+                    );
+                }
+                limited += usize::from(step >= 30.0 * dt * (1.0 - 1e-9));
+            }
+            last = got;
+            ticks += 1;
+        }
+    }
+    assert!(
+        limited > 50,
+        "the acceleration limit bound only {limited} joint-ticks"
+    );
+    println!("{ticks} ticks: {limited} joint-ticks at the acceleration limit");
 }

@@ -278,7 +278,7 @@ pub fn lockstep_damped(
             (up as usize, (down - cd) as usize),
             (
                 usize::from(node.parent.is_some()) * ups,
-                node.children.len() * passes.down as usize
+                node.children.len() * (passes.down + passes.decide) as usize
             ),
             "{route}: PCU {}",
             node.name

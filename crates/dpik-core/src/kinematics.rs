@@ -41,6 +41,16 @@ pub struct Limits {
     pub upper: f64,
     /// Highest speed, `|q̇| ≤ velocity`.
     pub velocity: f64,
+    /// Highest acceleration, `|q̈| ≤ acceleration` (rad/s² or m/s²; a URDF
+    /// gives none): over a tick of `dt`, `|q̇ − q̇_last| ≤ acceleration · dt`.
+    #[cfg_attr(feature = "serde", serde(default = "infinite"))]
+    pub acceleration: f64,
+}
+
+/// No limit, for a field a file leaves out.
+#[cfg(feature = "serde")]
+fn infinite() -> f64 {
+    f64::INFINITY
 }
 
 impl Limits {
@@ -49,6 +59,7 @@ impl Limits {
         lower: f64::NEG_INFINITY,
         upper: f64::INFINITY,
         velocity: f64::INFINITY,
+        acceleration: f64::INFINITY,
     };
 
     /// The position range, if the joint has one: `lower < upper`. (A URDF
@@ -57,11 +68,33 @@ impl Limits {
         (self.lower < self.upper).then_some((self.lower, self.upper))
     }
 
-    /// The bounds `(lo, hi)` of the `q̇` a joint at `q` may command over a
-    /// tick of `dt > 0` s (ALGORITHM.md §12): `|q̇| ≤ velocity` and
-    /// `lower ≤ q + q̇ dt ≤ upper`. A joint already outside its range may
-    /// only move back toward it: into it within the tick where its speed
-    /// limit allows, else at exactly its speed limit (`lo = hi`).
+    /// The bounds `(lo, hi)` of the `q̇` a joint at `q`, last moving at
+    /// `qdot`, may command over a tick of `dt > 0` s (ALGORITHM.md §12):
+    /// `|q̇| ≤ velocity`, `lower ≤ q + q̇ dt ≤ upper` and `|q̇ − qdot| ≤
+    /// acceleration · dt`. A joint already outside its range may only move
+    /// back toward it: into it within the tick where its speed limit
+    /// allows, else at exactly its speed limit (`lo = hi`). Where the
+    /// acceleration limit cannot be kept with the others (a joint braking
+    /// at its position limit faster than it may), the others hold: the
+    /// bound nearest `qdot` that keeps them (`lo = hi`).
+    pub fn bounds(&self, q: f64, qdot: f64, dt: f64) -> (f64, f64) {
+        let (lo, hi) = self.velocity_bounds(q, dt);
+        let reach = self.acceleration * dt;
+        if !reach.is_finite() {
+            return (lo, hi);
+        }
+        let (a, b) = (qdot - reach, qdot + reach);
+        if b < lo {
+            (lo, lo)
+        } else if a > hi {
+            (hi, hi)
+        } else {
+            (lo.max(a), hi.min(b))
+        }
+    }
+
+    /// [`Limits::bounds`] without the acceleration limit: the position
+    /// range over the period and the speed limit alone.
     pub fn velocity_bounds(&self, q: f64, dt: f64) -> (f64, f64) {
         let (mut lo, mut hi) = (-self.velocity, self.velocity);
         if let Some((lower, upper)) = self.range() {

@@ -976,6 +976,12 @@ impl PyRuntime {
         self.run(py, |rt| rt.set_locked(joint, locked))
     }
 
+    /// The most sweeps a tick of joint bounds may run (at least 1; 16
+    /// unless set): a tick that runs out moves at the last feasible point.
+    fn set_max_sweeps(&mut self, py: Python<'_>, sweeps: u32) -> PyResult<()> {
+        self.run(py, |rt| rt.set_max_sweeps(sweeps))
+    }
+
     /// Statistics of the run so far: `ticks`, tick latency `latency_p50_us`,
     /// `latency_p99_us`, `latency_max_us` (µs), `messages_per_tick`,
     /// `bytes_per_tick`, `up_bytes` and `down_bytes` (message sizes),

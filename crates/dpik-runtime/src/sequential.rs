@@ -52,12 +52,13 @@ impl Traffic {
 
 /// What one PCU sends in each kind of pass of a tick (ALGORITHM.md §5,
 /// §12): an up pass of costs (with a relative task's coupling pass), a
-/// down pass (a sweep's, a decision's or the tick's closing one, each
-/// with its side messages), a sweep's reduction.
+/// down pass (a sweep's or the tick's closing one, each with its side
+/// messages), a decision's (without), a sweep's reduction.
 #[derive(Clone, Copy, Debug, Default)]
 struct PassTraffic {
     cost: Traffic,
     down: Traffic,
+    decide: Traffic,
     reduce: Traffic,
 }
 
@@ -67,8 +68,11 @@ struct PassTraffic {
 pub struct Passes {
     /// Up passes of costs: one, and one more after each decision.
     pub cost: u32,
-    /// Down passes: the sweeps', the decisions' and the closing one.
+    /// Down passes with their side messages: the sweeps' and the closing
+    /// one.
     pub down: u32,
+    /// Down passes of the root's decisions (no side messages).
+    pub decide: u32,
     /// Up passes of a sweep's reduction: one per sweep.
     pub reduce: u32,
 }
@@ -337,6 +341,11 @@ impl Sequential {
                 coupled_messages: sides,
                 bytes: down * Down::SIZE as u32 + sides * coupled_size,
             };
+            t.decide = Traffic {
+                down_messages: down,
+                bytes: down * Down::SIZE as u32,
+                ..Traffic::default()
+            };
             // Every PCU's reduction goes up as an up message.
             t.reduce = Traffic {
                 up_messages: sends_up,
@@ -460,7 +469,13 @@ impl Sequential {
             }
             let p = &mut self.pcus.0[i];
             let msg = &mut self.down[slot];
-            match self.roles[i] {
+            // A decision needs no side message (ALGORITHM.md §12).
+            let role = if msg.status.is_decision() {
+                Role::Plain
+            } else {
+                self.roles[i]
+            };
+            match role {
                 Role::Plain => p.down(msg),
                 Role::A { t, k } => p.down_path(msg, &self.sides[t].0, Role::end(k, PathEnd::A)),
                 Role::B { t, k } => p.down_path(msg, &self.sides[t].1, Role::end(k, PathEnd::B)),
@@ -493,18 +508,23 @@ impl Sequential {
             if opened.is_sweep() {
                 passes.reduce += 1;
                 self.reduce_pass();
+            } else if opened.is_last_decision() {
+                passes.decide += 1;
             } else if opened.is_decision() {
+                passes.decide += 1;
                 passes.cost += 1;
                 self.cost_pass();
             } else {
                 break;
             }
         }
+        passes.down -= passes.decide;
         self.report.passes = passes;
         for (t, p) in self.report.traffic.iter_mut().zip(&self.pass_traffic) {
             *t = Traffic::default();
             t.add_times(&p.cost, passes.cost);
             t.add_times(&p.down, passes.down);
+            t.add_times(&p.decide, passes.decide);
             t.add_times(&p.reduce, passes.reduce);
         }
         let root = self.pcus.root();

@@ -54,6 +54,9 @@ pub enum Command {
     },
     /// Locks (`true`) or frees the joint.
     SetLocked(bool),
+    /// The root: the most sweeps a tick of bounds may run (ALGORITHM.md
+    /// §12; at least 1).
+    SetMaxSweeps(u32),
     /// Tick `tick` begins, of period `dt` (s): the tips start the up pass,
     /// the root keeps the period for its down pass.
     Begin {
@@ -407,6 +410,7 @@ mod tag {
     pub const HALT: u32 = 9;
     pub const SHUTDOWN: u32 = 10;
     pub const INJECT: u32 = 11;
+    pub const SET_MAX_SWEEPS: u32 = 12;
 
     pub const ACK: u32 = 1;
     pub const REFUSED: u32 = 2;
@@ -504,6 +508,10 @@ impl Command {
                 w.put(if *locked { 1.0 } else { 0.0 });
                 tag::SET_LOCKED
             }
+            Command::SetMaxSweeps(n) => {
+                f.word = *n;
+                tag::SET_MAX_SWEEPS
+            }
             Command::Begin { tick, dt } => {
                 f.tick = *tick;
                 w.put(*dt);
@@ -600,6 +608,7 @@ impl Command {
                 }
             }
             tag::SET_LOCKED => Command::SetLocked(r.take() != 0.0),
+            tag::SET_MAX_SWEEPS => Command::SetMaxSweeps(f.word),
             tag::BEGIN => Command::Begin {
                 tick: f.tick,
                 dt: r.take(),
@@ -797,6 +806,7 @@ mod tests {
             },
             Command::SetLocked(true),
             Command::SetLocked(false),
+            Command::SetMaxSweeps(7),
             Command::Begin {
                 tick: u64::MAX - 3,
                 dt: 1e-3,

@@ -133,9 +133,15 @@ impl Status {
     /// ([`crate::Decision`]): the iterate steps, the working set changes,
     /// and the next up pass follows.
     pub const DECIDE: u32 = 256;
-    /// A tick's closing down message after its sweeps ran out: every joint
-    /// moves at its last feasible iterate, not at the last sweep's `q̇`.
+    /// Out of sweeps: on a decision, its last (no up pass follows; the
+    /// tick's closing message does), on the closing message, every joint
+    /// moves at the feasible iterate that decision stepped it to, not at
+    /// the last sweep's `q̇`.
     pub const ITERATE: u32 = 512;
+    /// A tick's closing message right after a sweep whose `q̇` is the
+    /// optimum (ALGORITHM.md §12): every joint moves at it. Without it (or
+    /// [`Status::ITERATE`]) a joint moves at its policy's `q̇`.
+    pub const SWEPT: u32 = 1024;
     /// Nothing to report.
     pub const OK: Status = Status {
         flags: 0,
@@ -183,6 +189,12 @@ impl Status {
     /// True on a reduction's up message ([`Status::REDUCE`]).
     pub fn is_reduction(&self) -> bool {
         self.flags & Status::REDUCE != 0
+    }
+
+    /// True on a tick's last decision (out of sweeps, [`Status::ITERATE`]):
+    /// the closing message follows it, no up pass.
+    pub fn is_last_decision(&self) -> bool {
+        self.is_decision() && self.flags & Status::ITERATE != 0
     }
 
     /// True on a down message of the tick's sweeps (a sweep or a decision):

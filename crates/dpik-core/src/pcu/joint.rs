@@ -65,7 +65,8 @@ impl Side {
 #[derive(Clone, Copy, Debug)]
 struct Active {
     /// The period of the last sweep (s; 0 before the first): a held joint's
-    /// bound in the next up pass is the one of this period.
+    /// bound in the next up pass is the one of this period (and of its
+    /// `q̇` of the last tick, for an acceleration limit).
     dt: f64,
     /// Held at this bound (in the working set), at `q̇ = value`.
     held: Option<Side>,
@@ -238,7 +239,7 @@ impl JointPcu {
         let a = &mut self.active;
         let side = a.held?;
         let value = (a.dt > 0.0)
-            .then(|| side.of(self.limits.velocity_bounds(self.q, a.dt)))
+            .then(|| side.of(self.limits.bounds(self.q, self.qdot, a.dt)))
             .filter(|v| v.is_finite());
         match value {
             Some(v) => a.value = v,
@@ -251,7 +252,7 @@ impl JointPcu {
     /// (ALGORITHM.md §12), it is held at a bound.
     fn mark(&self, status: &mut Status) {
         let l = &self.limits;
-        if l.velocity.is_finite() || l.range().is_some() {
+        if l.velocity.is_finite() || l.acceleration.is_finite() || l.range().is_some() {
             status.flags |= Status::BOUNDED;
         }
         if self.active.held.is_some() {
@@ -370,21 +371,21 @@ impl JointPcu {
         // A locked joint commands q̇ = 0 at once; its children see the twist
         // it really produces and compensate in this tick (ALGORITHM.md §4).
         let a = &mut self.active;
+        let (iterate, swept) = (Status::ITERATE, Status::SWEPT);
         self.qdot = if !free {
             0.0
-        } else if a.tick == tick {
-            if msg.status.flags & Status::ITERATE != 0 {
-                a.iterate
-            } else {
-                a.swept
-            }
+        } else if a.tick == tick && msg.status.flags & iterate != 0 {
+            a.iterate
+        } else if a.tick == tick && msg.status.flags & swept != 0 {
+            a.swept
         } else {
             self.policy.apply(&msg.twist) - side.map_or(0.0, |o| self.k2.dot(&o.twist))
         };
         if !free {
             a.held = None;
         }
-        a.at_bound = a.tick == tick && a.held.is_some();
+        a.at_bound =
+            a.tick == tick && a.held.is_some() && msg.status.flags & (iterate | swept) != 0;
         if a.at_bound {
             self.held_ticks += 1;
         }
@@ -408,7 +409,7 @@ impl JointPcu {
         let a = &mut self.active;
         let dt = msg.dt;
         let bounds = if dt > 0.0 {
-            self.limits.velocity_bounds(self.q, dt)
+            self.limits.bounds(self.q, self.qdot, dt)
         } else {
             (f64::NEG_INFINITY, f64::INFINITY)
         };

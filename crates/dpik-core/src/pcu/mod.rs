@@ -414,7 +414,8 @@ impl Pcu {
 
     /// Applies a command of the handle that changes the PCU's own state: a
     /// joint's position, lock or halt, a task's reference or velocity
-    /// target (each checked by the joint or the task). A halt is nothing to
+    /// target (each checked by the joint or the task), the root's most
+    /// sweeps a tick. A halt is nothing to
     /// a PCU without a joint; any other command for another kind of PCU is
     /// [`Error::WrongPcu`], as are the commands the PCU's runner handles
     /// itself (a tick's begin, a pose pass, a shutdown, an injection).
@@ -423,6 +424,10 @@ impl Pcu {
             (Command::SetPosition(q), Kind::Joint(j)) => j.set_position(*q),
             (Command::SetLocked(locked), Kind::Joint(j)) => {
                 j.set_locked(*locked);
+                Ok(())
+            }
+            (Command::SetMaxSweeps(n), Kind::Root(r)) => {
+                r.set_max_sweeps(*n);
                 Ok(())
             }
             (Command::Halt, _) => {

@@ -27,11 +27,13 @@ pub struct Root {
     exhausted: bool,
 }
 
-/// What the root's last up pass brought.
+/// What the root's last up pass brought (or, out of sweeps, that the
+/// tick closes next).
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Phase {
     Cost(Status),
     Reduced(Sweep),
+    Closing,
 }
 
 impl Default for Root {
@@ -88,9 +90,10 @@ impl Root {
     /// tick, still held at a bound); after a sweep, the decision its
     /// reduction asks for — the step cut by the first bound it met (that
     /// joint joins), else the worst wrong-signed multiplier's joint
-    /// leaves, else nothing (the sweep's `q̇` is the optimum). Nothing
-    /// too once the tick has run its sweeps: it then closes at the last
-    /// feasible point (`exhausted`).
+    /// leaves, else nothing (the sweep's `q̇` is the optimum). Once the
+    /// tick has run its sweeps, that decision is its last
+    /// ([`Status::ITERATE`]: no up pass follows) and the tick closes at the
+    /// feasible point it steps to (`exhausted`).
     fn next(&mut self, tick: u64, dt: f64) -> Option<Down> {
         match self.phase {
             Phase::Cost(up) => {
@@ -134,22 +137,18 @@ impl Root {
                 } else {
                     return None;
                 };
-                if self.running >= self.max_sweeps {
-                    // The last sweep's q̇ is feasible where only a release
-                    // was left; else the iterate is the feasible point.
+                let mut msg = Down::decision(tick, &decision);
+                // A redo changes no working set: it does not count.
+                if decision.change == Change::Redo {
+                    self.running -= 1;
+                } else if self.running >= self.max_sweeps {
                     self.exhausted = true;
-                    self.phase = Phase::Reduced(Sweep {
-                        alpha: if matches!(decision.change, Change::Leave(_)) {
-                            1.0
-                        } else {
-                            0.0
-                        },
-                        ..s
-                    });
-                    return None;
+                    self.phase = Phase::Closing;
+                    msg.status.flags |= Status::ITERATE;
                 }
-                Some(Down::decision(tick, &decision))
+                Some(msg)
             }
+            Phase::Closing => None,
         }
     }
 
@@ -175,12 +174,12 @@ impl Root {
             }
         }
         let mut status = self.status.with_pose_unchanged(!self.status.is_fault());
-        // Out of sweeps before the last sweep's q̇ was feasible: every joint
-        // moves at its iterate.
-        if let (true, Phase::Reduced(s)) = (self.exhausted, self.phase) {
-            if s.alpha < 1.0 {
-                status.flags |= Status::ITERATE;
-            }
+        // Out of sweeps: every joint moves at the iterate the last decision
+        // stepped it to.
+        match self.phase {
+            Phase::Closing => status.flags |= Status::ITERATE,
+            Phase::Reduced(_) => status.flags |= Status::SWEPT,
+            Phase::Cost(_) => {}
         }
         (self.sweeps, self.running) = (self.running, 0);
         body.tick += 1;

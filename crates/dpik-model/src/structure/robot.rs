@@ -223,8 +223,9 @@ impl Structure {
     }
 
     /// Replaces joint `joint`'s limits (a tighter range or speed for a task,
-    /// or none: [`Limits::NONE`]); refused, naming the joint and the
-    /// values, where a number is NaN, the speed limit is not above 0, or
+    /// an acceleration limit, which a URDF has not, or none:
+    /// [`Limits::NONE`]); refused, naming the joint and the values, where a
+    /// number is NaN, the speed or acceleration limit is not above 0, or
     /// `lower > upper` (`lower = upper`: no range, as in a URDF).
     pub fn set_limits(&mut self, joint: &str, limits: Limits) -> Result<()> {
         let i = self.joint_index(joint)?;
@@ -232,12 +233,21 @@ impl Structure {
             lower,
             upper,
             velocity,
+            acceleration,
         } = limits;
-        let reason = if lower.is_nan() || upper.is_nan() || velocity.is_nan() {
-            Some(format!("limits ({lower}, {upper}, {velocity}) hold a NaN"))
+        let numbers = [lower, upper, velocity, acceleration];
+        let reason = if numbers.iter().any(|x| x.is_nan()) {
+            Some(format!(
+                "limits (lower {lower}, upper {upper}, velocity {velocity}, \
+                 acceleration {acceleration}) hold a NaN"
+            ))
         } else if velocity <= 0.0 {
             Some(format!(
                 "speed limit {velocity} is not above 0 (none: infinity)"
+            ))
+        } else if acceleration <= 0.0 {
+            Some(format!(
+                "acceleration limit {acceleration} is not above 0 (none: infinity)"
             ))
         } else if lower > upper {
             Some(format!("lower limit {lower} is above upper limit {upper}"))

@@ -445,14 +445,14 @@ fn limits(
     };
     Ok(match kind {
         JointKind::Continuous => Limits {
-            lower: f64::NEG_INFINITY,
-            upper: f64::INFINITY,
             velocity,
+            ..Limits::NONE
         },
         _ => Limits {
             lower: l.lower,
             upper: l.upper,
             velocity,
+            acceleration: f64::INFINITY,
         },
     })
 }

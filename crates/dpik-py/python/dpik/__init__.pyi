@@ -530,6 +530,9 @@ class Runtime:
     def stop(self) -> None:
         """Every joint commands zero velocity."""
     def set_locked(self, joint: str, locked: bool) -> None: ...
+    def set_max_sweeps(self, sweeps: int) -> None:
+        """The most sweeps a tick of joint bounds may run (at least 1; 16
+        unless set): a tick that runs out moves at the last feasible point."""
     def stats(self) -> Stats: ...
     def close(self) -> None:
         """Joins every PCU thread and removes every shared-memory resource."""

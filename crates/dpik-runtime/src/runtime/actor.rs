@@ -352,12 +352,18 @@ impl Actor {
     /// The root's up pass is done with `status`: its report, then its down
     /// message (and, as a common ancestor, the side messages).
     fn root_done(&mut self, status: Status, out: &mut impl Outbox) -> TResult<()> {
+        let meet = matches!(self.wiring.path, PathRole::Meet { .. });
         let mut msg = Down::period(self.dt.unwrap_or(0.0));
         self.pcu.down(&mut msg);
-        let meet = matches!(self.wiring.path, PathRole::Meet { .. });
-        if msg.status.is_in_sweeps() {
+        while msg.status.is_in_sweeps() {
             let sides = meet.then(|| self.pcu.meet_sides(&msg));
-            return self.pass_sweeps(&msg, sides, out);
+            self.pass_sweeps(&msg, sides, out)?;
+            if !msg.status.is_last_decision() {
+                return Ok(());
+            }
+            // Out of sweeps: the closing message follows the last decision.
+            msg = Down::period(self.dt.unwrap_or(0.0));
+            self.pcu.down(&mut msg);
         }
         let mut gammas = [f64::NAN; MAX_LEVELS];
         if let Some(r) = self.pcu.root() {
@@ -386,9 +392,11 @@ impl Actor {
     }
 
     /// A down message of the tick's sweeps (ALGORITHM.md §12), after its
-    /// step: on to the children (with the side messages `sides` where it
-    /// has them), then the next up pass of the tick begins here — after a
-    /// sweep its reduction, after a decision the costs (at a tip at once).
+    /// step: on to the children (a sweep's with the side messages `sides`
+    /// where it has them; a decision needs none), then the next up pass of
+    /// the tick begins here — after a sweep its reduction, after a decision
+    /// the costs (at a tip at once); after the last decision, none (the
+    /// closing message follows).
     fn pass_sweeps(
         &mut self,
         msg: &Down,
@@ -397,15 +405,15 @@ impl Actor {
     ) -> TResult<()> {
         self.sent[1] += self.wiring.children.len() as u32;
         out.down(&self.wiring, msg)?;
-        if let Some(sides) = sides {
+        let sweep = msg.status.is_sweep();
+        if let (true, Some(sides)) = (sweep, sides) {
             self.count_sides();
             self.send_sides(&sides, out)?;
         }
-        self.phase = if msg.status.is_sweep() {
-            Phase::Reduce
-        } else {
-            Phase::Cost
-        };
+        if msg.status.is_last_decision() {
+            return Ok(());
+        }
+        self.phase = if sweep { Phase::Reduce } else { Phase::Cost };
         // What is held for the next up pass stays: a coupling message may
         // overtake the decision that opens its pass (another channel).
         self.up_sent = false;
@@ -519,7 +527,9 @@ impl Actor {
     }
 
     fn on_down(&mut self, msg: Down, out: &mut impl Outbox) -> TResult<()> {
-        if !msg.status.is_pose_only() && self.wiring.path.coupled_parent() {
+        // A decision comes without a side message (ALGORITHM.md §12).
+        let alone = msg.status.is_pose_only() || msg.status.is_decision();
+        if !alone && self.wiring.path.coupled_parent() {
             // On a path: with the side message.
             self.start();
             self.held.down = Some(msg);

@@ -571,6 +571,14 @@ impl Runtime {
         self.command_and_ack(&[(node, Command::SetLocked(locked))], Self::refused_by)
     }
 
+    /// Sets the most sweeps a tick of bounds may run (ALGORITHM.md §12; at
+    /// least 1, [`dpik_core::Root::MAX_SWEEPS`] unless set): a tick that
+    /// runs out moves at the last feasible point.
+    pub fn set_max_sweeps(&mut self, sweeps: u32) -> Result<()> {
+        self.check_usable()?;
+        self.command_and_ack(&[(0, Command::SetMaxSweeps(sweeps))], Self::refused_by)
+    }
+
     /// Every joint commands zero velocity.
     pub fn stop(&mut self) -> Result<()> {
         if self.closed {
