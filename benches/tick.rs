@@ -551,8 +551,27 @@ fn bounds(c: &mut Criterion) {
         for (j, joint) in s.joints().iter().enumerate() {
             (c_box.lower[j], c_box.upper[j]) = joint.limits.velocity_bounds(q[j], dt);
         }
-        let want = qp::solve(&s, &q, &fast, &mu, &c_box).expect("qp");
-        let report = binding.tick(dt).expect("tick").clone();
+        // Cold, a robot with many joints at their limits may take more
+        // than a tick's sweeps (the working set then carries over).
+        let first = binding.tick(dt).expect("tick").clone();
+        let mut report = first.clone();
+        for _ in 0..10 {
+            if !report.sweeps_exhausted {
+                break;
+            }
+            report = binding.tick(dt).expect("tick").clone();
+        }
+        assert!(!report.sweeps_exhausted, "{name}: out of sweeps");
+        // The QP of the tick that closed, at the positions it started from.
+        let at = |x: &[f64], v: &[f64], dt: f64| -> Vec<f64> {
+            x.iter().zip(v).map(|(x, v)| x - v * dt).collect()
+        };
+        let start = at(&binding.positions(), &binding.velocities(), dt);
+        let mut c_start = Constraints::free(s.dof());
+        for (j, joint) in s.joints().iter().enumerate() {
+            (c_start.lower[j], c_start.upper[j]) = joint.limits.velocity_bounds(start[j], dt);
+        }
+        let want = qp::solve(&s, &start, &fast, &mu, &c_start).expect("qp");
         let e = binding
             .velocities()
             .iter()
@@ -565,8 +584,13 @@ fn bounds(c: &mut Criterion) {
         let held = report.at_bound.len();
         assert!(held >= 2, "{name}: {held} joints at their bounds");
         println!(
-            "bounds/{name}: {held} joints at their speed limits, {} sweeps cold; then {} a tick",
-            report.sweeps,
+            "bounds/{name}: {held} joints at their speed limits, {} sweeps cold{}; then {} a tick",
+            first.sweeps,
+            if first.sweeps_exhausted {
+                " (ran out)"
+            } else {
+                ""
+            },
             binding.tick(dt).expect("tick").sweeps
         );
         let mut g = c.benchmark_group(format!("bounds/{name}"));

@@ -832,3 +832,50 @@ fn a_deep_chain_starts_every_time_though_its_threads_race_to_create_services() {
         rt.close().unwrap();
     }
 }
+
+/// Panda and Talos driven hard (gains 200 toward far goals), so that
+/// joints sit at their speed limits for many ticks and the tick's sweeps
+/// (ALGORITHM.md §12) change their working sets: every placement and
+/// transport equals the sequential executor bit for bit, tick by tick.
+#[test]
+fn bounded_ticks_match_bit_for_bit_on_every_placement() {
+    let _serial = serial();
+    let cases: [(&str, &[&str]); 2] = [
+        ("panda_description/urdf/panda.urdf", &["panda_hand_tcp"]),
+        (
+            "talos_data/robots/talos_reduced.urdf",
+            &["gripper_left_base_link", "gripper_right_base_link"],
+        ),
+    ];
+    for (path, links) in cases {
+        let s = robot(path);
+        let (tasks, mut refs) = pose_tasks(&s, links, 11);
+        for r in &mut refs {
+            if let Reference::Pose { gains, .. } = r {
+                *gains = Gains::uniform(200.0).unwrap();
+            }
+        }
+        // The same run alone: joints reach their bounds and leave them.
+        let mut seq = Sequential::new(&s, &tasks, &Damping::Uniform(1e-3)).unwrap();
+        let mut rng = Lcg(s.dof() as u64);
+        let q0: Vec<f64> = s.neutral().iter().map(|x| x + 0.2 * rng.sym()).collect();
+        seq.set_positions(&q0).unwrap();
+        for (i, r) in refs.iter().enumerate() {
+            seq.set_reference(i, *r).unwrap();
+        }
+        let (mut held, mut changes, mut last) = (0, 0, Vec::new());
+        for _ in 0..200 {
+            let report = seq.tick(1e-3).unwrap();
+            held += usize::from(!report.at_bound.is_empty());
+            changes += usize::from(report.at_bound != last);
+            last = report.at_bound.clone();
+        }
+        assert!(
+            held > 20 && changes > 2,
+            "{path}: {held} ticks at a bound, {changes} changes"
+        );
+        for t in routes() {
+            lockstep(&s, &tasks, &refs, 200, options(t));
+        }
+    }
+}

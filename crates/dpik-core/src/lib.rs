@@ -42,7 +42,7 @@ pub use kinematics::{pose_error, JointKind, JointModel, Limits, Pose};
 pub use levels::{total, MAX_LEVELS, SINGULAR_BELOW};
 pub use message::{
     Change, Command, Cost, Coupled, Decision, DecodeError, Down, FaultKind, FromPcu, Injection,
-    PcuId, Report, Status, Sweep, TickDone, Up, UpFrame,
+    PcuId, Reduction, Report, Status, Sweep, TickDone, Up, UpFrame,
 };
 pub use pcu::{JointPcu, Kind, Params, PathEnd, Pcu, Root, YNode};
 pub use quadratic::{Form, Policy, Quadratic, Sym6, RANK_TOLERANCE};

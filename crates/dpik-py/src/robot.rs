@@ -137,6 +137,40 @@ impl PyRobot {
         self.limits(py, |l| l.velocity)
     }
 
+    /// Acceleration limits (rad/s² or m/s²), `inf` where none (a URDF has
+    /// none; [`PyRobot::with_limits`] sets them).
+    #[getter]
+    fn acceleration_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.limits(py, |l| l.acceleration)
+    }
+
+    /// A copy of the robot with joint `joint`'s limits changed where given
+    /// (`lower`/`upper` rad or m, `velocity` rad/s or m/s, `acceleration`
+    /// rad/s² or m/s²; `inf` for none): the bounds every moving tick keeps
+    /// exactly (ALGORITHM.md §12). Limits no joint can have raise
+    /// `InvalidInputError` naming the joint and values.
+    #[pyo3(signature = (joint, *, lower=None, upper=None, velocity=None, acceleration=None))]
+    fn with_limits(
+        &self,
+        joint: &str,
+        lower: Option<f64>,
+        upper: Option<f64>,
+        velocity: Option<f64>,
+        acceleration: Option<f64>,
+    ) -> PyResult<PyRobot> {
+        let mut s = (*self.structure).clone();
+        let i = s.joint_index(joint).map_err(to_py)?;
+        let now = s.joints()[i].limits;
+        let limits = dpik_core::Limits {
+            lower: lower.unwrap_or(now.lower),
+            upper: upper.unwrap_or(now.upper),
+            velocity: velocity.unwrap_or(now.velocity),
+            acceleration: acceleration.unwrap_or(now.acceleration),
+        };
+        s.set_limits(joint, limits).map_err(to_py)?;
+        Ok(PyRobot::of(s))
+    }
+
     /// Joints the URDF declares as mimic joints; dpik drives them as
     /// independent joints.
     #[getter]

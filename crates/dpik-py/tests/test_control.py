@@ -74,6 +74,36 @@ def test_an_unreachable_target_is_reported_and_limits_hold(robots):
     assert np.all(q[finite] >= robot.lower_limits[finite]) and np.all(q[finite] <= robot.upper_limits[finite])
 
 
+def test_limits_set_from_python_are_the_ticks_exact_bounds(robots):
+    """A tighter speed limit and an acceleration limit on one joint (a copy
+    of the robot: the original keeps its own), and the hand driven hard:
+    every tick keeps both, the joint sits at its speed limit, and the
+    report counts the joint-ticks held there."""
+    robot = robots["panda"]
+    slow = robot.with_limits("panda_joint1", velocity=0.3, acceleration=20.0)
+    assert slow.velocity_limits[0] == 0.3 and slow.acceleration_limits[0] == 20.0
+    assert robot.velocity_limits[0] == 2.175 and np.isinf(robot.acceleration_limits[0])
+    goal = robot.forward_kinematics(robot.neutral(), "panda_hand_tcp")
+    goal[1, 3] += 0.4
+    with dpik.Runtime(slow, [dpik.Task("panda_hand_tcp")], damping=1e-4, transport="inproc", deadline=5.0) as rt:
+        rt.set_positions(slow.neutral())
+        last = np.zeros(slow.dof)
+        held = 0
+        for _ in range(300):
+            # One tick at a time: the hand's pose reached at gain 200.
+            r = rt.reach([goal], dt=0.001, gain=200.0, max_ticks=1, tol=1e-9)
+            qdot = rt.velocities
+            assert abs(qdot[0]) <= 0.3 + 1e-12
+            assert abs(qdot[0] - last[0]) <= 20.0 * 0.001 * (1 + 1e-9)
+            held += r["held"]
+            last = qdot
+    assert held > 0
+    with pytest.raises(dpik.InvalidInputError, match="panda_joint1.*acceleration limit -1"):
+        robot.with_limits("panda_joint1", acceleration=-1.0)
+    with pytest.raises(dpik.UnknownNameError, match="nope"):
+        robot.with_limits("nope", velocity=1.0)
+
+
 def test_reach_reports_each_task(robots):
     robot = robots["talos"]
     q0 = talos_arms_bent(robot)

@@ -17,8 +17,8 @@ use crate::motion::Drive;
 use crate::units::{Layout, Pcus};
 use dpik_core::levels;
 use dpik_core::{
-    Coupled, Down, Form, JointPcu, PathEnd, Pcu, Pose, PoseError, Reference, Status, Task, Twist,
-    Up,
+    Coupled, Down, Form, JointPcu, PathEnd, Pcu, Pose, PoseError, Reduction, Reference, Status,
+    Task, Twist, Up,
 };
 use dpik_model::coupling::{self, Coupling};
 use dpik_model::structure::{Network, Structure};
@@ -139,6 +139,10 @@ pub struct Sequential {
     scratch_up: Up,
     /// Per PCU, what it sends in each kind of pass.
     pass_traffic: Vec<PassTraffic>,
+    /// Per PCU, its reduction of the last sweep (ALGORITHM.md §12).
+    reductions: Vec<Reduction>,
+    /// `report.traffic` counts `report.passes` of the PCUs that run.
+    traffic_counted: bool,
     report: TickReport,
 }
 
@@ -229,6 +233,15 @@ impl Sequential {
             levels: dpik_model::tasks::levels(tasks),
             scratch_up: Up::fault(0, Status::OK),
             pass_traffic: vec![PassTraffic::default(); n],
+            traffic_counted: false,
+            reductions: vec![
+                Reduction {
+                    tick: 0,
+                    status: Status::OK,
+                    sweep: dpik_core::Sweep::WHOLE,
+                };
+                n
+            ],
             report: TickReport {
                 task_residuals: vec![0.0; tasks.len()],
                 traffic: vec![Traffic::default(); n],
@@ -319,6 +332,7 @@ impl Sequential {
             }
         }
         self.lanes = Lanes::of(&self.network, &busy);
+        self.traffic_counted = false;
         let (up_size, coupled_size) = (
             Up::wire_size(self.levels) as u32,
             Coupled::wire_size(self.levels) as u32,
@@ -519,8 +533,12 @@ impl Sequential {
             }
         }
         passes.down -= passes.decide;
+        // The same passes as the last tick's (every tick whose working set
+        // holds): the same traffic.
+        let same = self.report.passes == passes && self.traffic_counted;
         self.report.passes = passes;
-        for (t, p) in self.report.traffic.iter_mut().zip(&self.pass_traffic) {
+        self.traffic_counted = true;
+        for (t, p) in (self.report.traffic.iter_mut().zip(&self.pass_traffic)).filter(|_| !same) {
             *t = Traffic::default();
             t.add_times(&p.cost, passes.cost);
             t.add_times(&p.down, passes.down);
@@ -594,21 +612,15 @@ impl Sequential {
     }
 
     /// A sweep's reduction (ALGORITHM.md §12): every running PCU, tips
-    /// first, sends its subtree's up as an up message, on a coupled path
-    /// too.
+    /// first, sends its subtree's up, on a coupled path too.
     fn reduce_pass(&mut self) {
         let w = &self.lanes;
+        let reductions = &mut self.reductions;
         for &i in w.order.iter().rev().chain(&[0]) {
             let i = i as usize;
-            let (children, slot) = (&w.children[i], w.up_slot[i] as usize);
-            let others = children
-                .iter()
-                .skip(1)
-                .map(|&c| w.up_slot[c as usize] as usize);
-            let mut msg = self.up[slot];
-            let up = &self.up;
-            self.pcus.0[i].reduce(&mut msg, !children.is_empty(), others.map(|k| &up[k]));
-            self.up[slot] = msg;
+            let children = w.children[i].iter().map(|&c| &reductions[c as usize]);
+            let r = self.pcus.0[i].reduce(children);
+            reductions[i] = r;
         }
     }
 

@@ -15,7 +15,7 @@ pub use control::{Command, FromPcu, Injection, Report, TickDone};
 pub use coupled::Coupled;
 pub use down::Down;
 pub use status::{DecodeError, FaultKind, PcuId, Status};
-pub use sweep::{Change, Decision, Sweep};
+pub use sweep::{Change, Decision, Reduction, Sweep};
 pub use up::{Cost, Up, UpFrame};
 
 #[cfg(test)]

@@ -1,9 +1,10 @@
 //! The messages of a tick's sweeps (ALGORITHM.md §12): the reduction that
-//! goes up after a sweep, and the root's decision that comes down. Both
-//! ride in the tick's two message types, in numbers those messages do not
-//! use in their phase: a reduction in an up message's first cost, a
-//! decision in a down message's twist (see [`Up::reduction`],
-//! [`Down::decision`]); their status flags say which they are.
+//! goes up after a sweep ([`Reduction`]), and the root's decision that
+//! comes down. On a transport both ride in the tick's two message types,
+//! in numbers those messages do not use in their phase: a reduction in an
+//! up message's first cost, a decision in a down message's twist (see
+//! [`Up::reduction`], [`Down::decision`]); their status flags say which
+//! they are.
 
 use super::down::Down;
 use super::status::{PcuId, Status};
@@ -65,6 +66,26 @@ impl Sweep {
     }
 }
 
+/// A sweep's reduction as a PCU sends it to its parent: the tick, the
+/// status (a fault travels as in any message) and its subtree's
+/// [`Sweep`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reduction {
+    /// The tick it belongs to.
+    pub tick: u64,
+    /// Flags and fault.
+    pub status: Status,
+    /// The subtree's reduction.
+    pub sweep: Sweep,
+}
+
+impl Reduction {
+    /// True if its numbers are finite.
+    pub fn is_finite(&self) -> bool {
+        self.sweep.alpha.is_finite() && self.sweep.lambda.is_finite()
+    }
+}
+
 /// What the root decides after a sweep (ALGORITHM.md §12), for every joint.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Decision {
@@ -97,10 +118,11 @@ fn number_id(x: f64) -> Option<PcuId> {
 }
 
 impl Up {
-    /// A sweep's reduction for `tick` (flag [`Status::REDUCE`]): its
+    /// A sweep's reduction on the wire (flag [`Status::REDUCE`]): its
     /// numbers in the first cost's `γ` and `r` (`α, λ, join, leave,
-    /// stale`). A fault in `status` travels as in any up message.
-    pub fn reduction(tick: u64, status: Status, sweep: &Sweep) -> Up {
+    /// stale`).
+    pub fn reduction(r: &Reduction) -> Up {
+        let (tick, status, sweep) = (r.tick, r.status, &r.sweep);
         let mut q = Quadratic::ZERO;
         q.gamma = sweep.alpha;
         q.r[0] = sweep.lambda;
@@ -113,17 +135,32 @@ impl Up {
         up
     }
 
-    /// The reduction it carries, if it is one.
-    pub fn sweep(&self) -> Option<Sweep> {
+    /// The reduction it carries, if it is one (a fault is one: it ends
+    /// the tick whatever the phase).
+    pub fn reduced(&self) -> Option<Reduction> {
+        let (tick, status) = (self.tick, self.status);
+        if status.is_fault() {
+            let sweep = Sweep::WHOLE;
+            return Some(Reduction {
+                tick,
+                status,
+                sweep,
+            });
+        }
         let Cost::Information(q) = &self.cost[0] else {
             return None;
         };
-        self.status.is_reduction().then(|| Sweep {
+        let sweep = Sweep {
             alpha: q.gamma,
             lambda: q.r[0],
             join: number_id(q.r[1]),
             leave: number_id(q.r[2]),
             stale: q.r[3] != 0.0,
+        };
+        status.is_reduction().then_some(Reduction {
+            tick,
+            status,
+            sweep,
         })
     }
 }
@@ -178,13 +215,16 @@ mod tests {
             leave: None,
             stale: true,
         };
-        let up = Up::reduction(9, Status::OK, &s);
-        assert_eq!(up.sweep(), Some(s));
-        assert_eq!(Up::from_words(&up.to_frame()).unwrap().sweep(), Some(s));
-        assert_eq!(
-            Up::empty(9, crate::quadratic::Form::Information).sweep(),
-            None
-        );
+        let r = Reduction {
+            tick: 9,
+            status: Status::OK,
+            sweep: s,
+        };
+        let up = Up::reduction(&r);
+        assert_eq!(up.reduced(), Some(r));
+        assert_eq!(Up::from_words(&up.to_frame()).unwrap().reduced(), Some(r));
+        let cost = Up::empty(9, crate::quadratic::Form::Information);
+        assert_eq!(cost.reduced(), None);
         for change in [
             Change::Join(PcuId(3)),
             Change::Leave(PcuId(0)),

@@ -5,7 +5,7 @@
 //! the way down (§4).
 
 use crate::kinematics::Pose;
-use crate::message::{Cost, Down, FaultKind, PcuId, Status, Sweep, Up};
+use crate::message::{Cost, Down, FaultKind, PcuId, Reduction, Status, Sweep, Up};
 use crate::quadratic::Form;
 use crate::screw::Twist;
 use crate::task::Task;
@@ -56,6 +56,18 @@ impl Received for Up {
     }
     fn is_finite(&self, levels: usize) -> bool {
         Up::is_finite(self, levels)
+    }
+}
+
+impl Received for Reduction {
+    fn status(&self) -> Status {
+        self.status
+    }
+    fn tick(&self) -> u64 {
+        self.tick
+    }
+    fn is_finite(&self, _: usize) -> bool {
+        Reduction::is_finite(self)
     }
 }
 
@@ -136,17 +148,13 @@ impl Body {
     }
 
     /// A child's reduction of a sweep (ALGORITHM.md §12), checked (fault,
-    /// tick, numbers, kind) and combined into `sweep`; its fault, if any.
-    pub(super) fn take_reduction(&self, tick: u64, msg: &Up, sweep: &mut Sweep) -> Status {
+    /// tick, numbers) and combined into `sweep`; its fault, if any.
+    pub(super) fn take_reduction(&self, tick: u64, msg: &Reduction, sweep: &mut Sweep) -> Status {
         let status = self.accept(tick, msg);
-        match msg.sweep() {
-            _ if status.is_fault() => status,
-            Some(s) => {
-                sweep.combine(&s);
-                Status::OK
-            }
-            None => Status::fault(FaultKind::WrongPhase, self.id),
+        if !status.is_fault() {
+            sweep.combine(&msg.sweep);
         }
+        status
     }
 
     /// The Y-node combine at the body (ALGORITHM.md §3, §3a), in place, at

@@ -252,7 +252,8 @@ impl JointPcu {
     /// (ALGORITHM.md §12), it is held at a bound.
     fn mark(&self, status: &mut Status) {
         let l = &self.limits;
-        if l.velocity.is_finite() || l.acceleration.is_finite() || l.range().is_some() {
+        let range = l.lower.is_finite() || l.upper.is_finite();
+        if l.velocity.is_finite() || l.acceleration.is_finite() || range {
             status.flags |= Status::BOUNDED;
         }
         if self.active.held.is_some() {

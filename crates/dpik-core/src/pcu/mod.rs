@@ -29,7 +29,7 @@ pub use root::Root;
 
 use crate::error::Error;
 use crate::kinematics::{JointModel, Limits, Pose};
-use crate::message::{Command, Coupled, Down, PcuId, Status, Sweep, Up};
+use crate::message::{Command, Coupled, Down, PcuId, Reduction, Status, Sweep, Up};
 use crate::quadratic::Form;
 use crate::screw::Twist;
 use crate::task::Task;
@@ -257,38 +257,32 @@ impl Pcu {
         self.finish_up(msg, tick, status)
     }
 
-    /// A sweep's **reduction** (ALGORITHM.md §12), in place, as [`Pcu::up`]
-    /// takes its children's messages: `msg` holds the first child's
-    /// reduction if `from_child`, `others` the other children's (every
-    /// child's, a coupled path's too). Each is checked (fault, tick, kind)
-    /// and combined with the joint's own part of the sweep; at the root the
-    /// result is kept for the decision that comes down next. On exit `msg`
-    /// is the reduction for the parent. Returns the fault it carries.
-    pub fn reduce<'a>(
-        &mut self,
-        msg: &mut Up,
-        from_child: bool,
-        others: impl IntoIterator<Item = &'a Up>,
-    ) -> Status {
+    /// A sweep's **reduction** (ALGORITHM.md §12): its children's
+    /// reductions (every child's, a coupled path's too), each checked
+    /// (fault, tick, numbers) and combined with the joint's own part of
+    /// the sweep; at the root the result is kept for the decision that
+    /// comes down next. Returns the reduction for the parent, the first
+    /// fault it met in its status.
+    pub fn reduce<'a>(&mut self, children: impl IntoIterator<Item = &'a Reduction>) -> Reduction {
         let tick = self.body.next_tick();
         let mut sweep = Sweep::WHOLE;
         let mut status = Status::OK;
-        if from_child {
-            status = self.body.take_reduction(tick, msg, &mut sweep);
-        }
-        for m in others {
+        for r in children {
+            status = self.body.take_reduction(tick, r, &mut sweep);
             if status.is_fault() {
                 break;
             }
-            status = self.body.take_reduction(tick, m, &mut sweep);
         }
         match &mut self.kind {
             Kind::Joint(j) => sweep.combine(j.part()),
             Kind::Root(r) => r.reduced(status, &sweep),
             Kind::YNode(_) => {}
         }
-        *msg = Up::reduction(tick, status, &sweep);
-        status
+        Reduction {
+            tick,
+            status,
+            sweep,
+        }
     }
 
     /// The end of every up step: unless `status` is a fault, a joint

@@ -89,6 +89,22 @@ class Robot:
     def velocity_limits(self) -> Vector:
         """(dof,) velocity limits (rad/s or m/s), inf where none."""
     @property
+    def acceleration_limits(self) -> Vector:
+        """(dof,) acceleration limits (rad/s² or m/s²), inf where none (a URDF
+        has none; ``with_limits`` sets them)."""
+    def with_limits(
+        self,
+        joint: str,
+        *,
+        lower: float | None = None,
+        upper: float | None = None,
+        velocity: float | None = None,
+        acceleration: float | None = None,
+    ) -> Robot:
+        """A copy with ``joint``'s limits changed where given (``inf``: none):
+        the bounds every moving tick keeps exactly. Limits no joint can have
+        raise ``InvalidInputError`` naming the joint and values."""
+    @property
     def mimic_joints(self) -> list[str]:
         """Joints the URDF declares as mimic; dpik drives them independently."""
     @property

@@ -5,8 +5,8 @@
 
 use dpik_core::message::control::REPORTED_TASKS;
 use dpik_core::{
-    Command, Coupled, Down, FaultKind, Form, FromPcu, Injection, PathEnd, Pcu, PcuId, Pose, Report,
-    Status, TickDone, Up, MAX_LEVELS,
+    Command, Coupled, Down, FaultKind, Form, FromPcu, Injection, PathEnd, Pcu, PcuId, Pose,
+    Reduction, Report, Status, TickDone, Up, MAX_LEVELS,
 };
 use dpik_transport::{Hop, Inbound, PathRole, TResult, Wiring};
 use std::time::{Duration, Instant};
@@ -73,6 +73,8 @@ pub(crate) struct Actor {
     taken: Vec<Up>,
     /// What the next up pass of the tick carries.
     phase: Phase,
+    /// The children's reductions of the sweep under way.
+    reductions: Vec<Reduction>,
 }
 
 impl Actor {
@@ -92,6 +94,7 @@ impl Actor {
             up_sent: false,
             taken: Vec::with_capacity(n),
             phase: Phase::Cost,
+            reductions: Vec::with_capacity(n),
         }
     }
 
@@ -250,18 +253,23 @@ impl Actor {
         if self.ups.iter().any(Option::is_none) {
             return Ok(());
         }
-        self.taken.clear();
-        self.taken
-            .extend(self.ups.iter_mut().filter_map(Option::take));
-        let ups = &self.taken;
-        let mut up = ups.first().copied().unwrap_or(Up::fault(0, Status::OK));
-        let status = self
-            .pcu
-            .reduce(&mut up, !ups.is_empty(), ups.iter().skip(1));
+        // Into a buffer kept across ticks: a cost where a reduction was due
+        // is the sender's fault.
+        let id = self.id();
+        self.reductions.clear();
+        let reduced = self.ups.iter_mut().filter_map(Option::take).map(|u| {
+            u.reduced().unwrap_or(Reduction {
+                tick: u.tick,
+                status: Status::fault(FaultKind::WrongPhase, id),
+                sweep: dpik_core::Sweep::WHOLE,
+            })
+        });
+        self.reductions.extend(reduced);
+        let r = self.pcu.reduce(self.reductions.iter());
         if self.is_root() {
-            return self.root_done(status, out);
+            return self.root_done(r.status, out);
         }
-        self.send_up(up, out)
+        self.send_up(Up::reduction(&r), out)
     }
 
     /// ALGORITHM.md §3 (§3a): the children's messages, in port order, in
