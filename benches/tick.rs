@@ -512,12 +512,13 @@ fn collision(c: &mut Criterion) {
 /// The tick under exact joint bounds (ALGORITHM.md §12) on Panda (its
 /// hand's pose) and Talos (grippers and soles), in one run: the same tasks
 /// on the robot with every limit removed (one up and one down pass), with
-/// its URDF limits none of which binds (a sweep and its reduction more),
-/// and asked for 30 times the speed (several joints at their speed limits:
-/// the sweeps of the active set), beside the centralized QP of that last
+/// its URDF limits at the tick bench's targets (a sweep and its reduction
+/// more, some joints held: printed), and asked for 30 times the speed (more
+/// joints at their speed limits), beside the centralized QP of that last
 /// problem (`dpik::model::qp`: Clarabel, its active set then solved
 /// exactly). dt = 1e-9 s keeps the configuration where it is, so the
-/// bounds are the joints' speed limits.
+/// bounds are the joints' speed limits (and a range the configuration is
+/// outside of: Panda's fingers).
 fn bounds(c: &mut Criterion) {
     use dpik::model::qp::{self, Constraints};
     let robots = robots()
@@ -599,10 +600,12 @@ fn bounds(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new("dp_unbounded", s.dof()), |b| {
             b.iter(|| black_box(unbounded.tick(dt).expect("tick").gamma))
         });
-        g.bench_function(BenchmarkId::new("dp_bounds_not_binding", s.dof()), |b| {
+        let held_within = within.tick(dt).expect("tick").at_bound.len();
+        println!("bounds/{name}: {held_within} joints held at the bench's targets");
+        g.bench_function(BenchmarkId::new("dp_urdf_limits", held_within), |b| {
             b.iter(|| black_box(within.tick(dt).expect("tick").gamma))
         });
-        g.bench_function(BenchmarkId::new("dp_bounds_binding", held), |b| {
+        g.bench_function(BenchmarkId::new("dp_urdf_limits_30x_speed", held), |b| {
             b.iter(|| black_box(binding.tick(dt).expect("tick").gamma))
         });
         g.bench_function(BenchmarkId::new("centralized_qp_clarabel", held), |b| {
