@@ -407,6 +407,65 @@ fn a_level_one_singularity_is_passed_through_exactly_and_reported() {
     assert!(near > 0);
 }
 
+/// The same pass through the singularity in moving ticks (dt = 10 ms):
+/// the joints' speed limits (2 rad/s) are exact bounds of the hierarchy
+/// (ALGORITHM.md §12), so q̇ stays within them where the exact unbounded
+/// tick peaks at thousands of rad/s, and each tick's level costs equal the
+/// lexicographic QP's under the same bounds (a cascade of QPs, Clarabel):
+/// level 1 does its best within the bounds, level 2 within level 1's.
+#[test]
+fn a_level_one_singularity_in_moving_ticks_keeps_q_dot_within_its_bounds() {
+    use dpik::model::qp::{self, Constraints};
+    let s = planar_arm();
+    let rows = [
+        [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+    ];
+    let mut reach = Task::new(Selection::new(&rows).unwrap(), Pose::identity())
+        .unwrap()
+        .with_priority(1)
+        .unwrap();
+    let heading = Selection::new(&[[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]).unwrap();
+    let mut turn = Task::new(heading, Pose::identity())
+        .unwrap()
+        .with_priority(2)
+        .unwrap();
+    let mu = vec![1e-6; 3];
+    let dt = 0.01;
+    let (mut peak, mut held) = (0.0f64, 0);
+    for i in -200..=200 {
+        let t = 1e-4 * f64::from(i);
+        let q = [0.3, t, t];
+        let (c, sn) = (q[0].cos(), q[0].sin());
+        reach.set_velocity(&[0.1 * c, 0.1 * sn]).unwrap();
+        turn.set_velocity(&[0.2]).unwrap();
+        let tasks = vec![TaskSpec::new("tip", reach), TaskSpec::new("tip", turn)];
+        let mut exec = Sequential::new(&s, &tasks, &Damping::PerJoint(mu.clone())).unwrap();
+        exec.set_positions(&q).unwrap();
+        let report = exec.tick(dt).unwrap().clone();
+        assert!(!report.sweeps_exhausted, "t = {t:e}");
+        let v = exec.velocities();
+        peak = peak.max(v.iter().fold(0.0f64, |m, x| m.max(x.abs())));
+        held += usize::from(!report.at_bound.is_empty());
+        let mut bounds = Constraints::free(3);
+        for (j, joint) in s.joints().iter().enumerate() {
+            (bounds.lower[j], bounds.upper[j]) = joint.limits.velocity_bounds(q[j], dt);
+        }
+        let want = qp::solve(&s, &q, &tasks, &mu, &bounds).unwrap();
+        let got = oracle::costs_at(&s, &q, &tasks, &mu, &v).unwrap();
+        for (k, (a, b)) in got.iter().zip(&want.costs).enumerate() {
+            assert!(
+                a - b <= 1e-9 * (1.0 + b),
+                "t = {t:e}: level {} cost {a} against {b}",
+                k + 1
+            );
+        }
+    }
+    eprintln!("moving ticks: peak |q̇| {peak:.3} rad/s, {held} of 401 with a joint at its limit");
+    assert!(peak <= 2.0, "peak {peak}");
+    assert!(held > 0);
+}
+
 #[test]
 fn a_hierarchy_in_the_information_form_is_refused() {
     let s = planar_arm();

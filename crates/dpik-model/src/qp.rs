@@ -139,17 +139,31 @@ pub fn solve(
         let zero = vec![0.0; n];
         let damping = if level as usize == levels { mu } else { &zero };
         let x = one_level(s, q, at(), damping, &held, equalities)?;
-        if (level as usize) < levels {
+        let (a, _) = crate::oracle::stack(s, q, at())?;
+        // A level with no task holds nothing.
+        if (level as usize) < levels && a.nrows() > 0 {
             // The level's optimal rows, held: `A_k q̇ = A_k q̇*_k` (its
-            // residual is unique at the optimum, its minimizers are not).
-            let (a, _) = crate::oracle::stack(s, q, at())?;
-            let ax = &a * &x.qdot;
-            let rows = (0..a.nrows()).map(|r| Row {
-                a: a.row(r).transpose(),
-                b: ax[r],
+            // residual is unique at the optimum, its minimizers are not),
+            // as the independent directions of `A_k` (its right singular
+            // vectors above the PCUs' rank rule, relative to `‖A_k‖²_F`):
+            // a rank-deficient level's rows as they are would leave the
+            // solver dependent equalities.
+            let scale = a.norm_squared();
+            let svd = a.svd(false, true);
+            let vt = svd.v_t.unwrap_or_else(|| DMatrix::zeros(0, n));
+            let kept: Vec<usize> = (0..svd.singular_values.len())
+                .filter(|&i| {
+                    let sv = svd.singular_values[i];
+                    scale > 0.0 && sv * sv > dpik_core::RANK_TOLERANCE * scale
+                })
+                .collect();
+            let rows = kept.iter().map(|&i| {
+                let v = vt.row(i).transpose();
+                let b = v.dot(&x.qdot);
+                Row { a: v, b }
             });
             held.rows.splice(equalities..equalities, rows);
-            equalities += a.nrows();
+            equalities += kept.len();
         }
         sol = Some(x);
     }
