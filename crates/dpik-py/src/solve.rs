@@ -186,10 +186,14 @@ fn answer<'py>(
 /// with `return_cost="levels"`, each priority level's (ALGORITHM.md §10,
 /// the damping in the lowest's), an `(L,)` array. Tasks at several levels
 /// are solved lexicographically: level 1 as well as it can be, level 2
-/// within its freedom, and so on.
+/// within its freedom, and so on. With `dt` (s, > 0) the tick is the one of
+/// that period: each joint's position and speed limits (and acceleration
+/// limit, from the `q̇` of the last call) are exact bounds of it
+/// (ALGORITHM.md §12); without, the unbounded optimum.
 #[guarded]
 #[pyfunction]
-#[pyo3(signature = (robot, q, tasks, targets, damping = None, return_cost = None))]
+#[pyo3(signature = (robot, q, tasks, targets, damping = None, return_cost = None, dt = None))]
+#[allow(clippy::too_many_arguments)]
 pub fn solve_velocity<'py>(
     py: Python<'py>,
     robot: &Bound<'py, PyRobot>,
@@ -198,8 +202,19 @@ pub fn solve_velocity<'py>(
     targets: &Bound<'py, PyAny>,
     damping: Option<&Bound<'py, PyAny>>,
     return_cost: Option<&Bound<'py, PyAny>>,
+    dt: Option<f64>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let wanted = return_cost.map_or(Ok(Wanted::Nothing), Wanted::read)?;
+    let dt = match dt {
+        None => 0.0,
+        Some(dt) if dt.is_finite() && dt > 0.0 => dt,
+        Some(dt) => {
+            return Err(crate::convert::raise(
+                "InvalidInputError",
+                format!("dt: {dt} is not a period (finite, > 0 s)"),
+            ))
+        }
+    };
     let r = robot.get();
     let p = Problem::read(r, q, tasks, targets, damping)?;
     let ids: Vec<u64> = p.tasks.iter().map(|t| t.get().id).collect();
@@ -215,7 +230,7 @@ pub fn solve_velocity<'py>(
                 for i in 0..p.tasks.len() {
                     exec.set_velocity_target(i, p.targets[i].values())?;
                 }
-                let gammas = exec.tick(0.0)?.gammas.clone();
+                let gammas = exec.tick(dt)?.gammas.clone();
                 Ok::<_, Error>((exec.velocities(), gammas))
             })();
             if out.is_err() {

@@ -139,3 +139,28 @@ def test_a_task_on_the_default_robot_behind_a_fixed_joint():
     qdot = dpik.solve_velocity(robot, q, tasks, targets)
     want, _ = numpy_oracle(robot, q, tasks, targets, dpik.DEFAULT_DAMPING)
     np.testing.assert_allclose(qdot, want, atol=1e-9 * np.linalg.norm(want))
+
+
+def test_solve_velocity_with_a_period_keeps_the_limits_exactly(robots):
+    """Panda's hand asked for more than its joints' speed limits allow: the
+    velocity-only solve passes them; with ``dt`` every joint stays within
+    its bounds over the period, some sit on them, and the cost is no lower
+    than the unbounded optimum's. A period that is none is refused."""
+    robot = robots["panda"]
+    q = robot.neutral()
+    q[3], q[5] = -1.5, 1.5
+    task = dpik.Task("panda_hand_tcp")
+    targets = [np.array([2.0, -1.0, 3.0, 4.0, -5.0, 6.0])]
+    free, free_cost = dpik.solve_velocity(robot, q, [task], targets, damping=1e-4, return_cost=True)
+    v = robot.velocity_limits
+    assert np.any(np.abs(free) > v)
+    dt = 0.001
+    qdot, cost = dpik.solve_velocity(robot, q, [task], targets, damping=1e-4, return_cost=True, dt=dt)
+    lo = np.maximum(-v, (robot.lower_limits - q) / dt)
+    hi = np.minimum(v, (robot.upper_limits - q) / dt)
+    assert np.all(qdot >= lo - 1e-12) and np.all(qdot <= hi + 1e-12)
+    assert np.sum(np.isclose(np.abs(qdot), v, rtol=0, atol=1e-12)) >= 2
+    assert cost >= free_cost
+    for bad in [0.0, -1.0, float("nan")]:
+        with pytest.raises(dpik.InvalidInputError, match="dt"):
+            dpik.solve_velocity(robot, q, [task], targets, dt=bad)

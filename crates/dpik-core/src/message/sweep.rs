@@ -114,7 +114,7 @@ fn id_number(id: Option<PcuId>) -> f64 {
 
 /// The PCU index of [`id_number`]; none for anything that is no index.
 fn number_id(x: f64) -> Option<PcuId> {
-    (x >= 0.0 && x <= f64::from(u32::MAX) && x.fract() == 0.0).then_some(PcuId(x as u32))
+    (x >= 0.0 && x <= f64::from(u32::MAX) && libm::trunc(x) == x).then_some(PcuId(x as u32))
 }
 
 impl Up {

@@ -114,7 +114,7 @@ impl Active {
 /// by more than this, relative to `1 + |bound|` (rad/s or m/s): below it,
 /// the multiplier's sign is rounding, and the joint at its bound is the
 /// optimum to that accuracy.
-pub const LEAVE_TOLERANCE: f64 = 1e-9;
+const LEAVE_TOLERANCE: f64 = 1e-9;
 
 /// A joint's lock state (a brake, a fault of its drive, an operator's order).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

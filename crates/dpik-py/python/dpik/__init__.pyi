@@ -267,6 +267,7 @@ def solve_velocity(
     targets: Sequence[ArrayLike],
     damping: Union[float, ArrayLike, None] = None,
     return_cost: Literal[False] = False,
+    dt: Optional[float] = None,
 ) -> Vector: ...
 @overload
 def solve_velocity(
@@ -277,6 +278,7 @@ def solve_velocity(
     damping: Union[float, ArrayLike, None] = None,
     *,
     return_cost: Literal[True],
+    dt: Optional[float] = None,
 ) -> Tuple[Vector, float]: ...
 @overload
 def solve_velocity(
@@ -287,6 +289,7 @@ def solve_velocity(
     damping: Union[float, ArrayLike, None] = None,
     *,
     return_cost: Literal["levels"],
+    dt: Optional[float] = None,
 ) -> Tuple[Vector, Vector]: ...
 def solve_velocity(
     robot: Robot,
@@ -295,6 +298,7 @@ def solve_velocity(
     targets: Sequence[ArrayLike],
     damping: Union[float, ArrayLike, None] = None,
     return_cost: Union[bool, Literal["levels"]] = False,
+    dt: Optional[float] = None,
 ) -> Union[Vector, Tuple[Vector, float], Tuple[Vector, Vector]]:
     """One DP tick by the sequential executor: ``q̇`` (dof,) minimizing
     ``Σ‖θ̄_t − H_t J_t q̇‖²_W + Σ μ_i q̇_i²``; with ``return_cost=True`` also
@@ -303,7 +307,10 @@ def solve_velocity(
     are solved lexicographically (always in square-root form). ``targets``: per task its ``θ̄`` (task.rows,), rad/s and
     m/s. ``damping``: μ ≥ 0, one float or (dof,); default 1e-6 (below 1e-6
     on any joint, μ = 0 included, the tick runs in square-root form, exact
-    without damping too)."""
+    without damping too). With ``dt`` (s, > 0) the tick of that period:
+    each joint's position and speed limits (and acceleration limit, from
+    the q̇ of the last call) are exact bounds of it; without, the unbounded
+    optimum."""
 
 @overload
 def solve_velocity_reference(
