@@ -15,8 +15,9 @@ use dpik_model::structure::Network;
 /// b-path (`fed[i]`: PCU `i` takes the coupling message from its parent)
 /// the cascade also runs down: a PCU below a dead one never gets the
 /// coupling pass and never begins, and its child names it; such a PCU
-/// named whose parent did not report either is not the cause. None if the
-/// tick is complete and clean.
+/// named while a PCU above it on the b-path, up to the common ancestor,
+/// did not report either is not the cause. None if the tick is complete
+/// and clean.
 pub(super) fn blame(
     got: &[FromPcu],
     network: &Network,
@@ -32,9 +33,19 @@ pub(super) fn blame(
     if let Some(&(k, p)) = faults.iter().find(|(k, _)| *k != FaultKind::Timeout) {
         return Some((p, k));
     }
+    // Up the b-path to the common ancestor that opens the coupling pass:
+    // one above that did not report kept it from coming (a PCU between
+    // may have reported its own timeout in time, and one below it not).
     let waited_above = |p: usize| {
-        fed.get(p).copied().unwrap_or(false)
-            && network.nodes[p].parent.is_some_and(|u| !reported(u))
+        let mut at = p;
+        while fed.get(at).copied().unwrap_or(false) {
+            match network.nodes[at].parent {
+                Some(u) if !reported(u) => return true,
+                Some(u) => at = u,
+                None => return false,
+            }
+        }
+        false
     };
     let named: Vec<(FaultKind, usize)> = faults
         .iter()
