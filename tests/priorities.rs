@@ -350,6 +350,40 @@ fn planar_arm() -> Structure {
     Structure::from_urdf_str(&xml).unwrap()
 }
 
+/// The planar arm's stretched singularity (`q₂ = q₃ = t`, `t` from −0.02
+/// to 0.02 rad in 401 steps), with level 1 the tip's x and y asked along
+/// the arm (its direction in the world) and level 2 its heading: each step
+/// `(i, q, tasks)`.
+fn through_the_singularity() -> impl Iterator<Item = (i32, [f64; 3], Vec<TaskSpec>)> {
+    let rows = [
+        [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+    ];
+    let reach = Task::new(Selection::new(&rows).unwrap(), Pose::identity())
+        .unwrap()
+        .with_priority(1)
+        .unwrap();
+    let heading = Selection::new(&[[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]).unwrap();
+    let turn = Task::new(heading, Pose::identity())
+        .unwrap()
+        .with_priority(2)
+        .unwrap();
+    (-200..=200).map(move |i| {
+        let t = 1e-4 * f64::from(i);
+        let q = [0.3, t, t];
+        let (mut reach, mut turn) = (reach, turn);
+        reach
+            .set_velocity(&[0.1 * q[0].cos(), 0.1 * q[0].sin()])
+            .unwrap();
+        turn.set_velocity(&[0.2]).unwrap();
+        (
+            i,
+            q,
+            vec![TaskSpec::new("tip", reach), TaskSpec::new("tip", turn)],
+        )
+    })
+}
+
 /// Level 1, the tip's x and y, through the arm's stretched singularity
 /// (`q₂ = q₃ = 0`, where no joint moves the tip along the arm) with a
 /// velocity target along it; level 2, the tip's heading. The tick equals
@@ -360,31 +394,11 @@ fn planar_arm() -> Structure {
 #[test]
 fn a_level_one_singularity_is_passed_through_exactly_and_reported() {
     let s = planar_arm();
-    let rows = [
-        [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
-    ];
-    let mut reach = Task::new(Selection::new(&rows).unwrap(), Pose::identity())
-        .unwrap()
-        .with_priority(1)
-        .unwrap();
-    let heading = Selection::new(&[[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]).unwrap();
-    let mut turn = Task::new(heading, Pose::identity())
-        .unwrap()
-        .with_priority(2)
-        .unwrap();
     let mu = vec![1e-6; 3];
     let (mut peak, mut at_singularity, mut near) = (0.0f64, f64::NAN, 0);
-    for i in -200..=200 {
-        let t = 1e-4 * f64::from(i);
-        let q = [0.3, t, t];
-        // Along the arm (its direction in the world), and the heading.
-        let (c, sn) = (q[0].cos(), q[0].sin());
-        reach.set_velocity(&[0.1 * c, 0.1 * sn]).unwrap();
-        turn.set_velocity(&[0.2]).unwrap();
-        let tasks = vec![TaskSpec::new("tip", reach), TaskSpec::new("tip", turn)];
+    for (i, q, tasks) in through_the_singularity() {
         let mut count = Count::default();
-        equal_the_oracle(&s, &q, &tasks, &mu, &format!("t = {t:e}"), &mut count);
+        equal_the_oracle(&s, &q, &tasks, &mu, &format!("t = {:e}", q[1]), &mut count);
         near += count.near_singular;
         let mut exec = Sequential::new(&s, &tasks, &Damping::PerJoint(mu.clone())).unwrap();
         exec.set_positions(&q).unwrap();
@@ -417,29 +431,11 @@ fn a_level_one_singularity_is_passed_through_exactly_and_reported() {
 fn a_level_one_singularity_in_moving_ticks_keeps_q_dot_within_its_bounds() {
     use dpik::model::qp::{self, Constraints};
     let s = planar_arm();
-    let rows = [
-        [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
-    ];
-    let mut reach = Task::new(Selection::new(&rows).unwrap(), Pose::identity())
-        .unwrap()
-        .with_priority(1)
-        .unwrap();
-    let heading = Selection::new(&[[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]).unwrap();
-    let mut turn = Task::new(heading, Pose::identity())
-        .unwrap()
-        .with_priority(2)
-        .unwrap();
     let mu = vec![1e-6; 3];
     let dt = 0.01;
     let (mut peak, mut held) = (0.0f64, 0);
-    for i in -200..=200 {
-        let t = 1e-4 * f64::from(i);
-        let q = [0.3, t, t];
-        let (c, sn) = (q[0].cos(), q[0].sin());
-        reach.set_velocity(&[0.1 * c, 0.1 * sn]).unwrap();
-        turn.set_velocity(&[0.2]).unwrap();
-        let tasks = vec![TaskSpec::new("tip", reach), TaskSpec::new("tip", turn)];
+    for (_, q, tasks) in through_the_singularity() {
+        let t = q[1];
         let mut exec = Sequential::new(&s, &tasks, &Damping::PerJoint(mu.clone())).unwrap();
         exec.set_positions(&q).unwrap();
         let report = exec.tick(dt).unwrap().clone();
