@@ -136,9 +136,12 @@ impl Up {
     }
 
     /// The reduction it carries, if it is one (a fault is one: it ends
-    /// the tick whatever the phase).
+    /// the tick whatever the phase), its status without the message's
+    /// [`Status::REDUCE`].
     pub fn reduced(&self) -> Option<Reduction> {
-        let (tick, status) = (self.tick, self.status);
+        let tick = self.tick;
+        let mut status = self.status;
+        status.flags &= !Status::REDUCE;
         if status.is_fault() {
             let sweep = Sweep::WHOLE;
             return Some(Reduction {
@@ -157,7 +160,7 @@ impl Up {
             leave: number_id(q.r[2]),
             stale: q.r[3] != 0.0,
         };
-        status.is_reduction().then_some(Reduction {
+        self.status.is_reduction().then_some(Reduction {
             tick,
             status,
             sweep,
