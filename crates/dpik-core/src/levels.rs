@@ -176,12 +176,43 @@ pub(crate) fn curvature<C: Level>(levels: &[C], form: Form, s: &Screw, mu: f64) 
 /// A joint of screw `s` and damping `mu` held at `q̇ = value` (a bound,
 /// ALGORITHM.md §12) substituted into every level, the lowest with `μ q̇²`;
 /// false if a cost held a non-finite number.
-pub(crate) fn fix<C: Level>(levels: &mut [C], form: Form, s: &Screw, value: f64, mu: f64) -> bool {
+fn fix<C: Level>(levels: &mut [C], form: Form, s: &Screw, value: f64, mu: f64) -> bool {
     let p = C::fixed(value);
     if let Some((lowest, strict)) = levels.split_last_mut() {
         substitute(strict, lowest, form, s, &p, mu);
     }
     levels.iter().all(C::is_finite)
+}
+
+/// What a joint held at a bound keeps for its multiplier (ALGORITHM.md
+/// §12): the policy it would follow if free, and the curvature of its cost
+/// in its own `q̇`.
+pub(crate) struct Held<P> {
+    pub(crate) free: P,
+    pub(crate) curvature: f64,
+}
+
+/// A joint of screw `s` and damping `mu` held at `q̇ = value` (a bound,
+/// ALGORITHM.md §12), in place: every level gets the fixed `q̇` substituted
+/// (the lowest with `μ q̇²`); returns the fixed policy, what the joint
+/// keeps for its multiplier (its elimination from the levels as they
+/// came, by the rule of this module) and the level it found near-singular,
+/// `None` if a cost held a non-finite number.
+pub(crate) fn hold<C: Level + Copy>(
+    levels: &mut [C],
+    form: Form,
+    s: &Screw,
+    value: f64,
+    mu: f64,
+) -> Option<(C::Policy, Held<C::Policy>, u8)> {
+    let first = *levels.first()?;
+    let mut free = [first; MAX_LEVELS];
+    let free = free.get_mut(..levels.len())?;
+    free.copy_from_slice(levels);
+    let curvature = curvature(levels, form, s, mu);
+    let fixed = fix(levels, form, s, value, mu);
+    let (p, near) = eliminate(free, form, s, mu)?;
+    fixed.then_some((C::fixed(value), Held { free: p, curvature }, near))
 }
 
 impl Level for Cost {

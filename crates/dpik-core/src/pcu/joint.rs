@@ -9,7 +9,6 @@ use crate::levels;
 use crate::message::{Change, Cost, Coupled, Decision, Down, FaultKind, PcuId, Status, Sweep, Up};
 use crate::quadratic::Policy;
 use crate::screw::{Screw, Twist};
-use crate::wide::Wide;
 
 /// The joint of a joint PCU (ALGORITHM.md §5): its geometry, limits,
 /// damping μ and position, and what it keeps from tick to tick (its
@@ -190,18 +189,10 @@ impl JointPcu {
                 .all(Cost::is_finite)
                 .then_some((Policy::STILL, 0))
         } else if let Some(value) = self.held_value() {
-            let mut free = [Cost::zero(form); levels::MAX_LEVELS];
-            free[..levels].copy_from_slice(costs);
-            let a = &mut self.active;
-            a.curvature = levels::curvature(costs, form, &self.screw, mu);
-            let fixed = levels::fix(costs, form, &self.screw, value, mu);
-            match levels::eliminate(&mut free[..levels], form, &self.screw, mu) {
-                Some((p, near)) if fixed => {
-                    a.free = p;
-                    Some((Policy::held(value), near))
-                }
-                _ => None,
-            }
+            levels::hold(costs, form, &self.screw, value, mu).map(|(p, held, near)| {
+                (self.active.free, self.active.curvature) = (held.free, held.curvature);
+                (p, near)
+            })
         } else {
             levels::eliminate(costs, form, &self.screw, mu)
         };
@@ -290,18 +281,11 @@ impl JointPcu {
                 .then_some(((Policy::STILL, Twist::zeros()), 0))
         } else if let Some(value) = self.held_value() {
             let costs = &mut wide.cost[..levels];
-            let mut free = [Wide::ZERO; levels::MAX_LEVELS];
-            free[..levels].copy_from_slice(costs);
-            let a = &mut self.active;
-            a.curvature = levels::curvature(costs, form, &self.screw, mu);
-            let fixed = levels::fix(costs, form, &self.screw, value, mu);
-            match levels::eliminate(&mut free[..levels], form, &self.screw, mu) {
-                Some(((p, k2), near)) if fixed => {
-                    (a.free, a.free_k2) = (p, k2);
-                    Some(((Policy::held(value), Twist::zeros()), near))
-                }
-                _ => None,
-            }
+            levels::hold(costs, form, &self.screw, value, mu).map(|(p, held, near)| {
+                let a = &mut self.active;
+                ((a.free, a.free_k2), a.curvature) = (held.free, held.curvature);
+                (p, near)
+            })
         } else {
             levels::eliminate(&mut wide.cost[..levels], form, &self.screw, mu)
         };
