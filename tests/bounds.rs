@@ -217,7 +217,7 @@ fn sweeps_that_run_out_leave_a_feasible_point_and_say_so() {
         let dt = 0.01;
         let c = bounds(&s, &q, dt);
         let mut exec = Sequential::new(&s, &tasks, &Damping::PerJoint(mu.clone())).unwrap();
-        exec.set_max_sweeps(1);
+        exec.set_max_sweeps(1).unwrap();
         exec.set_positions(&q).unwrap();
         let report = exec.tick(dt).unwrap().clone();
         assert!(report.sweeps <= 1);
@@ -374,7 +374,7 @@ fn real_robots_at_their_speed_limits_equal_the_qp_and_the_runtime_bit_for_bit() 
         let damping = Damping::PerJoint(mu.clone());
         for sweeps in [dpik::Root::MAX_SWEEPS, 1] {
             let mut seq = Sequential::new(&s, &tasks, &damping).unwrap();
-            seq.set_max_sweeps(sweeps);
+            seq.set_max_sweeps(sweeps).unwrap();
             let options = Options {
                 transport: TransportKind::InProcess,
                 ..Options::default()

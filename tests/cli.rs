@@ -318,8 +318,15 @@ fn an_unreachable_target_ends_with_exit_code_3() {
         "panda_hand_tcp:position:0,0,2",
         "--transport",
         "sequential",
+        "--max-sweeps",
+        "1",
     ]);
-    assert!(text(&o).0.contains("UNREACHABLE"), "{:?}", text(&o));
+    let out = text(&o).0;
+    assert!(out.contains("UNREACHABLE"), "{out}");
+    // Pressed against its limits, the arm's ticks need more than one sweep:
+    // with one, they move at their last feasible point, and say so.
+    assert!(out.contains("sweeps per tick 1.00 mean, 1 max, "), "{out}");
+    assert!(out.contains("tick(s) out of sweeps"), "{out}");
 }
 
 #[test]

@@ -297,6 +297,13 @@ pub struct RunOptions {
     #[arg(long, value_name = "MU", value_parser = non_negative,
           default_value_t = Damping::DEFAULT_MU, allow_hyphen_values = true)]
     pub damping: f64,
+    /// The most sweeps a tick of joint bounds may run, >= 1 (ALGORITHM.md
+    /// §12): a tick that runs out moves at its last feasible point, and the
+    /// summary counts it.
+    #[arg(long = "max-sweeps", value_name = "N",
+          value_parser = clap::value_parser!(u32).range(1..),
+          default_value_t = dpik::Root::MAX_SWEEPS)]
+    pub max_sweeps: u32,
     /// Closed-loop gain (1/s).
     #[arg(long, value_name = "K", value_parser = positive,
           default_value_t = ControlLoop::DEFAULT.gain, allow_hyphen_values = true)]
@@ -928,6 +935,7 @@ mod tests {
             ("run r.urdf --task h:pose --ticks 0", "--ticks"),
             ("run r.urdf --task h:pose --damping -1", "--damping"),
             ("run r.urdf --task h:pose --gain 0", "--gain"),
+            ("run r.urdf --task h:pose --max-sweeps 0", "--max-sweeps"),
             ("run r.urdf --task h:pose --transport udp", "--transport"),
             (
                 "run r.urdf --task h:pose --placement threads:x",

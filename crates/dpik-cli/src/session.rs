@@ -282,6 +282,7 @@ pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
     match plan.options.transport {
         Exec::Sequential => {
             let mut exec = Sequential::new(&plan.robot, &plan.tasks, &damping)?;
+            exec.set_max_sweeps(plan.options.max_sweeps)?;
             exec.set_positions(&plan.start)?;
             session(plan, &mut exec)
         }
@@ -316,6 +317,7 @@ pub fn runtime_options(o: &RunOptions) -> Options {
         placement: o.placement.clone(),
         zenoh_listen: o.zenoh_listen.clone(),
         zenoh_connect: o.zenoh_connect.clone(),
+        max_sweeps: o.max_sweeps,
         ..Options::default()
     }
 }
@@ -454,7 +456,7 @@ fn phases<D: Drive>(plan: &Plan, s: &mut Session<'_, D>, ctx: &mut Ctx<'_>) -> d
         }
         if !args.quiet {
             println!(
-                "{} after {} ticks ({:.3} s); {} joint-tick(s) at a bound",
+                "{} after {} ticks ({:.3} s); {} joint-tick(s) at a bound{}",
                 if r.converged {
                     "reached"
                 } else if r.unreachable {
@@ -464,7 +466,8 @@ fn phases<D: Drive>(plan: &Plan, s: &mut Session<'_, D>, ctx: &mut Ctx<'_>) -> d
                 },
                 r.ticks,
                 r.ticks as f64 * dt,
-                r.held
+                r.held,
+                sweeps(&r.sweeps, r.ticks)
             );
             for (i, (t, o)) in plan.tasks.iter().zip(&r.tasks).enumerate() {
                 if s.is_lost(i) {
@@ -515,8 +518,10 @@ fn phases<D: Drive>(plan: &Plan, s: &mut Session<'_, D>, ctx: &mut Ctx<'_>) -> d
         }
         if !args.quiet {
             println!(
-                "tracked {} ticks; {} joint-tick(s) at a bound",
-                r.ticks, r.held
+                "tracked {} ticks; {} joint-tick(s) at a bound{}",
+                r.ticks,
+                r.held,
+                sweeps(&r.sweeps, r.ticks)
             );
             for (i, ((t, e), tr)) in plan
                 .tasks
@@ -545,4 +550,21 @@ fn phases<D: Drive>(plan: &Plan, s: &mut Session<'_, D>, ctx: &mut Ctx<'_>) -> d
         println!("task(s) lost with their modules: {}", lost.join(", "));
     }
     Ok(())
+}
+
+/// The sweeps of a run's bounds for its summary line (nothing where no tick
+/// ran one).
+fn sweeps(count: &dpik::runtime::SweepCount, ticks: u64) -> String {
+    if count.total == 0 {
+        return String::new();
+    }
+    let out = match count.exhausted {
+        0 => String::new(),
+        n => format!(", {n} tick(s) out of sweeps (moved at their last feasible point)"),
+    };
+    format!(
+        "; sweeps per tick {:.2} mean, {} max{out}",
+        count.mean(ticks),
+        count.max
+    )
 }

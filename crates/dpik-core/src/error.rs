@@ -83,6 +83,9 @@ pub enum Error {
         /// The lowest level there may be.
         max: u32,
     },
+    /// At most 0 sweeps asked of a tick's bounds (ALGORITHM.md §12): a tick
+    /// needs at least one.
+    NoSweeps,
 }
 
 /// The largest magnitude of any number dpik takes as input (lengths in m,
@@ -280,6 +283,7 @@ impl fmt::Display for Error {
                 f,
                 "priority level {level} does not exist: levels go from 1 (the highest) to {max}"
             ),
+            Error::NoSweeps => write!(f, "max sweeps is 0: a tick of bounds needs at least 1"),
         }
     }
 }

@@ -549,6 +549,7 @@ impl PyRuntime {
             zenoh_listen,
             zenoh_connect,
             interrupt: Some(python_interrupt()),
+            max_sweeps: dpik::Root::MAX_SWEEPS,
         };
         PyRuntime::start(py, &r.structure, tasks, damping, options, mcap, live, None)
     }
@@ -869,6 +870,7 @@ impl PyRuntime {
         d.set_item("converged", r.converged)?;
         d.set_item("unreachable", r.unreachable)?;
         d.set_item("held", r.held)?;
+        d.set_item("sweeps", sweeps(py, &r.sweeps, r.ticks)?)?;
         let tasks = self.task_dicts(py, &r.tasks, |d, t| {
             d.set_item("position_error", t.position_error)?;
             d.set_item("orientation_error", t.orientation_error)?;
@@ -939,6 +941,7 @@ impl PyRuntime {
         let d = PyDict::new(py);
         d.set_item("ticks", r.ticks)?;
         d.set_item("held", r.held)?;
+        d.set_item("sweeps", sweeps(py, &r.sweeps, r.ticks)?)?;
         let tasks = self.task_dicts(py, &r.tasks, |d, t| {
             d.set_item("max_position_error", t.max_position)?;
             d.set_item("rms_position_error", t.rms_position)?;
@@ -977,7 +980,8 @@ impl PyRuntime {
     }
 
     /// The most sweeps a tick of joint bounds may run (at least 1; 16
-    /// unless set): a tick that runs out moves at the last feasible point.
+    /// unless set): a tick that runs out moves at the last feasible point
+    /// (counted in `reach`'s and `track`'s `sweeps`).
     fn set_max_sweeps(&mut self, py: Python<'_>, sweeps: u32) -> PyResult<()> {
         self.run(py, |rt| rt.set_max_sweeps(sweeps))
     }
@@ -1059,4 +1063,18 @@ impl PyRuntime {
         let dof = self.structure().map_or(self.structure.dof(), |s| s.dof());
         format!("Runtime(dof={dof}, tasks={}, {state})", self.tasks.len())
     }
+}
+
+/// A run's sweeps of its bounds (ALGORITHM.md §12) as Python's `Sweeps`:
+/// `mean` and `max` per tick, and `exhausted`, the ticks that ran out.
+fn sweeps<'py>(
+    py: Python<'py>,
+    count: &dpik::runtime::SweepCount,
+    ticks: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("mean", count.mean(ticks))?;
+    d.set_item("max", count.max)?;
+    d.set_item("exhausted", count.exhausted)?;
+    Ok(d)
 }

@@ -104,6 +104,27 @@ def test_limits_set_from_python_are_the_ticks_exact_bounds(robots):
         robot.with_limits("nope", velocity=1.0)
 
 
+def test_a_tick_out_of_sweeps_moves_at_its_last_feasible_point_and_is_counted(robots):
+    """Pressed against its limits (a target out of reach), the arm's ticks
+    need several sweeps; allowed one, each that runs out is counted, and
+    no joint passes its speed limit either way. Zero sweeps are refused."""
+    robot = robots["panda"]
+    goal = robot.forward_kinematics(robot.neutral(), "panda_hand_tcp")
+    goal[:3, 3] = [0.0, 0.0, 2.0]
+    runs = {}
+    for most in (16, 1):
+        with dpik.Runtime(robot, [dpik.Task("panda_hand_tcp")], transport="inproc", deadline=5.0) as rt:
+            rt.set_max_sweeps(most)
+            rt.set_positions(robot.neutral())
+            r = rt.reach([goal], max_ticks=600, tol=1e-9)
+            assert np.all(np.abs(rt.velocities) <= robot.velocity_limits * (1 + 1e-12))
+            runs[most] = r["sweeps"]
+            with pytest.raises(dpik.DpikError, match="max sweeps is 0"):
+                rt.set_max_sweeps(0)
+    assert runs[16]["max"] > 1 and runs[16]["exhausted"] == 0
+    assert runs[1]["max"] == 1 and runs[1]["mean"] == 1.0 and runs[1]["exhausted"] > 0
+
+
 def test_reach_reports_each_task(robots):
     robot = robots["talos"]
     q0 = talos_arms_bent(robot)

@@ -23,8 +23,8 @@ mod units;
 
 pub use error::{Error, Result};
 pub use motion::{
-    ControlLoop, Drive, EventKind, Goal, ModuleEvent, Reached, TaskOutcome, TickState, TrackError,
-    Tracked,
+    ControlLoop, Drive, EventKind, Goal, ModuleEvent, Reached, SweepCount, TaskOutcome, TickState,
+    TrackError, Tracked,
 };
 pub use runtime::{Injection, Interrupt, Options, Parts, Placement, Runtime, Stats, TransportKind};
 pub use sequential::{Passes, Sequential, TickReport, Traffic};

@@ -37,6 +37,10 @@ pub trait Drive {
     /// Joints (indices in `q`) held at a bound of their q̇ (a position or
     /// speed limit, ALGORITHM.md §12) at the end of the last tick.
     fn at_bounds(&self) -> Vec<usize>;
+    /// The sweeps of the last tick's bounds (ALGORITHM.md §12; 0 where none
+    /// ran), and whether they ran out before the optimum (the joints then
+    /// moved at the last feasible point).
+    fn sweeps(&self) -> (u32, bool);
     /// Gives task `index` its reference (a velocity, a pose, a trajectory).
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()>;
     /// Gives task `index` the desired velocity `θ̄` (its rows; angular
@@ -251,8 +255,39 @@ pub struct Reached {
     pub tasks: Vec<TaskOutcome>,
     /// Joint-ticks that ended with a joint held at a bound of its q̇.
     pub held: u64,
+    /// The sweeps of the ticks' bounds (ALGORITHM.md §12).
+    pub sweeps: SweepCount,
     /// The run was stopped by the caller (its callback returned false).
     pub interrupted: bool,
+}
+
+/// The sweeps a run's ticks took for their bounds (ALGORITHM.md §12).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SweepCount {
+    /// Over every tick.
+    pub total: u64,
+    /// The most in one tick.
+    pub max: u32,
+    /// Ticks that ran out of sweeps and moved at their last feasible point.
+    pub exhausted: u64,
+}
+
+impl SweepCount {
+    /// Counts the last tick of `drive`.
+    fn add(&mut self, drive: &(impl Drive + ?Sized)) {
+        let (sweeps, exhausted) = drive.sweeps();
+        self.total += u64::from(sweeps);
+        self.max = self.max.max(sweeps);
+        self.exhausted += u64::from(exhausted);
+    }
+
+    /// Sweeps per tick over `ticks` ticks (0 for none).
+    pub fn mean(&self, ticks: u64) -> f64 {
+        match ticks {
+            0 => 0.0,
+            n => self.total as f64 / n as f64,
+        }
+    }
 }
 
 /// One task's tracking error over a run.
@@ -275,6 +310,8 @@ pub struct Tracked {
     pub tasks: Vec<TrackError>,
     /// Joint-ticks that ended with a joint held at a bound of its q̇.
     pub held: u64,
+    /// The sweeps of the ticks' bounds (ALGORITHM.md §12).
+    pub sweeps: SweepCount,
     /// The run was stopped by the caller.
     pub interrupted: bool,
 }
@@ -311,6 +348,7 @@ pub fn reach(
     };
     let mut since: Vec<Option<u64>> = errors.iter().map(|e| within(e).then_some(0)).collect();
     let (mut ticks, mut held, mut interrupted) = (0u64, 0u64, false);
+    let mut sweeps = SweepCount::default();
     // The best distance to the tolerances so far, and the tick it last
     // improved by more than STALL_RATIO.
     let (mut best, mut improved) = (f64::INFINITY, 0u64);
@@ -324,6 +362,7 @@ pub fn reach(
         drive.task_errors(&mut errors)?;
         let at_bounds = drive.at_bounds();
         held += at_bounds.len() as u64;
+        sweeps.add(drive);
         for (s, e) in since.iter_mut().zip(&errors) {
             *s = if within(e) { s.or(Some(ticks)) } else { None };
         }
@@ -370,6 +409,7 @@ pub fn reach(
         unreachable: unreachable && !converged,
         tasks,
         held,
+        sweeps,
         interrupted,
     })
 }
@@ -394,12 +434,14 @@ pub fn track(
     let mut stats = vec![TrackError::default(); errors.len()];
     let mut squares = vec![0.0; errors.len()];
     let (mut counted, mut held, mut done, mut interrupted) = (0u64, 0u64, 0u64, false);
+    let mut sweeps = SweepCount::default();
     while done < ticks {
         drive.tick(dt)?;
         done += 1;
         drive.task_errors(&mut errors)?;
         let at_bounds = drive.at_bounds();
         held += at_bounds.len() as u64;
+        sweeps.add(drive);
         let time = done as f64 * dt;
         if time > settle {
             counted += 1;
@@ -434,6 +476,7 @@ pub fn track(
         ticks: done,
         tasks: stats,
         held,
+        sweeps,
         interrupted,
     })
 }

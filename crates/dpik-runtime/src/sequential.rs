@@ -625,10 +625,16 @@ impl Sequential {
     }
 
     /// Sets the most sweeps a tick may run (ALGORITHM.md §12; at least 1,
-    /// [`dpik_core::Root::MAX_SWEEPS`] unless set).
-    pub fn set_max_sweeps(&mut self, sweeps: u32) {
-        if let Some(r) = self.pcus.root_mut().root_mut() {
-            r.set_max_sweeps(sweeps);
+    /// [`dpik_core::Root::MAX_SWEEPS`] unless set): a tick that runs out
+    /// moves at the last feasible point. 0 is refused.
+    pub fn set_max_sweeps(&mut self, sweeps: u32) -> Result<()> {
+        let name = self.network.nodes.first().map(|n| n.name.clone());
+        match self.pcus.root_mut().root_mut() {
+            Some(r) => r.set_max_sweeps(sweeps).map_err(|source| Error::Refused {
+                pcu: name.unwrap_or_default(),
+                source,
+            }),
+            None => Ok(()),
         }
     }
 
@@ -686,6 +692,10 @@ impl Drive for Sequential {
 
     fn at_bounds(&self) -> Vec<usize> {
         self.report.at_bound.clone()
+    }
+
+    fn sweeps(&self) -> (u32, bool) {
+        (self.report.sweeps, self.report.sweeps_exhausted)
     }
 }
 

@@ -205,6 +205,10 @@ impl<D: Drive + ?Sized> Drive for Recorded<'_, D> {
         self.drive.at_bounds()
     }
 
+    fn sweeps(&self) -> (u32, bool) {
+        self.drive.sweeps()
+    }
+
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
         self.drive.set_reference(index, reference)?;
         if let Some(r) = self.recorder.as_deref_mut() {

@@ -278,6 +278,7 @@ impl Writer<'_> {
             Error::TooLarge { what, value } => (12, what as u32 as f64, value),
             Error::NotRelative => (13, 0.0, 0.0),
             Error::Priority { level, max } => (14, level as f64, max as f64),
+            Error::NoSweeps => (15, 0.0, 0.0),
         };
         self.put_all(&[code as f64, a, b]);
     }
@@ -389,6 +390,7 @@ impl Reader<'_> {
                 level: a as u32,
                 max: b as u32,
             },
+            15 => Error::NoSweeps,
             12 => Error::TooLarge {
                 what: Input::from_code(a as u32).ok_or(self.bad("input code"))?,
                 value: b,
@@ -898,6 +900,7 @@ mod tests {
             Error::WrongPcu,
             Error::NotRelative,
             Error::Priority { level: 9, max: 4 },
+            Error::NoSweeps,
         ];
         reports.extend(errors.iter().map(|e| Report::Refused(*e)));
         for what in Input::ALL {

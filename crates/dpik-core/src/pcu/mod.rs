@@ -420,10 +420,7 @@ impl Pcu {
                 j.set_locked(*locked);
                 Ok(())
             }
-            (Command::SetMaxSweeps(n), Kind::Root(r)) => {
-                r.set_max_sweeps(*n);
-                Ok(())
-            }
+            (Command::SetMaxSweeps(n), Kind::Root(r)) => r.set_max_sweeps(*n),
             (Command::Halt, _) => {
                 self.halt();
                 Ok(())

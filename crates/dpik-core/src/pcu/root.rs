@@ -2,6 +2,7 @@
 //! opens the down pass (ALGORITHM.md §5).
 
 use super::body::Body;
+use crate::error::Error;
 use crate::kinematics::Pose;
 use crate::levels::MAX_LEVELS;
 use crate::message::{Change, Decision, Down, Status, Sweep, Up};
@@ -190,9 +191,14 @@ impl Root {
     /// The most sweeps a tick runs unless set ([`Root::set_max_sweeps`]).
     pub const MAX_SWEEPS: u32 = 16;
 
-    /// Sets the most sweeps a tick may run (at least 1; ALGORITHM.md §12).
-    pub fn set_max_sweeps(&mut self, sweeps: u32) {
-        self.max_sweeps = sweeps.max(1);
+    /// Sets the most sweeps a tick may run (ALGORITHM.md §12); 0 is
+    /// refused ([`Error::NoSweeps`]).
+    pub fn set_max_sweeps(&mut self, sweeps: u32) -> Result<(), Error> {
+        if sweeps == 0 {
+            return Err(Error::NoSweeps);
+        }
+        self.max_sweeps = sweeps;
+        Ok(())
     }
 
     /// The most sweeps a tick may run.

@@ -391,6 +391,14 @@ class TaskOutcome(TypedDict):
     reached: bool
     ticks: Optional[int]
 
+class Sweeps(TypedDict):
+    """The sweeps a run's ticks took for their joint bounds: per tick on
+    average and at most, and the ticks that ran out of them (those moved at
+    their last feasible point)."""
+    mean: float
+    max: int
+    exhausted: int
+
 class Reached(TypedDict):
     ticks: int
     position_error: float
@@ -398,6 +406,7 @@ class Reached(TypedDict):
     converged: bool
     unreachable: bool
     held: int
+    sweeps: Sweeps
     tasks: list[TaskOutcome]
 
 class TrackError(TypedDict):
@@ -410,6 +419,7 @@ class TrackError(TypedDict):
 class Tracked(TypedDict):
     ticks: int
     held: int
+    sweeps: Sweeps
     tasks: list[TrackError]
 
 class Stats(TypedDict):
@@ -555,7 +565,8 @@ class Runtime:
     def set_locked(self, joint: str, locked: bool) -> None: ...
     def set_max_sweeps(self, sweeps: int) -> None:
         """The most sweeps a tick of joint bounds may run (at least 1; 16
-        unless set): a tick that runs out moves at the last feasible point."""
+        unless set): a tick that runs out moves at the last feasible point
+        (counted in ``reach``'s and ``track``'s ``sweeps``)."""
     def stats(self) -> Stats: ...
     def close(self) -> None:
         """Joins every PCU thread and removes every shared-memory resource."""

@@ -62,6 +62,8 @@ struct Reported {
     at_bounds: Vec<usize>,
     /// (joint, level) where a strict level was near-singular.
     near_singular: Vec<(usize, u32)>,
+    /// The root's sweeps of the tick's bounds, and whether they ran out.
+    sweeps: (u32, bool),
 }
 
 impl Runtime {
@@ -142,6 +144,7 @@ impl Runtime {
                 reported_errors: vec![[None; REPORTED_TASKS]; n],
                 at_bounds: Vec::new(),
                 near_singular: Vec::new(),
+                sweeps: (0, false),
             },
             fault: None,
             closed: false,
@@ -152,6 +155,9 @@ impl Runtime {
             _not_send: PhantomData,
         };
         rt.pose_pass()?;
+        if options.max_sweeps != dpik_core::Root::MAX_SWEEPS {
+            rt.set_max_sweeps(options.max_sweeps)?;
+        }
         Ok(rt)
     }
 
@@ -512,6 +518,7 @@ impl Runtime {
                 PcuKind::Root => {
                     let levels = self.robot.gammas.len();
                     self.robot.gammas.copy_from_slice(&t.gammas[..levels]);
+                    self.robot.sweeps = (t.sweeps, t.exhausted);
                 }
                 _ => {}
             }
@@ -573,7 +580,7 @@ impl Runtime {
 
     /// Sets the most sweeps a tick of bounds may run (ALGORITHM.md §12; at
     /// least 1, [`dpik_core::Root::MAX_SWEEPS`] unless set): a tick that
-    /// runs out moves at the last feasible point.
+    /// runs out moves at the last feasible point. 0 is refused.
     pub fn set_max_sweeps(&mut self, sweeps: u32) -> Result<()> {
         self.check_usable()?;
         self.command_and_ack(&[(0, Command::SetMaxSweeps(sweeps))], Self::refused_by)
@@ -686,6 +693,10 @@ impl Drive for Runtime {
         self.robot.at_bounds.clone()
     }
 
+    fn sweeps(&self) -> (u32, bool) {
+        self.robot.sweeps
+    }
+
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
         Runtime::set_reference(self, index, reference)
     }
@@ -715,6 +726,12 @@ fn check(options: &Options) -> Result<()> {
         return Err(Error::Value {
             what: "deadline (s), > 0 and at most 3600",
             value: options.deadline.as_secs_f64(),
+        });
+    }
+    if options.max_sweeps == 0 {
+        return Err(Error::Value {
+            what: "max sweeps, at least 1",
+            value: 0.0,
         });
     }
     if let Some(cpus) = &options.cpus {

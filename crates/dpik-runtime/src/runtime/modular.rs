@@ -569,6 +569,10 @@ impl Drive for Modular {
             .map_or_else(Vec::new, Drive::at_bounds)
     }
 
+    fn sweeps(&self) -> (u32, bool) {
+        self.runtime.as_ref().map_or((0, false), Drive::sweeps)
+    }
+
     fn set_reference(&mut self, index: usize, reference: Reference) -> Result<()> {
         if self.is_lost(index) {
             return Ok(());

@@ -61,6 +61,10 @@ pub struct Options {
     /// [`Error::Interrupted`](crate::Error::Interrupted) and what had started
     /// is shut down. `None`: those waits are bounded by their timeouts only.
     pub interrupt: Option<Interrupt>,
+    /// The most sweeps a tick of joint bounds may run (ALGORITHM.md §12;
+    /// at least 1): a tick that runs out moves at the last feasible point
+    /// and says so.
+    pub max_sweeps: u32,
 }
 
 /// A question a long wait asks now and then: "should I give up?" (Python
@@ -120,6 +124,7 @@ impl Default for Options {
             zenoh_listen: Vec::new(),
             zenoh_connect: Vec::new(),
             interrupt: None,
+            max_sweeps: dpik_core::Root::MAX_SWEEPS,
         }
     }
 }
