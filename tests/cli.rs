@@ -732,3 +732,96 @@ fn a_placement_beyond_the_process_limits_is_refused_before_it_starts() {
         assert_eq!(iceoryx2_files_of(pid), 0);
     }
 }
+
+/// `dpik run --scene --srdf`: the box on the hand's circle is drawn in the
+/// log, every tick's `/tick` carries the pairs near and the nearest
+/// distance — the distance dpik-model's geometry gives at that tick's
+/// logged positions — a pair that comes into penetration is an event, and
+/// the summary names the nearest pair.
+#[test]
+fn run_with_a_scene_measures_the_clearance_every_tick_and_draws_the_obstacles() {
+    use dpik::model::collision::{Geometry, Scene};
+    let _serial = serial();
+    let log = scratch("run.mcap");
+    let scene = log.with_file_name("box.toml");
+    std::fs::write(
+        &scene,
+        "[[obstacle]]\nname = \"box\"\nbox = [0.1, 0.1, 0.1]\nposition = [0.5, 0.2, 0.5]\n",
+    )
+    .unwrap();
+    let srdf = common::robots_dir().join("panda_description/srdf/panda.srdf");
+    let o = dpik(&[
+        "run",
+        &panda(),
+        "--task",
+        "panda_hand_tcp:position:0.4,0.2,0.5",
+        "--track",
+        "panda_hand_tcp:circle:0.1,0.5,0,1,0",
+        "--ticks",
+        "1000",
+        "--transport",
+        "sequential",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--srdf",
+        srdf.to_str().unwrap(),
+        "--collision-margin",
+        "0.02",
+        "--mcap",
+        log.to_str().unwrap(),
+    ]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
+    let line = (out.lines())
+        .find(|l| l.starts_with("clearance (measured, not kept"))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(
+        line.contains("within 20.0 mm") && line.contains(" and box at -"),
+        "{line}"
+    );
+    let l = Log::read(&log);
+    let boxes: Vec<_> = (l.topics["/scene"].iter())
+        .flat_map(|(_, m)| m["entities"].as_array().cloned().unwrap_or_default())
+        .filter(|e| e["id"] == "obstacle/box")
+        .collect();
+    assert!(!boxes.is_empty());
+    assert_eq!(boxes[0]["frame_id"], "panda_link0");
+    assert_eq!(boxes[0]["cubes"][0]["size"]["x"].as_f64(), Some(0.1));
+    // Each tick's figures are the geometry's at that tick's positions.
+    let robot = dpik::Structure::from_urdf_file(panda()).unwrap();
+    let g = Geometry::from_structure(&robot)
+        .unwrap()
+        .without_srdf_file(&srdf)
+        .unwrap()
+        .with_scene(Scene::from_toml_file(&scene).unwrap());
+    let ticks = &l.topics["/tick"];
+    let joints = &l.topics["/joint_states"];
+    assert_eq!(ticks.len(), joints.len());
+    let (mut near, mut deepest) = (0, 0.0f64);
+    for ((_, t), (_, j)) in ticks.iter().zip(joints).step_by(97) {
+        let q: Vec<f64> = (j["joints"].as_array().unwrap().iter())
+            .map(|x| x["position"].as_f64().unwrap())
+            .collect();
+        let c = g.clearance(&robot, &q, 0.02).unwrap();
+        assert_eq!(t["pairs_near"].as_u64(), Some(c.near as u64), "{t}");
+        let logged = t["min_distance"].as_f64();
+        let want = c.nearest.map(|p| p.distance);
+        assert_eq!(logged.is_some(), want.is_some(), "{t}");
+        if let (Some(a), Some(b)) = (logged, want) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+            deepest = deepest.min(b);
+        }
+        near += c.near;
+    }
+    assert!(
+        near > 0 && deepest < 0.0,
+        "{near} pairs near, deepest {deepest}"
+    );
+    let contacts = l.events("contact");
+    assert!(
+        contacts
+            .iter()
+            .any(|e| e["message"].as_str().unwrap().contains("in penetration")),
+        "{contacts:?}"
+    );
+}

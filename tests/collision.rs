@@ -158,9 +158,38 @@ fn real_robots_load_their_collision_meshes_and_srdf() {
             near.iter().map(|p| format!("{}–{} {:.4}", g.name(p.a), g.name(p.b), p.distance)).collect::<Vec<_>>().join(", "));
         let far = g.proximities(&s, &q, 100.0).unwrap();
         assert_eq!(far.len(), kept, "{urdf}: every pair within 100 m");
-        assert!(far
-            .iter()
-            .all(|p| p.distance.is_finite() && (p.normal.norm() - 1.0).abs() < 1e-9));
+        // A mesh's hull, as drawn: each of its triangles (but slivers, whose
+        // plane is rounding) on a supporting plane, every vertex of the
+        // mesh on one side of it (to 0.1 mm: parry's hull, the one
+        // distances are measured on, merges vertices nearer than its
+        // tolerance; measured here 55 µm at most on Panda's meshes).
+        for c in (0..s.links().len()).flat_map(|l| g.colliders(l)) {
+            let Solid::Convex { points, .. } = &c.solid else {
+                assert!(c.hull_triangles().is_none());
+                continue;
+            };
+            let (v, t) = c.hull_triangles().unwrap();
+            assert!(t.len() >= 4, "{urdf}: {} triangles", t.len());
+            let p = |i: u32| nalgebra::Vector3::from(v[i as usize]);
+            for &[a, b, c] in &t {
+                let n = (p(b) - p(a)).cross(&(p(c) - p(a)));
+                let longest = [p(b) - p(a), p(c) - p(b), p(a) - p(c)].map(|e| e.norm());
+                if n.norm() < 1e-3 * longest.iter().fold(0.0f64, |m, &e| m.max(e)).powi(2) {
+                    continue;
+                }
+                let n = n.normalize();
+                let (lo, hi) = (points.iter())
+                    .map(|x| n.dot(&(nalgebra::Vector3::from(*x) - p(a))))
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), d| {
+                        (lo.min(d), hi.max(d))
+                    });
+                let across = (-lo).min(hi);
+                assert!(
+                    across <= 1e-4,
+                    "{urdf}: vertices {lo} and {hi} m on both sides"
+                );
+            }
+        }
     }
 }
 

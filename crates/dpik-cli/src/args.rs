@@ -379,9 +379,27 @@ pub struct RunArgs {
     /// The relative tasks of `--relative`, parsed.
     #[arg(skip)]
     pub relatives: Vec<RelativeArg>,
+    /// Fixed obstacles, a TOML file of [[obstacle]] tables: drawn in the
+    /// log and the live view, and the robot's distance to them measured
+    /// every tick (see --collision-margin).
+    #[arg(long, value_name = "FILE.toml", conflicts_with = "modules")]
+    pub scene: Option<PathBuf>,
+    /// Leave out the self-collision pairs an SRDF disables; the others are
+    /// measured every tick (see --collision-margin).
+    #[arg(long, value_name = "FILE.srdf", conflicts_with = "modules")]
+    pub srdf: Option<PathBuf>,
+    /// With --scene or --srdf: pairs nearer than this (m) count as near,
+    /// every tick (logged in /tick, summed up at the end). Distances are
+    /// measured, not yet kept: the tick has no collision rows.
+    #[arg(long, value_name = "M", value_parser = non_negative,
+          default_value_t = COLLISION_MARGIN, conflicts_with = "modules")]
+    pub collision_margin: f64,
     #[command(flatten)]
     pub options: RunOptions,
 }
+
+/// The distance (m) within which `run` and `inspect` count pairs as near.
+pub const COLLISION_MARGIN: f64 = 0.05;
 
 /// A relative task as given by `--relative A B KIND[:VALUES]`.
 #[derive(Clone, Debug, PartialEq)]
@@ -443,7 +461,8 @@ pub struct InspectArgs {
     #[arg(long, value_name = "FILE.toml")]
     pub scene: Option<PathBuf>,
     /// The distance (m) within which pairs are listed.
-    #[arg(long, value_name = "M", default_value_t = 0.05)]
+    #[arg(long, value_name = "M", value_parser = non_negative,
+          default_value_t = COLLISION_MARGIN)]
     pub collision_margin: f64,
 }
 

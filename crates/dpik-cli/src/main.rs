@@ -150,7 +150,15 @@ fn run(a: args::RunArgs) -> dpik::Result<Outcome> {
         (None, None) => Structure::default_robot(),
     };
     let quiet = a.options.quiet;
-    let plan = Plan::from_args(robot, &a.tasks, &a.relatives, &a.tracks, a.options)?;
+    let watch = match (&a.scene, &a.srdf) {
+        (None, None) => None,
+        (scene, srdf) => Some((
+            geometry(&robot, srdf.as_deref(), scene.as_deref())?.0,
+            a.collision_margin,
+        )),
+    };
+    let mut plan = Plan::from_args(robot, &a.tasks, &a.relatives, &a.tracks, a.options)?;
+    plan.watch = watch;
     if !quiet {
         describe(&plan.robot, &plan.tasks);
     }
@@ -232,6 +240,7 @@ fn demo(d: args::DemoArgs) -> dpik::Result<Outcome> {
         println!("demo: both hands reach a pose, then each tracks a circle of 5 cm at 0.5 Hz");
     }
     let plan = Plan {
+        watch: None,
         robot,
         tasks,
         targets,
@@ -257,6 +266,7 @@ fn carry(a: RunOptions) -> dpik::Result<Outcome> {
         now.rotation,
     );
     let plan = Plan {
+        watch: None,
         tasks: vec![
             TaskSpec::new("left_hand", Task::of(TaskKind::Pose)),
             TaskSpec::rigid("right_hand", "left_hand"),
@@ -303,6 +313,7 @@ fn priorities(a: RunOptions) -> dpik::Result<Outcome> {
     let out = right.translation.vector - chest.translation.vector;
     let far = right.translation.vector + out.normalize() * 0.3;
     let plan = Plan {
+        watch: None,
         tasks: vec![
             TaskSpec::new("left_hand", task_at(0, "left_hand", TaskKind::Pose, 1)?),
             TaskSpec::new(
@@ -467,7 +478,7 @@ fn split(a: &args::SplitArgs) -> dpik::Result<()> {
 fn inspect(a: &InspectArgs) -> dpik::Result<()> {
     let s = load(&a.urdf)?;
     let geometry = (a.collisions || a.srdf.is_some() || a.scene.is_some())
-        .then(|| geometry(&s, a))
+        .then(|| geometry(&s, a.srdf.as_deref(), a.scene.as_deref()))
         .transpose()?;
     let net = s.network();
     let specs = (a.tasks.iter().enumerate())
@@ -538,19 +549,21 @@ fn inspect(a: &InspectArgs) -> dpik::Result<()> {
     Ok(())
 }
 
-/// The collision geometry `dpik inspect` was asked for, and how many
-/// pairs it had before the SRDF.
+/// The collision geometry of `s` with the pairs an SRDF disables left out
+/// and a scene's obstacles, each if given, and how many pairs it had
+/// before the SRDF.
 fn geometry(
     s: &dpik::Structure,
-    a: &InspectArgs,
+    srdf: Option<&std::path::Path>,
+    scene: Option<&std::path::Path>,
 ) -> dpik::Result<(dpik::model::collision::Geometry, usize)> {
     use dpik::model::collision::{Geometry, Scene};
     let mut g = Geometry::from_structure(s)?;
     let all = g.pairs().len();
-    if let Some(srdf) = &a.srdf {
+    if let Some(srdf) = srdf {
         g = g.without_srdf_file(srdf)?;
     }
-    if let Some(scene) = &a.scene {
+    if let Some(scene) = scene {
         g = g.with_scene(Scene::from_toml_file(scene)?);
     }
     Ok((g, all))

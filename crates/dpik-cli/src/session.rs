@@ -30,6 +30,9 @@ pub struct Plan {
     pub tracks: Vec<Option<TrackArg>>,
     pub start: Vec<f64>,
     pub options: RunOptions,
+    /// The collision geometry watched every tick, and the margin (m)
+    /// within which its pairs are near.
+    pub watch: Option<(dpik::model::collision::Geometry, f64)>,
 }
 
 impl Plan {
@@ -78,6 +81,7 @@ impl Plan {
             }
         }
         Ok(Plan {
+            watch: None,
             robot,
             tasks,
             targets,
@@ -415,6 +419,9 @@ fn session<D: Drive>(plan: &Plan, d: &mut D) -> dpik::Result<Outcome> {
         time: 0.0,
     };
     let mut d = Recorded::new(d, recorder.as_mut());
+    if let Some((g, margin)) = &plan.watch {
+        d = d.watching(g.clone(), &plan.robot, *margin)?;
+    }
     let done = Session::new(
         &mut d,
         &plan.robot,
@@ -422,6 +429,9 @@ fn session<D: Drive>(plan: &Plan, d: &mut D) -> dpik::Result<Outcome> {
         plan.options.control_loop(),
     )
     .and_then(|mut s| phases(plan, &mut s, &mut ctx).map(|()| s.outcome()));
+    if let (Some(c), Some((g, _)), false) = (d.clearance(), &plan.watch, quiet) {
+        println!("{}", clearance(c, g));
+    }
     // The log is finished whatever happened (the session stopped the robot
     // and noted why).
     ctx.finish(recorder)?;
@@ -566,5 +576,29 @@ fn sweeps(count: &dpik::runtime::SweepCount, ticks: u64) -> String {
         "; sweeps per tick {:.2} mean, {} max{out}",
         count.mean(ticks),
         count.max
+    )
+}
+
+/// The summary line of a run's clearance.
+fn clearance(c: &dpik::telemetry::ClearanceRun, g: &dpik::model::collision::Geometry) -> String {
+    let nearest = match c.nearest {
+        Some((p, tick)) => format!(
+            "; nearest: {} and {} at {:.1} mm (tick {tick})",
+            g.name(p.a),
+            g.name(p.b),
+            p.distance * 1e3
+        ),
+        None => String::new(),
+    };
+    let penetrating = match c.penetrating {
+        0 => String::new(),
+        n => format!("; {n} tick(s) ended in penetration"),
+    };
+    format!(
+        "clearance (measured, not kept: the tick has no collision rows): at most {} pair(s) \
+         within {:.1} mm (tick {}){nearest}{penetrating}",
+        c.most_near.0,
+        c.margin * 1e3,
+        c.most_near.1
     )
 }

@@ -574,6 +574,9 @@ pub enum EventKind {
     Left,
     /// A module alive was left out of the structure.
     Refused,
+    /// A pair of the robot's parts (two links, a link and an obstacle)
+    /// came into penetration, or none is any more.
+    Contact,
     /// Anything else worth a line.
     Note,
 }
@@ -590,6 +593,7 @@ impl EventKind {
             EventKind::Joined => "joined",
             EventKind::Left => "left",
             EventKind::Refused => "refused",
+            EventKind::Contact => "contact",
             EventKind::Note => "note",
         }
     }

@@ -34,6 +34,9 @@ mod schemas;
 mod telemetry;
 
 pub use error::{Error, Result};
+pub use recorder::ClearanceRun;
 pub use recorder::{Recorded, Recorder};
 pub use schemas::{RobotDescription, TaskState, TaskStates, Tick};
-pub use telemetry::{TaskLog, Telemetry, TickLog, DEFAULT_LIVE, FLUSH_EVERY, SCENE_EVERY};
+pub use telemetry::{
+    ClearanceLog, TaskLog, Telemetry, TickLog, DEFAULT_LIVE, FLUSH_EVERY, SCENE_EVERY,
+};

@@ -1,8 +1,9 @@
 //! What records a run: a [`Recorder`] sends a driver's every tick to a
 //! [`Telemetry`], [`Recorded`] is the driver it records.
 
-use crate::telemetry::{TaskLog, Telemetry, TickLog};
+use crate::telemetry::{ClearanceLog, TaskLog, Telemetry, TickLog};
 use dpik_core::{Pose, PoseError, Reference};
+use dpik_model::collision::{Clearance, Geometry, Proximity};
 use dpik_model::{Structure, TaskSpec};
 use dpik_runtime::{Drive, EventKind, ModuleEvent, Result};
 use std::time::{Duration, Instant};
@@ -76,7 +77,12 @@ impl Recorder {
         }
     }
 
-    fn after_tick<D: Drive + ?Sized>(&mut self, d: &D, dt: f64) -> Result<()> {
+    fn after_tick<D: Drive + ?Sized>(
+        &mut self,
+        d: &D,
+        dt: f64,
+        clearance: Option<ClearanceLog<'_>>,
+    ) -> Result<()> {
         self.tick += 1;
         let start = *self.started.get_or_insert_with(Instant::now);
         if dt > 0.0 {
@@ -121,6 +127,7 @@ impl Recorder {
             latency_us: d.latency_us(),
             tasks: &tasks,
             at_bounds: &at_bounds,
+            clearance,
         })?)
     }
 }
@@ -134,6 +141,50 @@ pub struct Recorded<'a, D: Drive + ?Sized> {
     recorder: Option<&'a mut Recorder>,
     /// The driver's changes at the last tick, until [`Drive::changes`].
     changes: Vec<ModuleEvent>,
+    /// The collision geometry it watches, if any.
+    watch: Option<Watch>,
+}
+
+/// A robot's collision geometry watched tick by tick: the pairs nearer
+/// than a margin at the positions each tick ends at.
+struct Watch {
+    geometry: Geometry,
+    structure: Structure,
+    margin: f64,
+    run: ClearanceRun,
+}
+
+/// How near a run's parts came (its robot's links, to each other and to
+/// its scene's obstacles), measured at the positions each tick ended at.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ClearanceRun {
+    /// The margin (m): a pair nearer than this is near.
+    pub margin: f64,
+    /// Ticks watched.
+    pub ticks: u64,
+    /// The most pairs near in one tick, and the first tick with that many.
+    pub most_near: (usize, u64),
+    /// The nearest any pair came, and its tick (none: no pair was near).
+    pub nearest: Option<(Proximity, u64)>,
+    /// Ticks that ended with a pair in penetration.
+    pub penetrating: u64,
+}
+
+impl ClearanceRun {
+    fn add(&mut self, c: &Clearance) {
+        self.ticks += 1;
+        if c.near > self.most_near.0 {
+            self.most_near = (c.near, self.ticks);
+        }
+        if let Some(p) = c.nearest {
+            if self.nearest.is_none_or(|(n, _)| p.distance < n.distance) {
+                self.nearest = Some((p, self.ticks));
+            }
+            if p.distance < 0.0 {
+                self.penetrating += 1;
+            }
+        }
+    }
 }
 
 impl<'a, D: Drive + ?Sized> Recorded<'a, D> {
@@ -143,7 +194,46 @@ impl<'a, D: Drive + ?Sized> Recorded<'a, D> {
             drive,
             recorder,
             changes: Vec::new(),
+            watch: None,
         }
+    }
+
+    /// Watches the collision geometry `geometry` of `structure` (the robot
+    /// driven): after every tick, the pairs nearer than `margin` (m, finite
+    /// and ≥ 0) at the positions it ended at, logged with the tick where
+    /// it is recorded (an event when a pair comes into penetration) and
+    /// summed up in [`Recorded::clearance`]. Its scene's obstacles are
+    /// drawn with the robot.
+    pub fn watching(
+        mut self,
+        geometry: Geometry,
+        structure: &Structure,
+        margin: f64,
+    ) -> Result<Recorded<'a, D>> {
+        if !(margin.is_finite() && margin >= 0.0) {
+            return Err(dpik_runtime::Error::Value {
+                what: "collision margin (m), finite and >= 0",
+                value: margin,
+            });
+        }
+        if let Some(r) = self.recorder.as_deref_mut() {
+            r.telemetry.set_obstacles(geometry.scene());
+        }
+        self.watch = Some(Watch {
+            geometry,
+            structure: structure.clone(),
+            margin,
+            run: ClearanceRun {
+                margin,
+                ..ClearanceRun::default()
+            },
+        });
+        Ok(self)
+    }
+
+    /// How near the robot's parts came so far, where it watches them.
+    pub fn clearance(&self) -> Option<&ClearanceRun> {
+        self.watch.as_ref().map(|w| &w.run)
     }
 
     /// Takes the driver's changes of the robot and logs them (also when the
@@ -171,8 +261,24 @@ impl<D: Drive + ?Sized> Drive for Recorded<'_, D> {
         let ticked = self.drive.tick(dt);
         self.take_changes()?;
         ticked?;
+        let mut clearance = None;
+        if let Some(w) = &mut self.watch {
+            let q = self.drive.positions();
+            let c = (w.geometry.clearance(&w.structure, &q, w.margin))
+                .map_err(dpik_runtime::Error::Model)?;
+            w.run.add(&c);
+            clearance = Some(c);
+        }
+        let log = match (&self.watch, &clearance) {
+            (Some(w), Some(c)) => Some(ClearanceLog {
+                near: c.near,
+                nearest: (c.nearest)
+                    .map(|p| (w.geometry.name(p.a), w.geometry.name(p.b), p.distance)),
+            }),
+            _ => None,
+        };
         match &mut self.recorder {
-            Some(r) => r.after_tick(&*self.drive, dt),
+            Some(r) => r.after_tick(&*self.drive, dt, log),
             None => Ok(()),
         }
     }

@@ -1,10 +1,12 @@
-//! The robot as Foxglove draws it (`/scene`).
+//! The robot and its obstacles as Foxglove draws them (`/scene`).
 
 use crate::schemas::{pose, vector};
 use dpik_core::Pose;
+use dpik_model::collision::{Scene, Solid};
 use dpik_model::structure::{Shape, Structure};
 use foxglove::schemas::{
-    Color, CubePrimitive, CylinderPrimitive, SceneEntity, SceneUpdate, SpherePrimitive,
+    Color, CubePrimitive, CylinderPrimitive, Point3, SceneEntity, SceneUpdate, SpherePrimitive,
+    TriangleListPrimitive,
 };
 use nalgebra::UnitQuaternion;
 
@@ -124,4 +126,93 @@ fn capsules(
             color,
         });
     }
+}
+
+/// A scene's obstacles as Foxglove draws them: an entity each in the world
+/// frame (`frame`, the root link's), orange, its solid as primitives (a
+/// capsule as a cylinder and two spheres, a half-space as a 4 m square
+/// slab 1 mm thick under its plane, a mesh as its convex hull's
+/// triangles).
+pub(crate) fn obstacles(scene: &Scene, frame: &str) -> Vec<SceneEntity> {
+    let orange = Some(Color {
+        r: 0.95,
+        g: 0.55,
+        b: 0.15,
+        a: 0.6,
+    });
+    let mut out = Vec::with_capacity(scene.obstacles().len());
+    for o in scene.obstacles() {
+        let mut e = SceneEntity {
+            frame_id: frame.to_string(),
+            id: format!("obstacle/{}", o.name),
+            frame_locked: true,
+            ..Default::default()
+        };
+        let at = o.collider.origin;
+        let placed = |offset: Pose| Some(pose(&(at * offset)));
+        let z = |h: f64| Pose::from_parts([0.0, 0.0, h].into(), nalgebra::Rotation3::identity());
+        match &o.collider.solid {
+            Solid::Box { size } => e.cubes.push(CubePrimitive {
+                pose: placed(Pose::identity()),
+                size: Some(vector(&(*size).into())),
+                color: orange,
+            }),
+            Solid::Sphere { radius } => e.spheres.push(SpherePrimitive {
+                pose: placed(Pose::identity()),
+                size: Some(vector(&[2.0 * radius; 3].into())),
+                color: orange,
+            }),
+            Solid::Cylinder { radius, length } | Solid::Capsule { radius, length } => {
+                e.cylinders.push(CylinderPrimitive {
+                    pose: placed(Pose::identity()),
+                    size: Some(vector(&[2.0 * radius, 2.0 * radius, *length].into())),
+                    bottom_scale: 1.0,
+                    top_scale: 1.0,
+                    color: orange,
+                });
+                if matches!(o.collider.solid, Solid::Capsule { .. }) {
+                    for h in [-length / 2.0, length / 2.0] {
+                        e.spheres.push(SpherePrimitive {
+                            pose: placed(z(h)),
+                            size: Some(vector(&[2.0 * radius; 3].into())),
+                            color: orange,
+                        });
+                    }
+                }
+            }
+            Solid::HalfSpace { normal } => {
+                let n = nalgebra::Vector3::from(*normal).normalize();
+                let turn = UnitQuaternion::rotation_between(&nalgebra::Vector3::z(), &n)
+                    .unwrap_or_else(|| {
+                        UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0)
+                    });
+                let slab = Pose::from_parts((-0.0005 * n).into(), turn.to_rotation_matrix());
+                e.cubes.push(CubePrimitive {
+                    pose: placed(slab),
+                    size: Some(vector(&[4.0, 4.0, 0.001].into())),
+                    color: orange,
+                });
+            }
+            _ => {
+                if let Some((vertices, triangles)) = o.collider.hull_triangles() {
+                    let points = (triangles.iter().flatten())
+                        .filter_map(|&i| vertices.get(i as usize))
+                        .map(|p| Point3 {
+                            x: p[0],
+                            y: p[1],
+                            z: p[2],
+                        })
+                        .collect();
+                    e.triangles.push(TriangleListPrimitive {
+                        pose: placed(Pose::identity()),
+                        points,
+                        color: orange,
+                        ..Default::default()
+                    });
+                }
+            }
+        }
+        out.push(e);
+    }
+    out
 }

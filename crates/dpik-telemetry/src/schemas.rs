@@ -60,6 +60,12 @@ mod derived {
         /// Joints held at a bound of their q̇ (a position or speed limit,
         /// ALGORITHM.md §12).
         pub at_bound: u32,
+        /// Where the run watches its collision geometry: the pairs (of
+        /// links, of a link and an obstacle) nearer than its margin.
+        pub pairs_near: Option<u32>,
+        /// Where it watches: the distance of the nearest of them (m,
+        /// negative in penetration; none when no pair is near).
+        pub min_distance: Option<f64>,
     }
 
     /// The robot's URDF (`/robot_description`).

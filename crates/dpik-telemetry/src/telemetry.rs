@@ -1,12 +1,13 @@
 //! The MCAP log and the live view of a run: the sinks of its channels.
 
 use crate::error::{Error, Result};
-use crate::scene::scene;
+use crate::scene::{obstacles, scene};
 use crate::schemas::{
     level, pose, quaternion, timestamp, vector, Channels, RobotDescription, TaskState, TaskStates,
     Tick,
 };
 use dpik_core::{Pose, PoseError};
+use dpik_model::collision::Scene;
 use dpik_model::structure::Structure;
 use dpik_runtime::EventKind;
 use foxglove::schemas::{
@@ -69,6 +70,19 @@ pub struct TickLog<'a> {
     /// Joints (indices in `q`) held at a bound of their `q̇` at the end of
     /// this tick (ALGORITHM.md §12).
     pub at_bounds: &'a [usize],
+    /// Where the run watches its collision geometry: the pairs near.
+    pub clearance: Option<ClearanceLog<'a>>,
+}
+
+/// What one tick logs of the robot's clearance: how many pairs are nearer
+/// than the run's margin, and the nearest.
+#[derive(Clone, Copy, Debug)]
+pub struct ClearanceLog<'a> {
+    /// The pairs nearer than the margin.
+    pub near: usize,
+    /// The nearest pair's parts (a link, a link or an obstacle) and their
+    /// distance (m; negative in penetration).
+    pub nearest: Option<(&'a str, &'a str, f64)>,
 }
 
 /// The MCAP log and the live view of a run (either or both).
@@ -85,6 +99,10 @@ pub struct Telemetry {
     near_singular: Vec<(usize, u32)>,
     /// The joints held at a bound in the last tick logged.
     at_bounds: Vec<usize>,
+    /// The scene's obstacles, drawn with the robot.
+    obstacles: Vec<SceneEntity>,
+    /// A pair was in penetration in the last tick logged.
+    penetrating: bool,
     messages: u64,
     /// Dropped last: the channels and sinks belong to it.
     _ctx: Arc<Context>,
@@ -142,6 +160,8 @@ impl Telemetry {
             messages: 0,
             near_singular: Vec::new(),
             at_bounds: Vec::new(),
+            obstacles: Vec::new(),
+            penetrating: false,
             _ctx: ctx,
         };
         t.send_scene(start_ns);
@@ -180,6 +200,7 @@ impl Telemetry {
             .collect();
         self.root = structure.root_link().to_string();
         self.scene = scene(structure);
+        self.scene.entities.extend(self.obstacles.iter().cloned());
         self.scene.deletions = vec![SceneEntityDeletion {
             timestamp: Some(timestamp(ns)),
             r#type: scene_entity_deletion::Type::All as i32,
@@ -187,6 +208,17 @@ impl Telemetry {
         }];
         self.send_scene(ns);
         self.scene.deletions.clear();
+    }
+
+    /// The obstacles of `scene` are drawn with the robot from now on (in
+    /// the world frame, the root link's).
+    pub fn set_obstacles(&mut self, scene: &Scene) {
+        self.scene
+            .entities
+            .retain(|e| !e.id.starts_with("obstacle/"));
+        self.obstacles = obstacles(scene, &self.root);
+        self.scene.entities.extend(self.obstacles.iter().cloned());
+        self.send_scene(self.start_ns);
     }
 
     /// The objects the relative tasks' links hold, at the tick of `t`: per
@@ -344,8 +376,23 @@ impl Telemetry {
             near_singular: t.near_singular.len() as u32,
             latency_us: t.latency_us,
             at_bound: t.at_bounds.len() as u32,
+            pairs_near: t.clearance.map(|c| c.near as u32),
+            min_distance: t.clearance.and_then(|c| c.nearest).map(|(_, _, d)| d),
         };
         c.tick.log_with_time(&tick, ns);
+        if let Some(c) = t.clearance {
+            let nearest = c.nearest.filter(|&(_, _, d)| d < 0.0);
+            if nearest.is_some() != self.penetrating {
+                self.penetrating = nearest.is_some();
+                let message = match nearest {
+                    Some((a, b, d)) => {
+                        format!("{a} and {b} in penetration ({:.1} mm deep)", -d * 1e3)
+                    }
+                    None => "no pair in penetration".to_string(),
+                };
+                self.event(t.time, EventKind::Contact, &message)?;
+            }
+        }
         if t.at_bounds != self.at_bounds.as_slice() {
             self.at_bounds = t.at_bounds.to_vec();
             let joints: Vec<&str> = (t.at_bounds.iter())

@@ -13,7 +13,7 @@ mod solid;
 mod urdf;
 
 pub use scene::{Obstacle, Scene};
-pub use solid::{Collider, Solid};
+pub use solid::{Collider, Solid, Triangles};
 
 use crate::error::{Error, Result};
 use crate::qp::Row;
@@ -60,6 +60,17 @@ pub struct Proximity {
     pub point_b: Vector3<f64>,
     /// The unit normal from `a` towards `b` (world frame).
     pub normal: Vector3<f64>,
+}
+
+/// How near a robot's parts are at one configuration: how many pairs (of
+/// links, and of a link and an obstacle) are nearer than a distance, and
+/// the nearest of them.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Clearance {
+    /// The pairs nearer than the distance asked for.
+    pub near: usize,
+    /// The nearest of them (its distance negative in penetration).
+    pub nearest: Option<Proximity>,
 }
 
 /// The velocity damper (ALGORITHM.md §12; Faverjon and Tournassoud, in
@@ -404,6 +415,20 @@ impl Geometry {
             },
         )?;
         Ok(out)
+    }
+
+    /// The pairs nearer than `within` (m, ≥ 0) at positions `q`, and the
+    /// nearest ([`Geometry::proximities`], counted).
+    pub fn clearance(&self, structure: &Structure, q: &[f64], within: f64) -> Result<Clearance> {
+        let found = self.proximities(structure, q, within)?;
+        let nearest = found
+            .iter()
+            .min_by(|x, y| x.distance.total_cmp(&y.distance))
+            .copied();
+        Ok(Clearance {
+            near: found.len(),
+            nearest,
+        })
     }
 
     /// The velocity damper's rows at `q` (see [`Damper`]): for every pair

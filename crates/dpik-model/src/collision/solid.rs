@@ -131,6 +131,10 @@ impl Solid {
     }
 }
 
+/// A triangle mesh: its vertices (m), and per triangle three indices into
+/// them.
+pub type Triangles = (Vec<[f64; 3]>, Vec<[u32; 3]>);
+
 /// A solid placed in a frame: a link's (its URDF `<collision>` origin) or
 /// the world's (an obstacle).
 #[derive(Clone)]
@@ -179,6 +183,21 @@ impl Collider {
 
     pub(crate) fn parry(&self) -> &SharedShape {
         &self.shape
+    }
+
+    /// A convex mesh's hull as triangles in the collider's frame; `None`
+    /// for any other solid.
+    pub fn hull_triangles(&self) -> Option<Triangles> {
+        let hull = self.shape.as_convex_polyhedron()?;
+        let (vertices, triangles) = hull.to_trimesh();
+        let vertices = vertices
+            .into_iter()
+            .map(|v| {
+                let p = self.offset.transform_point(v);
+                [p.x, p.y, p.z]
+            })
+            .collect();
+        Some((vertices, triangles))
     }
 }
 
