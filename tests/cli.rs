@@ -322,7 +322,10 @@ fn an_unreachable_target_ends_with_exit_code_3() {
         "1",
     ]);
     let out = text(&o).0;
-    assert!(out.contains("UNREACHABLE"), "{out}");
+    assert!(
+        out.contains("UNREACHABLE (at its least-squares best pose; joints at up to "),
+        "{out}"
+    );
     // Pressed against its limits, the arm's ticks need more than one sweep:
     // with one, they move at their last feasible point, and say so.
     assert!(out.contains("sweeps per tick 1.00 mean, 1 max, "), "{out}");

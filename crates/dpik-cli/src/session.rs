@@ -468,11 +468,15 @@ fn phases<D: Drive>(plan: &Plan, s: &mut Session<'_, D>, ctx: &mut Ctx<'_>) -> d
             println!(
                 "{} after {} ticks ({:.3} s); {} joint-tick(s) at a bound{}",
                 if r.converged {
-                    "reached"
+                    "reached".to_string()
                 } else if r.unreachable {
-                    "UNREACHABLE (the robot rests at its least-squares best pose)"
+                    format!(
+                        "UNREACHABLE (at its least-squares best pose; joints at up to {:.3} \
+                         rad/s in the last tick)",
+                        r.speed
+                    )
                 } else {
-                    "NOT reached (out of ticks)"
+                    "NOT reached (out of ticks)".to_string()
                 },
                 r.ticks,
                 r.ticks as f64 * dt,

@@ -803,9 +803,10 @@ impl PyRuntime {
     /// ran; the feedback is bounded to `max_speed` m/s and `max_rate` rad/s
     /// (None: unbounded). The defaults are dpik's, the same as the CLI's
     /// (`dpik run --help`). Returns a dict: `ticks`, `position_error`
-    /// (m), `orientation_error` (rad), `converged`, `unreachable`, `held`
-    /// (joint-ticks that ended with a joint held at a bound) and per task (`tasks`) its
-    /// errors, `reached` and the tick it was reached at.
+    /// (m), `orientation_error` (rad), `converged`, `unreachable`, `speed`
+    /// (the largest joint speed of the last tick), `held` (joint-ticks that
+    /// ended with a joint held at a bound), `sweeps` and per task (`tasks`)
+    /// its errors, `reached` and the tick it was reached at.
     /// Ctrl-C stops the robot (every joint at zero velocity) and raises
     /// `KeyboardInterrupt`.
     #[pyo3(signature = (
@@ -869,6 +870,7 @@ impl PyRuntime {
         d.set_item("orientation_error", r.orientation_error)?;
         d.set_item("converged", r.converged)?;
         d.set_item("unreachable", r.unreachable)?;
+        d.set_item("speed", r.speed)?;
         d.set_item("held", r.held)?;
         d.set_item("sweeps", sweeps(py, &r.sweeps, r.ticks)?)?;
         let tasks = self.task_dicts(py, &r.tasks, |d, t| {

@@ -68,7 +68,10 @@ def test_an_unreachable_target_is_reported_and_limits_hold(robots):
         rt.set_positions(bent_panda(robot))
         r = rt.reach([goal], max_ticks=20000, max_speed=0.5, max_rate=1.0, tol=1e-5)
         q = rt.positions
+        assert r["speed"] == np.abs(rt.velocities).max()
     assert not r["converged"] and r["unreachable"], r
+    # Damped enough, the stretched arm rests at its best pose.
+    assert r["speed"] < 0.1, r
     assert r["tasks"][0]["link"] == "panda_hand_tcp" and not r["tasks"][0]["reached"]
     finite = robot.lower_limits < robot.upper_limits
     assert np.all(q[finite] >= robot.lower_limits[finite]) and np.all(q[finite] <= robot.upper_limits[finite])

@@ -247,10 +247,16 @@ pub struct Reached {
     pub orientation_error: f64,
     /// Every task within tolerance.
     pub converged: bool,
-    /// Not converged, and the robot came to rest: the targets are out of
-    /// reach (of the workspace, or of the joint limits); it rests at the
-    /// least-squares best pose.
+    /// Not converged, and the errors stopped improving: the targets are
+    /// out of reach (of the workspace, or of the joint limits); the robot
+    /// is at its least-squares best pose, at rest unless `speed` says
+    /// otherwise.
     pub unreachable: bool,
+    /// The largest joint speed of the last tick (rad/s or m/s): near 0
+    /// where the robot rests. Near a singularity with little damping the
+    /// exact tick may move joints back and forth at their speed limits
+    /// while the errors stay put.
+    pub speed: f64,
     /// Per task, in the order given.
     pub tasks: Vec<TaskOutcome>,
     /// Joint-ticks that ended with a joint held at a bound of its q̇.
@@ -407,6 +413,10 @@ pub fn reach(
         orientation_error: left.orientation,
         converged,
         unreachable: unreachable && !converged,
+        speed: drive
+            .velocities()
+            .iter()
+            .fold(0.0, |m: f64, v| m.max(v.abs())),
         tasks,
         held,
         sweeps,

@@ -405,6 +405,10 @@ class Reached(TypedDict):
     orientation_error: float
     converged: bool
     unreachable: bool
+    speed: float
+    """The largest joint speed of the last tick (rad/s or m/s): near 0
+    where the robot rests; an out-of-reach target near a singularity with
+    little damping may keep joints moving back and forth."""
     held: int
     sweeps: Sweeps
     tasks: list[TaskOutcome]
