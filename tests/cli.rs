@@ -262,24 +262,32 @@ fn the_summary_names_the_placement_and_the_transport_of_its_edges() {
     }
 }
 
-#[test]
-fn run_reaches_a_panda_target_tracks_a_circle_and_logs_it() {
-    let _serial = serial();
-    let log = scratch("panda.mcap");
-    let o = dpik(&[
+/// `dpik run` of Panda's hand to a point, then around a circle for `ticks`
+/// ticks, on the sequential executor, with the arguments `extra`.
+fn panda_circle(ticks: u32, extra: &[&str]) -> Output {
+    let ticks = ticks.to_string();
+    let mut args = vec![
         "run",
-        &panda(),
         "--task",
         "panda_hand_tcp:position:0.4,0.2,0.5",
         "--track",
         "panda_hand_tcp:circle:0.1,0.5,0,1,0",
         "--ticks",
-        "3000",
+        &ticks,
         "--transport",
         "sequential",
-        "--mcap",
-        log.to_str().unwrap(),
-    ]);
+    ];
+    let robot = panda();
+    args.insert(1, &robot);
+    args.extend_from_slice(extra);
+    dpik(&args)
+}
+
+#[test]
+fn run_reaches_a_panda_target_tracks_a_circle_and_logs_it() {
+    let _serial = serial();
+    let log = scratch("panda.mcap");
+    let o = panda_circle(3000, &["--mcap", log.to_str().unwrap()]);
     let (out, err) = text(&o);
     assert!(o.status.success(), "{out}\n{err}");
     assert!(out.contains("reached after"), "{out}");
@@ -753,26 +761,19 @@ fn run_with_a_scene_measures_the_clearance_every_tick_and_draws_the_obstacles() 
     )
     .unwrap();
     let srdf = common::robots_dir().join("panda_description/srdf/panda.srdf");
-    let o = dpik(&[
-        "run",
-        &panda(),
-        "--task",
-        "panda_hand_tcp:position:0.4,0.2,0.5",
-        "--track",
-        "panda_hand_tcp:circle:0.1,0.5,0,1,0",
-        "--ticks",
-        "1000",
-        "--transport",
-        "sequential",
-        "--scene",
-        scene.to_str().unwrap(),
-        "--srdf",
-        srdf.to_str().unwrap(),
-        "--collision-margin",
-        "0.02",
-        "--mcap",
-        log.to_str().unwrap(),
-    ]);
+    let o = panda_circle(
+        1000,
+        &[
+            "--scene",
+            scene.to_str().unwrap(),
+            "--srdf",
+            srdf.to_str().unwrap(),
+            "--collision-margin",
+            "0.02",
+            "--mcap",
+            log.to_str().unwrap(),
+        ],
+    );
     let (out, err) = text(&o);
     assert!(o.status.success(), "{out}\n{err}");
     let line = (out.lines())
