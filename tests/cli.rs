@@ -235,6 +235,12 @@ fn the_default_command_runs_the_demo_over_iceoryx2() {
     assert!(o.status.success(), "{out}\n{err}");
     // Quiet also when the output is not a terminal (here, a pipe).
     assert!(out.is_empty() && err.is_empty(), "{out}\n{err}");
+    // Nothing left in the temp folder: the run's iceoryx2 folder is gone,
+    // and the folder of every runtime's with it unless another has one.
+    let base = std::env::temp_dir().join("dpik-iceoryx2");
+    if let Ok(d) = std::fs::read_dir(&base) {
+        assert!(d.count() > 0, "{} left empty", base.display());
+    }
 }
 
 #[test]

@@ -115,7 +115,7 @@ impl Iceoryx2 {
             COUNT.fetch_add(1, Ordering::Relaxed)
         );
         let root = base_dir().join(&tag);
-        std::fs::create_dir_all(&root).map_err(|source| TransportError::Io {
+        make_dir(&root).map_err(|source| TransportError::Io {
             path: root.clone(),
             source,
         })?;
@@ -165,7 +165,7 @@ impl Iceoryx2 {
             path: root.join(MEMBER_LOCK),
             source,
         };
-        std::fs::create_dir_all(&root).map_err(io)?;
+        make_dir(&root).map_err(io)?;
         let member = std::fs::OpenOptions::new()
             .create(true)
             .truncate(false)
@@ -535,8 +535,29 @@ fn sweep_dead() {
     }
 }
 
+/// Makes a runtime's folder `root` in the base folder. A runtime that ends
+/// removes the base folder when it leaves it empty, maybe between this
+/// one's making of the base and of `root`: then again.
+fn make_dir(root: &std::path::Path) -> std::io::Result<()> {
+    let mut made = std::fs::create_dir_all(root);
+    for _ in 0..3 {
+        match &made {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                made = std::fs::create_dir_all(root);
+            }
+            _ => break,
+        }
+    }
+    made
+}
+
+/// Removes a runtime's folder and shared memory, and the base folder if no
+/// other runtime's is left in it (nothing of dpik stays in the temp
+/// folder).
 fn remove_files(tag: &str, root: &std::path::Path) {
     let _ = std::fs::remove_dir_all(root);
+    // Fails, as it should, while another runtime has its folder there.
+    let _ = std::fs::remove_dir(base_dir());
     let prefix = format!("dpik_{}_", tag.replace('-', "_"));
     if let Ok(entries) = std::fs::read_dir(SHM) {
         for e in entries.flatten() {
