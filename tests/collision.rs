@@ -596,3 +596,78 @@ fn the_constrained_reference_keeps_panda_off_a_box_in_closed_loop() {
         "the hand did not pass through the box: {end:?}"
     );
 }
+
+/// A link's rows against the obstacles from its own pose alone (what its
+/// PCU computes, ALGORITHM.md §12) are the centralized rows: the same
+/// points and bounds, and `cᵀ V_link = aᵀ q̇` for any `q̇`, `V_link` the
+/// link's spatial twist — on Panda among a box, a ball and the floor, at
+/// random configurations.
+#[test]
+fn a_links_obstacle_rows_from_its_own_pose_are_the_centralized_rows() {
+    use dpik::model::collision::{Damper, Part};
+    let s = robot("panda_description/urdf/panda.urdf");
+    let mut scene = Scene::new();
+    scene
+        .add(
+            "box",
+            Solid::Box {
+                size: [0.3, 0.3, 0.3],
+            },
+            at(0.45, 0.0, 0.45),
+        )
+        .unwrap();
+    scene
+        .add("ball", Solid::Sphere { radius: 0.1 }, at(0.0, 0.4, 0.6))
+        .unwrap();
+    scene
+        .add(
+            "floor",
+            Solid::HalfSpace {
+                normal: [0.0, 0.0, 1.0],
+            },
+            at(0.0, 0.0, 0.0),
+        )
+        .unwrap();
+    let g = Geometry::from_structure(&s).unwrap().with_scene(scene);
+    let damper = Damper {
+        influence: 0.3,
+        ..Damper::default()
+    };
+    let mut rng = common::Lcg(11);
+    let mut compared = 0;
+    for _ in 0..40 {
+        let q: Vec<f64> = (s.neutral().iter())
+            .map(|q0| q0 + 0.6 * rng.sym())
+            .collect();
+        let v: Vec<f64> = (0..s.dof()).map(|_| rng.sym()).collect();
+        let v = nalgebra::DVector::from_vec(v);
+        let poses = s.forward_kinematics(&q).unwrap();
+        let central: Vec<_> = (g.damper_rows(&s, &q, &damper).unwrap().into_iter())
+            .filter(|(p, _)| matches!(p.b, Part::Obstacle(_)))
+            .collect();
+        let mut local = Vec::new();
+        for (l, pose) in poses.iter().enumerate() {
+            local.extend(g.obstacle_rows(l, pose, &damper).unwrap());
+        }
+        assert_eq!(local.len(), central.len());
+        for (r, (p, row)) in local.iter().zip(&central) {
+            assert_eq!((r.proximity.a, r.proximity.b), (p.a, p.b));
+            let Part::Link(l) = p.a else { panic!("{p:?}") };
+            assert!(
+                (r.proximity.distance - p.distance).abs() < 1e-12,
+                "{r:?} {p:?}"
+            );
+            assert!((r.b - row.b).abs() < 1e-12);
+            let name = &s.links()[l].name;
+            let twist = s.jacobian_at_point(&q, name, &Vector3::zeros()).unwrap() * &v;
+            let (rate, want) = (r.c.dot(&twist.fixed_rows::<6>(0)), row.a.dot(&v));
+            assert!(
+                (rate - want).abs() < 1e-12 * (1.0 + want.abs()),
+                "{rate} vs {want}"
+            );
+            compared += 1;
+        }
+    }
+    assert!(compared > 100, "{compared} rows compared");
+    assert!(g.obstacle_rows(99, &Pose::identity(), &damper).is_err());
+}

@@ -73,6 +73,18 @@ pub struct Clearance {
     pub nearest: Option<Proximity>,
 }
 
+/// One velocity damper row of a link against an obstacle, on the link's
+/// own twist (see [`Geometry::obstacle_rows`]): `cᵀ V ≥ b`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinkRow {
+    /// The point it is at: `a` the link, `b` the obstacle.
+    pub proximity: Proximity,
+    /// `c = −[p × n; n]`, angular first, world frame.
+    pub c: nalgebra::Vector6<f64>,
+    /// `−ξ (d − d_s) / (d_i − d_s)`.
+    pub b: f64,
+}
+
 /// The velocity damper (ALGORITHM.md §12; Faverjon and Tournassoud, in
 /// mc_rtc's form): a pair nearer than `influence` gets the row
 /// `ḋ ≥ −ξ (d − security) / (influence − security)`, `ḋ = nᵀ (v_b(p_b) −
@@ -303,20 +315,16 @@ impl Geometry {
         }
     }
 
-    /// Every pair of [`Geometry::part_pairs`] at `q`, each of its solid
-    /// pairs whose bounding boxes come within `within` of each other handed
-    /// to `each` as parry shapes and poses, half-space first (parry 0.31
-    /// measures a solid against a half-space from the wrong side when the
-    /// solid is asked first) with `true` where that swapped them. Returns
-    /// the bodies' world poses at `q` (for their Jacobians).
+    /// Every pair of [`Geometry::part_pairs`] at `q`, as
+    /// [`Geometry::each_placed_pair`] hands them. Returns the bodies' world
+    /// poses at `q` (for their Jacobians).
     fn each_solid_pair(
         &self,
         structure: &Structure,
         q: &[f64],
         within: f64,
-        mut each: impl FnMut(Part, Part, Solids<'_>, bool),
+        each: impl FnMut(Part, Part, Solids<'_>, bool),
     ) -> Result<Vec<nalgebra::Isometry3<f64>>> {
-        use parry3d_f64::bounding_volume::BoundingVolume;
         let links = structure.links();
         if links.len() != self.names.len()
             || links.iter().zip(&self.names).any(|(l, n)| &l.name != n)
@@ -333,25 +341,50 @@ impl Geometry {
         }
         structure.check_positions(q)?;
         let bodies = structure.body_poses(q);
-        let poses = structure.link_poses(&bodies);
+        let poses: Vec<_> = structure
+            .link_poses(&bodies)
+            .into_iter()
+            .map(Some)
+            .collect();
+        self.each_placed_pair(&poses, self.part_pairs(), within, each);
+        Ok(bodies)
+    }
+
+    /// Each solid pair of the pairs of parts `pairs` whose bounding boxes
+    /// come within `within` of each other, the links at the world poses
+    /// `frames` (one per link; a pair with a link of none is skipped),
+    /// handed to `each` as parry shapes and poses, half-space first (parry
+    /// 0.31 measures a solid against a half-space from the wrong side when
+    /// the solid is asked first) with `true` where that swapped them.
+    fn each_placed_pair(
+        &self,
+        frames: &[Option<dpik_core::Pose>],
+        pairs: impl Iterator<Item = (Part, Part)>,
+        within: f64,
+        mut each: impl FnMut(Part, Part, Solids<'_>, bool),
+    ) {
+        use parry3d_f64::bounding_volume::BoundingVolume;
         // Each solid's parry pose and bounding box, once.
         let boxed = |c: &Collider, frame: &dpik_core::Pose| {
             let p = c.placed(frame);
             let aabb = c.parry().compute_aabb(&p).loosened(within / 2.0);
             (p, aabb)
         };
-        let links: Vec<Vec<_>> = (self.links.iter().zip(&poses))
-            .map(|(cs, f)| cs.iter().map(|c| boxed(c, f)).collect())
+        let links: Vec<Vec<_>> = (self.links.iter().zip(frames))
+            .map(|(cs, f)| match f {
+                Some(f) => cs.iter().map(|c| boxed(c, f)).collect(),
+                None => Vec::new(),
+            })
             .collect();
         let world = dpik_core::Pose::identity();
         let obstacles: Vec<_> = (self.scene.obstacles().iter())
             .map(|o| boxed(&o.collider, &world))
             .collect();
         let of = |part: Part| match part {
-            Part::Link(l) => &links[l][..],
+            Part::Link(l) => links.get(l).map_or(&[][..], |v| &v[..]),
             Part::Obstacle(o) => std::slice::from_ref(&obstacles[o]),
         };
-        for (a, b) in self.part_pairs() {
+        for (a, b) in pairs {
             for (x, (px, ax)) in self.solids(a).iter().zip(of(a)) {
                 for (y, (py, ay)) in self.solids(b).iter().zip(of(b)) {
                     // Boxes apart by more than `within` along an axis: the
@@ -367,7 +400,46 @@ impl Geometry {
                 }
             }
         }
-        Ok(bodies)
+    }
+
+    /// The points of the contact manifolds of a solid pair of parts `a`,
+    /// `b` nearer than `influence`, added to `out` (`manifolds`: parry's
+    /// scratch): each with its distance, witness points and the normal from
+    /// `a` towards `b`, world frame.
+    fn manifold_points(
+        a: Part,
+        b: Part,
+        ((p1, g1), (p2, g2)): Solids<'_>,
+        swapped: bool,
+        influence: f64,
+        manifolds: &mut Vec<parry3d_f64::query::ContactManifold<(), ()>>,
+        out: &mut Vec<Proximity>,
+    ) {
+        use parry3d_f64::query::{DefaultQueryDispatcher, PersistentQueryDispatcher};
+        manifolds.clear();
+        let pos12 = p1.inv_mul(p2);
+        if DefaultQueryDispatcher
+            .contact_manifolds(&pos12, &**g1, &**g2, influence, manifolds, &mut None)
+            .is_err()
+        {
+            return;
+        }
+        for m in manifolds.iter() {
+            let n1 = vector(p1.rotation * m.local_n1);
+            for c in m.points.iter().filter(|c| c.dist < influence) {
+                let w1 = vector(p1.transform_point(c.local_p1));
+                let w2 = vector(p2.transform_point(c.local_p2));
+                let (point_a, point_b, normal) = if swapped { (w2, w1, -n1) } else { (w1, w2, n1) };
+                out.push(Proximity {
+                    a,
+                    b,
+                    distance: c.dist,
+                    point_a,
+                    point_b,
+                    normal,
+                });
+            }
+        }
     }
 
     /// Every self-collision pair and every link–obstacle pair nearer than
@@ -444,51 +516,14 @@ impl Geometry {
         q: &[f64],
         damper: &Damper,
     ) -> Result<Vec<(Proximity, Row)>> {
-        use parry3d_f64::query::{
-            ContactManifold, DefaultQueryDispatcher, PersistentQueryDispatcher,
-        };
         let damper = damper.checked()?;
         let mut points = Vec::new();
-        let mut manifolds: Vec<ContactManifold<(), ()>> = Vec::new();
-        let bodies = self.each_solid_pair(
-            structure,
-            q,
-            damper.influence,
-            |a, b, ((p1, g1), (p2, g2)), swapped| {
-                manifolds.clear();
-                let pos12 = p1.inv_mul(p2);
-                if DefaultQueryDispatcher
-                    .contact_manifolds(
-                        &pos12,
-                        &**g1,
-                        &**g2,
-                        damper.influence,
-                        &mut manifolds,
-                        &mut None,
-                    )
-                    .is_err()
-                {
-                    return;
-                }
-                for m in &manifolds {
-                    let n1 = vector(p1.rotation * m.local_n1);
-                    for c in m.points.iter().filter(|c| c.dist < damper.influence) {
-                        let w1 = vector(p1.transform_point(c.local_p1));
-                        let w2 = vector(p2.transform_point(c.local_p2));
-                        let (point_a, point_b, normal) =
-                            if swapped { (w2, w1, -n1) } else { (w1, w2, n1) };
-                        points.push(Proximity {
-                            a,
-                            b,
-                            distance: c.dist,
-                            point_a,
-                            point_b,
-                            normal,
-                        });
-                    }
-                }
-            },
-        )?;
+        let mut manifolds = Vec::new();
+        let bodies =
+            self.each_solid_pair(structure, q, damper.influence, |a, b, solids, swapped| {
+                let d = damper.influence;
+                Self::manifold_points(a, b, solids, swapped, d, &mut manifolds, &mut points);
+            })?;
         // The point Jacobians from the traversal's forward kinematics.
         let links = structure.links();
         Ok(points
@@ -504,6 +539,53 @@ impl Geometry {
                 let a = velocity(p.b, &p.point_b) - velocity(p.a, &p.point_a);
                 let b = damper.bound(p.distance);
                 (p, Row { a, b })
+            })
+            .collect())
+    }
+
+    /// The velocity damper's rows of link `link` against the scene's
+    /// obstacles, from the link's world pose `pose` alone — what the link's
+    /// PCU computes (ALGORITHM.md §12): for every point of [`Geometry::damper_rows`]
+    /// between the link and an obstacle, `cᵀ V ≥ b` on the link's spatial
+    /// twist `V = [ω; v]` (world frame, referred to the world origin, as
+    /// the PCUs carry it), `c = −[p × n; n]` at the link's witness point
+    /// `p` with the normal `n` from the link towards the obstacle: `ḋ = cᵀ
+    /// V`. The same rows as [`Geometry::damper_rows`]' with `a = Jᵀ c`.
+    pub fn obstacle_rows(
+        &self,
+        link: usize,
+        pose: &dpik_core::Pose,
+        damper: &Damper,
+    ) -> Result<Vec<LinkRow>> {
+        let damper = damper.checked()?;
+        if link >= self.links.len() {
+            return Err(Error::Pairs {
+                file: "<query>".to_string(),
+                message: format!(
+                    "link {link} does not exist: this geometry has {} links",
+                    self.links.len()
+                ),
+            });
+        }
+        let mut frames = vec![None; self.links.len()];
+        frames[link] = Some(*pose);
+        let pairs =
+            (0..self.scene.obstacles().len()).map(|o| (Part::Link(link), Part::Obstacle(o)));
+        let (mut points, mut manifolds) = (Vec::new(), Vec::new());
+        self.each_placed_pair(&frames, pairs, damper.influence, |a, b, solids, swapped| {
+            let d = damper.influence;
+            Self::manifold_points(a, b, solids, swapped, d, &mut manifolds, &mut points);
+        });
+        Ok(points
+            .into_iter()
+            .map(|p| {
+                let (at, n) = (p.point_a, p.normal);
+                let w = at.cross(&n);
+                LinkRow {
+                    proximity: p,
+                    c: -nalgebra::Vector6::new(w.x, w.y, w.z, n.x, n.y, n.z),
+                    b: damper.bound(p.distance),
+                }
             })
             .collect())
     }
