@@ -598,12 +598,14 @@ fn the_constrained_reference_keeps_panda_off_a_box_in_closed_loop() {
 }
 
 /// A link's rows against the obstacles from its own pose alone (what its
-/// PCU computes, ALGORITHM.md §12) are the centralized rows: the same
-/// points and bounds, and `cᵀ V_link = aᵀ q̇` for any `q̇`, `V_link` the
-/// link's spatial twist — on Panda among a box, a ball and the floor, at
-/// random configurations.
+/// PCU computes, ALGORITHM.md §12), and a self-collision pair's from the
+/// two links' poses alone (what their common ancestor computes), are the
+/// centralized rows: the same points and bounds, and `c_aᵀ V_a (+ c_bᵀ
+/// V_b) = aᵀ q̇` for any `q̇`, `V` the links' spatial twists — on Panda
+/// (its SRDF's pairs) among a box, a ball and the floor, at random
+/// configurations.
 #[test]
-fn a_links_obstacle_rows_from_its_own_pose_are_the_centralized_rows() {
+fn a_links_rows_from_the_links_own_poses_are_the_centralized_rows() {
     use dpik::model::collision::{Damper, Part};
     let s = robot("panda_description/urdf/panda.urdf");
     let mut scene = Scene::new();
@@ -628,13 +630,17 @@ fn a_links_obstacle_rows_from_its_own_pose_are_the_centralized_rows() {
             at(0.0, 0.0, 0.0),
         )
         .unwrap();
-    let g = Geometry::from_structure(&s).unwrap().with_scene(scene);
+    let g = Geometry::from_structure(&s)
+        .unwrap()
+        .without_srdf_file(robots_dir().join("panda_description/srdf/panda.srdf"))
+        .unwrap()
+        .with_scene(scene);
     let damper = Damper {
         influence: 0.3,
         ..Damper::default()
     };
     let mut rng = common::Lcg(11);
-    let mut compared = 0;
+    let (mut obstacles, mut pairs) = (0, 0);
     for _ in 0..40 {
         let q: Vec<f64> = (s.neutral().iter())
             .map(|q0| q0 + 0.6 * rng.sym())
@@ -642,32 +648,56 @@ fn a_links_obstacle_rows_from_its_own_pose_are_the_centralized_rows() {
         let v: Vec<f64> = (0..s.dof()).map(|_| rng.sym()).collect();
         let v = nalgebra::DVector::from_vec(v);
         let poses = s.forward_kinematics(&q).unwrap();
-        let central: Vec<_> = (g.damper_rows(&s, &q, &damper).unwrap().into_iter())
-            .filter(|(p, _)| matches!(p.b, Part::Obstacle(_)))
-            .collect();
+        let twist = |l: usize| {
+            let name = &s.links()[l].name;
+            let t = s.jacobian_at_point(&q, name, &Vector3::zeros()).unwrap() * &v;
+            nalgebra::Vector6::from_iterator(t.iter().copied())
+        };
+        let central = g.damper_rows(&s, &q, &damper).unwrap();
         let mut local = Vec::new();
+        for &(a, b) in g.pairs() {
+            local.extend(
+                g.pair_rows((a, &poses[a]), (b, &poses[b]), &damper)
+                    .unwrap(),
+            );
+        }
         for (l, pose) in poses.iter().enumerate() {
             local.extend(g.obstacle_rows(l, pose, &damper).unwrap());
         }
         assert_eq!(local.len(), central.len());
         for (r, (p, row)) in local.iter().zip(&central) {
             assert_eq!((r.proximity.a, r.proximity.b), (p.a, p.b));
-            let Part::Link(l) = p.a else { panic!("{p:?}") };
             assert!(
                 (r.proximity.distance - p.distance).abs() < 1e-12,
                 "{r:?} {p:?}"
             );
             assert!((r.b - row.b).abs() < 1e-12);
-            let name = &s.links()[l].name;
-            let twist = s.jacobian_at_point(&q, name, &Vector3::zeros()).unwrap() * &v;
-            let (rate, want) = (r.c.dot(&twist.fixed_rows::<6>(0)), row.a.dot(&v));
+            let Part::Link(a) = p.a else { panic!("{p:?}") };
+            let rate = r.c.dot(&twist(a))
+                + match (p.b, r.c_b) {
+                    (Part::Link(b), Some(c_b)) => {
+                        pairs += 1;
+                        c_b.dot(&twist(b))
+                    }
+                    (Part::Obstacle(_), None) => {
+                        obstacles += 1;
+                        0.0
+                    }
+                    other => panic!("{other:?}"),
+                };
+            let want = row.a.dot(&v);
             assert!(
                 (rate - want).abs() < 1e-12 * (1.0 + want.abs()),
                 "{rate} vs {want}"
             );
-            compared += 1;
         }
     }
-    assert!(compared > 100, "{compared} rows compared");
+    assert!(
+        obstacles > 100 && pairs > 20,
+        "{obstacles} obstacle rows, {pairs} pair rows"
+    );
     assert!(g.obstacle_rows(99, &Pose::identity(), &damper).is_err());
+    // A pair the geometry does not check has no rows.
+    let id = Pose::identity();
+    assert!(g.pair_rows((0, &id), (1, &id), &damper).unwrap().is_empty());
 }

@@ -73,14 +73,17 @@ pub struct Clearance {
     pub nearest: Option<Proximity>,
 }
 
-/// One velocity damper row of a link against an obstacle, on the link's
-/// own twist (see [`Geometry::obstacle_rows`]): `cᵀ V ≥ b`.
+/// One velocity damper row on the links' own twists (see
+/// [`Geometry::obstacle_rows`], [`Geometry::pair_rows`]): `cᵀ V_a ≥ b`
+/// against an obstacle, `cᵀ V_a + c_bᵀ V_b ≥ b` between two links.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LinkRow {
-    /// The point it is at: `a` the link, `b` the obstacle.
+    /// The point it is at: `a` a link, `b` an obstacle or a link.
     pub proximity: Proximity,
-    /// `c = −[p × n; n]`, angular first, world frame.
+    /// Link `a`'s part, `−[p_a × n; n]`, angular first, world frame.
     pub c: nalgebra::Vector6<f64>,
+    /// Link `b`'s part, `[p_b × n; n]` (none for an obstacle).
+    pub c_b: Option<nalgebra::Vector6<f64>>,
     /// `−ξ (d − d_s) / (d_i − d_s)`.
     pub b: f64,
 }
@@ -557,35 +560,68 @@ impl Geometry {
         pose: &dpik_core::Pose,
         damper: &Damper,
     ) -> Result<Vec<LinkRow>> {
+        let obstacles = 0..self.scene.obstacles().len();
+        let pairs = obstacles.map(|o| (Part::Link(link), Part::Obstacle(o)));
+        self.rows_of(&[(link, pose)], pairs, damper)
+    }
+
+    /// The velocity damper's rows of the self-collision pair of links `a`
+    /// and `b` (`a < b`, one of [`Geometry::pairs`]) from their world poses
+    /// alone — what the pair's common ancestor computes from the poses
+    /// carried up both paths (ALGORITHM.md §12): `c_aᵀ V_a + c_bᵀ V_b ≥ b`
+    /// on the links' spatial twists, `c_a = −[p_a × n; n]`, `c_b = [p_b ×
+    /// n; n]` ([`LinkRow::c`], [`LinkRow::c_b`]). A pair that is not one
+    /// of the geometry's has none.
+    pub fn pair_rows(
+        &self,
+        (a, pose_a): (usize, &dpik_core::Pose),
+        (b, pose_b): (usize, &dpik_core::Pose),
+        damper: &Damper,
+    ) -> Result<Vec<LinkRow>> {
+        let pair = self
+            .pairs
+            .contains(&(a, b))
+            .then_some((Part::Link(a), Part::Link(b)));
+        self.rows_of(&[(a, pose_a), (b, pose_b)], pair.into_iter(), damper)
+    }
+
+    /// The rows of `pairs` with the links `placed` at their world poses.
+    fn rows_of(
+        &self,
+        placed: &[(usize, &dpik_core::Pose)],
+        pairs: impl Iterator<Item = (Part, Part)>,
+        damper: &Damper,
+    ) -> Result<Vec<LinkRow>> {
         let damper = damper.checked()?;
-        if link >= self.links.len() {
-            return Err(Error::Pairs {
-                file: "<query>".to_string(),
-                message: format!(
-                    "link {link} does not exist: this geometry has {} links",
-                    self.links.len()
-                ),
-            });
-        }
         let mut frames = vec![None; self.links.len()];
-        frames[link] = Some(*pose);
-        let pairs =
-            (0..self.scene.obstacles().len()).map(|o| (Part::Link(link), Part::Obstacle(o)));
+        for &(link, pose) in placed {
+            let Some(slot) = frames.get_mut(link) else {
+                return Err(Error::Pairs {
+                    file: "<query>".to_string(),
+                    message: format!(
+                        "link {link} does not exist: this geometry has {} links",
+                        self.links.len()
+                    ),
+                });
+            };
+            *slot = Some(*pose);
+        }
         let (mut points, mut manifolds) = (Vec::new(), Vec::new());
         self.each_placed_pair(&frames, pairs, damper.influence, |a, b, solids, swapped| {
             let d = damper.influence;
             Self::manifold_points(a, b, solids, swapped, d, &mut manifolds, &mut points);
         });
+        let moment = |at: &Vector3<f64>, n: &Vector3<f64>| {
+            let w = at.cross(n);
+            nalgebra::Vector6::new(w.x, w.y, w.z, n.x, n.y, n.z)
+        };
         Ok(points
             .into_iter()
-            .map(|p| {
-                let (at, n) = (p.point_a, p.normal);
-                let w = at.cross(&n);
-                LinkRow {
-                    proximity: p,
-                    c: -nalgebra::Vector6::new(w.x, w.y, w.z, n.x, n.y, n.z),
-                    b: damper.bound(p.distance),
-                }
+            .map(|p| LinkRow {
+                proximity: p,
+                c: -moment(&p.point_a, &p.normal),
+                c_b: matches!(p.b, Part::Link(_)).then(|| moment(&p.point_b, &p.normal)),
+                b: damper.bound(p.distance),
             })
             .collect())
     }
