@@ -105,22 +105,48 @@ pub(crate) fn eliminate<C: Level + Copy>(
     if strict.is_empty() {
         return Some((lowest.eliminate(form, s, mu)?, 0));
     }
-    let (p, near) = match moved(strict, form, s) {
+    let (p, near) = match eliminating(strict, form, s) {
         None => (lowest.eliminate(form, s, mu)?, 0),
-        Some((k, a, scale)) => {
+        Some((k, near)) => {
             let (level, below) = strict[k..].split_first_mut()?;
             let p = level.eliminate(form, s, 0.0)?;
-            let ss = s.twist().norm_squared();
-            let near = if a < SINGULAR_BELOW * ss * scale {
-                1 << k
-            } else {
-                0
-            };
             substitute(below, lowest, form, s, &p, mu);
             (p, near)
         }
     };
     levels.iter().all(C::is_finite).then_some((p, near))
+}
+
+/// The policy [`eliminate`] would give a joint of screw `s` and damping
+/// `mu`, and the level it would find near-singular, the levels left as
+/// they are (only the level that would eliminate it is eliminated, on a
+/// copy); `None` if that level held a non-finite number.
+fn free_policy<C: Level + Copy>(
+    levels: &[C],
+    form: Form,
+    s: &Screw,
+    mu: f64,
+) -> Option<(C::Policy, u8)> {
+    let (lowest, strict) = levels.split_last()?;
+    let (mut level, mu, near) = match eliminating(strict, form, s) {
+        None => (*lowest, mu, 0),
+        Some((k, near)) => (*strict.get(k)?, 0.0, near),
+    };
+    Some((level.eliminate(form, s, mu)?, near))
+}
+
+/// The strict level that eliminates a joint of screw `s` by the rule of
+/// this module, `k` from 0, and the bit `1 << k` where the joint's pull on
+/// it is near-singular; none where the lowest level eliminates it.
+fn eliminating<C: Level>(strict: &[C], form: Form, s: &Screw) -> Option<(usize, u8)> {
+    let (k, a, scale) = moved(strict, form, s)?;
+    let ss = s.twist().norm_squared();
+    let near = if a < SINGULAR_BELOW * ss * scale {
+        1 << k
+    } else {
+        0
+    };
+    Some((k, near))
 }
 
 /// The highest strict level a joint of screw `s` can move, by the rule of
@@ -205,13 +231,9 @@ pub(crate) fn hold<C: Level + Copy>(
     value: f64,
     mu: f64,
 ) -> Option<(C::Policy, Held<C::Policy>, u8)> {
-    let first = *levels.first()?;
-    let mut free = [first; MAX_LEVELS];
-    let free = free.get_mut(..levels.len())?;
-    free.copy_from_slice(levels);
     let curvature = curvature(levels, form, s, mu);
+    let (p, near) = free_policy(levels, form, s, mu)?;
     let fixed = fix(levels, form, s, value, mu);
-    let (p, near) = eliminate(free, form, s, mu)?;
     fixed.then_some((C::fixed(value), Held { free: p, curvature }, near))
 }
 
