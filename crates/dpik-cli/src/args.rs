@@ -351,6 +351,7 @@ impl RunOptions {
 
 /// `dpik run`.
 #[derive(Args, Clone, Debug)]
+#[command(group(clap::ArgGroup::new("geometry").multiple(true)))]
 pub struct RunArgs {
     /// The robot: a URDF, or a folder of module files and its plugs.toml.
     #[arg(value_name = "ROBOT.urdf|DIR", required_unless_present = "modules")]
@@ -382,17 +383,27 @@ pub struct RunArgs {
     /// Fixed obstacles, a TOML file of [[obstacle]] tables: drawn in the
     /// log and the live view, and the robot's distance to them measured
     /// every tick (see --collision-margin).
-    #[arg(long, value_name = "FILE.toml", conflicts_with = "modules")]
+    #[arg(
+        long,
+        value_name = "FILE.toml",
+        conflicts_with = "modules",
+        group = "geometry"
+    )]
     pub scene: Option<PathBuf>,
     /// Leave out the self-collision pairs an SRDF disables; the others are
     /// measured every tick (see --collision-margin).
-    #[arg(long, value_name = "FILE.srdf", conflicts_with = "modules")]
+    #[arg(
+        long,
+        value_name = "FILE.srdf",
+        conflicts_with = "modules",
+        group = "geometry"
+    )]
     pub srdf: Option<PathBuf>,
     /// With --scene or --srdf: pairs nearer than this (m) count as near,
     /// every tick (logged in /tick, summed up at the end). Distances are
     /// measured, not yet kept: the tick has no collision rows.
     #[arg(long, value_name = "M", value_parser = non_negative,
-          default_value_t = COLLISION_MARGIN, conflicts_with = "modules")]
+          default_value_t = COLLISION_MARGIN, conflicts_with = "modules", requires = "geometry")]
     pub collision_margin: f64,
     #[command(flatten)]
     pub options: RunOptions,
@@ -955,6 +966,7 @@ mod tests {
             ("run r.urdf --task h:pose --damping -1", "--damping"),
             ("run r.urdf --task h:pose --gain 0", "--gain"),
             ("run r.urdf --task h:pose --max-sweeps 0", "--max-sweeps"),
+            ("run r.urdf --task h:pose --collision-margin 0.1", "--scene"),
             ("run r.urdf --task h:pose --transport udp", "--transport"),
             (
                 "run r.urdf --task h:pose --placement threads:x",
