@@ -609,27 +609,16 @@ fn a_links_rows_from_the_links_own_poses_are_the_centralized_rows() {
     use dpik::model::collision::{Damper, Part};
     let s = robot("panda_description/urdf/panda.urdf");
     let mut scene = Scene::new();
-    scene
-        .add(
-            "box",
-            Solid::Box {
-                size: [0.3, 0.3, 0.3],
-            },
-            at(0.45, 0.0, 0.45),
-        )
-        .unwrap();
-    scene
-        .add("ball", Solid::Sphere { radius: 0.1 }, at(0.0, 0.4, 0.6))
-        .unwrap();
-    scene
-        .add(
-            "floor",
-            Solid::HalfSpace {
-                normal: [0.0, 0.0, 1.0],
-            },
-            at(0.0, 0.0, 0.0),
-        )
-        .unwrap();
+    let floor = Solid::HalfSpace {
+        normal: [0.0, 0.0, 1.0],
+    };
+    for (name, solid, pose) in [
+        ("box", Solid::Box { size: [0.3; 3] }, at(0.45, 0.0, 0.45)),
+        ("ball", Solid::Sphere { radius: 0.1 }, at(0.0, 0.4, 0.6)),
+        ("floor", floor, at(0.0, 0.0, 0.0)),
+    ] {
+        scene.add(name, solid, pose).unwrap();
+    }
     let g = Geometry::from_structure(&s)
         .unwrap()
         .without_srdf_file(robots_dir().join("panda_description/srdf/panda.srdf"))
