@@ -213,8 +213,10 @@ pub struct SplitArgs {
 /// `dpik worker`.
 #[derive(Args, Clone, Debug, Default)]
 pub struct WorkerArgs {
-    /// Serve runtimes over Zenoh on this endpoint (e.g. tcp/0.0.0.0:7447):
-    /// the endpoint a placement file names for this worker.
+    /// Serve runtimes over Zenoh on this endpoint (e.g. tcp/192.168.1.11:7447,
+    /// an address of the robot's own network): the endpoint a placement file
+    /// names for this worker. No credentials guard it yet: anyone who
+    /// reaches it can command the robot.
     #[arg(long = "zenoh-listen", value_name = "ENDPOINT")]
     pub zenoh_listen: Option<String>,
     /// Zenoh endpoints to connect to as well (other workers, a handle that

@@ -50,7 +50,8 @@ pub struct Options {
     /// this executable with the argument `worker` (right for `dpik`).
     pub worker_program: Option<Vec<std::ffi::OsString>>,
     /// Zenoh endpoints the handle listens on (a placement file's workers
-    /// may then connect to it), e.g. `tcp/0.0.0.0:7447`.
+    /// may then connect to it), e.g. `tcp/192.168.1.10:7447` (an address
+    /// of the robot's own network: no credentials guard the sessions yet).
     pub zenoh_listen: Vec<String>,
     /// Zenoh endpoints the handle connects to, beside its workers'.
     pub zenoh_connect: Vec<String>,
