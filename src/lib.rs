@@ -34,10 +34,11 @@ pub use dpik_telemetry as telemetry;
 pub use dpik_transport as transport;
 
 pub use dpik_core::{
-    pose_error, Cost, Coupled, Down, Factor, FaultKind, Form, Gains, Injection, JointKind,
-    JointModel, JointPcu, Kind, Limits, PathEnd, Pcu, PcuId, Policy, Pose, PoseError, Quadratic,
-    Reference, Root, Screw, Selection, Status, Task, TaskKind, Trajectory, Twist, Up, Waypoint,
-    Wide, YNode, MAX_LEVELS, MAX_MAGNITUDE, RANK_TOLERANCE, SINGULAR_BELOW,
+    pose_error, Cost, Coupled, Down, Factor, FaultKind, Form, Gains, Inequality, Injection,
+    JointKind, JointModel, JointPcu, Kind, Limits, PathEnd, Pcu, PcuId, Policy, Pose, PoseError,
+    Quadratic, Reference, Root, Screw, Selection, Status, Task, TaskKind, Trajectory, Twist, Up,
+    Waypoint, Wide, YNode, MAX_LEVELS, MAX_LINK_ROWS, MAX_MAGNITUDE, MAX_ROWS, RANK_TOLERANCE,
+    SINGULAR_BELOW,
 };
 pub use dpik_model::{
     modules, oracle, read_text, Damping, Error as ModelError, Network, PcuKind, PcuNode, Structure,
@@ -45,7 +46,7 @@ pub use dpik_model::{
 };
 pub use dpik_runtime::{
     motion, ControlLoop, Drive, Error, EventKind, Goal, Interrupt, ModuleEvent, Options, Parts,
-    Passes, Placement, Reached, Result, Runtime, Sequential, Stats, TickReport, Traffic,
+    Passes, Placement, Reached, Result, RowCount, Runtime, Sequential, Stats, TickReport, Traffic,
     TransportKind,
 };
 pub use dpik_telemetry::{Recorded, Recorder, Telemetry};

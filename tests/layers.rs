@@ -71,7 +71,7 @@ const LAYERS: &[(&str, &[&str])] = &[
     ),
     (
         "crates/dpik-core/src/pcu",
-        &["body", "coupled", "root", "joint"],
+        &["rows", "body", "coupled", "root", "joint"],
     ),
     (
         "crates/dpik-model/src",

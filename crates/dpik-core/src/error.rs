@@ -86,6 +86,17 @@ pub enum Error {
     /// At most 0 sweeps asked of a tick's bounds (ALGORITHM.md §12): a tick
     /// needs at least one.
     NoSweeps,
+    /// More collision rows given a link than it holds (ALGORITHM.md §12).
+    TooManyRows {
+        /// Rows given.
+        count: usize,
+        /// The most a link holds ([`crate::MAX_LINK_ROWS`]).
+        max: usize,
+    },
+    /// Collision rows given a PCU whose network keeps none (built without
+    /// the rows' level, ALGORITHM.md §12), or the root (its link, the
+    /// world, does not move).
+    NoRows,
 }
 
 /// The largest magnitude of any number dpik takes as input (lengths in m,
@@ -140,11 +151,13 @@ pub enum Input {
     Gain = 9,
     /// A trajectory's numbers.
     Trajectory = 10,
+    /// A collision row's numbers (ALGORITHM.md §12).
+    Row = 11,
 }
 
 impl Input {
     /// Every input, in code order.
-    pub const ALL: [Input; 10] = [
+    pub const ALL: [Input; 11] = [
         Input::Selection,
         Input::Weight,
         Input::Tool,
@@ -155,6 +168,7 @@ impl Input {
         Input::Position,
         Input::Gain,
         Input::Trajectory,
+        Input::Row,
     ];
 
     /// The input of a wire code.
@@ -175,6 +189,7 @@ impl Input {
             Input::Position => "position",
             Input::Gain => "gain",
             Input::Trajectory => "trajectory",
+            Input::Row => "collision row",
         }
     }
 }
@@ -284,6 +299,14 @@ impl fmt::Display for Error {
                 "priority level {level} does not exist: levels go from 1 (the highest) to {max}"
             ),
             Error::NoSweeps => write!(f, "max sweeps is 0: a tick of bounds needs at least 1"),
+            Error::TooManyRows { count, max } => write!(
+                f,
+                "{count} collision rows given one link: it holds at most {max}"
+            ),
+            Error::NoRows => write!(
+                f,
+                "collision rows given a PCU that keeps none (the root, or a network built without the rows' level)"
+            ),
         }
     }
 }

@@ -216,6 +216,10 @@ fn fix<C: Level>(levels: &mut [C], form: Form, s: &Screw, value: f64, mu: f64) -
 pub(crate) struct Held<P> {
     pub(crate) free: P,
     pub(crate) curvature: f64,
+    /// A strict level eliminates it: its multiplier is not its own
+    /// policy's (with collision rows at level 1, ALGORITHM.md §12, it
+    /// needs the rows' multipliers).
+    pub(crate) strict: bool,
 }
 
 /// A joint of screw `s` and damping `mu` held at `q̇ = value` (a bound,
@@ -232,9 +236,15 @@ pub(crate) fn hold<C: Level + Copy>(
     mu: f64,
 ) -> Option<(C::Policy, Held<C::Policy>, u8)> {
     let curvature = curvature(levels, form, s, mu);
+    let strict = (levels.split_last()).is_some_and(|(_, strict)| moved(strict, form, s).is_some());
     let (p, near) = free_policy(levels, form, s, mu)?;
     let fixed = fix(levels, form, s, value, mu);
-    fixed.then_some((C::fixed(value), Held { free: p, curvature }, near))
+    let held = Held {
+        free: p,
+        curvature,
+        strict,
+    };
+    fixed.then_some((C::fixed(value), held, near))
 }
 
 impl Level for Cost {

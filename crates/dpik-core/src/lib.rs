@@ -42,9 +42,10 @@ pub use kinematics::{pose_error, JointKind, JointModel, Limits, Pose};
 pub use levels::{total, MAX_LEVELS, SINGULAR_BELOW};
 pub use message::{
     Change, Command, Cost, Coupled, Decision, DecodeError, Down, FaultKind, FromPcu, Injection,
-    PcuId, Reduction, Report, Status, Sweep, TickDone, Up, UpFrame,
+    Kkt, PcuId, Prices, Reduction, Report, RowId, Status, Sweep, TickDone, Up, UpFrame, MAX_ROWS,
+    ROW_RANK_TOLERANCE,
 };
-pub use pcu::{JointPcu, Kind, Params, PathEnd, Pcu, Root, YNode};
+pub use pcu::{Inequality, JointPcu, Kind, Params, PathEnd, Pcu, Root, YNode, MAX_LINK_ROWS};
 pub use quadratic::{Form, Policy, Quadratic, Sym6, RANK_TOLERANCE};
 pub use screw::{twist_at, Screw, Twist};
 pub use task::{Gains, PoseError, Reference, Selection, Task, TaskKind};

@@ -154,6 +154,12 @@ pub enum Error {
         /// Why.
         source: dpik_core::Error,
     },
+    /// Collision rows that cannot be kept as asked (ALGORITHM.md §12).
+    #[error("collision rows: {reason}")]
+    Rows {
+        /// Why not.
+        reason: String,
+    },
     /// What records the run (an MCAP log, a live view) failed; the run
     /// stopped.
     #[error("{0}")]

@@ -27,5 +27,5 @@ pub use motion::{
     TrackError, Tracked,
 };
 pub use runtime::{Injection, Interrupt, Options, Parts, Placement, Runtime, Stats, TransportKind};
-pub use sequential::{Passes, Sequential, TickReport, Traffic};
+pub use sequential::{Passes, RowCount, Sequential, TickReport, Traffic};
 pub use session::{Aim, Outcome, Session};

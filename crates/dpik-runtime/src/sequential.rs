@@ -17,9 +17,10 @@ use crate::motion::Drive;
 use crate::units::{Layout, Pcus};
 use dpik_core::levels;
 use dpik_core::{
-    Coupled, Down, Form, JointPcu, PathEnd, Pcu, Pose, PoseError, Reduction, Reference, Status,
-    Task, Twist, Up,
+    Coupled, Down, Form, Inequality, JointPcu, Kkt, PathEnd, Pcu, Pose, PoseError, Reduction,
+    Reference, RowId, Status, Task, Twist, Up, MAX_LINK_ROWS,
 };
+use dpik_model::collision::{Damper, Geometry, Part, Proximity};
 use dpik_model::coupling::{self, Coupling};
 use dpik_model::structure::{Network, Structure};
 use dpik_model::Damping;
@@ -110,6 +111,24 @@ pub struct TickReport {
     pub at_bound: Vec<usize>,
     /// The passes of the tree the tick ran.
     pub passes: Passes,
+    /// Where the tick keeps collision rows ([`Sequential::keeping_clear`]):
+    /// what they were.
+    pub rows: RowCount,
+}
+
+/// A tick's collision rows (ALGORITHM.md §12).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RowCount {
+    /// Link–obstacle pairs nearer than the damper's influence distance.
+    pub pairs_near: usize,
+    /// Their rows (a point of each pair's contact manifold each) the links
+    /// were given.
+    pub rows: usize,
+    /// Rows in the working set at the end of the tick: held as equalities.
+    pub working: usize,
+    /// Rows a link had past the most it holds ([`MAX_LINK_ROWS`]), its
+    /// farthest: not kept this tick.
+    pub dropped: usize,
 }
 
 /// The PCU network of a structure, run in-process.
@@ -144,6 +163,56 @@ pub struct Sequential {
     /// `report.traffic` counts `report.passes` of the PCUs that run.
     traffic_counted: bool,
     report: TickReport,
+    /// The collision rows it keeps, if any.
+    keep: Option<Box<Keep>>,
+}
+
+/// What a sequential executor that keeps collision rows needs beside its
+/// PCUs (ALGORITHM.md §12): the geometry and the damper, and per PCU whose
+/// links have solids, those links and their offsets in its body. Each
+/// tick it computes every such link's rows against the scene's obstacles
+/// from the link's pose alone, as that link's PCU would, and gives them
+/// to the PCU.
+struct Keep {
+    geometry: Geometry,
+    damper: Damper,
+    links: Vec<(usize, Vec<(usize, Pose)>)>,
+    rows: Vec<(Proximity, Inequality)>,
+}
+
+/// Points of one link's contact with one obstacle nearer each other than
+/// this (m), with normals within [`MERGE_ANGLE`], are one row.
+const MERGE_DISTANCE: f64 = 1e-3;
+
+/// See [`MERGE_DISTANCE`] (rad).
+const MERGE_ANGLE: f64 = 1e-3;
+
+/// Merges the rows of points of one contact that are nearly one point
+/// (within [`MERGE_DISTANCE`], normals within [`MERGE_ANGLE`]) into the
+/// stricter of them: two features of a contact manifold can give one
+/// point twice or nearly, and two such rows, nearly dependent, would make
+/// the working set's multipliers ill-conditioned (ALGORITHM.md §12: keep
+/// it independent). The rate the merged row leaves out is that of the
+/// points' distance, under 1 mm/s per rad/s of the link's rotation.
+fn merge_near(rows: &mut Vec<(Proximity, Inequality)>) {
+    let cos = MERGE_ANGLE.cos();
+    let same = |(p, x): &(Proximity, Inequality), (q, y): &(Proximity, Inequality)| {
+        x.key == y.key
+            && p.a == q.a
+            && (p.point_a - q.point_a).norm() < MERGE_DISTANCE
+            && p.normal.dot(&q.normal) > cos
+    };
+    let mut k = 0;
+    while k < rows.len() {
+        if let Some(j) = (0..k).find(|&j| same(&rows[j], &rows[k])) {
+            let row = rows.swap_remove(k);
+            if row.1.b > rows[j].1.b {
+                rows[j] = row;
+            }
+        } else {
+            k += 1;
+        }
+    }
 }
 
 /// A PCU's part in a relative task's coupled paths: none, the `k`-th PCU
@@ -174,7 +243,64 @@ impl Sequential {
     /// below [`Form::SQUARE_ROOT_BELOW`]), and the square-root form where
     /// the tasks are at several priority levels (ALGORITHM.md §10).
     pub fn new(structure: &Structure, tasks: &[TaskSpec], damping: &Damping) -> Result<Sequential> {
-        Sequential::build(structure, tasks, damping, None)
+        Sequential::build(structure, tasks, damping, None, None)
+    }
+
+    /// As [`Sequential::new`], keeping every link clear of the scene's
+    /// obstacles by the velocity damper's rows (ALGORITHM.md §12): each
+    /// tick, every link with collision solids gets the rows of its points
+    /// nearer an obstacle than the damper's influence distance, computed
+    /// from its own pose, and the tick is the optimum of the QP with them
+    /// as inequalities (held exactly, above every task, where active) and
+    /// the joints' bounds. The messages are in the square-root form, with
+    /// the rows' level above the tasks'. Refused with relative tasks and
+    /// with tasks at several priority levels (the rows' multipliers are
+    /// derived for one level of absolute tasks), and for an invalid
+    /// damper. The geometry's self-collision pairs are not kept (a
+    /// link–link row is computed at the pair's common ancestor, not yet
+    /// built).
+    pub fn keeping_clear(
+        structure: &Structure,
+        tasks: &[TaskSpec],
+        damping: &Damping,
+        geometry: Geometry,
+        damper: Damper,
+    ) -> Result<Sequential> {
+        let damper = damper.checked()?;
+        if dpik_model::tasks::levels(tasks) > 1 {
+            return Err(Error::Rows {
+                reason: "tasks at several priority levels: the rows' multipliers are derived \
+                         for one level of tasks (ALGORITHM.md §12)"
+                    .into(),
+            });
+        }
+        if let Some(t) = tasks.iter().find(|t| t.relative_to.is_some()) {
+            return Err(Error::Rows {
+                reason: format!(
+                    "task on '{}' is relative: collision rows are kept with absolute tasks only",
+                    t.link
+                ),
+            });
+        }
+        let network = structure.network();
+        let mut by_node: Vec<(usize, Vec<(usize, Pose)>)> = Vec::new();
+        for (l, link) in structure.links().iter().enumerate() {
+            let node = network.owner[link.body];
+            if node == 0 || geometry.colliders(l).is_empty() {
+                continue;
+            }
+            match by_node.iter_mut().find(|(n, _)| *n == node) {
+                Some((_, links)) => links.push((l, link.offset)),
+                None => by_node.push((node, vec![(l, link.offset)])),
+            }
+        }
+        let keep = Keep {
+            geometry,
+            damper,
+            links: by_node,
+            rows: Vec::new(),
+        };
+        Sequential::build(structure, tasks, damping, None, Some(Box::new(keep)))
     }
 
     /// As [`Sequential::new`], with the messages in `form` whatever the
@@ -186,7 +312,7 @@ impl Sequential {
         damping: &Damping,
         form: Form,
     ) -> Result<Sequential> {
-        Sequential::build(structure, tasks, damping, Some(form))
+        Sequential::build(structure, tasks, damping, Some(form), None)
     }
 
     fn build(
@@ -194,9 +320,29 @@ impl Sequential {
         tasks: &[TaskSpec],
         damping: &Damping,
         form: Option<Form>,
+        keep: Option<Box<Keep>>,
     ) -> Result<Sequential> {
         let network = structure.network();
-        let pcus = Pcus::build(structure, tasks, damping, form, &network)?;
+        let mut levels = dpik_model::tasks::levels(tasks);
+        // The rows' level above the tasks' needs the square-root form (the
+        // rank rule of dpik_core::levels).
+        let form = if keep.is_some() {
+            Some(Form::SquareRoot)
+        } else {
+            form
+        };
+        let mut pcus = Pcus::build(structure, tasks, damping, form, &network)?;
+        if keep.is_some() {
+            levels += 1;
+            for (pcu, node) in pcus.0.iter_mut().zip(&network.nodes) {
+                let refused = |source| Error::Refused {
+                    pcu: node.name.clone(),
+                    source,
+                };
+                let built = pcu.clone().with_levels(levels).and_then(Pcu::with_rows);
+                *pcu = built.map_err(refused)?;
+            }
+        }
         let layout = Layout::new(structure, tasks, &network)?;
         let n = network.nodes.len();
         let couplings = coupling::find(structure, tasks, &network)?;
@@ -230,7 +376,7 @@ impl Sequential {
             couplings,
             roles,
             partner,
-            levels: dpik_model::tasks::levels(tasks),
+            levels,
             scratch_up: Up::fault(0, Status::OK),
             pass_traffic: vec![PassTraffic::default(); n],
             traffic_counted: false,
@@ -239,6 +385,7 @@ impl Sequential {
                     tick: 0,
                     status: Status::OK,
                     sweep: dpik_core::Sweep::WHOLE,
+                    kkt: Kkt::EMPTY,
                 };
                 n
             ],
@@ -247,6 +394,7 @@ impl Sequential {
                 traffic: vec![Traffic::default(); n],
                 ..Default::default()
             },
+            keep,
         };
         exec.outside = exec.joints().map(JointPcu::outside_range).collect();
         exec.plan();
@@ -311,6 +459,10 @@ impl Sequential {
         busy.extend(self.pcus.0.iter().enumerate().map(|(i, p)| {
             i == 0 || !p.tasks().is_empty() || p.joint().is_some_and(JointPcu::outside_range)
         }));
+        // A link kept clear runs: its pose is where its rows come from.
+        for (node, _) in self.keep.iter().flat_map(|k| &k.links) {
+            busy[*node] = true;
+        }
         // Every PCU of a coupled path runs: `b` may carry no task of its own.
         for i in self.couplings.iter().flat_map(Coupling::pcus) {
             busy[i] = true;
@@ -511,6 +663,9 @@ impl Sequential {
     /// fault every joint commands zero velocity and the error names the PCU
     /// that raised it.
     pub fn tick(&mut self, dt: f64) -> Result<&TickReport> {
+        if self.keep.is_some() {
+            self.give_rows()?;
+        }
         let mut passes = Passes {
             cost: 1,
             ..Passes::default()
@@ -552,8 +707,11 @@ impl Sequential {
         self.report.tick = root.tick();
         self.report.gamma = gamma;
         self.report.gammas.clear();
+        // The rows' level is no task's: the tasks' levels are reported.
+        let first = usize::from(self.keep.is_some());
         if let Some(r) = root.root() {
-            self.report.gammas.extend_from_slice(r.gammas());
+            self.report.gammas.extend_from_slice(&r.gammas()[first..]);
+            self.report.gamma = levels::total(&self.report.gammas);
             self.report.sweeps = r.sweeps();
             self.report.sweeps_exhausted = r.exhausted();
         }
@@ -561,6 +719,16 @@ impl Sequential {
         held.clear();
         held.extend((self.joints().enumerate()).filter_map(|(i, j)| j.at_bound().then_some(i)));
         self.report.at_bound = held;
+        if let Some(keep) = &self.keep {
+            self.report.rows.working = (keep.links.iter())
+                .map(|(node, _)| {
+                    let pcu = &self.pcus.0[*node];
+                    (0..pcu.rows().len())
+                        .filter(|&k| pcu.row_working(k))
+                        .count()
+                })
+                .sum();
+        }
         let mut found = core::mem::take(&mut self.report.near_singular);
         found.clear();
         if self.levels > 1 {
@@ -582,6 +750,86 @@ impl Sequential {
             self.report.task_residuals[t] = task.residual(&(twist - relative));
         }
         Ok(&self.report)
+    }
+
+    /// Gives every PCU whose links have solids the rows of the tick
+    /// (ALGORITHM.md §12): each link's against the scene's obstacles at
+    /// its pose (its PCU's pose and the link's offset), the nearest
+    /// [`MAX_LINK_ROWS`] of them; a row's key is its obstacle's index.
+    fn give_rows(&mut self) -> Result<()> {
+        let Some(keep) = self.keep.as_deref_mut() else {
+            return Ok(());
+        };
+        let mut count = RowCount::default();
+        for (node, links) in &keep.links {
+            keep.rows.clear();
+            let base = *self.pcus.0[*node].pose();
+            for (link, offset) in links {
+                let pose = base * *offset;
+                let rows = keep.geometry.obstacle_rows(*link, &pose, &keep.damper)?;
+                let mut last = None;
+                for r in &rows {
+                    let Part::Obstacle(o) = r.proximity.b else {
+                        continue;
+                    };
+                    if last != Some(o) {
+                        count.pairs_near += 1;
+                        last = Some(o);
+                    }
+                    let key = u32::try_from(o).unwrap_or(u32::MAX);
+                    let row = Inequality {
+                        c: r.c,
+                        b: r.b,
+                        key,
+                    };
+                    keep.rows.push((r.proximity, row));
+                }
+            }
+            merge_near(&mut keep.rows);
+            if keep.rows.len() > MAX_LINK_ROWS {
+                keep.rows
+                    .sort_by(|a, b| a.0.distance.total_cmp(&b.0.distance));
+                count.dropped += keep.rows.len() - MAX_LINK_ROWS;
+                keep.rows.truncate(MAX_LINK_ROWS);
+            }
+            count.rows += keep.rows.len();
+            let given: Vec<Inequality> = keep.rows.iter().map(|(_, r)| *r).collect();
+            let pcu = &mut self.pcus.0[*node];
+            pcu.set_rows(&given).map_err(|source| Error::Refused {
+                pcu: self.network.nodes[*node].name.clone(),
+                source,
+            })?;
+        }
+        self.report.rows = count;
+        Ok(())
+    }
+
+    /// The collision rows the links were given for the last tick
+    /// ([`Sequential::keeping_clear`]), each with a link of the body it is
+    /// on (its index in [`Structure::links`]) and, where it ended the tick
+    /// in the working set (held as an equality), its multiplier `λ ≥ 0`
+    /// (ALGORITHM.md §12; NaN where the working rows' were not unique).
+    pub fn collision_rows(&self) -> Vec<(usize, Inequality, Option<f64>)> {
+        let Some(keep) = &self.keep else {
+            return Vec::new();
+        };
+        let prices = self.pcus.root().root().map(|r| *r.row_multipliers());
+        let mut out = Vec::new();
+        for (node, links) in &keep.links {
+            let pcu = &self.pcus.0[*node];
+            let link = links.first().map_or(0, |l| l.0);
+            for (k, r) in pcu.rows().iter().enumerate() {
+                let id = RowId {
+                    pcu: pcu.id(),
+                    slot: k as u8,
+                };
+                let lambda = pcu
+                    .row_working(k)
+                    .then(|| prices.and_then(|p| p.of(id)).unwrap_or(f64::NAN));
+                out.push((link, *r, lambda));
+            }
+        }
+        out
     }
 
     /// An up pass of costs (ALGORITHM.md §3, §9), every running PCU, tips

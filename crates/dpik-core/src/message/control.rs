@@ -279,6 +279,8 @@ impl Writer<'_> {
             Error::NotRelative => (13, 0.0, 0.0),
             Error::Priority { level, max } => (14, level as f64, max as f64),
             Error::NoSweeps => (15, 0.0, 0.0),
+            Error::TooManyRows { count, max } => (16, count as f64, max as f64),
+            Error::NoRows => (17, 0.0, 0.0),
         };
         self.put_all(&[code as f64, a, b]);
     }
@@ -391,6 +393,11 @@ impl Reader<'_> {
                 max: b as u32,
             },
             15 => Error::NoSweeps,
+            16 => Error::TooManyRows {
+                count: int(a),
+                max: int(b),
+            },
+            17 => Error::NoRows,
             12 => Error::TooLarge {
                 what: Input::from_code(a as u32).ok_or(self.bad("input code"))?,
                 value: b,
@@ -901,6 +908,8 @@ mod tests {
             Error::NotRelative,
             Error::Priority { level: 9, max: 4 },
             Error::NoSweeps,
+            Error::TooManyRows { count: 9, max: 8 },
+            Error::NoRows,
         ];
         reports.extend(errors.iter().map(|e| Report::Refused(*e)));
         for what in Input::ALL {

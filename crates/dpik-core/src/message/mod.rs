@@ -15,7 +15,9 @@ pub use control::{Command, FromPcu, Injection, Report, TickDone};
 pub use coupled::Coupled;
 pub use down::Down;
 pub use status::{DecodeError, FaultKind, PcuId, Status};
-pub use sweep::{Change, Decision, Reduction, Sweep};
+pub use sweep::{
+    Change, Decision, Kkt, Prices, Reduction, RowId, Sweep, MAX_ROWS, ROW_RANK_TOLERANCE,
+};
 pub use up::{Cost, Up, UpFrame};
 
 #[cfg(test)]

@@ -4,9 +4,11 @@
 //! tasks (ALGORITHM.md §3, §3a), and keeping the parent's pose and twist on
 //! the way down (§4).
 
+use super::rows::Rows;
+use crate::factor::Factor;
 use crate::kinematics::Pose;
-use crate::message::{Cost, Down, FaultKind, PcuId, Reduction, Status, Sweep, Up};
-use crate::quadratic::Form;
+use crate::message::{Cost, Down, FaultKind, Kkt, PcuId, Reduction, Status, Sweep, Up};
+use crate::quadratic::{Form, Quadratic};
 use crate::screw::Twist;
 use crate::task::Task;
 use crate::wide::Map;
@@ -37,6 +39,11 @@ pub(crate) struct Body {
     /// would spread every PCU's tick state over more cache lines (a
     /// 100,000-joint chain ticks in 14 ms out of line, in 24 ms inline).
     pub(super) meet: Box<Meet>,
+    /// Where the network keeps collision rows (ALGORITHM.md §12), its
+    /// link's of the tick (out of line: made with the PCU, never in a
+    /// tick), at the network's level 1, each task one level lower than its
+    /// priority says.
+    pub(super) rows: Option<Box<Rows>>,
 }
 
 /// What a receiver checks of any message: its status, tick and numbers
@@ -149,12 +156,35 @@ impl Body {
 
     /// A child's reduction of a sweep (ALGORITHM.md §12), checked (fault,
     /// tick, numbers) and combined into `sweep`; its fault, if any.
-    pub(super) fn take_reduction(&self, tick: u64, msg: &Reduction, sweep: &mut Sweep) -> Status {
+    pub(super) fn take_reduction(
+        &self,
+        tick: u64,
+        msg: &Reduction,
+        sweep: &mut Sweep,
+        kkt: &mut Kkt,
+    ) -> Status {
         let status = self.accept(tick, msg);
         if !status.is_fault() {
             sweep.combine(&msg.sweep);
+            kkt.combine(&msg.kkt);
         }
         status
+    }
+
+    /// Its own part of a sweep's sums for the rows' multipliers
+    /// (ALGORITHM.md §12): its tasks' wrench `Σ_t (P_t V − r_t)`, each
+    /// task's own quadratic at the link's pose and sweep twist `V`, and
+    /// its working rows.
+    pub(super) fn add_kkt(&mut self, kkt: &mut Kkt) {
+        let v = self.twist;
+        for t in self.tasks.iter_mut().filter(|t| !t.is_relative()) {
+            let mut q = Quadratic::ZERO;
+            t.add_quadratic(&self.pose, &mut q);
+            kkt.wrench += q.p.mul_vec(&v) - q.r;
+        }
+        if let Some(rows) = &self.rows {
+            rows.add_to(self.id, kkt);
+        }
     }
 
     /// The Y-node combine at the body (ALGORITHM.md §3, §3a), in place, at
@@ -187,9 +217,23 @@ impl Body {
                 }
             }
         }
+        // The working rows as equalities at level 1, above every task
+        // (ALGORITHM.md §12), the tasks one level lower.
+        let first = usize::from(self.rows.is_some());
+        if let Some(rows) = &self.rows {
+            if !rows.list().is_empty() {
+                acc.status.flags |= Status::BOUNDED | Status::HELD;
+            }
+            for (_, r) in rows.working() {
+                match &mut acc.cost[0] {
+                    Cost::Information(q) => q.add_row(&r.c, 1.0, r.b),
+                    Cost::SquareRoot(f) => f.add_rows(&mut [Factor::row(&r.c, 1.0, r.b)]),
+                }
+            }
+        }
         for t in self.tasks.iter_mut().filter(|t| !t.is_relative()) {
             // A PCU's tasks are at its network's levels (Pcu::with_levels).
-            let Some(cost) = acc.cost.get_mut(t.priority() as usize - 1) else {
+            let Some(cost) = acc.cost.get_mut(t.priority() as usize - 1 + first) else {
                 return wrong;
             };
             match cost {

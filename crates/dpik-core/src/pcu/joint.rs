@@ -6,7 +6,9 @@ use super::coupled::MAP;
 use crate::error::{Error, Input};
 use crate::kinematics::{JointModel, Limits, Pose};
 use crate::levels;
-use crate::message::{Change, Cost, Coupled, Decision, Down, FaultKind, PcuId, Status, Sweep, Up};
+use crate::message::{
+    Change, Cost, Coupled, Decision, Down, FaultKind, Kkt, PcuId, Prices, Status, Sweep, Up,
+};
 use crate::quadratic::Policy;
 use crate::screw::{Screw, Twist};
 
@@ -76,6 +78,11 @@ struct Active {
     free: Policy,
     free_k2: Twist,
     curvature: f64,
+    /// Held, and a strict level (the collision rows') eliminates it: its
+    /// multiplier needs the rows' ([`Change::Price`]), kept in `prices`
+    /// until the working set changes.
+    strict: bool,
+    prices: Option<Prices>,
     /// The bounds of the tick under way, `lower ≤ q̇ ≤ upper`.
     bounds: (f64, f64),
     /// The tick of `iterate` (the first sweep of a tick starts it).
@@ -99,6 +106,8 @@ impl Active {
         free: Policy::STILL,
         free_k2: Twist::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
         curvature: 0.0,
+        strict: false,
+        prices: None,
         bounds: (f64::NEG_INFINITY, f64::INFINITY),
         tick: 0,
         iterate: 0.0,
@@ -190,7 +199,9 @@ impl JointPcu {
                 .then_some((Policy::STILL, 0))
         } else if let Some(value) = self.held_value() {
             levels::hold(costs, form, &self.screw, value, mu).map(|(p, held, near)| {
-                (self.active.free, self.active.curvature) = (held.free, held.curvature);
+                let a = &mut self.active;
+                (a.free, a.curvature) = (held.free, held.curvature);
+                a.strict = held.strict && body.rows.is_some();
                 (p, near)
             })
         } else {
@@ -284,6 +295,7 @@ impl JointPcu {
             levels::hold(costs, form, &self.screw, value, mu).map(|(p, held, near)| {
                 let a = &mut self.active;
                 ((a.free, a.free_k2), a.curvature) = (held.free, held.curvature);
+                a.strict = held.strict && body.rows.is_some();
                 (p, near)
             })
         } else {
@@ -400,6 +412,9 @@ impl JointPcu {
         };
         let first = a.tick != tick;
         (a.tick, a.dt, a.bounds, a.part, a.hits) = (tick, dt, bounds, Sweep::WHOLE, None);
+        if first {
+            a.prices = None;
+        }
         let id = Some(body.id);
         let v = if self.lock != Lock::Free {
             a.iterate = 0.0;
@@ -413,7 +428,10 @@ impl JointPcu {
                 Side::Lower => free - c,
                 Side::Upper => c - free,
             };
-            if bounds.0 < bounds.1 && inward > LEAVE_TOLERANCE * (1.0 + c.abs()) {
+            // Eliminated by the rows' level, its multiplier is the
+            // reduction's ([`JointPcu::part`]).
+            let own = !a.strict;
+            if own && bounds.0 < bounds.1 && inward > LEAVE_TOLERANCE * (1.0 + c.abs()) {
                 (a.part.lambda, a.part.leave) = (2.0 * a.curvature * inward, id);
             }
             c
@@ -440,6 +458,8 @@ impl JointPcu {
         a.swept = v;
         body.twist = msg.twist + self.screw.twist() * v;
         msg.twist = body.twist;
+        let iterate = msg.iterate() + self.screw.twist() * a.iterate;
+        msg.set_iterate(&iterate);
     }
 
     /// The root's decision after a sweep (ALGORITHM.md §12): a free joint's
@@ -452,6 +472,14 @@ impl JointPcu {
             return;
         }
         let a = &mut self.active;
+        if !matches!(d.change, Change::Price(_) | Change::Redo) {
+            a.prices = None;
+        }
+        if let Change::Cold { zero: true } = d.change {
+            a.held = None;
+            a.iterate = 0.0_f64.clamp(a.bounds.0, a.bounds.1);
+            return;
+        }
         if a.held.is_none() {
             a.iterate = if d.alpha == 1.0 {
                 a.swept
@@ -468,6 +496,7 @@ impl JointPcu {
                 }
             }
             Change::Leave(p) if p == id => a.held = None,
+            Change::Price(p) => a.prices = Some(p),
             Change::Redo => {
                 if let Some(side) = a.held {
                     let c = side.of(a.bounds);
@@ -482,8 +511,49 @@ impl JointPcu {
         }
     }
 
-    /// Its part of the last sweep's reduction (ALGORITHM.md §12).
-    pub(super) fn part(&self) -> &Sweep {
+    /// Its part of the last sweep's reduction (ALGORITHM.md §12); where
+    /// the network keeps collision rows, its terms of the rows' sums
+    /// `kkt` too: free, `a_r = c_rᵀ s` into `G` and `h`
+    /// ([`Kkt::add_free_joint`]); held and eliminated by the rows' level,
+    /// its multiplier `ν = ∂f − Σ_r λ_r a_r` from the rows' multipliers
+    /// the root sent ([`Change::Price`]), or, without them, the mark that
+    /// it needs them.
+    pub(super) fn part(&mut self, id: PcuId, kkt: Option<&mut Kkt>) -> &Sweep {
+        let Some(kkt) = kkt else {
+            return &self.active.part;
+        };
+        if self.lock != Lock::Free {
+            return &self.active.part;
+        }
+        let (s, mu, a) = (*self.screw.twist(), self.damping, &mut self.active);
+        let Some(side) = a.held else {
+            kkt.add_free_joint(&s, mu, a.swept);
+            return &self.active.part;
+        };
+        if !a.strict || kkt.count == 0 {
+            return &self.active.part;
+        }
+        let Some(prices) = &a.prices else {
+            kkt.unpriced = true;
+            return &self.active.part;
+        };
+        let df = 2.0 * (s.dot(&kkt.wrench) + mu * a.value);
+        let (mut nu, mut size) = (df, df.abs());
+        for r in 0..kkt.count {
+            let Some(lambda) = prices.of(kkt.ids[r]) else {
+                kkt.unpriced = true;
+                return &self.active.part;
+            };
+            let term = lambda * kkt.c[r].dot(&s);
+            (nu, size) = (nu - term, size + term.abs());
+        }
+        let wrong = match side {
+            Side::Lower => -nu,
+            Side::Upper => nu,
+        };
+        if a.bounds.0 < a.bounds.1 && wrong > LEAVE_TOLERANCE * (1.0 + size) {
+            (a.part.lambda, a.part.leave) = (wrong, Some(id));
+        }
         &self.active.part
     }
 

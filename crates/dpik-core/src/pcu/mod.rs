@@ -22,14 +22,16 @@ mod body;
 mod coupled;
 mod joint;
 mod root;
+mod rows;
 
 pub use coupled::PathEnd;
 pub use joint::JointPcu;
 pub use root::Root;
+pub use rows::{Inequality, MAX_LINK_ROWS};
 
 use crate::error::Error;
 use crate::kinematics::{JointModel, Limits, Pose};
-use crate::message::{Command, Coupled, Down, PcuId, Reduction, Status, Sweep, Up};
+use crate::message::{Command, Coupled, Down, Kkt, PcuId, Reduction, Status, Sweep, Up};
 use crate::quadratic::Form;
 use crate::screw::Twist;
 use crate::task::Task;
@@ -193,6 +195,7 @@ impl Pcu {
                 pose: Pose::identity(),
                 twist: Twist::zeros(),
                 meet: Box::default(),
+                rows: None,
             },
             kind,
         }
@@ -230,6 +233,61 @@ impl Pcu {
         Ok(self)
     }
 
+    /// The network keeps collision rows (ALGORITHM.md §12): its level 1
+    /// holds the working rows as equalities, above every task, and each
+    /// task sits one level below its priority (a task of priority `p` at
+    /// level `p + 1`). Refused where the network's levels leave no room
+    /// below the rows' for a task of the PCU's.
+    pub fn with_rows(mut self) -> Result<Pcu, Error> {
+        let lowest = self.body.tasks.iter().map(Task::priority).max();
+        let levels = self.body.levels;
+        if let Some(p) = lowest.filter(|&p| p as usize + 1 > levels) {
+            return Err(Error::Priority {
+                level: p + 1,
+                max: levels as u32,
+            });
+        }
+        if levels < 2 {
+            return Err(Error::Priority {
+                level: 2,
+                max: levels as u32,
+            });
+        }
+        self.body.rows = Some(Box::new(rows::Rows::NONE));
+        Ok(self)
+    }
+
+    /// The collision rows of its link for the next tick (ALGORITHM.md
+    /// §12), each checked: at most [`MAX_LINK_ROWS`], finite numbers, in a
+    /// network that keeps rows ([`Pcu::with_rows`]) and not at the root
+    /// (its link does not move). A row whose key was in the working set
+    /// at the end of the last tick starts this tick in it.
+    pub fn set_rows(&mut self, rows: &[Inequality]) -> Result<(), Error> {
+        if matches!(self.kind, Kind::Root(_)) {
+            return Err(Error::NoRows);
+        }
+        match &mut self.body.rows {
+            Some(kept) => kept.set(rows),
+            None => Err(Error::NoRows),
+        }
+    }
+
+    /// Its link's collision rows of the tick.
+    pub fn rows(&self) -> &[Inequality] {
+        self.body.rows.as_ref().map_or(&[], |r| r.list())
+    }
+
+    /// True if its link's row `slot` is in the working set (at the end of
+    /// the last tick: held as an equality).
+    pub fn row_working(&self, slot: usize) -> bool {
+        self.body.rows.as_ref().is_some_and(|r| r.is_working(slot))
+    }
+
+    /// True if the network keeps collision rows ([`Pcu::with_rows`]).
+    pub fn keeps_rows(&self) -> bool {
+        self.body.rows.is_some()
+    }
+
     /// **Up** pass (ALGORITHM.md §3, §3a), in place. On entry `msg` holds
     /// the first child's message if `from_child` (anything otherwise: at a
     /// tip, or where every child is idle); `others` are the other
@@ -265,23 +323,31 @@ impl Pcu {
     /// fault it met in its status.
     pub fn reduce<'a>(&mut self, children: impl IntoIterator<Item = &'a Reduction>) -> Reduction {
         let tick = self.body.next_tick();
-        let mut sweep = Sweep::WHOLE;
+        let (mut sweep, mut kkt) = (Sweep::WHOLE, Kkt::EMPTY);
         let mut status = Status::OK;
         for r in children {
-            status = self.body.take_reduction(tick, r, &mut sweep);
+            status = self.body.take_reduction(tick, r, &mut sweep, &mut kkt);
             if status.is_fault() {
                 break;
             }
         }
+        let rows = self.body.rows.is_some();
+        if let Some(part) = self.body.rows.as_ref().map(|r| r.part) {
+            self.body.add_kkt(&mut kkt);
+            sweep.combine(&part);
+        }
         match &mut self.kind {
-            Kind::Joint(j) => sweep.combine(j.part()),
-            Kind::Root(r) => r.reduced(status, &sweep),
+            Kind::Joint(j) => {
+                sweep.combine(j.part(self.body.id, rows.then_some(&mut kkt)));
+            }
+            Kind::Root(r) => r.reduced(status, &sweep, &kkt),
             Kind::YNode(_) => {}
         }
         Reduction {
             tick,
             status,
             sweep,
+            kkt,
         }
     }
 
@@ -319,10 +385,25 @@ impl Pcu {
     /// [`Pcu::down`]; on a coupled path with the side message `side`.
     #[inline]
     fn step_down(&mut self, msg: &mut Down, side: Option<&Coupled>) {
+        let (id, next) = (self.body.id, self.body.next_tick());
+        if let Some(rows) = &mut self.body.rows {
+            if msg.tick == next && !msg.status.is_fault() {
+                if let Some(d) = msg.decided() {
+                    rows.decide(id, &d);
+                }
+            }
+        }
         match &mut self.kind {
             Kind::Joint(j) => j.down(&mut self.body, msg, side),
             Kind::YNode(_) => self.body.forward(msg),
             Kind::Root(r) => r.open(&mut self.body, msg),
+        }
+        // A sweep's message on its way on: the link's sweep twist and its
+        // iterate's (ALGORITHM.md §12).
+        if let Some(rows) = &mut self.body.rows {
+            if msg.status.is_sweep() && !msg.status.is_fault() {
+                rows.sweep(id, &msg.iterate(), &msg.twist);
+            }
         }
     }
 

@@ -5,7 +5,9 @@ use super::body::Body;
 use crate::error::Error;
 use crate::kinematics::Pose;
 use crate::levels::MAX_LEVELS;
-use crate::message::{Change, Decision, Down, Status, Sweep, Up};
+use crate::message::{
+    Change, Decision, Down, Kkt, PcuId, Prices, RowId, Status, Sweep, Up, MAX_ROWS,
+};
 use crate::screw::Twist;
 
 /// The root's part (ALGORITHM.md §5): the fixed base link, `V = 0`, its pose
@@ -26,14 +28,25 @@ pub struct Root {
     /// The last tick's: its sweeps, and whether they ran out.
     sweeps: u32,
     exhausted: bool,
+    /// The rows in the working set at the last reduction (ALGORITHM.md
+    /// §12), and whether they were more than a reduction carries.
+    rows: usize,
+    overflow: bool,
+    /// The row the last decision had join, if one did.
+    joined: Option<RowId>,
+    /// The working rows' multipliers at the last reduction.
+    prices: Prices,
 }
 
 /// What the root's last up pass brought (or, out of sweeps, that the
 /// tick closes next).
+// One per network, in place (no heap in a tick): the reduction's sums are
+// the root's to keep until its decision.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Phase {
     Cost(Status),
-    Reduced(Sweep),
+    Reduced(Sweep, Kkt),
     Closing,
 }
 
@@ -48,6 +61,10 @@ impl Default for Root {
             max_sweeps: Root::MAX_SWEEPS,
             sweeps: 0,
             exhausted: false,
+            rows: 0,
+            overflow: false,
+            joined: None,
+            prices: Prices::NONE,
         }
     }
 }
@@ -77,12 +94,62 @@ impl Root {
 
     /// The closing of a sweep's up pass (ALGORITHM.md §12) with the
     /// reduction `sweep` of the whole tree and the status that came up.
-    pub(super) fn reduced(&mut self, status: Status, sweep: &Sweep) {
+    pub(super) fn reduced(&mut self, status: Status, sweep: &Sweep, kkt: &Kkt) {
         if status.is_fault() {
             self.status = status;
             self.gammas = [f64::NAN; MAX_LEVELS];
         }
-        self.phase = Phase::Reduced(*sweep);
+        (self.rows, self.overflow) = (kkt.count, self.overflow | kkt.overflow);
+        self.prices = match kkt.multipliers(None) {
+            Ok(lambda) => Prices {
+                count: kkt.count,
+                ids: kkt.ids,
+                lambda,
+            },
+            Err(_) => Prices::NONE,
+        };
+        self.phase = Phase::Reduced(*sweep, *kkt);
+    }
+
+    /// What a sweep's reduction asks of the working rows (ALGORITHM.md
+    /// §12), and whether it must come before anything else: a row that
+    /// adds no rank to the others (the row that joined last checked last:
+    /// it is the one that cut the step by rounding), or one past the most a
+    /// reduction carries (the one that joined last), leaves for the rest of
+    /// the tick at once ([`Change::Degenerate`], no step: the sweep's `q̇`
+    /// held a dependent set); after a whole step, the row whose multiplier
+    /// `λ = G⁻¹ h` has the wrong sign by the most (below `−1e-9 (1 + max
+    /// |λ|)`) leaves; else the rows' multipliers, if a held joint needs
+    /// them.
+    fn rows_decision(&self, k: &Kkt) -> Option<(Change, bool)> {
+        if k.count == 0 {
+            return None;
+        }
+        let n = k.count;
+        let joined = self
+            .joined
+            .and_then(|id| k.ids[..n].iter().position(|&i| i == id));
+        let lambda = match k.multipliers(joined) {
+            Ok(_) if k.overflow => {
+                let last = self.joined.unwrap_or(k.ids[n - 1]);
+                return Some((Change::Degenerate(last), true));
+            }
+            Ok(lambda) => lambda,
+            Err(r) => return Some((Change::Degenerate(k.ids[r]), true)),
+        };
+        let size = lambda[..n].iter().fold(0.0_f64, |m, l| m.max(l.abs()));
+        let (worst, least) = (0..n)
+            .map(|r| (r, lambda[r]))
+            .fold((0, f64::INFINITY), |w, x| if x.1 < w.1 { x } else { w });
+        if least < -1e-9 * (1.0 + size) {
+            return Some((Change::LeaveRow(k.ids[worst]), false));
+        }
+        let prices = Prices {
+            count: n,
+            ids: k.ids,
+            lambda,
+        };
+        k.unpriced.then_some((Change::Price(prices), false))
     }
 
     /// What follows the last up pass in a tick of period `dt`, before the
@@ -111,38 +178,72 @@ impl Root {
                     flags: Status::SWEEP,
                     ..Status::OK
                 };
-                Some(Down::new(
-                    tick,
-                    status,
-                    dt,
-                    &Pose::identity(),
-                    &Twist::zeros(),
-                ))
+                let mut msg = Down::new(tick, status, dt, &Pose::identity(), &Twist::zeros());
+                msg.set_iterate(&Twist::zeros());
+                Some(msg)
             }
-            Phase::Reduced(s) => {
-                let decision = if s.stale {
-                    Decision {
+            Phase::Reduced(s, k) => {
+                let rows = self.rows_decision(&k);
+                let mut decision = match rows {
+                    _ if s.stale => Decision {
                         alpha: 0.0,
                         change: Change::Redo,
+                    },
+                    Some((change, true)) => Decision { alpha: 0.0, change },
+                    // The first sweep's step is not whole, and the rows
+                    // held (the last tick's) do not hold at the iterate, or
+                    // it violates a row: the active set's steps must start
+                    // from a feasible point where its rows hold.
+                    _ if self.running == 1 && (k.count > 0 || k.infeasible) && s.alpha < 1.0 => {
+                        Decision {
+                            alpha: 0.0,
+                            change: Change::Cold { zero: k.infeasible },
+                        }
                     }
-                } else if let (true, Some(p)) = (s.alpha < 1.0, s.join) {
-                    Decision {
-                        alpha: s.alpha,
-                        change: Change::Join(p),
+                    _ if s.alpha < 1.0 && s.join.is_some() => {
+                        let pcu = s.join.unwrap_or(PcuId(0));
+                        let change = match s.join_row {
+                            None => Change::Join(pcu),
+                            Some(slot) => Change::JoinRow(RowId { pcu, slot }),
+                        };
+                        Decision {
+                            alpha: s.alpha,
+                            change,
+                        }
                     }
-                } else if let (true, Some(p)) = (s.lambda > 0.0, s.leave) {
-                    Decision {
+                    Some((change @ Change::LeaveRow(_), _)) => Decision { alpha: 1.0, change },
+                    _ if s.lambda > 0.0 && s.leave.is_some() => Decision {
                         alpha: 1.0,
-                        change: Change::Leave(p),
-                    }
-                } else {
-                    return None;
+                        change: Change::Leave(s.leave.unwrap_or(PcuId(0))),
+                    },
+                    Some((change, _)) => Decision { alpha: 1.0, change },
+                    None => return None,
                 };
+                self.joined = match decision.change {
+                    Change::JoinRow(r) => Some(r),
+                    _ => None,
+                };
+                // A row that would join a full working set: the step to it
+                // is the tick's last, at a feasible point, and the set is
+                // as it was.
+                let full = matches!(decision.change, Change::JoinRow(_)) && k.count >= MAX_ROWS;
+                self.overflow |= full;
+                // There, an iterate that violates rows (a start in
+                // penetration) is no point to stop at: the tick moves at
+                // the sweep's q̇, which keeps the working rows and pushes
+                // those links apart.
+                if full && k.infeasible {
+                    self.exhausted = true;
+                    return None;
+                }
+                if full {
+                    decision.change = Change::Redo;
+                }
                 let mut msg = Down::decision(tick, &decision);
                 // A redo changes no working set: it does not count.
-                if decision.change == Change::Redo {
+                if decision.change == Change::Redo && !full {
                     self.running -= 1;
-                } else if self.running >= self.max_sweeps {
+                } else if self.running >= self.max_sweeps || full {
                     self.exhausted = true;
                     self.phase = Phase::Closing;
                     msg.status.flags |= Status::ITERATE;
@@ -179,10 +280,10 @@ impl Root {
         // stepped it to.
         match self.phase {
             Phase::Closing => status.flags |= Status::ITERATE,
-            Phase::Reduced(_) => status.flags |= Status::SWEPT,
+            Phase::Reduced(..) => status.flags |= Status::SWEPT,
             Phase::Cost(_) => {}
         }
-        (self.sweeps, self.running) = (self.running, 0);
+        (self.sweeps, self.running, self.joined) = (self.running, 0, None);
         body.tick += 1;
         body.advance(dt);
         *msg = Down::new(body.tick, status, dt, &Pose::identity(), &Twist::zeros());
@@ -216,6 +317,27 @@ impl Root {
     /// the optimum's: it moved at the last feasible point.
     pub fn exhausted(&self) -> bool {
         self.exhausted
+    }
+
+    /// The working rows' multipliers `λ_r ≥ 0` at the last tick's last
+    /// reduction (ALGORITHM.md §12, by the KKT identity; none where they
+    /// were not unique).
+    pub fn row_multipliers(&self) -> &Prices {
+        &self.prices
+    }
+
+    /// The collision rows in the working set at the last tick's last
+    /// reduction (ALGORITHM.md §12): held as equalities.
+    pub fn rows_working(&self) -> usize {
+        self.rows
+    }
+
+    /// True if some tick since the last call of [`Root::take_overflow`]
+    /// would have had more rows in its working set than a reduction
+    /// carries ([`MAX_ROWS`]): it stopped at the feasible point where the
+    /// next would have joined, out of sweeps ([`Root::exhausted`]).
+    pub fn take_overflow(&mut self) -> bool {
+        core::mem::take(&mut self.overflow)
     }
 
     /// A fault raised in the root's name: the next down pass stops every

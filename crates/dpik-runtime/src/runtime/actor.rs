@@ -262,6 +262,7 @@ impl Actor {
                 tick: u.tick,
                 status: Status::fault(FaultKind::WrongPhase, id),
                 sweep: dpik_core::Sweep::WHOLE,
+                kkt: dpik_core::Kkt::EMPTY,
             })
         });
         self.reductions.extend(reduced);
