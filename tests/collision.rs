@@ -690,3 +690,352 @@ fn a_links_rows_from_the_links_own_poses_are_the_centralized_rows() {
     let id = Pose::identity();
     assert!(g.pair_rows((0, &id), (1, &id), &damper).unwrap().is_empty());
 }
+
+/// The distributed tick with the damper's rows (ALGORITHM.md §12): each
+/// link's PCU gets its rows against the scene from its own pose, the
+/// working rows are held exactly above the task and leave by their
+/// multipliers from the tree's sums — and every tick of Panda's hand
+/// driven along a line through a box (1 kHz, 3000 ticks, the URDF's
+/// speed and position limits) equals the centralized QP's (Clarabel's
+/// active set, solved exactly) on the same problem, while no link comes
+/// nearer the box than `d_s` − 1e-6 m.
+#[test]
+fn panda_kept_off_a_box_by_its_pcus_is_the_centralized_qp_every_tick() {
+    use dpik::model::collision::Damper;
+    use dpik::model::qp::{self, Constraints};
+    use dpik::model::Damping;
+    use dpik::runtime::Sequential;
+    use dpik::{Selection, Task, TaskKind, TaskSpec};
+    let s = robot("panda_description/urdf/panda.urdf");
+    let hand = "panda_hand_tcp";
+    let q0 = s.neutral();
+    let start = s.link_pose(&q0, hand).unwrap().translation.vector;
+    let goal = start + Vector3::new(0.0, 0.5, 0.0);
+    let mut scene = Scene::new();
+    let mid = (start + goal) / 2.0;
+    let size = [0.1, 0.06, 0.1];
+    scene
+        .add("box", Solid::Box { size }, at(mid.x, mid.y, mid.z))
+        .unwrap();
+    let g = Geometry::from_structure(&s)
+        .unwrap()
+        .with_pairs(&[])
+        .unwrap()
+        .with_scene(scene);
+    let damper = Damper::default();
+    let mu = vec![1e-4; s.dof()];
+    let dt = 1e-3;
+    let task = || Task::new(Selection::of(TaskKind::Position), Pose::identity()).unwrap();
+    let tasks = [TaskSpec::new(hand, task())];
+    let damping = Damping::PerJoint(mu.clone());
+    let mut exec = Sequential::keeping_clear(&s, &tasks, &damping, g.clone(), damper).unwrap();
+    let (mut most_sweeps, mut exhausted, mut dropped) = (0, 0, 0);
+    let (mut worst_lambda, mut worst_kkt, mut matched) = (0.0f64, 0.0f64, 0);
+    let (mut worst, mut nearest, mut working_ticks, mut sweeps) = (0.0f64, f64::INFINITY, 0, 0);
+    let mut most_working = 0;
+    for tick in 0..3000 {
+        let q = exec.positions();
+        let t = (f64::from(tick) * dt / 2.5).min(1.0);
+        let target = start + (goal - start) * t;
+        let p = s.link_pose(&q, hand).unwrap().translation.vector;
+        let v = (target - p) * 5.0;
+        exec.set_velocity_target(0, v.as_slice()).unwrap();
+        let spec_at = |v: &Vector3<f64>| {
+            let mut spec = TaskSpec::new(hand, task());
+            spec.task.set_velocity(v.as_slice()).unwrap();
+            spec
+        };
+        let spec = spec_at(&v);
+        let mut c = Constraints::free(s.dof());
+        for (i, j) in s.joints().iter().enumerate() {
+            (c.lower[i], c.upper[i]) = j.limits.velocity_bounds(q[i], dt);
+        }
+        for (p, _) in &g.damper_rows(&s, &q, &damper).unwrap() {
+            nearest = nearest.min(p.distance);
+        }
+        let report = exec.tick(dt).unwrap().clone();
+        dropped += report.rows.dropped;
+        // The centralized rows of the links' own (`a = J_0ᵀ c`, `J_0` the
+        // link's Jacobian of its spatial twist): the same problem, whatever
+        // the rounding of the PCUs' poses does to a contact manifold's
+        // points.
+        let given = exec.collision_rows();
+        c.rows = (given.iter())
+            .map(|&(l, r, _)| {
+                let j = s.jacobian_at_point(&q, &s.links()[l].name, &Vector3::zeros());
+                let a =
+                    j.unwrap().transpose() * nalgebra::DVector::from_column_slice(r.c.as_slice());
+                qp::Row { a, b: r.b }
+            })
+            .collect();
+        assert_eq!(report.rows.rows, c.rows.len(), "tick {tick}");
+        let want = qp::solve(&s, &q, &[spec], &mu, &c).unwrap();
+        let got = exec.velocities();
+        let x = nalgebra::DVector::from_column_slice(&got);
+        for (r, row) in c.rows.iter().enumerate() {
+            let g = row.a.dot(&x) - row.b;
+            assert!(g > -1e-9, "tick {tick}: row {r} violated by {g:e}");
+        }
+        for (i, v) in got.iter().enumerate() {
+            assert!(
+                c.lower[i] - 1e-12 <= *v && *v <= c.upper[i] + 1e-12,
+                "tick {tick}: joint {i}"
+            );
+        }
+        if report.sweeps_exhausted {
+            // Out of sweeps: feasible (above), and no better than the optimum.
+            exhausted += 1;
+            let cost = dpik::model::oracle::costs_at(&s, &q, &[spec_at(&v)], &mu, &got).unwrap();
+            assert!(
+                cost[0] >= want.cost - 1e-12,
+                "tick {tick}: {cost:?} below {}",
+                want.cost
+            );
+            continue;
+        }
+        // The working rows' multipliers from the tree's sums satisfy the
+        // KKT conditions of the QP: λ ≥ 0 and ∂f/∂q̇_i = Σ_r λ_r a_{r,i} at
+        // every joint off its bounds (f = ‖J q̇ − v‖² + μ ‖q̇‖²); where the
+        // QP's active rows are the working set, they are its multipliers.
+        let j = s.jacobian(&q, hand, &Pose::identity()).unwrap();
+        let jv = j.rows(3, 3);
+        let v3 = nalgebra::DVector::from_column_slice(v.as_slice());
+        let mut grad = (jv.transpose() * (jv * &x - &v3)) * 2.0;
+        for (i, g) in grad.iter_mut().enumerate() {
+            *g += 2.0 * mu[i] * x[i];
+        }
+        let mut stationarity = grad.clone();
+        let mut same_support = true;
+        for ((_, _, lambda), (row, qp)) in given
+            .iter()
+            .zip(c.rows.iter().zip(want.row_multipliers.iter()))
+        {
+            if let Some(l) = lambda {
+                assert!(*l >= -1e-9, "tick {tick}: λ {l}");
+                stationarity -= &row.a * *l;
+            }
+            same_support &= lambda.is_some() == (*qp > 1e-9);
+        }
+        let scale = 1.0 + grad.norm();
+        for (i, r) in stationarity.iter().enumerate() {
+            let off_bounds = (x[i] - c.lower[i]).abs() > 1e-9 && (x[i] - c.upper[i]).abs() > 1e-9;
+            if off_bounds {
+                worst_kkt = worst_kkt.max(r.abs() / scale);
+            }
+        }
+        if same_support {
+            matched += 1;
+            for ((_, _, lambda), qp) in given.iter().zip(want.row_multipliers.iter()) {
+                let off = (lambda.unwrap_or(0.0) - qp).abs() / (1.0 + qp.abs());
+                worst_lambda = worst_lambda.max(off);
+            }
+        }
+        let e = common::rel(&got, want.qdot.as_slice(), 1e-3);
+        assert!(
+            e < 1e-6,
+            "tick {tick}: q̇ off the QP's by {e:e} ({} rows, {} working, {} sweeps)\n got {got:?}\nwant {:?}\nλ {:?}",
+            c.rows.len(),
+            report.rows.working,
+            report.sweeps,
+            want.qdot.as_slice(),
+            want.row_multipliers.as_slice()
+        );
+        worst = worst.max(e);
+        working_ticks += usize::from(report.rows.working > 0);
+        most_working = most_working.max(report.rows.working);
+        sweeps += report.sweeps;
+        most_sweeps = most_sweeps.max(report.sweeps);
+    }
+    eprintln!(
+        "most sweeps {most_sweeps}, {exhausted} ticks out of sweeps, {dropped} rows dropped; \
+         KKT stationarity of the rows' multipliers {worst_kkt:.1e}, the QP's multipliers in \
+         {matched} ticks of the same active rows to {worst_lambda:.1e}"
+    );
+    assert!(worst_kkt < 1e-8, "{worst_kkt}");
+    assert!(
+        worst_lambda < 1e-6 && matched > 500,
+        "{worst_lambda} in {matched}"
+    );
+    assert!(exhausted < 30, "{exhausted} ticks out of sweeps");
+    let end = s
+        .link_pose(&exec.positions(), hand)
+        .unwrap()
+        .translation
+        .vector;
+    eprintln!(
+        "worst {worst:.1e}, nearest {nearest:.6} m, rows working in {working_ticks} ticks (up to {most_working}), {:.2} sweeps a tick, hand at {end:?}",
+        f64::from(sweeps) / 3000.0
+    );
+    assert!(nearest >= damper.security - 1e-6, "{nearest}");
+    assert!(working_ticks > 100, "{working_ticks}");
+    assert!(end.y < mid.y && end.y - start.y > 0.1, "{end:?}");
+}
+
+/// Links that start inside an obstacle (ALGORITHM.md §12): their rows'
+/// bounds `b > 0` ask them out at −ξ (d − d_s)/(d_i − d_s) — the iterate
+/// 0 violates them, they join at once and the tick holds them (where more
+/// than a working set holds, the tick moves at the sweep that holds the
+/// first) — so Panda's hand and finger, deep in a ball with the hand held
+/// still by its task, are pushed out: the nearest distance grows every 50
+/// ticks, toward the damper's security distance at least at its rate, and
+/// nothing locks.
+#[test]
+fn a_hand_that_starts_inside_a_ball_is_pushed_out_at_the_dampers_rate() {
+    use dpik::model::collision::Damper;
+    use dpik::model::Damping;
+    use dpik::runtime::Sequential;
+    use dpik::{Selection, Task, TaskKind, TaskSpec};
+    let s = robot("panda_description/urdf/panda.urdf");
+    let hand = "panda_hand_tcp";
+    let q0 = s.neutral();
+    // A ball beside the left finger, then moved 5 mm into it.
+    let finger = s
+        .link_pose(&q0, "panda_leftfinger")
+        .unwrap()
+        .translation
+        .vector;
+    let left = s
+        .links()
+        .iter()
+        .position(|l| l.name == "panda_leftfinger")
+        .unwrap();
+    let ball = |c: Vector3<f64>| {
+        let mut scene = Scene::new();
+        scene
+            .add("ball", Solid::Sphere { radius: 0.02 }, at(c.x, c.y, c.z))
+            .unwrap();
+        (Geometry::from_structure(&s).unwrap())
+            .with_pairs(&[])
+            .unwrap()
+            .with_scene(scene)
+    };
+    let beside = finger + Vector3::new(0.0, 0.1, 0.03);
+    let near = ball(beside).proximities(&s, &q0, 1.0).unwrap();
+    let p = (near.iter())
+        .filter(|p| p.a == Part::Link(left))
+        .min_by(|a, b| a.distance.total_cmp(&b.distance))
+        .unwrap();
+    let g = ball(beside - p.normal * (p.distance + 0.005));
+    let damper = Damper::default();
+    let start = g
+        .clearance(&s, &q0, damper.influence)
+        .unwrap()
+        .nearest
+        .unwrap();
+    assert!(
+        start.distance < 0.0,
+        "the hand starts in the box: {start:?}"
+    );
+    let task = Task::new(Selection::of(TaskKind::Position), Pose::identity()).unwrap();
+    let tasks = [TaskSpec::new(hand, task)];
+    let mut exec =
+        Sequential::keeping_clear(&s, &tasks, &Damping::Uniform(1e-4), g.clone(), damper).unwrap();
+    exec.set_velocity_target(0, &[0.0; 3]).unwrap();
+    let dt = 1e-3;
+    let (mut last, mut exhausted) = (start.distance, 0);
+    for tick in 0..1500 {
+        let report = exec.tick(dt).unwrap().clone();
+        assert!(
+            report.rows.working > 0 || last >= damper.security - 1e-6,
+            "tick {tick}"
+        );
+        let near = g
+            .clearance(&s, &exec.positions(), damper.influence)
+            .unwrap();
+        let d = near.nearest.map_or(f64::INFINITY, |p| p.distance);
+        exhausted += usize::from(report.sweeps_exhausted);
+        if tick % 50 == 49 {
+            if last < damper.security - 1e-2 {
+                assert!(d > last + 1e-3, "tick {tick}: {d} after {last}");
+            }
+            last = d;
+        }
+    }
+    // At least the damper's rate: d_s − d shrinks as e^(−ξ t / (d_i − d_s)).
+    let gap = damper.security - start.distance;
+    let rate = damper.xi / (damper.influence - damper.security);
+    let want = damper.security - 1.1 * gap * (-rate * 1500.0 * dt).exp();
+    eprintln!(
+        "{:.4} m deep at the start, {last:.4} m apart at the end (the damper's rate: {want:.4}), {exhausted} ticks out of sweeps",
+        -start.distance
+    );
+    assert!(last >= want, "{last} < {want}");
+}
+
+/// Rows a PCU cannot keep, and networks that cannot keep them, are
+/// refused by name.
+#[test]
+fn collision_rows_that_cannot_be_kept_are_refused() {
+    use dpik::core::{Error as CoreError, Input, PcuId};
+    use dpik::model::collision::Damper;
+    use dpik::model::Damping;
+    use dpik::runtime::{Error as RuntimeError, Sequential};
+    use dpik::{Inequality, Pcu, Selection, Task, TaskKind, TaskSpec, Twist, MAX_LINK_ROWS};
+    let s = robot("panda_description/urdf/panda.urdf");
+    let g = Geometry::from_structure(&s)
+        .unwrap()
+        .with_pairs(&[])
+        .unwrap();
+    let task = || Task::new(Selection::of(TaskKind::Position), Pose::identity()).unwrap();
+    let damping = Damping::Uniform(1e-3);
+    // Two priority levels, a relative task, a damper out of order.
+    let two = [
+        TaskSpec::new("panda_hand", task()),
+        TaskSpec::new("panda_link4", task().with_priority(2).unwrap()),
+    ];
+    let relative = [TaskSpec::relative("panda_hand", "panda_link3", task())];
+    let bad = Damper {
+        security: 0.2,
+        ..Damper::default()
+    };
+    let one = [TaskSpec::new("panda_hand", task())];
+    for (tasks, damper, what) in [
+        (&two[..], Damper::default(), "priority levels"),
+        (&relative[..], Damper::default(), "'panda_hand' is relative"),
+        (&one[..], bad, "security"),
+    ] {
+        let e = Sequential::keeping_clear(&s, tasks, &damping, g.clone(), damper)
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains(what), "{e}");
+    }
+    assert!(matches!(
+        Sequential::keeping_clear(&s, &two, &damping, g.clone(), Damper::default()),
+        Err(RuntimeError::Rows { .. })
+    ));
+    // At a PCU: none without the rows' level, at most MAX_LINK_ROWS, finite.
+    let row = Inequality {
+        c: Twist::new(0.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+        b: -0.1,
+        key: 0,
+    };
+    let mut plain = Pcu::new_y_node(PcuId(1), Vec::new());
+    assert_eq!(plain.set_rows(&[row]), Err(CoreError::NoRows));
+    let mut kept = Pcu::new_y_node(PcuId(1), Vec::new())
+        .with_levels(2)
+        .unwrap()
+        .with_rows()
+        .unwrap();
+    assert_eq!(kept.set_rows(&[row]), Ok(()));
+    let many = vec![row; MAX_LINK_ROWS + 1];
+    assert_eq!(
+        kept.set_rows(&many),
+        Err(CoreError::TooManyRows {
+            count: MAX_LINK_ROWS + 1,
+            max: MAX_LINK_ROWS
+        })
+    );
+    let nan = Inequality { b: f64::NAN, ..row };
+    assert_eq!(
+        kept.set_rows(&[nan]),
+        Err(CoreError::NonFinite { what: Input::Row })
+    );
+    let mut root = Pcu::new_root(PcuId(0), Vec::new())
+        .with_levels(2)
+        .unwrap()
+        .with_rows()
+        .unwrap();
+    assert_eq!(root.set_rows(&[row]), Err(CoreError::NoRows));
+    // One level leaves no room for the rows' above the tasks'.
+    assert!(Pcu::new_y_node(PcuId(1), Vec::new()).with_rows().is_err());
+}
