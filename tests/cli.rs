@@ -835,3 +835,88 @@ fn run_with_a_scene_measures_the_clearance_every_tick_and_draws_the_obstacles() 
         "{contacts:?}"
     );
 }
+
+/// `dpik run --scene --keep-clear` (ALGORITHM.md §12): a box halfway
+/// along the straight path to the hand's target keeps it from the target —
+/// the run ends not reached (exit 3) — and no link comes nearer the box
+/// than the damper's 50 mm less 0.1 mm at any 25th logged tick (the
+/// distances dpik-model's geometry gives at the logged positions); the
+/// summary says it is kept, and elsewhere than the sequential executor the
+/// option is refused by name.
+#[test]
+fn run_keeping_clear_keeps_the_hand_off_a_box_in_its_way() {
+    use dpik::model::collision::{Geometry, Scene};
+    let _serial = serial();
+    let robot = dpik::Structure::from_urdf_file(panda()).unwrap();
+    let start = (robot.link_pose(&robot.neutral(), "panda_hand_tcp").unwrap())
+        .translation
+        .vector;
+    let goal = start + nalgebra::Vector3::new(0.0, 0.5, 0.0);
+    let mid = (start + goal) / 2.0;
+    let log = scratch("kept.mcap");
+    let scene = log.with_file_name("kept-box.toml");
+    std::fs::write(
+        &scene,
+        format!(
+            "[[obstacle]]\nname = \"box\"\nbox = [0.1, 0.06, 0.1]\nposition = [{}, {}, {}]\n",
+            mid.x, mid.y, mid.z
+        ),
+    )
+    .unwrap();
+    let (scene, mcap) = (scene.to_str().unwrap(), log.to_str().unwrap());
+    let task = format!("panda_hand_tcp:position:{},{},{}", goal.x, goal.y, goal.z);
+    let o = dpik(&[
+        "run",
+        &panda(),
+        "--task",
+        &task,
+        "--ticks",
+        "2000",
+        "--transport",
+        "sequential",
+        "--scene",
+        scene,
+        "--keep-clear",
+        "--mcap",
+        mcap,
+    ]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(3), "{out}\n{err}");
+    assert!(out.contains("NOT reached"), "{out}");
+    assert!(
+        out.lines()
+            .any(|l| l.starts_with("clearance (obstacles kept off")),
+        "{out}"
+    );
+    let g = (Geometry::from_structure(&robot).unwrap())
+        .with_pairs(&[])
+        .unwrap()
+        .with_scene(Scene::from_toml_file(scene).unwrap());
+    let l = Log::read(&log);
+    let mut nearest = f64::INFINITY;
+    for (_, j) in l.topics["/joint_states"].iter().step_by(25) {
+        let q: Vec<f64> = (j["joints"].as_array().unwrap().iter())
+            .map(|x| x["position"].as_f64().unwrap())
+            .collect();
+        let c = g.clearance(&robot, &q, 0.1).unwrap();
+        nearest = nearest.min(c.nearest.map_or(f64::INFINITY, |p| p.distance));
+    }
+    assert!(
+        (0.0499..0.06).contains(&nearest),
+        "nearest {nearest} m\n{out}"
+    );
+    let o = dpik(&[
+        "run",
+        &panda(),
+        "--task",
+        &task,
+        "--scene",
+        scene,
+        "--keep-clear",
+        "--transport",
+        "inproc",
+    ]);
+    let (out, err) = text(&o);
+    assert!(!o.status.success(), "{out}");
+    assert!(err.contains("--transport sequential"), "{err}");
+}

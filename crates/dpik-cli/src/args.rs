@@ -402,11 +402,17 @@ pub struct RunArgs {
     )]
     pub srdf: Option<PathBuf>,
     /// With --scene or --srdf: pairs nearer than this (m) count as near,
-    /// every tick (logged in /tick, summed up at the end). Distances are
-    /// measured, not yet kept: the tick has no collision rows.
+    /// every tick (logged in /tick, summed up at the end).
     #[arg(long, value_name = "M", value_parser = non_negative,
           default_value_t = COLLISION_MARGIN, conflicts_with = "modules", requires = "geometry")]
     pub collision_margin: f64,
+    /// Keep every link off the scene's obstacles: the velocity damper's
+    /// rows (influence 0.1 m, security 0.05 m, ξ 0.1 m/s) held exactly in
+    /// each tick, in the active set of the joint bounds (ALGORITHM.md §12).
+    /// On the sequential executor (--transport sequential); self-collision
+    /// pairs are measured, not kept.
+    #[arg(long, requires = "scene", conflicts_with = "modules")]
+    pub keep_clear: bool,
     #[command(flatten)]
     pub options: RunOptions,
 }

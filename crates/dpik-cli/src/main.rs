@@ -157,8 +157,15 @@ fn run(a: args::RunArgs) -> dpik::Result<Outcome> {
             a.collision_margin,
         )),
     };
+    if a.keep_clear && a.options.transport != args::Exec::Sequential {
+        return Err(dpik::Error::Rows {
+            reason: "--keep-clear runs on the sequential executor: add --transport sequential"
+                .into(),
+        });
+    }
     let mut plan = Plan::from_args(robot, &a.tasks, &a.relatives, &a.tracks, a.options)?;
     plan.watch = watch;
+    plan.keep_clear = a.keep_clear;
     if !quiet {
         describe(&plan.robot, &plan.tasks);
     }
@@ -241,6 +248,7 @@ fn demo(d: args::DemoArgs) -> dpik::Result<Outcome> {
     }
     let plan = Plan {
         watch: None,
+        keep_clear: false,
         robot,
         tasks,
         targets,
@@ -267,6 +275,7 @@ fn carry(a: RunOptions) -> dpik::Result<Outcome> {
     );
     let plan = Plan {
         watch: None,
+        keep_clear: false,
         tasks: vec![
             TaskSpec::new("left_hand", Task::of(TaskKind::Pose)),
             TaskSpec::rigid("right_hand", "left_hand"),
@@ -314,6 +323,7 @@ fn priorities(a: RunOptions) -> dpik::Result<Outcome> {
     let far = right.translation.vector + out.normalize() * 0.3;
     let plan = Plan {
         watch: None,
+        keep_clear: false,
         tasks: vec![
             TaskSpec::new("left_hand", task_at(0, "left_hand", TaskKind::Pose, 1)?),
             TaskSpec::new(

@@ -33,6 +33,9 @@ pub struct Plan {
     /// The collision geometry watched every tick, and the margin (m)
     /// within which its pairs are near.
     pub watch: Option<(dpik::model::collision::Geometry, f64)>,
+    /// The tick keeps the links off the watched geometry's obstacles
+    /// (`Sequential::keeping_clear`).
+    pub keep_clear: bool,
 }
 
 impl Plan {
@@ -82,6 +85,7 @@ impl Plan {
         }
         Ok(Plan {
             watch: None,
+            keep_clear: false,
             robot,
             tasks,
             targets,
@@ -285,7 +289,19 @@ pub fn execute(plan: &Plan) -> dpik::Result<Outcome> {
     let damping = Damping::Uniform(plan.options.damping);
     match plan.options.transport {
         Exec::Sequential => {
-            let mut exec = Sequential::new(&plan.robot, &plan.tasks, &damping)?;
+            let mut exec = match (&plan.watch, plan.keep_clear) {
+                (Some((g, _)), true) => {
+                    let damper = dpik::model::collision::Damper::default();
+                    Sequential::keeping_clear(
+                        &plan.robot,
+                        &plan.tasks,
+                        &damping,
+                        g.clone(),
+                        damper,
+                    )?
+                }
+                _ => Sequential::new(&plan.robot, &plan.tasks, &damping)?,
+            };
             exec.set_max_sweeps(plan.options.max_sweeps)?;
             exec.set_positions(&plan.start)?;
             session(plan, &mut exec)
@@ -430,7 +446,7 @@ fn session<D: Drive>(plan: &Plan, d: &mut D) -> dpik::Result<Outcome> {
     )
     .and_then(|mut s| phases(plan, &mut s, &mut ctx).map(|()| s.outcome()));
     if let (Some(c), Some((g, _)), false) = (d.clearance(), &plan.watch, quiet) {
-        println!("{}", clearance(c, g));
+        println!("{}", clearance(c, g, plan.keep_clear));
     }
     // The log is finished whatever happened (the session stopped the robot
     // and noted why).
@@ -584,7 +600,11 @@ fn sweeps(count: &dpik::runtime::SweepCount, ticks: u64) -> String {
 }
 
 /// The summary line of a run's clearance.
-fn clearance(c: &dpik::telemetry::ClearanceRun, g: &dpik::model::collision::Geometry) -> String {
+fn clearance(
+    c: &dpik::telemetry::ClearanceRun,
+    g: &dpik::model::collision::Geometry,
+    kept: bool,
+) -> String {
     let nearest = match c.nearest {
         Some((p, tick)) => format!(
             "; nearest: {} and {} at {:.1} mm (tick {tick})",
@@ -598,9 +618,13 @@ fn clearance(c: &dpik::telemetry::ClearanceRun, g: &dpik::model::collision::Geom
         0 => String::new(),
         n => format!("; {n} tick(s) ended in penetration"),
     };
+    let how = if kept {
+        "obstacles kept off by the tick's rows, self-collision pairs measured"
+    } else {
+        "measured, not kept: the tick has no collision rows"
+    };
     format!(
-        "clearance (measured, not kept: the tick has no collision rows): at most {} pair(s) \
-         within {:.1} mm (tick {}){nearest}{penetrating}",
+        "clearance ({how}): at most {} pair(s) within {:.1} mm (tick {}){nearest}{penetrating}",
         c.most_near.0,
         c.margin * 1e3,
         c.most_near.1
