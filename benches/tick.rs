@@ -621,5 +621,105 @@ fn bounds(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, tick, relative, priorities, collision, bounds);
+/// The tick that keeps Panda off a box (ALGORITHM.md §12,
+/// `Sequential::keeping_clear`): its hand driven along a line into the box
+/// at 1 kHz (the URDF's limits) until rows work, then ticks of dt = 1e-9 s
+/// there (the configuration, the rows and their bounds stay) — each tick
+/// computing every link's rows from its pose and running its sweeps —
+/// beside the same tick without the box and the centralized QP of the same
+/// rows and bounds (`dpik::model::qp`: Clarabel, its active set solved
+/// exactly; the rows given, not their computation).
+fn rows(c: &mut Criterion) {
+    use dpik::model::collision::{Damper, Geometry, Scene, Solid};
+    use dpik::model::qp::{self, Constraints};
+    let s = robot("panda_description/urdf/panda.urdf");
+    let hand = "panda_hand_tcp";
+    let q0 = s.neutral();
+    let start = s.link_pose(&q0, hand).expect("hand").translation.vector;
+    let goal = start + nalgebra::Vector3::new(0.0, 0.5, 0.0);
+    let mid = (start + goal) / 2.0;
+    let mut scene = Scene::new();
+    let at = Pose::from_parts(
+        nalgebra::Translation3::from(mid),
+        nalgebra::Rotation3::identity(),
+    );
+    let solid = Solid::Box {
+        size: [0.1, 0.06, 0.1],
+    };
+    scene.add("box", solid, at).expect("box");
+    let g = (Geometry::from_structure(&s).and_then(|g| g.with_pairs(&[])))
+        .expect("geometry")
+        .with_scene(scene);
+    let mu = vec![1e-4; s.dof()];
+    let damping = Damping::PerJoint(mu.clone());
+    let task = || Task::new(Selection::of(TaskKind::Position), Pose::identity()).expect("task");
+    let tasks = [TaskSpec::new(hand, task())];
+    let mut exec =
+        Sequential::keeping_clear(&s, &tasks, &damping, g, Damper::default()).expect("executor");
+    let mut v = nalgebra::Vector3::zeros();
+    for tick in 0..1200 {
+        let t = (f64::from(tick) * 1e-3 / 2.5).min(1.0);
+        let p = s
+            .link_pose(&exec.positions(), hand)
+            .expect("hand")
+            .translation
+            .vector;
+        v = (start + (goal - start) * t - p) * 5.0;
+        exec.set_velocity_target(0, v.as_slice()).expect("θ̄");
+        exec.tick(1e-3).expect("tick");
+    }
+    let dt = 1e-9;
+    let report = exec.tick(dt).expect("tick").clone();
+    assert!(report.rows.working > 0, "no row works: {:?}", report.rows);
+    let q = exec.positions();
+    let mut c_qp = Constraints::free(s.dof());
+    for (j, joint) in s.joints().iter().enumerate() {
+        (c_qp.lower[j], c_qp.upper[j]) = joint.limits.velocity_bounds(q[j], dt);
+    }
+    c_qp.rows = (exec.collision_rows().into_iter())
+        .map(|(l, r, _)| {
+            let j = s.jacobian_at_point(&q, &s.links()[l].name, &nalgebra::Vector3::zeros());
+            let c = nalgebra::DVector::from_column_slice(r.c.as_slice());
+            qp::Row {
+                a: j.expect("J").transpose() * c,
+                b: r.b,
+            }
+        })
+        .collect();
+    let mut spec = TaskSpec::new(hand, task());
+    spec.task.set_velocity(v.as_slice()).expect("θ̄");
+    let specs = [spec];
+    let want = qp::solve(&s, &q, &specs, &mu, &c_qp).expect("qp");
+    let e = (exec.velocities().iter().zip(want.qdot.iter()))
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(e <= 1e-8 * (1.0 + want.qdot.amax()), "{e:e} from the QP");
+    let mut free = Sequential::new(&s, &specs, &damping).expect("executor");
+    free.set_positions(&q).expect("q");
+    println!(
+        "rows/panda_box: {} pairs near, {} rows given, {} working, {} sweeps a tick",
+        report.rows.pairs_near, report.rows.rows, report.rows.working, report.sweeps
+    );
+    let mut grp = c.benchmark_group("rows/panda_box");
+    grp.warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2));
+    let n = report.rows.working;
+    grp.bench_function(BenchmarkId::new("dp_no_box", 0), |b| {
+        b.iter(|| black_box(free.tick(dt).expect("tick").gamma))
+    });
+    grp.bench_function(BenchmarkId::new("dp_keeping_clear", n), |b| {
+        b.iter(|| black_box(exec.tick(dt).expect("tick").gamma))
+    });
+    grp.bench_function(BenchmarkId::new("centralized_qp_clarabel", n), |b| {
+        b.iter(|| {
+            black_box(
+                qp::solve(&s, black_box(&q), &specs, &mu, &c_qp)
+                    .expect("qp")
+                    .cost,
+            )
+        })
+    });
+    grp.finish();
+}
+
+criterion_group!(benches, tick, relative, priorities, collision, bounds, rows);
 criterion_main!(benches);

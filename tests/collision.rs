@@ -498,6 +498,33 @@ fn damper_rows_are_the_rate_of_the_distance() {
     .is_err());
 }
 
+/// Panda, its hand's link, where the hand is at the neutral configuration
+/// and a target 0.5 m along y, and its geometry with no self-collision
+/// pair and a box across the straight path, halfway.
+fn panda_and_a_box_in_its_way() -> (
+    Structure,
+    Geometry,
+    &'static str,
+    Vector3<f64>,
+    Vector3<f64>,
+) {
+    let s = robot("panda_description/urdf/panda.urdf");
+    let hand = "panda_hand_tcp";
+    let start = s.link_pose(&s.neutral(), hand).unwrap().translation.vector;
+    let goal = start + Vector3::new(0.0, 0.5, 0.0);
+    let mid = (start + goal) / 2.0;
+    let mut scene = Scene::new();
+    let size = [0.1, 0.06, 0.1];
+    scene
+        .add("box", Solid::Box { size }, at(mid.x, mid.y, mid.z))
+        .unwrap();
+    let g = (Geometry::from_structure(&s).unwrap())
+        .with_pairs(&[])
+        .unwrap()
+        .with_scene(scene);
+    (s, g, hand, start, goal)
+}
+
 /// The centralized constrained tick with the damper's rows and the joints'
 /// limits as bounds, in closed loop: Panda's hand driven along a line
 /// through a box (1 kHz, 3000 ticks) comes up to it and stays off it — no
@@ -509,30 +536,9 @@ fn the_constrained_reference_keeps_panda_off_a_box_in_closed_loop() {
     use dpik::model::collision::Damper;
     use dpik::model::qp::{self, Constraints};
     use dpik::{Selection, Task, TaskKind, TaskSpec};
-    let s = robot("panda_description/urdf/panda.urdf");
-    let mut q = s.neutral();
-    let hand = "panda_hand_tcp";
-    let start = s.link_pose(&q, hand).unwrap().translation.vector;
-    let goal = start + Vector3::new(0.0, 0.5, 0.0);
-    // A box across the straight path, halfway.
-    let mut scene = Scene::new();
+    let (s, g, hand, start, goal) = panda_and_a_box_in_its_way();
     let mid = (start + goal) / 2.0;
-    scene
-        .add(
-            "box",
-            Solid::Box {
-                size: [0.1, 0.06, 0.1],
-            },
-            at(mid.x, mid.y, mid.z),
-        )
-        .unwrap();
-    let g = Geometry::from_structure(&s)
-        .unwrap()
-        .without_srdf_file(robots_dir().join("panda_description/srdf/panda.srdf"))
-        .unwrap()
-        .with_pairs(&[])
-        .unwrap()
-        .with_scene(scene);
+    let mut q = s.neutral();
     let damper = Damper::default();
     let mu = vec![1e-4; s.dof()];
     let dt = 1e-3;
@@ -706,22 +712,8 @@ fn panda_kept_off_a_box_by_its_pcus_is_the_centralized_qp_every_tick() {
     use dpik::model::Damping;
     use dpik::runtime::Sequential;
     use dpik::{Selection, Task, TaskKind, TaskSpec};
-    let s = robot("panda_description/urdf/panda.urdf");
-    let hand = "panda_hand_tcp";
-    let q0 = s.neutral();
-    let start = s.link_pose(&q0, hand).unwrap().translation.vector;
-    let goal = start + Vector3::new(0.0, 0.5, 0.0);
-    let mut scene = Scene::new();
+    let (s, g, hand, start, goal) = panda_and_a_box_in_its_way();
     let mid = (start + goal) / 2.0;
-    let size = [0.1, 0.06, 0.1];
-    scene
-        .add("box", Solid::Box { size }, at(mid.x, mid.y, mid.z))
-        .unwrap();
-    let g = Geometry::from_structure(&s)
-        .unwrap()
-        .with_pairs(&[])
-        .unwrap()
-        .with_scene(scene);
     let damper = Damper::default();
     let mu = vec![1e-4; s.dof()];
     let dt = 1e-3;

@@ -158,8 +158,10 @@ pub struct Sequential {
     scratch_up: Up,
     /// Per PCU, what it sends in each kind of pass.
     pass_traffic: Vec<PassTraffic>,
-    /// Per PCU, its reduction of the last sweep (ALGORITHM.md §12).
+    /// Per PCU, its reduction of the last sweep (ALGORITHM.md §12), and
+    /// where the tick keeps collision rows its rows' sums.
     reductions: Vec<Reduction>,
+    kkts: Vec<Kkt>,
     /// `report.traffic` counts `report.passes` of the PCUs that run.
     traffic_counted: bool,
     report: TickReport,
@@ -385,10 +387,14 @@ impl Sequential {
                     tick: 0,
                     status: Status::OK,
                     sweep: dpik_core::Sweep::WHOLE,
-                    kkt: Kkt::EMPTY,
                 };
                 n
             ],
+            kkts: if keep.is_some() {
+                vec![Kkt::EMPTY; n]
+            } else {
+                Vec::new()
+            },
             report: TickReport {
                 task_residuals: vec![0.0; tasks.len()],
                 traffic: vec![Traffic::default(); n],
@@ -863,11 +869,20 @@ impl Sequential {
     /// first, sends its subtree's up, on a coupled path too.
     fn reduce_pass(&mut self) {
         let w = &self.lanes;
-        let reductions = &mut self.reductions;
+        let (reductions, kkts) = (&mut self.reductions, &mut self.kkts);
         for &i in w.order.iter().rev().chain(&[0]) {
             let i = i as usize;
-            let children = w.children[i].iter().map(|&c| &reductions[c as usize]);
-            let r = self.pcus.0[i].reduce(children);
+            let pcu = &mut self.pcus.0[i];
+            let r = if kkts.is_empty() {
+                pcu.reduce(w.children[i].iter().map(|&c| &reductions[c as usize]))
+            } else {
+                let mut kkt = Kkt::EMPTY;
+                let children =
+                    (w.children[i].iter()).map(|&c| (&reductions[c as usize], &kkts[c as usize]));
+                let r = pcu.reduce_rows(children, &mut kkt);
+                kkts[i] = kkt;
+                r
+            };
             reductions[i] = r;
         }
     }

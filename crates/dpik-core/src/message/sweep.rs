@@ -267,7 +267,8 @@ impl Kkt {
         Ok(lambda)
     }
 
-    fn is_finite(&self) -> bool {
+    /// True if its numbers are finite.
+    pub fn is_finite(&self) -> bool {
         crate::error::all_finite(self.wrench.as_slice())
             && self
                 .c
@@ -286,8 +287,9 @@ impl Kkt {
 pub const ROW_RANK_TOLERANCE: f64 = 1e-10;
 
 /// A sweep's reduction as a PCU sends it to its parent: the tick, the
-/// status (a fault travels as in any message), its subtree's [`Sweep`]
-/// and, in a network that keeps collision rows, its [`Kkt`] sums.
+/// status (a fault travels as in any message) and its subtree's [`Sweep`];
+/// in a network that keeps collision rows its [`Kkt`] sums go beside it
+/// ([`crate::Pcu::reduce_rows`], [`Up::reduction`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Reduction {
     /// The tick it belongs to.
@@ -296,14 +298,12 @@ pub struct Reduction {
     pub status: Status,
     /// The subtree's reduction.
     pub sweep: Sweep,
-    /// The subtree's sums for the rows' multipliers.
-    pub kkt: Kkt,
 }
 
 impl Reduction {
     /// True if its numbers are finite.
     pub fn is_finite(&self) -> bool {
-        self.sweep.alpha.is_finite() && self.sweep.lambda.is_finite() && self.kkt.is_finite()
+        self.sweep.alpha.is_finite() && self.sweep.lambda.is_finite()
     }
 }
 
@@ -403,12 +403,13 @@ const _: () = assert!(C + 6 * MAX_ROWS <= WIRE);
 const _: () = assert!(2 * MAX_ROWS <= 12);
 
 impl Up {
-    /// A sweep's reduction on the wire (flag [`Status::REDUCE`]): its
-    /// numbers in the first three costs (the second and third only where
-    /// there are rows: a network that keeps them carries its reductions in
-    /// frames of at least three levels).
-    pub fn reduction(r: &Reduction) -> Up {
-        let (tick, status, sweep, k) = (r.tick, r.status, &r.sweep, &r.kkt);
+    /// A sweep's reduction and its rows' sums on the wire (flag
+    /// [`Status::REDUCE`]; [`Kkt::EMPTY`] where the network keeps no
+    /// rows): their numbers in the first three costs (the second and third
+    /// only where there are rows: a network that keeps them carries its
+    /// reductions in frames of at least three levels).
+    pub fn reduction(r: &Reduction, k: &Kkt) -> Up {
+        let (tick, status, sweep) = (r.tick, r.status, &r.sweep);
         let mut x = [0.0; WIRE];
         let flags = u8::from(sweep.stale)
             | u8::from(k.unpriced) << 1
@@ -440,21 +441,21 @@ impl Up {
         up
     }
 
-    /// The reduction it carries, if it is one (a fault is one: it ends
-    /// the tick whatever the phase), its status without the message's
-    /// [`Status::REDUCE`].
-    pub fn reduced(&self) -> Option<Reduction> {
+    /// The reduction and rows' sums it carries, if it is one (a fault is
+    /// one: it ends the tick whatever the phase), its status without the
+    /// message's [`Status::REDUCE`].
+    pub fn reduced(&self) -> Option<(Reduction, Kkt)> {
         let tick = self.tick;
         let mut status = self.status;
         status.flags &= !Status::REDUCE;
         if status.is_fault() {
-            let (sweep, kkt) = (Sweep::WHOLE, Kkt::EMPTY);
-            return Some(Reduction {
+            let sweep = Sweep::WHOLE;
+            let r = Reduction {
                 tick,
                 status,
                 sweep,
-                kkt,
-            });
+            };
+            return Some((r, Kkt::EMPTY));
         }
         if !self.status.is_reduction() {
             return None;
@@ -493,12 +494,12 @@ impl Up {
             kkt.c[r] = Twist::from_column_slice(&x[C + 6 * r..C + 6 * r + 6]);
         }
         kkt.gram.copy_from_slice(&x[GRAM..C]);
-        Some(Reduction {
+        let r = Reduction {
             tick,
             status,
             sweep,
-            kkt,
-        })
+        };
+        Some((r, kkt))
     }
 }
 
@@ -627,11 +628,13 @@ mod tests {
                 join_row: Some(2),
                 ..s
             },
-            kkt,
         };
-        let up = Up::reduction(&r);
-        assert_eq!(up.reduced(), Some(r));
-        assert_eq!(Up::from_words(&up.to_frame()).unwrap().reduced(), Some(r));
+        let up = Up::reduction(&r, &kkt);
+        assert_eq!(up.reduced(), Some((r, kkt)));
+        assert_eq!(
+            Up::from_words(&up.to_frame()).unwrap().reduced(),
+            Some((r, kkt))
+        );
         let cost = Up::empty(9, crate::quadratic::Form::Information);
         assert_eq!(cost.reduced(), None);
         let row = RowId {

@@ -155,18 +155,27 @@ impl Body {
     }
 
     /// A child's reduction of a sweep (ALGORITHM.md §12), checked (fault,
-    /// tick, numbers) and combined into `sweep`; its fault, if any.
+    /// tick, numbers) and combined into `sweep`, and its rows' sums (where
+    /// the network keeps rows) into the second of `rows`; its fault, if
+    /// any.
     pub(super) fn take_reduction(
         &self,
         tick: u64,
         msg: &Reduction,
         sweep: &mut Sweep,
-        kkt: &mut Kkt,
+        rows: Option<(&Kkt, &mut Kkt)>,
     ) -> Status {
-        let status = self.accept(tick, msg);
+        let mut status = self.accept(tick, msg);
+        if let (false, Some((k, _))) = (status.is_fault(), &rows) {
+            if !k.is_finite() {
+                status = Status::fault(FaultKind::NonFinite, self.id);
+            }
+        }
         if !status.is_fault() {
             sweep.combine(&msg.sweep);
-            kkt.combine(&msg.kkt);
+            if let Some((k, kkt)) = rows {
+                kkt.combine(k);
+            }
         }
         status
     }

@@ -458,8 +458,10 @@ impl JointPcu {
         a.swept = v;
         body.twist = msg.twist + self.screw.twist() * v;
         msg.twist = body.twist;
-        let iterate = msg.iterate() + self.screw.twist() * a.iterate;
-        msg.set_iterate(&iterate);
+        if body.rows.is_some() {
+            let iterate = msg.iterate() + self.screw.twist() * a.iterate;
+            msg.set_iterate(&iterate);
+        }
     }
 
     /// The root's decision after a sweep (ALGORITHM.md §12): a free joint's

@@ -320,34 +320,63 @@ impl Pcu {
     /// (fault, tick, numbers) and combined with the joint's own part of
     /// the sweep; at the root the result is kept for the decision that
     /// comes down next. Returns the reduction for the parent, the first
-    /// fault it met in its status.
+    /// fault it met in its status. In a network that keeps collision rows,
+    /// [`Pcu::reduce_rows`].
     pub fn reduce<'a>(&mut self, children: impl IntoIterator<Item = &'a Reduction>) -> Reduction {
+        let children = children.into_iter().map(|r| (r, None));
+        self.reduce_with(children, None)
+    }
+
+    /// [`Pcu::reduce`] in a network that keeps collision rows
+    /// ([`Pcu::with_rows`]): each child's reduction with its rows' sums,
+    /// and the subtree's sums into `kkt` (its link's tasks' wrench and
+    /// working rows, its free joint's terms; ALGORITHM.md §12).
+    pub fn reduce_rows<'a>(
+        &mut self,
+        children: impl IntoIterator<Item = (&'a Reduction, &'a Kkt)>,
+        kkt: &mut Kkt,
+    ) -> Reduction {
+        let children = children.into_iter().map(|(r, k)| (r, Some(k)));
+        self.reduce_with(children, Some(kkt))
+    }
+
+    fn reduce_with<'a>(
+        &mut self,
+        children: impl Iterator<Item = (&'a Reduction, Option<&'a Kkt>)>,
+        mut kkt: Option<&mut Kkt>,
+    ) -> Reduction {
         let tick = self.body.next_tick();
-        let (mut sweep, mut kkt) = (Sweep::WHOLE, Kkt::EMPTY);
+        let mut sweep = Sweep::WHOLE;
         let mut status = Status::OK;
-        for r in children {
-            status = self.body.take_reduction(tick, r, &mut sweep, &mut kkt);
+        if let Some(k) = kkt.as_deref_mut() {
+            *k = Kkt::EMPTY;
+        }
+        for (r, k) in children {
+            let rows = k.zip(kkt.as_deref_mut());
+            status = self.body.take_reduction(tick, r, &mut sweep, rows);
             if status.is_fault() {
                 break;
             }
         }
-        let rows = self.body.rows.is_some();
-        if let Some(part) = self.body.rows.as_ref().map(|r| r.part) {
-            self.body.add_kkt(&mut kkt);
-            sweep.combine(&part);
+        let rows = kkt.is_some() && self.body.rows.is_some();
+        if let (true, Some(k)) = (rows, kkt.as_deref_mut()) {
+            self.body.add_kkt(k);
+            if let Some(part) = self.body.rows.as_ref().map(|r| r.part) {
+                sweep.combine(&part);
+            }
         }
         match &mut self.kind {
             Kind::Joint(j) => {
-                sweep.combine(j.part(self.body.id, rows.then_some(&mut kkt)));
+                let k = kkt.as_deref_mut().filter(|_| rows);
+                sweep.combine(j.part(self.body.id, k));
             }
-            Kind::Root(r) => r.reduced(status, &sweep, &kkt),
+            Kind::Root(r) => r.reduced(status, &sweep, kkt.as_deref().unwrap_or(&Kkt::EMPTY)),
             Kind::YNode(_) => {}
         }
         Reduction {
             tick,
             status,
             sweep,
-            kkt,
         }
     }
 

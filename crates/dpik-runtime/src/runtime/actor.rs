@@ -258,19 +258,21 @@ impl Actor {
         let id = self.id();
         self.reductions.clear();
         let reduced = self.ups.iter_mut().filter_map(Option::take).map(|u| {
-            u.reduced().unwrap_or(Reduction {
-                tick: u.tick,
-                status: Status::fault(FaultKind::WrongPhase, id),
-                sweep: dpik_core::Sweep::WHOLE,
-                kkt: dpik_core::Kkt::EMPTY,
-            })
+            u.reduced().map_or(
+                Reduction {
+                    tick: u.tick,
+                    status: Status::fault(FaultKind::WrongPhase, id),
+                    sweep: dpik_core::Sweep::WHOLE,
+                },
+                |(r, _)| r,
+            )
         });
         self.reductions.extend(reduced);
         let r = self.pcu.reduce(self.reductions.iter());
         if self.is_root() {
             return self.root_done(r.status, out);
         }
-        self.send_up(Up::reduction(&r), out)
+        self.send_up(Up::reduction(&r, &dpik_core::Kkt::EMPTY), out)
     }
 
     /// ALGORITHM.md §3 (§3a): the children's messages, in port order, in
