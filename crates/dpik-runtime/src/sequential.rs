@@ -179,7 +179,10 @@ struct Keep {
     geometry: Geometry,
     damper: Damper,
     links: Vec<(usize, Vec<(usize, Pose)>)>,
+    /// Buffers of a link's rows (kept across ticks): with their points,
+    /// and as given.
     rows: Vec<(Proximity, Inequality)>,
+    given: Vec<Inequality>,
 }
 
 /// Points of one link's contact with one obstacle nearer each other than
@@ -301,6 +304,7 @@ impl Sequential {
             damper,
             links: by_node,
             rows: Vec::new(),
+            given: Vec::new(),
         };
         Sequential::build(structure, tasks, damping, None, Some(Box::new(keep)))
     }
@@ -799,9 +803,10 @@ impl Sequential {
                 keep.rows.truncate(MAX_LINK_ROWS);
             }
             count.rows += keep.rows.len();
-            let given: Vec<Inequality> = keep.rows.iter().map(|(_, r)| *r).collect();
+            keep.given.clear();
+            keep.given.extend(keep.rows.iter().map(|(_, r)| *r));
             let pcu = &mut self.pcus.0[*node];
-            pcu.set_rows(&given).map_err(|source| Error::Refused {
+            pcu.set_rows(&keep.given).map_err(|source| Error::Refused {
                 pcu: self.network.nodes[*node].name.clone(),
                 source,
             })?;

@@ -28,13 +28,11 @@ pub struct Root {
     /// The last tick's: its sweeps, and whether they ran out.
     sweeps: u32,
     exhausted: bool,
-    /// The rows in the working set at the last reduction (ALGORITHM.md
-    /// §12), and whether they were more than a reduction carries.
-    rows: usize,
-    overflow: bool,
     /// The row the last decision had join, if one did.
     joined: Option<RowId>,
-    /// The working rows' multipliers at the last reduction.
+    /// The working rows' multipliers at the last reduction
+    /// ([`Kkt::multipliers`], the row that joined last checked last).
+    solved: Result<[f64; MAX_ROWS], usize>,
     prices: Prices,
 }
 
@@ -61,8 +59,7 @@ impl Default for Root {
             max_sweeps: Root::MAX_SWEEPS,
             sweeps: 0,
             exhausted: false,
-            rows: 0,
-            overflow: false,
+            solved: Ok([0.0; MAX_ROWS]),
             joined: None,
             prices: Prices::NONE,
         }
@@ -99,8 +96,10 @@ impl Root {
             self.status = status;
             self.gammas = [f64::NAN; MAX_LEVELS];
         }
-        (self.rows, self.overflow) = (kkt.count, self.overflow | kkt.overflow);
-        self.prices = match kkt.multipliers(None) {
+        let n = kkt.count;
+        let joined = (self.joined).and_then(|id| kkt.ids[..n].iter().position(|&i| i == id));
+        self.solved = kkt.multipliers(joined);
+        self.prices = match self.solved {
             Ok(lambda) => Prices {
                 count: kkt.count,
                 ids: kkt.ids,
@@ -126,10 +125,7 @@ impl Root {
             return None;
         }
         let n = k.count;
-        let joined = self
-            .joined
-            .and_then(|id| k.ids[..n].iter().position(|&i| i == id));
-        let lambda = match k.multipliers(joined) {
+        let lambda = match self.solved {
             Ok(_) if k.overflow => {
                 let last = self.joined.unwrap_or(k.ids[n - 1]);
                 return Some((Change::Degenerate(last), true));
@@ -144,12 +140,7 @@ impl Root {
         if least < -1e-9 * (1.0 + size) {
             return Some((Change::LeaveRow(k.ids[worst]), false));
         }
-        let prices = Prices {
-            count: n,
-            ids: k.ids,
-            lambda,
-        };
-        k.unpriced.then_some((Change::Price(prices), false))
+        k.unpriced.then_some((Change::Price(self.prices), false))
     }
 
     /// What follows the last up pass in a tick of period `dt`, before the
@@ -227,7 +218,6 @@ impl Root {
                 // is the tick's last, at a feasible point, and the set is
                 // as it was.
                 let full = matches!(decision.change, Change::JoinRow(_)) && k.count >= MAX_ROWS;
-                self.overflow |= full;
                 // There, an iterate that violates rows (a start in
                 // penetration) is no point to stop at: the tick moves at
                 // the sweep's q̇, which keeps the working rows and pushes
@@ -324,20 +314,6 @@ impl Root {
     /// were not unique).
     pub fn row_multipliers(&self) -> &Prices {
         &self.prices
-    }
-
-    /// The collision rows in the working set at the last tick's last
-    /// reduction (ALGORITHM.md §12): held as equalities.
-    pub fn rows_working(&self) -> usize {
-        self.rows
-    }
-
-    /// True if some tick since the last call of [`Root::take_overflow`]
-    /// would have had more rows in its working set than a reduction
-    /// carries ([`MAX_ROWS`]): it stopped at the feasible point where the
-    /// next would have joined, out of sweeps ([`Root::exhausted`]).
-    pub fn take_overflow(&mut self) -> bool {
-        core::mem::take(&mut self.overflow)
     }
 
     /// A fault raised in the root's name: the next down pass stops every
